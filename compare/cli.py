@@ -1,0 +1,140 @@
+"""The ``gyroref`` command line: thin typed commands over the library API.
+
+Heavy imports (gtsam, numba, dask, matplotlib) happen inside the commands so ``gyroref --help`` is instant.
+Known errors (``ImuError``, ``SmootherError``, ``FilterError``, ``CompareError``) print as one line on stderr
+and exit 1 — no traceback.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+app = typer.Typer(add_completion=False, no_args_is_help=True,
+                  help="gyroref: offline reference gyro biases, the real-time EKF, and scoring studies.")
+
+_FORCE = typer.Option("--force", help="Replace existing outputs.")
+
+
+@app.command()
+def info(
+    path: Annotated[Path, typer.Argument(help="A log: MCAP, ROS 1 bag, rosbag2 dir, EuRoC, Sensor Logger, tyrex.")],
+    json_out: Annotated[bool, typer.Option("--json", help="Print JSON instead of text.")] = False,
+) -> None:
+    """Streams, rates, duration, gaps, repairs, and the detected quasi-static and QSMF periods."""
+    from imu.info import describe, format_info
+
+    d = describe(str(path))
+    if json_out:
+        import json
+
+        typer.echo(json.dumps(d, indent=2, default=str))
+    else:
+        typer.echo(format_info(d))
+
+
+@app.command()
+def simulate(
+    out: Annotated[Optional[Path], typer.Option("-o", "--out", help="Output MCAP path.")] = None,
+    scenario: Annotated[str, typer.Option(help="Scenario name (see --list).")] = "handheld-outdoor",
+    seed: Annotated[int, typer.Option(help="Random seed (the log is a pure function of it).")] = 0,
+    duration: Annotated[Optional[float], typer.Option("--duration", help="Seconds (overrides the scenario).")] = None,
+    rate: Annotated[Optional[float], typer.Option("--rate", help="IMU rate in Hz (overrides the scenario).")] = None,
+    list_: Annotated[bool, typer.Option("--list", help="List the scenarios and exit.")] = False,
+    force: Annotated[bool, _FORCE] = False,
+) -> None:
+    """Simulate a pedestrian log with ground truth and write it as ROS 2 MCAP."""
+    from imu.sim import list_scenarios, simulate_scenario
+
+    if list_:
+        for name, desc in list_scenarios().items():
+            typer.echo(f"{name:28s} {desc}")
+        return
+    if out is None:
+        raise typer.BadParameter("give -o OUT.mcap (or --list)")
+    from imu.io import write_mcap
+
+    rec = simulate_scenario(scenario, seed=seed, duration_s=duration, rate_hz=rate)
+    write_mcap(rec, out, overwrite=force)
+    typer.echo(f"wrote {out}: {scenario}, seed {seed}, {rec.duration_s:.1f} s, {len(rec.gyro)} gyro samples")
+
+
+@app.command()
+def smooth(
+    log: Annotated[Path, typer.Argument(help="Input log.")],
+    out: Annotated[Path, typer.Option("-o", "--out", help="Output: .parquet, .csv or .mcap (sidecar).")],
+    keyframe_hz: Annotated[Optional[float], typer.Option(help="Keyframe rate (default: SmootherParams).")] = None,
+    force: Annotated[bool, _FORCE] = False,
+) -> None:
+    """The offline reference: smoothed gyro bias with marginal sigma at every keyframe."""
+    import dataclasses
+
+    import imu
+    from smoother import SmootherParams, smooth as run_smooth
+
+    rec = imu.read(str(log))
+    params = SmootherParams()
+    if keyframe_hz is not None:
+        params = dataclasses.replace(params, keyframe_hz=keyframe_hz)
+    ref = run_smooth(rec, params, progress=True)
+    ref.write(out, overwrite=force)
+    typer.echo(ref.describe())
+
+
+@app.command(name="filter")
+def filter_(
+    log: Annotated[Path, typer.Argument(help="Input log.")],
+    out: Annotated[Path, typer.Option("-o", "--out", help="Output: .parquet, .csv or .mcap (sidecar).")],
+    force: Annotated[bool, _FORCE] = False,
+) -> None:
+    """Run the real-time EKF over a log and write its bias track."""
+    import imu
+    from filter import FilterParams, run
+
+    rec = imu.read(str(log))
+    track = run(rec, FilterParams())
+    track.write(out, overwrite=force)
+    typer.echo(track.describe())
+
+
+_KNOWN_ERRORS: tuple[type[BaseException], ...] = ()
+
+
+def _known_errors() -> tuple[type[BaseException], ...]:
+    from compare.errors import CompareError
+    from filter.errors import FilterError
+    from imu.errors import ImuError
+    from smoother.errors import SmootherError
+
+    return (ImuError, SmootherError, FilterError, CompareError)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console entry point: run the app; known errors become one line on stderr and exit code 1."""
+    try:
+        app(args=argv, standalone_mode=False)
+    except _known_errors() as err:
+        msg = " ".join(str(err).split())
+        print(f"gyroref: error: {msg}", file=sys.stderr)
+        return 1
+    except typer.Abort:
+        print("gyroref: aborted", file=sys.stderr)
+        return 1
+    except FileNotFoundError as err:
+        print(f"gyroref: error: {err.filename or err}: no such file", file=sys.stderr)
+        return 1
+    except Exception as err:  # click usage errors
+        import click
+
+        if isinstance(err, click.ClickException):
+            err.show()
+            return 2
+        raise
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""gyroref smoother: the offline GTSAM reference smoother (see README and METHOD.md section 6)."""
