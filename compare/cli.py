@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -38,11 +38,11 @@ def info(
 
 @app.command()
 def simulate(
-    out: Annotated[Optional[Path], typer.Option("-o", "--out", help="Output MCAP path.")] = None,
+    out: Annotated[Path | None, typer.Option("-o", "--out", help="Output MCAP path.")] = None,
     scenario: Annotated[str, typer.Option(help="Scenario name (see --list).")] = "handheld-outdoor",
     seed: Annotated[int, typer.Option(help="Random seed (the log is a pure function of it).")] = 0,
-    duration: Annotated[Optional[float], typer.Option("--duration", help="Seconds (overrides the scenario).")] = None,
-    rate: Annotated[Optional[float], typer.Option("--rate", help="IMU rate in Hz (overrides the scenario).")] = None,
+    duration: Annotated[float | None, typer.Option("--duration", help="Seconds (overrides the scenario).")] = None,
+    rate: Annotated[float | None, typer.Option("--rate", help="IMU rate in Hz (overrides the scenario).")] = None,
     list_: Annotated[bool, typer.Option("--list", help="List the scenarios and exit.")] = False,
     force: Annotated[bool, _FORCE] = False,
 ) -> None:
@@ -66,14 +66,15 @@ def simulate(
 def smooth(
     log: Annotated[Path, typer.Argument(help="Input log.")],
     out: Annotated[Path, typer.Option("-o", "--out", help="Output: .parquet, .csv or .mcap (sidecar).")],
-    keyframe_hz: Annotated[Optional[float], typer.Option(help="Keyframe rate (default: SmootherParams).")] = None,
+    keyframe_hz: Annotated[float | None, typer.Option(help="Keyframe rate (default: SmootherParams).")] = None,
     force: Annotated[bool, _FORCE] = False,
 ) -> None:
     """The offline reference: smoothed gyro bias with marginal sigma at every keyframe."""
     import dataclasses
 
     import imu
-    from smoother import SmootherParams, smooth as run_smooth
+    from smoother import SmootherParams
+    from smoother import smooth as run_smooth
 
     rec = imu.read(str(log))
     params = SmootherParams()

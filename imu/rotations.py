@@ -72,7 +72,7 @@ def dcm_to_quat(R: np.ndarray) -> np.ndarray:
     tr = np.trace(R, axis1=-2, axis2=-1)
     m = np.stack([tr, R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]], -1)
     k = np.argmax(m, axis=-1)
-    q = np.empty(R.shape[:-2] + (4,))
+    q = np.empty((*R.shape[:-2], 4))
     r00, r11, r22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
     cand = [
         np.stack([1 + tr, R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1),
@@ -100,7 +100,7 @@ def triad(f_b: np.ndarray, m_b: np.ndarray | None = None) -> np.ndarray:
     ref = None
     if m_b is not None:
         mh = np.asarray(m_b, dtype=np.float64) - np.dot(m_b, up_b) * up_b
-        if np.linalg.norm(mh) > 1e-6 * max(np.linalg.norm(m_b), 1e-12):
+        if float(np.linalg.norm(mh)) > 1e-6 * max(float(np.linalg.norm(m_b)), 1e-12):
             ref = mh / np.linalg.norm(mh)
     if ref is None:
         y = np.array([0.0, 1.0, 0.0]) - up_b[1] * up_b

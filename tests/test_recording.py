@@ -30,7 +30,7 @@ def test_stream_rejects_non_monotonic_and_nan() -> None:
         Stream("accel", t, np.zeros((5, 3)))
     v = np.zeros((5, 3))
     v[4, 1] = np.nan
-    with pytest.raises(ImuError, match="non-finite value .* at sample 4"):
+    with pytest.raises(ImuError, match=r"non-finite value .* at sample 4"):
         Stream("accel", _t(5), v)
 
 
