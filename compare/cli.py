@@ -101,6 +101,53 @@ def filter_(
     typer.echo(track.describe())
 
 
+@app.command(name="compare")
+def compare_(
+    log: Annotated[Path, typer.Argument(help="Input log (any format `gyroref info` reads).")],
+    out: Annotated[Path | None, typer.Option("-o", "--out", help="Output folder (default: <log>-compare).")] = None,
+    peers: Annotated[bool, typer.Option("--peers", help="Also run VQF, offlineVQF and x-io Fusion.")] = False,
+    estimator: Annotated[list[str] | None, typer.Option(
+        "--estimator", help="Add a registered estimator by name (repeatable).")] = None,
+    estimate: Annotated[list[Path] | None, typer.Option(
+        "--estimate", help="Score a bias series from a file: .csv/.parquet/.mcap (repeatable).")] = None,
+    reference: Annotated[str, typer.Option(help="'smoother' or 'none' (score against truth only).")] = "smoother",
+    threshold: Annotated[float, typer.Option(help="Convergence threshold, deg/s.")] = 0.1,
+    force: Annotated[bool, _FORCE] = False,
+) -> None:
+    """Smooth, filter (and peers), score against the reference and truth; write metrics JSON/CSV and a plot."""
+    from compare.commands import run_compare
+
+    typer.echo(run_compare(log, out, peers=peers, estimators=estimator or [], files=estimate or [],
+                           reference=reference, threshold_deg_s=threshold, force=force))
+
+
+@app.command()
+def study(
+    source: Annotated[Path | None, typer.Argument(help="A folder of logs or a manifest (.csv/.tsv/.json).")] = None,
+    example: Annotated[str | None, typer.Option("--example", help="Built-in study: 'paper-sim' or 'real'.")] = None,
+    out: Annotated[Path | None, typer.Option("-o", "--out", help="Output folder (default: study-<name>).")] = None,
+    scheduler: Annotated[str | None, typer.Option(
+        "--scheduler", help="Address of an existing Dask scheduler.")] = None,
+    workers: Annotated[int, typer.Option(
+        "--workers", help="LocalCluster process workers (ignored with --scheduler).")] = 2,
+    estimator: Annotated[list[str] | None, typer.Option(
+        "--estimator", help="Estimators to run (repeatable; default: ekf, device, vqf, offline_vqf, fusion).")] = None,
+    reference: Annotated[str, typer.Option(help="'smoother' or 'none' (score against truth only).")] = "smoother",
+    real_dir: Annotated[Path | None, typer.Option(
+        "--real-dir", envvar="GYROREF_REAL_DIR",
+        help="Real recordings for --example real (default <repo>/../shared/data/real).")] = None,
+    duration: Annotated[float | None, typer.Option("--duration", help="Simulated log length, s (paper-sim).")] = None,
+    retry_errors: Annotated[bool, typer.Option("--retry-errors", help="Rerun logs that failed before.")] = False,
+    report: Annotated[bool, typer.Option("--report/--no-report", help="Write tables, figures, report.html.")] = True,
+) -> None:
+    """Every log x every estimator on Dask into one tidy parquet table, aggregated tables, figures, HTML."""
+    from compare.commands import run_study
+
+    typer.echo(run_study(source, example=example, out=out, scheduler=scheduler, workers=workers,
+                         estimators=estimator or [], reference=reference, real_dir=real_dir, duration_s=duration,
+                         retry_errors=retry_errors, report=report))
+
+
 _KNOWN_ERRORS: tuple[type[BaseException], ...] = ()
 
 

@@ -57,11 +57,10 @@ def close_gaps(intervals: pd.DataFrame, max_gap_ns: int) -> pd.DataFrame:
     e = intervals[END_NS].to_numpy(np.int64)
     order = np.argsort(s)
     s, e = s[order], e[order]
-    keep = np.concatenate([[True], s[1:] - e[:-1] >= max_gap_ns])
-    grp = np.cumsum(keep) - 1
+    run_end = np.maximum.accumulate(e)
+    keep = np.concatenate([[True], s[1:] - run_end[:-1] >= max_gap_ns])
     new_s = s[keep]
     new_e = np.maximum.reduceat(e, np.flatnonzero(keep))
-    del grp
     return pd.DataFrame({START_NS: new_s, END_NS: new_e})
 
 

@@ -1,0 +1,274 @@
+"""Score several estimators on one log against the reference (and truth): :func:`compare_log`.
+
+The tidy metrics table (:attr:`Comparison.table`) has one row per (estimator, target, axis):
+``log, estimator, target, status, message, axis`` + :data:`compare.metrics.SCORE_COLUMNS` (rad/s, seconds)
++ ``run_time_s``. ``target`` is 'reference' or 'truth'; ``estimator`` 'reference' is the smoothed reference
+scored against truth. An estimator that failed or does not apply gets rows with status 'failed' /
+'not_applicable' and its message, and the others go on.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from compare.errors import CompareError
+from compare.estimators import Estimator, EstimatorNotApplicable
+from compare.metrics import DEG, SCORE_COLUMNS, MetricParams, Score, check_bias_table, score, scores_frame
+from compare.reference import RefTrack, smoothed_reference, truth_bias_table
+from imu.atomic import atomic_write, check_writable
+from imu.columns import AXES, T_NS
+from imu.recording import Recording
+
+#: Columns of :attr:`Comparison.table`.
+TABLE_COLUMNS = ("log", "estimator", "target", "status", "message", *SCORE_COLUMNS, "run_time_s")
+
+
+@dataclass(frozen=True)
+class CompareParams:
+    """Settings of a comparison.
+
+    - ``metrics``: scoring settings (threshold etc.).
+    - ``reference``: 'smoother' (run :func:`smoother.smooth`) or 'none' (score against truth only).
+    - ``smoother``: ``smoother.SmootherParams`` or None for its defaults.
+    - ``truth_hz``: truth bias thinned to this rate (Hz) for scoring.
+    """
+
+    metrics: MetricParams = field(default_factory=MetricParams)
+    reference: str = "smoother"
+    smoother: Any = None
+    truth_hz: float = 10.0
+
+    def __post_init__(self) -> None:
+        if self.reference not in ("smoother", "none"):
+            raise CompareError(f"CompareParams.reference must be 'smoother' or 'none', got '{self.reference}'")
+
+
+@dataclass(frozen=True, eq=False)
+class EstimateResult:
+    """One estimator's run on one log: ``status`` 'ok' | 'failed' | 'not_applicable', ``table`` (bias table)
+    when ok, ``run_time_s`` wall seconds."""
+
+    name: str
+    status: str
+    message: str = ""
+    table: pd.DataFrame | None = field(default=None, repr=False)
+    run_time_s: float = float("nan")
+
+
+@dataclass(frozen=True, eq=False)
+class Comparison:
+    """Everything :func:`compare_log` found for one log (see the module docstring for :attr:`table`)."""
+
+    log: str
+    t0_ns: int
+    reference: RefTrack | None
+    reference_message: str
+    truth: pd.DataFrame | None
+    estimates: tuple[EstimateResult, ...]
+    scores: tuple[Score, ...]
+    params: CompareParams
+
+    @property
+    def table(self) -> pd.DataFrame:
+        run_time = {e.name: e.run_time_s for e in self.estimates}
+        if self.reference is not None:
+            run_time.setdefault("reference", float(self.reference.diagnostics.get("total_s", float("nan"))))
+        parts = [scores_frame(list(self.scores), log=self.log)]
+        for e in self.estimates:
+            if e.status != "ok":
+                parts.append(pd.DataFrame({"log": self.log, "estimator": e.name, "target": "",
+                                           "status": e.status, "message": e.message, "axis": list(AXES)}))
+        df = pd.concat([p for p in parts if len(p)], ignore_index=True) if any(len(p) for p in parts) else \
+            pd.DataFrame(columns=list(TABLE_COLUMNS))
+        df["run_time_s"] = df["estimator"].map(run_time).astype(float)
+        return df.reindex(columns=list(TABLE_COLUMNS))
+
+    def summary_rows(self) -> list[dict[str, Any]]:
+        """One dict per (estimator, target) with per-axis convergence time (s) and errors in deg/s."""
+        out = []
+        nan = float("nan")
+        for s in self.scores:
+            t = s.table.set_index("axis") if not s.table.empty else None
+            row: dict[str, Any] = {"estimator": s.estimator, "target": s.target, "status": s.status}
+            for ax in AXES:
+                def get(c: str, ax: str = ax, t: pd.DataFrame | None = t) -> float:
+                    return float(t.loc[ax, c]) if t is not None else nan
+
+                row[f"conv_time_{ax}_s"] = get("conv_time_s")
+                row[f"rms_after_{ax}_deg_s"] = get("rms_err_after_rad_s") / DEG
+                row[f"rms_all_{ax}_deg_s"] = get("rms_err_all_rad_s") / DEG
+                row[f"max_abs_{ax}_deg_s"] = get("max_abs_err_all_rad_s") / DEG
+                row[f"share_in_2sigma_{ax}"] = get("share_in_2sigma")
+            out.append(row)
+        return out
+
+    def format_table(self) -> str:
+        """The metrics as a fixed-width text table (deg/s and s), plus failed estimators and notes."""
+        head = (f"{'estimator':<12} {'target':<9} {'conv x/y/z (s)':>20} {'RMS after x/y/z (deg/s)':>24} "
+                f"{'RMS all x/y/z (deg/s)':>22} {'in 2σ':>6}  status")
+        lines = [f"log: {self.log}", head, "-" * len(head)]
+
+        def f3(v: list[float], fmt: str) -> str:
+            return "/".join("-" if not math.isfinite(x) else format(x, fmt) for x in v)
+
+        for r in self.summary_rows():
+            conv = f3([r[f"conv_time_{a}_s"] for a in AXES], ".0f")
+            rms = f3([r[f"rms_after_{a}_deg_s"] for a in AXES], ".3f")
+            rall = f3([r[f"rms_all_{a}_deg_s"] for a in AXES], ".3f")
+            sh = [r[f"share_in_2sigma_{a}"] for a in AXES]
+            share = "-" if not all(math.isfinite(x) for x in sh) else f"{100 * float(np.mean(sh)):.0f}%"
+            lines.append(f"{r['estimator']:<12} {r['target']:<9} {conv:>20} {rms:>24} {rall:>22} {share:>6}  "
+                         f"{r['status']}")
+        for e in self.estimates:
+            if e.status != "ok":
+                lines.append(f"{e.name:<12} {'':<9} {e.status}: {e.message}")
+        if self.reference_message:
+            lines.append(f"note: {self.reference_message}")
+        thr = self.params.metrics.threshold_rad_s / DEG
+        lines.append(f"(convergence: |error| stays below {thr:.3f} deg/s; time since log start)")
+        return "\n".join(lines)
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain-data result: settings, reference status, per-(estimator, target) summary, tidy rows."""
+        ref = None
+        if self.reference is not None:
+            ref = {"status": self.reference.status, "message": self.reference.message,
+                   "diagnostics": _plain(dict(self.reference.diagnostics))}
+        return {
+            "log": self.log,
+            "threshold_deg_s": self.params.metrics.threshold_rad_s / DEG,
+            "reference": ref,
+            "reference_message": self.reference_message,
+            "estimators": [{"name": e.name, "status": e.status, "message": e.message,
+                            "run_time_s": e.run_time_s} for e in self.estimates],
+            "summary": _plain(self.summary_rows()),
+            "metrics": _plain(self.table.to_dict(orient="records")),
+            "units": {"_rad_s": "rad/s", "_deg_s": "deg/s", "_s": "seconds since log start"},
+        }
+
+    def write(self, outdir: str | Path, overwrite: bool = False, plot: bool = True) -> list[Path]:
+        """Write ``metrics.json``, ``metrics.csv``, ``tracks.parquet`` (every bias track, long form with an
+        ``estimator`` column) and ``bias.png`` into ``outdir`` atomically; refuses to replace existing files
+        unless ``overwrite``."""
+        out = Path(outdir)
+        names = ["metrics.json", "metrics.csv", "tracks.parquet"] + (["bias.png"] if plot else [])
+        for n in names:  # check everything before writing anything
+            check_writable(out / n, overwrite)
+        out.mkdir(parents=True, exist_ok=True)
+        text = json.dumps(self.to_json(), indent=2)
+
+        def write_json(p: Path) -> None:
+            p.write_text(text, encoding="utf-8")
+
+        paths = [atomic_write(out / "metrics.json", write_json, overwrite)]
+        table = self.table
+        paths.append(atomic_write(out / "metrics.csv", lambda p: table.to_csv(p, index=False), overwrite))
+        tracks = self.tracks()
+        paths.append(atomic_write(out / "tracks.parquet", lambda p: tracks.to_parquet(p, index=False), overwrite))
+        if plot:
+            from compare.plots import plot_comparison
+
+            paths.append(plot_comparison(self, out / "bias.png", overwrite=overwrite))
+        return paths
+
+    def tracks(self) -> pd.DataFrame:
+        """All bias tracks in one long table: ``estimator`` ('reference', 'truth', or an estimator name)
+        + bias-table columns."""
+        parts = []
+        if self.reference is not None:
+            parts.append(self.reference.table.assign(estimator="reference"))
+        if self.truth is not None:
+            parts.append(self.truth.assign(estimator="truth"))
+        for e in self.estimates:
+            if e.table is not None:
+                parts.append(e.table.assign(estimator=e.name))
+        if not parts:
+            return pd.DataFrame(columns=["estimator", T_NS])
+        df = pd.concat(parts, ignore_index=True)
+        cols = ["estimator", *[c for c in df.columns if c != "estimator"]]
+        return df[cols]
+
+
+def _plain(x: Any) -> Any:
+    """JSON-safe copy: numpy scalars to Python, nan/inf to None."""
+    if isinstance(x, dict):
+        return {str(k): _plain(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_plain(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _plain(x.tolist())
+    if isinstance(x, np.generic):
+        x = x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, str | int | float | bool) or x is None:
+        return x
+    return str(x)
+
+
+def run_estimator(est: Estimator, rec: Recording) -> EstimateResult:
+    """Run one estimator, catching its failure into the result (status 'failed' with the message)."""
+    t = time.perf_counter()
+    try:
+        df = check_bias_table(est.estimate(rec), f"estimator '{est.name}'")
+    except EstimatorNotApplicable as err:
+        return EstimateResult(est.name, "not_applicable", str(err))
+    except Exception as err:  # any estimator's failure must not stop the others
+        return EstimateResult(est.name, "failed", f"{type(err).__name__}: {err}", None, time.perf_counter() - t)
+    return EstimateResult(est.name, "ok", "", df, time.perf_counter() - t)
+
+
+def compare_log(rec: Recording, estimators: Sequence[Estimator], params: CompareParams = CompareParams(),
+                log: str | None = None, reference: RefTrack | None = None,
+                progress: bool = False) -> Comparison:
+    """Run ``estimators`` on ``rec`` and score each against the reference and (if present) truth.
+
+    ``reference``: a precomputed reference; otherwise one is computed per ``params.reference``. A failed
+    reference is reported in ``reference_message`` (scores against truth still run). Nothing raises for one
+    estimator's failure; :class:`CompareError` only for unusable settings.
+    """
+    name = log or rec.meta.source or "log"
+    names = [e.name for e in estimators]
+    if len(set(names)) != len(names):
+        raise CompareError(f"estimator names must be unique, got {names}")
+    ref_msg = ""
+    if reference is None and params.reference == "smoother":
+        t = time.perf_counter()
+        try:
+            reference = smoothed_reference(rec, params.smoother, progress=progress)
+        except CompareError as err:
+            ref_msg = str(err)
+        else:
+            diag = dict(reference.diagnostics)
+            diag.setdefault("total_s", time.perf_counter() - t)
+            reference = RefTrack(reference.table, reference.constraints, reference.status, reference.message, diag)
+    if reference is not None and reference.status == "failed":
+        ref_msg = f"reference failed: {reference.message}; scores against the reference skipped"
+    elif reference is not None and reference.status != "ok":
+        ref_msg = f"reference status '{reference.status}': {reference.message}"
+    truth = truth_bias_table(rec, params.truth_hz)
+    results = tuple(run_estimator(e, rec) for e in estimators)
+    use_ref = reference is not None and reference.status != "failed"
+    scores: list[Score] = []
+    for r in results:
+        if r.table is None:
+            continue
+        if use_ref and reference is not None:
+            scores.append(score(r.table, reference.table, estimator=r.name, target_kind="reference",
+                                t0_ns=rec.t0_ns, params=params.metrics))
+        if truth is not None:
+            scores.append(score(r.table, truth, estimator=r.name, target_kind="truth", t0_ns=rec.t0_ns,
+                                params=params.metrics))
+    if use_ref and reference is not None and truth is not None:
+        scores.append(score(reference.table, truth, estimator="reference", target_kind="truth", t0_ns=rec.t0_ns,
+                            params=params.metrics))
+    return Comparison(name, rec.t0_ns, reference, ref_msg, truth, results, tuple(scores), params)

@@ -1,0 +1,187 @@
+"""Bias estimators to score, behind one small interface, and the registry of them by name.
+
+An :class:`Estimator` has a ``name`` and ``estimate(rec) -> DataFrame``: a bias table with ``t_ns`` (int64),
+``bias_x/y/z`` (rad/s, frame b) and optionally ``sigma_x/y/z`` (1-sigma rad/s). Built in here: our EKF
+(:class:`EkfEstimator`), a bias series from a file (:class:`FileEstimator`: CSV/parquet, or an MCAP sidecar
+topic of ``geometry_msgs/Vector3Stamped``), the device's own logged estimate (:class:`DeviceEstimator`). The
+peers (VQF, offlineVQF, x-io Fusion) live in :mod:`compare.peers`. Other packages add estimators with
+:func:`register_estimator` or through the ``gyroref.estimators`` entry-point group (a factory taking no
+arguments and returning an Estimator).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+import pandas as pd
+
+from compare.errors import CompareError
+from imu.columns import BIAS, SIGMA, T_NS
+from imu.recording import Recording
+
+
+class EstimatorNotApplicable(CompareError):
+    """The estimator cannot run on this log (e.g. no device estimate was logged): skipped, not a failure."""
+
+
+@runtime_checkable
+class Estimator(Protocol):
+    """Anything that turns a Recording into a gyro-bias table (see the module docstring)."""
+
+    @property
+    def name(self) -> str: ...
+
+    def estimate(self, rec: Recording) -> pd.DataFrame: ...
+
+
+def bias_frame(t_ns: np.ndarray, bias: np.ndarray, sigma: np.ndarray | None = None) -> pd.DataFrame:
+    """A bias table from arrays: ``t_ns`` (N,) int64, ``bias`` (N, 3) rad/s, ``sigma`` (N, 3) or (N,) or None."""
+    d: dict[str, Any] = {T_NS: np.asarray(t_ns, np.int64)}
+    b = np.asarray(bias, np.float64)
+    for j, c in enumerate(BIAS):
+        d[c] = b[:, j]
+    if sigma is not None:
+        s = np.asarray(sigma, np.float64)
+        if s.ndim == 1:
+            s = np.repeat(s[:, None], 3, axis=1)
+        for j, c in enumerate(SIGMA):
+            d[c] = s[:, j]
+    return pd.DataFrame(d)
+
+
+def decimate_index(t_ns: np.ndarray, hz: float) -> np.ndarray:
+    """Indices of about ``hz`` samples per second of ``t_ns`` (the first sample at/after each grid time; the
+    last sample always kept)."""
+    t = np.asarray(t_ns, np.int64)
+    if t.size == 0:
+        return np.zeros(0, np.int64)
+    step = round(1e9 / hz)
+    grid = np.arange(t[0], t[-1] + 1, step, dtype=np.int64)
+    idx = np.clip(np.searchsorted(t, grid), 0, t.size - 1)
+    return np.unique(np.r_[idx, t.size - 1])
+
+
+def bias_columns(df: pd.DataFrame) -> pd.DataFrame:
+    """The bias-table columns of ``df`` (t_ns, bias_*, sigma_* when present), as a new frame."""
+    cols = [T_NS, *BIAS] + ([*SIGMA] if all(c in df.columns for c in SIGMA) else [])
+    missing = [c for c in (T_NS, *BIAS) if c not in df.columns]
+    if missing:
+        raise CompareError(f"bias table lacks columns {missing}; it has {list(df.columns)}")
+    return df[cols].copy()
+
+
+@dataclass(frozen=True)
+class EkfEstimator:
+    """gyroref's real-time EKF (:func:`filter.run`); ``params`` None -> ``filter.FilterParams()``."""
+
+    params: Any = None
+    name: str = "ekf"
+
+    def estimate(self, rec: Recording) -> pd.DataFrame:
+        import filter as ekf
+
+        track = ekf.run(rec, self.params if self.params is not None else ekf.FilterParams())
+        if getattr(track, "status", "ok") == "failed":
+            raise CompareError(f"estimator '{self.name}': the EKF failed on {rec.meta.source or 'the log'}: "
+                               f"{getattr(track, 'message', '')}")
+        return bias_columns(track.table)
+
+
+@dataclass(frozen=True)
+class DeviceEstimator:
+    """The device's own gyro-bias estimate logged with the data (``rec.device_bias``; no sigma)."""
+
+    name: str = "device"
+
+    def estimate(self, rec: Recording) -> pd.DataFrame:
+        s = rec.device_bias
+        if s is None:
+            raise EstimatorNotApplicable(f"{rec.meta.source or 'log'}: no device bias estimate logged "
+                                         "(estimator 'device' skipped)")
+        return bias_frame(s.t_ns, s.values)
+
+
+@dataclass(frozen=True)
+class FileEstimator:
+    """A bias series from a file: ``.csv``/``.parquet`` with the bias-table columns, or ``.mcap`` with a
+    ``geometry_msgs/msg/Vector3Stamped`` topic (``topic``, default ``/gyroref/bias``; sigma on
+    ``<topic>/sigma`` when present) read by :func:`imu.io.sidecar.read_bias_mcap`."""
+
+    path: str
+    topic: str = "/gyroref/bias"
+    name: str = "file"
+
+    def estimate(self, rec: Recording) -> pd.DataFrame:
+        p = Path(self.path)
+        if not p.exists():
+            raise CompareError(f"estimator '{self.name}': bias file {p} does not exist")
+        suffix = p.suffix.lower()
+        if suffix == ".mcap":
+            from imu.io.sidecar import read_bias_mcap
+
+            df = read_bias_mcap(str(p), self.topic)
+        elif suffix in (".csv", ".parquet"):
+            from imu.tables import read_table
+
+            df = read_table(p)
+        else:
+            raise CompareError(f"estimator '{self.name}': {p}: unknown bias file type '{suffix}' "
+                               "(use .csv, .parquet or .mcap)")
+        try:
+            return bias_columns(df)
+        except CompareError as err:
+            raise CompareError(f"estimator '{self.name}': {p}: {err}") from err
+
+
+EstimatorFactory = Callable[[], Estimator]
+_REGISTRY: dict[str, EstimatorFactory] = {}
+
+
+def register_estimator(name: str, factory: EstimatorFactory, replace: bool = False) -> None:
+    """Make ``factory()`` available as estimator ``name`` (for the CLI and studies)."""
+    if name in _REGISTRY and not replace:
+        raise CompareError(f"estimator '{name}' is already registered; pass replace=True to override it")
+    _REGISTRY[name] = factory
+
+
+def _builtin() -> None:
+    if _REGISTRY:
+        return
+    from compare import peers
+
+    _REGISTRY.update({
+        "ekf": EkfEstimator,
+        "device": DeviceEstimator,
+        "vqf": peers.VqfEstimator,
+        "offline_vqf": peers.OfflineVqfEstimator,
+        "fusion": peers.FusionEstimator,
+    })
+    from importlib.metadata import entry_points
+
+    for ep in entry_points(group="gyroref.estimators"):
+        _REGISTRY.setdefault(ep.name, ep.load())
+
+
+def estimator_names() -> list[str]:
+    """Names of the registered estimators (built-ins first)."""
+    _builtin()
+    return list(_REGISTRY)
+
+
+def get_estimator(name: str) -> Estimator:
+    """A new estimator by registered name; :class:`CompareError` lists the known names otherwise."""
+    _builtin()
+    if name not in _REGISTRY:
+        raise CompareError(f"unknown estimator '{name}'; known: {', '.join(_REGISTRY)}")
+    est = _REGISTRY[name]()
+    if not isinstance(est, Estimator):
+        raise CompareError(f"estimator factory '{name}' returned {type(est).__name__}, not an Estimator")
+    return est
+
+
+#: Estimators run by default: ours, the phone's own (where logged) and the peers.
+DEFAULT_ESTIMATORS = ("ekf", "device", "vqf", "offline_vqf", "fusion")

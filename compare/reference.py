@@ -1,0 +1,69 @@
+"""The targets estimates are scored against: the smoothed reference (:func:`smoothed_reference`) and, where a
+log carries it, truth (:func:`truth_bias_table`)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from compare.errors import CompareError
+from compare.metrics import truth_table
+from imu.columns import END_NS, START_NS
+from imu.recording import Recording
+
+
+@dataclass(frozen=True, eq=False)
+class RefTrack:
+    """A reference bias track as compare uses it.
+
+    ``table``: bias table with sigma (rad/s); ``constraints``: (start_ns, end_ns, kind) of when each constraint
+    kind was active (for plots); ``status`` ('ok' | 'not_converged' | 'failed'), ``message``, ``diagnostics``.
+    """
+
+    table: pd.DataFrame
+    constraints: pd.DataFrame
+    status: str = "ok"
+    message: str = ""
+    diagnostics: Mapping[str, Any] = field(default_factory=dict)
+
+
+def empty_constraints() -> pd.DataFrame:
+    return pd.DataFrame({START_NS: pd.Series([], dtype="int64"), END_NS: pd.Series([], dtype="int64"),
+                         "kind": pd.Series([], dtype=object)})
+
+
+def from_smoother(ref: Any) -> RefTrack:
+    """Wrap a :class:`smoother.Reference`."""
+    cons = getattr(ref, "constraints", None)
+    return RefTrack(ref.table, cons if cons is not None else empty_constraints(), str(ref.status),
+                    str(getattr(ref, "message", "")), dict(getattr(ref, "diagnostics", {}) or {}))
+
+
+def smoothed_reference(rec: Recording, params: Any = None, progress: bool = False) -> RefTrack:
+    """Run :func:`smoother.smooth` (``params`` None -> ``SmootherParams()``) and wrap its Reference.
+
+    A smoother error is re-raised as :class:`CompareError` naming the log.
+    """
+    import smoother
+    from smoother.errors import SmootherError
+
+    try:
+        ref = smoother.smooth(rec, params if params is not None else smoother.SmootherParams(), progress=progress)
+    except SmootherError as err:
+        raise CompareError(f"{rec.meta.source or 'log'}: the reference smoother failed: {err}") from err
+    return from_smoother(ref)
+
+
+def truth_bias_table(rec: Recording, hz: float = 10.0) -> pd.DataFrame | None:
+    """Truth gyro bias of ``rec`` as a bias table thinned to ~``hz`` (no sigma: exact), or None."""
+    if rec.truth is None or rec.truth.gyro_bias is None:
+        return None
+    s = rec.truth.gyro_bias
+    if len(s) == 1:  # a constant (e.g. mocap-derived) bias: valid over the whole log
+        t = np.array([rec.t0_ns, rec.t1_ns], np.int64)
+        return truth_table(t, np.repeat(s.values, 2, axis=0))
+    return truth_table(s.t_ns, s.values, hz=hz)

@@ -1,0 +1,407 @@
+"""The streaming EKF (readable reference path): one sample at a time, in time order.
+
+:class:`GyroCalibrationEKF` wraps the pure functions of :mod:`filter.model` and :mod:`filter.update`; the numba
+kernel (:mod:`filter.kernel`) runs the same sequence of operations over a whole log and is tested against it.
+
+Sequence per sample (the contract both paths follow):
+
+- before start-up: gyro samples are integrated (bias unknown, taken as zero) over ``INIT_S`` to rotate every
+  accelerometer and magnetometer sample into the first body frame; their means give the initial attitude by
+  TRIAD (METHOD.md eq. 12; heading from the field, or 0 without a magnetometer), which is then rotated to the
+  current sample. x0 = 0 error, v0 = 0, P0 from the parameters.
+- gyro sample: mechanisation over the interval since the previous gyro sample with the latest accelerometer
+  sample (zero-order hold); F·dt accumulated, covariance propagated every ``cov_every`` samples and before any
+  update; then the zero-rate update (quasi-static samples, mean of ``zero_rate_samples``), then the
+  pseudo-position/velocity update when a pseudo period has elapsed.
+- accelerometer sample: stored; an update at most every 1/``accel_update_hz`` s unless its level is HIGH or it
+  is saturated.
+- magnetometer sample (hard iron removed): inside a QSMF period, the first samples capture the reference field in
+  n, later ones update at most every 1/``mag_update_hz`` s (NIS-gated).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from filter import model
+from filter.errors import FilterError
+from filter.params import FilterParams
+from filter.state import BG, DBG, NE, P, Q, V, make_state
+from filter.update import UpdateResult, kalman_update
+from filter.so3 import dcm2quat as dcm_to_quat
+from filter.so3 import exp3 as exp_so3
+from filter.so3 import quat2dcm as quat_to_dcm
+from imu.rotations import triad
+
+#: Start-up window: seconds of data averaged (in the first body frame) for the initial attitude.
+INIT_S = 1.0
+
+# update-flag bits (the Track's upd_* columns)
+FLAG_POS = 1
+FLAG_ACCEL = 2
+FLAG_MAG = 4
+FLAG_ZERO_RATE = 8
+FLAG_GATE = 16
+
+KINDS = ("pos", "vel", "accel", "mag", "zero_rate")
+
+
+@dataclass(frozen=True, eq=False)
+class Sample:
+    """One sensor sample: ``kind`` 'gyro' (rad/s) | 'accel' (m/s²) | 'mag' (µT, hard iron removed), ``t_ns``,
+    ``values`` (3,), frame b. ``flag``: a detector output computed elsewhere (gyro: quasi-static bool; accel:
+    AccelLevel int; mag: QSMF period id, −1 outside) or None to use the filter's own streaming detector.
+    ``saturated``: accelerometer sample clipped."""
+
+    kind: Literal["gyro", "accel", "mag"]
+    t_ns: int
+    values: np.ndarray
+    flag: int | None = None
+    saturated: bool = False
+
+
+@dataclass(frozen=True, eq=False)
+class Snapshot:
+    """The filter at one instant: ``t_ns``, nominal ``x`` (22,), covariance ``P`` (21, 21), ``flags`` (bits
+    FLAG_* OR-ed since the previous snapshot), ``initialised``."""
+
+    t_ns: int
+    x: np.ndarray
+    P: np.ndarray
+    flags: int
+    initialised: bool
+
+    @property
+    def bias_g(self) -> np.ndarray:
+        """Gyro bias estimate (3,), rad/s, frame b."""
+        return self.x[BG].copy()
+
+    @property
+    def sigma_g(self) -> np.ndarray:
+        """Its 1-sigma (3,), rad/s."""
+        return np.sqrt(np.diag(self.P)[DBG])
+
+
+class GyroCalibrationEKF:
+    """Streaming 21-state error-state EKF (METHOD.md sections 1–4); feed samples in time order.
+
+    ``t0_ns``: time origin (float seconds inside are relative to it). ``gravity``: |g| m/s² (default from
+    ``params.gravity``, nan → 9.80665). ``gyro_rate_hz``/``mag_rate_hz``: nominal rates for the streaming
+    detectors (used only for samples given without a ``flag``).
+    """
+
+    def __init__(self, params: FilterParams = FilterParams(), t0_ns: int = 0, gravity: float | None = None,
+                 gyro_rate_hz: float = 200.0, mag_rate_hz: float = 50.0) -> None:
+        self.params = params
+        self.t0_ns = int(t0_ns)
+        g = params.gravity if gravity is None else gravity
+        self.g = 9.80665 if math.isnan(g) else float(g)
+        self._rates = (gyro_rate_hz, mag_rate_hz)
+        self._detectors: dict[str, object] = {}
+        self.x = make_state(np.array([1.0, 0, 0, 0]))
+        self.P = model.initial_covariance(params)
+        self.initialised = False
+        self.t_s = -math.inf  # time of the state (last gyro sample), s since t0
+        self._gyro_prev: np.ndarray | None = None
+        self._accel = np.array([0.0, 0.0, self.g])
+        self._have_accel = False
+        # start-up accumulators (first body frame)
+        self._init_t0 = math.nan
+        self._init_R = np.eye(3)
+        self._init_f = np.zeros(3)
+        self._init_nf = 0
+        self._init_m = np.zeros(3)
+        self._init_nm = 0
+        # covariance propagation
+        self._Fdt = np.zeros((NE, NE))
+        self._dt_acc = 0.0
+        self._n_acc = 0
+        # update bookkeeping
+        self._zr_sum = np.zeros(3)
+        self._zr_n = 0
+        self._pp_t = 0.0
+        self._pp_anchor = np.zeros(3)
+        self._pp_hist: list[float] = []
+        self._acc_t = -math.inf
+        self._mag_t = -math.inf
+        self._mag_pid = -1
+        self._mag_ref = np.zeros(3)
+        self._mag_sum = np.zeros(3)
+        self._mag_n = 0
+        self._flags = 0
+        self._mag_rej = 0
+        self.counts = dict.fromkeys((*KINDS, "gate_rejected", "nis_rejected", "mag_recaptures"), 0)
+        self.last_update: UpdateResult | None = None
+
+    # --- public API -----------------------------------------------------------------------------------------
+    def step(self, sample: Sample) -> None:
+        """Process one sample (dispatch on ``sample.kind``)."""
+        if sample.kind == "gyro":
+            self.step_gyro(sample.t_ns, sample.values, None if sample.flag is None else bool(sample.flag))
+        elif sample.kind == "accel":
+            self.step_accel(sample.t_ns, sample.values, sample.flag, sample.saturated)
+        elif sample.kind == "mag":
+            self.step_mag(sample.t_ns, sample.values, sample.flag)
+        else:
+            raise FilterError(f"Sample.kind = {sample.kind!r}: use 'gyro', 'accel' or 'mag'")
+
+    @property
+    def bias_g(self) -> np.ndarray:
+        """Current gyro bias estimate (3,), rad/s, b."""
+        return self.x[BG].copy()
+
+    @property
+    def sigma_g(self) -> np.ndarray:
+        """Its 1-sigma (3,), rad/s."""
+        return np.sqrt(np.diag(self.P)[DBG])
+
+    def snapshot(self, reset_flags: bool = True) -> Snapshot:
+        """The current state, covariance and the update flags since the previous snapshot."""
+        s = Snapshot(self.t0_ns + round(self.t_s * 1e9) if self.initialised else self.t0_ns,
+                     self.x.copy(), self.P.copy(), self._flags, self.initialised)
+        if reset_flags:
+            self._flags = 0
+        return s
+
+    # --- samples -------------------------------------------------------------------------------------------
+    def _time(self, t_ns: int) -> float:
+        return (int(t_ns) - self.t0_ns) * 1e-9
+
+    def step_gyro(self, t_ns: int, gyro_rad_s: np.ndarray, quasi_static: bool | None = None) -> None:
+        """A gyro sample (rad/s, b). ``quasi_static``: causal detector output (None → own detector)."""
+        w = np.asarray(gyro_rad_s, dtype=np.float64).reshape(3)
+        if quasi_static is None:
+            quasi_static = self._detect_qs(w)
+        t = self._time(t_ns)
+        prev = self._gyro_prev
+        self._gyro_prev = w
+        if prev is None:
+            self.t_s = t
+            return
+        dt = t - self.t_s
+        if not dt > 0:
+            raise FilterError(f"gyro sample at t={int(t_ns)} ns is not after the previous one "
+                              f"({self.t0_ns + round(self.t_s * 1e9)} ns): feed samples in time order")
+        if not self.initialised:
+            self._init_gyro(prev, w, dt, t)
+            return
+        p = self.params
+        self._Fdt = self._Fdt + model.error_dynamics(self.x, prev, w, self._accel, dt, p) * dt
+        self._dt_acc += dt
+        self._n_acc += 1
+        self.x = model.mechanise(self.x, prev, w, self._accel, dt, self.g, p)
+        self.t_s = t
+        if self._n_acc >= p.cov_every:
+            self._flush()
+        if p.use_zero_rate:
+            if quasi_static:
+                self._zr_sum = self._zr_sum + w
+                self._zr_n += 1
+                if self._zr_n >= p.zero_rate_samples:
+                    self._zero_rate_update()
+            else:
+                self._zr_sum = np.zeros(3)
+                self._zr_n = 0
+        if p.use_pseudo_position and t - self._pp_t >= p.pseudo_period_s:
+            self._pseudo_update()
+
+    def step_accel(self, t_ns: int, accel_m_s2: np.ndarray, level: int | None = None,
+                   saturated: bool = False) -> None:
+        """An accelerometer sample (m/s², b). ``level``: AccelLevel (None → own detector)."""
+        f = np.asarray(accel_m_s2, dtype=np.float64).reshape(3)
+        if level is None:
+            level = int(self._detect_level(f, saturated))
+        self._accel = f
+        self._have_accel = True
+        t = self._time(t_ns)
+        if not self.initialised:
+            if not math.isnan(self._init_t0):
+                self._init_f = self._init_f + self._init_R @ f
+                self._init_nf += 1
+            return
+        p = self.params
+        if not p.use_accel or level >= 2 or saturated or t - self._acc_t < 1.0 / p.accel_update_hz:
+            return
+        self._acc_t = t
+        self._flush()
+        y_pred, H = model.h_accel(self.x, self.g)
+        if level == 0:
+            R = np.eye(3) * p.accel_sigma_static**2
+        else:
+            Hp = H[:, 6:9]
+            R = p.accel_k * (Hp @ self.P[6:9, 6:9] @ Hp.T) + np.eye(3) * p.accel_sigma_low**2
+        self._apply(f - y_pred, H, R, "accel", FLAG_ACCEL)
+
+    def step_mag(self, t_ns: int, mag_uT: np.ndarray, period_id: int | None = None) -> None:
+        """A magnetometer sample (µT, b, hard iron removed). ``period_id``: causal QSMF period (−1 outside;
+        None → own detector)."""
+        m = np.asarray(mag_uT, dtype=np.float64).reshape(3)
+        if period_id is None:
+            period_id = self._detect_qsmf(m)
+        t = self._time(t_ns)
+        if not self.initialised:
+            if not math.isnan(self._init_t0):
+                self._init_m = self._init_m + self._init_R @ m
+                self._init_nm += 1
+            return
+        p = self.params
+        if not p.use_mag:
+            return
+        if period_id < 0:
+            self._mag_pid = -1
+            return
+        if period_id != self._mag_pid:
+            self._mag_pid = int(period_id)
+            self._mag_sum = np.zeros(3)
+            self._mag_n = 0
+        if self._mag_n < p.mag_capture_samples:
+            self._mag_sum = self._mag_sum + quat_to_dcm(self.x[Q]) @ m
+            self._mag_n += 1
+            if self._mag_n == p.mag_capture_samples:
+                self._mag_ref = self._mag_sum / self._mag_n
+            return
+        if t - self._mag_t < 1.0 / p.mag_update_hz:
+            return
+        self._mag_t = t
+        self._flush()
+        var = p.mag_noise_uT**2 + p.mag_sigma_floor_uT**2
+        if p.mag_mode == "heading":
+            D = model.mag_heading_direction(self.x, self._mag_ref)
+            y_pred, H = model.h_mag_heading(self.x, self._mag_ref, D)
+            ok = self._apply(np.array([D @ m]) - y_pred, H, np.eye(1) * var, "mag", FLAG_MAG,
+                             nis_max=p.mag_gate_nis)
+        else:
+            y_pred, H = model.h_mag(self.x, self._mag_ref)
+            ok = self._apply(m - y_pred, H, np.eye(3) * var, "mag", FLAG_MAG, nis_max=p.mag_gate_nis)
+        if ok or self.last_update is None or self.last_update.reason != "nis":
+            self._mag_rej = 0
+            return
+        self._mag_rej += 1
+        if self._mag_rej >= p.mag_recapture_after:
+            # the field or the heading moved away from the reference: capture a new one in this period
+            self._mag_rej = 0
+            self._mag_n = 0
+            self._mag_sum = np.zeros(3)
+            self.counts["mag_recaptures"] += 1
+
+    # --- internals -----------------------------------------------------------------------------------------
+    def _init_gyro(self, prev: np.ndarray, w: np.ndarray, dt: float, t: float) -> None:
+        """Start-up: integrate the raw gyro into the first body frame until INIT_S have passed."""
+        if math.isnan(self._init_t0):
+            if not self._have_accel:
+                self.t_s = t
+                return
+            self._init_t0 = self.t_s
+            self._init_R = np.eye(3)
+            self._init_f = self._init_R @ self._accel
+            self._init_nf = 1
+        self._init_R = self._init_R @ exp_so3(0.5 * (prev + w) * dt)
+        self.t_s = t
+        if t - self._init_t0 >= INIT_S:
+            f0 = self._init_f / self._init_nf
+            m0 = self._init_m / self._init_nm if self._init_nm > 0 else None
+            C0 = triad(f0, m0)  # R_nb at the first sample of the window
+            q = dcm_to_quat(C0 @ self._init_R)
+            self.x = make_state(q)
+            self.P = model.initial_covariance(self.params)
+            self.initialised = True
+            self._pp_t = t
+            self._pp_anchor = self.x[P].copy()
+
+    def _flush(self) -> None:
+        """Propagate the covariance over the steps accumulated since the last propagation."""
+        if self._n_acc == 0:
+            return
+        self.P = model.propagate_covariance(self.P, self._Fdt, self._dt_acc, self.params)
+        self._Fdt = np.zeros((NE, NE))
+        self._dt_acc = 0.0
+        self._n_acc = 0
+
+    def _apply(self, innovation: np.ndarray, H: np.ndarray, R: np.ndarray, kind: str, flag: int,
+               nis_max: float = math.inf, step_gate: bool = True) -> bool:
+        p = self.params
+        res = kalman_update(self.x, self.P, innovation, H, R, nis_max=nis_max, bias_max=p.gate_bias_max,
+                            step_sigma=p.gate_step_sigma if step_gate else math.inf)
+        self.last_update = res
+        if res.accepted:
+            self.x, self.P = res.x, res.P
+            self.counts[kind] += 1
+            self._flags |= flag
+            return True
+        if res.reason == "nis":
+            self.counts["nis_rejected"] += 1
+        else:
+            self.counts["gate_rejected"] += 1
+            self._flags |= FLAG_GATE
+        return False
+
+    def _zero_rate_update(self) -> None:
+        p = self.params
+        n = self._zr_n
+        mean = self._zr_sum / n
+        self._zr_sum = np.zeros(3)
+        self._zr_n = 0
+        self._flush()
+        y_pred, H = model.h_zero_rate(self.x)
+        # white gyro noise of the mean of n samples at the nominal rate, plus the residual-sway floor
+        var = p.gyro_noise**2 * self._rates[0] / n + p.zero_rate_floor**2
+        # the zero-rate update observes the bias itself: exempt from the step gate (it is what recovers a filter
+        # that drifted while walking); the absolute plausibility limit still applies
+        self._apply(mean - y_pred, H, np.eye(3) * var, "zero_rate", FLAG_ZERO_RATE, step_gate=False)
+
+    def _pseudo_update(self) -> None:
+        p = self.params
+        self._flush()
+        d = float(np.linalg.norm(self.x[P] - self._pp_anchor))
+        hist = self._pp_hist
+        sig = p.pseudo_sigma_max_m if not hist else p.pseudo_sigma_factor * max(hist)
+        sig = min(max(sig, p.pseudo_sigma_min_m), p.pseudo_sigma_max_m)
+        hist.append(d)
+        if len(hist) > p.pseudo_tune_periods:
+            hist.pop(0)
+        y_pred, H = model.h_position(self.x)
+        self._apply(self._pp_anchor - y_pred, H, np.eye(3) * sig**2, "pos", FLAG_POS)
+        if p.pseudo_vel_sigma_m_s > 0:
+            y_pred, H = model.h_velocity(self.x)
+            self._apply(-y_pred, H, np.eye(3) * p.pseudo_vel_sigma_m_s**2, "vel", FLAG_POS)
+        self._pp_t = self.t_s
+        self._pp_anchor = self.x[P].copy()
+
+    # --- streaming detectors (only for samples without a flag) ----------------------------------------------
+    def _detector(self, name: str) -> object:
+        if name not in self._detectors:
+            from imu import detect
+
+            if name == "qs":
+                self._detectors[name] = detect.QuasiStaticDetector(detect.QuasiStaticParams(), self._rates[0])
+            elif name == "level":
+                self._detectors[name] = detect.AccelLevelDetector(self.accel_level_params(), self._rates[0])
+            else:
+                self._detectors[name] = detect.QsmfDetector(detect.QsmfParams(), self._rates[1])
+        return self._detectors[name]
+
+    def accel_level_params(self) -> object:
+        """The :class:`imu.detect.AccelLevelParams` built from ``accel_t1`` / ``accel_t2`` and g."""
+        from imu import detect
+
+        return detect.AccelLevelParams(t1_m_s2=self.params.accel_t1, t2_m_s2=self.params.accel_t2,
+                                       gravity_m_s2=self.g)
+
+    def _detect_qs(self, w: np.ndarray) -> bool:
+        return bool(self._detector("qs").update(w, self._accel))  # type: ignore[attr-defined]
+
+    def _detect_level(self, f: np.ndarray, saturated: bool) -> int:
+        return int(self._detector("level").update(f, saturated))  # type: ignore[attr-defined]
+
+    def _detect_qsmf(self, m: np.ndarray) -> int:
+        return int(self._detector("qsmf").update(m, self._gyro_prev))  # type: ignore[attr-defined]
+
+
+def state_parts(x: np.ndarray) -> dict[str, np.ndarray]:
+    """Named parts of a nominal state (copies): p_n_m, v_n_m_s, q_nb, bias_g, bias_a, scale_g, scale_a."""
+    return {"p_n_m": x[P].copy(), "v_n_m_s": x[V].copy(), "q_nb": x[Q].copy(), "bias_g": x[BG].copy(),
+            "bias_a": x[13:16].copy(), "scale_g": x[16:19].copy(), "scale_a": x[19:22].copy()}

@@ -1,0 +1,782 @@
+"""The fast path: the whole event loop of :mod:`filter.ekf` in one numba kernel.
+
+Same sequence of operations as :class:`filter.ekf.GyroCalibrationEKF` (the reference; a test runs both on the
+same log and requires agreement to 1e-9). What differs is how: the transition is hand-written sparse — the
+non-identity blocks of Φ = I + Σ F_k dt_k (``Σ f_n dt``, ``Σ C D⁻¹ dt``, …) are accumulated per gyro sample and
+Φ P Φᵀ is applied as row operations on those blocks only — and the small matrices are plain loops.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from filter.ekf import INIT_S
+from filter.errors import FilterError
+from filter.params import FilterParams
+from filter.run import FilterInputs, KernelOutput
+
+# float parameter slots
+(F_GN, F_AN, F_MN, F_BGD, F_BAD, F_SGD, F_SAD, F_TBG, F_TBA, F_TSG, F_TSA, F_PP, F_PPF, F_PPMIN, F_PPMAX,
+ F_PV, F_AHZ, F_AS0, F_ASL, F_AK, F_MHZ, F_MFL, F_MGATE, F_ZRF, F_GBMAX, F_GSTEP, F_OUT, F_G, F_GRATE,
+ F_INIT) = range(30)
+# int parameter slots
+(I_PP, I_ACC, I_MAG, I_ZR, I_PPN, I_MCAP, I_ZRN, I_COV, I_MHEAD, I_MREC) = range(10)
+NF, NI = 30, 10
+
+
+def pack(params: FilterParams, gravity: float, gyro_rate_hz: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Parameters as (float array, int array, P0 diagonal) for the kernel."""
+    from filter.model import initial_covariance
+
+    p = params
+    pf = np.zeros(NF)
+    vals = {F_GN: p.gyro_noise, F_AN: p.accel_noise, F_MN: p.mag_noise_uT, F_BGD: p.gyro_bias_drive,
+            F_BAD: p.accel_bias_drive, F_SGD: p.gyro_scale_drive, F_SAD: p.accel_scale_drive,
+            F_TBG: p.gyro_bias_tau_s, F_TBA: p.accel_bias_tau_s, F_TSG: p.gyro_scale_tau_s,
+            F_TSA: p.accel_scale_tau_s, F_PP: p.pseudo_period_s, F_PPF: p.pseudo_sigma_factor,
+            F_PPMIN: p.pseudo_sigma_min_m, F_PPMAX: p.pseudo_sigma_max_m, F_PV: p.pseudo_vel_sigma_m_s,
+            F_AHZ: p.accel_update_hz, F_AS0: p.accel_sigma_static, F_ASL: p.accel_sigma_low, F_AK: p.accel_k,
+            F_MHZ: p.mag_update_hz, F_MFL: p.mag_sigma_floor_uT, F_MGATE: p.mag_gate_nis,
+            F_ZRF: p.zero_rate_floor, F_GBMAX: p.gate_bias_max, F_GSTEP: p.gate_step_sigma,
+            F_OUT: p.output_hz, F_G: gravity, F_GRATE: gyro_rate_hz, F_INIT: INIT_S}
+    for k, v in vals.items():
+        pf[k] = v
+    pi = np.zeros(NI, np.int64)
+    ivals = {I_PP: p.use_pseudo_position, I_ACC: p.use_accel, I_MAG: p.use_mag, I_ZR: p.use_zero_rate,
+             I_PPN: p.pseudo_tune_periods, I_MCAP: p.mag_capture_samples, I_ZRN: p.zero_rate_samples,
+             I_COV: p.cov_every, I_MHEAD: p.mag_mode == "heading", I_MREC: p.mag_recapture_after}
+    for k, v in ivals.items():
+        pi[k] = int(v)
+    return pf, pi, np.diag(initial_covariance(p)).copy()
+
+
+# --- small helpers (3-vectors, 3x3) --------------------------------------------------------------------------
+_JIT = {"cache": True, "nogil": True, "fastmath": False}
+
+
+@numba.njit(**_JIT)
+def _quat2dcm(q, R):  # pragma: no cover - numba
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    R[0, 0] = 1 - 2 * (y * y + z * z)
+    R[0, 1] = 2 * (x * y - w * z)
+    R[0, 2] = 2 * (x * z + w * y)
+    R[1, 0] = 2 * (x * y + w * z)
+    R[1, 1] = 1 - 2 * (x * x + z * z)
+    R[1, 2] = 2 * (y * z - w * x)
+    R[2, 0] = 2 * (x * z - w * y)
+    R[2, 1] = 2 * (y * z + w * x)
+    R[2, 2] = 1 - 2 * (x * x + y * y)
+
+
+@numba.njit(**_JIT)
+def _dcm2quat(R, q):  # pragma: no cover - numba
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    if tr > max(R[0, 0], R[1, 1], R[2, 2]):
+        s = 2.0 * math.sqrt(1.0 + tr)
+        q[0] = 0.25 * s
+        q[1] = (R[2, 1] - R[1, 2]) / s
+        q[2] = (R[0, 2] - R[2, 0]) / s
+        q[3] = (R[1, 0] - R[0, 1]) / s
+    elif R[0, 0] >= R[1, 1] and R[0, 0] >= R[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
+        q[0] = (R[2, 1] - R[1, 2]) / s
+        q[1] = 0.25 * s
+        q[2] = (R[0, 1] + R[1, 0]) / s
+        q[3] = (R[0, 2] + R[2, 0]) / s
+    elif R[1, 1] >= R[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
+        q[0] = (R[0, 2] - R[2, 0]) / s
+        q[1] = (R[0, 1] + R[1, 0]) / s
+        q[2] = 0.25 * s
+        q[3] = (R[1, 2] + R[2, 1]) / s
+    else:
+        s = 2.0 * math.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
+        q[0] = (R[1, 0] - R[0, 1]) / s
+        q[1] = (R[0, 2] + R[2, 0]) / s
+        q[2] = (R[1, 2] + R[2, 1]) / s
+        q[3] = 0.25 * s
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    sg = -1.0 if q[0] < 0 else 1.0
+    for i in range(4):
+        q[i] = sg * q[i] / n
+
+
+@numba.njit(**_JIT)
+def _exp3(phi, R):  # pragma: no cover - numba
+    th2 = phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2]
+    if th2 < 1e-16:
+        a = 1.0 - th2 / 6.0
+        b = 0.5 - th2 / 24.0
+    else:
+        th = math.sqrt(th2)
+        a = math.sin(th) / th
+        b = (1.0 - math.cos(th)) / th2
+    x, y, z = phi[0], phi[1], phi[2]
+    # I + a K + b K^2 with K = [phi x]; K^2 = phi phi^T - th2 I
+    R[0, 0] = 1.0 + b * (x * x - th2)
+    R[1, 1] = 1.0 + b * (y * y - th2)
+    R[2, 2] = 1.0 + b * (z * z - th2)
+    R[0, 1] = -a * z + b * x * y
+    R[1, 0] = a * z + b * x * y
+    R[0, 2] = a * y + b * x * z
+    R[2, 0] = -a * y + b * x * z
+    R[1, 2] = -a * x + b * y * z
+    R[2, 1] = a * x + b * y * z
+
+
+@numba.njit(**_JIT)
+def _mm3(A, B, C):  # pragma: no cover - numba
+    for i in range(3):
+        for j in range(3):
+            C[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
+
+
+@numba.njit(**_JIT)
+def _inv_small(S, m, out):  # pragma: no cover - numba
+    """Inverse of the leading m x m block of S (m <= 3) into out; False if singular."""
+    if m == 1:
+        if S[0, 0] == 0.0:
+            return False
+        out[0, 0] = 1.0 / S[0, 0]
+        return True
+    if m == 2:
+        d = S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]
+        if d == 0.0:
+            return False
+        out[0, 0] = S[1, 1] / d
+        out[1, 1] = S[0, 0] / d
+        out[0, 1] = -S[0, 1] / d
+        out[1, 0] = -S[1, 0] / d
+        return True
+    c00 = S[1, 1] * S[2, 2] - S[1, 2] * S[2, 1]
+    c01 = S[1, 2] * S[2, 0] - S[1, 0] * S[2, 2]
+    c02 = S[1, 0] * S[2, 1] - S[1, 1] * S[2, 0]
+    d = S[0, 0] * c00 + S[0, 1] * c01 + S[0, 2] * c02
+    if d == 0.0:
+        return False
+    out[0, 0] = c00 / d
+    out[1, 0] = c01 / d
+    out[2, 0] = c02 / d
+    out[0, 1] = (S[0, 2] * S[2, 1] - S[0, 1] * S[2, 2]) / d
+    out[1, 1] = (S[0, 0] * S[2, 2] - S[0, 2] * S[2, 0]) / d
+    out[2, 1] = (S[0, 1] * S[2, 0] - S[0, 0] * S[2, 1]) / d
+    out[0, 2] = (S[0, 1] * S[1, 2] - S[0, 2] * S[1, 1]) / d
+    out[1, 2] = (S[0, 2] * S[1, 0] - S[0, 0] * S[1, 2]) / d
+    out[2, 2] = (S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]) / d
+    return True
+
+
+@numba.njit(**_JIT)
+def _retract(x, dx, Rt, Rt2, Rt3):  # pragma: no cover - numba
+    for i in range(3):
+        x[i] -= dx[i]
+        x[3 + i] -= dx[3 + i]
+    _exp3(dx[6:9], Rt)
+    _quat2dcm(x[6:10], Rt2)
+    _mm3(Rt, Rt2, Rt3)
+    _dcm2quat(Rt3, x[6:10])
+    for i in range(12):
+        x[10 + i] -= dx[9 + i]
+
+
+# --- the sparse transition ------------------------------------------------------------------------------------
+@numba.njit(**_JIT)
+def _phi_rows(M, out, acc, decay):  # pragma: no cover - numba
+    """out = Φ M for Φ = I + Σ F dt given by the accumulated blocks ``acc`` (see _kernel)."""
+    dts = acc[0, 0, 0]
+    fx, fy, fz = acc[1, 0, 0], acc[1, 0, 1], acc[1, 0, 2]
+    n = M.shape[1]
+    for c in range(n):
+        for i in range(3):
+            out[i, c] = M[i, c] + dts * M[3 + i, c]
+        # v rows: [Σ f_n dt ×] psi - Σ Ca dt ba - Σ Caf dt sa
+        p0, p1, p2 = M[6, c], M[7, c], M[8, c]
+        out[3, c] = M[3, c] + (-fz * p1 + fy * p2)
+        out[4, c] = M[4, c] + (fz * p0 - fx * p2)
+        out[5, c] = M[5, c] + (-fy * p0 + fx * p1)
+        for i in range(3):
+            s = 0.0
+            for j in range(3):
+                s -= acc[2, i, j] * M[12 + j, c] + acc[3, i, j] * M[18 + j, c]
+            out[3 + i, c] += s
+            t = M[6 + i, c]
+            for j in range(3):
+                t += acc[4, i, j] * M[9 + j, c] + acc[5, i, j] * M[15 + j, c]
+            out[6 + i, c] = t
+        for i in range(9, 21):
+            out[i, c] = decay[i] * M[i, c]
+
+
+@numba.njit(**_JIT)
+def _propagate(P, acc, tau_inv, qd, T1, T2):  # pragma: no cover - numba
+    dts = acc[0, 0, 0]
+    decay = np.empty(21)
+    for i in range(21):
+        decay[i] = 1.0 - tau_inv[i] * dts
+    _phi_rows(P, T1, acc, decay)        # T1 = Φ P
+    for i in range(21):
+        for j in range(21):
+            T2[i, j] = T1[j, i]         # T2 = P Φᵀ (P symmetric)
+    _phi_rows(T2, T1, acc, decay)       # T1 = Φ P Φᵀ
+    for i in range(21):
+        T1[i, i] += qd[i] * dts
+    for i in range(21):
+        for j in range(i, 21):
+            v = 0.5 * (T1[i, j] + T1[j, i])
+            P[i, j] = v
+            P[j, i] = v
+    acc[:] = 0.0
+
+
+# --- the update ------------------------------------------------------------------------------------------------
+@numba.njit(**_JIT)
+def _update(x, P, nu, H, R, m, nis_max, bias_max, step_sigma):  # pragma: no cover - numba
+    """Joseph-form update of the leading m rows; returns 0 accepted, 1 NIS rejected, 2 bias gate rejected."""
+    PHt = np.empty((21, 3))
+    S = np.zeros((3, 3))
+    Si = np.zeros((3, 3))
+    for i in range(21):
+        for k in range(m):
+            s = 0.0
+            for j in range(21):
+                s += P[i, j] * H[k, j]
+            PHt[i, k] = s
+    for a in range(m):
+        for b in range(m):
+            s = 0.0
+            for j in range(21):
+                s += H[a, j] * PHt[j, b]
+            S[a, b] = s + R[a, b]
+    for a in range(m):
+        for b in range(a + 1, m):
+            v = 0.5 * (S[a, b] + S[b, a])
+            S[a, b] = v
+            S[b, a] = v
+    if not _inv_small(S, m, Si):
+        return 1
+    nis = 0.0
+    for a in range(m):
+        for b in range(m):
+            nis += nu[a] * Si[a, b] * nu[b]
+    if not nis <= nis_max:
+        return 1
+    K = np.empty((21, 3))
+    dx = np.empty(21)
+    for i in range(21):
+        for b in range(m):
+            s = 0.0
+            for a in range(m):
+                s += PHt[i, a] * Si[a, b]
+            K[i, b] = s
+        s = 0.0
+        for b in range(m):
+            s += K[i, b] * nu[b]
+        dx[i] = s
+    for i in range(3):
+        if abs(x[10 + i] - dx[9 + i]) > bias_max:
+            return 2
+        if abs(dx[9 + i]) > step_sigma * math.sqrt(P[9 + i, 9 + i]):
+            return 2
+    IKH = np.empty((21, 21))
+    for i in range(21):
+        for j in range(21):
+            s = 0.0
+            for a in range(m):
+                s += K[i, a] * H[a, j]
+            IKH[i, j] = (1.0 if i == j else 0.0) - s
+    T = np.empty((21, 21))
+    for i in range(21):
+        for j in range(21):
+            s = 0.0
+            for k in range(21):
+                s += IKH[i, k] * P[k, j]
+            T[i, j] = s
+    KR = np.empty((21, 3))
+    T2 = np.empty((21, 21))
+    for i in range(21):
+        for b in range(m):
+            s = 0.0
+            for a in range(m):
+                s += K[i, a] * R[a, b]
+            KR[i, b] = s
+    for i in range(21):
+        for j in range(i, 21):
+            s = 0.0
+            for k in range(21):
+                s += T[i, k] * IKH[j, k]
+            r = 0.0
+            for b in range(m):
+                r += KR[i, b] * K[j, b]
+            T2[i, j] = s + r
+    for i in range(21):
+        for j in range(i, 21):
+            v = T2[i, j]
+            P[i, j] = v
+            P[j, i] = v
+    _retract(x, dx, np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)))
+    return 0
+
+
+@numba.njit(**_JIT)
+def _triad(f, m, use_m, R_nb):  # pragma: no cover - numba
+    """imu.rotations.triad: R_nb from f_b (+ m_b when use_m)."""
+    nf = math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
+    up = f / nf
+    ref = np.zeros(3)
+    have = False
+    if use_m:
+        d = m[0] * up[0] + m[1] * up[1] + m[2] * up[2]
+        mh = m - d * up
+        nmh = math.sqrt(mh[0] ** 2 + mh[1] ** 2 + mh[2] ** 2)
+        nm = math.sqrt(m[0] ** 2 + m[1] ** 2 + m[2] ** 2)
+        if nmh > 1e-6 * max(nm, 1e-12):
+            ref = mh / nmh
+            have = True
+    if not have:
+        y = np.array([0.0, 1.0, 0.0]) - up[1] * up
+        if math.sqrt(y[0] ** 2 + y[1] ** 2 + y[2] ** 2) < 1e-6:
+            y = np.array([0.0, 0.0, 1.0]) - up[2] * up
+        ref = y / math.sqrt(y[0] ** 2 + y[1] ** 2 + y[2] ** 2)
+    east = np.array([ref[1] * up[2] - ref[2] * up[1], ref[2] * up[0] - ref[0] * up[2],
+                     ref[0] * up[1] - ref[1] * up[0]])
+    for i in range(3):
+        R_nb[0, i] = east[i]
+        R_nb[1, i] = ref[i]
+        R_nb[2, i] = up[i]
+
+
+@numba.njit(**_JIT)
+def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, level, t_mag, mag, pid, pf, pi,
+            p0diag, out_t, out_x, out_sig, out_flags, counts):  # pragma: no cover - numba
+    """The event loop; fills the out_* arrays and returns the number of output epochs (−1: time not increasing)."""
+    g = pf[F_G]
+    x = np.zeros(22)
+    x[6] = 1.0
+    P = np.zeros((21, 21))
+    acc = np.zeros((6, 3, 3))  # 0: dt sum, 1: Σ f_n dt (row 0), 2: Σ Ca dt, 3: Σ Caf dt, 4: Σ Cg dt, 5: Σ Cgw dt
+    tau_inv = np.zeros(21)
+    qd = np.zeros(21)
+    for i in range(3):
+        tau_inv[9 + i] = 0.0 if math.isinf(pf[F_TBG]) else 1.0 / pf[F_TBG]
+        tau_inv[12 + i] = 0.0 if math.isinf(pf[F_TBA]) else 1.0 / pf[F_TBA]
+        tau_inv[15 + i] = 0.0 if math.isinf(pf[F_TSG]) else 1.0 / pf[F_TSG]
+        tau_inv[18 + i] = 0.0 if math.isinf(pf[F_TSA]) else 1.0 / pf[F_TSA]
+        qd[3 + i] = pf[F_AN] ** 2
+        qd[6 + i] = pf[F_GN] ** 2
+        qd[9 + i] = pf[F_BGD] ** 2
+        qd[12 + i] = pf[F_BAD] ** 2
+        qd[15 + i] = pf[F_SGD] ** 2
+        qd[18 + i] = pf[F_SAD] ** 2
+    T1 = np.zeros((21, 21))
+    T2 = np.zeros((21, 21))
+    C0 = np.zeros((3, 3))
+    E = np.zeros((3, 3))
+    Cm = np.zeros((3, 3))
+    C1 = np.zeros((3, 3))
+    H = np.zeros((3, 21))
+    R = np.zeros((3, 3))
+    nu = np.zeros(3)
+    w = np.zeros(3)
+    f = np.zeros(3)
+    tmp3 = np.zeros(3)
+    gprev = np.zeros(3)
+    alast = np.array([0.0, 0.0, g])
+    have_prev = False
+    have_accel = False
+    init = False
+    t_s = -np.inf
+    init_t0 = np.nan
+    init_R = np.eye(3)
+    init_f = np.zeros(3)
+    init_nf = 0
+    init_m = np.zeros(3)
+    init_nm = 0
+    n_acc = 0
+    zr_sum = np.zeros(3)
+    zr_n = 0
+    pp_t = 0.0
+    pp_anchor = np.zeros(3)
+    npp = pi[I_PPN]
+    pp_hist = np.zeros(npp)
+    pp_len = 0
+    acc_t = -np.inf
+    mag_t = -np.inf
+    mag_pid = -1
+    mag_ref = np.zeros(3)
+    mag_sum = np.zeros(3)
+    mag_n = 0
+    mag_rej = 0
+    flags = 0
+    next_out = np.nan
+    period = 1.0 / pf[F_OUT]
+    n_out = 0
+    for e in range(kind.shape[0]):
+        k = kind[e]
+        i = index[e]
+        if k == 0:
+            # ---------------------------------------------------------------- gyro
+            t = t_gyro[i]
+            if not have_prev:
+                for j in range(3):
+                    gprev[j] = gyro[i, j]
+                have_prev = True
+                t_s = t
+                continue
+            dt = t - t_s
+            if not dt > 0:
+                return -1
+            if not init:
+                if math.isnan(init_t0):
+                    if not have_accel:
+                        t_s = t
+                        for j in range(3):
+                            gprev[j] = gyro[i, j]
+                        continue
+                    init_t0 = t_s
+                    init_R[:] = np.eye(3)
+                    init_f[:] = alast
+                    init_nf = 1
+                for j in range(3):
+                    tmp3[j] = 0.5 * (gprev[j] + gyro[i, j]) * dt
+                _exp3(tmp3, E)
+                _mm3(init_R, E, C1)
+                init_R[:] = C1
+                t_s = t
+                for j in range(3):
+                    gprev[j] = gyro[i, j]
+                if t - init_t0 >= pf[F_INIT]:
+                    f0 = init_f / init_nf
+                    m0 = init_m / init_nm if init_nm > 0 else np.zeros(3)
+                    _triad(f0, m0, init_nm > 0, C0)
+                    _mm3(C0, init_R, C1)
+                    q = np.zeros(4)
+                    _dcm2quat(C1, q)
+                    nq = math.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
+                    x[:] = 0.0
+                    for j in range(4):
+                        x[6 + j] = q[j] / nq
+                    P[:] = 0.0
+                    for j in range(21):
+                        P[j, j] = p0diag[j]
+                    init = True
+                    pp_t = t
+                    pp_anchor[:] = x[0:3]
+                # init epochs fall through to the output check below
+            else:
+                # mechanisation + accumulation of the transition blocks
+                for j in range(3):
+                    w[j] = (0.5 * (gprev[j] + gyro[i, j]) - x[10 + j]) / (1.0 + x[16 + j])
+                    f[j] = (alast[j] - x[13 + j]) / (1.0 + x[19 + j])
+                _quat2dcm(x[6:10], C0)
+                for j in range(3):
+                    tmp3[j] = w[j] * (0.5 * dt)
+                _exp3(tmp3, E)
+                _mm3(C0, E, Cm)
+                for j in range(3):
+                    tmp3[j] = w[j] * dt
+                _exp3(tmp3, E)
+                _mm3(C0, E, C1)
+                acc[0, 0, 0] += dt
+                for r in range(3):
+                    fn = Cm[r, 0] * f[0] + Cm[r, 1] * f[1] + Cm[r, 2] * f[2]
+                    acc[1, 0, r] += fn * dt
+                    for c in range(3):
+                        ca = Cm[r, c] / (1.0 + x[19 + c])
+                        acc[2, r, c] += ca * dt
+                        acc[3, r, c] += (ca * f[c]) * dt
+                        cg = Cm[r, c] / (1.0 + x[16 + c])
+                        acc[4, r, c] += cg * dt
+                        acc[5, r, c] += (cg * w[c]) * dt
+                n_acc += 1
+                for r in range(3):
+                    an = Cm[r, 0] * f[0] + Cm[r, 1] * f[1] + Cm[r, 2] * f[2] + (-g if r == 2 else 0.0)
+                    v0 = x[3 + r]
+                    x[3 + r] = v0 + an * dt
+                    x[r] = x[r] + 0.5 * (v0 + x[3 + r]) * dt
+                _dcm2quat(C1, x[6:10])
+                if tau_inv[9] != 0.0:
+                    d = math.exp(-dt * tau_inv[9])
+                    for j in range(3):
+                        x[10 + j] *= d
+                if tau_inv[12] != 0.0:
+                    d = math.exp(-dt * tau_inv[12])
+                    for j in range(3):
+                        x[13 + j] *= d
+                if tau_inv[15] != 0.0:
+                    d = math.exp(-dt * tau_inv[15])
+                    for j in range(3):
+                        x[16 + j] *= d
+                if tau_inv[18] != 0.0:
+                    d = math.exp(-dt * tau_inv[18])
+                    for j in range(3):
+                        x[19 + j] *= d
+                t_s = t
+                for j in range(3):
+                    gprev[j] = gyro[i, j]
+                if n_acc >= pi[I_COV]:
+                    _propagate(P, acc, tau_inv, qd, T1, T2)
+                    n_acc = 0
+                if pi[I_ZR] != 0:
+                    if qs[i]:
+                        for j in range(3):
+                            zr_sum[j] += gyro[i, j]
+                        zr_n += 1
+                        if zr_n >= pi[I_ZRN]:
+                            for j in range(3):
+                                nu[j] = zr_sum[j] / zr_n - x[10 + j]
+                            var = pf[F_GN] ** 2 * pf[F_GRATE] / zr_n + pf[F_ZRF] ** 2
+                            zr_sum[:] = 0.0
+                            zr_n = 0
+                            if n_acc > 0:
+                                _propagate(P, acc, tau_inv, qd, T1, T2)
+                                n_acc = 0
+                            H[:] = 0.0
+                            R[:] = 0.0
+                            for j in range(3):
+                                H[j, 9 + j] = -1.0
+                                R[j, j] = var
+                            rc = _update(x, P, nu, H, R, 3, math.inf, pf[F_GBMAX], math.inf)
+                            if rc == 0:
+                                counts[4] += 1
+                                flags |= 8
+                            elif rc == 1:
+                                counts[6] += 1
+                            else:
+                                counts[5] += 1
+                                flags |= 16
+                    else:
+                        zr_sum[:] = 0.0
+                        zr_n = 0
+                if pi[I_PP] != 0 and t - pp_t >= pf[F_PP]:
+                    if n_acc > 0:
+                        _propagate(P, acc, tau_inv, qd, T1, T2)
+                        n_acc = 0
+                    dd = math.sqrt((x[0] - pp_anchor[0]) ** 2 + (x[1] - pp_anchor[1]) ** 2
+                                   + (x[2] - pp_anchor[2]) ** 2)
+                    if pp_len == 0:
+                        sig = pf[F_PPMAX]
+                    else:
+                        mx = pp_hist[0]
+                        for j in range(1, pp_len):
+                            mx = max(mx, pp_hist[j])
+                        sig = pf[F_PPF] * mx
+                    sig = min(max(sig, pf[F_PPMIN]), pf[F_PPMAX])
+                    if pp_len < npp:
+                        pp_hist[pp_len] = dd
+                        pp_len += 1
+                    else:
+                        for j in range(npp - 1):
+                            pp_hist[j] = pp_hist[j + 1]
+                        pp_hist[npp - 1] = dd
+                    H[:] = 0.0
+                    R[:] = 0.0
+                    for j in range(3):
+                        nu[j] = pp_anchor[j] - x[j]
+                        H[j, j] = -1.0
+                        R[j, j] = sig * sig
+                    rc = _update(x, P, nu, H, R, 3, math.inf, pf[F_GBMAX], pf[F_GSTEP])
+                    if rc == 0:
+                        counts[0] += 1
+                        flags |= 1
+                    elif rc == 1:
+                        counts[6] += 1
+                    else:
+                        counts[5] += 1
+                        flags |= 16
+                    if pf[F_PV] > 0:
+                        H[:] = 0.0
+                        R[:] = 0.0
+                        for j in range(3):
+                            nu[j] = -x[3 + j]
+                            H[j, 3 + j] = -1.0
+                            R[j, j] = pf[F_PV] ** 2
+                        rc = _update(x, P, nu, H, R, 3, math.inf, pf[F_GBMAX], pf[F_GSTEP])
+                        if rc == 0:
+                            counts[1] += 1
+                            flags |= 1
+                        elif rc == 1:
+                            counts[6] += 1
+                        else:
+                            counts[5] += 1
+                            flags |= 16
+                    pp_t = t_s
+                    pp_anchor[:] = x[0:3]
+            if init:
+                if math.isnan(next_out):
+                    next_out = t
+                if t >= next_out:
+                    out_t[n_out] = t_gyro_ns[i]
+                    out_x[n_out, :] = x
+                    for j in range(21):
+                        out_sig[n_out, j] = math.sqrt(P[j, j])
+                    out_flags[n_out] = flags
+                    flags = 0
+                    n_out += 1
+                    while next_out <= t:
+                        next_out += period
+        elif k == 1:
+            # ---------------------------------------------------------------- accelerometer
+            for j in range(3):
+                alast[j] = accel[i, j]
+            have_accel = True
+            t = t_accel[i]
+            if not init:
+                if not math.isnan(init_t0):
+                    for r in range(3):
+                        init_f[r] += init_R[r, 0] * alast[0] + init_R[r, 1] * alast[1] + init_R[r, 2] * alast[2]
+                    init_nf += 1
+                continue
+            lev = level[i]
+            if pi[I_ACC] == 0 or lev >= 2 or asat[i] or t - acc_t < 1.0 / pf[F_AHZ]:
+                continue
+            acc_t = t
+            if n_acc > 0:
+                _propagate(P, acc, tau_inv, qd, T1, T2)
+                n_acc = 0
+            _quat2dcm(x[6:10], C0)
+            H[:] = 0.0
+            R[:] = 0.0
+            for r in range(3):
+                f0r = C0[2, r] * g          # (C^T u)_r with u = [0, 0, g]
+                y = (1.0 + x[19 + r]) * f0r + x[13 + r]
+                nu[r] = alast[r] - y
+                # C^T [u x]: [u x] = [[0,-g,0],[g,0,0],[0,0,0]] -> row r of C^T [u x] = (C[1,r] g, -C[0,r] g, 0)
+                H[r, 6] = (1.0 + x[19 + r]) * (C0[1, r] * g)
+                H[r, 7] = (1.0 + x[19 + r]) * (-C0[0, r] * g)
+                H[r, 8] = 0.0
+                H[r, 12 + r] = -1.0
+                H[r, 18 + r] = -f0r
+            if lev == 0:
+                for r in range(3):
+                    R[r, r] = pf[F_AS0] ** 2
+            else:
+                for a in range(3):
+                    for b in range(3):
+                        s = 0.0
+                        for u in range(3):
+                            for v in range(3):
+                                s += H[a, 6 + u] * P[6 + u, 6 + v] * H[b, 6 + v]
+                        R[a, b] = pf[F_AK] * s
+                    R[a, a] += pf[F_ASL] ** 2
+            rc = _update(x, P, nu, H, R, 3, math.inf, pf[F_GBMAX], pf[F_GSTEP])
+            if rc == 0:
+                counts[2] += 1
+                flags |= 2
+            elif rc == 1:
+                counts[6] += 1
+            else:
+                counts[5] += 1
+                flags |= 16
+        else:
+            # ---------------------------------------------------------------- magnetometer
+            t = t_mag[i]
+            if not init:
+                if not math.isnan(init_t0):
+                    for r in range(3):
+                        init_m[r] += init_R[r, 0] * mag[i, 0] + init_R[r, 1] * mag[i, 1] + init_R[r, 2] * mag[i, 2]
+                    init_nm += 1
+                continue
+            if pi[I_MAG] == 0:
+                continue
+            p_id = pid[i]
+            if p_id < 0:
+                mag_pid = -1
+                continue
+            if p_id != mag_pid:
+                mag_pid = p_id
+                mag_sum[:] = 0.0
+                mag_n = 0
+            if mag_n < pi[I_MCAP]:
+                _quat2dcm(x[6:10], C0)
+                for r in range(3):
+                    mag_sum[r] += C0[r, 0] * mag[i, 0] + C0[r, 1] * mag[i, 1] + C0[r, 2] * mag[i, 2]
+                mag_n += 1
+                if mag_n == pi[I_MCAP]:
+                    for r in range(3):
+                        mag_ref[r] = mag_sum[r] / mag_n
+                continue
+            if t - mag_t < 1.0 / pf[F_MHZ]:
+                continue
+            mag_t = t
+            if n_acc > 0:
+                _propagate(P, acc, tau_inv, qd, T1, T2)
+                n_acc = 0
+            _quat2dcm(x[6:10], C0)
+            var = pf[F_MN] ** 2 + pf[F_MFL] ** 2
+            # full model rows: y_r = (C^T m)_r, H_r(psi) = (C^T [m x])_r
+            mx_, my_, mz_ = mag_ref[0], mag_ref[1], mag_ref[2]
+            H[:] = 0.0
+            R[:] = 0.0
+            for r in range(3):
+                tmp3[r] = C0[0, r] * mx_ + C0[1, r] * my_ + C0[2, r] * mz_
+                # [m x] columns: col0 = (0, mz, -my), col1 = (-mz, 0, mx), col2 = (my, -mx, 0)
+                H[r, 6] = C0[1, r] * mz_ - C0[2, r] * my_
+                H[r, 7] = -C0[0, r] * mz_ + C0[2, r] * mx_
+                H[r, 8] = C0[0, r] * my_ - C0[1, r] * mx_
+            if pi[I_MHEAD] != 0:
+                dvec = np.zeros(3)
+                for r in range(3):
+                    dvec[r] = C0[0, r] * my_ + C0[1, r] * (-mx_)
+                nd = math.sqrt(dvec[0] ** 2 + dvec[1] ** 2 + dvec[2] ** 2)
+                if nd > 0:
+                    dvec = dvec / nd
+                yv = dvec[0] * tmp3[0] + dvec[1] * tmp3[1] + dvec[2] * tmp3[2]
+                nu[0] = dvec[0] * mag[i, 0] + dvec[1] * mag[i, 1] + dvec[2] * mag[i, 2] - yv
+                h6 = dvec[0] * H[0, 6] + dvec[1] * H[1, 6] + dvec[2] * H[2, 6]
+                h7 = dvec[0] * H[0, 7] + dvec[1] * H[1, 7] + dvec[2] * H[2, 7]
+                h8 = dvec[0] * H[0, 8] + dvec[1] * H[1, 8] + dvec[2] * H[2, 8]
+                H[:] = 0.0
+                H[0, 6] = h6
+                H[0, 7] = h7
+                H[0, 8] = h8
+                R[0, 0] = var
+                m_dim = 1
+            else:
+                for r in range(3):
+                    nu[r] = mag[i, r] - tmp3[r]
+                    R[r, r] = var
+                m_dim = 3
+            rc = _update(x, P, nu, H, R, m_dim, pf[F_MGATE], pf[F_GBMAX], pf[F_GSTEP])
+            if rc == 0:
+                counts[3] += 1
+                flags |= 4
+            elif rc == 1:
+                counts[6] += 1
+            else:
+                counts[5] += 1
+                flags |= 16
+            if rc != 1:
+                mag_rej = 0
+            else:
+                mag_rej += 1
+                if mag_rej >= pi[I_MREC]:
+                    mag_rej = 0
+                    mag_n = 0
+                    mag_sum[:] = 0.0
+                    counts[7] += 1
+    return n_out
+
+
+COUNT_NAMES = ("pos", "vel", "accel", "mag", "zero_rate", "gate_rejected", "nis_rejected", "mag_recaptures")
+
+
+def run_numba(inp: FilterInputs, params: FilterParams) -> KernelOutput:
+    """The fast path over prepared inputs (same outputs as :func:`filter.run.run_python`)."""
+    pf, pi, p0 = pack(params, inp.gravity, inp.gyro_rate_hz)
+    duration = float(inp.t_gyro[-1] - inp.t_gyro[0]) if len(inp.t_gyro) else 0.0
+    n_max = int(duration * params.output_hz) + 16
+    out_t = np.zeros(n_max, np.int64)
+    out_x = np.zeros((n_max, 22))
+    out_sig = np.zeros((n_max, 21))
+    out_flags = np.zeros(n_max, np.int64)
+    counts = np.zeros(len(COUNT_NAMES), np.int64)
+    n = _kernel(inp.kind, inp.index, inp.t_gyro, inp.t_gyro_ns, inp.gyro, inp.quasi_static, inp.t_accel,
+                inp.accel, inp.accel_saturated, inp.accel_level.astype(np.int64), inp.t_mag, inp.mag,
+                inp.qsmf_id, pf, pi, p0, out_t, out_x, out_sig, out_flags, counts)
+    if n < 0:
+        raise FilterError("gyro timestamps are not strictly increasing; read the log with repair=True")
+    return KernelOutput(out_t[:n].copy(), out_x[:n].copy(), out_sig[:n].copy(), out_flags[:n].copy(),
+                        {name: int(c) for name, c in zip(COUNT_NAMES, counts)})

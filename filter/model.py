@@ -1,0 +1,199 @@
+"""The EKF's pure math (readable numpy): INS mechanisation, error dynamics, process noise, measurement models.
+
+Frames and state layout: :mod:`filter.state`. Gravity ``g_n = [0, 0, -g]`` (ENU). Earth rate (15 deg/h) and
+transport rate are neglected: far below the noise of consumer gyros over a walk (METHOD.md section 2).
+
+Sensor models (METHOD.md eqs. 1–2, in the simulator's form): ``gyro = (1 + s_g) ⊙ ω_b + b_g + w_g`` and
+``accel = (1 + s_a) ⊙ f_b + b_a + w_a``; the mechanisation integrates the corrected measurements
+``ω̂ = (gyro − b̂_g) / (1 + ŝ_g)``, ``f̂ = (accel − b̂_a) / (1 + ŝ_a)``.
+
+Every measurement model returns ``(y_pred, H)`` with ``y ≈ y_pred + H @ dx`` for the true state
+``retract(x, dx)``; the innovation is ``y − y_pred``. Their Jacobians and the transition are checked by central
+differences in ``tests/test_filter_math.py``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from filter.params import FilterParams
+from filter.state import BA, BG, DBA, DBG, DR, DSA, DSG, DV, NE, PSI, SA, SG, V, P, Q
+from filter.so3 import dcm2quat as dcm_to_quat
+from filter.so3 import exp3 as exp_so3
+from filter.so3 import quat2dcm as quat_to_dcm
+from filter.so3 import skew3 as skew
+
+
+def gravity_n(g: float) -> np.ndarray:
+    """Gravity in n (ENU), m/s²: [0, 0, -g]."""
+    return np.array([0.0, 0.0, -g])
+
+
+def corrected_rate(x: np.ndarray, gyro_prev: np.ndarray, gyro: np.ndarray) -> np.ndarray:
+    """ω̂_b (3,) rad/s over a gyro interval: trapezoid of the two raw samples, bias and scale removed."""
+    return (0.5 * (gyro_prev + gyro) - x[BG]) / (1.0 + x[SG])
+
+
+def corrected_force(x: np.ndarray, accel: np.ndarray) -> np.ndarray:
+    """f̂_b (3,) m/s²: raw specific force with bias and scale removed."""
+    return (accel - x[BA]) / (1.0 + x[SA])
+
+
+def _decay(dt: float, tau: float) -> float:
+    return 1.0 if math.isinf(tau) else math.exp(-dt / tau)
+
+
+def mechanise(x: np.ndarray, gyro_prev: np.ndarray, gyro: np.ndarray, accel: np.ndarray, dt: float,
+              g: float, params: FilterParams) -> np.ndarray:
+    """One INS step over ``dt`` seconds: a new nominal state (22,).
+
+    Attitude ``C ← C exp(ω̂ dt)``; velocity with the specific force rotated by the mid-interval attitude;
+    trapezoidal position. Biases and scale factors follow their Gauss–Markov mean (decay ``exp(-dt/τ)``).
+    """
+    w = corrected_rate(x, gyro_prev, gyro)
+    f = corrected_force(x, accel)
+    C0 = quat_to_dcm(x[Q])
+    Cm = C0 @ exp_so3(w * (0.5 * dt))
+    C1 = C0 @ exp_so3(w * dt)
+    a_n = Cm @ f + gravity_n(g)
+    out = x.copy()
+    out[V] = x[V] + a_n * dt
+    out[P] = x[P] + 0.5 * (x[V] + out[V]) * dt
+    out[Q] = dcm_to_quat(C1)
+    out[BG] = x[BG] * _decay(dt, params.gyro_bias_tau_s)
+    out[BA] = x[BA] * _decay(dt, params.accel_bias_tau_s)
+    out[SG] = x[SG] * _decay(dt, params.gyro_scale_tau_s)
+    out[SA] = x[SA] * _decay(dt, params.accel_scale_tau_s)
+    return out
+
+
+def _inv_tau(tau: float) -> float:
+    return 0.0 if math.isinf(tau) else 1.0 / tau
+
+
+def error_dynamics(x: np.ndarray, gyro_prev: np.ndarray, gyro: np.ndarray, accel: np.ndarray, dt: float,
+                   params: FilterParams) -> np.ndarray:
+    """Continuous-time error dynamics F (21, 21) over one mechanisation step (METHOD.md eq. 4, ENU, no Earth rate).
+
+    Evaluated at the mid-interval attitude ``C_m`` the mechanisation uses:
+    ``δṙ = δv``; ``δv̇ = [f_n×] ψ − C_m D_a⁻¹ (δb_a + diag(f̂) δs_a)``; ``ψ̇ = C_m D_g⁻¹ (δb_g + diag(ω̂) δs_g)``;
+    ``δḃ = −δb / τ`` for each Gauss–Markov state. ``D = diag(1 + ŝ)``.
+    """
+    w = corrected_rate(x, gyro_prev, gyro)
+    f = corrected_force(x, accel)
+    Cm = quat_to_dcm(x[Q]) @ exp_so3(w * (0.5 * dt))
+    Ca = Cm / (1.0 + x[SA])[None, :]
+    Cg = Cm / (1.0 + x[SG])[None, :]
+    F = np.zeros((NE, NE))
+    F[DR, DV] = np.eye(3)
+    F[DV, PSI] = skew(Cm @ f)
+    F[DV, DBA] = -Ca
+    F[DV, DSA] = -Ca * f[None, :]
+    F[PSI, DBG] = Cg
+    F[PSI, DSG] = Cg * w[None, :]
+    F[DBG, DBG] = -_inv_tau(params.gyro_bias_tau_s) * np.eye(3)
+    F[DBA, DBA] = -_inv_tau(params.accel_bias_tau_s) * np.eye(3)
+    F[DSG, DSG] = -_inv_tau(params.gyro_scale_tau_s) * np.eye(3)
+    F[DSA, DSA] = -_inv_tau(params.accel_scale_tau_s) * np.eye(3)
+    return F
+
+
+def process_noise(dt: float, params: FilterParams) -> np.ndarray:
+    """Discrete process noise Qd (21, 21) for a propagation interval of ``dt`` seconds (diagonal)."""
+    q = np.zeros(NE)
+    q[DV] = params.accel_noise**2
+    q[PSI] = params.gyro_noise**2
+    q[DBG] = params.gyro_bias_drive**2
+    q[DBA] = params.accel_bias_drive**2
+    q[DSG] = params.gyro_scale_drive**2
+    q[DSA] = params.accel_scale_drive**2
+    return np.diag(q * dt)
+
+
+def propagate_covariance(Pm: np.ndarray, F_dt: np.ndarray, dt: float, params: FilterParams) -> np.ndarray:
+    """P ← Φ P Φᵀ + Qd with Φ = I + Σ F_k dt_k (``F_dt``, accumulated over the decimated steps); new (21, 21)."""
+    Phi = np.eye(NE) + F_dt
+    out = Phi @ Pm @ Phi.T + process_noise(dt, params)
+    return 0.5 * (out + out.T)
+
+
+def initial_covariance(params: FilterParams) -> np.ndarray:
+    """P0 (21, 21) diagonal from the parameters' initial sigmas (heading: ``heading_sigma0_rad`` on ψ_z)."""
+    s = np.zeros(NE)
+    s[DR] = params.pos_sigma0_m
+    s[DV] = params.vel_sigma0_m_s
+    s[PSI] = params.att_sigma0_rad
+    s[PSI.start + 2] = params.heading_sigma0_rad
+    s[DBG] = params.gyro_bias_sigma0
+    s[DBA] = params.accel_bias_sigma0
+    s[DSG] = params.gyro_scale_sigma0
+    s[DSA] = params.accel_scale_sigma0
+    return np.diag(s**2)
+
+
+# --- measurement models ------------------------------------------------------------------------------------
+
+def h_position(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pseudo-position (eq. 5): y = p_n (m); H = −I on δr."""
+    H = np.zeros((3, NE))
+    H[:, DR] = -np.eye(3)
+    return x[P].copy(), H
+
+
+def h_velocity(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pseudo-velocity: y = v_n (m/s); H = −I on δv."""
+    H = np.zeros((3, NE))
+    H[:, DV] = -np.eye(3)
+    return x[V].copy(), H
+
+
+def h_accel(x: np.ndarray, g: float) -> tuple[np.ndarray, np.ndarray]:
+    """Accelerometer, tightly coupled (eqs. 6–7): y = raw specific force (m/s², b) when unaccelerated.
+
+    ``y = (1 + s_a) ⊙ C_nbᵀ (−g_n) + b_a``; H on ψ: ``D_a C̃ᵀ [(−g_n)×]``, on δb_a: −I, on δs_a: −diag(C̃ᵀ(−g_n)).
+    """
+    C = quat_to_dcm(x[Q])
+    u = -gravity_n(g)
+    f0 = C.T @ u
+    y = (1.0 + x[SA]) * f0 + x[BA]
+    H = np.zeros((3, NE))
+    H[:, PSI] = (1.0 + x[SA])[:, None] * (C.T @ skew(u))
+    H[:, DBA] = -np.eye(3)
+    H[:, DSA] = -np.diag(f0)
+    return y, H
+
+
+def h_mag(x: np.ndarray, m_ref_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Magnetometer in a QSMF period (eqs. 9–10): y = C_nbᵀ m_ref_n (µT, b); H on ψ: ``C̃ᵀ [m_ref_n×]``."""
+    C = quat_to_dcm(x[Q])
+    H = np.zeros((3, NE))
+    H[:, PSI] = C.T @ skew(m_ref_n)
+    return C.T @ m_ref_n, H
+
+
+def mag_heading_direction(x: np.ndarray, m_ref_n: np.ndarray) -> np.ndarray:
+    """Unit direction D (3,) in b along which a heading error moves the field: ``C̃ᵀ (m_ref_n × e_up)``."""
+    C = quat_to_dcm(x[Q])
+    d = C.T @ np.array([m_ref_n[1], -m_ref_n[0], 0.0])
+    n = float(np.sqrt(d @ d))
+    return d / n if n > 0 else d
+
+
+def h_mag_heading(x: np.ndarray, m_ref_n: np.ndarray, D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Heading-only magnetometer model: the scalar ``y = Dᵀ m_b`` (µT) for a fixed unit direction ``D``
+    (:func:`mag_heading_direction` at the estimate), ``h = Dᵀ C_nbᵀ m_ref_n``; H on ψ: ``Dᵀ C̃ᵀ [m_ref_n×]``.
+
+    Only rotation about the vertical moves it to first order in ψ_z, so a tilt error in the captured reference
+    (or the current tilt) does not fight the accelerometer update.
+    """
+    y, H = h_mag(x, m_ref_n)
+    return np.array([D @ y]), (D @ H)[None, :]
+
+
+def h_zero_rate(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Quasi-static zero rate (eq. 11): y = raw gyro = b_g (rad/s, b) while ω_b = 0; H = −I on δb_g."""
+    H = np.zeros((3, NE))
+    H[:, DBG] = -np.eye(3)
+    return x[BG].copy(), H

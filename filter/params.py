@@ -1,0 +1,156 @@
+"""Parameters of the real-time EKF (one frozen dataclass, documented defaults and units)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Literal
+
+from filter.errors import FilterError
+
+DEG = math.pi / 180.0
+
+
+@dataclass(frozen=True)
+class FilterParams:
+    """Settings of :class:`filter.GyroCalibrationEKF` and :func:`filter.run` (SI units; angles in rad).
+
+    Sensor noise (white, continuous-time densities):
+
+    - ``gyro_noise``: gyro angle random walk, rad/s/√Hz (default 3e-4 ≈ 0.017 deg/s/√Hz, phone class).
+    - ``accel_noise``: accelerometer velocity random walk, m/s²/√Hz.
+    - ``mag_noise_uT``: magnetometer white noise per sample, µT (1-sigma).
+
+    First-order Gauss–Markov error states (METHOD.md eq. 3): ``*_tau_s`` correlation time (s; ``inf`` makes
+    it a random walk), ``*_drive`` the driving-noise density (unit/√s), ``*_sigma0`` the initial 1-sigma (P0).
+
+    - gyro bias b_g (rad/s): sigma0 5 deg/s (paper Table 1), drive 2e-5 rad/s/√s.
+    - accel bias b_a (m/s²): sigma0 60 mg, drive 1e-4 m/s²/√s.
+    - gyro / accel scale factors s_g, s_a (dimensionless): sigma0 3 % / 2 %, drive 1e-6/√s.
+    - every tau defaults to ``inf`` (the random-walk limit of the Gauss–Markov model): a phone's gyro bias has a
+      turn-on value of several deg/s, and a finite tau pulls the predicted estimate toward zero (with 3600 s,
+      about 0.7 % of the bias over a minute on a synthetic log). Give a finite tau for the paper's GM form.
+
+    Initial attitude uncertainty ``att_sigma0_rad`` (roll/pitch) and ``heading_sigma0_rad``; initial velocity
+    ``vel_sigma0_m_s``; position ``pos_sigma0_m``.
+
+    Updates (each can be switched off):
+
+    - pseudo-position (eq. 5) every ``pseudo_period_s``: the position change over that period is observed as
+      zero, with a 1-sigma tuned from the INS position change over the previous ``pseudo_tune_periods`` periods
+      times ``pseudo_sigma_factor``, clipped to [``pseudo_sigma_min_m``, ``pseudo_sigma_max_m``]; plus a
+      pseudo-velocity v_n = 0 with 1-sigma ``pseudo_vel_sigma_m_s`` (bounded walking speed).
+    - accelerometer (eqs. 6–8) at ``accel_update_hz`` on the mean specific force of the interval; the level
+      Δa = |‖f‖ − g| selects R: Δa < ``accel_t1`` → (``accel_sigma_static``)², T1 ≤ Δa < T2 → the attitude part
+      of P mapped to the measurement times ``accel_k`` plus ``accel_sigma_low``², Δa ≥ ``accel_t2`` → no update.
+      Saturated accelerometer samples within the interval suppress the update.
+    - magnetometer (eqs. 9–10) in causal QSMF periods at ``mag_update_hz``: the reference field in n is captured
+      from the first ``mag_capture_samples`` samples of each period; R = (``mag_noise_uT``² + ``mag_sigma_floor_uT``²);
+      an innovation whose NIS exceeds ``mag_gate_nis`` is rejected (disturbance; 10.83 = χ²₁ 99.9 %, use
+      16.27 with ``mag_mode='full'``). ``mag_mode='heading'`` (default) uses only the field component a heading
+      change moves (:func:`filter.model.h_mag_heading`): the reference is captured with the current tilt
+      error, and the full 3-D model (eq. 10, ``'full'``) would make that error fight the accelerometer
+      update and leak into the x/y bias. After ``mag_recapture_after`` consecutive NIS rejections the reference
+      is captured again (the field moved within the detected period, or the heading drifted).
+    - zero rate (eq. 11) in causal quasi-static periods: the mean gyro over ``zero_rate_samples`` samples observes
+      b_g with R = gyro white noise of the mean + ``zero_rate_floor``² (residual sway, rad/s).
+
+    Hard iron (``mag_hard_iron``): ``'auto'`` subtracts the device's own hard-iron estimate when the recording
+    carries it in ``meta.extra`` (``hard_iron_uT``; the tyrex reader puts the Android estimate there), else uses
+    the field as is; ``'none'`` never subtracts. A constant offset in b does not rotate with the device, so a
+    reference captured in n would turn it into a spurious attitude signal: leave it in only if it is small.
+
+    Sanity gate: a gyro-bias estimate is evaluated before it is fed back; an update that would put any axis
+    beyond ``gate_bias_max`` (rad/s) or move it by more than ``gate_step_sigma`` × its prior sigma is rejected
+    (counted in ``gate_rejected``). The zero-rate update is exempt from the step test (it observes the bias
+    directly and is what recovers a filter that drifted while walking).
+
+    ``cov_every``: the covariance is propagated every this many gyro samples (and before every update);
+    the mechanisation runs at every gyro sample. ``output_hz``: rate of the output Track (flags OR-ed over each
+    output interval). ``kernel``: ``'numba'`` (fast path) or ``'python'`` (the readable numpy reference).
+    ``gravity``: |g| in m/s² (``nan`` = estimated from the first second's mean specific force).
+    """
+
+    gyro_noise: float = 3e-4
+    accel_noise: float = 2e-3
+    mag_noise_uT: float = 0.5
+
+    gyro_bias_sigma0: float = 5.0 * DEG
+    gyro_bias_drive: float = 2e-5
+    gyro_bias_tau_s: float = math.inf
+    accel_bias_sigma0: float = 0.06 * 9.80665
+    accel_bias_drive: float = 1e-4
+    accel_bias_tau_s: float = math.inf
+    gyro_scale_sigma0: float = 0.03
+    gyro_scale_drive: float = 1e-6
+    gyro_scale_tau_s: float = math.inf
+    accel_scale_sigma0: float = 0.02
+    accel_scale_drive: float = 1e-6
+    accel_scale_tau_s: float = math.inf
+
+    att_sigma0_rad: float = 2.0 * DEG
+    heading_sigma0_rad: float = 10.0 * DEG
+    vel_sigma0_m_s: float = 1.0
+    pos_sigma0_m: float = 1.0
+
+    use_pseudo_position: bool = True
+    pseudo_period_s: float = 1.0
+    pseudo_tune_periods: int = 3
+    pseudo_sigma_factor: float = 1.0
+    pseudo_sigma_min_m: float = 0.05
+    pseudo_sigma_max_m: float = 5.0
+    pseudo_vel_sigma_m_s: float = 1.5
+
+    use_accel: bool = True
+    accel_update_hz: float = 10.0
+    accel_t1: float = 0.3
+    accel_t2: float = 3.0
+    accel_sigma_static: float = 0.2
+    accel_sigma_low: float = 1.0
+    accel_k: float = 1.0
+
+    use_mag: bool = True
+    mag_update_hz: float = 10.0
+    mag_capture_samples: int = 5
+    mag_sigma_floor_uT: float = 1.0
+    mag_gate_nis: float = 10.83
+    mag_mode: Literal["heading", "full"] = "heading"
+    mag_recapture_after: int = 10
+    mag_hard_iron: Literal["auto", "none"] = "auto"
+
+    use_zero_rate: bool = True
+    zero_rate_samples: int = 20
+    zero_rate_floor: float = 0.05 * DEG
+
+    gate_bias_max: float = 20.0 * DEG
+    gate_step_sigma: float = 6.0
+
+    cov_every: int = 4
+    output_hz: float = 10.0
+    kernel: Literal["numba", "python"] = "numba"
+    gravity: float = float("nan")
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, float) and f.name != "gravity" and (math.isnan(v) or v < 0):
+                raise FilterError(f"FilterParams.{f.name} = {v}: must be a non-negative number")
+        for name in ("pseudo_period_s", "accel_update_hz", "mag_update_hz", "output_hz"):
+            if not getattr(self, name) > 0 or math.isinf(getattr(self, name)):
+                raise FilterError(f"FilterParams.{name} = {getattr(self, name)}: must be a positive finite number")
+        for name in ("cov_every", "mag_capture_samples", "mag_recapture_after", "zero_rate_samples", "pseudo_tune_periods"):
+            if int(getattr(self, name)) < 1:
+                raise FilterError(f"FilterParams.{name} = {getattr(self, name)}: must be an integer >= 1")
+        if self.accel_t2 < self.accel_t1:
+            raise FilterError(f"FilterParams.accel_t2 = {self.accel_t2} < accel_t1 = {self.accel_t1}")
+        if self.pseudo_sigma_max_m < self.pseudo_sigma_min_m:
+            raise FilterError("FilterParams.pseudo_sigma_max_m must be >= pseudo_sigma_min_m")
+        if self.kernel not in ("numba", "python"):
+            raise FilterError(f"FilterParams.kernel = {self.kernel!r}: use 'numba' or 'python'")
+        if self.mag_mode not in ("heading", "full"):
+            raise FilterError(f"FilterParams.mag_mode = {self.mag_mode!r}: use 'heading' or 'full'")
+        if self.mag_hard_iron not in ("auto", "none"):
+            raise FilterError(f"FilterParams.mag_hard_iron = {self.mag_hard_iron!r}: use 'auto' or 'none'")
+        g = self.gravity
+        if not math.isnan(g) and not 9.0 < g < 10.5:
+            raise FilterError(f"FilterParams.gravity = {g} m/s^2 is implausible; use nan to estimate it")

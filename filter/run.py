@@ -1,0 +1,226 @@
+"""Run the EKF over a whole Recording: inputs (causal detectors, hard iron, time offsets), then a kernel."""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from filter.ekf import FLAG_GATE, GyroCalibrationEKF
+from filter.errors import FilterError
+from filter.params import FilterParams
+from filter.track import STATUS_NO_OUTPUT, STATUS_OK, Track, table_from_arrays
+from imu.recording import Recording
+
+KIND_GYRO, KIND_ACCEL, KIND_MAG = 0, 1, 2
+
+#: ``meta.extra`` key a reader uses for the device's own magnetometer hard-iron estimate (µT, b, (3,)).
+HARD_IRON_KEYS = ("hard_iron_uT", "mag_hard_iron_uT")
+
+
+@dataclass(frozen=True, eq=False)
+class Detections:
+    """Causal detector outputs the filter consumes: ``quasi_static`` (N_gyro,) bool, ``accel_level``
+    (N_accel,) int8 (:class:`imu.detect.AccelLevel`), ``qsmf_id`` (N_mag,) int64 (−1 outside a period)."""
+
+    quasi_static: np.ndarray
+    accel_level: np.ndarray
+    qsmf_id: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class FilterInputs:
+    """Everything a kernel needs, as flat arrays in time order (float seconds since ``t0_ns``).
+
+    ``kind``/``index`` (E,): the merged event sequence (0 gyro, 1 accel, 2 mag; ties gyro first) and the sample
+    index within its stream. Streams: ``gyro`` (N, 3) rad/s, ``accel`` (M, 3) m/s², ``mag`` (K, 3) µT with the
+    hard iron removed; their times ``t_*`` (s) and int ns ``t_gyro_ns``; flags as in :class:`Detections`.
+    """
+
+    t0_ns: int
+    kind: np.ndarray
+    index: np.ndarray
+    t_gyro: np.ndarray
+    t_gyro_ns: np.ndarray
+    gyro: np.ndarray
+    quasi_static: np.ndarray
+    t_accel: np.ndarray
+    t_accel_ns: np.ndarray
+    accel: np.ndarray
+    accel_saturated: np.ndarray
+    accel_level: np.ndarray
+    t_mag: np.ndarray
+    t_mag_ns: np.ndarray
+    mag: np.ndarray
+    qsmf_id: np.ndarray
+    gravity: float
+    gyro_rate_hz: float
+    notes: tuple[str, ...]
+
+
+def hard_iron(rec: Recording) -> np.ndarray | None:
+    """The device's own hard-iron estimate (3,) µT from ``rec.meta.extra`` when a reader put it there."""
+    for key in HARD_IRON_KEYS:
+        if key in rec.meta.extra:
+            h = np.asarray(rec.meta.extra[key], dtype=np.float64)
+            if h.ndim == 2 and h.shape[1] == 3:
+                h = np.median(h, axis=0)
+            if h.shape != (3,) or not np.all(np.isfinite(h)):
+                raise FilterError(f"{rec.meta.source}: meta.extra['{key}'] = {h!r} is not a 3-vector in µT; "
+                                  "set FilterParams(mag_hard_iron='none') to ignore it")
+            return h
+    return None
+
+
+def detect_all(rec: Recording, params: FilterParams, gravity: float) -> Detections:
+    """The causal detectors of :mod:`imu.detect` over the whole log (default detector settings)."""
+    from imu import detect
+
+    qs = np.asarray(detect.quasi_static_causal(rec, detect.QuasiStaticParams()), bool)
+    lp = detect.AccelLevelParams(t1_m_s2=params.accel_t1, t2_m_s2=params.accel_t2, gravity_m_s2=gravity)
+    lev = np.asarray(detect.accel_level(rec.accel.values, lp, rec.accel.rate_hz, rec.accel.saturated), np.int8)
+    if rec.mag is not None:
+        _, pid = detect.qsmf_causal(rec, detect.QsmfParams())
+        pid = np.asarray(pid, np.int64)
+    else:
+        pid = np.zeros(0, np.int64)
+    return Detections(qs, lev, pid)
+
+
+def prepare(rec: Recording, params: FilterParams = FilterParams(), detections: Detections | None = None
+            ) -> FilterInputs:
+    """Flat, time-ordered kernel inputs from a Recording (see :class:`FilterInputs`).
+
+    Magnetometer: the hard iron from ``meta.extra`` is subtracted (``params.mag_hard_iron='auto'``).
+    ``detections`` None → the causal detectors of :mod:`imu.detect` (:func:`detect_all`).
+    """
+    notes: list[str] = []
+    g = 9.80665 if math.isnan(params.gravity) else params.gravity
+    if detections is None:
+        detections = detect_all(rec, params, g)
+    t0 = rec.t0_ns
+    mag = np.zeros((0, 3))
+    t_mag_ns = np.zeros(0, np.int64)
+    if rec.mag is not None and params.use_mag:
+        mag = rec.mag.values.copy()
+        t_mag_ns = rec.mag.t_ns
+        h = hard_iron(rec) if params.mag_hard_iron == "auto" else None
+        if h is not None:
+            mag = mag - h
+            notes.append(f"magnetometer hard iron {np.round(h, 2).tolist()} uT removed (from meta.extra)")
+    elif rec.mag is None:
+        notes.append("no magnetometer: heading and the vertical bias rely on the other updates")
+    qs = np.asarray(detections.quasi_static, bool)
+    lev = np.asarray(detections.accel_level, np.int8)
+    pid = np.asarray(detections.qsmf_id, np.int64)
+    if not params.use_mag or rec.mag is None:
+        pid = np.zeros(0, np.int64)
+    for name, arr, n in (("quasi_static", qs, len(rec.gyro)), ("accel_level", lev, len(rec.accel)),
+                         ("qsmf_id", pid, len(mag))):
+        if arr.shape != (n,):
+            raise FilterError(f"Detections.{name} has shape {arr.shape}, expected ({n},) for {rec.meta.source}")
+    t_ns = np.concatenate([rec.gyro.t_ns, rec.accel.t_ns, t_mag_ns])
+    kind = np.concatenate([np.full(len(rec.gyro), KIND_GYRO), np.full(len(rec.accel), KIND_ACCEL),
+                           np.full(len(t_mag_ns), KIND_MAG)]).astype(np.int64)
+    index = np.concatenate([np.arange(len(rec.gyro)), np.arange(len(rec.accel)), np.arange(len(t_mag_ns))])
+    order = np.argsort(t_ns, kind="stable")
+    sat = rec.accel.saturated
+    return FilterInputs(
+        t0_ns=t0, kind=kind[order], index=index[order].astype(np.int64),
+        t_gyro=(rec.gyro.t_ns - t0) * 1e-9, t_gyro_ns=rec.gyro.t_ns, gyro=np.ascontiguousarray(rec.gyro.values),
+        quasi_static=qs,
+        t_accel=(rec.accel.t_ns - t0) * 1e-9, t_accel_ns=rec.accel.t_ns, accel=np.ascontiguousarray(rec.accel.values),
+        accel_saturated=np.zeros(len(rec.accel), bool) if sat is None else np.asarray(sat, bool),
+        accel_level=lev, t_mag=(t_mag_ns - t0) * 1e-9, t_mag_ns=t_mag_ns, mag=np.ascontiguousarray(mag), qsmf_id=pid,
+        gravity=g, gyro_rate_hz=float(rec.gyro.rate_hz), notes=tuple(notes),
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class KernelOutput:
+    """Output epochs of a kernel: ``t_ns`` (K,), ``x`` (K, 22), ``sig`` (K, 21), ``flags`` (K,), update
+    ``counts`` by kind."""
+
+    t_ns: np.ndarray
+    x: np.ndarray
+    sig: np.ndarray
+    flags: np.ndarray
+    counts: dict[str, int]
+
+
+def run_python(inp: FilterInputs, params: FilterParams) -> KernelOutput:
+    """The readable reference path: the streaming :class:`GyroCalibrationEKF` fed every event."""
+    ekf = GyroCalibrationEKF(params, inp.t0_ns, gravity=inp.gravity, gyro_rate_hz=inp.gyro_rate_hz)
+    period = 1.0 / params.output_hz
+    next_out = math.nan
+    ts, xs, ss, fs = [], [], [], []
+    for k, i in zip(inp.kind.tolist(), inp.index.tolist()):
+        if k == KIND_GYRO:
+            ekf.step_gyro(int(inp.t_gyro_ns[i]), inp.gyro[i], bool(inp.quasi_static[i]))
+            if ekf.initialised:
+                t = inp.t_gyro[i]
+                if math.isnan(next_out):
+                    next_out = t
+                if t >= next_out:
+                    snap = ekf.snapshot()
+                    ts.append(int(inp.t_gyro_ns[i]))
+                    xs.append(snap.x)
+                    ss.append(np.sqrt(np.diag(snap.P)))
+                    fs.append(snap.flags)
+                    while next_out <= t:
+                        next_out += period
+        elif k == KIND_ACCEL:
+            ekf.step_accel(int(inp.t_accel_ns[i]), inp.accel[i], int(inp.accel_level[i]),
+                           bool(inp.accel_saturated[i]))
+        else:
+            ekf.step_mag(int(inp.t_mag_ns[i]), inp.mag[i], int(inp.qsmf_id[i]))
+    if not ts:
+        return KernelOutput(np.zeros(0, np.int64), np.zeros((0, 22)), np.zeros((0, 21)), np.zeros(0, np.int64),
+                            dict(ekf.counts))
+    return KernelOutput(np.array(ts, np.int64), np.array(xs), np.array(ss), np.array(fs, np.int64),
+                        dict(ekf.counts))
+
+
+def run(rec: Recording, params: FilterParams = FilterParams(), detections: Detections | None = None) -> Track:
+    """The EKF over a whole log (``params.kernel``: 'numba' fast path or 'python' reference) -> :class:`Track`.
+
+    Causal throughout: every estimate depends only on samples up to its time (the detectors too).
+    """
+    t_start = time.perf_counter()
+    inp = prepare(rec, params, detections)
+    t_prep = time.perf_counter() - t_start
+    if params.kernel == "numba":
+        from filter.kernel import run_numba
+
+        out = run_numba(inp, params)
+    else:
+        out = run_python(inp, params)
+    elapsed = time.perf_counter() - t_start
+    table = table_from_arrays(out.t_ns, out.x, out.sig, out.flags)
+    n_samples = len(inp.kind)
+    diag = {
+        "updates": {k: v for k, v in out.counts.items()
+                    if k not in ("gate_rejected", "nis_rejected", "mag_recaptures")},
+        "mag_recaptures": out.counts.get("mag_recaptures", 0),
+        "gate_rejected": out.counts.get("gate_rejected", 0),
+        "nis_rejected": out.counts.get("nis_rejected", 0),
+        "gate_rejected_epochs": int(((out.flags & FLAG_GATE) != 0).sum()),
+        "samples": n_samples,
+        "kernel": params.kernel,
+        "elapsed_s": elapsed,
+        "prepare_s": t_prep,
+        "us_per_sample": 1e6 * (elapsed - t_prep) / max(n_samples, 1),
+        "gravity_m_s2": inp.gravity,
+        "notes": list(inp.notes),
+        "quasi_static_fraction": float(inp.quasi_static.mean()) if len(inp.quasi_static) else 0.0,
+        "qsmf_fraction": float((inp.qsmf_id >= 0).mean()) if len(inp.qsmf_id) else 0.0,
+    }
+    if len(table) == 0:
+        msg = (f"{rec.meta.source or 'recording'}: the log ({rec.duration_s:.2f} s) ended before the filter "
+               "started (needs about 1 s of gyro and accelerometer data)")
+        warnings.warn(msg, stacklevel=2)
+        return Track(table, STATUS_NO_OUTPUT, msg, diag)
+    return Track(table, STATUS_OK, "", diag)

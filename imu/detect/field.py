@@ -1,0 +1,192 @@
+"""Magnetic field vs gyro rotation: the body-frame model shared by the QSMF detector and the time-offset search.
+
+A field constant in the navigation frame, seen in the body frame through a constant hard-iron offset ``h`` (µT)
+and a gyro with bias ``b`` (rad/s), obeys
+
+    d(m − h)/dt = −(ω − b) × (m − h)    =>    dm/dt + ω × m = ω × h − m × b − (b × h)
+
+which is linear in ``x = (h, b, c = b × h)`` (the constraint on ``c`` is relaxed). :func:`fit_field_model`
+solves it by iteratively re-weighted least squares (Huber) so the periods where the field changes in ``n`` (the
+residual is then the field's own change) do not pull the fit. The gyro is integrated over each magnetometer
+central-difference interval so the rotation and the field difference cover the same time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from imu.errors import ImuError
+from imu.recording import Recording
+from imu.rotations import skew
+
+
+@dataclass(frozen=True)
+class FieldFit:
+    """Result of :func:`fit_field_model`.
+
+    ``hard_iron_uT`` (3,) constant offset in b; ``gyro_bias_rad_s`` (3,) the gyro bias the field rotation implies
+    (a by-product; good to a few tenths of a deg/s on a walk); ``residual_uT_s`` robust RMS of the residual
+    (µT/s); ``n_used`` samples used; ``cond`` condition number of the weighted normal matrix (large: poorly
+    excited, e.g. little rotation); ``mag_offset_ns`` the magnetometer time offset the fit was evaluated at.
+    """
+
+    hard_iron_uT: np.ndarray
+    gyro_bias_rad_s: np.ndarray
+    residual_uT_s: float
+    n_used: int
+    cond: float
+    mag_offset_ns: int = 0
+
+
+def block_indices(k: int, max_samples: int, block: int = 500) -> np.ndarray | None:
+    """Indices of up to ``max_samples`` of ``k`` samples as evenly spaced blocks of ``block`` consecutive ones
+    (None: use all). Keeps long logs cheap while every block still sees local rotation."""
+    if k <= max_samples:
+        return None
+    nb = max(1, max_samples // block)
+    starts = np.linspace(0, k - block, nb).astype(np.int64)
+    return (starts[:, None] + np.arange(block)[None, :]).ravel()
+
+
+def gyro_angle_integral(rec: Recording) -> tuple[np.ndarray, np.ndarray]:
+    """Cumulative integral of the gyro (trapezoid) at gyro times: (t_ns (N,), theta (N, 3) rad)."""
+    t = rec.gyro.t_ns
+    w = rec.gyro.values
+    ts = (t - t[0]) * 1e-9
+    dth = 0.5 * (w[1:] + w[:-1]) * np.diff(ts)[:, None]
+    return t, np.vstack([np.zeros((1, 3)), np.cumsum(dth, axis=0)])
+
+
+def _mag_pairs(rec: Recording, mag_offset_ns: int, theta: tuple[np.ndarray, np.ndarray] | None = None,
+               max_dt_s: float = 0.2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Central differences of the field and the mean gyro over the same interval: (m (K,3), dm/dt, ω)."""
+    if rec.mag is None:
+        raise ImuError(f"{rec.meta.source or 'recording'}: no magnetometer stream")
+    tg, th = theta if theta is not None else gyro_angle_integral(rec)
+    tm = rec.mag.t_ns.astype(np.int64) + int(mag_offset_ns)
+    m = rec.mag.values
+    if len(tm) < 3:
+        raise ImuError(f"{rec.mag.source or 'mag'}: fewer than 3 magnetometer samples")
+    t_lo, t_hi = tm[:-2], tm[2:]
+    dt = (t_hi - t_lo) * 1e-9
+    ok = (t_lo >= tg[0]) & (t_hi <= tg[-1]) & (dt > 0) & (dt < max_dt_s)
+    rel = (tg - tg[0]).astype(np.float64)
+    a = np.column_stack([np.interp((t_lo - tg[0]).astype(np.float64), rel, th[:, j]) for j in range(3)])
+    b = np.column_stack([np.interp((t_hi - tg[0]).astype(np.float64), rel, th[:, j]) for j in range(3)])
+    w = (b - a) / dt[:, None]
+    dm = (m[2:] - m[:-2]) / dt[:, None]
+    return m[1:-1][ok], dm[ok], w[ok]
+
+
+def _design(m: np.ndarray, w: np.ndarray) -> np.ndarray:
+    k = m.shape[0]
+    A = np.zeros((k, 3, 9))
+    A[:, :, 0:3] = skew(w)
+    A[:, :, 3:6] = -skew(m)
+    A[:, :, 6:9] = -np.eye(3)
+    return A
+
+
+def _solve_irls(m: np.ndarray, dm: np.ndarray, w: np.ndarray, iters: int = 6,
+                ridge: float = 1e-9) -> tuple[np.ndarray, np.ndarray, float]:
+    """Huber IRLS of y = A x; returns (x (9,), per-sample residual norm (K,), cond)."""
+    A = _design(m, w)
+    y = dm + np.cross(w, m)
+    wt = np.ones(m.shape[0])
+    x = np.zeros(9)
+    cond = np.inf
+    for _ in range(iters):
+        Aw = A * np.sqrt(wt)[:, None, None]
+        yw = y * np.sqrt(wt)[:, None]
+        N = np.einsum("kij,kil->jl", Aw, Aw)
+        rhs = np.einsum("kij,ki->j", Aw, yw)
+        scale = np.trace(N) / 9.0
+        N = N + ridge * scale * np.eye(9)
+        cond = float(np.linalg.cond(N))
+        x = np.linalg.solve(N, rhs)
+        r = np.linalg.norm(y - np.einsum("kij,j->ki", A, x), axis=1)
+        s = 1.4826 * np.median(r) + 1e-12
+        c = 1.5 * s
+        wt = np.where(r <= c, 1.0, c / np.maximum(r, 1e-300))
+    return x, r, cond
+
+
+def fit_field_model(rec: Recording, mag_offset_ns: int = 0, max_samples: int = 30_000) -> FieldFit:
+    """Fit hard-iron and gyro bias to the field-rotation model (module docstring) with the magnetometer shifted
+    by ``mag_offset_ns`` (added to its timestamps); at most ``max_samples`` magnetometer intervals are used
+    (evenly spaced blocks). Raises :class:`ImuError` without a magnetometer."""
+    m, dm, w = _mag_pairs(rec, mag_offset_ns)
+    if m.shape[0] < 20:
+        raise ImuError(f"{rec.meta.source or 'recording'}: only {m.shape[0]} usable magnetometer intervals "
+                       "overlap the gyro; cannot fit the field model")
+    sel = block_indices(m.shape[0], max_samples)
+    if sel is not None:
+        m, dm, w = m[sel], dm[sel], w[sel]
+    x, r, cond = _solve_irls(m, dm, w)
+    return FieldFit(hard_iron_uT=x[0:3].copy(), gyro_bias_rad_s=x[3:6].copy(),
+                    residual_uT_s=float(1.4826 * np.median(r)), n_used=int(m.shape[0]), cond=cond,
+                    mag_offset_ns=int(mag_offset_ns))
+
+
+# --- attitude by gyro integration -----------------------------------------------------------------------------
+
+@numba.njit(cache=True)
+def _integrate_quat(w, dt):  # pragma: no cover - numba
+    """q_0k (N, 4) [w,x,y,z]: body attitude at sample k relative to sample 0, gyro w (N,3) rad/s, dt (N-1,) s
+    (zero-order hold on the mean of consecutive samples)."""
+    n = w.shape[0]
+    q = np.empty((n, 4))
+    q[0, 0] = 1.0
+    q[0, 1] = 0.0
+    q[0, 2] = 0.0
+    q[0, 3] = 0.0
+    for k in range(1, n):
+        wx = 0.5 * (w[k, 0] + w[k - 1, 0]) * dt[k - 1]
+        wy = 0.5 * (w[k, 1] + w[k - 1, 1]) * dt[k - 1]
+        wz = 0.5 * (w[k, 2] + w[k - 1, 2]) * dt[k - 1]
+        th = np.sqrt(wx * wx + wy * wy + wz * wz)
+        if th > 1e-12:
+            s = np.sin(0.5 * th) / th
+            c = np.cos(0.5 * th)
+        else:
+            s = 0.5
+            c = 1.0
+        dw, dx, dy, dz = c, wx * s, wy * s, wz * s
+        aw, ax, ay, az = q[k - 1, 0], q[k - 1, 1], q[k - 1, 2], q[k - 1, 3]
+        rw = aw * dw - ax * dx - ay * dy - az * dz
+        rx = aw * dx + ax * dw + ay * dz - az * dy
+        ry = aw * dy - ax * dz + ay * dw + az * dx
+        rz = aw * dz + ax * dy - ay * dx + az * dw
+        nn = np.sqrt(rw * rw + rx * rx + ry * ry + rz * rz)
+        q[k, 0] = rw / nn
+        q[k, 1] = rx / nn
+        q[k, 2] = ry / nn
+        q[k, 3] = rz / nn
+    return q
+
+
+def integrate_gyro(t_ns: np.ndarray, gyro_rad_s: np.ndarray, bias_rad_s: np.ndarray | None = None) -> np.ndarray:
+    """Attitude relative to the first sample, q_0k (N, 4) [w,x,y,z], from the gyro minus ``bias_rad_s``."""
+    w = np.ascontiguousarray(gyro_rad_s, dtype=np.float64)
+    if bias_rad_s is not None:
+        w = w - np.asarray(bias_rad_s, dtype=np.float64)[None, :]
+    dt = np.diff(np.asarray(t_ns, dtype=np.int64)) * 1e-9
+    return _integrate_quat(w, np.ascontiguousarray(dt))
+
+
+def interp_quat(t_src: np.ndarray, q: np.ndarray, t_query: np.ndarray) -> np.ndarray:
+    """Normalised linear interpolation of unit quaternions (consecutive, same hemisphere) at ``t_query``."""
+    rel = (np.asarray(t_src, np.int64) - int(t_src[0])).astype(np.float64)
+    tq = (np.asarray(t_query, np.int64) - int(t_src[0])).astype(np.float64)
+    qq = np.column_stack([np.interp(tq, rel, q[:, j]) for j in range(4)])
+    return qq / np.linalg.norm(qq, axis=1, keepdims=True)
+
+
+def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """R(q) @ v for quaternions (K, 4) [w,x,y,z] and vectors (K, 3)."""
+    qv = q[:, 1:]
+    t = 2.0 * np.cross(qv, v)
+    return v + q[:, :1] * t + np.cross(qv, t)

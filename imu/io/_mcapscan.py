@@ -1,0 +1,319 @@
+"""A sequential, fault-tolerant MCAP scanner that hands messages to a sink in bulk (numpy rows per chunk).
+
+Why not ``mcap.reader``: it builds one Python object per message (slow for an hour of 200 Hz IMU) and it
+gives up on a truncated file. This scanner walks the top-level records from the start, decompresses each
+chunk, uses the chunk's MessageIndex records (when present) to gather every channel's messages as an
+``(N, L)`` uint8 array in one fancy-index, and walks in Python only the bytes no index covers (Schema and
+Channel records, unindexed messages). A file cut short ends the scan at the last complete record; a chunk
+that fails to decompress or whose CRC does not match is skipped (both reported, see :class:`ScanResult`).
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from imu.errors import ImuError
+
+MAGIC = b"\x89MCAP0\r\n"
+OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_MESSAGE_INDEX = 1, 2, 3, 4, 5, 6, 7
+OP_METADATA, OP_DATA_END = 0x0C, 0x0F
+_MSG_HEAD = 2 + 4 + 8 + 8  # channel_id, sequence, log_time, publish_time
+_U64 = struct.Struct("<Q")
+_U32 = struct.Struct("<I")
+_U16 = struct.Struct("<H")
+
+
+@dataclass(frozen=True)
+class SchemaRec:
+    id: int
+    name: str
+    encoding: str
+    data: bytes
+
+
+@dataclass(frozen=True)
+class ChannelRec:
+    id: int
+    schema_id: int
+    topic: str
+    message_encoding: str
+
+
+class Sink(Protocol):
+    """Receives messages: equal-size batches from indexed chunks, single blobs otherwise."""
+
+    def on_rows(self, channel: ChannelRec, log_time: np.ndarray, rows: np.ndarray) -> None: ...
+
+    def on_blob(self, channel: ChannelRec, log_time: int, data: bytes) -> None: ...
+
+
+@dataclass
+class ScanResult:
+    """What the scan found besides the messages.
+
+    ``truncated``: '' for a complete file, else where and how it ended. ``skipped``: one line per corrupt
+    chunk skipped (time range, reason). ``counts``: messages per channel id. ``last_complete_ns``: the
+    largest message log time read.
+    """
+
+    schemas: dict[int, SchemaRec] = field(default_factory=dict)
+    channels: dict[int, ChannelRec] = field(default_factory=dict)
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    counts: dict[int, int] = field(default_factory=dict)
+    truncated: str = ""
+    skipped: list[str] = field(default_factory=list)
+    last_complete_ns: int = -1
+
+
+def _string(buf: memoryview, off: int) -> tuple[str, int]:
+    (n,) = _U32.unpack_from(buf, off)
+    end = off + 4 + n
+    if end > len(buf):
+        raise ValueError("string runs past the record")
+    return bytes(buf[off + 4 : end]).decode("utf-8", "replace"), end
+
+
+def _map(buf: memoryview, off: int) -> tuple[dict[str, str], int]:
+    (n,) = _U32.unpack_from(buf, off)
+    end = off + 4 + n
+    pos = off + 4
+    out: dict[str, str] = {}
+    while pos < end:
+        k, pos = _string(buf, pos)
+        v, pos = _string(buf, pos)
+        out[k] = v
+    return out, end
+
+
+def _decompress(compression: str, data: memoryview, size: int) -> bytes:
+    if compression == "":
+        return bytes(data)
+    if compression == "zstd":
+        import zstandard
+
+        return zstandard.ZstdDecompressor().decompress(bytes(data), max_output_size=size)
+    if compression == "lz4":
+        import lz4.frame
+
+        return bytes(lz4.frame.decompress(bytes(data)))
+    raise ValueError(f"unsupported chunk compression '{compression}'")
+
+
+class _Scanner:
+    def __init__(self, path: Path, sink: Sink, wants: Callable[[ChannelRec], bool]) -> None:
+        self.path = path
+        self.sink = sink
+        self.wants = wants
+        self.res = ScanResult()
+
+    # --- records --------------------------------------------------------------------------------------
+    def _record(self, op: int, body: memoryview) -> None:
+        res = self.res
+        if op == OP_SCHEMA:
+            (sid,) = _U16.unpack_from(body, 0)
+            name, p = _string(body, 2)
+            enc, p = _string(body, p)
+            (n,) = _U32.unpack_from(body, p)
+            res.schemas[sid] = SchemaRec(sid, name, enc, bytes(body[p + 4 : p + 4 + n]))
+        elif op == OP_CHANNEL:
+            cid, sid = struct.unpack_from("<HH", body, 0)
+            topic, p = _string(body, 4)
+            enc, p = _string(body, p)
+            res.channels.setdefault(cid, ChannelRec(cid, sid, topic, enc))
+            res.counts.setdefault(cid, 0)
+        elif op == OP_MESSAGE:
+            (cid,) = _U16.unpack_from(body, 0)
+            (lt,) = _U64.unpack_from(body, 6)
+            ch = res.channels.get(cid)
+            if ch is None:
+                raise ValueError(f"message on unknown channel id {cid}")
+            res.counts[cid] = res.counts.get(cid, 0) + 1
+            res.last_complete_ns = max(res.last_complete_ns, lt)
+            if self.wants(ch):
+                self.sink.on_blob(ch, lt, bytes(body[_MSG_HEAD:]))
+        elif op == OP_METADATA:
+            name, p = _string(body, 0)
+            md, _ = _map(body, p)
+            res.metadata[name] = md
+
+    def _walk(self, buf: memoryview, start: int, end: int) -> None:
+        """Python walk over records in ``buf[start:end]`` (inside a chunk)."""
+        pos = start
+        while pos < end:
+            if pos + 9 > end:
+                raise ValueError(f"record header cut at chunk byte {pos}")
+            op = buf[pos]
+            (n,) = _U64.unpack_from(buf, pos + 1)
+            if pos + 9 + n > end:
+                raise ValueError(f"record at chunk byte {pos} (opcode {op}, length {n}) runs past its region")
+            self._record(op, buf[pos + 9 : pos + 9 + n])
+            pos += 9 + n
+
+    def _chunk(self, data: bytes, index: list[tuple[int, np.ndarray]]) -> None:
+        arr = np.frombuffer(data, np.uint8)
+        size = arr.shape[0]
+        buf = memoryview(data)
+        if not index:
+            self._walk(buf, 0, size)
+            return
+        pieces = []
+        for cid, ent in index:
+            if ent.shape[0]:
+                off = ent["o"].astype(np.int64)
+                if off.max() + 9 > size:
+                    raise ValueError("message index points past the chunk")
+                pieces.append((cid, ent["t"].astype(np.int64), off))
+        if not pieces:
+            self._walk(buf, 0, size)
+            return
+        all_off = np.concatenate([p[2] for p in pieces])
+        if all_off.max() + 9 > size:
+            raise ValueError("message index points past the chunk")
+        windows = np.lib.stride_tricks.sliding_window_view
+        lens = windows(arr, 8)[all_off + 1].view("<u8")[:, 0].astype(np.int64)
+        ends = all_off + 9 + lens
+        if (arr[all_off] != OP_MESSAGE).any() or ends.max() > size:
+            raise ValueError("message index does not match the chunk's records")
+        order = np.argsort(all_off, kind="stable")
+        so, se = all_off[order], ends[order]
+        # walk the bytes no index covers first (Schema/Channel records, unindexed messages)
+        starts = np.concatenate([[0], se])
+        stops = np.concatenate([so, [size]])
+        for a, b in zip(starts.tolist(), stops.tolist()):
+            if b > a:
+                self._walk(buf, a, b)
+        k = 0
+        for cid, lt, off in pieces:
+            n = off.shape[0]
+            ln = lens[k : k + n] - _MSG_HEAD
+            k += n
+            ch = self.res.channels.get(cid)
+            if ch is None:
+                raise ValueError(f"indexed messages on unknown channel id {cid}")
+            self.res.counts[cid] = self.res.counts.get(cid, 0) + n
+            self.res.last_complete_ns = max(self.res.last_complete_ns, int(lt.max()))
+            if not self.wants(ch):
+                continue
+            ds = off + 9 + _MSG_HEAD
+            first = int(ln[0])
+            groups = [first] if (ln == first).all() else np.unique(ln).tolist()
+            for L in groups:
+                sel = ln == L
+                if L == 0:
+                    rows = np.zeros((int(sel.sum()), 0), np.uint8)
+                else:
+                    rows = windows(arr, L)[ds[sel]]
+                self.sink.on_rows(ch, lt[sel], rows)
+
+    # --- top level ------------------------------------------------------------------------------------
+    def run(self, repair: bool) -> ScanResult:
+        res = self.res
+        try:
+            data = Path(self.path).read_bytes()
+        except OSError as err:
+            raise ImuError(f"{self.path}: cannot read: {err}") from err
+        size = len(data)
+        if size < len(MAGIC):
+            raise ImuError(f"{self.path}: not an MCAP file ({size} bytes, too short for the MCAP magic)")
+        self._run(memoryview(data), size, repair)
+        return res
+
+    def _run(self, buf: memoryview, size: int, repair: bool) -> None:
+        res = self.res
+        if bytes(buf[:8]) != MAGIC:
+            raise ImuError(f"{self.path}: not an MCAP file (first bytes {bytes(buf[:8])!r}, expected the MCAP "
+                           "magic); see imu.io.read for the supported formats")
+        pos = 8
+        pending: tuple[int, int, int, bytes | None, str] | None = None  # (pos, start, end, data, error)
+        index: list[tuple[int, np.ndarray]] = []
+        ended = False
+        try:
+            while pos < size:
+                if pos + 9 > size:
+                    res.truncated = f"the file ends inside a record header at byte {pos} of {size}"
+                    break
+                op = buf[pos]
+                (n,) = _U64.unpack_from(buf, pos + 1)
+                if pos + 9 + n > size:
+                    res.truncated = (f"the record at byte {pos} (opcode 0x{op:02x}, declared length {n}) runs past "
+                                     f"the end of the file ({size} bytes)")
+                    break
+                body = buf[pos + 9 : pos + 9 + n]
+                if op == OP_MESSAGE_INDEX and pending is not None:
+                    (cid,) = _U16.unpack_from(body, 0)
+                    (nb,) = _U32.unpack_from(body, 2)
+                    ent = np.frombuffer(bytes(body[6 : 6 + nb]), dtype=[("t", "<u8"), ("o", "<u8")])
+                    index.append((cid, ent))
+                else:
+                    if pending is not None:
+                        self._finish_chunk(pending, index, repair)
+                        pending, index = None, []
+                    if op == OP_CHUNK:
+                        pending = self._open_chunk(pos, body)
+                    elif op in (OP_DATA_END, OP_FOOTER):
+                        ended = True
+                        break
+                    else:
+                        try:
+                            self._record(op, body)
+                        except (ValueError, struct.error, UnicodeDecodeError) as err:
+                            raise ImuError(f"{self.path}: corrupt record at byte {pos} (opcode 0x{op:02x}): {err}"
+                                           ) from err
+                pos += 9 + n
+            if pending is not None:
+                self._finish_chunk(pending, index, repair)
+        except struct.error as err:
+            raise ImuError(f"{self.path}: corrupt MCAP near byte {pos}: {err}") from err
+        if not ended and not res.truncated:
+            res.truncated = f"the file ends at byte {size} without the MCAP data-end/footer records"
+
+    def _open_chunk(self, pos: int, body: memoryview) -> tuple[int, int, int, bytes | None, str]:
+        try:
+            t0, t1, usize = struct.unpack_from("<QQQ", body, 0)
+            (crc,) = _U32.unpack_from(body, 24)
+            comp, p = _string(body, 28)
+            (nrec,) = _U64.unpack_from(body, p)
+            raw = body[p + 8 : p + 8 + nrec]
+            if len(raw) != nrec:
+                raise ValueError("chunk records run past the record")
+            data = _decompress(comp, raw, usize)
+            if len(data) != usize:
+                raise ValueError(f"decompressed {len(data)} bytes, header says {usize}")
+            if crc and zlib.crc32(data) != crc:
+                raise ValueError("CRC mismatch")
+        except Exception as err:  # any decompression/parse failure = a corrupt chunk
+            t0 = locals().get("t0", 0)
+            t1 = locals().get("t1", 0)
+            return pos, int(t0), int(t1), None, f"{type(err).__name__}: {err}"
+        return pos, int(t0), int(t1), data, ""
+
+    def _finish_chunk(self, pending: tuple[int, int, int, bytes | None, str],
+                      index: list[tuple[int, np.ndarray]], repair: bool) -> None:
+        pos, t0, t1, data, err = pending
+        if data is not None:
+            try:
+                self._chunk(data, index)
+                return
+            except (ValueError, struct.error, IndexError) as e:
+                err = f"{type(e).__name__}: {e}"
+        where = (f"{self.path}: corrupt chunk at byte {pos} (messages {t0 * 1e-9:.3f}–{t1 * 1e-9:.3f} s log time): "
+                 f"{err}")
+        if not repair:
+            raise ImuError(where + "; read with repair=True to skip it (with a warning)")
+        self.res.skipped.append(where)
+
+
+def scan(path: str | Path, sink: Sink, wants: Callable[[ChannelRec], bool], repair: bool = True) -> ScanResult:
+    """Scan an MCAP file, feeding the messages of channels ``wants`` accepts to ``sink``.
+
+    Raises :class:`ImuError` for a file that is not an MCAP, a corrupt top-level record, or (with
+    ``repair=False``) a corrupt chunk. Truncation is reported in the result, not raised.
+    """
+    return _Scanner(Path(path), sink, wants).run(repair)

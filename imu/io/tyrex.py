@@ -1,0 +1,302 @@
+"""The tyrex "attitude estimation with smartphones" benchmark (Nexus 5 walks with Qualisys ground truth).
+
+A sequence folder ``android/<seq>/`` holds space-separated ``*.txt(.gz)`` streams (column 1 = seconds since
+the recording started): ``gyroscope`` = ``TYPE_GYROSCOPE_UNCALIBRATED`` (rad/s; columns 5–7 = Android's own
+drift estimate -> ``Recording.device_bias``), ``accelerometer`` (m/s², gravity included), ``magnetometer``
+= ``TYPE_MAGNETIC_FIELD_UNCALIBRATED`` (µT, kept *uncalibrated*: the Nexus 5 raw z offset is ~400 µT; the OS
+hard-iron estimate, columns 5–7, goes to ``meta.extra['mag_hard_iron_uT']``), ``record.properties``
+(device) and ``timeAlignment.txt`` (``t_mocap = t_phone + offset``, seconds).
+
+Truth (from ``../../qualisys/<seq>.mat.gz`` when present): the mocap attitude R (body -> lab; the mocap body
+frame is the phone's sensor frame, the lab is ≈ ENU with y toward magnetic north) as ``truth.attitude``
+(q_nb) on the phone clock, the mocap position (m), and the **mocap-derived gyro bias** (method of the
+dataset's PROVENANCE.md, :func:`mocap_bias`) as ``truth.gyro_bias``, a constant stream at the gyro times.
+The file's clock offset is refined against the gyro (grid ±0.3 s, 2 ms steps, robust L1 residual after the
+per-axis median) before anything uses it.
+
+Licence: CeCILL 2.1 — the data stays a test fixture (never copied into the package or ``data/``).
+"""
+
+from __future__ import annotations
+
+import functools
+import gzip
+import io
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from imu.errors import ImuError
+from imu.io._clean import check_units as _check_units
+from imu.io._clean import make_stream
+from imu.recording import Metadata, Recording, Stream, Truth
+from imu.rotations import dcm_to_quat, log_so3
+
+MOCAP_HZ = 60.0
+MAX_RATE_RAD_S = 15.0
+#: Manually marked bad mocap windows (mocap-clock seconds, from the benchmark code).
+BAD_WINDOWS: dict[str, list[tuple[float, float]]] = {
+    "Thibaud_Nexus5_NoDist_Swinging": [(36.8, 37.2)],
+    "Thibaud_Nexus5_Dist_Swinging": [(105.45, 105.5)],
+}
+CARRY_MODES = {"Texting": "handheld", "AR": "handheld", "Phoning": "phoning", "FrontPocket": "pocket",
+               "BackPocket": "pocket", "Swinging": "dangling", "RunningHand": "handheld",
+               "RunningPocket": "pocket"}
+#: Known full-scale ranges by model: (gyro rad/s, accel m/s²). Nexus 5 (MPU-6515): ±2000 deg/s, ±2 g.
+DEVICE_RANGES = {"Nexus 5": (2000.0 * math.pi / 180.0, 2.0 * 9.80665)}
+REFINE_HALF_WIDTH_S = 0.3
+REFINE_STEP_S = 0.002
+
+
+def _stream_file(seq: Path, name: str) -> Path | None:
+    for cand in (seq / f"{name}.txt.gz", seq / f"{name}.txt"):
+        if cand.is_file():
+            return cand
+    return None
+
+
+def _load(seq: Path, name: str, ncols: int, required: bool = True) -> np.ndarray | None:
+    f = _stream_file(seq, name)
+    if f is None:
+        if required:
+            raise ImuError(f"{seq}: no {name}.txt(.gz) — not a tyrex sequence folder")
+        return None
+    try:
+        a = np.loadtxt(f, ndmin=2)
+    except (ValueError, OSError, EOFError) as err:
+        raise ImuError(f"{f}: cannot parse as space-separated numbers: {err}") from err
+    if a.shape[0] == 0:
+        raise ImuError(f"{f}: stream is empty (no samples)")
+    if a.shape[1] < ncols:
+        raise ImuError(f"{f}: expected {ncols} columns, found {a.shape[1]}")
+    return a
+
+
+def _t_ns(t_s: np.ndarray) -> np.ndarray:
+    return np.rint(np.asarray(t_s) * 1e9).astype(np.int64)
+
+
+def _properties(seq: Path) -> dict[str, str]:
+    out: dict[str, str] = {}
+    f = seq / "record.properties"
+    if f.is_file():
+        for line in f.read_text(errors="replace").splitlines():
+            if "=" in line:
+                k, v = line.split("=", 1)
+                out[k.strip()] = v.strip()
+    return out
+
+
+def _qualisys_file(seq: Path) -> Path | None:
+    q = seq.parent.parent / "qualisys"
+    for cand in (q / f"{seq.name}.mat.gz", q / f"{seq.name}.mat"):
+        if cand.is_file():
+            return cand
+    return None
+
+
+@dataclass(frozen=True, eq=False)
+class MocapTruth:
+    """Mocap ground truth of one sequence, on the phone clock.
+
+    ``t_ns`` (M,) phone-clock frame times of valid frames; ``R_nb`` (M, 3, 3) body -> lab; ``p_n_m`` (M, 3);
+    ``offset_file_s`` / ``offset_s`` (refined) with ``t_mocap = t_phone + offset``; ``bias_rad_s`` (3,) and
+    ``half_spread_rad_s`` (3,) per PROVENANCE; ``n_intervals`` used for the bias.
+    """
+
+    t_ns: np.ndarray
+    R_nb: np.ndarray
+    p_n_m: np.ndarray
+    offset_file_s: float
+    offset_s: float
+    bias_rad_s: np.ndarray
+    half_spread_rad_s: np.ndarray
+    n_intervals: int
+
+
+def _load_mat(f: Path, seq_name: str) -> tuple[np.ndarray, np.ndarray]:
+    import scipy.io as sio
+
+    try:
+        raw = gzip.open(f).read() if f.suffix == ".gz" else f.read_bytes()
+        m = sio.loadmat(io.BytesIO(raw), squeeze_me=True, struct_as_record=False)
+    except (OSError, ValueError, EOFError) as err:
+        raise ImuError(f"{f}: cannot read the Qualisys .mat: {err}") from err
+    keys = [k for k in m if not k.startswith("__")]
+    key = seq_name if seq_name in m else (keys[0] if len(keys) == 1 else None)
+    if key is None:
+        raise ImuError(f"{f}: no variable named {seq_name!r} (found {keys})")
+    rb = m[key].RigidBodies
+    rot = np.asarray(rb.Rotations, dtype=np.float64)
+    pos = np.asarray(rb.Positions, dtype=np.float64)
+    if rot.ndim == 3:  # several rigid bodies: the first one
+        rot, pos = rot[0], pos[0]
+    R = rot.T.reshape(-1, 3, 3).transpose(0, 2, 1)  # MATLAB column-major reshape of each 9-vector
+    return R, pos.T * 1e-3
+
+
+def _interval_rates(R: np.ndarray, seq_name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(k (K,), t_mid_mocap_s (K,), ω_b (K, 3)) of usable mocap intervals [k, k+1]."""
+    ok = np.isfinite(R).all(axis=(1, 2))
+    good = ok[:-1] & ok[1:]
+    k = np.flatnonzero(good)
+    w = log_so3(np.einsum("kji,kjl->kil", R[k], R[k + 1])) * MOCAP_HZ
+    t0, t1 = k / MOCAP_HZ, (k + 1) / MOCAP_HZ
+    keep = np.linalg.norm(w, axis=1) <= MAX_RATE_RAD_S
+    for a, b in BAD_WINDOWS.get(seq_name, []):
+        keep &= (t1 <= a) | (t0 >= b)
+    return k[keep], ((k + 0.5) / MOCAP_HZ)[keep], w[keep]
+
+
+def _refine_offset(t_g_s: np.ndarray, gyro: np.ndarray, t_mid: np.ndarray, w: np.ndarray, off0: float) -> float:
+    best, best_cost = off0, np.inf
+    for d in off0 + np.arange(-REFINE_HALF_WIDTH_S, REFINE_HALF_WIDTH_S + 1e-9, REFINE_STEP_S):
+        tq = t_mid - d
+        inside = (tq >= t_g_s[0]) & (tq <= t_g_s[-1])
+        if inside.sum() < 100:
+            continue
+        r = np.column_stack([np.interp(tq[inside], t_g_s, gyro[:, j]) for j in range(3)]) - w[inside]
+        cost = float(np.mean(np.abs(r - np.median(r, axis=0))))
+        if cost < best_cost:
+            best, best_cost = float(d), cost
+    return best
+
+
+def _read_offset(seq: Path) -> float:
+    f = seq / "timeAlignment.txt"
+    try:
+        return float(f.read_text().split()[0])
+    except (OSError, IndexError, ValueError) as err:
+        raise ImuError(f"{f}: cannot read the phone-to-mocap clock offset: {err}") from err
+
+
+@functools.lru_cache(maxsize=32)
+def _mocap_cached(seq_s: str, mtime: float) -> MocapTruth | None:
+    seq = Path(seq_s)
+    f = _qualisys_file(seq)
+    if f is None:
+        return None
+    g = _load(seq, "gyroscope", 4)
+    assert g is not None
+    t_g = g[:, 0]
+    gyro = g[:, 1:4]
+    R, pos = _load_mat(f, seq.name)
+    off_file = _read_offset(seq)
+    k, t_mid, w = _interval_rates(R, seq.name)
+    if k.size < 100:
+        raise ImuError(f"{f}: only {k.size} usable mocap intervals; cannot derive the mocap bias")
+    off = _refine_offset(t_g, gyro, t_mid, w, off_file)
+    # average the raw gyro samples inside each interval (phone clock)
+    a = np.searchsorted(t_g, k / MOCAP_HZ - off, side="left")
+    b = np.searchsorted(t_g, (k + 1) / MOCAP_HZ - off, side="left")
+    cnt = b - a
+    use = cnt > 0
+    cs = np.vstack([np.zeros((1, 3)), np.cumsum(gyro, axis=0)])
+    avg = (cs[b[use]] - cs[a[use]]) / cnt[use, None]
+    r = avg - w[use]
+    if r.shape[0] < 100:
+        raise ImuError(f"{f}: only {r.shape[0]} mocap intervals overlap the gyro; check timeAlignment.txt")
+    bias = np.median(r, axis=0)
+    h = r.shape[0] // 2
+    half = np.abs(np.median(r[:h], axis=0) - np.median(r[h:], axis=0)) / 2.0
+    # valid frames for the attitude truth
+    n = R.shape[0]
+    t_frame = np.arange(n) / MOCAP_HZ
+    ok = np.isfinite(R).all(axis=(1, 2)) & np.isfinite(pos).all(axis=1)
+    for a0, b0 in BAD_WINDOWS.get(seq.name, []):
+        ok &= (t_frame < a0) | (t_frame > b0)
+    return MocapTruth(_t_ns(t_frame[ok] - off), R[ok], pos[ok], off_file, off, bias, half, int(r.shape[0]))
+
+
+def mocap_truth(seq_dir: str | Path) -> MocapTruth | None:
+    """The mocap truth of a tyrex sequence (None when it has no Qualisys file); cached per folder."""
+    seq = Path(seq_dir)
+    g = _stream_file(seq, "gyroscope")
+    if g is None:
+        raise ImuError(f"{seq}: no gyroscope.txt(.gz) — not a tyrex sequence folder")
+    return _mocap_cached(str(seq.resolve()), g.stat().st_mtime)
+
+
+def mocap_bias(seq_dir: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """Mocap-derived gyro bias of a tyrex walk -> (bias_rad_s (3,), half_spread_rad_s (3,)), frame b.
+
+    Method (the dataset's PROVENANCE.md): phone on the mocap clock with the refined offset; for each mocap
+    interval ω_k = vee(log(R_kᵀ R_{k+1})) · 60 (NaN frames, |ω| > 15 rad/s and marked bad windows skipped);
+    the raw gyro samples in the interval averaged; bias = per-axis median of (gyro_avg − ω_k). Half-spread =
+    |median(first half) − median(second half)| / 2: the reference's own accuracy (≈ 0.003 rad/s walking,
+    ≈ 0.01 running).
+    """
+    mt = mocap_truth(seq_dir)
+    if mt is None:
+        raise ImuError(f"{seq_dir}: no Qualisys ground truth (expected ../../qualisys/<seq>.mat.gz)")
+    return mt.bias_rad_s.copy(), mt.half_spread_rad_s.copy()
+
+
+def read_tyrex(path: str | Path, repair: bool = True, truth: bool = True, check_units: bool = True) -> Recording:
+    """Read a tyrex sequence folder (``android/<seq>``) -> :class:`Recording` (see the module docstring).
+
+    ``truth=False`` skips the Qualisys ground truth (faster).
+    """
+    seq = Path(path)
+    if not seq.is_dir():
+        raise ImuError(f"{seq}: not a folder (a tyrex sequence is a folder android/<seq>)")
+    g = _load(seq, "gyroscope", 4)
+    a = _load(seq, "accelerometer", 4)
+    m = _load(seq, "magnetometer", 4, required=False)
+    assert g is not None and a is not None
+    props = _properties(seq)
+    model = props.get("Model", "")
+    device = " ".join(x for x in (props.get("Manufacturer", ""), model) if x)
+    g_rng, a_rng = DEVICE_RANGES.get(model, (math.nan, math.nan))
+    name = seq.name
+    motion = name.split("_")[-1] if name.startswith("Thibaud_") else ""
+    extra: dict[str, object] = {"sequence": name, "licence": "CeCILL-2.1"}
+    if motion:
+        extra["tyrex_motion"] = motion
+        extra["magnetic_disturbance"] = "_Dist_" in name
+    if "StartTime" in props:
+        extra["start_time_unix_s"] = props["StartTime"]
+    repairs: list[str] = []
+    src = str(seq)
+    if check_units:
+        _check_units("gyro", g[:, 1:4], f"{src}/gyroscope", "gyro_unit")
+        _check_units("accel", a[:, 1:4], f"{src}/accelerometer", "accel_unit")
+    gyro = make_stream("gyro", _t_ns(g[:, 0]), g[:, 1:4], f"{src}/gyroscope", repairs, repair, g_rng)
+    accel = make_stream("accel", _t_ns(a[:, 0]), a[:, 1:4], f"{src}/accelerometer", repairs, repair, a_rng)
+    dev_bias = None
+    if g.shape[1] >= 7:
+        dev_bias = make_stream("device_bias", _t_ns(g[:, 0]), g[:, 4:7], f"{src}/gyroscope[5:7]", repairs, repair)
+    mag = None
+    if m is not None:
+        if check_units:
+            _check_units("mag", m[:, 1:4], f"{src}/magnetometer", "mag_unit")
+        mag = make_stream("mag", _t_ns(m[:, 0]), m[:, 1:4], f"{src}/magnetometer", repairs, repair)
+        if m.shape[1] >= 7:
+            h = m[:, 4:7]
+            h = h[np.isfinite(h).all(axis=1)]
+            if h.size:
+                extra["mag_hard_iron_uT"] = np.median(h, axis=0).tolist()
+                extra["mag_hard_iron_varies"] = bool((h != h[0]).any())
+                extra["mag_calibrated"] = False
+    tr = None
+    if truth:
+        mt = mocap_truth(seq)
+        if mt is not None:
+            extra.update(time_alignment_file_s=mt.offset_file_s, time_alignment_refined_s=mt.offset_s,
+                         mocap_bias_rad_s=mt.bias_rad_s.tolist(),
+                         mocap_bias_half_spread_rad_s=mt.half_spread_rad_s.tolist(),
+                         truth_frame="Qualisys lab: z up, y toward magnetic north (≈ ENU)")
+            q = dcm_to_quat(mt.R_nb)
+            tsrc = str(_qualisys_file(seq))
+            tr = Truth(
+                gyro_bias=Stream("gyro_bias", gyro.t_ns, np.tile(mt.bias_rad_s, (len(gyro), 1)),
+                                 f"{tsrc} (mocap-derived bias)"),
+                attitude=Stream("attitude", mt.t_ns, q, tsrc),
+                position=Stream("position", mt.t_ns, mt.p_n_m, tsrc),
+            )
+    meta = Metadata(device=device, carry_mode=CARRY_MODES.get(motion, ""), environment="indoor" if motion else "",
+                    source=src, format="tyrex", gyro_range_rad_s=g_rng, accel_range_m_s2=a_rng, extra=extra)
+    return Recording(gyro=gyro, accel=accel, mag=mag, device_bias=dev_bias, truth=tr, meta=meta,
+                     repairs=tuple(repairs))

@@ -1,0 +1,106 @@
+"""The smoother's custom factors (``gtsam.CustomFactor``), each with analytic Jacobians that
+``tests/test_smoother_factors.py`` checks against central differences of the whitened error.
+
+Key conventions: ``X(i)`` Pose3 (R_nb, p_n), ``V(i)`` velocity (n), ``B(i)`` imuBias.ConstantBias,
+``M(k)`` the unknown magnetic field (µT, frame n) of QSMF period k, ``H(0)`` the hard-iron offset (µT, frame b).
+Pose3 tangent order is gtsam's: [rotation (3), translation (3)].
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import gtsam
+import numpy as np
+
+from imu.rotations import skew
+
+ErrorFunc = Callable[[Any, gtsam.Values, Any], np.ndarray]
+
+
+def mag_error_func(z_b_uT: np.ndarray, dR_ib: np.ndarray | None = None, with_hard_iron: bool = True) -> ErrorFunc:
+    """Error of a magnetometer reading ``z_b_uT`` (3,) in a QSMF period:
+
+    e = ΔRᵀ R_nbᵀ m_n + h_b − z_b   (µT)
+
+    keys: [X(i), M(k)] or [X(i), M(k), H]. ``dR_ib`` (3, 3) = rotation from the keyframe's body frame to the
+    reading's body frame at its time (gyro-integrated, held fixed), identity when the reading is at the keyframe.
+    """
+    z = np.asarray(z_b_uT, dtype=np.float64).copy()
+    dRt = np.eye(3) if dR_ib is None else np.asarray(dR_ib, dtype=np.float64).T.copy()
+
+    def error(this: Any, values: gtsam.Values, H: Any) -> np.ndarray:
+        keys = this.keys()
+        pose = values.atPose3(keys[0])
+        R = pose.rotation().matrix()
+        m_n = values.atPoint3(keys[1])
+        u = R.T @ m_n
+        pred = dRt @ u
+        if with_hard_iron:
+            pred = pred + values.atPoint3(keys[2])
+        if H is not None:
+            J = np.zeros((3, 6))
+            J[:, :3] = dRt @ skew(u)
+            H[0] = J
+            H[1] = dRt @ R.T
+            if with_hard_iron:
+                H[2] = np.eye(3)
+        return pred - z
+
+    return error
+
+
+def displacement_error_func() -> ErrorFunc:
+    """Error of a pseudo-position displacement bound: e = p_j − p_i (m, frame n); keys [X(i), X(j)]."""
+
+    def error(this: Any, values: gtsam.Values, H: Any) -> np.ndarray:
+        keys = this.keys()
+        pi = values.atPose3(keys[0])
+        pj = values.atPose3(keys[1])
+        if H is not None:
+            Ji = np.zeros((3, 6))
+            Ji[:, 3:] = -pi.rotation().matrix()
+            Jj = np.zeros((3, 6))
+            Jj[:, 3:] = pj.rotation().matrix()
+            H[0] = Ji
+            H[1] = Jj
+        return pj.translation() - pi.translation()
+
+    return error
+
+
+def mag_factor(keys: list[int], z_b_uT: np.ndarray, noise: gtsam.noiseModel.Base,
+               dR_ib: np.ndarray | None = None) -> gtsam.CustomFactor:
+    """A :func:`mag_error_func` factor (3 keys = with hard iron)."""
+    return gtsam.CustomFactor(noise, keys, mag_error_func(z_b_uT, dR_ib, with_hard_iron=len(keys) == 3))
+
+
+def displacement_factor(key_i: int, key_j: int, noise: gtsam.noiseModel.Base) -> gtsam.CustomFactor:
+    """A :func:`displacement_error_func` factor."""
+    return gtsam.CustomFactor(noise, [key_i, key_j], displacement_error_func())
+
+
+def numerical_jacobians(factor: gtsam.NonlinearFactor, values: gtsam.Values, eps: float = 1e-6
+                        ) -> list[np.ndarray]:
+    """Central differences of the whitened error on ``values.retract`` (as gtsam's factorTesting.h), one
+    (dim_error, dim_key) matrix per key of ``factor``."""
+    zero = values.zeroVectors()
+    out = []
+    for key in factor.keys():
+        dim = int(zero.at(key).shape[0])
+        J = np.zeros((factor.dim(), dim))
+        for d in range(dim):
+            step = np.zeros(dim)
+            step[d] = eps
+            J[:, d] = (factor.whitenedError(_retract_one(values, zero, key, step))
+                       - factor.whitenedError(_retract_one(values, zero, key, -step))) / (2 * eps)
+        out.append(J)
+    return out
+
+
+def _retract_one(values: gtsam.Values, zero: gtsam.VectorValues, key: int, delta: np.ndarray) -> gtsam.Values:
+    vv = gtsam.VectorValues()
+    for k in values.keys():
+        vv.insert(k, delta if k == key else zero.at(k))
+    return values.retract(vv)

@@ -1,0 +1,307 @@
+"""Building the factor graph of one log (window) from prepared sample-rate data.
+
+Variables: ``X(i)`` Pose3 (R_nb, p_n), ``V(i)`` velocity n (m/s), ``B(i)`` imuBias.ConstantBias ([accel m/s²,
+gyro rad/s], frame b) per keyframe; ``M(k)`` field µT (n) per QSMF period; ``H(0)`` hard iron µT (b).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import gtsam
+import numpy as np
+from gtsam.symbol_shorthand import B, H, M, S, V, X
+
+from imu.rotations import skew
+from smoother.factors import ErrorFunc, displacement_factor, mag_factor
+from smoother.params import SmootherParams
+
+
+@dataclass
+class Prepared:
+    """Sample-rate data of one window (internal).
+
+    t_s (N,) s since the window's t0; dt_s (N,) sample hold times (0 at gaps and the end); gyro (N,3) rad/s;
+    accel (N,3) m/s²; kf (K,) sample index of each keyframe; seg (K,) segment id (segments split at gaps);
+    grav_f (K,3) stride-mean specific force in keyframe body frame (NaN = none); grav_level (K,) accel level
+    (0,1,2; 2 or -1 = no factor); static (K,) bool keyframe interval inside a quasi-static period with
+    static_gyro (K,3) its mean gyro; mag_z (L,3) µT readings with mag_kf (L,) keyframe, mag_dR (L,3,3),
+    mag_period (L,) period id; hard_iron0 (3,) µT.
+    """
+
+    t_s: np.ndarray
+    dt_s: np.ndarray
+    gyro: np.ndarray
+    accel: np.ndarray
+    kf: np.ndarray
+    seg: np.ndarray
+    grav_f: np.ndarray
+    grav_level: np.ndarray
+    static: np.ndarray
+    static_gyro: np.ndarray
+    static_n: np.ndarray
+    mag_z: np.ndarray
+    mag_kf: np.ndarray
+    mag_dR: np.ndarray
+    mag_period: np.ndarray
+    hard_iron0: np.ndarray
+    gyro_var_per_sample: float
+    grav_G: np.ndarray | None = None
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class Built:
+    """A graph with the counts of factors by kind and the elimination ordering (internal)."""
+
+    graph: gtsam.NonlinearFactorGraph
+    ordering: gtsam.Ordering
+    counts: dict[str, int]
+    kinds_active: dict[str, np.ndarray]  # kind -> (K,) bool per keyframe
+    periods: list[int]
+
+
+def gravity_error_func(f_b: np.ndarray, g: float, G: np.ndarray | None = None) -> ErrorFunc:
+    """Tightly coupled accelerometer residual (METHOD.md eqs. 6–8), keys [X(i), B(i)] (+ S(0) with ``G``):
+
+    e = R_nbᵀ [0, 0, g] − (f̄_b + G δs − b_a)   (m/s²)
+
+    ``f_b`` (3,) stride-mean specific force in the keyframe body frame (gyro-rotated samples of one stride);
+    ``G`` (3, 3) its sensitivity to a residual gyro scale error δs (the rotation of the samples into the
+    keyframe frame depends on it).
+    """
+    f = np.asarray(f_b, dtype=np.float64).copy()
+    up = np.array([0.0, 0.0, g])
+    Gm = None if G is None else np.asarray(G, dtype=np.float64).copy()
+
+    def error(this: Any, values: gtsam.Values, Hs: Any) -> np.ndarray:
+        keys = this.keys()
+        R = values.atPose3(keys[0]).rotation().matrix()
+        ba = values.atConstantBias(keys[1]).accelerometer()
+        u = R.T @ up
+        fm = f
+        if Gm is not None:
+            fm = f + Gm @ values.atPoint3(keys[2])
+        if Hs is not None:
+            J0 = np.zeros((3, 6))
+            J0[:, :3] = skew(u)
+            J1 = np.zeros((3, 6))
+            J1[:, :3] = np.eye(3)
+            Hs[0] = J0
+            Hs[1] = J1
+            if Gm is not None:
+                Hs[2] = -Gm
+        return u - (fm - ba)
+
+    return error
+
+
+def bias_walk_error_func(C_i: np.ndarray, C_j: np.ndarray) -> ErrorFunc:
+    """Random walk of the physical bias with a gyro scale-factor variable, keys [B(i), B(j), S(0)]:
+
+    e = [b_a,j − b_a,i ; (b_g,j − C_j s) − (b_g,i − C_i s)]   (B = effective interval bias of the IMU factor,
+    physical gyro bias = B_g − C s; C from :func:`smoother.kinematics.scale_to_bias`).
+    """
+    Ci = np.asarray(C_i, dtype=np.float64).copy()
+    Cj = np.asarray(C_j, dtype=np.float64).copy()
+
+    def error(this: Any, values: gtsam.Values, Hs: Any) -> np.ndarray:
+        keys = this.keys()
+        bi = values.atConstantBias(keys[0]).vector()
+        bj = values.atConstantBias(keys[1]).vector()
+        s = values.atPoint3(keys[2])
+        if Hs is not None:
+            Hs[0] = -np.eye(6)
+            Hs[1] = np.eye(6)
+            J = np.zeros((6, 3))
+            J[3:] = Ci - Cj
+            Hs[2] = J
+        e = bj - bi
+        e[3:] += (Ci - Cj) @ s
+        return e
+
+    return error
+
+
+def _robust(base: gtsam.noiseModel.Base, kind: str, k: float) -> gtsam.noiseModel.Base:
+    if kind == "none":
+        return base
+    est = gtsam.noiseModel.mEstimator.Cauchy.Create(k) if kind == "cauchy" else \
+        gtsam.noiseModel.mEstimator.Huber.Create(k)
+    return gtsam.noiseModel.Robust.Create(est, base)
+
+
+def preintegration_params(p: SmootherParams, rate_hz: float) -> Any:
+    """gtsam PreintegrationParams (ENU, gravity −z) from the noise densities."""
+    pp = gtsam.PreintegrationParams.MakeSharedU(p.gravity_m_s2)
+    pp.setGyroscopeCovariance(np.eye(3) * p.gyro_noise_density**2)
+    pp.setAccelerometerCovariance(np.eye(3) * p.accel_noise_density**2)
+    pp.setIntegrationCovariance(np.eye(3) * 1e-8)
+    del rate_hz
+    return pp
+
+
+def preintegrate(prep: Prepared, p: SmootherParams, bias_hat: np.ndarray,
+                 tick: Callable[[int], None] | None = None) -> list[Any]:
+    """One PreintegratedImuMeasurements per keyframe interval (None where the interval crosses a gap).
+
+    ``bias_hat`` (K, 6) [accel, gyro] linearisation point per keyframe.
+    """
+    pp = preintegration_params(p, 1.0 / max(float(np.median(prep.dt_s[prep.dt_s > 0])), 1e-9))
+    out: list[Any] = []
+    kf = prep.kf
+    acc = prep.accel
+    gyr = prep.gyro
+    dts = prep.dt_s
+    for i in range(len(kf) - 1):
+        if prep.seg[i] != prep.seg[i + 1]:
+            out.append(None)
+            continue
+        b = bias_hat[i]
+        pim = gtsam.PreintegratedImuMeasurements(pp, gtsam.imuBias.ConstantBias(b[:3], b[3:]))
+        integ = pim.integrateMeasurement
+        for k in range(kf[i], kf[i + 1]):
+            integ(acc[k], gyr[k], dts[k])
+        out.append(pim)
+        if tick is not None and i % 200 == 0:
+            tick(min(200, len(kf) - 1 - i))
+    return out
+
+
+def build_graph(prep: Prepared, p: SmootherParams, pims: list[Any], *, stage: int, sigma_v: float,
+                speed_pp: float, values: gtsam.Values, C: np.ndarray | None = None,
+                scale_prior: float = 0.03, scale_mean: np.ndarray | None = None) -> Built:
+    """The whole factor graph of a window (stage 1: Huber on mag; stage 2: ``p.mag_loss``)."""
+    g = p.gravity_m_s2
+    graph = gtsam.NonlinearFactorGraph()
+    K = len(prep.kf)
+    counts = dict.fromkeys(("imu", "bias_between", "prior", "gravity", "mag", "zero_rate", "velocity",
+                            "pseudo_position"), 0)
+    active = {k: np.zeros(K, bool) for k in ("gravity", "mag", "zero_rate", "pseudo_position")}
+    t_kf = prep.t_s[prep.kf]
+
+    # gauge priors on the first keyframe of every segment: weak rotation (fixes heading), position
+    pose_sig = np.array([1.0, 1.0, 1.0, 1.0, 1.0, 1.0])
+    first = np.flatnonzero(np.r_[True, prep.seg[1:] != prep.seg[:-1]])
+    for i in first:
+        graph.add(gtsam.PriorFactorPose3(X(int(i)), values.atPose3(X(int(i))),
+                                         gtsam.noiseModel.Diagonal.Sigmas(pose_sig)))
+        counts["prior"] += 1
+    bsig = np.r_[np.full(3, p.accel_bias_prior_m_s2), np.full(3, p.gyro_bias_prior_rad_s)]
+    graph.add(gtsam.PriorFactorConstantBias(B(0), gtsam.imuBias.ConstantBias(),
+                                            gtsam.noiseModel.Diagonal.Sigmas(bsig)))
+    counts["prior"] += 1
+
+    for i in range(K - 1):
+        dt = t_kf[i + 1] - t_kf[i]
+        pim = pims[i]
+        if pim is not None:
+            graph.add(gtsam.ImuFactor(X(i), V(i), X(i + 1), V(i + 1), B(i), pim))
+            counts["imu"] += 1
+        rw = np.r_[np.full(3, p.accel_bias_rw), np.full(3, p.gyro_bias_rw)] * np.sqrt(max(dt, 1e-3))
+        rw_noise = gtsam.noiseModel.Diagonal.Sigmas(rw)
+        if C is None:
+            graph.add(gtsam.BetweenFactorConstantBias(B(i), B(i + 1), gtsam.imuBias.ConstantBias(), rw_noise))
+        else:
+            graph.add(gtsam.CustomFactor(rw_noise, [B(i), B(i + 1), S(0)], bias_walk_error_func(C[i], C[i + 1])))
+        counts["bias_between"] += 1
+    if C is not None:
+        mean = np.zeros(3) if scale_mean is None else np.asarray(scale_mean, dtype=np.float64)
+        graph.add(gtsam.PriorFactorPoint3(S(0), mean, gtsam.noiseModel.Isotropic.Sigma(3, scale_prior)))
+        counts["prior"] += 1
+
+    if p.velocity_prior:
+        vn = gtsam.noiseModel.Isotropic.Sigma(3, sigma_v)
+        for i in range(K):
+            if not prep.static[i]:
+                graph.add(gtsam.PriorFactorVector(V(i), np.zeros(3), vn))
+                counts["velocity"] += 1
+
+    if p.gravity:
+        sig = p.gravity_sigma_rad
+        for i in range(K):
+            lv = int(prep.grav_level[i])
+            if lv not in (0, 1) or not np.isfinite(prep.grav_f[i]).all():
+                continue
+            base = gtsam.noiseModel.Isotropic.Sigma(3, g * sig[lv])
+            noise = _robust(base, "huber", p.gravity_huber_k)
+            if C is not None and prep.grav_G is not None:
+                graph.add(gtsam.CustomFactor(noise, [X(i), B(i), S(0)],
+                                             gravity_error_func(prep.grav_f[i], g, prep.grav_G[i])))
+            else:
+                graph.add(gtsam.CustomFactor(noise, [X(i), B(i)], gravity_error_func(prep.grav_f[i], g)))
+            counts["gravity"] += 1
+            active["gravity"][i] = True
+
+    if p.zero_rate:
+        for i in range(K):
+            if not prep.static[i]:
+                continue
+            s_g = np.sqrt(prep.gyro_var_per_sample / max(prep.static_n[i], 1)) + 1e-5
+            sig6 = np.r_[np.full(3, 100.0), np.full(3, s_g)]
+            graph.add(gtsam.PriorFactorConstantBias(
+                B(i), gtsam.imuBias.ConstantBias(np.zeros(3), prep.static_gyro[i]),
+                gtsam.noiseModel.Diagonal.Sigmas(sig6)))
+            graph.add(gtsam.PriorFactorVector(V(i), np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, 0.05)))
+            counts["zero_rate"] += 1
+            active["zero_rate"][i] = True
+
+    if p.pseudo_position and speed_pp > 0:
+        step = max(1, int(round(p.pseudo_position_period_s * p.keyframe_hz)))
+        # non-overlapping baselines (anchor keyframes every `step`): keeps the graph banded
+        for i in range(0, K - step, step):
+            j = i + step
+            if prep.seg[i] != prep.seg[j]:
+                continue
+            T = t_kf[j] - t_kf[i]
+            noise = gtsam.noiseModel.Isotropic.Sigma(3, max(speed_pp * T, 0.5))
+            graph.add(displacement_factor(X(i), X(j), noise))
+            counts["pseudo_position"] += 1
+            active["pseudo_position"][i:j] = True
+
+    periods: list[int] = []
+    if p.mag and len(prep.mag_z):
+        with_h = p.hard_iron == "estimate"
+        base = gtsam.noiseModel.Isotropic.Sigma(3, p.mag_sigma_uT)
+        kind = "huber" if stage == 1 else p.mag_loss
+        noise = _robust(base, kind, p.mag_loss_k)
+        periods = sorted(int(k) for k in np.unique(prep.mag_period))
+        for L in range(len(prep.mag_z)):
+            i = int(prep.mag_kf[L])
+            keys = [X(i), M(int(prep.mag_period[L]))] + ([H(0)] if with_h else [])
+            graph.add(mag_factor(keys, prep.mag_z[L], noise, prep.mag_dR[L]))
+            counts["mag"] += 1
+            active["mag"][i] = True
+        if with_h:
+            graph.add(gtsam.PriorFactorPoint3(H(0), prep.hard_iron0,
+                                              gtsam.noiseModel.Isotropic.Sigma(3, p.hard_iron_prior_uT)))
+            counts["prior"] += 1
+
+    ordering = time_ordering(K, prep, periods, p.mag and p.hard_iron == "estimate" and len(prep.mag_z) > 0,
+                             C is not None)
+    return Built(graph, ordering, counts, active, periods)
+
+
+def time_ordering(K: int, prep: Prepared, periods: list[int], with_h: bool, with_s: bool = False
+                  ) -> gtsam.Ordering:
+    """Eliminate in time order (X, V, B per keyframe; each field after its period's last keyframe; H and the
+    scale S last)."""
+    last_kf: dict[int, int] = {}
+    for L in range(len(prep.mag_period)):
+        k = int(prep.mag_period[L])
+        last_kf[k] = max(last_kf.get(k, -1), int(prep.mag_kf[L]))
+    by_kf: dict[int, list[int]] = {}
+    for k in periods:
+        by_kf.setdefault(last_kf[k], []).append(k)
+    keys: list[int] = []
+    for i in range(K):
+        keys += [X(i), V(i), B(i)]
+        for k in by_kf.get(i, []):
+            keys.append(M(k))
+    if with_h:
+        keys.append(H(0))
+    if with_s:
+        keys.append(S(0))
+    return gtsam.Ordering(keys)

@@ -1,0 +1,319 @@
+"""Sample-rate kinematics the graph is built from: gyro attitude integration, stride cadence, windowed means
+rotated into a keyframe's body frame, a hard-iron sphere fit and the complementary-filter initial attitude.
+
+Quaternions are Hamilton [w, x, y, z], q_nb maps b to n (ENU); see :mod:`imu`.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from imu.rotations import quat_to_dcm
+
+
+@numba.njit(cache=True)
+def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:  # pragma: no cover - numba
+    out = np.empty(4)
+    out[0] = a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3]
+    out[1] = a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2]
+    out[2] = a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1]
+    out[3] = a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0]
+    return out
+
+
+@numba.njit(cache=True)
+def _qexp(phi: np.ndarray) -> np.ndarray:  # pragma: no cover - numba
+    th = np.sqrt(phi[0] ** 2 + phi[1] ** 2 + phi[2] ** 2)
+    out = np.empty(4)
+    if th < 1e-12:
+        out[0] = 1.0
+        out[1:] = 0.5 * phi
+    else:
+        s = np.sin(0.5 * th) / th
+        out[0] = np.cos(0.5 * th)
+        out[1:] = s * phi
+    return out
+
+
+@numba.njit(cache=True)
+def _integrate(omega: np.ndarray, dt: np.ndarray, q0: np.ndarray) -> np.ndarray:  # pragma: no cover - numba
+    n = omega.shape[0]
+    q = np.empty((n, 4))
+    q[0] = q0
+    for k in range(n - 1):
+        qn = _qmul(q[k], _qexp(omega[k] * dt[k]))
+        q[k + 1] = qn / np.sqrt(np.sum(qn * qn))
+    return q
+
+
+def integrate_gyro(omega_b: np.ndarray, dt_s: np.ndarray, q0: np.ndarray | None = None) -> np.ndarray:
+    """Attitude q_nb (N, 4) from body rates ``omega_b`` (N, 3) rad/s held over ``dt_s`` (N,) s (the last dt is
+    unused); starts at ``q0`` (identity by default)."""
+    q0 = np.array([1.0, 0.0, 0.0, 0.0]) if q0 is None else np.asarray(q0, dtype=np.float64)
+    return _integrate(np.ascontiguousarray(omega_b, dtype=np.float64),
+                      np.ascontiguousarray(dt_s, dtype=np.float64), q0)
+
+
+def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """R(q) v for q (N, 4) and v (N, 3) -> (N, 3) (vectorised, no (N,3,3) temporaries)."""
+    w = q[:, :1]
+    u = q[:, 1:]
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
+
+
+def rotate_inv(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """R(q)ᵀ v for q (N, 4), v (N, 3)."""
+    qc = q.copy()
+    qc[:, 1:] *= -1.0
+    return rotate(qc, v)
+
+
+def windowed_means(t_s: np.ndarray, values: np.ndarray, centres_s: np.ndarray, width_s: float
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean of ``values`` (N, k) over [c − w/2, c + w/2) for each centre (M,) via prefix sums.
+
+    Returns (means (M, k), i0 (M,), i1 (M,)); rows with no sample are NaN.
+    """
+    cs = np.vstack([np.zeros((1, values.shape[1])), np.cumsum(values, axis=0)])
+    i0 = np.searchsorted(t_s, centres_s - 0.5 * width_s)
+    i1 = np.searchsorted(t_s, centres_s + 0.5 * width_s)
+    n = (i1 - i0).astype(np.float64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        means = (cs[i1] - cs[i0]) / n[:, None]
+    means[n == 0] = np.nan
+    return means, i0, i1
+
+
+def stride_period(t_s: np.ndarray, accel_m_s2: np.ndarray, lo_s: float = 0.7, hi_s: float = 1.6,
+                  default_s: float = 1.0) -> tuple[float, float]:
+    """Dominant stride period (s) of the specific-force norm (autocorrelation peak in [lo, hi]) and its
+    normalised autocorrelation (0..1; low = no periodic gait). Falls back to ``default_s`` below 0.2."""
+    if len(t_s) < 10:
+        return default_s, 0.0
+    dt = float(np.median(np.diff(t_s)))
+    rate = 1.0 / dt
+    step = max(1, int(round(rate / 50.0)))  # ~50 Hz is plenty for cadence
+    a = np.linalg.norm(accel_m_s2[::step], axis=1)
+    a = a - a.mean()
+    n = len(a)
+    if n < int(2 * hi_s * rate / step) or not np.any(a):
+        return default_s, 0.0
+    nfft = 1 << int(np.ceil(np.log2(2 * n)))
+    f = np.fft.rfft(a, nfft)
+    ac = np.fft.irfft(f * np.conj(f), nfft)[:n]
+    ac = ac / ac[0] / (1.0 - np.arange(n) / n)  # unbiased, normalised
+    lags = np.arange(n) * dt * step
+    sel = (lags >= lo_s) & (lags <= hi_s)
+    if not sel.any():
+        return default_s, 0.0
+    idx = np.flatnonzero(sel)
+    best = float(ac[idx].max())
+    # the shortest local maximum close to the best one: a stride, not a multiple of it
+    loc = [j for j in idx if 0 < j < n - 1 and ac[j] >= ac[j - 1] and ac[j] >= ac[j + 1] and ac[j] >= 0.9 * best]
+    k = int(loc[0]) if loc else int(idx[np.argmax(ac[idx])])
+    peak = float(ac[k])
+    if peak < 0.2:
+        return default_s, peak
+    return float(lags[k]), peak
+
+
+def sphere_fit(mag_uT: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """Least-squares sphere through the magnetometer readings (N, 3) µT: (centre = hard iron (3,), radius,
+    conditioning 0..1 = smallest / largest spread of the readings' directions; low = poorly determined)."""
+    m = np.asarray(mag_uT, dtype=np.float64)
+    if len(m) < 10:
+        return np.zeros(3), float("nan"), 0.0
+    A = np.column_stack([2.0 * m, np.ones(len(m))])
+    y = np.sum(m * m, axis=1)
+    sol, *_ = np.linalg.lstsq(A, y, rcond=None)
+    h = sol[:3]
+    r2 = sol[3] + h @ h
+    r = float(np.sqrt(r2)) if r2 > 0 else float("nan")
+    d = m - h
+    d = d / np.linalg.norm(d, axis=1, keepdims=True)
+    ev = np.linalg.eigvalsh(np.cov(d.T))
+    cond = float(np.sqrt(max(ev[0], 0.0) / max(ev[-1], 1e-12)))
+    return h, r, cond
+
+
+@numba.njit(cache=True)
+def _triad(f: np.ndarray, m: np.ndarray, use_mag: bool) -> np.ndarray:  # pragma: no cover - numba
+    up = f / np.sqrt(np.sum(f * f))
+    if use_mag:
+        mh = m - np.sum(m * up) * up
+        nm = np.sqrt(np.sum(mh * mh))
+    else:
+        nm = 0.0
+    if nm < 1e-9:
+        mh = np.array([0.0, 1.0, 0.0]) - up[1] * up
+        nm = np.sqrt(np.sum(mh * mh))
+        if nm < 1e-9:
+            mh = np.array([0.0, 0.0, 1.0]) - up[2] * up
+            nm = np.sqrt(np.sum(mh * mh))
+    north = mh / nm
+    east = np.cross(north, up)
+    R_nb = np.empty((3, 3))
+    R_nb[0] = east
+    R_nb[1] = north
+    R_nb[2] = up
+    return R_nb
+
+
+@numba.njit(cache=True)
+def _dcm_to_rotvec(R: np.ndarray) -> np.ndarray:  # pragma: no cover - numba
+    c = (R[0, 0] + R[1, 1] + R[2, 2] - 1.0) / 2.0
+    c = min(1.0, max(-1.0, c))
+    th = np.arccos(c)
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if th < 1e-6:
+        return 0.5 * w
+    s = np.sin(th)
+    if s < 1e-6:  # near pi: a small fraction of it is all we apply, any consistent axis will do
+        k = np.argmax(np.array([R[0, 0], R[1, 1], R[2, 2]]))
+        col = R[:, k].copy()
+        col[k] += 1.0
+        return col / np.sqrt(np.sum(col * col)) * th
+    return th / (2.0 * s) * w
+
+
+@numba.njit(cache=True)
+def _quat_to_dcm1(q: np.ndarray) -> np.ndarray:  # pragma: no cover - numba
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    R = np.empty((3, 3))
+    R[0, 0] = 1 - 2 * (y * y + z * z)
+    R[0, 1] = 2 * (x * y - w * z)
+    R[0, 2] = 2 * (x * z + w * y)
+    R[1, 0] = 2 * (x * y + w * z)
+    R[1, 1] = 1 - 2 * (x * x + z * z)
+    R[1, 2] = 2 * (y * z - w * x)
+    R[2, 0] = 2 * (x * z - w * y)
+    R[2, 1] = 2 * (y * z + w * x)
+    R[2, 2] = 1 - 2 * (x * x + y * y)
+    return R
+
+
+@numba.njit(cache=True)
+def _complementary(omega: np.ndarray, dt: np.ndarray, f: np.ndarray, m: np.ndarray, has_mag: np.ndarray,
+                   tau: float, every: int) -> np.ndarray:  # pragma: no cover - numba
+    n = omega.shape[0]
+    q = np.empty((n, 4))
+    # start: TRIAD of the first second's mean
+    k0 = min(n, every * 10)
+    f0 = np.zeros(3)
+    m0 = np.zeros(3)
+    nm = 0
+    for k in range(k0):
+        f0 += f[k]
+        if has_mag[k]:
+            m0 += m[k]
+            nm += 1
+    R0 = _triad(f0, m0, nm > 0)
+    # dcm -> quat
+    tr = R0[0, 0] + R0[1, 1] + R0[2, 2]
+    qc = np.empty(4)
+    if tr > 0:
+        s = np.sqrt(tr + 1.0) * 2
+        qc[0] = 0.25 * s
+        qc[1] = (R0[2, 1] - R0[1, 2]) / s
+        qc[2] = (R0[0, 2] - R0[2, 0]) / s
+        qc[3] = (R0[1, 0] - R0[0, 1]) / s
+    else:
+        phi = _dcm_to_rotvec(R0)
+        qc = _qexp(phi)
+    qc = qc / np.sqrt(np.sum(qc * qc))
+    fa = np.zeros(3)
+    ma = np.zeros(3)
+    na = 0
+    nma = 0
+    tacc = 0.0
+    for k in range(n):
+        q[k] = qc
+        fa += f[k]
+        na += 1
+        if has_mag[k]:
+            ma += m[k]
+            nma += 1
+        tacc += dt[k]
+        if na >= every:
+            R = _quat_to_dcm1(qc)
+            Rt = _triad(fa / na, ma / max(nma, 1), nma > 0)
+            if nma == 0:
+                # tilt only: keep the current heading by building TRIAD with the current north axis
+                Rt = _triad(fa / na, R[1], True)
+            E = Rt @ R.T  # rotation from current to target, in n
+            phi = _dcm_to_rotvec(E) * min(1.0, tacc / tau)
+            dq = _qexp(phi)
+            qc = _qmul(dq, qc)
+            fa[:] = 0.0
+            ma[:] = 0.0
+            na = 0
+            nma = 0
+            tacc = 0.0
+        qn = _qmul(qc, _qexp(omega[k] * dt[k]))
+        qc = qn / np.sqrt(np.sum(qn * qn))
+    return q
+
+
+def complementary_attitude(omega_b: np.ndarray, dt_s: np.ndarray, f_b: np.ndarray, m_b: np.ndarray | None,
+                           tau_s: float = 2.0, update_hz: float = 20.0) -> np.ndarray:
+    """Initial attitude q_nb (N, 4): gyro integration blended towards TRIAD(accel, mag) with time constant
+    ``tau_s`` (REAL-DATA-NOTES pitfall 3). ``m_b`` (N, 3) µT hard-iron corrected, NaN rows = no reading;
+    without a field the heading is the gyro's (starting at 0)."""
+    n = len(omega_b)
+    rate = 1.0 / max(float(np.median(dt_s)), 1e-6)
+    every = max(1, int(round(rate / update_hz)))
+    if m_b is None:
+        m = np.zeros((n, 3))
+        has = np.zeros(n, dtype=np.bool_)
+    else:
+        has = np.isfinite(m_b).all(axis=1)
+        m = np.where(has[:, None], m_b, 0.0)
+    return _complementary(np.ascontiguousarray(omega_b, dtype=np.float64), np.ascontiguousarray(dt_s),
+                          np.ascontiguousarray(f_b, dtype=np.float64), np.ascontiguousarray(m), has,
+                          float(tau_s), every)
+
+
+def dcm(q: np.ndarray) -> np.ndarray:
+    """R_nb (..., 3, 3) of q_nb (..., 4)."""
+    return quat_to_dcm(q)
+
+
+@numba.njit(cache=True)
+def _scale_jacobians(omega: np.ndarray, dt: np.ndarray, kf: np.ndarray) -> np.ndarray:  # pragma: no cover
+    K = kf.shape[0]
+    out = np.zeros((K, 3, 3))
+    for i in range(K - 1):
+        a = kf[i]
+        b = kf[i + 1]
+        D = np.eye(3)
+        Jb = np.zeros((3, 3))
+        Js = np.zeros((3, 3))
+        for k in range(b - 1, a - 1, -1):
+            phi = omega[k] * dt[k]
+            Jr = np.eye(3)
+            Jr[0, 1] += 0.5 * phi[2]
+            Jr[0, 2] -= 0.5 * phi[1]
+            Jr[1, 0] -= 0.5 * phi[2]
+            Jr[1, 2] += 0.5 * phi[0]
+            Jr[2, 0] += 0.5 * phi[1]
+            Jr[2, 1] -= 0.5 * phi[0]
+            A = -(D.T @ Jr) * dt[k]
+            Jb += A
+            for c in range(3):
+                Js[:, c] += A[:, c] * omega[k, c]
+            q = _qexp(phi)
+            D = _quat_to_dcm1(q) @ D
+        if abs(np.linalg.det(Jb)) > 1e-12:
+            out[i] = np.linalg.solve(Jb, Js)
+    return out
+
+
+def scale_to_bias(omega_b: np.ndarray, dt_s: np.ndarray, kf: np.ndarray) -> np.ndarray:
+    """Per keyframe interval i, C_i (K, 3, 3) with the effect of a gyro scale-factor error ``s`` on the
+    interval's preintegrated rotation equal to a bias change C_i s (first order): C_i = J_bgᵀ⁻¹… precisely
+    C_i = J_bg⁻¹ J_s, with J_bg = Σ A_k and J_s = Σ A_k diag(ω_k), A_k = −ΔR_{k+1,j}ᵀ J_r(ω_k dt_k) dt_k.
+    ``omega_b`` (N, 3) bias-corrected rates (rad/s); ``kf`` keyframe sample indices. The last row is 0."""
+    return _scale_jacobians(np.ascontiguousarray(omega_b, dtype=np.float64),
+                            np.ascontiguousarray(dt_s, dtype=np.float64), np.ascontiguousarray(kf, np.int64))

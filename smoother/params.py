@@ -1,0 +1,138 @@
+"""Settings of the reference smoother (:class:`SmootherParams`): one frozen dataclass, SI units."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+from smoother.errors import SmootherError
+
+
+@dataclass(frozen=True)
+class SmootherParams:
+    """Every setting of :func:`smoother.smooth` (units in the names / comments; defaults measured, see
+    ``bench/RESULTS.md``).
+
+    Keyframes and IMU model
+        keyframe_hz: keyframe rate (Hz). 2 Hz is as accurate as 10 Hz on walks and far cheaper.
+        gyro_noise_density: white gyro noise, rad/s/√Hz (used in the preintegrated IMU factors).
+        accel_noise_density: white accelerometer noise, m/s²/√Hz.
+        gyro_bias_rw: gyro bias random walk, rad/s/√s (the BetweenFactor on consecutive biases).
+        accel_bias_rw: accelerometer bias random walk, m/s²/√s.
+        gyro_bias_prior_rad_s: 1-sigma prior on the first gyro bias (rad/s); broad — phones are within ±5 deg/s.
+        accel_bias_prior_m_s2: 1-sigma prior on the first accelerometer bias (m/s², 60 mg ≈ 0.6).
+        gravity_m_s2: gravity magnitude for ``PreintegrationParams.MakeSharedU`` (ENU, z up).
+
+    Gravity-direction factors (specific force direction vs up, windowed over one stride)
+        gravity: on/off.
+        gravity_window_s: averaging window (s); ``0`` = one stride, estimated from the log's step cadence.
+        gravity_sigma_rad: (none, low) acceleration-level sigmas (rad) of the direction; HIGH level = no factor.
+        gravity_huber_k: Huber threshold (in sigmas) of the gravity factors.
+        saturation_pad_s: no gravity factor whose window comes within this many seconds of a clipped sample.
+
+    Pedestrian pseudo-observations (the paper's limited-range constraint, following the motion's extent)
+        velocity_prior: on/off: zero-mean prior on every keyframe velocity (a walker's speed is bounded).
+        velocity_sigma_m_s: its sigma (m/s); ``0`` = tuned from the log (stage-1 RMS speed, floored at 0.5).
+        pseudo_position: on/off: displacement over ``pseudo_position_period_s`` bounded by speed × period.
+        pseudo_position_period_s: baseline (s) of the displacement bound.
+        pseudo_position_speed_m_s: speed (m/s) that sets its sigma; ``0`` = tuned from the log (stage-1).
+
+    Magnetometer in quasi-static field periods
+        mag: on/off.
+        mag_sigma_uT: magnetometer noise (µT, 1-sigma per axis).
+        mag_per_keyframe: magnetometer factors per keyframe interval (readings placed through the gyro).
+        mag_loss: robust loss of stage 2: 'cauchy' | 'huber' | 'none' (stage 1 always uses Huber).
+        mag_loss_k: its threshold in sigmas.
+        hard_iron: 'estimate' (one constant offset in b, prior around a sphere fit) | 'off' (assume calibrated).
+        hard_iron_prior_uT: 1-sigma of the hard-iron prior around its initial value (µT).
+
+    Zero-rate (quasi-static periods)
+        zero_rate: on/off (gyro mean over the period = bias; velocity ≈ 0).
+
+    Scale factor
+        estimate_gyro_scale: estimate a per-axis gyro scale-factor error jointly (a scale variable S whose
+            effect on each interval's preintegrated rotation is a bias change C_i s; stage 2 re-preintegrates
+            the gyro divided by (1 + s)). Default by measurement: see RESULTS.md.
+        gyro_scale_prior: 1-sigma prior of the scale-factor error (dimensionless, around 0).
+
+    Solver
+        max_iterations: Gauss–Newton iterations per stage.
+        bias_tol_rad_s: stop when no keyframe gyro bias changes by more than this (rad/s).
+        window_s: logs longer than this are solved in overlapping windows (bounded memory), s.
+        window_overlap_s: overlap of consecutive windows (s); each keeps its central part.
+        time_offsets: estimate and apply mag/accel time offsets against the gyro before anything else.
+        initial_tau_s: time constant of the complementary filter that initialises the attitude (s).
+    """
+
+    keyframe_hz: float = 2.0
+    gyro_noise_density: float = 2.0e-4
+    accel_noise_density: float = 2.0e-3
+    gyro_bias_rw: float = 5.0e-5
+    accel_bias_rw: float = 1.0e-3
+    gyro_bias_prior_rad_s: float = 0.2
+    accel_bias_prior_m_s2: float = 0.6
+    gravity_m_s2: float = 9.80665
+
+    gravity: bool = True
+    gravity_window_s: float = 0.0
+    gravity_sigma_rad: tuple[float, float] = (0.02, 0.06)
+    gravity_huber_k: float = 2.0
+    saturation_pad_s: float = 0.25
+
+    velocity_prior: bool = True
+    velocity_sigma_m_s: float = 0.0
+    pseudo_position: bool = True
+    pseudo_position_period_s: float = 10.0
+    pseudo_position_speed_m_s: float = 0.0
+
+    mag: bool = True
+    mag_sigma_uT: float = 1.0
+    mag_per_keyframe: int = 2
+    mag_loss: str = "cauchy"
+    mag_loss_k: float = 3.0
+    hard_iron: str = "estimate"
+    hard_iron_prior_uT: float = 20.0
+
+    zero_rate: bool = True
+    estimate_gyro_scale: bool = True
+    gyro_scale_prior: float = 0.03
+
+    max_iterations: int = 30
+    bias_tol_rad_s: float = 2.0e-6
+    window_s: float = 1200.0
+    window_overlap_s: float = 120.0
+    time_offsets: bool = True
+    initial_tau_s: float = 2.0
+
+    def __post_init__(self) -> None:
+        positive = ("keyframe_hz", "gyro_noise_density", "accel_noise_density", "gyro_bias_rw", "accel_bias_rw",
+                    "gyro_bias_prior_rad_s", "accel_bias_prior_m_s2", "gravity_m_s2", "mag_sigma_uT",
+                    "pseudo_position_period_s", "hard_iron_prior_uT", "bias_tol_rad_s", "window_s",
+                    "initial_tau_s", "gravity_huber_k", "mag_loss_k", "gyro_scale_prior")
+        for name in positive:
+            v = getattr(self, name)
+            if not (v > 0):
+                raise SmootherError(f"SmootherParams.{name} must be > 0, got {v!r}")
+        for name in ("gravity_window_s", "velocity_sigma_m_s", "pseudo_position_speed_m_s", "saturation_pad_s",
+                     "window_overlap_s"):
+            if not (getattr(self, name) >= 0):
+                raise SmootherError(f"SmootherParams.{name} must be >= 0, got {getattr(self, name)!r}")
+        if self.keyframe_hz > 50:
+            raise SmootherError(f"SmootherParams.keyframe_hz={self.keyframe_hz} is above 50 Hz; use 1-10 Hz")
+        if len(self.gravity_sigma_rad) != 2 or min(self.gravity_sigma_rad) <= 0:
+            raise SmootherError(f"SmootherParams.gravity_sigma_rad must be two sigmas > 0 (none, low), "
+                                f"got {self.gravity_sigma_rad!r}")
+        if self.mag_loss not in ("cauchy", "huber", "none"):
+            raise SmootherError(f"SmootherParams.mag_loss must be 'cauchy', 'huber' or 'none', got {self.mag_loss!r}")
+        if self.hard_iron not in ("estimate", "off"):
+            raise SmootherError(f"SmootherParams.hard_iron must be 'estimate' or 'off', got {self.hard_iron!r}")
+        if self.mag_per_keyframe < 1:
+            raise SmootherError(f"SmootherParams.mag_per_keyframe must be >= 1, got {self.mag_per_keyframe}")
+        if self.max_iterations < 1:
+            raise SmootherError(f"SmootherParams.max_iterations must be >= 1, got {self.max_iterations}")
+        if self.window_overlap_s * 2 >= self.window_s:
+            raise SmootherError(f"SmootherParams.window_overlap_s={self.window_overlap_s} must be below half of "
+                                f"window_s={self.window_s}")
+
+    def as_dict(self) -> dict[str, object]:
+        """Plain-data copy (for diagnostics)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}

@@ -1,0 +1,564 @@
+"""The reference smoother's entry point :func:`smooth`: prepare the log, build the graph, solve in two
+stages (Huber, then warm-started ``mag_loss``), marginals; long logs in overlapping windows.
+
+Stages
+------
+1. Time offsets (mag/accel onto the gyro clock), gyro-timed IMU samples, keyframes at ``keyframe_hz`` (split
+   at gaps), detectors (quasi-static, QSMF, acceleration level), hard-iron sphere fit, complementary-filter
+   initial attitude, stride cadence.
+2. Stage 1: preintegrate at bias 0, Gauss–Newton with Huber losses.
+3. Stage 2: re-preintegrate at the stage-1 bias, tune the pedestrian pseudo-observations from the stage-1
+   trajectory (RMS speed), warm start, mag loss ``params.mag_loss`` (REAL-DATA-NOTES pitfall 5).
+4. Marginal covariance of every keyframe bias from a QR Bayes tree.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from typing import Any
+
+import gtsam
+import numpy as np
+import pandas as pd
+from gtsam.symbol_shorthand import B, H, M, S, V, X
+from tqdm.auto import tqdm
+
+from imu.align import imu_samples
+from imu.columns import ACCEL_BIAS, ACCEL_SIGMA, BIAS, END_NS, SIGMA, START_NS, T_NS
+from imu.errors import ImuError
+from imu.recording import Recording
+from smoother.errors import SmootherError
+from smoother.graph import Prepared, build_graph, preintegrate
+from smoother.kinematics import (
+    complementary_attitude,
+    integrate_gyro,
+    rotate,
+    rotate_inv,
+    scale_to_bias,
+    sphere_fit,
+    stride_period,
+    windowed_means,
+)
+from smoother.params import SmootherParams
+from smoother.reference import Reference, empty_constraints, empty_table
+from smoother.solve import bias_marginals, gauss_newton
+
+#: Shortest log the smoother accepts (s): a few keyframes are not a reference.
+MIN_DURATION_S = 5.0
+#: Time offsets are estimated on at most this many seconds from the start of the log.
+TIME_OFFSET_SPAN_S = 300.0
+STAGES = (1, 2)
+
+
+def smooth(rec: Recording, params: SmootherParams = SmootherParams(), progress: bool = False) -> Reference:
+    """Offline reference gyro bias of ``rec`` with marginal sigma at every keyframe (see module docstring).
+
+    Raises :class:`SmootherError` for unusable input; a solve that does not converge returns
+    ``status='not_converged'`` with diagnostics.
+    """
+    if not isinstance(params, SmootherParams):
+        raise SmootherError(f"params must be a SmootherParams, got {type(params).__name__}")
+    if rec.duration_s < MIN_DURATION_S:
+        raise SmootherError(f"{rec.meta.source or 'recording'}: {rec.duration_s:.2f} s is too short for a "
+                            f"reference (need >= {MIN_DURATION_S} s of gyro and accelerometer)")
+    if rec.duration_s * params.keyframe_hz < 4:
+        raise SmootherError(f"SmootherParams.keyframe_hz={params.keyframe_hz} gives fewer than 4 keyframes "
+                            f"over {rec.duration_s:.1f} s; raise it")
+    t_all = time.perf_counter()
+    diag: dict[str, Any] = {"params": params.as_dict()}
+    offsets = {"mag_ns": 0, "accel_ns": 0}
+    if params.time_offsets and rec.mag is not None:
+        from imu.detect import apply_time_offsets, estimate_time_offsets
+
+        t0 = time.perf_counter()
+        try:
+            # the offset is a property of the device: the first minutes are enough (bounded cost)
+            span = min(rec.t1_ns, rec.t0_ns + int(TIME_OFFSET_SPAN_S * 1e9))
+            off = estimate_time_offsets(rec.slice(rec.t0_ns, span + 1))
+            rec = apply_time_offsets(rec, off)
+            offsets = {"mag_ns": int(off.mag_ns), "accel_ns": int(off.accel_ns)}
+        except ImuError as e:
+            warnings.warn(f"smoother: time offsets not estimated ({e}); using 0", stacklevel=2)
+        diag["time_offsets_s"] = time.perf_counter() - t0
+    diag["time_offsets_applied_ns"] = offsets
+
+    if rec.duration_s <= params.window_s:
+        ref = _smooth_window(rec, params, progress, diag)
+    else:
+        ref = _smooth_windows(rec, params, progress, diag)
+    ref.diagnostics.setdefault("timings_s", {})["total"] = time.perf_counter() - t_all
+    return ref
+
+
+# --------------------------------------------------------------------------------------------------------
+def _smooth_windows(rec: Recording, p: SmootherParams, progress: bool, diag: dict[str, Any]) -> Reference:
+    """Overlapping windows of ``window_s``; each keeps the keyframes nearest its own centre (bounded memory)."""
+    t0, t1 = rec.t0_ns, rec.t1_ns
+    W = int(p.window_s * 1e9)
+    step = int((p.window_s - p.window_overlap_s) * 1e9)
+    starts = list(range(t0, max(t1 - W, t0) + 1, step))
+    if starts[-1] + W < t1:
+        starts.append(t1 - W)
+    parts: list[pd.DataFrame] = []
+    cons: list[pd.DataFrame] = []
+    statuses: list[str] = []
+    msgs: list[str] = []
+    wdiag: list[dict[str, Any]] = []
+    for n, s in enumerate(starts):
+        sub = rec.slice(s, s + W + 1)
+        r = _smooth_window(sub, p, progress, {"window": n})
+        lo = t0 if n == 0 else (s + (starts[n - 1] + W)) // 2
+        hi = t1 + 1 if n == len(starts) - 1 else (starts[n + 1] + s + W) // 2
+        tk = r.table[T_NS]
+        parts.append(r.table[(tk >= lo) & (tk < hi)])
+        cons.append(r.constraints)
+        statuses.append(r.status)
+        if r.message:
+            msgs.append(f"window {n}: {r.message}")
+        wdiag.append(r.diagnostics)
+    table = pd.concat(parts, ignore_index=True)
+    status = "failed" if "failed" in statuses else "not_converged" if "not_converged" in statuses else "ok"
+    diag["windows"] = wdiag
+    diag["iterations"] = int(sum(d.get("iterations", 0) for d in wdiag))
+    diag["factor_counts"] = {k: int(sum(d.get("factor_counts", {}).get(k, 0) for d in wdiag))
+                             for k in wdiag[0].get("factor_counts", {})}
+    timings: dict[str, float] = {}
+    for d in wdiag:
+        for k, v in d.get("timings_s", {}).items():
+            if isinstance(v, float):
+                timings[k] = timings.get(k, 0.0) + v
+    diag["timings_s"] = timings
+    constraints = pd.concat(cons, ignore_index=True) if cons else empty_constraints()
+    return Reference(table=table, status=status, message="; ".join(msgs), constraints=constraints,
+                     diagnostics=diag)
+
+
+# --------------------------------------------------------------------------------------------------------
+def _keyframes(t_s: np.ndarray, seg_start: np.ndarray, hz: float) -> tuple[np.ndarray, np.ndarray]:
+    """Keyframe sample indices and their segment ids (segments begin at ``seg_start`` sample indices)."""
+    n = len(t_s)
+    bounds = list(seg_start) + [n]
+    kf: list[np.ndarray] = []
+    seg: list[np.ndarray] = []
+    for s in range(len(bounds) - 1):
+        a, b = int(bounds[s]), int(bounds[s + 1]) - 1  # last sample index of the segment
+        if t_s[b] - t_s[a] < 1.0 / hz:
+            continue
+        grid = np.arange(t_s[a], t_s[b] + 1e-9, 1.0 / hz)
+        idx = np.unique(np.clip(np.searchsorted(t_s, grid), a, b))
+        if t_s[b] - t_s[idx[-1]] > 0.5 / hz:
+            idx = np.r_[idx, b]
+        kf.append(idx)
+        seg.append(np.full(len(idx), s))
+    if not kf:
+        raise SmootherError("no segment between gaps is longer than one keyframe interval; "
+                            "lower SmootherParams.keyframe_hz")
+    return np.concatenate(kf).astype(np.int64), np.concatenate(seg).astype(np.int64)
+
+
+def _prepare(rec: Recording, p: SmootherParams, diag: dict[str, Any]) -> tuple[Prepared, np.ndarray, pd.DataFrame]:
+    """Sample-rate inputs, keyframes, detectors; returns (prepared, initial q_nb at samples, constraint rows)."""
+    from imu.detect import AccelLevelParams, accel_level, qsmf, quasi_static
+
+    s = imu_samples(rec)
+    t_ns = s.t_ns
+    t = (t_ns - t_ns[0]) * 1e-9
+    n = len(t)
+    dt = np.r_[np.diff(t), 0.0]
+    gaps = rec.gyro.gaps()
+    acc_gaps = rec.accel.gaps()
+    gap_rows: list[tuple[int, int, str]] = []
+    seg_start = [0]
+    for df in (gaps, acc_gaps):
+        for a, b in zip(df[START_NS].to_numpy(), df[END_NS].to_numpy()):
+            gap_rows.append((int(a), int(b), "gap"))
+            k = int(np.searchsorted(t_ns, b))
+            if 0 < k < n:
+                seg_start.append(k)
+                dt[k - 1] = 0.0
+    seg_start = sorted(set(seg_start))
+    kf, seg = _keyframes(t, np.asarray(seg_start), p.keyframe_hz)
+    K = len(kf)
+    gyro = np.asarray(s.gyro_rad_s, dtype=np.float64)
+    acc = np.asarray(s.accel_m_s2, dtype=np.float64)
+
+    # hard iron and mag readings on the gyro clock
+    h0 = np.zeros(3)
+    mag_at = None
+    info: dict[str, Any] = {}
+    if rec.mag is not None and p.mag:
+        if p.hard_iron == "estimate":
+            h0, radius, cond = sphere_fit(rec.mag.values)
+            if not (cond > 0.15 and np.isfinite(radius)):
+                h0 = np.zeros(3)
+            info["hard_iron_sphere_uT"] = h0.tolist()
+            info["hard_iron_sphere_conditioning"] = float(cond)
+        mag_at = rec.mag.interp(t_ns) - h0
+
+    # initial attitude (complementary filter, bias 0)
+    q_init = complementary_attitude(gyro, dt, acc, mag_at, tau_s=p.initial_tau_s)
+
+    # stride cadence -> gravity window
+    stride_s, ac_peak = stride_period(t, acc)
+    win = p.gravity_window_s if p.gravity_window_s > 0 else stride_s
+    info["stride_period_s"] = float(stride_s)
+    info["stride_autocorr"] = float(ac_peak)
+    info["gravity_window_s"] = float(win)
+
+    # quasi-static periods
+    static = np.zeros(K, bool)
+    static_gyro = np.zeros((K, 3))
+    static_n = np.zeros(K)
+    qs_rows: list[tuple[int, int, str]] = []
+    if p.zero_rate:
+        qs = quasi_static(rec)
+        for a, b in zip(qs[START_NS].to_numpy(), qs[END_NS].to_numpy()):
+            i0, i1 = np.searchsorted(t_ns, [a, b])
+            for i in range(K - 1):
+                if kf[i] >= i0 and kf[i + 1] <= i1 and seg[i] == seg[i + 1]:
+                    static[i] = True
+                    static_gyro[i] = gyro[kf[i]:kf[i + 1]].mean(axis=0)
+                    static_n[i] = kf[i + 1] - kf[i]
+            qs_rows.append((int(a), int(b), "zero_rate"))
+    # per-sample gyro noise variance (for zero-rate sigma): from the density and the rate
+    rate = 1.0 / max(float(np.median(dt[dt > 0])), 1e-9)
+    gyro_var = p.gyro_noise_density**2 * rate
+
+    # saturation
+    sat = s.accel_saturated | s.gyro_saturated
+    clip_rows: list[tuple[int, int, str]] = []
+    if sat.any():
+        d = np.diff(np.r_[0, sat.astype(np.int8), 0])
+        for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)):
+            clip_rows.append((int(t_ns[a]), int(t_ns[b - 1]) + 1, "clipped"))
+    sat_cs = np.r_[0, np.cumsum(sat)]
+    prep = Prepared(
+        t_s=t, dt_s=dt, gyro=gyro, accel=acc, kf=kf, seg=seg,
+        grav_f=np.full((K, 3), np.nan), grav_level=np.full(K, -1, np.int8),
+        static=static, static_gyro=static_gyro, static_n=static_n,
+        mag_z=np.zeros((0, 3)), mag_kf=np.zeros(0, np.int64), mag_dR=np.zeros((0, 3, 3)),
+        mag_period=np.zeros(0, np.int64), hard_iron0=h0, gyro_var_per_sample=gyro_var, info=info,
+    )
+    prep.info["_sat_cs"] = sat_cs
+    prep.info["_win"] = win
+    prep.info["_accel_level"] = (accel_level, AccelLevelParams())
+    prep.info["_t_ns"] = t_ns
+
+    # QSMF periods (kept as sample-index intervals of the mag stream on the gyro clock)
+    periods: list[tuple[int, int]] = []
+    mag_rows: list[tuple[int, int, str]] = []
+    if rec.mag is not None and p.mag:
+        try:
+            qp = qsmf(rec)
+        except ImuError as e:
+            warnings.warn(f"smoother: no QSMF periods ({e}); magnetometer unused", stacklevel=3)
+            qp = pd.DataFrame({START_NS: [], END_NS: []})
+        for a, b in zip(qp[START_NS].to_numpy(), qp[END_NS].to_numpy()):
+            periods.append((int(a), int(b)))
+            mag_rows.append((int(a), int(b), "mag"))
+    prep.info["_periods"] = periods
+    prep.info["_mag"] = rec.mag
+    prep.info["_h0"] = h0
+    rows = gap_rows + qs_rows + clip_rows + mag_rows
+    cons = pd.DataFrame(rows, columns=[START_NS, END_NS, "kind"]) if rows else empty_constraints()
+    return prep, q_init, cons
+
+
+def _refresh(prep: Prepared, p: SmootherParams, bias_kf: np.ndarray) -> None:
+    """Recompute the bias-dependent parts (stride-mean specific force, mag readings' rotations) with the gyro
+    corrected by the keyframe biases ``bias_kf`` (K, 3)."""
+    kf = prep.kf
+    n = len(prep.t_s)
+    K = len(kf)
+    idx = np.clip(np.searchsorted(kf, np.arange(n), side="right") - 1, 0, K - 1)
+    w = prep.gyro - bias_kf[idx]
+    q, fb, i0, i1 = _stride_means(prep, w)
+    ok = np.isfinite(fb).all(axis=1)
+    if p.estimate_gyro_scale:
+        # sensitivity of the stride mean to a residual scale error δs (rates ω / (1 + δs) ≈ ω − δs ω)
+        G = np.zeros((K, 3, 3))
+        eps = 1e-3
+        for a in range(3):
+            e = np.zeros(3)
+            e[a] = eps
+            fp = _stride_means(prep, w * (1.0 - e))[1]
+            fm = _stride_means(prep, w * (1.0 + e))[1]
+            G[:, :, a] = (fp - fm) / (2 * eps)
+        prep.grav_G = np.nan_to_num(G)
+    else:
+        prep.grav_G = None
+    # drop windows that cross a gap or come near clipping
+    sat_cs = prep.info["_sat_cs"]
+    rate = 1.0 / max(float(np.median(prep.dt_s[prep.dt_s > 0])), 1e-9)
+    pad = int(round(p.saturation_pad_s * rate))
+    j0 = np.clip(i0 - pad, 0, n)
+    j1 = np.clip(i1 + pad, 0, n)
+    near_sat = (sat_cs[j1] - sat_cs[j0]) > 0
+    zero_dt = np.r_[0, np.cumsum(prep.dt_s == 0)]
+    gap_in = (zero_dt[np.clip(i1 - 1, 0, n)] - zero_dt[i0]) > 0
+    lv_fn, lv_params = prep.info["_accel_level"]
+    levels = np.full(K, -1, np.int8)
+    good = ok & ~near_sat & ~gap_in
+    if good.any():
+        levels[good] = lv_fn(fb[good], lv_params)
+    prep.grav_f = fb
+    prep.grav_level = levels
+    prep.info["n_gravity_near_clipping"] = int((ok & near_sat).sum())
+
+    # mag readings: mag_per_keyframe per interval, in QSMF periods
+    mag = prep.info["_mag"]
+    periods = prep.info["_periods"]
+    if mag is None or not periods:
+        return
+    t_ns = prep.info["_t_ns"]
+    tm = mag.t_ns
+    zs: list[np.ndarray] = []
+    kfs: list[int] = []
+    dRs: list[np.ndarray] = []
+    pers: list[int] = []
+    per_start = np.array([a for a, _ in periods], np.int64)
+    per_end = np.array([b for _, b in periods], np.int64)
+    m = p.mag_per_keyframe
+    for i in range(K - 1):
+        if prep.seg[i] != prep.seg[i + 1]:
+            continue
+        for j in range(m):
+            k = kf[i] + (kf[i + 1] - kf[i]) * j // m
+            tq = t_ns[k]
+            L = int(np.searchsorted(tm, tq))
+            # nearest mag sample
+            if L > 0 and (L == len(tm) or tq - tm[L - 1] < tm[L] - tq):
+                L -= 1
+            if abs(int(tm[L]) - int(tq)) > 0.05e9:
+                continue
+            tl = int(tm[L])
+            pk = int(np.searchsorted(per_end, tl, side="right"))
+            if pk >= len(periods) or per_start[pk] > tl:
+                continue
+            ks = int(np.clip(np.searchsorted(t_ns, tl), kf[i], kf[i + 1]))
+            ks = min(ks, n - 1)
+            qi = q[kf[i]]
+            qs = q[ks]
+            Ri = _qdcm(qi)
+            Rs = _qdcm(qs)
+            zs.append(mag.values[L])
+            kfs.append(i)
+            dRs.append(Ri.T @ Rs)
+            pers.append(pk)
+    if zs:
+        z = np.asarray(zs)
+        per = np.asarray(pers, np.int64)
+        # keep periods with at least 3 readings (a single one only determines its own field)
+        u, c = np.unique(per, return_counts=True)
+        keep = np.isin(per, u[c >= 3])
+        prep.mag_z = z[keep]
+        prep.mag_kf = np.asarray(kfs, np.int64)[keep]
+        prep.mag_dR = np.asarray(dRs)[keep]
+        prep.mag_period = per[keep]
+    else:
+        prep.mag_z = np.zeros((0, 3))
+
+
+def _stride_means(prep: Prepared, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Integrate rates ``w`` (N, 3); stride-mean specific force in each keyframe's body frame (K, 3) (NaN when
+    no sample), with the attitude (N, 4) and the windows' sample ranges."""
+    kf = prep.kf
+    q = integrate_gyro(w, prep.dt_s)
+    fn = rotate(q, prep.accel)
+    means, i0, i1 = windowed_means(prep.t_s, fn, prep.t_s[kf], float(prep.info["_win"]))
+    ok = np.isfinite(means).all(axis=1)
+    fb = np.full((len(kf), 3), np.nan)
+    fb[ok] = rotate_inv(q[kf[ok]], means[ok])
+    return q, fb, i0, i1
+
+
+def _qdcm(q: np.ndarray) -> np.ndarray:
+    from imu.rotations import quat_to_dcm
+
+    return quat_to_dcm(q)
+
+
+def _initial_values(prep: Prepared, q_init: np.ndarray, p: SmootherParams) -> gtsam.Values:
+    v = gtsam.Values()
+    for i, k in enumerate(prep.kf):
+        R = gtsam.Rot3(_qdcm(q_init[k]))
+        v.insert(X(i), gtsam.Pose3(R, np.zeros(3)))
+        v.insert(V(i), np.zeros(3))
+        v.insert(B(i), gtsam.imuBias.ConstantBias())
+    return v
+
+
+def _add_mag_values(values: gtsam.Values, prep: Prepared, p: SmootherParams) -> None:
+    """Field variables (mean of the readings rotated to n with the current attitudes) and the hard iron."""
+    with_h = p.hard_iron == "estimate"
+    if with_h and not values.exists(H(0)):
+        values.insert(H(0), prep.hard_iron0.copy())
+    h = values.atPoint3(H(0)) if with_h else np.zeros(3)
+    for k in np.unique(prep.mag_period):
+        sel = prep.mag_period == k
+        acc = np.zeros(3)
+        for L in np.flatnonzero(sel):
+            R = values.atPose3(X(int(prep.mag_kf[L]))).rotation().matrix()
+            acc += R @ (prep.mag_dR[L] @ (prep.mag_z[L] - h))
+        mk = acc / sel.sum()
+        if values.exists(M(int(k))):
+            values.update(M(int(k)), mk)
+        else:
+            values.insert(M(int(k)), mk)
+
+
+def _biases(values: gtsam.Values, K: int) -> np.ndarray:
+    out = np.empty((K, 6))
+    for i in range(K):
+        out[i] = values.atConstantBias(B(i)).vector()
+    return out
+
+
+def _rms_speed(values: gtsam.Values, K: int) -> float:
+    v = np.array([values.atVector(V(i)) for i in range(K)])
+    return float(np.sqrt(np.mean(np.sum(v**2, axis=1))))
+
+
+def _intervals_from_mask(t_ns_kf: np.ndarray, mask: np.ndarray, kind: str) -> list[tuple[int, int, str]]:
+    rows = []
+    d = np.diff(np.r_[0, mask.astype(np.int8), 0])
+    for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)):
+        end = int(t_ns_kf[min(b, len(t_ns_kf) - 1)]) if b < len(t_ns_kf) else int(t_ns_kf[-1]) + 1
+        rows.append((int(t_ns_kf[a]), end, kind))
+    return rows
+
+
+def _physical_bias(values: gtsam.Values, K: int, C: np.ndarray | None) -> np.ndarray:
+    """(K, 6) [accel, gyro] physical biases (gyro = effective B_g − C s when the scale is estimated)."""
+    est = _biases(values, K)
+    if C is not None:
+        s = values.atPoint3(S(0))
+        est[:, 3:] -= np.einsum("kij,j->ki", C, s)
+    return est
+
+
+def _smooth_window(rec: Recording, p: SmootherParams, progress: bool, diag: dict[str, Any]) -> Reference:
+    timings: dict[str, Any] = {}
+    t0 = time.perf_counter()
+    prep, q_init, cons = _prepare(rec, p, diag)
+    K = len(prep.kf)
+    gyro_raw = prep.gyro
+    bias = np.zeros((K, 6))  # physical, in the current (scale-corrected) gyro units
+    s_hat = np.zeros(3)  # scale correction applied to the gyro: ω_c = ω_raw / (1 + s_hat)
+    _refresh(prep, p, bias[:, 3:])
+    timings["prepare"] = time.perf_counter() - t0
+    n_stages = 2
+    bar = tqdm(total=n_stages * (K + p.max_iterations) + K, disable=not progress, desc="smoother",
+               unit="step", leave=False)
+    values = _initial_values(prep, q_init, p)
+    sol = None
+    sigma_v = p.velocity_sigma_m_s if p.velocity_sigma_m_s > 0 else 2.0
+    speed_pp = p.pseudo_position_speed_m_s if p.pseudo_position_speed_m_s > 0 else 2.0
+    stage_info: list[dict[str, Any]] = []
+    iterations = 0
+    built = None
+    converged = False
+    C = None
+    for stage in STAGES:
+        ts = time.perf_counter()
+        if stage >= 2:
+            bias = _physical_bias(values, K, C)
+            if C is not None:
+                ds = values.atPoint3(S(0))
+                s_new = (1.0 + s_hat) * (1.0 + ds) - 1.0
+                ratio = (1.0 + s_hat) / (1.0 + s_new)
+                bias[:, 3:] *= ratio
+                s_hat = s_new
+                prep.gyro = gyro_raw / (1.0 + s_hat)
+                for i in range(K):
+                    values.update(B(i), gtsam.imuBias.ConstantBias(bias[i, :3], bias[i, 3:]))
+                values.update(S(0), np.zeros(3))
+            _refresh(prep, p, bias[:, 3:])
+            if p.velocity_sigma_m_s == 0:
+                sigma_v = max(0.5, _rms_speed(values, K))
+            if p.pseudo_position_speed_m_s == 0:
+                speed_pp = max(0.5, _rms_speed(values, K))
+        if p.estimate_gyro_scale:
+            idx = np.clip(np.searchsorted(prep.kf, np.arange(len(prep.t_s)), side="right") - 1, 0, K - 1)
+            C = scale_to_bias(prep.gyro - bias[idx, 3:], prep.dt_s, prep.kf)
+            if not values.exists(S(0)):
+                values.insert(S(0), np.zeros(3))
+        bar.set_description(f"smoother stage {stage}: preintegrating")
+        pims = preintegrate(prep, p, bias, tick=bar.update)
+        timings[f"preintegration_{stage}"] = time.perf_counter() - ts
+        ts = time.perf_counter()
+        if p.mag and len(prep.mag_z):
+            _add_mag_values(values, prep, p)
+        built = build_graph(prep, p, pims, stage=stage, sigma_v=sigma_v, speed_pp=speed_pp, values=values,
+                            C=C, scale_prior=p.gyro_scale_prior, scale_mean=-s_hat)
+        timings[f"graph_build_{stage}"] = time.perf_counter() - ts
+        bar.set_description(f"smoother stage {stage}: solving")
+        sol = gauss_newton(built.graph, values, built.ordering, K, p.max_iterations, p.bias_tol_rad_s,
+                           tick=lambda: bar.update(1))
+        values = sol.values
+        iterations += sol.iterations
+        converged = sol.converged
+        timings[f"iterations_{stage}"] = sol.iter_times_s
+        stage_info.append({"stage": stage, "iterations": sol.iterations, "initial_error": sol.initial_error,
+                           "final_error": sol.final_error, "converged": sol.converged, "used_qr": sol.used_qr,
+                           "last_bias_step_rad_s": sol.max_bias_step, "message": sol.message,
+                           "sigma_v_m_s": sigma_v, "pseudo_position_speed_m_s": speed_pp})
+    assert built is not None and sol is not None
+    ts = time.perf_counter()
+    bar.set_description("smoother: marginals")
+    status = "ok" if converged else "not_converged"
+    message = "" if converged else sol.message
+    scale_cov = None
+    try:
+        cov, scale_cov = bias_marginals(built.graph, values, built.ordering, K,
+                                        int(S(0)) if C is not None else None, C)
+    except RuntimeError as e:
+        cov = np.full((K, 6), np.nan)
+        status = "failed"
+        message = f"marginal covariance failed: {e}"
+    timings["marginals"] = time.perf_counter() - ts
+    bar.update(K)
+    bar.close()
+    est = _physical_bias(values, K, C)
+    gyro_scale = None
+    unit = np.ones(3)
+    if C is not None:
+        ds = values.atPoint3(S(0))
+        gyro_scale = (1.0 + s_hat) * (1.0 + ds) - 1.0
+        unit = 1.0 + s_hat  # physical bias in raw gyro units = corrected-units bias × (1 + s_hat)
+        if scale_cov is not None:
+            diag["gyro_scale_sigma"] = (np.sqrt(np.diag(scale_cov)) * (1.0 + s_hat)).tolist()
+    t_kf = prep.info["_t_ns"][prep.kf]
+    table = empty_table()
+    data: dict[str, Any] = {T_NS: t_kf.astype(np.int64)}
+    for j, c in enumerate(BIAS):
+        data[c] = est[:, 3 + j] * unit[j]
+    with np.errstate(invalid="ignore"):
+        for j, c in enumerate(SIGMA):
+            data[c] = np.sqrt(cov[:, 3 + j]) * unit[j]
+        for j, c in enumerate(ACCEL_BIAS):
+            data[c] = est[:, j]
+        for j, c in enumerate(ACCEL_SIGMA):
+            data[c] = np.sqrt(cov[:, j])
+    table = pd.DataFrame(data, columns=list(table.columns))
+    rows = list(cons.itertuples(index=False, name=None))
+    rows = [r for r in rows if r[2] != "mag"]
+    for kind in ("gravity", "pseudo_position", "mag"):
+        rows += _intervals_from_mask(t_kf, built.kinds_active[kind], kind)
+    constraints = pd.DataFrame(rows, columns=[START_NS, END_NS, "kind"]).sort_values(
+        [START_NS, "kind"], ignore_index=True) if rows else empty_constraints()
+    info = {k: v for k, v in prep.info.items() if not k.startswith("_")}
+    if p.mag and len(prep.mag_z) and p.hard_iron == "estimate":
+        info["hard_iron_uT"] = values.atPoint3(H(0)).tolist()
+    diag.update({
+        "iterations": iterations, "stages": stage_info,
+        "initial_error": stage_info[0]["initial_error"], "final_error": stage_info[-1]["final_error"],
+        "factor_counts": built.counts, "n_keyframes": K, "n_qsmf_periods": len(built.periods),
+        "timings_s": timings, "inputs": info, "n_gravity_levels": np.bincount(
+            prep.grav_level[prep.grav_level >= 0].astype(int), minlength=3).tolist(),
+    })
+    if status == "ok" and not np.isfinite(table[list(SIGMA)].to_numpy()).all():
+        status, message = "failed", "non-finite marginal sigma"
+    return Reference(table=table, status=status, message=message, gyro_scale=gyro_scale,
+                     constraints=constraints, diagnostics=diag)

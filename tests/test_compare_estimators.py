@@ -1,0 +1,154 @@
+"""Estimators behind one interface (device, file, peers) and compare_log on a small synthetic log."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from compare.comparison import CompareParams, compare_log
+from compare.errors import CompareError
+from compare.estimators import (
+    DeviceEstimator,
+    Estimator,
+    FileEstimator,
+    bias_frame,
+    decimate_index,
+    get_estimator,
+    register_estimator,
+)
+from compare.metrics import DEG
+from compare.peers import FusionEstimator, OfflineVqfEstimator, VqfEstimator, VqfParams
+from compare.reference import RefTrack
+from imu.recording import Metadata, Recording, Stream, Truth
+
+T0 = 1_600_000_000_000_000_000
+
+
+def still_log(bias_deg: tuple[float, float, float], seconds: float = 60.0, rate: float = 100.0,
+              seed: int = 0, device_bias: bool = False) -> Recording:
+    """A phone lying still (z up) with a constant gyro bias, noise, a mag field, and truth."""
+    rng = np.random.default_rng(seed)
+    n = int(seconds * rate)
+    t = T0 + np.round(np.arange(n) * 1e9 / rate).astype(np.int64)
+    b = np.radians(np.asarray(bias_deg))
+    gyr = b + rng.normal(0.0, 0.003, (n, 3))
+    acc = np.array([0.0, 0.0, 9.81]) + rng.normal(0.0, 0.02, (n, 3))
+    mag = np.array([0.0, 20.0, -40.0]) + rng.normal(0.0, 0.3, (n, 3))
+    truth = Truth(gyro_bias=Stream("gyro_bias", t, np.tile(b, (n, 1))))
+    dev = Stream("device_bias", t[::50], np.tile(b + np.radians(0.05), (len(t[::50]), 1))) if device_bias else None
+    return Recording(Stream("gyro", t, gyr), Stream("accel", t, acc), Stream("mag", t, mag), device_bias=dev,
+                     truth=truth, meta=Metadata(source=f"still:{bias_deg}", device="synthetic"))
+
+
+def final_deg(df: pd.DataFrame) -> np.ndarray:
+    return np.degrees(df[["bias_x", "bias_y", "bias_z"]].iloc[-1].to_numpy())
+
+
+def test_peers_find_a_still_bias_and_bias_clip_is_wide() -> None:
+    bias = (4.0, -3.0, 5.0)  # beyond VQF's default biasClip of 2 deg/s
+    rec = still_log(bias)
+    for est in (VqfEstimator(), OfflineVqfEstimator()):
+        df = est.estimate(rec)
+        assert isinstance(est, Estimator)
+        np.testing.assert_allclose(final_deg(df), bias, atol=0.05)
+        assert {"sigma_x", "sigma_y", "sigma_z"} <= set(df.columns)
+        assert 9.0 <= len(df) / 60.0 <= 11.0  # thinned to ~10 Hz
+    clipped = VqfEstimator(VqfParams(bias_clip_deg_s=2.0)).estimate(rec)
+    assert np.all(np.abs(final_deg(clipped)) <= 2.0 + 1e-9)  # the default clip would cap it
+
+
+def test_fusion_offset_converges_below_its_threshold_and_stays_put_above() -> None:
+    small = FusionEstimator().estimate(still_log((1.0, -0.5, 0.8)))
+    np.testing.assert_allclose(final_deg(small), (1.0, -0.5, 0.8), atol=0.05)
+    assert "sigma_x" not in small.columns
+    big = FusionEstimator().estimate(still_log((4.0, -3.0, 5.0)))
+    np.testing.assert_allclose(final_deg(big), 0.0, atol=1e-12)  # |gyro| > 3 deg/s: never stationary
+
+
+def test_device_and_file_estimators(tmp_path) -> None:
+    rec = still_log((1.0, 2.0, 3.0), seconds=20.0, device_bias=True)
+    dev = DeviceEstimator().estimate(rec)
+    np.testing.assert_allclose(final_deg(dev), np.array([1.05, 2.05, 3.05]), atol=1e-9)
+    with pytest.raises(CompareError, match="no device bias"):
+        DeviceEstimator().estimate(still_log((0.0, 0.0, 0.0), seconds=5.0))
+    src = bias_frame(rec.gyro.t_ns[::10], np.tile(np.radians([1.0, 2.0, 3.0]), (len(rec.gyro.t_ns[::10]), 1)))
+    for suffix in (".csv", ".parquet"):
+        p = tmp_path / f"b{suffix}"
+        (src.to_csv(p, index=False) if suffix == ".csv" else src.to_parquet(p, index=False))
+        got = FileEstimator(str(p)).estimate(rec)
+        pd.testing.assert_frame_equal(got, src, check_dtype=False)
+    (tmp_path / "bad.csv").write_text("t_ns,bias_x\n1,0.0\n")
+    with pytest.raises(CompareError, match=r"bad\.csv.*bias_y"):
+        FileEstimator(str(tmp_path / "bad.csv")).estimate(rec)
+    with pytest.raises(CompareError, match="does not exist"):
+        FileEstimator(str(tmp_path / "none.csv")).estimate(rec)
+
+
+def test_registry_lists_builtins_and_accepts_plugins() -> None:
+    assert isinstance(get_estimator("vqf"), VqfEstimator)
+    with pytest.raises(CompareError, match="known: ekf, device, vqf"):
+        get_estimator("nope")
+
+    class Zero:
+        name = "zero"
+
+        def estimate(self, rec: Recording) -> pd.DataFrame:
+            return bias_frame(rec.gyro.t_ns[::100], np.zeros((len(rec.gyro.t_ns[::100]), 3)))
+
+    register_estimator("zero-test", Zero, replace=True)
+    assert get_estimator("zero-test").name == "zero"
+    with pytest.raises(CompareError, match="already registered"):
+        register_estimator("zero-test", Zero)
+
+
+def test_decimate_index_rate_and_last_sample() -> None:
+    t = T0 + np.arange(0, 2001) * 5_000_000  # 200 Hz, 10 s
+    idx = decimate_index(t, 10.0)
+    assert idx[0] == 0 and idx[-1] == 2000 and 100 <= idx.size <= 102
+
+
+class Broken:
+    name = "broken"
+
+    def estimate(self, rec: Recording) -> pd.DataFrame:
+        raise RuntimeError("kaput at t=3 s")
+
+
+def test_compare_log_scores_against_reference_and_truth(tmp_path) -> None:
+    bias = (2.0, -1.5, 3.0)
+    rec = still_log(bias, seconds=60.0, device_bias=True)
+    b = np.radians(bias)
+    t_ref = rec.gyro.t_ns[::50]
+    ref_table = bias_frame(t_ref, np.tile(b + np.radians(0.005), (t_ref.size, 1)),
+                           np.full((t_ref.size, 3), np.radians(0.01)))
+    cons = pd.DataFrame({"start_ns": [rec.t0_ns], "end_ns": [rec.t1_ns], "kind": ["zero_rate"]})
+    ref = RefTrack(ref_table, cons)
+    cmp = compare_log(rec, [VqfEstimator(), DeviceEstimator(), Broken()], CompareParams(), log="still",
+                      reference=ref)
+    tab = cmp.table
+    assert set(tab["estimator"]) == {"vqf", "device", "broken", "reference"}
+    broken = tab[tab["estimator"] == "broken"]
+    assert set(broken["status"]) == {"failed"} and "kaput at t=3 s" in broken["message"].iloc[0]
+    dev = tab[(tab["estimator"] == "device") & (tab["target"] == "truth")].set_index("axis")
+    np.testing.assert_allclose(dev["rms_err_all_rad_s"], np.radians(0.05), rtol=1e-6)
+    dref = tab[(tab["estimator"] == "device") & (tab["target"] == "reference")].set_index("axis")
+    np.testing.assert_allclose(dref["rms_err_all_rad_s"], np.radians(0.045), rtol=1e-6)
+    vq = tab[(tab["estimator"] == "vqf") & (tab["target"] == "truth")]
+    assert vq["converged"].all() and (vq["rms_err_after_rad_s"] < 0.05 * DEG).all()
+    rt = tab[(tab["estimator"] == "reference") & (tab["target"] == "truth")]
+    assert (rt["status"] == "ok").all()
+    text = cmp.format_table()
+    assert "vqf" in text and "broken" in text and "kaput" in text
+    paths = cmp.write(tmp_path / "out")
+    assert sorted(p.name for p in paths) == ["bias.png", "metrics.csv", "metrics.json", "tracks.parquet"]
+    js = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert {e["name"]: e["status"] for e in js["estimators"]}["broken"] == "failed"
+    assert (tmp_path / "out" / "bias.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    tracks = pd.read_parquet(tmp_path / "out" / "tracks.parquet")
+    assert {"reference", "truth", "vqf", "device"} <= set(tracks["estimator"])
+    with pytest.raises(Exception, match="--force"):
+        cmp.write(tmp_path / "out")
+    cmp.write(tmp_path / "out", overwrite=True)

@@ -1,0 +1,149 @@
+"""The EKF's pure math: retract/local, transition and measurement Jacobians by central differences."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from filter import model
+from filter.params import FilterParams
+from filter.state import NE, local, make_state, retract
+from filter.update import REJECT_BIAS_MAX, REJECT_NIS, kalman_update
+from imu.rotations import dcm_to_quat, exp_so3
+
+G = 9.80665
+
+
+def random_state(rng: np.random.Generator) -> np.ndarray:
+    q = dcm_to_quat(exp_so3(rng.normal(size=3)))
+    return make_state(q, p_n=rng.normal(size=3), v_n=rng.normal(size=3), bias_g=rng.normal(0, 0.05, 3),
+                      bias_a=rng.normal(0, 0.3, 3), scale_g=rng.normal(0, 0.02, 3),
+                      scale_a=rng.normal(0, 0.02, 3))
+
+
+def num_jacobian(fun, x: np.ndarray, eps: float = 1e-6) -> np.ndarray:
+    """Central differences of fun(retract(x, dx)) over the 21 error coordinates."""
+    cols = []
+    for j in range(NE):
+        e = np.zeros(NE)
+        e[j] = eps
+        cols.append((fun(retract(x, e)) - fun(retract(x, -e))) / (2 * eps))
+    return np.column_stack(cols)
+
+
+def test_retract_local_roundtrip() -> None:
+    rng = np.random.default_rng(1)
+    x = random_state(rng)
+    dx = rng.normal(0, 0.1, NE)
+    np.testing.assert_allclose(local(x, retract(x, dx)), dx, atol=1e-12)
+    np.testing.assert_allclose(local(x, x), np.zeros(NE), atol=1e-14)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_transition_matches_numerical_derivative(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    params = FilterParams(gyro_bias_tau_s=50.0, accel_bias_tau_s=80.0, gyro_scale_tau_s=200.0,
+                          accel_scale_tau_s=300.0)
+    x = random_state(rng)
+    g0, g1 = rng.normal(0, 2.0, 3), rng.normal(0, 2.0, 3)
+    acc = rng.normal(0, 5.0, 3) + np.array([0, 0, G])
+    dt = 0.005
+
+    def step_err(x_true: np.ndarray) -> np.ndarray:
+        # error after one step: estimate and truth integrate the same raw samples
+        return local(model.mechanise(x, g0, g1, acc, dt, G, params),
+                     model.mechanise(x_true, g0, g1, acc, dt, G, params))
+
+    Phi_num = num_jacobian(step_err, x)
+    F = model.error_dynamics(x, g0, g1, acc, dt, params)
+    Fdt = F * dt
+    # the filter uses Phi = I + F dt; the exact step is expm(F dt) up to O(dt^3) and mechanisation details
+    Phi2 = np.eye(NE) + Fdt + 0.5 * Fdt @ Fdt
+    np.testing.assert_allclose(Phi2, Phi_num, atol=1e-6)
+    first = np.eye(NE) + Fdt
+    assert np.abs(first - Phi_num).max() < 0.5 * np.abs(Fdt @ Fdt).max() + 1e-6
+
+
+def test_transition_gauss_markov_random_walk_limit() -> None:
+    rng = np.random.default_rng(3)
+    params = FilterParams(gyro_bias_tau_s=float("inf"))
+    x = random_state(rng)
+    F = model.error_dynamics(x, np.zeros(3), np.zeros(3), np.array([0, 0, G]), 0.005, params)
+    assert np.all(F[9:12, 9:12] == 0)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_measurement_jacobians(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    x = random_state(rng)
+    m_ref = rng.normal(0, 30, 3)
+    D = model.mag_heading_direction(x, m_ref)
+    cases = {
+        "position": lambda xt: model.h_position(xt)[0],
+        "velocity": lambda xt: model.h_velocity(xt)[0],
+        "accel": lambda xt: model.h_accel(xt, G)[0],
+        "mag": lambda xt: model.h_mag(xt, m_ref)[0],
+        "zero_rate": lambda xt: model.h_zero_rate(xt)[0],
+        "mag_heading": lambda xt: model.h_mag_heading(xt, m_ref, D)[0],
+    }
+    analytic = {
+        "position": model.h_position(x)[1],
+        "velocity": model.h_velocity(x)[1],
+        "accel": model.h_accel(x, G)[1],
+        "mag": model.h_mag(x, m_ref)[1],
+        "zero_rate": model.h_zero_rate(x)[1],
+        "mag_heading": model.h_mag_heading(x, m_ref, D)[1],
+    }
+    for name, fun in cases.items():
+        H_num = num_jacobian(fun, x)
+        scale = max(1.0, np.abs(analytic[name]).max())
+        np.testing.assert_allclose(analytic[name], H_num, atol=1e-6 * scale, err_msg=name)
+
+
+def test_accel_model_reads_plus_g_up_at_rest() -> None:
+    x = make_state(np.array([1.0, 0, 0, 0]))
+    y, _ = model.h_accel(x, G)
+    np.testing.assert_allclose(y, [0, 0, G])
+
+
+def test_kalman_update_information_form() -> None:
+    rng = np.random.default_rng(4)
+    x = random_state(rng)
+    A = rng.normal(size=(NE, NE))
+    Pm = A @ A.T / NE + 0.1 * np.eye(NE)
+    y_pred, H = model.h_mag(x, np.array([0.0, 20.0, -40.0]))
+    R = np.diag([0.5, 0.7, 0.9])
+    nu = rng.normal(size=3)
+    res = kalman_update(x, Pm, nu, H, R)
+    assert res.accepted
+    info = np.linalg.inv(Pm) + H.T @ np.linalg.inv(R) @ H
+    np.testing.assert_allclose(res.P, np.linalg.inv(info), rtol=1e-7, atol=1e-10)
+    np.testing.assert_allclose(res.dx, res.P @ H.T @ np.linalg.inv(R) @ nu, rtol=1e-7, atol=1e-10)
+    S = H @ Pm @ H.T + R
+    assert res.nis == pytest.approx(float(nu @ np.linalg.solve(S, nu)))
+    np.testing.assert_allclose(res.x, retract(x, res.dx))
+    # inputs are not mutated and a gate rejection returns them unchanged
+    rej = kalman_update(x, Pm, nu * 100, H, R, nis_max=1.0)
+    assert not rej.accepted and rej.reason == REJECT_NIS and rej.x is x and rej.P is Pm
+
+
+def test_sanity_gate_rejects_implausible_bias() -> None:
+    x = make_state(np.array([1.0, 0, 0, 0]))
+    Pm = np.eye(NE) * 0.01
+    _, H = model.h_zero_rate(x)
+    res = kalman_update(x, Pm, np.array([1.0, 0, 0]), H, np.eye(3) * 1e-4, bias_max=0.2)
+    assert not res.accepted and res.reason == REJECT_BIAS_MAX
+    ok = kalman_update(x, Pm, np.array([0.05, 0, 0]), H, np.eye(3) * 1e-4, bias_max=0.2)
+    assert ok.accepted and ok.x[10] == pytest.approx(0.05, rel=0.02)
+
+
+def test_heading_mag_model_ignores_tilt_and_sees_heading() -> None:
+    rng = np.random.default_rng(5)
+    x = random_state(rng)
+    m_ref = np.array([0.0, 22.0, -42.0])
+    D = model.mag_heading_direction(x, m_ref)
+    _, H = model.h_mag_heading(x, m_ref, D)
+    # psi enters through H[:, 6:9]; a rotation about the vertical is seen at full strength |m_h|, tilt about
+    # the horizontal axis perpendicular to the field (east here) is not seen at all
+    assert abs(H[0, 8]) == pytest.approx(np.hypot(m_ref[0], m_ref[1]), rel=1e-9)
+    assert abs(H[0, 6]) < 1e-9

@@ -1,0 +1,211 @@
+"""Other formats, each built from real recordings in tmp_path: rosbag2, ROS 1 bag, EuRoC, Sensor Logger
+(folder and zip), x-io CSV, generic CSV, BROAD; the values must come back as written."""
+
+from __future__ import annotations
+
+import zipfile
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import imu
+from imu.io import _ros2 as r2
+from imu.io import detect_format, read_tyrex
+from imu.io.mcap import _imu_floats
+
+SEQ = "android/Thibaud_Nexus5_NoDist_FrontPocket"
+START_UNIX_NS = 1_464_686_052_000_000_000
+
+
+@pytest.fixture(scope="module")
+def walk(tyrex_dir):
+    """12 s of a real Nexus 5 walk (truth included)."""
+    rec = read_tyrex(tyrex_dir / SEQ)
+    return rec.slice(rec.t0_ns + 20_000_000_000, rec.t0_ns + 32_000_000_000)
+
+
+def _ros2_msgs(rec):
+    yield "/imu/gyro", r2.IMU, rec.gyro.t_ns, _imu_floats(len(rec.gyro), rec.gyro.values, None)
+    yield "/imu/accel", r2.IMU, rec.accel.t_ns, _imu_floats(len(rec.accel), None, rec.accel.values)
+    yield "/mag", r2.MAG, rec.mag.t_ns, np.hstack([rec.mag.values * 1e-6, np.zeros((len(rec.mag), 9))])
+
+
+def test_rosbag2_folder(walk, tmp_path):
+    from rosbags.rosbag2 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    out = tmp_path / "walk_bag"
+    with Writer(out, version=8) as w:
+        for topic, mt, t, f in _ros2_msgs(walk):
+            c = w.add_connection(topic, mt.name, typestore=ts)
+            blob, size = r2.encode(t, f, "imu")
+            for i in range(len(t)):
+                w.write(c, int(t[i]) + 5000, blob[i * size : (i + 1) * size])
+    assert detect_format(out) == "rosbag"
+    rec = imu.read(str(out))
+    assert rec.meta.format == "rosbag2"
+    np.testing.assert_array_equal(rec.gyro.t_ns, walk.gyro.t_ns)  # header stamps, not the log times
+    np.testing.assert_array_equal(rec.gyro.values, walk.gyro.values)
+    np.testing.assert_array_equal(rec.accel.values, walk.accel.values)
+    np.testing.assert_allclose(rec.mag.values, walk.mag.values, rtol=1e-14)
+
+
+def test_ros1_bag(walk, tmp_path):
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    T = ts.types
+    Imu, Header, Time = T["sensor_msgs/msg/Imu"], T["std_msgs/msg/Header"], T["builtin_interfaces/msg/Time"]
+    Vec, Quat = T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Quaternion"]
+    Mag = T["sensor_msgs/msg/MagneticField"]
+
+    def hdr(i, t):
+        return Header(seq=i, stamp=Time(sec=int(t // 10**9), nanosec=int(t % 10**9)), frame_id="imu")
+
+    z, no = np.zeros(9), np.array([-1.0] + [0.0] * 8)
+    n = 600
+    p = tmp_path / "walk.bag"
+    with Writer(p) as w:
+        c = w.add_connection("/imu", Imu.__msgtype__, typestore=ts)
+        cm = w.add_connection("/mag", Mag.__msgtype__, typestore=ts)
+        for i in range(n):
+            t, g, a = int(walk.gyro.t_ns[i]), walk.gyro.values[i], walk.accel.values[i]
+            m = Imu(header=hdr(i, t), orientation=Quat(x=0.0, y=0.0, z=0.0, w=1.0), orientation_covariance=no,
+                    angular_velocity=Vec(x=g[0], y=g[1], z=g[2]), angular_velocity_covariance=z,
+                    linear_acceleration=Vec(x=a[0], y=a[1], z=a[2]), linear_acceleration_covariance=z)
+            w.write(c, t, ts.serialize_ros1(m, Imu.__msgtype__))
+        for i in range(n // 4):
+            t, v = int(walk.mag.t_ns[i]), walk.mag.values[i] * 1e-6
+            w.write(cm, t, ts.serialize_ros1(Mag(header=hdr(i, t), magnetic_field=Vec(x=v[0], y=v[1], z=v[2]),
+                                                 magnetic_field_covariance=z), Mag.__msgtype__))
+    assert detect_format(p) == "rosbag"
+    rec = imu.read(str(p))
+    assert rec.meta.format == "rosbag1"
+    np.testing.assert_array_equal(rec.gyro.t_ns, walk.gyro.t_ns[:n])
+    np.testing.assert_array_equal(rec.gyro.values, walk.gyro.values[:n])
+    np.testing.assert_array_equal(rec.accel.values, walk.accel.values[:n])
+    np.testing.assert_allclose(rec.mag.values, walk.mag.values[: n // 4], rtol=1e-14)
+
+
+def write_euroc(walk, root):
+    imu0 = root / "mav0" / "imu0"
+    imu0.mkdir(parents=True)
+    acc = walk.accel.interp(walk.gyro.t_ns)
+    pd.DataFrame({"#timestamp [ns]": walk.gyro.t_ns,
+                  **{f"w_RS_S_{a} [rad s^-1]": walk.gyro.values[:, j] for j, a in enumerate("xyz")},
+                  **{f"a_RS_S_{a} [m s^-2]": acc[:, j] for j, a in enumerate("xyz")}}).to_csv(imu0 / "data.csv",
+                                                                                               index=False)
+    gt = root / "mav0" / "state_groundtruth_estimate0"
+    gt.mkdir()
+    tr = walk.truth
+    n = len(tr.attitude)
+    bias = tr.gyro_bias.values[0]
+    cols = {"#timestamp": tr.attitude.t_ns}
+    for j, a in enumerate("xyz"):
+        cols[f" p_RS_R_{a} [m]"] = tr.position.values[:, j]
+    for j, a in enumerate("wxyz"):
+        cols[f" q_RS_{a} []"] = tr.attitude.values[:, j]
+    for a in "xyz":
+        cols[f" v_RS_R_{a} [m s^-1]"] = np.zeros(n)
+    for j, a in enumerate("xyz"):
+        cols[f" b_w_RS_S_{a} [rad s^-1]"] = np.full(n, bias[j])
+    for a in "xyz":
+        cols[f" b_a_RS_S_{a} [m s^-2]"] = np.zeros(n)
+    pd.DataFrame(cols).to_csv(gt / "data.csv", index=False)
+    return acc
+
+
+def test_euroc_folder(walk, tmp_path):
+    acc = write_euroc(walk, tmp_path / "euroc")
+    for path in (tmp_path / "euroc", tmp_path / "euroc" / "mav0"):
+        assert detect_format(path) == "euroc"
+        rec = imu.read(str(path))
+        np.testing.assert_array_equal(rec.gyro.t_ns, walk.gyro.t_ns)
+        np.testing.assert_array_equal(rec.gyro.values, walk.gyro.values)
+        np.testing.assert_array_equal(rec.accel.values, acc)
+        np.testing.assert_array_equal(rec.truth.gyro_bias.values[0], walk.truth.gyro_bias.values[0])
+        np.testing.assert_allclose(rec.truth.attitude.values, walk.truth.attitude.values, atol=1e-15)
+        assert rec.mag is None and rec.meta.format == "euroc"
+
+
+def write_sensor_logger(walk, folder):
+    folder.mkdir()
+
+    def frame(s, extra=None):
+        t = START_UNIX_NS + s.t_ns
+        d = {"time": t, "seconds_elapsed": (t - START_UNIX_NS) * 1e-9,
+             "z": s.values[:, 2], "y": s.values[:, 1], "x": s.values[:, 0]}
+        d.update(extra or {})
+        return pd.DataFrame(d)
+
+    b = walk.device_bias.values
+    frame(walk.gyro, {"zBias": b[:, 2], "yBias": b[:, 1], "xBias": b[:, 0]}).to_csv(
+        folder / "GyroscopeUncalibrated.csv", index=False)
+    frame(walk.gyro.__class__("gyro", walk.gyro.t_ns, walk.gyro.values - b)).to_csv(folder / "Gyroscope.csv",
+                                                                                   index=False)
+    frame(walk.accel).to_csv(folder / "TotalAcceleration.csv", index=False)
+    frame(walk.mag, {"zBias": 400.0, "yBias": -70.0, "xBias": 40.0}).to_csv(folder / "MagnetometerUncalibrated.csv",
+                                                                             index=False)
+    pd.DataFrame({"version": [3], "device name": ["Nexus 5"], "recording time": ["2016-05-31"],
+                  "platform": ["android"]}).to_csv(folder / "Metadata.csv", index=False)
+
+
+def test_sensor_logger_folder_and_zip(walk, tmp_path):
+    folder = tmp_path / "walk-2016-05-31"
+    write_sensor_logger(walk, folder)
+    z = tmp_path / "walk.zip"
+    with zipfile.ZipFile(z, "w") as zf:
+        for f in folder.iterdir():
+            zf.write(f, f"walk-2016-05-31/{f.name}")
+    for path in (folder, z):
+        assert detect_format(path) == "sensor_logger"
+        rec = imu.read(str(path))
+        assert rec.meta.format == "sensor_logger" and rec.meta.device == "Nexus 5"
+        np.testing.assert_array_equal(rec.gyro.t_ns, START_UNIX_NS + walk.gyro.t_ns)
+        np.testing.assert_array_equal(rec.gyro.values, walk.gyro.values)  # the uncalibrated file, x,y,z by name
+        np.testing.assert_array_equal(rec.device_bias.values, walk.device_bias.values)
+        np.testing.assert_array_equal(rec.accel.values, walk.accel.values)
+        np.testing.assert_array_equal(rec.mag.values, walk.mag.values)
+        assert rec.meta.extra["mag_hard_iron_uT"] == [40.0, -70.0, 400.0]
+        assert rec.meta.extra["platform"] == "android"
+
+
+def test_xio_and_generic_csv(real_dir, tmp_path):
+    src = real_dir / "xio-fusion-handheld" / "sensor_data.csv"
+    raw = pd.read_csv(src)
+    with pytest.warns(imu.io.RepairWarning, match="held between updates"):
+        rec = imu.read(str(src))
+    assert rec.meta.format == "csv-xio"
+    np.testing.assert_allclose(rec.gyro.values[:, 0], np.deg2rad(raw["Gyroscope X (deg/s)"]), rtol=1e-15)
+    np.testing.assert_allclose(rec.accel.values[:, 2], raw["Accelerometer Z (g)"] * 9.80665, rtol=1e-15)
+    assert 15 < rec.mag.rate_hz < 25 and 95 < rec.gyro.rate_hz < 105  # held mag rows collapsed to ~20 Hz
+    # x-io PROVENANCE: calibrated, the static mean is ~0 (< 0.02 deg/s) in the first still second
+    still = rec.gyro.slice(rec.t0_ns, rec.t0_ns + 1_000_000_000)
+    assert np.abs(np.rad2deg(still.values.mean(axis=0))).max() < 0.1
+    # the same file through the generic layout with explicit columns and units
+    g = imu.io.read_csv(src, layout="generic", time_column="Time (s)", time_unit="s",
+                        gyro_columns=[f"Gyroscope {a} (deg/s)" for a in "XYZ"], gyro_unit="deg/s",
+                        accel_columns=[f"Accelerometer {a} (g)" for a in "XYZ"], accel_unit="g")
+    np.testing.assert_array_equal(g.gyro.values, rec.gyro.values)
+    with pytest.raises(imu.ImuError, match=r"median \|f\| = 0\.99\d* m/s².*accel_unit='g'"):
+        imu.io.read_csv(src, layout="generic", time_column="Time (s)",
+                        gyro_columns=[f"Gyroscope {a} (deg/s)" for a in "XYZ"], gyro_unit="deg/s",
+                        accel_columns=[f"Accelerometer {a} (g)" for a in "XYZ"])
+    with pytest.raises(imu.ImuError, match="no column"):
+        imu.io.read_csv(src, layout="generic", time_column="t", gyro_columns=["a", "b", "c"],
+                        accel_columns=["d", "e", "f"])
+    other = tmp_path / "other.csv"
+    other.write_text("a,b\n1,2\n")
+    with pytest.raises(imu.ImuError, match="layout not recognised"):
+        imu.read(str(other))
+
+
+def test_broad(real_dir):
+    rec = imu.read(str(real_dir / "broad" / "05_undisturbed_slow_rotation_with_breaks_B.hdf5"))
+    assert rec.meta.format == "broad" and 285 < rec.gyro.rate_hz < 286.5
+    # PROVENANCE: pooled rest-phase mean [0.197, 0.117, -0.226] deg/s
+    np.testing.assert_allclose(np.rad2deg(rec.truth.gyro_bias.values[0]), [0.197, 0.117, -0.226], atol=0.002)
+    assert len(rec.truth.intervals["quasi_static"]) == 5

@@ -1,0 +1,128 @@
+"""Custom factors of the smoother: analytic Jacobians vs central differences of the whitened error on
+``values.retract`` (as gtsam's factorTesting.h), and the Bayes-net covariance recursion vs gtsam.Marginals."""
+
+from __future__ import annotations
+
+import gtsam
+import numpy as np
+import pytest
+from gtsam.symbol_shorthand import B, H, M, S, X
+
+from smoother.factors import displacement_factor, mag_factor, numerical_jacobians
+from smoother.graph import bias_walk_error_func, gravity_error_func
+from smoother.solve import bayes_net_covariances
+
+
+def _random_pose(rng: np.random.Generator) -> gtsam.Pose3:
+    return gtsam.Pose3(gtsam.Rot3.Expmap(rng.normal(size=3)), rng.normal(size=3) * 3)
+
+
+def _analytic(factor: gtsam.NonlinearFactor, values: gtsam.Values) -> list[np.ndarray]:
+    A, _ = factor.linearize(values).jacobian()
+    dims = [int(values.zeroVectors().at(k).shape[0]) for k in factor.keys()]
+    offs = np.cumsum([0, *dims])
+    return [A[:, offs[i]:offs[i + 1]] for i in range(len(dims))]
+
+
+def _check(factor: gtsam.NonlinearFactor, values: gtsam.Values) -> None:
+    for Ja, Jn in zip(_analytic(factor, values), numerical_jacobians(factor, values, eps=1e-6)):
+        np.testing.assert_allclose(Ja, Jn, atol=1e-6, rtol=1e-5)
+
+
+@pytest.mark.parametrize("with_h", [False, True])
+@pytest.mark.parametrize("with_dR", [False, True])
+def test_mag_factor_jacobians(with_h: bool, with_dR: bool) -> None:
+    rng = np.random.default_rng(1)
+    v = gtsam.Values()
+    v.insert(X(0), _random_pose(rng))
+    v.insert(M(3), rng.normal(size=3) * 30)
+    keys = [X(0), M(3)]
+    if with_h:
+        v.insert(H(0), rng.normal(size=3) * 10)
+        keys.append(H(0))
+    dR = gtsam.Rot3.Expmap(rng.normal(size=3) * 0.3).matrix() if with_dR else None
+    f = mag_factor(keys, rng.normal(size=3) * 30, gtsam.noiseModel.Isotropic.Sigma(3, 0.7), dR)
+    _check(f, v)
+    # and the error itself: zero at a consistent reading
+    R = v.atPose3(X(0)).rotation().matrix()
+    z = (np.eye(3) if dR is None else dR).T @ R.T @ v.atPoint3(M(3)) + (v.atPoint3(H(0)) if with_h else 0.0)
+    f0 = mag_factor(keys, z, gtsam.noiseModel.Isotropic.Sigma(3, 0.7), dR)
+    assert np.abs(f0.unwhitenedError(v)).max() < 1e-9
+
+
+def test_displacement_factor_jacobians() -> None:
+    rng = np.random.default_rng(2)
+    v = gtsam.Values()
+    v.insert(X(0), _random_pose(rng))
+    v.insert(X(5), _random_pose(rng))
+    f = displacement_factor(X(0), X(5), gtsam.noiseModel.Isotropic.Sigma(3, 4.0))
+    _check(f, v)
+    np.testing.assert_allclose(f.unwhitenedError(v), v.atPose3(X(5)).translation() - v.atPose3(X(0)).translation())
+
+
+@pytest.mark.parametrize("with_scale", [False, True])
+def test_gravity_factor_jacobians(with_scale: bool) -> None:
+    rng = np.random.default_rng(3)
+    v = gtsam.Values()
+    v.insert(X(0), _random_pose(rng))
+    v.insert(B(0), gtsam.imuBias.ConstantBias(rng.normal(size=3) * 0.3, rng.normal(size=3) * 0.05))
+    keys = [X(0), B(0)]
+    G = None
+    if with_scale:
+        v.insert(S(0), rng.normal(size=3) * 0.02)
+        keys.append(S(0))
+        G = rng.normal(size=(3, 3)) * 2
+    f = gtsam.CustomFactor(gtsam.noiseModel.Isotropic.Sigma(3, 0.2), keys,
+                           gravity_error_func(rng.normal(size=3) + [0, 0, 9.8], 9.80665, G))
+    _check(f, v)
+
+
+def test_gravity_factor_zero_at_rest() -> None:
+    """A device at rest reads f_b = R_nbᵀ [0, 0, g] + b_a: the residual vanishes."""
+    rng = np.random.default_rng(4)
+    pose = _random_pose(rng)
+    ba = np.array([0.1, -0.2, 0.05])
+    f_b = pose.rotation().matrix().T @ np.array([0, 0, 9.80665]) + ba
+    v = gtsam.Values()
+    v.insert(X(0), pose)
+    v.insert(B(0), gtsam.imuBias.ConstantBias(ba, np.zeros(3)))
+    f = gtsam.CustomFactor(gtsam.noiseModel.Isotropic.Sigma(3, 0.2), [X(0), B(0)],
+                           gravity_error_func(f_b, 9.80665))
+    assert np.abs(f.unwhitenedError(v)).max() < 1e-12
+
+
+def test_bias_walk_with_scale_jacobians() -> None:
+    rng = np.random.default_rng(5)
+    v = gtsam.Values()
+    v.insert(B(0), gtsam.imuBias.ConstantBias(rng.normal(size=3), rng.normal(size=3) * 0.1))
+    v.insert(B(1), gtsam.imuBias.ConstantBias(rng.normal(size=3), rng.normal(size=3) * 0.1))
+    v.insert(S(0), rng.normal(size=3) * 0.02)
+    f = gtsam.CustomFactor(gtsam.noiseModel.Diagonal.Sigmas(np.r_[np.full(3, 0.01), np.full(3, 1e-4)]),
+                           [B(0), B(1), S(0)], bias_walk_error_func(rng.normal(size=(3, 3)),
+                                                                     rng.normal(size=(3, 3))))
+    _check(f, v)
+
+
+def test_bayes_net_covariances_match_marginals() -> None:
+    """The Takahashi recursion on a time-ordered QR Bayes net equals gtsam.Marginals on a chain with a global."""
+    rng = np.random.default_rng(6)
+    g = gtsam.NonlinearFactorGraph()
+    v = gtsam.Values()
+    n = 8
+    for i in range(n):
+        v.insert(X(i), rng.normal(size=3))
+        g.add(gtsam.PriorFactorPoint3(X(i), rng.normal(size=3), gtsam.noiseModel.Isotropic.Sigma(3, 1.0 + i)))
+        if i:
+            g.add(gtsam.BetweenFactorPoint3(X(i - 1), X(i), rng.normal(size=3),
+                                            gtsam.noiseModel.Diagonal.Sigmas([0.1, 0.2, 0.3])))
+    v.insert(H(0), np.zeros(3))
+    for i in range(n):
+        g.add(gtsam.BetweenFactorPoint3(X(i), H(0), np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, 2.0)))
+    lin = g.linearize(v)
+    bn = lin.eliminateSequential(gtsam.Ordering([X(i) for i in range(n)] + [H(0)]), gtsam.EliminateQR)
+    blocks = bayes_net_covariances(bn)
+    m = gtsam.Marginals(g, v)
+    for key in [X(i) for i in range(n)] + [H(0)]:
+        np.testing.assert_allclose(blocks[(int(key), int(key))], m.marginalCovariance(key), atol=1e-10)
+    np.testing.assert_allclose(blocks[(int(X(0)), int(X(1)))], m.jointMarginalCovariance([X(0), X(1)]).at(X(0), X(1)),
+                               atol=1e-10)

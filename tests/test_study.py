@@ -1,0 +1,102 @@
+"""A real study on a 2-worker Dask LocalCluster: simulated logs + a corrupt file, error row, resumability."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from compare.cli import main
+from compare.errors import CompareError
+from compare.metrics import DEG
+from compare.study import LogSpec, StudyParams, content_hash, read_manifest, run_study, scan_folder
+
+SIM = [("handheld", "outdoor", 1), ("pocket", "indoor", 2), ("dangling", "outdoor", 3), ("belt", "indoor", 4),
+       ("backpack", "outdoor", 5)]
+DURATION = 60.0
+ESTIMATORS = ("ekf", "device", "vqf", "offline_vqf", "fusion")
+
+
+@pytest.fixture(scope="module")
+def study_inputs(tmp_path_factory):  # type: ignore[no-untyped-def]
+    from imu.io import write_mcap
+    from imu.sim import simulate_scenario
+
+    d = tmp_path_factory.mktemp("study_in")
+    write_mcap(simulate_scenario("phoning-indoor", seed=6, duration_s=DURATION), d / "phoning.mcap")
+    (d / "corrupt.mcap").write_bytes(b"\x89MCAP0\r\n" + bytes(range(256)) * 4)  # magic, then garbage
+    rows = [{"source": f"sim:{m}-{e}:seed={s}:duration={DURATION:g}", "name": f"{m}-{e}"} for m, e, s in SIM]
+    rows += [{"path": "phoning.mcap", "name": "phoning-file"}, {"path": "corrupt.mcap", "name": "corrupt"}]
+    pd.DataFrame(rows).reindex(columns=["path", "source", "name"]).to_csv(d / "all.csv", index=False)
+    pd.DataFrame(rows[:3] + rows[-1:]).reindex(columns=["path", "source", "name"]).to_csv(d / "first.csv",
+                                                                                          index=False)
+    return d
+
+
+def test_manifest_and_folder_specs(study_inputs) -> None:  # type: ignore[no-untyped-def]
+    specs = read_manifest(study_inputs / "all.csv")
+    assert len(specs) == 7 and specs[0].is_sim and specs[0].sim_args()["duration_s"] == DURATION
+    assert specs[-1].source == str(study_inputs / "corrupt.mcap")
+    assert [s.label for s in scan_folder(study_inputs)] == ["all.csv", "corrupt.mcap", "first.csv", "phoning.mcap"]
+    # the key follows the content, not the name
+    a = content_hash(LogSpec(str(study_inputs / "phoning.mcap")))
+    assert a == content_hash(LogSpec(str(study_inputs / "phoning.mcap"), name="other"))
+    assert a != content_hash(LogSpec(str(study_inputs / "corrupt.mcap")))
+    with pytest.raises(CompareError, match="unknown option"):
+        LogSpec("sim:belt-indoor:speed=3").sim_args()
+
+
+def test_study_on_local_cluster_with_error_row_and_resume(study_inputs, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    out = tmp_path / "study"
+    params = StudyParams(estimators=ESTIMATORS)
+    # 1) part of the logs (3 simulated + the corrupt file), on run_study's own 2-worker LocalCluster
+    first = run_study(read_manifest(study_inputs / "first.csv"), out, params, workers=2, progress=False)
+    assert (first.n_run, first.n_skipped, first.n_errors) == (4, 0, 1)
+
+    # 2) all logs through the CLI: only the 3 new ones run; the report is written
+    rc = main(["study", str(study_inputs / "all.csv"), "-o", str(out), "--workers", "2",
+               *[a for e in ESTIMATORS for a in ("--estimator", e)]])
+    assert rc == 0
+    table = pd.read_parquet(out / "results.parquet")
+    assert table["key"].nunique() == 7
+    per_log = table.groupby("log")["status"].agg(set)
+    assert per_log["corrupt"] == {"error"}
+    err = table[table["log"] == "corrupt"]
+    assert len(err) == 1 and "corrupt.mcap" in err["message"].iloc[0]
+    ok_logs = [x for x in per_log.index if x != "corrupt"]
+    assert len(ok_logs) == 6
+    for log in ok_logs:
+        t = table[table["log"] == log]
+        assert set(t["estimator"]) == {*ESTIMATORS, "reference"}
+        assert set(t.loc[t["estimator"] == "device", "status"]) == {"not_applicable"}
+        assert set(t["axis"]) == {"x", "y", "z"}
+        assert t["mode"].iloc[0] != "" and t["environment"].iloc[0] in ("outdoor", "indoor")
+        # alignment/sign sanity against truth: the peers are near, the reference close
+        ov = t[(t["estimator"] == "offline_vqf") & (t["target"] == "truth")]
+        assert (ov["status"] == "ok").all() and (ov["rms_err_all_rad_s"] < 1.0 * DEG).all()
+        ref = t[(t["estimator"] == "reference") & (t["target"] == "truth")]
+        assert (ref["rms_err_all_rad_s"] < 0.1 * DEG).all()
+    phon = table[table["log"] == "phoning-file"]
+    assert (phon["mode"] == "phoning").all() and (phon["environment"] == "indoor").all()  # from the file's metadata
+    assert (out / "report.html").exists() and (out / "by_mode.csv").exists()
+    curves = pd.read_parquet(out / "curves.parquet")
+    assert set(curves["log"]) == set(ok_logs) and np.isfinite(curves["err_x"]).all()
+
+    # 3) nothing changed: everything skipped (no cluster needed); a changed file is recomputed
+    again = run_study(read_manifest(study_inputs / "all.csv"), out, params, workers=2, progress=False)
+    assert (again.n_run, again.n_skipped) == (0, 7)
+    pd.testing.assert_frame_equal(again.table.sort_values(["key", "estimator", "target", "axis"],
+                                                          ignore_index=True),
+                                  table.sort_values(["key", "estimator", "target", "axis"], ignore_index=True))
+    (study_inputs / "corrupt.mcap").write_bytes(b"not an mcap at all")
+    changed = run_study(read_manifest(study_inputs / "all.csv"), out, params, workers=1, progress=False)
+    assert (changed.n_run, changed.n_skipped, changed.n_errors) == (1, 6, 1)
+
+
+def test_study_refuses_foreign_folder_and_unknown_estimator(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    (tmp_path / "mine.txt").write_text("user data")
+    with pytest.raises(CompareError, match="not a gyroref study"):
+        run_study([LogSpec("sim:belt-indoor")], tmp_path, progress=False)
+    with pytest.raises(CompareError, match="unknown estimator 'nope'"):
+        run_study([LogSpec("sim:belt-indoor")], tmp_path / "new", StudyParams(estimators=("nope",)),
+                  progress=False)
