@@ -28,6 +28,7 @@ t_imp = time.perf_counter()
 import imu.io, mcap.reader, mcap_ros2.decoder, rosbags.typesys  # imports are not part of the reading time
 imp = time.perf_counter() - t_imp
 t0 = time.perf_counter()
+c0 = time.process_time()
 n = 0
 if kind == "gyroref":
     from imu.io import read_mcap
@@ -72,8 +73,9 @@ elif kind == "tyrex":
     rec = read_tyrex(path)
     n = len(rec.gyro) + len(rec.accel) + len(rec.mag)
 wall = time.perf_counter() - t0
+cpu = time.process_time() - c0
 hwm = [ln for ln in open("/proc/self/status") if ln.startswith("VmHWM")][0].split()[1]
-print(json.dumps({"wall_s": wall, "rss_mb": int(hwm) / 1024, "samples": n, "import_s": imp}))
+print(json.dumps({"wall_s": wall, "cpu_s": cpu, "rss_mb": int(hwm) / 1024, "samples": n, "import_s": imp}))
 """
 
 
@@ -93,8 +95,8 @@ def synth(minutes: float, path: Path) -> tuple[float, int]:
     tm = tg[::4][:nm] + 2_000_000
     rec = Recording(
         gyro=Stream("gyro", tg, rng.normal(0, 1.0, (n, 3))),
-        accel=Stream("accel", ta, rng.normal(0, 1.0, (n, 3)) + [0, 0, 9.81]),
-        mag=Stream("mag", tm, rng.normal(0, 1.0, (nm, 3)) + [20, 0, -40]),
+        accel=Stream("accel", ta, rng.normal(0, 1.0, (n, 3)) + np.array([0, 0, 9.81])),
+        mag=Stream("mag", tm, rng.normal(0, 1.0, (nm, 3)) + np.array([20, 0, -40])),
     )
     t0 = time.perf_counter()
     write_mcap(rec, path, overwrite=True)
@@ -118,30 +120,33 @@ def main() -> None:
         big = Path(td) / "hour.mcap"
         small = Path(td) / "small.mcap"
         w_big, n_big = synth(args.minutes, big)
-        _, n_small = synth(args.lib_minutes, small)
+        synth(args.lib_minutes, small)
         size_mb = big.stat().st_size / 1e6
-        rows.append((f"write_mcap ({args.minutes:g} min)", w_big, float("nan"), n_big, ""))
+        rows.append((f"write_mcap ({args.minutes:g} min)", w_big, float("nan"), float("nan"), n_big, "in the parent"))
         r = run("gyroref", big)
-        rows.append((f"read_mcap bulk numpy ({args.minutes:g} min)", r["wall_s"], r["rss_mb"], r["samples"],
+        rows.append((f"read_mcap bulk numpy ({args.minutes:g} min)", r["wall_s"], r["cpu_s"], r["rss_mb"], r["samples"],
                      f"measured; imports {r['import_s']:.1f} s not included"))
         scale = args.minutes / args.lib_minutes
         for kind in ("gyroref-library", "mcap-ros2-support", "rosbags"):
             r = run(kind, small)
-            rows.append((f"{kind} ({args.lib_minutes:g} min × {scale:g})", r["wall_s"] * scale, r["rss_mb"],
+            rows.append((f"{kind} ({args.lib_minutes:g} min × {scale:g})", r["wall_s"] * scale, r["cpu_s"] * scale,
+                         r["rss_mb"],
                          r["samples"] * scale, "scaled"))
     tyrex = ROOT.parent / "shared/data/real/tyrex-smartphone-attitude/android/Thibaud_Nexus5_NoDist_Texting"
     if tyrex.exists():
         r = run("tyrex", tyrex)
-        rows.append(("read_tyrex (2 min walk + mocap truth)", r["wall_s"], r["rss_mb"], r["samples"], "measured"))
+        rows.append(("read_tyrex (2 min walk + mocap truth)", r["wall_s"], r["cpu_s"], r["rss_mb"], r["samples"],
+                     "measured"))
     cpu = next((ln.split(":", 1)[1].strip() for ln in Path("/proc/cpuinfo").read_text().splitlines()
                 if ln.startswith("model name")), platform.processor())
     print(f"machine: {cpu}, nproc {os.cpu_count()}, load {os.getloadavg()[0]:.2f}; "
           f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; file {size_mb:.0f} MB ({n_big} messages)\n")
-    print("| step | wall s | peak RSS MB (process) | samples | note |")
-    print("|---|---:|---:|---:|---|")
-    for name, wall, rss, n, note in rows:
+    print("| step | wall s | CPU s | peak RSS MB (process) | samples | note |")
+    print("|---|---:|---:|---:|---:|---|")
+    for name, wall, cpu, rss, n, note in rows:
+        cpu_s = "" if cpu != cpu else f"{cpu:.2f}"
         rss_s = "" if rss != rss else f"{rss:.0f}"
-        print(f"| {name} | {wall:.2f} | {rss_s} | {int(n)} | {note} |")
+        print(f"| {name} | {wall:.2f} | {cpu_s} | {rss_s} | {int(n)} | {note} |")
 
 
 if __name__ == "__main__":

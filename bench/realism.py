@@ -3,7 +3,7 @@
 Prints a markdown table: per axis gyro RMS (deg/s, mean removed) and accel RMS (m/s², mean removed), and the
 dominant motion frequency (Hz, peak of the summed gyro PSD in 0.5-6 Hz, i.e. gait, not
 the walked path's turns; also the peak of the |accel| PSD), real vs simulated, and the ratio
-sim/real (the goal: within a factor of 1.5). Real data: ``$GYROREF_SHARED/data/real/tyrex-smartphone-attitude``
+sim/real (simulated: median over seeds of the tyrex-<mode> scenario) (the goal: within a factor of 1.5). Real data: ``$GYROREF_SHARED/data/real/tyrex-smartphone-attitude``
 (default ``<repo>/../shared``). Usage: ``python bench/realism.py [--seeds 3]``.
 """
 
@@ -47,7 +47,7 @@ def real_stats(seq: str) -> dict[str, np.ndarray | float]:
 def sim_stats(mode: str, seeds: int) -> dict[str, np.ndarray | float]:
     out = [stats((r := simulate_scenario(f"tyrex-{mode}", seed=s)).gyro.values, r.accel.values, r.gyro.rate_hz)
            for s in range(seeds)]
-    return {k: np.mean([o[k] for o in out], axis=0) for k in out[0]}
+    return {k: np.median([o[k] for o in out], axis=0) for k in out[0]}
 
 
 def fmt(v: np.ndarray) -> str:

@@ -43,10 +43,15 @@ def simulate(
     seed: Annotated[int, typer.Option(help="Random seed (the log is a pure function of it).")] = 0,
     duration: Annotated[float | None, typer.Option("--duration", help="Seconds (overrides the scenario).")] = None,
     rate: Annotated[float | None, typer.Option("--rate", help="IMU rate in Hz (overrides the scenario).")] = None,
+    truth_rate: Annotated[float | None, typer.Option("--truth-rate", help="Keep truth only at this rate, Hz "
+                                                      "(smaller files; default: every gyro sample).")] = None,
     list_: Annotated[bool, typer.Option("--list", help="List the scenarios and exit.")] = False,
     force: Annotated[bool, _FORCE] = False,
 ) -> None:
-    """Simulate a pedestrian log with ground truth and write it as ROS 2 MCAP."""
+    """Simulate a pedestrian log with ground truth and write it as ROS 2 MCAP.
+
+    Modifiers may follow a scenario name: +nostill, +clip, +lag, +hardiron, +nexus5, +ideal, +nobias.
+    """
     from imu.sim import list_scenarios, simulate_scenario
 
     if list_:
@@ -57,7 +62,7 @@ def simulate(
         raise typer.BadParameter("give -o OUT.mcap (or --list)")
     from imu.io import write_mcap
 
-    rec = simulate_scenario(scenario, seed=seed, duration_s=duration, rate_hz=rate)
+    rec = simulate_scenario(scenario, seed=seed, duration_s=duration, rate_hz=rate, truth_rate_hz=truth_rate)
     write_mcap(rec, out, overwrite=force)
     typer.echo(f"wrote {out}: {scenario}, seed {seed}, {rec.duration_s:.1f} s, {len(rec.gyro)} gyro samples")
 

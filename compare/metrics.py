@@ -198,15 +198,19 @@ def score(estimate: pd.DataFrame, target: pd.DataFrame, *, estimator: str = "est
     band = None
     if e_s is not None:
         band = np.sqrt(e_s**2 + (g_s**2 if g_s is not None else 0.0))
-    rows = []
+    rows: list[dict[str, object]] = []
+    bad: list[str] = []
+    sigs: list[str] = []
     for j, ax in enumerate(AXES):
         m = axis_metrics(t_s, err[:, j], None if band is None else band[:, j],
                          None if g_s is None else g_s[:, j], params, target_kind == "truth")
         rows.append({"axis": ax, **m})
+        if not m["judgeable"]:
+            bad.append(ax)
+        sigs.append(f"{ax}: {float(m['target_sigma_median_rad_s']) / DEG:.3f}")
     table = pd.DataFrame(rows, columns=list(SCORE_COLUMNS))
-    bad = [r["axis"] for r in rows if not r["judgeable"]]
     if bad:
-        sig = ", ".join(f"{r['axis']}: {r['target_sigma_median_rad_s'] / DEG:.3f}" for r in rows)
+        sig = ", ".join(sigs)
         status = "not_judgeable"
         message = (f"the {target_kind} is not precise enough to judge '{estimator}' on axis "
                    f"{', '.join(bad)} (median sigma deg/s {sig}; need <= "

@@ -12,7 +12,7 @@ import pandas as pd
 
 from compare.errors import CompareError
 from compare.metrics import truth_table
-from imu.columns import END_NS, START_NS
+from imu.columns import END_NS, SIGMA, START_NS
 from imu.recording import Recording
 
 
@@ -58,12 +58,34 @@ def smoothed_reference(rec: Recording, params: Any = None, progress: bool = Fals
     return from_smoother(ref)
 
 
+#: ``meta.extra`` keys a reader may use for the uncertainty (3,) rad/s of a measured truth bias (e.g. the
+#: half-spread of the tyrex mocap-derived bias). Simulated truth has none: it is exact.
+TRUTH_SIGMA_KEYS = ("truth_gyro_bias_sigma_rad_s", "mocap_bias_half_spread_rad_s")
+
+
+def truth_sigma(rec: Recording) -> np.ndarray | None:
+    """The uncertainty (3,) rad/s of ``rec``'s truth bias recorded by its reader, or None (exact)."""
+    for k in TRUTH_SIGMA_KEYS:
+        v = rec.meta.extra.get(k)
+        if v is not None:
+            a = np.asarray(v, np.float64).reshape(-1)
+            if a.size == 3 and np.isfinite(a).all():
+                return a
+    return None
+
+
 def truth_bias_table(rec: Recording, hz: float = 10.0) -> pd.DataFrame | None:
-    """Truth gyro bias of ``rec`` as a bias table thinned to ~``hz`` (no sigma: exact), or None."""
+    """Truth gyro bias of ``rec`` as a bias table thinned to ~``hz``, or None. Without sigma columns (exact)
+    unless the reader recorded the truth's uncertainty (:data:`TRUTH_SIGMA_KEYS`): then it is judged like a
+    reference (its sigma must be well below the threshold)."""
     if rec.truth is None or rec.truth.gyro_bias is None:
         return None
     s = rec.truth.gyro_bias
     if len(s) == 1:  # a constant (e.g. mocap-derived) bias: valid over the whole log
-        t = np.array([rec.t0_ns, rec.t1_ns], np.int64)
-        return truth_table(t, np.repeat(s.values, 2, axis=0))
-    return truth_table(s.t_ns, s.values, hz=hz)
+        df = truth_table(np.array([rec.t0_ns, rec.t1_ns], np.int64), np.repeat(s.values, 2, axis=0))
+    else:
+        df = truth_table(s.t_ns, s.values, hz=hz)
+    sig = truth_sigma(rec)
+    if sig is not None:
+        df = df.assign(**{c: sig[j] for j, c in enumerate(SIGMA)})
+    return df

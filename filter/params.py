@@ -24,9 +24,9 @@ class FilterParams:
     First-order Gauss–Markov error states (METHOD.md eq. 3): ``*_tau_s`` correlation time (s; ``inf`` makes
     it a random walk), ``*_drive`` the driving-noise density (unit/√s), ``*_sigma0`` the initial 1-sigma (P0).
 
-    - gyro bias b_g (rad/s): sigma0 5 deg/s (paper Table 1), drive 2e-5 rad/s/√s.
+    - gyro bias b_g (rad/s): sigma0 5 deg/s (paper Table 1), drive 5e-5 rad/s/√s (the simulated phones drift ~2e-5; the rest absorbs walking-acceleration errors).
     - accel bias b_a (m/s²): sigma0 60 mg, drive 1e-4 m/s²/√s.
-    - gyro / accel scale factors s_g, s_a (dimensionless): sigma0 3 % / 2 %, drive 1e-6/√s.
+    - gyro / accel scale factors s_g, s_a (dimensionless): sigma0 1 % / 2 %, drive 1e-6/√s.
     - every tau defaults to ``inf`` (the random-walk limit of the Gauss–Markov model): a phone's gyro bias has a
       turn-on value of several deg/s, and a finite tau pulls the predicted estimate toward zero (with 3600 s,
       about 0.7 % of the bias over a minute on a synthetic log). Give a finite tau for the paper's GM form.
@@ -56,9 +56,14 @@ class FilterParams:
       b_g with R = gyro white noise of the mean + ``zero_rate_floor``² (residual sway, rad/s).
 
     Hard iron (``mag_hard_iron``): ``'auto'`` subtracts the device's own hard-iron estimate when the recording
-    carries it in ``meta.extra`` (``hard_iron_uT``; the tyrex reader puts the Android estimate there), else uses
-    the field as is; ``'none'`` never subtracts. A constant offset in b does not rotate with the device, so a
-    reference captured in n would turn it into a spurious attitude signal: leave it in only if it is small.
+    carries it in ``meta.extra`` (``hard_iron_uT`` / ``mag_hard_iron_uT``; the tyrex reader puts the Android
+    estimate there), else the one fitted over the log by :func:`imu.detect.fit_field_model` (a calibration
+    step, as a phone does); ``'none'`` never subtracts. A constant offset in b does not rotate with the device,
+    so a reference captured in n would turn it into a spurious attitude signal (the Nexus 5's ~400 µT raw z
+    offset would swamp a 45 µT field): it must go before any magnetometer update.
+
+    ``time_offsets``: ``'estimate'`` removes the magnetometer latency vs the gyro found by
+    :func:`imu.detect.estimate_time_offsets` (REAL-DATA-NOTES pitfall 1: ~28 ms on the Nexus 5); ``'none'``.
 
     Sanity gate: a gyro-bias estimate is evaluated before it is fed back; an update that would put any axis
     beyond ``gate_bias_max`` (rad/s) or move it by more than ``gate_step_sigma`` × its prior sigma is rejected
@@ -76,12 +81,12 @@ class FilterParams:
     mag_noise_uT: float = 0.5
 
     gyro_bias_sigma0: float = 5.0 * DEG
-    gyro_bias_drive: float = 2e-5
+    gyro_bias_drive: float = 5e-5
     gyro_bias_tau_s: float = math.inf
     accel_bias_sigma0: float = 0.06 * 9.80665
     accel_bias_drive: float = 1e-4
     accel_bias_tau_s: float = math.inf
-    gyro_scale_sigma0: float = 0.03
+    gyro_scale_sigma0: float = 0.01
     gyro_scale_drive: float = 1e-6
     gyro_scale_tau_s: float = math.inf
     accel_scale_sigma0: float = 0.02
@@ -102,11 +107,11 @@ class FilterParams:
     pseudo_vel_sigma_m_s: float = 1.5
 
     use_accel: bool = True
-    accel_update_hz: float = 10.0
+    accel_update_hz: float = 2.0
     accel_t1: float = 0.3
     accel_t2: float = 3.0
-    accel_sigma_static: float = 0.2
-    accel_sigma_low: float = 1.0
+    accel_sigma_static: float = 0.5
+    accel_sigma_low: float = 2.0
     accel_k: float = 1.0
 
     use_mag: bool = True
@@ -117,6 +122,7 @@ class FilterParams:
     mag_mode: Literal["heading", "full"] = "heading"
     mag_recapture_after: int = 10
     mag_hard_iron: Literal["auto", "none"] = "auto"
+    time_offsets: Literal["estimate", "none"] = "estimate"
 
     use_zero_rate: bool = True
     zero_rate_samples: int = 20
@@ -149,6 +155,8 @@ class FilterParams:
             raise FilterError(f"FilterParams.kernel = {self.kernel!r}: use 'numba' or 'python'")
         if self.mag_mode not in ("heading", "full"):
             raise FilterError(f"FilterParams.mag_mode = {self.mag_mode!r}: use 'heading' or 'full'")
+        if self.time_offsets not in ("estimate", "none"):
+            raise FilterError(f"FilterParams.time_offsets = {self.time_offsets!r}: use 'estimate' or 'none'")
         if self.mag_hard_iron not in ("auto", "none"):
             raise FilterError(f"FilterParams.mag_hard_iron = {self.mag_hard_iron!r}: use 'auto' or 'none'")
         g = self.gravity

@@ -75,7 +75,25 @@ def hard_iron(rec: Recording) -> np.ndarray | None:
     return None
 
 
-def detect_all(rec: Recording, params: FilterParams, gravity: float) -> Detections:
+def fitted_hard_iron(rec: Recording) -> np.ndarray | None:
+    """Hard iron (3,) µT fitted over the log by :func:`imu.detect.fit_field_model` (None when it fails).
+
+    A calibration step over the whole log (like the device's own hard-iron calibration), not look-ahead
+    estimation of the bias.
+    """
+    from imu import detect
+    from imu.errors import ImuError
+
+    try:
+        fit = detect.fit_field_model(rec)
+    except ImuError:
+        return None
+    h = np.asarray(fit.hard_iron_uT, dtype=np.float64)
+    return h if h.shape == (3,) and np.all(np.isfinite(h)) else None
+
+
+def detect_all(rec: Recording, params: FilterParams, gravity: float,
+               hard_iron_uT: np.ndarray | None = None) -> Detections:
     """The causal detectors of :mod:`imu.detect` over the whole log (default detector settings)."""
     from imu import detect
 
@@ -83,7 +101,7 @@ def detect_all(rec: Recording, params: FilterParams, gravity: float) -> Detectio
     lp = detect.AccelLevelParams(t1_m_s2=params.accel_t1, t2_m_s2=params.accel_t2, gravity_m_s2=gravity)
     lev = np.asarray(detect.accel_level(rec.accel.values, lp, rec.accel.rate_hz, rec.accel.saturated), np.int8)
     if rec.mag is not None:
-        _, pid = detect.qsmf_causal(rec, detect.QsmfParams())
+        _, pid = detect.qsmf_causal(rec, detect.QsmfParams(), hard_iron_uT)
         pid = np.asarray(pid, np.int64)
     else:
         pid = np.zeros(0, np.int64)
@@ -94,23 +112,42 @@ def prepare(rec: Recording, params: FilterParams = FilterParams(), detections: D
             ) -> FilterInputs:
     """Flat, time-ordered kernel inputs from a Recording (see :class:`FilterInputs`).
 
-    Magnetometer: the hard iron from ``meta.extra`` is subtracted (``params.mag_hard_iron='auto'``).
-    ``detections`` None → the causal detectors of :mod:`imu.detect` (:func:`detect_all`).
+    Magnetometer (``params.mag_hard_iron='auto'``): the hard iron from ``meta.extra`` is subtracted, else the one
+    fitted by :func:`imu.detect.fit_field_model`. With ``params.time_offsets='estimate'`` the magnetometer
+    latency is estimated (:func:`imu.detect.estimate_time_offsets`) and removed first. ``detections`` None → the
+    causal detectors of :mod:`imu.detect` (:func:`detect_all`); given detections are used as they are (no time
+    offsets applied, so they stay aligned with the samples).
     """
     notes: list[str] = []
     g = 9.80665 if math.isnan(params.gravity) else params.gravity
+    h = None
+    if rec.mag is not None and params.use_mag and params.mag_hard_iron == "auto":
+        h = hard_iron(rec)
+        if h is not None:
+            notes.append(f"magnetometer hard iron {np.round(h, 2).tolist()} uT removed (from meta.extra)")
+        else:
+            h = fitted_hard_iron(rec)
+            if h is not None:
+                notes.append(f"magnetometer hard iron {np.round(h, 2).tolist()} uT removed (fitted: "
+                             "imu.detect.fit_field_model)")
+    if params.time_offsets == "estimate" and rec.mag is not None and params.use_mag and detections is None:
+        from imu import detect
+
+        off = detect.estimate_time_offsets(rec)
+        if off.mag_ns or off.accel_ns:
+            rec = detect.apply_time_offsets(rec, off)
+            notes.append(f"time offsets applied: mag {off.mag_ns * 1e-6:+.1f} ms, accel {off.accel_ns * 1e-6:+.1f} ms "
+                         "(imu.detect.estimate_time_offsets)")
     if detections is None:
-        detections = detect_all(rec, params, g)
+        detections = detect_all(rec, params, g, h)
     t0 = rec.t0_ns
     mag = np.zeros((0, 3))
     t_mag_ns = np.zeros(0, np.int64)
     if rec.mag is not None and params.use_mag:
         mag = rec.mag.values.copy()
         t_mag_ns = rec.mag.t_ns
-        h = hard_iron(rec) if params.mag_hard_iron == "auto" else None
         if h is not None:
             mag = mag - h
-            notes.append(f"magnetometer hard iron {np.round(h, 2).tolist()} uT removed (from meta.extra)")
     elif rec.mag is None:
         notes.append("no magnetometer: heading and the vertical bias rely on the other updates")
     qs = np.asarray(detections.quasi_static, bool)

@@ -66,7 +66,7 @@ def assert_streams_identical(a: Stream | None, b: Stream | None) -> None:
     assert a.t_ns.dtype == b.t_ns.dtype == np.int64
     np.testing.assert_array_equal(a.values, b.values)  # bit-identical float64 (NaN-free)
     if a.saturated is None:
-        assert b.saturated is None or not b.saturated.any()
+        assert b.saturated is None
     else:
         assert b.saturated is not None
         np.testing.assert_array_equal(a.saturated, b.saturated)
@@ -128,3 +128,90 @@ def walk_arrays(n=2000, seed=0, rate_hz=200.0):
     accel = rng.normal(0, 0.5, (n, 3)) + np.array([0.0, 0.0, 9.81])
     mag = rng.normal(0, 0.5, (n // 4, 3)) + np.array([20.0, 5.0, -40.0])
     return t, gyro, accel, t[::4], mag
+
+
+START_UNIX_NS = 1_464_686_052_000_000_000
+
+
+def _ros2_msgs(rec):
+    from imu.io import _ros2 as r2
+
+    yield "/imu/gyro", r2.IMU, rec.gyro.t_ns, _imu_floats_raw(len(rec.gyro), rec.gyro.values, None)
+    yield "/imu/accel", r2.IMU, rec.accel.t_ns, _imu_floats_raw(len(rec.accel), None, rec.accel.values)
+    yield "/mag", r2.MAG, rec.mag.t_ns, np.hstack([rec.mag.values * 1e-6, np.zeros((len(rec.mag), 9))])
+
+
+
+def _imu_floats_raw(n, gyro, accel):
+    from imu.io.mcap import _imu_floats
+
+    return _imu_floats(n, gyro, accel)
+
+
+def write_rosbag2(walk, out):
+    """A rosbag2 folder (sqlite3) with /imu/gyro, /imu/accel (split Imu messages) and /mag, log time = stamp + 5 µs."""
+    from rosbags.rosbag2 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    from imu.io import _ros2 as r2
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    with Writer(out, version=8) as w:
+        for topic, mt, t, f in _ros2_msgs(walk):
+            c = w.add_connection(topic, mt.name, typestore=ts)
+            blob, size = r2.encode(t, f, "imu")
+            for i in range(len(t)):
+                w.write(c, int(t[i]) + 5000, blob[i * size : (i + 1) * size])
+    return out
+
+
+def write_euroc(walk, root):
+    imu0 = root / "mav0" / "imu0"
+    imu0.mkdir(parents=True)
+    acc = walk.accel.interp(walk.gyro.t_ns)
+    pd.DataFrame({"#timestamp [ns]": walk.gyro.t_ns,
+                  **{f"w_RS_S_{a} [rad s^-1]": walk.gyro.values[:, j] for j, a in enumerate("xyz")},
+                  **{f"a_RS_S_{a} [m s^-2]": acc[:, j] for j, a in enumerate("xyz")}}).to_csv(imu0 / "data.csv",
+                                                                                               index=False)
+    gt = root / "mav0" / "state_groundtruth_estimate0"
+    gt.mkdir()
+    tr = walk.truth
+    n = len(tr.attitude)
+    bias = tr.gyro_bias.values[0]
+    cols = {"#timestamp": tr.attitude.t_ns}
+    for j, a in enumerate("xyz"):
+        cols[f" p_RS_R_{a} [m]"] = tr.position.values[:, j]
+    for j, a in enumerate("wxyz"):
+        cols[f" q_RS_{a} []"] = tr.attitude.values[:, j]
+    for a in "xyz":
+        cols[f" v_RS_R_{a} [m s^-1]"] = np.zeros(n)
+    for j, a in enumerate("xyz"):
+        cols[f" b_w_RS_S_{a} [rad s^-1]"] = np.full(n, bias[j])
+    for a in "xyz":
+        cols[f" b_a_RS_S_{a} [m s^-2]"] = np.zeros(n)
+    pd.DataFrame(cols).to_csv(gt / "data.csv", index=False)
+    return acc
+
+
+def write_sensor_logger(walk, folder):
+    folder.mkdir()
+
+    def frame(s, extra=None):
+        t = START_UNIX_NS + s.t_ns
+        d = {"time": t, "seconds_elapsed": (t - START_UNIX_NS) * 1e-9,
+             "z": s.values[:, 2], "y": s.values[:, 1], "x": s.values[:, 0]}
+        d.update(extra or {})
+        return pd.DataFrame(d)
+
+    b = walk.device_bias.values
+    frame(walk.gyro, {"zBias": b[:, 2], "yBias": b[:, 1], "xBias": b[:, 0]}).to_csv(
+        folder / "GyroscopeUncalibrated.csv", index=False)
+    frame(walk.gyro.__class__("gyro", walk.gyro.t_ns, walk.gyro.values - b)).to_csv(folder / "Gyroscope.csv",
+                                                                                   index=False)
+    frame(walk.accel).to_csv(folder / "TotalAcceleration.csv", index=False)
+    frame(walk.mag, {"zBias": 400.0, "yBias": -70.0, "xBias": 40.0}).to_csv(folder / "MagnetometerUncalibrated.csv",
+                                                                             index=False)
+    pd.DataFrame({"version": [3], "device name": ["Nexus 5"], "recording time": ["2016-05-31"],
+                  "platform": ["android"]}).to_csv(folder / "Metadata.csv", index=False)
+
+

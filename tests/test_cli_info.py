@@ -72,3 +72,32 @@ def test_info_errors_are_one_line(tmp_path, capsys, content):
     assert err.startswith("gyroref: error: ") and err.count("\n") == 1 and "bad.mcap" in err
     rc, _, err = _info(capsys, tmp_path / "missing.mcap")
     assert rc == 1 and "missing.mcap" in err and err.count("\n") == 1
+
+
+@pytest.fixture(scope="module")
+def walk(tyrex_dir):
+    from imu.io import read_tyrex
+
+    rec = read_tyrex(tyrex_dir / "android/Thibaud_Nexus5_NoDist_Phoning")
+    return rec.slice(rec.t0_ns + 30_000_000_000, rec.t0_ns + 45_000_000_000)
+
+
+@pytest.mark.parametrize("fmt", ["rosbag2", "euroc", "sensor_logger"])
+def test_info_on_other_formats(walk, tmp_path, capsys, fmt):
+    from io_helpers import write_euroc, write_rosbag2, write_sensor_logger
+
+    if fmt == "rosbag2":
+        path = write_rosbag2(walk, tmp_path / "bag")
+    elif fmt == "euroc":
+        write_euroc(walk, tmp_path / "euroc")
+        path = tmp_path / "euroc"
+    else:
+        write_sensor_logger(walk, tmp_path / "sl")
+        path = tmp_path / "sl"
+    rc, out, _ = _info(capsys, path, "--json")
+    d = json.loads(out)
+    assert rc == 0
+    assert d["format"] == ("rosbag" if fmt == "rosbag2" else fmt)
+    assert d["streams"]["gyro"]["samples"] == len(walk.gyro)
+    assert abs(d["streams"]["gyro"]["rate_hz"] - walk.gyro.rate_hz) < 0.5
+    assert abs(d["duration_s"] - 15.0) < 0.1

@@ -152,3 +152,16 @@ def test_compare_log_scores_against_reference_and_truth(tmp_path) -> None:
     with pytest.raises(Exception, match="--force"):
         cmp.write(tmp_path / "out")
     cmp.write(tmp_path / "out", overwrite=True)
+
+
+def test_measured_truth_with_uncertainty_is_judged_like_a_reference() -> None:
+    rec = still_log((1.0, 2.0, 3.0), seconds=20.0, device_bias=True)
+    spread = np.radians([0.2, 0.02, 0.02])  # e.g. the tyrex mocap-derived bias: good to about ±0.2 deg/s
+    meta = rec.meta.__class__(**{**{f: getattr(rec.meta, f) for f in ("device", "source")},
+                                 "extra": {"mocap_bias_half_spread_rad_s": spread.tolist()}})
+    cmp = compare_log(rec.replace(meta=meta), [DeviceEstimator()], CompareParams(reference="none"))
+    t = cmp.table.set_index("axis")
+    assert list(t["judgeable"]) == [False, True, True] and set(t["status"]) == {"not_judgeable"}
+    np.testing.assert_allclose(t["target_sigma_median_rad_s"], spread)
+    exact = compare_log(rec, [DeviceEstimator()], CompareParams(reference="none")).table
+    assert set(exact["status"]) == {"ok"}

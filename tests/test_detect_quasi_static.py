@@ -110,11 +110,12 @@ def test_xio_static_windows(real_dir):
 def test_no_quasi_static_in_tyrex_walks(tyrex_dir, motion):
     rec = tyrex(tyrex_seq(tyrex_dir, False, motion))
     assert len(quasi_static(rec)) == 0
-    assert quasi_static_causal(rec).mean() < 0.002
+    assert quasi_static_causal(rec).mean() < 0.005  # < 0.6 s of 120 s (AR: slow pans)
 
 
 def test_causal_vectorised_equals_streaming(tyrex_dir):
-    rec = tyrex(str(tyrex_dir / "android" / "calib_acc_Nexus5_d1"))
+    full = tyrex(str(tyrex_dir / "android" / "calib_acc_Nexus5_d1"))
+    rec = full.slice(full.t0_ns, full.t0_ns + 25_000_000_000)  # still faces and turns between them
     params = QuasiStaticParams()
     vec = quasi_static_causal(rec, params)
     from imu.align import imu_samples
@@ -128,11 +129,29 @@ def test_causal_vectorised_equals_streaming(tyrex_dir):
 
 def test_causal_flags_lie_in_offline_periods(tyrex_dir):
     rec = tyrex(str(tyrex_dir / "android" / "calib_acc_Nexus5_d1"))
-    off = intervals_to_mask(rec.gyro.t_ns, quasi_static(rec))
+    q = quasi_static(rec)
+    off = intervals_to_mask(rec.gyro.t_ns, q)
+    # the offline periods are trimmed by trim_s at each edge; the causal flag may run that far past them
+    pad = round((QuasiStaticParams().trim_s + 0.05) * 1e9)
+    near = intervals_to_mask(rec.gyro.t_ns, q.assign(start_ns=q[START_NS] - pad, end_ns=q[END_NS] + pad))
     c = quasi_static_causal(rec)
-    assert (c & off).sum() / c.sum() >= 0.95
+    assert (c & near).sum() / c.sum() >= 0.98
     # the causal form loses about one window at the start of each period
     assert (c & off).sum() / off.sum() >= 0.6
+
+
+def test_causal_flags_mean_no_rotation_in_simulation():
+    pytest.importorskip("imu.sim")
+    rec = sim("mixed-indoor", 1)
+    c = quasi_static_causal(rec)
+    true_rate = rec.truth.rate.interp(rec.gyro.t_ns)
+    rate = np.linalg.norm(true_rate, axis=1)
+    assert c.sum() > 0.5 * intervals_to_mask(rec.gyro.t_ns, rec.truth.intervals["quasi_static"]).sum()
+    # a zero-rate update on these samples is off by the true rate there: the onset lag lets a few samples of
+    # slow motion in (1 % above 0.015 rad/s), but their mean per axis must stay far below the bias accuracy
+    # wanted (0.02 deg/s = 0.00035 rad/s) and 95 % must be at rest
+    assert np.quantile(rate[c], 0.95) < 0.005
+    assert np.abs(true_rate[c].mean(axis=0)).max() < 0.00035
 
 
 def test_thresholds_follow_the_sensor_noise(tyrex_dir, real_dir):

@@ -210,3 +210,35 @@ def test_mag_microtesla_in_tesla_field(tmp_path):
     assert 30 < np.median(np.linalg.norm(rec.mag.values, axis=1)) < 60
     with pytest.raises(imu.ImuError, match="unknown mag_unit='furlong'"):
         read_mcap(p, mag_unit="furlong")
+
+
+@pytest.mark.parametrize(("kind", "scale", "hint"), [
+    ("mag", 1e-6, "mag_unit='T'"),       # tesla in a µT field
+    ("mag", 1e-2, "mag_unit='G'"),       # gauss
+    ("mag", 1e3, "mag_unit='nT'"),       # nT
+    ("accel", 1 / 9.80665, "accel_unit='g'"),
+    ("accel", 1000 / 9.80665, "accel_unit='mg'"),
+])
+def test_unit_plausibility_hints(kind, scale, hint):
+    from imu.io._clean import check_units
+
+    _, _, a, _, m = walk_arrays()
+    v = (m if kind == "mag" else a) * scale
+    with pytest.raises(imu.ImuError, match=f"file.csv: .*{hint}"):
+        check_units(kind, v, "file.csv", f"{kind}_unit")
+    check_units(kind, m if kind == "mag" else a, "file.csv", f"{kind}_unit")  # SI values pass
+
+
+def test_bad_json_message(tmp_path):
+    from mcap.writer import Writer
+
+    p = tmp_path / "j.mcap"
+    with open(p, "wb") as fh:
+        w = Writer(fh)
+        w.start()
+        sid = w.register_schema("gyroref.Sample", "jsonschema", b"{}")
+        cid = w.register_channel("/phone", "json", sid)
+        w.add_message(cid, 5, b'{"t_ns": 5, "gyro_rad_s": [1, 2]}', 5)
+        w.finish()
+    with pytest.raises(imu.ImuError, match=r"/phone: 'gyro_rad_s' at t=5 ns must be \[x, y, z\]"):
+        read_mcap(p)

@@ -8,14 +8,12 @@ import zipfile
 import numpy as np
 import pandas as pd
 import pytest
+from io_helpers import START_UNIX_NS, write_euroc, write_rosbag2, write_sensor_logger
 
 import imu
-from imu.io import _ros2 as r2
 from imu.io import detect_format, read_tyrex
-from imu.io.mcap import _imu_floats
 
 SEQ = "android/Thibaud_Nexus5_NoDist_FrontPocket"
-START_UNIX_NS = 1_464_686_052_000_000_000
 
 
 @pytest.fixture(scope="module")
@@ -25,24 +23,8 @@ def walk(tyrex_dir):
     return rec.slice(rec.t0_ns + 20_000_000_000, rec.t0_ns + 32_000_000_000)
 
 
-def _ros2_msgs(rec):
-    yield "/imu/gyro", r2.IMU, rec.gyro.t_ns, _imu_floats(len(rec.gyro), rec.gyro.values, None)
-    yield "/imu/accel", r2.IMU, rec.accel.t_ns, _imu_floats(len(rec.accel), None, rec.accel.values)
-    yield "/mag", r2.MAG, rec.mag.t_ns, np.hstack([rec.mag.values * 1e-6, np.zeros((len(rec.mag), 9))])
-
-
 def test_rosbag2_folder(walk, tmp_path):
-    from rosbags.rosbag2 import Writer
-    from rosbags.typesys import Stores, get_typestore
-
-    ts = get_typestore(Stores.ROS2_HUMBLE)
-    out = tmp_path / "walk_bag"
-    with Writer(out, version=8) as w:
-        for topic, mt, t, f in _ros2_msgs(walk):
-            c = w.add_connection(topic, mt.name, typestore=ts)
-            blob, size = r2.encode(t, f, "imu")
-            for i in range(len(t)):
-                w.write(c, int(t[i]) + 5000, blob[i * size : (i + 1) * size])
+    out = write_rosbag2(walk, tmp_path / "walk_bag")
     assert detect_format(out) == "rosbag"
     rec = imu.read(str(out))
     assert rec.meta.format == "rosbag2"
@@ -90,34 +72,6 @@ def test_ros1_bag(walk, tmp_path):
     np.testing.assert_allclose(rec.mag.values, walk.mag.values[: n // 4], rtol=1e-14)
 
 
-def write_euroc(walk, root):
-    imu0 = root / "mav0" / "imu0"
-    imu0.mkdir(parents=True)
-    acc = walk.accel.interp(walk.gyro.t_ns)
-    pd.DataFrame({"#timestamp [ns]": walk.gyro.t_ns,
-                  **{f"w_RS_S_{a} [rad s^-1]": walk.gyro.values[:, j] for j, a in enumerate("xyz")},
-                  **{f"a_RS_S_{a} [m s^-2]": acc[:, j] for j, a in enumerate("xyz")}}).to_csv(imu0 / "data.csv",
-                                                                                               index=False)
-    gt = root / "mav0" / "state_groundtruth_estimate0"
-    gt.mkdir()
-    tr = walk.truth
-    n = len(tr.attitude)
-    bias = tr.gyro_bias.values[0]
-    cols = {"#timestamp": tr.attitude.t_ns}
-    for j, a in enumerate("xyz"):
-        cols[f" p_RS_R_{a} [m]"] = tr.position.values[:, j]
-    for j, a in enumerate("wxyz"):
-        cols[f" q_RS_{a} []"] = tr.attitude.values[:, j]
-    for a in "xyz":
-        cols[f" v_RS_R_{a} [m s^-1]"] = np.zeros(n)
-    for j, a in enumerate("xyz"):
-        cols[f" b_w_RS_S_{a} [rad s^-1]"] = np.full(n, bias[j])
-    for a in "xyz":
-        cols[f" b_a_RS_S_{a} [m s^-2]"] = np.zeros(n)
-    pd.DataFrame(cols).to_csv(gt / "data.csv", index=False)
-    return acc
-
-
 def test_euroc_folder(walk, tmp_path):
     acc = write_euroc(walk, tmp_path / "euroc")
     for path in (tmp_path / "euroc", tmp_path / "euroc" / "mav0"):
@@ -129,28 +83,6 @@ def test_euroc_folder(walk, tmp_path):
         np.testing.assert_array_equal(rec.truth.gyro_bias.values[0], walk.truth.gyro_bias.values[0])
         np.testing.assert_allclose(rec.truth.attitude.values, walk.truth.attitude.values, atol=1e-15)
         assert rec.mag is None and rec.meta.format == "euroc"
-
-
-def write_sensor_logger(walk, folder):
-    folder.mkdir()
-
-    def frame(s, extra=None):
-        t = START_UNIX_NS + s.t_ns
-        d = {"time": t, "seconds_elapsed": (t - START_UNIX_NS) * 1e-9,
-             "z": s.values[:, 2], "y": s.values[:, 1], "x": s.values[:, 0]}
-        d.update(extra or {})
-        return pd.DataFrame(d)
-
-    b = walk.device_bias.values
-    frame(walk.gyro, {"zBias": b[:, 2], "yBias": b[:, 1], "xBias": b[:, 0]}).to_csv(
-        folder / "GyroscopeUncalibrated.csv", index=False)
-    frame(walk.gyro.__class__("gyro", walk.gyro.t_ns, walk.gyro.values - b)).to_csv(folder / "Gyroscope.csv",
-                                                                                   index=False)
-    frame(walk.accel).to_csv(folder / "TotalAcceleration.csv", index=False)
-    frame(walk.mag, {"zBias": 400.0, "yBias": -70.0, "xBias": 40.0}).to_csv(folder / "MagnetometerUncalibrated.csv",
-                                                                             index=False)
-    pd.DataFrame({"version": [3], "device name": ["Nexus 5"], "recording time": ["2016-05-31"],
-                  "platform": ["android"]}).to_csv(folder / "Metadata.csv", index=False)
 
 
 def test_sensor_logger_folder_and_zip(walk, tmp_path):

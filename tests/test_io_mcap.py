@@ -162,3 +162,21 @@ def test_sidecar_round_trip(tmp_path):
     pd.testing.assert_frame_equal(read_bias_mcap(p2), df[["t_ns", "bias_x", "bias_y", "bias_z"]])
     with pytest.raises(imu.ImuError, match="missing bias_z"):
         write_bias_mcap(df[["t_ns", "bias_x", "bias_y"]], tmp_path / "bad.mcap")
+
+
+def test_round_trip_keeps_absent_saturation_flags(tmp_path):
+    """A stream written without flags comes back without flags, even if it has a plateau (no re-detection)."""
+    from imu.recording import Recording, Stream
+
+    t = np.arange(1000, dtype=np.int64) * 5_000_000
+    rng = np.random.default_rng(8)
+    acc = rng.normal(0, 0.3, (1000, 3)) + np.array([0, 0, 9.8])
+    acc[10:20, 0] = 19.6
+    rec = Recording(gyro=Stream("gyro", t, rng.normal(0, 0.1, (1000, 3))), accel=Stream("accel", t, acc))
+    back = read_mcap(write_mcap(rec, tmp_path / "f.mcap"))
+    assert back.accel.saturated is None and back.gyro.saturated is None
+    # a foreign file with the same plateau is flagged by detection
+    from io_helpers import imu_floats, raw_mcap
+
+    p = raw_mcap(tmp_path / "g.mcap", {"/imu": (r2.IMU, t, imu_floats(rec.gyro.values, acc))})
+    assert read_mcap(p).accel.saturated[10:20].all()

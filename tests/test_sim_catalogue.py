@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from imu import ImuError, Recording
 from imu.columns import END_NS, START_NS
-from imu.sim import MODES, get_scenario, list_scenarios, simulate_scenario
+from imu.sim import MODES, get_scenario, list_scenarios, simulate, simulate_scenario
 
 PROTOCOL = [f"{m}-{e}" for m in MODES for e in ("outdoor", "indoor")]
 
@@ -111,3 +113,40 @@ def test_cli_simulate_writes_mcap_and_refuses_to_overwrite(tmp_path, capsys) -> 
     assert main(args) == 1
     assert "--force" in capsys.readouterr().err
     assert main(["simulate", "--scenario", "nope", "-o", str(tmp_path / "x.mcap")]) == 1
+
+
+def test_stops_at_chosen_times_and_thinned_truth() -> None:
+    sc = dataclasses.replace(get_scenario("belt-outdoor"), stop_at_s=(20.0,), stop_s=5.0, duration_s=40.0)
+    rec = simulate(sc, seed=1, truth_rate_hz=10.0)
+    qs = rec.truth.intervals["quasi_static"]
+    got = np.column_stack([qs[START_NS], qs[END_NS]]).astype(float) * 1e-9 - rec.t0_ns * 1e-9
+    np.testing.assert_allclose(got, [[17.5, 22.5], [30.0, 40.0]], atol=0.01)
+    assert len(rec.truth.gyro_bias) == (len(rec.gyro) + 19) // 20
+    np.testing.assert_array_equal(rec.truth.attitude.t_ns, rec.gyro.t_ns[::20])
+    full = simulate(sc, seed=1)
+    np.testing.assert_array_equal(full.gyro.values, rec.gyro.values)
+    np.testing.assert_array_equal(full.truth.gyro_bias.values[::20], rec.truth.gyro_bias.values)
+    with pytest.raises(ImuError, match="stops"):
+        simulate(dataclasses.replace(get_scenario("mixed-indoor"), stop_at_s=(50.0,)), seed=1)
+
+
+@pytest.mark.parametrize(("fname", "name", "duration"), [
+    ("sample-handheld-indoor.mcap", "handheld-indoor", 120.0),
+    ("sample-dangling-indoor-nexus5.mcap", "dangling-indoor+nexus5", 90.0),
+])
+def test_bundled_samples_are_what_data_readme_says(fname: str, name: str, duration: float) -> None:
+    """data/*.mcap must match the commands in data/README.md (regenerate them when the simulator changes)."""
+    from conftest import DATA
+
+    import imu
+
+    path = DATA / fname
+    assert path.stat().st_size <= 2_000_000
+    assert f"--scenario {name} --seed 1 --duration {duration:.0f} --rate 100 --truth-rate 10" in (
+        DATA / "README.md").read_text()
+    rec = imu.read(str(path))
+    ref = simulate_scenario(name, seed=1, duration_s=duration, rate_hz=100.0, truth_rate_hz=10.0)
+    np.testing.assert_array_equal(rec.gyro.t_ns, ref.gyro.t_ns)
+    np.testing.assert_allclose(rec.gyro.values, ref.gyro.values, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(rec.mag.values, ref.mag.values, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(rec.truth.gyro_bias.values, ref.truth.gyro_bias.values, rtol=0, atol=1e-12)

@@ -163,3 +163,18 @@ def test_nexus5_noise_matches_the_real_static_recordings(tyrex_dir) -> None:
     assert abs(sim_std / real_std - 1) < 0.25, (sim_std, real_std)
     assert abs(sim_adev / real_adev - 1) < 0.25, (sim_adev, real_adev)
     assert abs(sim_adev / get_profile("nexus5").gyro_noise_density - 1) < 0.10
+
+
+def test_residual_hard_iron_is_constant_in_the_body_frame() -> None:
+    rec = simulate_scenario("phoning-outdoor+hardiron", seed=5, duration_s=20.0)
+    h = np.array(rec.meta.extra["true_hard_iron_uT"])
+    assert 0.5 < np.abs(h).max() <= 5.0
+    field = np.array(rec.meta.extra["field_n_uT"])
+    q = rec.truth.attitude.values
+    rot = Rotation.from_quat(np.column_stack([q[:, 1:], q[:, :1]]))
+    tg, tm = rec.seconds(rec.truth.attitude.t_ns), rec.seconds(rec.mag.t_ns)
+    ok = (tm > tg[0]) & (tm < tg[-1])
+    expected_b = Slerp(tg, rot)(tm[ok]).inv().apply(field)
+    resid = rec.mag.values[ok] - expected_b
+    np.testing.assert_allclose(resid.mean(axis=0), h, atol=0.1)  # µT: noise averages out
+    assert resid.std(axis=0).max() < 1.0

@@ -170,11 +170,11 @@ def _integrate_quat(w, dt):  # pragma: no cover - numba
 
 def integrate_gyro(t_ns: np.ndarray, gyro_rad_s: np.ndarray, bias_rad_s: np.ndarray | None = None) -> np.ndarray:
     """Attitude relative to the first sample, q_0k (N, 4) [w,x,y,z], from the gyro minus ``bias_rad_s``."""
-    w = np.ascontiguousarray(gyro_rad_s, dtype=np.float64)
+    w = np.array(gyro_rad_s, dtype=np.float64, order="C")
     if bias_rad_s is not None:
-        w = w - np.asarray(bias_rad_s, dtype=np.float64)[None, :]
+        w -= np.asarray(bias_rad_s, dtype=np.float64)[None, :]
     dt = np.diff(np.asarray(t_ns, dtype=np.int64)) * 1e-9
-    return _integrate_quat(w, np.ascontiguousarray(dt))
+    return _integrate_quat(w, np.require(dt, requirements=["C", "W"]))
 
 
 def interp_quat(t_src: np.ndarray, q: np.ndarray, t_query: np.ndarray) -> np.ndarray:

@@ -47,14 +47,19 @@ class QsmfParams:
 
     - ``window_s`` (1.0): centred window of the offline stability tests.
     - ``hard_iron`` ('auto'): constant offset in b, µT: 'auto' (fitted from the log), 'none' (zero) or 3 numbers.
-    - ``use_fit_bias`` (True): integrate the gyro minus the bias implied by the field fit (ignored when its norm
-      exceeds ``max_fit_bias_rad_s``, 0.2).
+    - ``use_fit_bias`` (True): integrate the gyro minus the bias implied by the field fit (ignored when an axis
+      exceeds ``max_fit_bias_rad_s``, 0.175 = 10 deg/s: the fit failed, e.g. a disturbed walk).
     - ``dev_k`` (4.0), ``dev_min_uT`` (1.0), ``dev_max_uT`` (4.0): tolerance on the RMS deviation of the
       pseudo-navigation field from its window mean.
     - ``norm_k`` (4.0), ``norm_min_uT`` (0.6), ``norm_max_uT`` (3.0): tolerance on the std of ‖m − h‖.
     - ``median_k`` (2.0): each tolerance is at least this × the median of its window statistic over the log
       (see :func:`tolerances`).
-    - ``close_gap_s`` (0.5), ``join_tol_uT`` (3.0): offline gap closing and its continuity test.
+    - ``close_gap_s`` (0.5), ``join_tol_uT`` (3.0): offline gap closing and its continuity test. A disturbance
+      of length d fails every window that touches it and the step test around it, so it leaves a gap of up to
+      d + ``window_s`` + ``step_window_s``: gaps up to ``close_gap_s + window_s + step_window_s`` are closed
+      when the field before and after agrees (pseudo-navigation frame and magnitude, ``join_tol_uT``). The
+      closed gap's samples are inside the period (they may be disturbed: give them a robust loss) but do not
+      move its magnitude reference.
     - ``period_norm_tol_uT`` (3.0): offline split where the smoothed magnitude leaves the period's mean by this.
     - ``step_window_s`` (1.0), ``step_k`` (2.5), ``step_min_uT`` (2.5), ``step_max_uT`` (8.0): offline step test
       — the pseudo-navigation field averaged over ``step_window_s`` before and after each sample; where the
@@ -62,13 +67,16 @@ class QsmfParams:
       excursion is excluded (a slow or small field transition that passes the window tests is cut there).
     - ``min_duration_s`` (1.0): shorter periods dropped (offline).
     - causal: ``alpha`` (0.2) low-pass gain of the tracked field, ``rot_tol_uT`` (3.0) step residual,
-      ``causal_norm_tol_uT`` (3.0), ``confirm_s`` (0.5), ``max_gap_s`` (0.5).
+      ``causal_norm_tol_uT`` (3.0), ``confirm_s`` (0.5), ``max_gap_s`` (0.5); drift test: the tracked field vs
+      copies of it anchored every ``anchor_s`` (2.0) and since propagated by the gyro alone must agree within
+      ``ref_tol_uT`` (3.0) + ``ref_allow_rad_s`` (0.01 rad/s, the gyro-bias error allowed) × ‖m‖ × elapsed,
+      else the period ends (a slow transition).
     """
 
     window_s: float = 1.0
     hard_iron: str | tuple[float, float, float] = "auto"
     use_fit_bias: bool = True
-    max_fit_bias_rad_s: float = 0.2
+    max_fit_bias_rad_s: float = 0.175
     dev_k: float = 4.0
     dev_min_uT: float = 1.0
     dev_max_uT: float = 4.0
@@ -89,6 +97,9 @@ class QsmfParams:
     causal_norm_tol_uT: float = 3.0
     confirm_s: float = 0.5
     max_gap_s: float = 0.5
+    anchor_s: float = 2.0
+    ref_tol_uT: float = 3.0
+    ref_allow_rad_s: float = 0.01
 
     def __post_init__(self) -> None:
         if isinstance(self.hard_iron, str):
@@ -101,7 +112,7 @@ class QsmfParams:
                 raise ImuError(f"QsmfParams.hard_iron must be 3 finite numbers (µT), got {self.hard_iron!r}")
         for name in ("window_s", "dev_k", "dev_min_uT", "dev_max_uT", "norm_k", "norm_min_uT", "norm_max_uT",
                      "join_tol_uT", "period_norm_tol_uT", "rot_tol_uT", "step_window_s", "step_k",
-                     "step_min_uT", "step_max_uT", "median_k", "causal_norm_tol_uT",
+                     "step_min_uT", "step_max_uT", "median_k", "anchor_s", "ref_tol_uT", "causal_norm_tol_uT",
                      "max_fit_bias_rad_s"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
@@ -132,7 +143,8 @@ def hard_iron_and_bias(rec: Recording, params: QsmfParams = QsmfParams()) -> tup
     else:
         h = np.asarray(params.hard_iron, dtype=np.float64)
     b = np.zeros(3)
-    if params.use_fit_bias and fit is not None and np.linalg.norm(fit.gyro_bias_rad_s) < params.max_fit_bias_rad_s:
+    if (params.use_fit_bias and fit is not None
+            and np.abs(fit.gyro_bias_rad_s).max() < params.max_fit_bias_rad_s):
         b = fit.gyro_bias_rad_s
     return np.asarray(h, dtype=np.float64), np.asarray(b, dtype=np.float64)
 
@@ -268,7 +280,7 @@ def _join_and_split(sig: QsmfSignals, mask: np.ndarray, params: QsmfParams, rate
         return []
     t = sig.t_ns
     m_edge = max(2, round(0.25 * rate_hz))
-    max_gap = round(params.close_gap_s * 1e9)
+    max_gap = round((params.close_gap_s + params.window_s + params.step_window_s) * 1e9)
     merged = [segs[0]]
     for a, b in segs[1:]:
         pa, pb = merged[-1]
@@ -285,11 +297,18 @@ def _join_and_split(sig: QsmfSignals, mask: np.ndarray, params: QsmfParams, rate
     out: list[tuple[int, int]] = []
     w = max(1, round(0.5 * rate_hz))
     for a, b in merged:
-        nrm = sig.norm_uT[a:b]
-        sm = np.convolve(nrm, np.ones(w) / w, mode="same") if nrm.size > w else nrm
+        good = mask[a:b]  # the samples of a closed gap are inside the period but do not move its reference
+        nrm = np.where(good, sig.norm_uT[a:b], np.nan)
+        # moving average over the passing samples only
+        ok = (~np.isnan(nrm)).astype(np.float64)
+        num = np.convolve(np.nan_to_num(nrm), np.ones(w), mode="same")
+        den = np.convolve(ok, np.ones(w), mode="same")
+        sm = num / np.maximum(den, 1.0)
         start = a
         ssum, cnt = 0.0, 0
         for i in range(nrm.size):
+            if not good[i]:
+                continue
             if cnt >= w and abs(sm[i] - ssum / cnt) > params.period_norm_tol_uT:
                 out.append((start, a + i))
                 start, ssum, cnt = a + i, 0.0, 0
@@ -329,11 +348,30 @@ def coverage(rec: Recording, periods: pd.DataFrame) -> float:
 # --- causal ---------------------------------------------------------------------------------------------------
 
 @numba.njit(cache=True)
+def _rot(px, py, pz, vx, vy, vz):  # pragma: no cover - numba
+    """exp([p×]) v (Rodrigues)."""
+    th = np.sqrt(px * px + py * py + pz * pz)
+    if th < 1e-12:
+        return vx, vy, vz
+    ax, ay, az = px / th, py / th, pz / th
+    c = np.cos(th)
+    s = np.sin(th)
+    dot = ax * vx + ay * vy + az * vz
+    return (vx * c + (ay * vz - az * vy) * s + ax * dot * (1 - c),
+            vy * c + (az * vx - ax * vz) * s + ay * dot * (1 - c),
+            vz * c + (ax * vy - ay * vx) * s + az * dot * (1 - c))
+
+
+@numba.njit(cache=True)
 def _causal_kernel(u, w, dt, cfg, fst, ist, out):  # pragma: no cover - numba
     """Per magnetometer step: u (K,3) µT (hard-iron removed), w (K,3) mean gyro over the step, dt (K,) s.
 
-    cfg = [alpha, rot_tol, norm_tol, confirm_n, max_gap_n]; fst = [v0, v1, v2, norm_ema, ref_sum, ref_cnt];
-    ist = [initialised, in_period, pass_count, fail_count, current_id, next_id]. out (K,) int64.
+    cfg = [alpha, rot_tol, norm_tol, confirm_n, max_gap_n, anchor_n, ref_tol, ref_allow_rad_s];
+    fst = [v (3), norm_ema, ref_sum, ref_cnt, p_a (3), p_b (3)];
+    ist = [initialised, in_period, pass_count, fail_count, current_id, next_id, has_b, steps_since_anchor].
+    The body sees a field fixed in n as v_k = exp(−[ω dt×]) v_{k−1}. ``v`` is the tracked (low-passed) field;
+    ``p_a``/``p_b`` are copies of it anchored at the last two anchor times and since then only propagated by
+    the gyro: a field that drifts in n (a slow transition) separates v from them. out (K,) int64.
     """
     alpha = cfg[0]
     for k in range(u.shape[0]):
@@ -344,29 +382,13 @@ def _causal_kernel(u, w, dt, cfg, fst, ist, out):  # pragma: no cover - numba
             ist[0] = 1
             out[k] = -1
             continue
-        # v_pred = R^T v with R = exp([-w dt]x)^T ... body rotates by w dt: v_b(k) = exp(-[w dt]x) v_b(k-1)
         px, py, pz = -w[k, 0] * dt[k], -w[k, 1] * dt[k], -w[k, 2] * dt[k]
-        th = np.sqrt(px * px + py * py + pz * pz)
-        vx, vy, vz = fst[0], fst[1], fst[2]
-        if th > 1e-12:
-            ax, ay, az = px / th, py / th, pz / th
-            c = np.cos(th)
-            s = np.sin(th)
-            dot = ax * vx + ay * vy + az * vz
-            cx = ay * vz - az * vy
-            cy = az * vx - ax * vz
-            cz = ax * vy - ay * vx
-            qx = vx * c + cx * s + ax * dot * (1 - c)
-            qy = vy * c + cy * s + ay * dot * (1 - c)
-            qz = vz * c + cz * s + az * dot * (1 - c)
-        else:
-            qx, qy, qz = vx, vy, vz
+        qx, qy, qz = _rot(px, py, pz, fst[0], fst[1], fst[2])
+        fst[6], fst[7], fst[8] = _rot(px, py, pz, fst[6], fst[7], fst[8])
+        fst[9], fst[10], fst[11] = _rot(px, py, pz, fst[9], fst[10], fst[11])
         rx, ry, rz = u[k, 0] - qx, u[k, 1] - qy, u[k, 2] - qz
         r = np.sqrt(rx * rx + ry * ry + rz * rz)
-        if ist[1] == 1:
-            nd = abs(nu - fst[4] / fst[5])
-        else:
-            nd = abs(nu - fst[3])
+        nd = abs(nu - fst[4] / fst[5]) if ist[1] == 1 else abs(nu - fst[3])
         ok = (r < cfg[1]) and (nd < cfg[2])
         if ist[1] == 1 and not ok:
             fst[0], fst[1], fst[2] = qx, qy, qz
@@ -374,6 +396,26 @@ def _causal_kernel(u, w, dt, cfg, fst, ist, out):  # pragma: no cover - numba
             fst[0], fst[1], fst[2] = qx + alpha * rx, qy + alpha * ry, qz + alpha * rz
         fst[3] += alpha * (nu - fst[3])
         if ist[1] == 1:
+            # drift against the anchored copies (tolerance grows with the allowed gyro-bias error)
+            ist[7] += 1
+            if ist[7] >= cfg[5]:
+                fst[9], fst[10], fst[11] = fst[6], fst[7], fst[8]
+                fst[6], fst[7], fst[8] = fst[0], fst[1], fst[2]
+                ist[6] = 1
+                ist[7] = 0
+            if ist[6] == 1:
+                el = (ist[7] + cfg[5]) * dt[k]
+                ddx, ddy, ddz = fst[0] - fst[9], fst[1] - fst[10], fst[2] - fst[11]
+            else:
+                el = ist[7] * dt[k]
+                ddx, ddy, ddz = fst[0] - fst[6], fst[1] - fst[7], fst[2] - fst[8]
+            drift = np.sqrt(ddx * ddx + ddy * ddy + ddz * ddz)
+            if drift > cfg[6] + cfg[7] * nu * el:
+                ist[1] = 0
+                ist[2] = 0
+                ist[3] = 0
+                out[k] = -1
+                continue
             if ok:
                 ist[3] = 0
                 fst[4] += nu
@@ -396,6 +438,9 @@ def _causal_kernel(u, w, dt, cfg, fst, ist, out):  # pragma: no cover - numba
                     ist[3] = 0
                     ist[4] = ist[5]
                     ist[5] += 1
+                    ist[6] = 0
+                    ist[7] = 0
+                    fst[6], fst[7], fst[8] = fst[0], fst[1], fst[2]
                     fst[4] = nu
                     fst[5] = 1.0
                     out[k] = ist[4]
@@ -429,24 +474,30 @@ class QsmfDetector:
         else:
             self.hard_iron_uT = np.zeros(3)
         self._cfg = np.array([params.alpha, params.rot_tol_uT, params.causal_norm_tol_uT,
-                              max(1, round(params.confirm_s * rate_hz)), round(params.max_gap_s * rate_hz)],
-                             dtype=np.float64)
-        self._fst = np.zeros(6)
-        self._ist = np.zeros(6, np.int64)
+                              max(1, round(params.confirm_s * rate_hz)), round(params.max_gap_s * rate_hz),
+                              max(1, round(params.anchor_s * rate_hz)), params.ref_tol_uT,
+                              params.ref_allow_rad_s], dtype=np.float64)
+        self._fst = np.zeros(12)
+        self._ist = np.zeros(8, np.int64)
         self._out = np.zeros(1, np.int64)
+        self._u1 = np.zeros((1, 3))
+        self._w1 = np.zeros((1, 3))
+        self._dt1 = np.zeros(1)
 
     def update(self, mag_uT: np.ndarray, gyro_rad_s: np.ndarray | None = None, dt_s: float | None = None) -> int:
-        u = (np.asarray(mag_uT, dtype=np.float64).reshape(3) - self.hard_iron_uT).reshape(1, 3)
-        w = np.zeros((1, 3)) if gyro_rad_s is None else np.asarray(gyro_rad_s, dtype=np.float64).reshape(1, 3)
-        dt = np.array([1.0 / self.rate_hz if dt_s is None else float(dt_s)])
+        u, w, dt = self._u1, self._w1, self._dt1
+        u[0, :] = np.asarray(mag_uT, dtype=np.float64).reshape(3) - self.hard_iron_uT
+        w[0, :] = 0.0 if gyro_rad_s is None else gyro_rad_s
+        dt[0] = 1.0 / self.rate_hz if dt_s is None else float(dt_s)
         _causal_kernel(u, w, dt, self._cfg, self._fst, self._ist, self._out)
         return int(self._out[0])
 
     def run(self, mag_uT: np.ndarray, gyro_rad_s: np.ndarray, dt_s: np.ndarray) -> np.ndarray:
         """Feed a block: mag (K,3) µT, gyro (K,3) mean rate per step, dt (K,) s; returns (K,) int64 ids."""
-        u = np.ascontiguousarray(np.asarray(mag_uT, dtype=np.float64).reshape(-1, 3) - self.hard_iron_uT)
-        w = np.ascontiguousarray(gyro_rad_s, dtype=np.float64).reshape(-1, 3)
-        dt = np.ascontiguousarray(dt_s, dtype=np.float64).reshape(-1)
+        u = np.require(np.asarray(mag_uT, dtype=np.float64).reshape(-1, 3) - self.hard_iron_uT,
+                       requirements=["C", "W"])
+        w = np.require(np.asarray(gyro_rad_s, dtype=np.float64).reshape(-1, 3), requirements=["C", "W"])
+        dt = np.require(np.asarray(dt_s, dtype=np.float64).reshape(-1), requirements=["C", "W"])
         out = np.zeros(u.shape[0], np.int64)
         _causal_kernel(u, w, dt, self._cfg, self._fst, self._ist, out)
         return out
@@ -456,11 +507,12 @@ class QsmfDetector:
         return bool(self._ist[1])
 
 
-def mag_step_gyro(rec: Recording) -> tuple[np.ndarray, np.ndarray]:
-    """Causal gyro input per magnetometer sample: mean rate over (t_{k-1}, t_k] (K,3) rad/s and dt (K,) s.
+def mag_step_gyro(rec: Recording, bias_rad_s: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Causal gyro input per magnetometer sample: mean rate over (t_{k-1}, t_k] minus ``bias_rad_s`` (K,3)
+    rad/s, and dt (K,) s.
 
     The first sample gets zero rate and dt = the median interval; magnetometer samples outside the gyro span
-    get zero rate.
+    get zero rate (before the bias is removed).
     """
     _need_mag(rec)
     assert rec.mag is not None
@@ -474,23 +526,29 @@ def mag_step_gyro(rec: Recording) -> tuple[np.ndarray, np.ndarray]:
     dt[0] = float(np.median(dt[1:])) if tm.size > 1 else 0.02
     w = np.zeros((tm.size, 3))
     w[1:] = (ang[1:] - ang[:-1]) / dt[1:, None]
+    if bias_rad_s is not None:
+        w = w - np.asarray(bias_rad_s, dtype=np.float64).reshape(1, 3)
     return w, dt
 
 
-def qsmf_causal(rec: Recording, params: QsmfParams = QsmfParams(),
-                hard_iron_uT: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def qsmf_causal(rec: Recording, params: QsmfParams = QsmfParams(), hard_iron_uT: np.ndarray | None = None,
+                gyro_bias_rad_s: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Causal QSMF per magnetometer sample: ``(in_period (K,) bool, period_id (K,) int64, -1 outside)``.
 
-    Detection uses past samples only. The hard-iron offset is a calibration input: ``hard_iron_uT`` if given,
-    else ``params.hard_iron`` (with 'auto' it is fitted over the whole log — a calibration step, not
-    look-ahead detection; pass it explicitly for a strictly causal run). The gyro is used uncorrected (the
-    tolerance absorbs a bias of several deg/s over one magnetometer step).
+    Detection uses past samples only. The hard-iron offset and the gyro bias are calibration inputs:
+    ``hard_iron_uT`` / ``gyro_bias_rad_s`` if given, else fitted over the whole log
+    (:func:`hard_iron_and_bias`, following ``params.hard_iron`` / ``params.use_fit_bias``) — a calibration
+    step, not look-ahead detection; pass both for a strictly causal run (a real-time filter passes its own
+    bias-corrected rate to :class:`QsmfDetector`). The drift test tolerates a bias error of
+    ``params.ref_allow_rad_s``; a larger one ends periods early (never wrongly extends them).
     """
     _need_mag(rec)
     assert rec.mag is not None
-    if hard_iron_uT is None:
-        hard_iron_uT, _ = hard_iron_and_bias(rec, QsmfParams(hard_iron=params.hard_iron, use_fit_bias=False))
+    if hard_iron_uT is None or gyro_bias_rad_s is None:
+        h_fit, b_fit = hard_iron_and_bias(rec, params)
+        hard_iron_uT = h_fit if hard_iron_uT is None else hard_iron_uT
+        gyro_bias_rad_s = b_fit if gyro_bias_rad_s is None else gyro_bias_rad_s
     det = QsmfDetector(params, rec.mag.rate_hz, hard_iron_uT)
-    w, dt = mag_step_gyro(rec)
+    w, dt = mag_step_gyro(rec, gyro_bias_rad_s)
     ids = det.run(rec.mag.values, w, dt)
     return ids >= 0, ids

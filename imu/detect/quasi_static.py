@@ -20,6 +20,7 @@ of the last ``n`` samples; both run the same kernel so they agree exactly.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numba
@@ -54,10 +55,13 @@ class QuasiStaticParams:
     - ``min_duration_s`` (1.0), ``close_gap_s`` (0.0), ``trim_s`` (0.25): offline post-processing; the trim
       undoes most of the spread of the union of still windows into the motion on either side (a still window
       may hold a little motion at its ends; 0.25 s balanced recall and precision on simulated stops).
-    - ``max_rotation_rad_s`` (0.01 ≈ 0.6 deg/s), ``drift_block_s`` (2.0): offline, each period is cut into
-      blocks and a block is dropped when gravity (accelerometer) or the magnetometer drifts in b as a rotation
-      faster than this would make it (a slow steady pan has a low gyro std, but its mean is not the bias;
-      without a magnetometer a pure turn about the vertical cannot be seen). None: no such check.
+    - ``max_rotation_rad_s`` (0.005 ≈ 0.3 deg/s), ``mag_max_rotation_rad_s`` (0.1 ≈ 6 deg/s),
+      ``drift_block_s`` (2.0): offline, each period is cut into blocks and a block is dropped when gravity
+      (accelerometer) or the magnetometer drifts in b as a rotation faster than this would make it (a slow
+      steady pan has a low gyro std, but its mean is not the bias). Still blocks of real logs show < 0.12 deg/s
+      on the accelerometer, but up to 3 deg/s on a magnetometer (field disturbances while still), hence the
+      looser magnetometer limit, which only catches a fast turn about the vertical. The causal form applies
+      ``max_rotation_rad_s`` to gravity between the two halves of its window. None: no such check.
     - ``k_inst`` (3.0): causal, a sample whose gyro (or accelerometer) deviates from the trailing-window mean
       by more than ``k_inst`` × the std threshold ends the still state at once (motion onset), instead of
       after the window fills with motion.
@@ -78,16 +82,22 @@ class QuasiStaticParams:
     min_duration_s: float = 1.0
     close_gap_s: float = 0.0
     trim_s: float = 0.25
-    max_rotation_rad_s: float | None = 0.01
+    max_rotation_rad_s: float | None = 0.005
+    mag_max_rotation_rad_s: float | None = 0.1
     drift_block_s: float = 2.0
     k_inst: float = 3.0
 
     def __post_init__(self) -> None:
-        for name in ("window_s", "k_gyro", "k_accel", "gyro_threshold_min_rad_s", "gyro_threshold_max_rad_s",
-                     "accel_threshold_min_m_s2", "accel_threshold_max_m_s2", "accel_norm_tol_m_s2"):
+        for name in ("window_s", "k_gyro", "k_accel", "k_inst", "drift_block_s", "gyro_threshold_min_rad_s",
+                     "gyro_threshold_max_rad_s", "accel_threshold_min_m_s2", "accel_threshold_max_m_s2",
+                     "accel_norm_tol_m_s2"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ImuError(f"QuasiStaticParams.{name} must be a positive number, got {v!r}")
+        for name in ("max_rotation_rad_s", "mag_max_rotation_rad_s"):
+            v = getattr(self, name)
+            if v is not None and not v > 0:
+                raise ImuError(f"QuasiStaticParams.{name} must be positive or None, got {v}")
         if self.gyro_threshold_min_rad_s > self.gyro_threshold_max_rad_s:
             raise ImuError("QuasiStaticParams: gyro_threshold_min_rad_s > gyro_threshold_max_rad_s")
         if self.accel_threshold_min_m_s2 > self.accel_threshold_max_m_s2:
@@ -234,7 +244,7 @@ def _drop_rotating_blocks(rec: Recording, iv: pd.DataFrame, params: QuasiStaticP
     """Cut each period into blocks of ``drift_block_s`` and drop the blocks where the accelerometer (gravity)
     or the magnetometer drifts in b as a rotation faster than ``max_rotation_rad_s`` would make it: a smooth
     slow turn (panning) has a low gyro std but its mean gyro is not the bias."""
-    if len(iv) == 0 or params.max_rotation_rad_s is None:
+    if len(iv) == 0:
         return iv
     blk = round(params.drift_block_s * 1e9)
     keep_s: list[int] = []
@@ -242,13 +252,13 @@ def _drop_rotating_blocks(rec: Recording, iv: pd.DataFrame, params: QuasiStaticP
     for s0, e0 in zip(iv[START_NS].to_numpy(np.int64), iv[END_NS].to_numpy(np.int64)):
         nb = max(1, int((e0 - s0) // blk))
         edges = np.linspace(s0, e0, nb + 1).astype(np.int64)
-        for a, b in zip(edges[:-1], edges[1:]):
+        for a, b in itertools.pairwise(edges):
             ok = True
-            for st in (rec.accel, rec.mag):
-                if st is None:
+            for st, lim in ((rec.accel, params.max_rotation_rad_s), (rec.mag, params.mag_max_rotation_rad_s)):
+                if st is None or lim is None:
                     continue
                 i0, i1 = np.searchsorted(st.t_ns, [a, b])
-                if i1 - i0 >= 3 and _implied_rate(st.t_ns[i0:i1], st.values[i0:i1]) > params.max_rotation_rad_s:
+                if i1 - i0 >= 3 and _implied_rate(st.t_ns[i0:i1], st.values[i0:i1]) > lim:
                     ok = False
             if ok:
                 if keep_e and keep_e[-1] == a:
@@ -372,17 +382,21 @@ class QuasiStaticDetector:
         self._istate = np.zeros(2, np.int64)
         self._fstate = np.full(2, np.inf)
         self._out = np.zeros(1, np.bool_)
+        self._g1 = np.zeros((1, 3))
+        self._a1 = np.zeros((1, 3))
 
     def update(self, gyro_rad_s: np.ndarray, accel_m_s2: np.ndarray) -> bool:
-        g = np.asarray(gyro_rad_s, dtype=np.float64).reshape(1, 3)
-        a = np.asarray(accel_m_s2, dtype=np.float64).reshape(1, 3)
+        g = self._g1
+        a = self._a1
+        g[0, :] = gyro_rad_s
+        a[0, :] = accel_m_s2
         _causal_kernel(g, a, self.n, self._cfg, self._buf, self._sums, self._istate, self._fstate, self._out)
         return bool(self._out[0])
 
     def run(self, gyro_rad_s: np.ndarray, accel_m_s2: np.ndarray) -> np.ndarray:
         """Feed a block of samples (K, 3), (K, 3); returns (K,) bool (continues the stream)."""
-        g = np.ascontiguousarray(gyro_rad_s, dtype=np.float64).reshape(-1, 3)
-        a = np.ascontiguousarray(accel_m_s2, dtype=np.float64).reshape(-1, 3)
+        g = np.require(np.asarray(gyro_rad_s, dtype=np.float64).reshape(-1, 3), requirements=["C", "W"])
+        a = np.require(np.asarray(accel_m_s2, dtype=np.float64).reshape(-1, 3), requirements=["C", "W"])
         out = np.zeros(g.shape[0], np.bool_)
         _causal_kernel(g, a, self.n, self._cfg, self._buf, self._sums, self._istate, self._fstate, out)
         return out
@@ -402,7 +416,7 @@ def _causal_cfg(params: QuasiStaticParams, n: int, rate_hz: float) -> np.ndarray
         params.gravity_m_s2 if params.gravity_m_s2 is not None else G0,
         params.accel_norm_tol_m_s2, params.k_inst,
         params.max_rotation_rad_s if params.max_rotation_rad_s is not None else -1.0,
-        (n - n // 2 + n // 2) / 2.0 / rate_hz,  # time between the centres of the two halves
+        n / 2.0 / rate_hz,  # time between the centres of the two halves of the window
     ], dtype=np.float64)
 
 

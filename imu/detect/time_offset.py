@@ -33,8 +33,8 @@ from imu.detect.intervals import close_gaps
 from imu.errors import ImuError
 from imu.recording import Recording, Stream
 
-#: A field-fit gyro bias above this (rad/s) is not trusted for integrating the attitude.
-MAX_FIT_BIAS_RAD_S = 0.2
+#: A field-fit gyro bias above this on any axis (rad/s, 10 deg/s) is not trusted for integrating the attitude.
+MAX_FIT_BIAS_RAD_S = 0.175
 
 
 @dataclass(frozen=True)
@@ -91,7 +91,7 @@ def _refine(cost_at: Callable[[float], float], center: float, step: float) -> fl
 
 def _usable_bias(fit: FieldFit) -> np.ndarray:
     b = fit.gyro_bias_rad_s
-    return b if np.linalg.norm(b) < MAX_FIT_BIAS_RAD_S else np.zeros(3)
+    return b if np.abs(b).max() < MAX_FIT_BIAS_RAD_S else np.zeros(3)
 
 
 def estimate_time_offsets(rec: Recording, max_offset_s: float = 0.1, step_s: float = 0.005,

@@ -112,6 +112,8 @@ def detect_format(path: str | Path) -> str:
         if head.startswith(magic):
             return fmt
     suffix = p.suffix.lower()
+    if suffix == ".db3" and (p.parent / "metadata.yaml").is_file():
+        return "rosbag"
     if suffix == ".csv":
         return "csv"
     if suffix == ".mcap":
@@ -128,6 +130,9 @@ _READERS = {"mcap": read_mcap, "rosbag": read_rosbag, "euroc": read_euroc, "sens
 def read(path: str | Path, **options: Any) -> Recording:
     """Read any supported log: format from :func:`detect_format`, options forwarded to its reader."""
     fmt = detect_format(path)
+    p = Path(path)
+    if fmt == "rosbag" and p.suffix.lower() == ".db3":
+        path = p.parent  # a rosbag2 storage file: read its folder
     try:
         return _READERS[fmt](path, **options)  # type: ignore[operator]
     except TypeError as err:

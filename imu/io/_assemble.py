@@ -48,7 +48,8 @@ JSON_TYPE = "gyroref.json"
 
 @dataclass
 class TopicData:
-    """One topic decoded: ``t_ns`` header stamps (N,), ``floats`` (N, k) in the type's layout, ``log_ns`` (N,)."""
+    """One topic decoded: ``t_ns`` header stamps (N,), ``floats`` (N, k) in the compact layout
+    (:func:`imu.io._ros2.compact`), ``log_ns`` (N,)."""
 
     topic: str
     type_name: str
@@ -120,11 +121,11 @@ def _parts(td: TopicData, kind: str) -> tuple[np.ndarray, np.ndarray, np.ndarray
     """(t_ns, values, log_ns) of stream ``kind`` carried by topic ``td`` (None if it carries none)."""
     if td.type_name == r2.IMU.name:
         if kind == "gyro":
-            m = td.floats[:, r2.IMU_GYRO_COV0] != -1.0
-            vals = td.floats[:, r2.IMU_GYRO]
+            m = td.floats[:, r2.C_GYRO_COV0] != -1.0
+            vals = td.floats[:, r2.C_GYRO]
         elif kind == "accel":
-            m = td.floats[:, r2.IMU_ACCEL_COV0] != -1.0
-            vals = td.floats[:, r2.IMU_ACCEL]
+            m = td.floats[:, r2.C_ACCEL_COV0] != -1.0
+            vals = td.floats[:, r2.C_ACCEL]
         else:
             return None
         if td.t_ns.shape[0] and not m.any():
@@ -231,11 +232,15 @@ def assemble(
         if check and kind in ("gyro", "accel", "mag"):
             check_units(kind, vals, src, units[kind][1])
         sat = None
+        detect = True
         stored_sat = sat_runs.get(kind)
-        if stored_sat is not None and int(stored_sat.get("n", -1)) == t.shape[0]:
-            sat = flags_of(stored_sat["runs"], t.shape[0])
+        if stored_sat is not None and int(stored_sat.get("n", -1)) == t.shape[0]:  # lossless: as written
+            detect = False
+            if stored_sat.get("runs") is not None:
+                sat = flags_of(stored_sat["runs"], t.shape[0])
         rng = meta.gyro_range_rad_s if kind == "gyro" else meta.accel_range_m_s2
-        streams[kind] = make_stream(kind, t, vals, src, repairs, repair=repair, known_range=rng, saturated=sat)
+        streams[kind] = make_stream(kind, t, vals, src, repairs, repair=repair, known_range=rng, saturated=sat,
+                                    detect_saturation=detect)
     truth = None
     tstreams: dict[str, Stream] = {}
     for name, (topic, _ty) in TRUTH_TOPICS.items():

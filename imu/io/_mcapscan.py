@@ -186,9 +186,11 @@ class _Scanner:
         # walk the bytes no index covers first (Schema/Channel records, unindexed messages)
         starts = np.concatenate([[0], se])
         stops = np.concatenate([so, [size]])
-        for a, b in zip(starts.tolist(), stops.tolist()):
-            if b > a:
-                self._walk(buf, a, b)
+        if (stops < starts).any():
+            raise ValueError("indexed message records overlap")
+        open_ = np.flatnonzero(stops > starts)
+        for a, b in zip(starts[open_].tolist(), stops[open_].tolist()):
+            self._walk(buf, a, b)
         k = 0
         for cid, lt, off in pieces:
             n = off.shape[0]

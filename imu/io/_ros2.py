@@ -104,7 +104,31 @@ IMU_GYRO_COV0 = 16
 IMU_ACCEL = slice(25, 28)
 IMU_ACCEL_COV0 = 28
 
+#: Readers keep only these float columns per type ("compact" layout); other types keep everything.
+KEEP: dict[str, np.ndarray] = {
+    IMU.name: np.array([13, 14, 15, 16, 25, 26, 27, 28]),  # gyro xyz, gyro cov[0], accel xyz, accel cov[0]
+    MAG.name: np.array([0, 1, 2]),
+    TEMPERATURE.name: np.array([0]),
+}
+#: Index of fields in the compact Imu block.
+C_GYRO = slice(0, 3)
+C_GYRO_COV0 = 3
+C_ACCEL = slice(4, 7)
+C_ACCEL_COV0 = 7
+
 _NS = 1_000_000_000
+
+
+def compact(type_name: str, floats: np.ndarray) -> np.ndarray:
+    """The columns readers keep (see :data:`KEEP`) of a full float block (N, n_floats)."""
+    keep = KEEP.get(type_name)
+    return floats if keep is None else np.ascontiguousarray(floats[:, keep])
+
+
+def width(type_name: str) -> int:
+    """Columns of the compact block of ``type_name``."""
+    keep = KEEP.get(type_name)
+    return TYPES[type_name].n_floats if keep is None else int(keep.size)
 
 
 def normalise_type_name(name: str) -> str:

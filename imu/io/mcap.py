@@ -151,8 +151,8 @@ def write_mcap(rec: Recording, path: str | Path, overwrite: bool = False, chunk_
             "gyro_scale": None if truth.gyro_scale is None else np.asarray(truth.gyro_scale, np.float64).tolist(),
             "intervals": {k: table_to_json(v) for k, v in truth.intervals.items()},
         }
-    stored["saturated"] = {
-        n: {"n": len(s), "runs": runs_of(s.saturated)} for n, s in rec.streams.items() if s.saturated is not None
+    stored["saturated"] = {  # runs None = the stream had no flags (the reader then detects none either)
+        n: {"n": len(s), "runs": None if s.saturated is None else runs_of(s.saturated)} for n, s in rec.streams.items()
     }
     try:
         md_json = json.dumps(stored, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
@@ -188,9 +188,10 @@ class _Sink:
 
     def on_rows(self, ch: ChannelRec, log_time: np.ndarray, rows: np.ndarray) -> None:
         if ch.message_encoding == "cdr" and not self.force_library:
-            out = r2.decode_rows(rows, r2.TYPES[self.type_of(ch)].n_floats)
+            tname = self.type_of(ch)
+            out = r2.decode_rows(rows, r2.TYPES[tname].n_floats)
             if out is not None:
-                self.decoded[ch.id].append((out[0], out[1], log_time))
+                self.decoded[ch.id].append((out[0], r2.compact(tname, out[1]), log_time))
                 return
         self.blobs[ch.id].extend(zip(log_time.tolist(), [r.tobytes() for r in rows]))
 
@@ -207,7 +208,7 @@ def _library_decode(sink: _Sink, ch: ChannelRec, items: list[tuple[int, bytes]])
     if not sink.force_library:
         out = r2.decode_blobs([b for _, b in items], r2.TYPES[type_name].n_floats)
         if out is not None:
-            return out[0], out[1], np.array([lt for lt, _ in items], np.int64)
+            return out[0], r2.compact(type_name, out[1]), np.array([lt for lt, _ in items], np.int64)
     try:
         dec = DecoderFactory().decoder_for("cdr", Schema(id=sc.id, name=sc.name, encoding=sc.encoding, data=sc.data))
     except Exception as err:
@@ -219,7 +220,8 @@ def _library_decode(sink: _Sink, ch: ChannelRec, items: list[tuple[int, bytes]])
         t, f = r2.floats_of_decoded(dec(b), type_name)
         ts.append(t)
         fs.append(f)
-    return np.array(ts, np.int64), np.array(fs).reshape(len(items), -1), np.array([lt for lt, _ in items], np.int64)
+    full = np.array(fs).reshape(len(items), -1)
+    return np.array(ts, np.int64), r2.compact(type_name, full), np.array([lt for lt, _ in items], np.int64)
 
 
 def _json_decode(topic: str, items: list[tuple[int, bytes]], where: str) -> TopicData:
@@ -300,7 +302,7 @@ def read_mcap(
         parts = list(sink.decoded.get(cid, []))
         if sink.blobs.get(cid):
             parts.append(_library_decode(sink, ch, sink.blobs[cid]))  # type: ignore[arg-type]
-        k = r2.TYPES[type_name].n_floats
+        k = r2.width(type_name)
         if cid not in ids or not parts:
             topics[ch.topic] = TopicData(ch.topic, type_name, np.zeros(0, np.int64), np.zeros((0, k)),
                                          np.zeros(0, np.int64))

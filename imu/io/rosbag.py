@@ -88,7 +88,7 @@ def read_rosbag(
                 ff.append(f1)
             out = (np.asarray(tt, np.int64), np.asarray(ff).reshape(len(items), k))
         o = np.argsort(lt, kind="stable")
-        topics[topic] = TopicData(topic, tname, out[0][o], out[1][o], lt[o])
+        topics[topic] = TopicData(topic, tname, out[0][o], r2.compact(tname, out[1][o]), lt[o])
     fmt = "rosbag2" if p.is_dir() else "rosbag1"
     repairs: list[str] = []
     opts: dict[str, Any] = dict(gyro_topic=gyro_topic, accel_topic=accel_topic, mag_topic=mag_topic,

@@ -150,18 +150,26 @@ def _interval_rates(R: np.ndarray, seq_name: str) -> tuple[np.ndarray, np.ndarra
     return k[keep], ((k + 0.5) / MOCAP_HZ)[keep], w[keep]
 
 
+def _offset_cost(t_g_s: np.ndarray, gyro: np.ndarray, t_mid: np.ndarray, w: np.ndarray, d: float) -> float:
+    tq = t_mid - d
+    inside = (tq >= t_g_s[0]) & (tq <= t_g_s[-1])
+    if inside.sum() < 100:
+        return np.inf
+    r = np.column_stack([np.interp(tq[inside], t_g_s, gyro[:, j]) for j in range(3)]) - w[inside]
+    return float(np.mean(np.abs(r - np.median(r, axis=0))))
+
+
 def _refine_offset(t_g_s: np.ndarray, gyro: np.ndarray, t_mid: np.ndarray, w: np.ndarray, off0: float) -> float:
-    best, best_cost = off0, np.inf
-    for d in off0 + np.arange(-REFINE_HALF_WIDTH_S, REFINE_HALF_WIDTH_S + 1e-9, REFINE_STEP_S):
-        tq = t_mid - d
-        inside = (tq >= t_g_s[0]) & (tq <= t_g_s[-1])
-        if inside.sum() < 100:
-            continue
-        r = np.column_stack([np.interp(tq[inside], t_g_s, gyro[:, j]) for j in range(3)]) - w[inside]
-        cost = float(np.mean(np.abs(r - np.median(r, axis=0))))
-        if cost < best_cost:
-            best, best_cost = float(d), cost
-    return best
+    """Grid search of the clock offset: ±REFINE_HALF_WIDTH_S at 5 steps, then REFINE_STEP_S around the best."""
+    coarse = 5 * REFINE_STEP_S
+    n = round(REFINE_HALF_WIDTH_S / coarse)
+    grid = off0 + coarse * np.arange(-n, n + 1)
+    costs = [_offset_cost(t_g_s, gyro, t_mid, w, float(d)) for d in grid]
+    c0 = float(grid[int(np.argmin(costs))])
+    fine = c0 + REFINE_STEP_S * np.arange(-5, 6)
+    fine = fine[np.abs(fine - off0) <= REFINE_HALF_WIDTH_S + 1e-9]
+    costs = [_offset_cost(t_g_s, gyro, t_mid, w, float(d)) for d in fine]
+    return float(fine[int(np.argmin(costs))])
 
 
 def _read_offset(seq: Path) -> float:

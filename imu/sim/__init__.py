@@ -23,11 +23,21 @@ Measurement model (constants drawn per seed from the device profile, :mod:`imu.s
   at the accelerometer stamps.
 - magnetometer (µT, ~50 Hz): ``m̃(t_s) = Q_m[R_nb(t)ᵀ m_n(p(t)) + h + n_m]`` with ``t = t_s − mag_lag``: the
   stamps lag the true sampling time by ``meta.extra['mag_lag_s']`` (inter-stream latency); ``h`` a constant
-  hard-iron residual in b. ``m_n``: constant outdoors; indoors piecewise-stable regions along the path
-  (:mod:`imu.sim.magnetic`).
+  hard-iron residual in b (``meta.extra['true_hard_iron_uT']``; truth, not a device estimate — so it is
+  deliberately not ``mag_hard_iron_uT``, the readers' key for a device's own estimate). ``m_n``: constant
+  outdoors; indoors piecewise-stable regions along the path (:mod:`imu.sim.magnetic`).
 - temperature stream (°C, 1 Hz): ``T(t)`` + noise, quantised.
-- ``Q[x] = lsb·round(x/lsb)``; ``n``: white noise with the profile's density × √rate; timestamps
+- ``Q[x] = lsb·round(x/lsb)``; ``n``: white noise with the profile's density × √rate (the gyro's optionally
+  low-passed with unit DC gain, like a driver's DLPF: profile ``nexus5``); timestamps
   ``k/rate + phase + jitter`` (the value is sampled at the stamped time, except the mag lag).
+
+Other truth in ``meta.extra``: ``gyro_misalignment`` (M_g row-major), ``accel_scale``, ``accel_misalignment``,
+``extra_gyro_bias_rad_s``, ``field_n_uT`` (outdoor field), ``gyro_noise_density`` (rad/s/√Hz),
+``accel_noise_density``, ``mag_noise_uT``, ``step_hz``, ``speed_m_s``, ``gravity_m_s2``, ``scenario``, ``seed``.
+
+Scenarios: :mod:`imu.sim.catalogue` (``list_scenarios()``, names like ``pocket-indoor``, modifiers
+``+nostill``, ``+clip``, ``+lag``, ``+hardiron``, ``+nexus5``, ``+ideal``, ``+nobias``); custom ones:
+``simulate(dataclasses.replace(get_scenario(name), ...), seed)``.
 
 Truth intervals (``truth.intervals``; int64 ns, half-open): ``quasi_static`` (standing still),
 ``qsmf`` (true field constant in n: standing, or walking inside a stable region — the whole log outdoors),

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from imu.errors import ImuError
 from imu.sim.carry import ANGLE_SLOTS, CARRY_MODES
 from imu.sim.jet import Jet, smoothstep
 
@@ -172,7 +173,7 @@ def _stop_times(a: float, b: float, n: int) -> np.ndarray:
 
 
 def make_plan(modes: tuple[str, ...], duration_s: float, *, still_start_s: float, still_end_s: float,
-              stops: int, stop_s: float, no_still: bool, mode_change_s: float,
+              stops: int, stop_s: float, no_still: bool, mode_change_s: float, stop_at_s: tuple[float, ...],
               speed_m_s: tuple[float, float], step_hz: tuple[float, float], turn_every_s: tuple[float, float],
               turn_deg: tuple[float, float], rng: np.random.Generator) -> Plan:
     """Draw a concrete walk (see :class:`Plan`) for the given timeline settings (s, m/s, Hz, deg)."""
@@ -191,9 +192,15 @@ def make_plan(modes: tuple[str, ...], duration_s: float, *, still_start_s: float
         walks = np.array([[a0, b0]])
         slot_changes = list(_stop_times(max(a0, 0.0), min(b0, duration_s), n_changes) - mode_change_s / 2)
     else:
-        n_stops = stops + n_changes
-        centres = _stop_times(max(a0, 0.0), min(b0, duration_s), n_stops)
-        change_idx = {round((k / len(modes)) * (n_stops + 1)) - 1 for k in range(1, len(modes))}
+        if stop_at_s:
+            centres = np.sort(np.array([c for c in stop_at_s if a0 + stop_s < c < b0 - stop_s], dtype=float))
+        else:
+            centres = _stop_times(max(a0, 0.0), min(b0, duration_s), stops + n_changes)
+        n_stops = len(centres)
+        if n_stops < n_changes:
+            raise ImuError(f"{len(modes)} carry modes need at least {n_changes} stops inside the walk, got "
+                           f"{n_stops} (stop_at_s={stop_at_s}); add stops or set no_still=False")
+        change_idx = {min(n_stops - 1, round((k / len(modes)) * (n_stops + 1)) - 1) for k in range(1, len(modes))}
         edges = [a0]
         for j, c in enumerate(centres):
             edges += [c - stop_s / 2, c + stop_s / 2]

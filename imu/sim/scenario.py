@@ -22,7 +22,8 @@ class Scenario:
     - ``duration_s`` (s), ``device`` (profile name, :mod:`imu.sim.profiles`), ``rate_hz`` (None: the
       profile's IMU rate).
     - ``still_start_s`` / ``still_end_s``: standing periods at the start/end (quasi-static; 0 for none);
-      ``stops``: extra standing stops of ``stop_s`` during the walk; ``no_still``: no still period at all
+      ``stops``: extra standing stops of ``stop_s`` during the walk, evenly spaced, or centred at
+      ``stop_at_s`` (s from the start) when given; ``no_still``: no still period at all
       (overrides the three, like the tyrex walks).
     - ``extra_gyro_bias_deg_s``: added to the drawn bias (the paper's +3, −3, +3 deg/s); part of the truth.
     - ``speed_m_s`` / ``step_hz``: ranges the walker's speed and cadence are drawn from;
@@ -43,6 +44,7 @@ class Scenario:
     still_end_s: float = 10.0
     stops: int = 0
     stop_s: float = 6.0
+    stop_at_s: tuple[float, ...] = ()
     no_still: bool = False
     mode_change_s: float = 3.0
     extra_gyro_bias_deg_s: tuple[float, float, float] = (3.0, -3.0, 3.0)

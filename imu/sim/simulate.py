@@ -65,9 +65,10 @@ def _evaluate(traj: Trajectory, t_s: np.ndarray, gravity: float, want: str,
             parts = {"rate": k.omega_b, "q": dcm_to_quat(k.R_nb), "p": k.p_n, "v": k.v_n, "s": k.s_m}
         elif want == "accel":
             parts = {"f": k.specific_force(gravity)}
-        else:
-            assert field is not None
+        elif field is not None:
             parts = {"m": np.einsum("nji,nj->ni", k.R_nb, field.at(k.s_m))}
+        else:
+            raise ImuError("internal: the magnetometer needs a field")
         for name, arr in parts.items():
             out.setdefault(name, []).append(arr)
     return {name: np.concatenate(v) for name, v in out.items()}
@@ -80,15 +81,21 @@ def plan_for(scenario: Scenario, seed: int, duration_s: float) -> tuple[Plan, np
     s = scenario
     plan = make_plan(s.modes, duration_s, still_start_s=s.still_start_s, still_end_s=s.still_end_s,
                      stops=s.stops, stop_s=s.stop_s, no_still=s.no_still, mode_change_s=s.mode_change_s,
+                     stop_at_s=s.stop_at_s,
                      speed_m_s=s.speed_m_s, step_hz=s.step_hz, turn_every_s=s.turn_every_s,
                      turn_deg=s.turn_deg, rng=np.random.default_rng(plan_seed))
     return plan, rest
 
 
 def simulate(scenario: Scenario, seed: int = 0, duration_s: float | None = None,
-             rate_hz: float | None = None) -> Recording:
+             rate_hz: float | None = None, *, truth_rate_hz: float | None = None) -> Recording:
     """Simulate ``scenario`` (see :mod:`imu.sim` for the measurement model); ``duration_s`` / ``rate_hz``
-    override the scenario's duration and IMU rate. Deterministic in (scenario, seed, duration, rate)."""
+    override the scenario's duration and IMU rate. Deterministic in (scenario, seed, duration, rate).
+
+    ``truth_rate_hz``: keep the truth streams only at every k-th gyro (accel) stamp, k = round(rate /
+    truth_rate_hz), to make small files (the sample logs in ``data/``); None keeps every stamp. The sensor
+    streams do not depend on it.
+    """
     dur = float(duration_s if duration_s is not None else scenario.duration_s)
     if not (dur > 0 and math.isfinite(dur)):
         raise ImuError(f"scenario '{scenario.name}': duration {dur} s must be positive (--duration)")
@@ -144,13 +151,19 @@ def simulate(scenario: Scenario, seed: int = 0, duration_s: float | None = None,
         tt = quantise(tt + white(len(tt_ns), 1.0, 1.0, r_temp, 1)[:, 0] * profile.temp_noise_c, profile.temp_lsb_c)
         temp_stream = Stream("temperature", tt_ns, tt, f"{src}:temperature")
 
+    k = 1
+    if truth_rate_hz is not None:
+        if not (truth_rate_hz > 0 and math.isfinite(truth_rate_hz)):
+            raise ImuError(f"scenario '{scenario.name}': truth_rate_hz={truth_rate_hz} must be positive")
+        k = max(1, round(rate / truth_rate_hz))
+    tk, tak = tg_ns[::k], ta_ns[::k]
     truth = Truth(
-        gyro_bias=Stream("gyro_bias", tg_ns, bias_g, f"{src}:truth"),
-        accel_bias=Stream("accel_bias", ta_ns, bias_a, f"{src}:truth"),
-        attitude=Stream("attitude", tg_ns, kin["q"], f"{src}:truth"),
-        position=Stream("position", tg_ns, kin["p"], f"{src}:truth"),
-        velocity=Stream("velocity", tg_ns, kin["v"], f"{src}:truth"),
-        rate=Stream("rate", tg_ns, kin["rate"], f"{src}:truth"),
+        gyro_bias=Stream("gyro_bias", tk, bias_g[::k], f"{src}:truth"),
+        accel_bias=Stream("accel_bias", tak, bias_a[::k], f"{src}:truth"),
+        attitude=Stream("attitude", tk, kin["q"][::k], f"{src}:truth"),
+        position=Stream("position", tk, kin["p"][::k], f"{src}:truth"),
+        velocity=Stream("velocity", tk, kin["v"][::k], f"{src}:truth"),
+        rate=Stream("rate", tk, kin["rate"][::k], f"{src}:truth"),
         gyro_scale=err.gyro_scale.copy(),
         intervals=_intervals(plan, scenario, field, tg_ns, kin["s"]),
     )
@@ -161,7 +174,7 @@ def simulate(scenario: Scenario, seed: int = 0, duration_s: float | None = None,
             "scenario": scenario.name, "seed": int(seed), "duration_s": dur, "rate_hz": rate,
             "mag_rate_hz": mag_rate, "modes": list(scenario.modes), "mag_lag_s": lag,
             "gyro_misalignment": err.gyro_M.ravel().tolist(), "accel_scale": err.accel_scale.tolist(),
-            "accel_misalignment": err.accel_M.ravel().tolist(), "hard_iron_uT": err.hard_iron_uT.tolist(),
+            "accel_misalignment": err.accel_M.ravel().tolist(), "true_hard_iron_uT": err.hard_iron_uT.tolist(),
             "extra_gyro_bias_rad_s": extra.tolist(), "gravity_m_s2": g, "step_hz": plan.step_hz,
             "speed_m_s": plan.speed_m_s, "gyro_noise_density": profile.gyro_noise_density,
             "accel_noise_density": profile.accel_noise_density, "mag_noise_uT": profile.mag_noise,
@@ -195,6 +208,7 @@ def _intervals(plan: Plan, scenario: Scenario, field: MagneticField, tg_ns: np.n
 
 
 def simulate_scenario(name: str, seed: int = 0, duration_s: float | None = None,
-                      rate_hz: float | None = None) -> Recording:
+                      rate_hz: float | None = None, *, truth_rate_hz: float | None = None) -> Recording:
     """Simulate the catalogued scenario ``name`` (see :func:`imu.sim.list_scenarios`) with full truth."""
-    return simulate(get_scenario(name), seed=seed, duration_s=duration_s, rate_hz=rate_hz)
+    return simulate(get_scenario(name), seed=seed, duration_s=duration_s, rate_hz=rate_hz,
+                    truth_rate_hz=truth_rate_hz)

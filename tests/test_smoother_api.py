@@ -1,0 +1,129 @@
+"""The smoother's public API: parameters, errors, Reference (write, describe, bias_at), gaps."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from imu.columns import ACCEL_BIAS, ACCEL_SIGMA, BIAS, SIGMA, T_NS
+from imu.recording import Recording, Stream
+from smoother import Reference, SmootherError, SmootherParams, smooth
+from smoother.reference import TABLE_COLUMNS, empty_table
+
+# a cheap configuration for API tests (accuracy is tested in test_smoother_accuracy.py)
+FAST = SmootherParams(max_iterations=8, estimate_gyro_scale=False)
+
+
+@pytest.fixture(scope="module")
+def short_rec() -> Recording:
+    from imu.sim import simulate_scenario
+
+    return simulate_scenario("belt-outdoor", seed=11, duration_s=40.0)
+
+
+@pytest.fixture(scope="module")
+def short_ref(short_rec: Recording) -> Reference:
+    return smooth(short_rec, FAST)
+
+
+@pytest.mark.parametrize(("field", "value"), [
+    ("keyframe_hz", 0.0), ("keyframe_hz", 100.0), ("gyro_noise_density", -1.0), ("mag_loss", "l1"),
+    ("hard_iron", "maybe"), ("mag_per_keyframe", 0), ("max_iterations", 0), ("gravity_sigma_rad", (0.1,)),
+    ("window_overlap_s", 700.0),
+])
+def test_bad_params_name_the_setting(field: str, value: object) -> None:
+    with pytest.raises(SmootherError, match=field):
+        dataclasses.replace(SmootherParams(), **{field: value})
+
+
+def test_too_short_recording_is_an_error(short_rec: Recording) -> None:
+    sub = short_rec.slice(short_rec.t0_ns, short_rec.t0_ns + 2_000_000_000)
+    with pytest.raises(SmootherError, match="too short"):
+        smooth(sub, FAST)
+
+
+def test_reference_table_and_status(short_rec: Recording, short_ref: Reference) -> None:
+    ref = short_ref
+    assert ref.status == "ok", ref.message
+    assert list(ref.table.columns) == list(TABLE_COLUMNS)
+    assert ref.table[T_NS].dtype == np.int64
+    dt = np.diff(ref.t_ns) * 1e-9
+    assert np.all(dt > 0) and abs(np.median(dt) - 1.0 / FAST.keyframe_hz) < 0.02
+    assert short_rec.t0_ns <= ref.t_ns[0] and ref.t_ns[-1] <= short_rec.t1_ns
+    assert np.isfinite(ref.table[list(SIGMA) + list(ACCEL_SIGMA)].to_numpy()).all()
+    assert (ref.sigma > 0).all()
+    d = ref.diagnostics
+    assert d["iterations"] >= 2 and d["factor_counts"]["imu"] == len(ref.table) - 1
+    for key in ("prepare", "preintegration_1", "graph_build_1", "iterations_1", "marginals", "total"):
+        assert key in d["timings_s"]
+    kinds = set(ref.constraints["kind"])
+    assert {"gravity", "mag", "zero_rate"} <= kinds  # belt walk outdoors ending with a still period
+    # the truth bias is within a few sigma of the estimate even on this short log
+    err = ref.bias - short_rec.truth.gyro_bias.interp(ref.t_ns)
+    assert np.degrees(np.sqrt((err**2).mean(axis=0))).max() < 0.1
+
+
+def test_bias_at_interpolates(short_ref: Reference) -> None:
+    t = short_ref.t_ns
+    mid = (t[:-1] + t[1:]) // 2
+    got = short_ref.bias_at(mid)
+    want = 0.5 * (short_ref.bias[:-1] + short_ref.bias[1:])
+    np.testing.assert_allclose(got, want, atol=1e-9)
+    np.testing.assert_allclose(short_ref.bias_at(np.array([t[0] - 10**9]))[0], short_ref.bias[0])
+
+
+def test_describe_mentions_status_and_degrees(short_ref: Reference) -> None:
+    s = short_ref.describe()
+    assert "ok" in s and "deg/s" in s and "iterations" in s
+    mean_x = np.degrees(short_ref.bias[:, 0].mean())
+    assert f"{mean_x:+.3f}" in s
+
+
+def test_write_refuses_overwrite(short_ref: Reference, tmp_path: Path) -> None:
+    from imu.errors import ImuError
+
+    out = tmp_path / "ref.parquet"
+    short_ref.write(out)
+    back = pd.read_parquet(out)
+    np.testing.assert_array_equal(back[T_NS].to_numpy(), short_ref.t_ns)
+    np.testing.assert_allclose(back[list(BIAS)].to_numpy(), short_ref.bias)
+    with pytest.raises(ImuError, match="exists"):
+        short_ref.write(out)
+    short_ref.write(out, overwrite=True)
+    csv = tmp_path / "ref.csv"
+    short_ref.write(csv)
+    assert list(pd.read_csv(csv).columns) == list(TABLE_COLUMNS)
+
+
+def test_reference_rejects_bad_status() -> None:
+    with pytest.raises(ValueError, match="status"):
+        Reference(table=empty_table(), status="fine")
+    with pytest.raises(ValueError, match="columns"):
+        Reference(table=pd.DataFrame({T_NS: []}), status="ok")
+
+
+def test_gap_splits_the_imu_chain(short_rec: Recording) -> None:
+    """A 3 s dropout in the middle: no IMU factor across it, the bias link spans it, estimate still good."""
+    t = short_rec.gyro.t_ns
+    t_mid = int(t[len(t) // 2])
+
+    def cut(s: Stream | None) -> Stream | None:
+        if s is None:
+            return None
+        keep = (s.t_ns < t_mid) | (s.t_ns >= t_mid + 3_000_000_000)
+        sat = None if s.saturated is None else s.saturated[keep]
+        return Stream(s.name, s.t_ns[keep], s.values[keep], s.source, sat)
+
+    rec = short_rec.replace(gyro=cut(short_rec.gyro), accel=cut(short_rec.accel), mag=cut(short_rec.mag))
+    ref = smooth(rec, FAST)
+    assert ref.status == "ok", ref.message
+    assert ref.diagnostics["factor_counts"]["imu"] == len(ref.table) - 2
+    assert "gap" in set(ref.constraints["kind"])
+    assert not ((ref.t_ns > t_mid) & (ref.t_ns < t_mid + 3_000_000_000)).any()
+    err = ref.bias - short_rec.truth.gyro_bias.interp(ref.t_ns)
+    assert np.degrees(np.sqrt((err**2).mean(axis=0))).max() < 0.15
+    assert ACCEL_BIAS[0] in ref.table
