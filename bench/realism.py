@@ -1,10 +1,11 @@
 """Realism of the simulator: simulated vs real Nexus 5 walks (tyrex) per carry mode.
 
-Prints a markdown table: per axis gyro RMS (deg/s, mean removed) and accel RMS (m/s², mean removed), and the
-dominant motion frequency (Hz, peak of the summed gyro PSD in 0.5-6 Hz, i.e. gait, not
-the walked path's turns; also the peak of the |accel| PSD), real vs simulated, and the ratio
-sim/real (simulated: median over seeds of the tyrex-<mode> scenario) (the goal: within a factor of 1.5). Real data: ``$GYROREF_SHARED/data/real/tyrex-smartphone-attitude``
-(default ``<repo>/../shared``). Usage: ``python bench/realism.py [--seeds 3]``.
+Prints a markdown table, real vs simulated (median over seeds of the ``tyrex-<mode>`` scenario): mean specific
+force (the holding orientation), per-axis gyro RMS (deg/s) and accel RMS (m/s²) with the mean removed, the
+dominant gyro frequency (Hz, peak of the summed gyro PSD in 0.5-6 Hz: gait, not the walked path's turns) and the
+peak of the |accel| PSD, and the ratio sim/real (the goal: within a factor of 1.5).
+Real data: ``$GYROREF_SHARED/data/real/tyrex-smartphone-attitude`` (default ``<repo>/../shared``).
+Usage: ``python bench/realism.py [--seeds 3]``.
 """
 
 from __future__ import annotations
@@ -31,7 +32,8 @@ def stats(gyro: np.ndarray, accel: np.ndarray, rate_hz: float) -> dict[str, np.n
     band = (f > 0.5) & (f < 6.0)
     fa, pa = welch(np.linalg.norm(accel, axis=1), fs=rate_hz, nperseg=int(rate_hz * 16))
     banda = (fa > 0.5) & (fa < 6.0)
-    return {"gyro": np.sqrt(np.mean(g**2, axis=0)), "accel": np.sqrt(np.mean(a**2, axis=0)),
+    return {"mean": accel.mean(axis=0), "gyro": np.sqrt(np.mean(g**2, axis=0)),
+            "accel": np.sqrt(np.mean(a**2, axis=0)),
             "f_gyro": float(f[band][np.argmax(p[band].sum(axis=1))]),
             "f_accel": float(fa[banda][np.argmax(pa[banda])])}
 
@@ -51,24 +53,25 @@ def sim_stats(mode: str, seeds: int) -> dict[str, np.ndarray | float]:
 
 
 def fmt(v: np.ndarray) -> str:
-    return " / ".join(f"{x:.2f}" if x < 10 else f"{x:.0f}" for x in np.atleast_1d(v))
+    return " / ".join(f"{x:.2f}" if abs(x) < 10 else f"{x:.0f}" for x in np.atleast_1d(v))
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=3)
     args = ap.parse_args()
-    print("| mode (tyrex seq) | | gyro RMS x/y/z deg/s | accel RMS x/y/z m/s² | f gyro Hz | f |accel| Hz |")
-    print("|---|---|---|---|---|---|")
+    print("| mode (tyrex seq) | | mean accel x/y/z m/s² | gyro RMS x/y/z deg/s | accel RMS x/y/z m/s² | f gyro Hz "
+          "| f |accel| Hz |")
+    print("|---|---|---|---|---|---|---|")
     worst = 1.0
     for mode, seq in PAIRS.items():
         r, s = real_stats(seq), sim_stats(mode, args.seeds)
-        ratio = {k: np.asarray(s[k]) / np.asarray(r[k]) for k in r}
+        ratio = {k: np.asarray(s[k]) / np.asarray(r[k]) for k in r if k != "mean"}
         worst = max(worst, *[float(np.max(np.maximum(v, 1 / v))) for v in ratio.values()])
-        print(f"| {mode} ({seq}) | real | {fmt(r['gyro'])} | {fmt(r['accel'])} | {r['f_gyro']:.2f} | "
-              f"{r['f_accel']:.2f} |")
-        print(f"| | sim | {fmt(s['gyro'])} | {fmt(s['accel'])} | {s['f_gyro']:.2f} | {s['f_accel']:.2f} |")
-        print(f"| | sim/real | {fmt(ratio['gyro'])} | {fmt(ratio['accel'])} | {ratio['f_gyro']:.2f} | "
+        for label, d in ((f"{mode} ({seq}) | real", r), ("| sim", s)):
+            print(f"| {label} | {fmt(d['mean'])} | {fmt(d['gyro'])} | {fmt(d['accel'])} | {d['f_gyro']:.2f} | "
+                  f"{d['f_accel']:.2f} |")
+        print(f"| | sim/real | | {fmt(ratio['gyro'])} | {fmt(ratio['accel'])} | {ratio['f_gyro']:.2f} | "
               f"{ratio['f_accel']:.2f} |")
     print(f"\nworst factor between simulated and real: {worst:.2f}")
 

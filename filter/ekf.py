@@ -226,6 +226,8 @@ class GyroCalibrationEKF:
         p = self.params
         if not p.use_accel or level >= 2 or saturated or t - self._acc_t < 1.0 / p.accel_update_hz:
             return
+        if self._gyro_prev is not None and np.linalg.norm(self._gyro_prev - self.x[BG]) > p.accel_max_rate:
+            return  # fast rotation: centripetal/tangential acceleration of a swinging device
         self._acc_t = t
         self._flush()
         y_pred, H = model.h_accel(self.x, self.g)

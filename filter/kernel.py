@@ -21,10 +21,10 @@ from filter.run import FilterInputs, KernelOutput
 # float parameter slots
 (F_GN, F_AN, F_MN, F_BGD, F_BAD, F_SGD, F_SAD, F_TBG, F_TBA, F_TSG, F_TSA, F_PP, F_PPF, F_PPMIN, F_PPMAX,
  F_PV, F_AHZ, F_AS0, F_ASL, F_AK, F_MHZ, F_MFL, F_MGATE, F_ZRF, F_GBMAX, F_GSTEP, F_OUT, F_G, F_GRATE,
- F_INIT) = range(30)
+ F_INIT, F_AMR) = range(31)
 # int parameter slots
 (I_PP, I_ACC, I_MAG, I_ZR, I_PPN, I_MCAP, I_ZRN, I_COV, I_MHEAD, I_MREC) = range(10)
-NF, NI = 30, 10
+NF, NI = 31, 10
 
 
 def pack(params: FilterParams, gravity: float, gyro_rate_hz: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -41,7 +41,8 @@ def pack(params: FilterParams, gravity: float, gyro_rate_hz: float) -> tuple[np.
             F_AHZ: p.accel_update_hz, F_AS0: p.accel_sigma_static, F_ASL: p.accel_sigma_low, F_AK: p.accel_k,
             F_MHZ: p.mag_update_hz, F_MFL: p.mag_sigma_floor_uT, F_MGATE: p.mag_gate_nis,
             F_ZRF: p.zero_rate_floor, F_GBMAX: p.gate_bias_max, F_GSTEP: p.gate_step_sigma,
-            F_OUT: p.output_hz, F_G: gravity, F_GRATE: gyro_rate_hz, F_INIT: INIT_S}
+            F_OUT: p.output_hz, F_G: gravity, F_GRATE: gyro_rate_hz, F_INIT: INIT_S,
+            F_AMR: p.accel_max_rate}
     for k, v in vals.items():
         pf[k] = v
     pi = np.zeros(NI, np.int64)
@@ -632,6 +633,10 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
             lev = level[i]
             if pi[I_ACC] == 0 or lev >= 2 or asat[i] or t - acc_t < 1.0 / pf[F_AHZ]:
                 continue
+            if have_prev:
+                wr = math.sqrt((gprev[0] - x[10]) ** 2 + (gprev[1] - x[11]) ** 2 + (gprev[2] - x[12]) ** 2)
+                if wr > pf[F_AMR]:
+                    continue
             acc_t = t
             if n_acc > 0:
                 _propagate(P, acc, tau_inv, qd, T1, T2)

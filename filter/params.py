@@ -31,7 +31,9 @@ class FilterParams:
       turn-on value of several deg/s, and a finite tau pulls the predicted estimate toward zero (with 3600 s,
       about 0.7 % of the bias over a minute on a synthetic log). Give a finite tau for the paper's GM form.
 
-    Initial attitude uncertainty ``att_sigma0_rad`` (roll/pitch) and ``heading_sigma0_rad``; initial velocity
+    Initial attitude uncertainty ``att_sigma0_rad`` (roll/pitch: 3 deg — the start-up window integrates the
+    gyro with its bias unknown, about bias × 0.5 s of tilt, plus walking accelerations) and
+    ``heading_sigma0_rad``; initial velocity
     ``vel_sigma0_m_s``; position ``pos_sigma0_m``.
 
     Updates (each can be switched off):
@@ -43,7 +45,8 @@ class FilterParams:
     - accelerometer (eqs. 6–8) at ``accel_update_hz`` on the mean specific force of the interval; the level
       Δa = |‖f‖ − g| selects R: Δa < ``accel_t1`` → (``accel_sigma_static``)², T1 ≤ Δa < T2 → the attitude part
       of P mapped to the measurement times ``accel_k`` plus ``accel_sigma_low``², Δa ≥ ``accel_t2`` → no update.
-      Saturated accelerometer samples within the interval suppress the update.
+      Saturated accelerometer samples suppress the update, and so does a bias-corrected rotation rate above
+      ``accel_max_rate`` (rad/s): a swinging device's centripetal acceleration does not alternate.
     - magnetometer (eqs. 9–10) in causal QSMF periods at ``mag_update_hz``: the reference field in n is captured
       from the first ``mag_capture_samples`` samples of each period; R = (``mag_noise_uT``² + ``mag_sigma_floor_uT``²);
       an innovation whose NIS exceeds ``mag_gate_nis`` is rejected (disturbance; 10.83 = χ²₁ 99.9 %, use
@@ -93,7 +96,7 @@ class FilterParams:
     accel_scale_drive: float = 1e-6
     accel_scale_tau_s: float = math.inf
 
-    att_sigma0_rad: float = 2.0 * DEG
+    att_sigma0_rad: float = 3.0 * DEG
     heading_sigma0_rad: float = 10.0 * DEG
     vel_sigma0_m_s: float = 1.0
     pos_sigma0_m: float = 1.0
@@ -113,6 +116,7 @@ class FilterParams:
     accel_sigma_static: float = 0.5
     accel_sigma_low: float = 2.0
     accel_k: float = 1.0
+    accel_max_rate: float = math.inf
 
     use_mag: bool = True
     mag_update_hz: float = 10.0

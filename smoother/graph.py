@@ -172,7 +172,8 @@ def preintegrate(prep: Prepared, p: SmootherParams, bias_hat: np.ndarray,
 
 def build_graph(prep: Prepared, p: SmootherParams, pims: list[Any], *, stage: int, sigma_v: float,
                 speed_pp: float, values: gtsam.Values, C: np.ndarray | None = None,
-                scale_prior: float = 0.03, scale_mean: np.ndarray | None = None) -> Built:
+                scale_prior: float = 0.03, scale_mean: np.ndarray | None = None,
+                extent_m: float = float("inf")) -> Built:
     """The whole factor graph of a window (stage 1: Huber on mag; stage 2: ``p.mag_loss``)."""
     g = p.gravity_m_s2
     graph = gtsam.NonlinearFactorGraph()
@@ -249,17 +250,19 @@ def build_graph(prep: Prepared, p: SmootherParams, pims: list[Any], *, stage: in
             active["zero_rate"][i] = True
 
     if p.pseudo_position and speed_pp > 0:
-        step = max(1, int(round(p.pseudo_position_period_s * p.keyframe_hz)))
-        # non-overlapping baselines (anchor keyframes every `step`): keeps the graph banded
-        for i in range(0, K - step, step):
-            j = i + step
-            if prep.seg[i] != prep.seg[j]:
-                continue
-            T = t_kf[j] - t_kf[i]
-            noise = gtsam.noiseModel.Isotropic.Sigma(3, max(speed_pp * T, 0.5))
-            graph.add(displacement_factor(X(i), X(j), noise))
-            counts["pseudo_position"] += 1
-            active["pseudo_position"][i:j] = True
+        # displacement bounds at several baselines, sigma = min(speed × T, extent): the constraint follows the
+        # actual extent of motion (a walker looping in a room vs a long walk); anchors every T keep it banded
+        for base in p.pseudo_position_baselines_s:
+            step = max(1, int(round(base * p.keyframe_hz)))
+            for i in range(0, K - step, step):
+                j = i + step
+                if prep.seg[i] != prep.seg[j]:
+                    continue
+                T = t_kf[j] - t_kf[i]
+                sig = max(min(speed_pp * T, extent_m), 0.5)
+                graph.add(displacement_factor(X(i), X(j), gtsam.noiseModel.Isotropic.Sigma(3, sig)))
+                counts["pseudo_position"] += 1
+                active["pseudo_position"][i:j] = True
 
     periods: list[int] = []
     if p.mag and len(prep.mag_z):

@@ -32,9 +32,13 @@ class SmootherParams:
     Pedestrian pseudo-observations (the paper's limited-range constraint, following the motion's extent)
         velocity_prior: on/off: zero-mean prior on every keyframe velocity (a walker's speed is bounded).
         velocity_sigma_m_s: its sigma (m/s); ``0`` = tuned from the log (stage-1 RMS speed, floored at 0.5).
-        pseudo_position: on/off: displacement over ``pseudo_position_period_s`` bounded by speed × period.
-        pseudo_position_period_s: baseline (s) of the displacement bound.
-        pseudo_position_speed_m_s: speed (m/s) that sets its sigma; ``0`` = tuned from the log (stage-1).
+        pseudo_position: on/off: displacement over each baseline bounded by min(speed × baseline, extent).
+        pseudo_position_baselines_s: the baselines (s) of the displacement bounds.
+        pseudo_position_speed_m_s: speed (m/s) that sets their sigma; ``0`` = tuned from the log (stage-1 RMS
+            speed).
+        pseudo_position_extent_factor: extent = this × the stage-1 trajectory's RMS distance from its mean
+            position (floored at ``pseudo_position_min_extent_m``); ``0`` = no extent bound.
+        pseudo_position_min_extent_m: floor of the extent (m).
 
     Magnetometer in quasi-static field periods
         mag: on/off.
@@ -81,8 +85,10 @@ class SmootherParams:
     velocity_prior: bool = True
     velocity_sigma_m_s: float = 0.0
     pseudo_position: bool = True
-    pseudo_position_period_s: float = 10.0
+    pseudo_position_baselines_s: tuple[float, ...] = (10.0, 30.0, 90.0)
     pseudo_position_speed_m_s: float = 0.0
+    pseudo_position_extent_factor: float = 2.0
+    pseudo_position_min_extent_m: float = 3.0
 
     mag: bool = True
     mag_sigma_uT: float = 1.0
@@ -106,13 +112,13 @@ class SmootherParams:
     def __post_init__(self) -> None:
         positive = ("keyframe_hz", "gyro_noise_density", "accel_noise_density", "gyro_bias_rw", "accel_bias_rw",
                     "gyro_bias_prior_rad_s", "accel_bias_prior_m_s2", "gravity_m_s2", "mag_sigma_uT",
-                    "pseudo_position_period_s", "hard_iron_prior_uT", "bias_tol_rad_s", "window_s",
+                    "pseudo_position_min_extent_m", "hard_iron_prior_uT", "bias_tol_rad_s", "window_s",
                     "initial_tau_s", "gravity_huber_k", "mag_loss_k", "gyro_scale_prior")
         for name in positive:
             v = getattr(self, name)
             if not (v > 0):
                 raise SmootherError(f"SmootherParams.{name} must be > 0, got {v!r}")
-        for name in ("gravity_window_s", "velocity_sigma_m_s", "pseudo_position_speed_m_s", "saturation_pad_s",
+        for name in ("gravity_window_s", "velocity_sigma_m_s", "pseudo_position_speed_m_s", "pseudo_position_extent_factor", "saturation_pad_s",
                      "window_overlap_s"):
             if not (getattr(self, name) >= 0):
                 raise SmootherError(f"SmootherParams.{name} must be >= 0, got {getattr(self, name)!r}")
@@ -121,6 +127,9 @@ class SmootherParams:
         if len(self.gravity_sigma_rad) != 2 or min(self.gravity_sigma_rad) <= 0:
             raise SmootherError(f"SmootherParams.gravity_sigma_rad must be two sigmas > 0 (none, low), "
                                 f"got {self.gravity_sigma_rad!r}")
+        if not self.pseudo_position_baselines_s or min(self.pseudo_position_baselines_s) <= 0:
+            raise SmootherError(f"SmootherParams.pseudo_position_baselines_s must be baselines > 0 s, got "
+                                f"{self.pseudo_position_baselines_s!r}")
         if self.mag_loss not in ("cauchy", "huber", "none"):
             raise SmootherError(f"SmootherParams.mag_loss must be 'cauchy', 'huber' or 'none', got {self.mag_loss!r}")
         if self.hard_iron not in ("estimate", "off"):

@@ -48,7 +48,6 @@ from smoother.solve import bias_marginals, gauss_newton
 MIN_DURATION_S = 5.0
 #: Time offsets are estimated on at most this many seconds from the start of the log.
 TIME_OFFSET_SPAN_S = 300.0
-STAGES = (1, 2)
 
 
 def smooth(rec: Recording, params: SmootherParams = SmootherParams(), progress: bool = False) -> Reference:
@@ -275,7 +274,7 @@ def _refresh(prep: Prepared, p: SmootherParams, bias_kf: np.ndarray) -> None:
     w = prep.gyro - bias_kf[idx]
     q, fb, i0, i1 = _stride_means(prep, w)
     ok = np.isfinite(fb).all(axis=1)
-    if p.estimate_gyro_scale:
+    if p.estimate_gyro_scale and prep.info.get("_scale_stage", False):
         # sensitivity of the stride mean to a residual scale error δs (rates ω / (1 + δs) ≈ ω − δs ω)
         G = np.zeros((K, 3, 3))
         eps = 1e-3
@@ -420,6 +419,12 @@ def _rms_speed(values: gtsam.Values, K: int) -> float:
     return float(np.sqrt(np.mean(np.sum(v**2, axis=1))))
 
 
+def _rms_extent(values: gtsam.Values, K: int) -> float:
+    """RMS distance (m) of the keyframe positions from their mean."""
+    pos = np.array([values.atPose3(X(i)).translation() for i in range(K)])
+    return float(np.sqrt(np.mean(np.sum((pos - pos.mean(axis=0)) ** 2, axis=1))))
+
+
 def _intervals_from_mask(t_ns_kf: np.ndarray, mask: np.ndarray, kind: str) -> list[tuple[int, int, str]]:
     rows = []
     d = np.diff(np.r_[0, mask.astype(np.int8), 0])
@@ -448,21 +453,24 @@ def _smooth_window(rec: Recording, p: SmootherParams, progress: bool, diag: dict
     s_hat = np.zeros(3)  # scale correction applied to the gyro: ω_c = ω_raw / (1 + s_hat)
     _refresh(prep, p, bias[:, 3:])
     timings["prepare"] = time.perf_counter() - t0
-    n_stages = 2
+    n_stages = 3 if p.estimate_gyro_scale else 2
     bar = tqdm(total=n_stages * (K + p.max_iterations) + K, disable=not progress, desc="smoother",
                unit="step", leave=False)
     values = _initial_values(prep, q_init, p)
     sol = None
     sigma_v = p.velocity_sigma_m_s if p.velocity_sigma_m_s > 0 else 2.0
     speed_pp = p.pseudo_position_speed_m_s if p.pseudo_position_speed_m_s > 0 else 2.0
+    extent = float("inf")
     stage_info: list[dict[str, Any]] = []
     iterations = 0
     built = None
     converged = False
     C = None
-    for stage in STAGES:
+    stages = (1, 2, 3) if p.estimate_gyro_scale else (1, 2)
+    for stage in stages:
         ts = time.perf_counter()
         if stage >= 2:
+            prep.info["_scale_stage"] = p.estimate_gyro_scale
             bias = _physical_bias(values, K, C)
             if C is not None:
                 ds = values.atPoint3(S(0))
@@ -479,7 +487,11 @@ def _smooth_window(rec: Recording, p: SmootherParams, progress: bool, diag: dict
                 sigma_v = max(0.5, _rms_speed(values, K))
             if p.pseudo_position_speed_m_s == 0:
                 speed_pp = max(0.5, _rms_speed(values, K))
-        if p.estimate_gyro_scale:
+            if stage == 2 and p.pseudo_position_extent_factor > 0:
+                extent = max(p.pseudo_position_min_extent_m,
+                             p.pseudo_position_extent_factor * _rms_extent(values, K))
+        if p.estimate_gyro_scale and stage >= 2:
+            # from stage 2 on: the scale's effect C_i needs the true rates ω ≈ ω̃ − b (known after stage 1)
             idx = np.clip(np.searchsorted(prep.kf, np.arange(len(prep.t_s)), side="right") - 1, 0, K - 1)
             C = scale_to_bias(prep.gyro - bias[idx, 3:], prep.dt_s, prep.kf)
             if not values.exists(S(0)):
@@ -491,7 +503,7 @@ def _smooth_window(rec: Recording, p: SmootherParams, progress: bool, diag: dict
         if p.mag and len(prep.mag_z):
             _add_mag_values(values, prep, p)
         built = build_graph(prep, p, pims, stage=stage, sigma_v=sigma_v, speed_pp=speed_pp, values=values,
-                            C=C, scale_prior=p.gyro_scale_prior, scale_mean=-s_hat)
+                            C=C, scale_prior=p.gyro_scale_prior, scale_mean=-s_hat, extent_m=extent)
         timings[f"graph_build_{stage}"] = time.perf_counter() - ts
         bar.set_description(f"smoother stage {stage}: solving")
         sol = gauss_newton(built.graph, values, built.ordering, K, p.max_iterations, p.bias_tol_rad_s,
@@ -503,7 +515,8 @@ def _smooth_window(rec: Recording, p: SmootherParams, progress: bool, diag: dict
         stage_info.append({"stage": stage, "iterations": sol.iterations, "initial_error": sol.initial_error,
                            "final_error": sol.final_error, "converged": sol.converged, "used_qr": sol.used_qr,
                            "last_bias_step_rad_s": sol.max_bias_step, "message": sol.message,
-                           "sigma_v_m_s": sigma_v, "pseudo_position_speed_m_s": speed_pp})
+                           "sigma_v_m_s": sigma_v, "pseudo_position_speed_m_s": speed_pp,
+                           "extent_m": extent})
     assert built is not None and sol is not None
     ts = time.perf_counter()
     bar.set_description("smoother: marginals")

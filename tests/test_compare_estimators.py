@@ -80,6 +80,14 @@ def test_device_and_file_estimators(tmp_path) -> None:
         (src.to_csv(p, index=False) if suffix == ".csv" else src.to_parquet(p, index=False))
         got = FileEstimator(str(p)).estimate(rec)
         pd.testing.assert_frame_equal(got, src, check_dtype=False)
+    from imu.tables import write_table
+
+    with_sigma = src.assign(sigma_x=1e-4, sigma_y=2e-4, sigma_z=3e-4)
+    write_table(with_sigma, tmp_path / "b.mcap")  # a Vector3Stamped sidecar (+ sigma topic)
+    got = FileEstimator(str(tmp_path / "b.mcap")).estimate(rec)
+    np.testing.assert_array_equal(got["t_ns"], src["t_ns"])
+    np.testing.assert_allclose(got[["bias_x", "bias_y", "bias_z", "sigma_x", "sigma_y", "sigma_z"]],
+                               with_sigma[["bias_x", "bias_y", "bias_z", "sigma_x", "sigma_y", "sigma_z"]])
     (tmp_path / "bad.csv").write_text("t_ns,bias_x\n1,0.0\n")
     with pytest.raises(CompareError, match=r"bad\.csv.*bias_y"):
         FileEstimator(str(tmp_path / "bad.csv")).estimate(rec)

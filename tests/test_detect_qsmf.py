@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
-from test_detect_support import DIST, NODIST, precision, recall, sim, tyrex, tyrex_seq
+from test_detect_support import DIST, NODIST, aligned, precision, recall, sim, tyrex, tyrex_seq
 
 from imu import ImuError, Recording, Stream
 from imu.columns import END_NS, START_NS
@@ -22,11 +22,6 @@ from imu.detect.qsmf import coverage, hard_iron_and_bias
 from imu.rotations import quat_to_dcm
 
 DEG = np.pi / 180.0
-
-
-def _aligned(path: str) -> Recording:
-    rec = tyrex(path)
-    return apply_time_offsets(rec, estimate_time_offsets(rec))
 
 
 def _true_field_change(rec: Recording, a: int, b: int, h: np.ndarray, pad_ns: int = 500_000_000) -> float:
@@ -62,7 +57,7 @@ def _spanning(periods: pd.DataFrame, transitions: pd.DataFrame) -> int:
 # --- real walks ----------------------------------------------------------------------------------------------
 
 def test_texting_coverage_high(tyrex_dir):
-    rec = _aligned(tyrex_seq(tyrex_dir, False, "Texting"))
+    rec = aligned(tyrex_seq(tyrex_dir, False, "Texting"))
     assert coverage(rec, qsmf(rec)) > 0.9
 
 
@@ -108,7 +103,7 @@ def test_gap_closing_joins_transients_not_steps():
 
 @pytest.mark.parametrize("motion", NODIST)
 def test_nodist_walks_mostly_quasi_static(tyrex_dir, motion):
-    rec = _aligned(tyrex_seq(tyrex_dir, False, motion))
+    rec = aligned(tyrex_seq(tyrex_dir, False, motion))
     periods = qsmf(rec)
     assert coverage(rec, periods) >= 0.75
     assert (periods["field_norm_uT"].between(30, 60)).all()  # the room's field is ~40–45 µT
@@ -117,8 +112,8 @@ def test_nodist_walks_mostly_quasi_static(tyrex_dir, motion):
 
 @pytest.mark.parametrize("motion", DIST)
 def test_disturbed_walks_lower_coverage(tyrex_dir, motion):
-    dist = _aligned(tyrex_seq(tyrex_dir, True, motion))
-    nodist = _aligned(tyrex_seq(tyrex_dir, False, motion))
+    dist = aligned(tyrex_seq(tyrex_dir, True, motion))
+    nodist = aligned(tyrex_seq(tyrex_dir, False, motion))
     c_dist, c_nodist = coverage(dist, qsmf(dist)), coverage(nodist, qsmf(nodist))
     assert c_dist < 0.7
     assert c_dist < c_nodist - 0.2
@@ -132,7 +127,7 @@ def test_time_alignment_rescues_running(tyrex_dir):
 
 @pytest.mark.parametrize("motion", ["Texting", "FrontPocket", "RunningPocket"])
 def test_hard_iron_fit_matches_android_estimate(tyrex_dir, motion):
-    rec = _aligned(tyrex_seq(tyrex_dir, False, motion))
+    rec = aligned(tyrex_seq(tyrex_dir, False, motion))
     h, b = hard_iron_and_bias(rec)
     # Android's own hard-iron estimate is not ground truth either; both find the ~400 µT z offset
     np.testing.assert_allclose(h, rec.meta.extra["mag_hard_iron_uT"], atol=10.0)
@@ -140,7 +135,7 @@ def test_hard_iron_fit_matches_android_estimate(tyrex_dir, motion):
 
 
 def test_causal_vectorised_equals_streaming(tyrex_dir):
-    rec = _aligned(tyrex_seq(tyrex_dir, False, "Swinging"))
+    rec = aligned(tyrex_seq(tyrex_dir, False, "Swinging"))
     params = QsmfParams()
     h, b = hard_iron_and_bias(rec)
     in_p, ids = qsmf_causal(rec, params, hard_iron_uT=h, gyro_bias_rad_s=b)
@@ -158,7 +153,7 @@ def test_causal_vectorised_equals_streaming(tyrex_dir):
 
 
 def test_causal_texting_coverage(tyrex_dir):
-    rec = _aligned(tyrex_seq(tyrex_dir, False, "Texting"))
+    rec = aligned(tyrex_seq(tyrex_dir, False, "Texting"))
     in_p, _ = qsmf_causal(rec)
     assert in_p.mean() > 0.8
 

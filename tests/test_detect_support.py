@@ -27,6 +27,15 @@ def tyrex(path: str) -> Recording:
     return read_tyrex(path, truth=False)
 
 
+@functools.lru_cache(maxsize=16)
+def aligned(path: str) -> Recording:
+    """A tyrex walk with its magnetometer put on the gyro clock (estimated offset)."""
+    from imu.detect import apply_time_offsets, estimate_time_offsets
+
+    rec = tyrex(path)
+    return apply_time_offsets(rec, estimate_time_offsets(rec))
+
+
 @functools.lru_cache(maxsize=4)
 def broad(path: str) -> tuple[Recording, np.ndarray]:
     """A BROAD trial and its ``movement`` flags (N,) bool."""

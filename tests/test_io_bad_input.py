@@ -242,3 +242,19 @@ def test_bad_json_message(tmp_path):
         w.finish()
     with pytest.raises(imu.ImuError, match=r"/phone: 'gyro_rad_s' at t=5 ns must be \[x, y, z\]"):
         read_mcap(p)
+
+
+def test_empty_csv_stream_and_unknown_folder(tmp_path):
+    sl = tmp_path / "export"
+    sl.mkdir()
+    (sl / "Gyroscope.csv").write_text("time,seconds_elapsed,z,y,x\n")
+    (sl / "TotalAcceleration.csv").write_text("time,seconds_elapsed,z,y,x\n1,0.0,9.8,0,0\n")
+    with pytest.raises(imu.ImuError, match=r"Gyroscope.csv: no data rows \(empty stream\)"):
+        imu.read(str(sl))
+    odd = tmp_path / "odd"
+    odd.mkdir()
+    (odd / "notes.txt").write_text("x")
+    with pytest.raises(imu.ImuError, match=r"odd: folder of unknown layout \(contains: notes.txt\)"):
+        imu.read(str(odd))
+    with pytest.raises(imu.ImuError, match="option not understood by the sensor_logger reader"):
+        imu.read(str(sl), gyro_topic="/imu")

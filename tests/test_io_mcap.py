@@ -180,3 +180,71 @@ def test_round_trip_keeps_absent_saturation_flags(tmp_path):
 
     p = raw_mcap(tmp_path / "g.mcap", {"/imu": (r2.IMU, t, imu_floats(rec.gyro.values, acc))})
     assert read_mcap(p).accel.saturated[10:20].all()
+
+
+def test_ros1_encoded_mcap(tmp_path):
+    """MCAP with ROS 1 encoding (e.g. converted from a .bag): decoded with rosbags types from the schema text."""
+    from mcap.writer import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    T = ts.types
+    Imu, Header, Time = T["sensor_msgs/msg/Imu"], T["std_msgs/msg/Header"], T["builtin_interfaces/msg/Time"]
+    Vec, Quat = T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Quaternion"]
+    text, _md5 = ts.generate_msgdef("sensor_msgs/msg/Imu")
+    rng = np.random.default_rng(9)
+    g = rng.normal(0, 0.3, (50, 3))
+    z = np.zeros(9)
+    t = 1_000_000_000 + np.arange(50, dtype=np.int64) * 5_000_000
+    p = tmp_path / "ros1.mcap"
+    with open(p, "wb") as fh:
+        w = Writer(fh)
+        w.start(profile="ros1")
+        cid = w.register_channel("/imu", "ros1", w.register_schema("sensor_msgs/Imu", "ros1msg", text.encode()))
+        for i in range(50):
+            ti = int(t[i])
+            m = Imu(header=Header(seq=i, stamp=Time(sec=ti // 10**9, nanosec=ti % 10**9), frame_id="imu"),
+                    orientation=Quat(x=0.0, y=0.0, z=0.0, w=1.0), orientation_covariance=z,
+                    angular_velocity=Vec(x=g[i, 0], y=g[i, 1], z=g[i, 2]), angular_velocity_covariance=z,
+                    linear_acceleration=Vec(x=0.0, y=0.0, z=9.8), linear_acceleration_covariance=z)
+            w.add_message(cid, ti, bytes(ts.serialize_ros1(m, "sensor_msgs/msg/Imu")), ti)
+        w.finish()
+    rec = read_mcap(p)
+    np.testing.assert_array_equal(rec.gyro.t_ns, t)
+    np.testing.assert_array_equal(rec.gyro.values, g)
+
+
+@pytest.mark.parametrize("variant", ["unchunked", "lz4", "uncompressed", "no-index"])
+def test_mcap_writer_variants(tmp_path, variant):
+    """Files from the reference mcap Writer in its other layouts read to the same values."""
+    from mcap.writer import CompressionType, IndexType, Writer
+
+    rng = np.random.default_rng(10)
+    n = 3000
+    t = 2_000_000_000 + np.arange(n, dtype=np.int64) * 5_000_000
+    g, a = rng.normal(0, 0.3, (n, 3)), rng.normal(0, 0.2, (n, 3)) + np.array([0, 0, 9.8])
+    from imu.io.mcap import _imu_floats
+
+    blob, size = r2.encode(t, _imu_floats(n, g, a), "imu")
+    kw: dict = {"chunk_size": 1 << 14}
+    if variant == "unchunked":
+        kw["use_chunking"] = False
+    elif variant == "lz4":
+        kw["compression"] = CompressionType.LZ4
+    elif variant == "uncompressed":
+        kw["compression"] = CompressionType.NONE
+    else:
+        kw["index_types"] = IndexType.NONE
+    p = tmp_path / f"{variant}.mcap"
+    with open(p, "wb") as fh:
+        w = Writer(fh, **kw)
+        w.start(profile="ros2")
+        cid = w.register_channel("/imu", "cdr", w.register_schema(r2.IMU.name, "ros2msg", r2.IMU.definition.encode()))
+        for i in range(n):
+            w.add_message(cid, int(t[i]), blob[i * size : (i + 1) * size], int(t[i]))
+        w.finish()
+    rec = read_mcap(p)
+    np.testing.assert_array_equal(rec.gyro.t_ns, t)
+    np.testing.assert_array_equal(rec.gyro.values, g)
+    np.testing.assert_array_equal(rec.accel.values, a)
+    assert rec.repairs == ()

@@ -150,3 +150,21 @@ def test_bundled_samples_are_what_data_readme_says(fname: str, name: str, durati
     np.testing.assert_allclose(rec.gyro.values, ref.gyro.values, rtol=0, atol=1e-12)
     np.testing.assert_allclose(rec.mag.values, ref.mag.values, rtol=0, atol=1e-9)
     np.testing.assert_allclose(rec.truth.gyro_bias.values, ref.truth.gyro_bias.values, rtol=0, atol=1e-12)
+
+
+def test_dropouts_and_standing_sway() -> None:
+    rec = simulate_scenario("handheld-indoor+gaps+sway", seed=1, duration_s=60.0)
+    drops = rec.truth.intervals["dropout"]
+    assert len(drops) == 3
+    for s in (rec.gyro, rec.accel, rec.mag):
+        for a, b in zip(drops[START_NS], drops[END_NS]):
+            assert not ((s.t_ns >= a) & (s.t_ns < b)).any()
+    gaps = rec.gaps()
+    assert set(gaps["stream"]) == {"gyro", "accel", "mag"} and (gaps["duration_s"] >= 0.45).all()
+    assert len(rec.truth.rate) > len(rec.gyro)  # truth stays complete
+    # standing: small, nonzero sway (deg/s); without +sway the same final still period is exactly still
+    a, b = (int(x) for x in rec.truth.intervals["quasi_static"].iloc[-1][[START_NS, END_NS]])
+    w = np.degrees(rec.truth.rate.slice(a, b).values)
+    assert 0.02 < np.sqrt(np.mean(w**2)) < 1.0
+    plain = simulate_scenario("handheld-indoor", seed=1, duration_s=60.0)
+    assert np.all(plain.truth.rate.slice(a, b).values == 0.0)

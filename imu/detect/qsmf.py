@@ -70,7 +70,8 @@ class QsmfParams:
       ``causal_norm_tol_uT`` (3.0), ``confirm_s`` (0.5), ``max_gap_s`` (0.5); drift test: the tracked field vs
       copies of it anchored every ``anchor_s`` (2.0) and since propagated by the gyro alone must agree within
       ``ref_tol_uT`` (3.0) + ``ref_allow_rad_s`` (0.01 rad/s, the gyro-bias error allowed) × ‖m‖ × elapsed,
-      else the period ends (a slow transition).
+      else the period ends (a slow transition); ``ref_allow_raw_rad_s`` (0.1 ≈ 6 deg/s) replaces it when the
+      rates are not bias-corrected.
     """
 
     window_s: float = 1.0
@@ -100,6 +101,7 @@ class QsmfParams:
     anchor_s: float = 2.0
     ref_tol_uT: float = 3.0
     ref_allow_rad_s: float = 0.01
+    ref_allow_raw_rad_s: float = 0.1
 
     def __post_init__(self) -> None:
         if isinstance(self.hard_iron, str):
@@ -112,7 +114,8 @@ class QsmfParams:
                 raise ImuError(f"QsmfParams.hard_iron must be 3 finite numbers (µT), got {self.hard_iron!r}")
         for name in ("window_s", "dev_k", "dev_min_uT", "dev_max_uT", "norm_k", "norm_min_uT", "norm_max_uT",
                      "join_tol_uT", "period_norm_tol_uT", "rot_tol_uT", "step_window_s", "step_k",
-                     "step_min_uT", "step_max_uT", "median_k", "anchor_s", "ref_tol_uT", "causal_norm_tol_uT",
+                     "step_min_uT", "step_max_uT", "median_k", "anchor_s", "ref_tol_uT",
+                     "ref_allow_rad_s", "ref_allow_raw_rad_s", "causal_norm_tol_uT",
                      "max_fit_bias_rad_s"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
@@ -458,11 +461,13 @@ class QsmfDetector:
     belongs to, or -1. ``gyro_rad_s`` is the mean (bias-corrected if you can) angular rate over the step since
     the previous magnetometer sample; None means no rotation info (treated as zero rate: only use it for a
     device you know is not rotating). ``dt_s`` defaults to 1 / rate_hz. ``hard_iron_uT`` is subtracted from the
-    readings (default: ``params.hard_iron`` if it is 3 numbers, else zero).
+    readings (default: ``params.hard_iron`` if it is 3 numbers, else zero). ``bias_corrected``: whether the
+    rates you pass have the gyro bias removed; if not, the drift test allows ``params.ref_allow_raw_rad_s``
+    of bias instead of ``params.ref_allow_rad_s`` (it then only catches faster field changes).
     """
 
     def __init__(self, params: QsmfParams = QsmfParams(), rate_hz: float = 50.0,
-                 hard_iron_uT: np.ndarray | None = None) -> None:
+                 hard_iron_uT: np.ndarray | None = None, bias_corrected: bool = True) -> None:
         if not (np.isfinite(rate_hz) and rate_hz > 0):
             raise ImuError(f"QsmfDetector: rate_hz must be positive, got {rate_hz}")
         self.params = params
@@ -476,7 +481,8 @@ class QsmfDetector:
         self._cfg = np.array([params.alpha, params.rot_tol_uT, params.causal_norm_tol_uT,
                               max(1, round(params.confirm_s * rate_hz)), round(params.max_gap_s * rate_hz),
                               max(1, round(params.anchor_s * rate_hz)), params.ref_tol_uT,
-                              params.ref_allow_rad_s], dtype=np.float64)
+                              params.ref_allow_rad_s if bias_corrected else params.ref_allow_raw_rad_s],
+                             dtype=np.float64)
         self._fst = np.zeros(12)
         self._ist = np.zeros(8, np.int64)
         self._out = np.zeros(1, np.int64)
@@ -508,8 +514,8 @@ class QsmfDetector:
 
 
 def mag_step_gyro(rec: Recording, bias_rad_s: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Causal gyro input per magnetometer sample: mean rate over (t_{k-1}, t_k] minus ``bias_rad_s`` (K,3)
-    rad/s, and dt (K,) s.
+    """Causal gyro input per magnetometer sample: mean rate over (t_{k-1}, t_k] minus ``bias_rad_s`` ((3,) or
+    (K, 3) per sample) (K,3) rad/s, and dt (K,) s.
 
     The first sample gets zero rate and dt = the median interval; magnetometer samples outside the gyro span
     get zero rate (before the bias is removed).
@@ -527,28 +533,41 @@ def mag_step_gyro(rec: Recording, bias_rad_s: np.ndarray | None = None) -> tuple
     w = np.zeros((tm.size, 3))
     w[1:] = (ang[1:] - ang[:-1]) / dt[1:, None]
     if bias_rad_s is not None:
-        w = w - np.asarray(bias_rad_s, dtype=np.float64).reshape(1, 3)
+        w = w - np.asarray(bias_rad_s, dtype=np.float64).reshape(-1, 3)
     return w, dt
 
 
 def qsmf_causal(rec: Recording, params: QsmfParams = QsmfParams(), hard_iron_uT: np.ndarray | None = None,
-                gyro_bias_rad_s: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                gyro_bias_rad_s: np.ndarray | str | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Causal QSMF per magnetometer sample: ``(in_period (K,) bool, period_id (K,) int64, -1 outside)``.
 
-    Detection uses past samples only. The hard-iron offset and the gyro bias are calibration inputs:
-    ``hard_iron_uT`` / ``gyro_bias_rad_s`` if given, else fitted over the whole log
-    (:func:`hard_iron_and_bias`, following ``params.hard_iron`` / ``params.use_fit_bias``) — a calibration
-    step, not look-ahead detection; pass both for a strictly causal run (a real-time filter passes its own
-    bias-corrected rate to :class:`QsmfDetector`). The drift test tolerates a bias error of
-    ``params.ref_allow_rad_s``; a larger one ends periods early (never wrongly extends them).
+    Detection uses past samples only. The hard-iron offset is a calibration input: ``hard_iron_uT`` if given,
+    else ``params.hard_iron`` ('auto': fitted over the whole log, like the device's own hard-iron calibration).
+    The gyro bias removed from the rates:
+
+    - None (default): the device's own real-time estimate (``rec.device_bias``) when the log has one, else
+      none — the drift test then allows ``params.ref_allow_raw_rad_s`` of bias (weaker on slow transitions);
+    - 3 numbers (rad/s): that constant (e.g. a filter's converged estimate);
+    - ``'fit'``: the bias fitted from the field over the whole log (:func:`hard_iron_and_bias`) — a
+      calibration step that looks ahead, for offline studies of the causal detector only.
     """
     _need_mag(rec)
     assert rec.mag is not None
-    if hard_iron_uT is None or gyro_bias_rad_s is None:
-        h_fit, b_fit = hard_iron_and_bias(rec, params)
-        hard_iron_uT = h_fit if hard_iron_uT is None else hard_iron_uT
-        gyro_bias_rad_s = b_fit if gyro_bias_rad_s is None else gyro_bias_rad_s
-    det = QsmfDetector(params, rec.mag.rate_hz, hard_iron_uT)
-    w, dt = mag_step_gyro(rec, gyro_bias_rad_s)
+    if hard_iron_uT is None:
+        hard_iron_uT, _ = hard_iron_and_bias(rec, QsmfParams(hard_iron=params.hard_iron, use_fit_bias=False))
+    corrected = True
+    bias: np.ndarray | None
+    if isinstance(gyro_bias_rad_s, str):
+        if gyro_bias_rad_s != "fit":
+            raise ImuError(f"qsmf_causal: gyro_bias_rad_s must be None, 3 numbers or 'fit', got {gyro_bias_rad_s!r}")
+        bias = hard_iron_and_bias(rec, params)[1]
+    elif gyro_bias_rad_s is not None:
+        bias = np.asarray(gyro_bias_rad_s, dtype=np.float64).reshape(3)
+    elif rec.device_bias is not None:
+        bias = rec.device_bias.interp(rec.mag.t_ns)
+    else:
+        bias, corrected = None, False
+    det = QsmfDetector(params, rec.mag.rate_hz, hard_iron_uT, bias_corrected=corrected)
+    w, dt = mag_step_gyro(rec, bias)
     ids = det.run(rec.mag.values, w, dt)
     return ids >= 0, ids

@@ -35,9 +35,11 @@ exact µT values in ``mag_exact`` (flat indices + values) and the reader restore
 **Reading** any ROS 2 MCAP: topics are found by schema (see :mod:`imu.io._assemble` for the choice rules and
 options), header stamps are the time base, the fixed CDR layout is decoded in bulk with numpy
 (:mod:`imu.io._ros2`); anything else falls back to ``mcap-ros2-support`` per message (``decoder='library'``
-forces that path). A truncated file (a phone log cut by a crash) is read up to its last complete chunk
-with a warning naming where it ended; a corrupt chunk is skipped with a warning naming its time span
-(``repair=False`` makes both errors); a file that is not an MCAP is an error.
+forces that path). Channels with ROS 1 encoding (``ros1msg`` schemas, e.g. converted from a ``.bag``) are
+decoded per message with ``rosbags`` types built from the schema text. A truncated file (a phone log cut by
+a crash) is read up to its last complete chunk with a warning naming where it ended; a corrupt chunk is
+skipped with a warning naming its time span (``repair=False`` makes both errors); a file that is not an
+MCAP is an error.
 
 **gyroref JSON channels** (``message_encoding='json'``, any topic, e.g. schema name ``gyroref.Sample``,
 schema encoding ``jsonschema``): each message is an object with ``t_ns`` (int, ns; the log time if absent)
@@ -184,7 +186,8 @@ class _Sink:
         return r2.normalise_type_name(sc.name) if sc else ""
 
     def wants(self, ch: ChannelRec) -> bool:
-        return ch.message_encoding == "json" or (ch.message_encoding == "cdr" and self.type_of(ch) in r2.TYPES)
+        return ch.message_encoding == "json" or (ch.message_encoding in ("cdr", "ros1")
+                                                 and self.type_of(ch) in r2.TYPES)
 
     def on_rows(self, ch: ChannelRec, log_time: np.ndarray, rows: np.ndarray) -> None:
         if ch.message_encoding == "cdr" and not self.force_library:
@@ -199,12 +202,34 @@ class _Sink:
         self.blobs[ch.id].append((log_time, data))
 
 
+def _ros1_decode(sink: _Sink, ch: ChannelRec, items: list[tuple[int, bytes]]) -> tuple[np.ndarray, ...]:
+    """ROS 1 encoded channels (``ros1msg`` schema): rosbags types built from the schema text, per message."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    sc = sink.res.schemas[ch.schema_id]
+    type_name = sink.type_of(ch)
+    try:
+        ts = get_typestore(Stores.EMPTY)
+        ts.register(get_types_from_msg(sc.data.decode(), type_name))
+        ts_t, fs = [], []
+        for _, b in items:
+            t, f = r2.floats_of_decoded(ts.deserialize_ros1(b, type_name), type_name)
+            ts_t.append(t)
+            fs.append(f)
+    except Exception as err:  # rosbags parse/deserialise errors
+        raise ImuError(f"cannot decode ROS 1 topic {ch.topic} ({sc.name}): {type(err).__name__}: {err}") from err
+    full = np.array(fs).reshape(len(items), -1)
+    return np.array(ts_t, np.int64), r2.compact(type_name, full), np.array([lt for lt, _ in items], np.int64)
+
+
 def _library_decode(sink: _Sink, ch: ChannelRec, items: list[tuple[int, bytes]]) -> tuple[np.ndarray, ...]:
     from mcap.records import Schema
     from mcap_ros2.decoder import DecoderFactory
 
     sc = sink.res.schemas[ch.schema_id]
     type_name = sink.type_of(ch)
+    if ch.message_encoding == "ros1":
+        return _ros1_decode(sink, ch, items)
     if not sink.force_library:
         out = r2.decode_blobs([b for _, b in items], r2.TYPES[type_name].n_floats)
         if out is not None:

@@ -42,7 +42,8 @@ Scenarios: :mod:`imu.sim.catalogue` (``list_scenarios()``, names like ``pocket-i
 Truth intervals (``truth.intervals``; int64 ns, half-open): ``quasi_static`` (standing still),
 ``qsmf`` (true field constant in n: standing, or walking inside a stable region — the whole log outdoors),
 ``field_transition`` (indoor, walking through a field change), ``carry_mode`` (column ``mode``),
-``mode_transition`` (the device is being moved between modes). Times: int64 ns on a unix-epoch clock
+``mode_transition`` (the device is being moved between modes), ``dropout`` (only with ``dropouts``: windows
+where every sensor stream lost its samples; the truth streams stay complete). Times: int64 ns on a unix-epoch clock
 (log start :data:`~imu.sim.simulate.T0_NS`); truth streams at the gyro stamps (``accel_bias`` at the accel
 stamps).
 """

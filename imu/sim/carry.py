@@ -82,13 +82,13 @@ CARRY_MODES: Mapping[str, CarryMode] = MappingProxyType({
         wander_deg=3.0, com_scale=1.0),
     "dangling": CarryMode(
         "dangling", "in the hand of a swinging arm (arm pendulum at half the step frequency)",
-        pivot_m=(0.20, 0.0, 0.45), lever_m=0.35, swing_mean_deg=-25.0, base_deg=(-30.0, -6.0, 91.0),
+        pivot_m=(0.20, 0.0, 0.45), lever_m=0.35, swing_mean_deg=-3.0, base_deg=(-30.0, -6.0, 91.0),
         osc={"torso_yaw": (H(5.0, 0.5),), "swing": (H(24.0, 0.5), H(3.0, 1.0)), "tilt": (H(6.0, 0.5),),
              "dev_y": (H(8.0, 0.5),), "dev_x": (H(10.0, 0.5),)},
         wander_deg=2.0, com_scale=0.8),
     "pocket": CarryMode(
         "pocket", "front trouser pocket (top up, tilted, screen to the thigh; thigh swing)",
-        pivot_m=(0.12, 0.05, -0.05), lever_m=0.45, swing_mean_deg=8.0, base_deg=(141.0, 45.0, -85.0),
+        pivot_m=(0.12, 0.05, -0.05), lever_m=0.45, swing_mean_deg=8.0, base_deg=(141.0, 60.0, -85.0),
         osc={"torso_yaw": (H(12.0, 0.5),), "swing": (H(17.0, 0.5), H(3.0, 1.0)), "tilt": (H(5.0, 0.5),),
              "dev_y": (H(3.0, 1.0),)},
         wander_deg=0.5, com_scale=1.5),

@@ -8,7 +8,8 @@ the tyrex recordings: small room, no still period, ±2 g clipping, mag 28 ms lat
 Modifiers can be appended with ``+``: ``+nostill`` (no still period), ``+clip`` (accelerometer clips at
 ±19.553 m/s², ±2 g like the Nexus 5),
 ``+lag`` (magnetometer 28 ms late), ``+hardiron`` (residual hard-iron up to ±5 µT per axis), ``+nexus5`` /
-``+ideal`` (device profile), ``+nobias`` (no extra protocol bias), e.g. ``pocket-indoor+nexus5+nostill``.
+``+ideal`` (device profile), ``+nobias`` (no extra protocol bias), ``+sway`` (0.2 deg sway while standing),
+``+gaps`` (three 0.5 s logging dropouts), e.g. ``pocket-indoor+nexus5+nostill``.
 """
 
 from __future__ import annotations
@@ -65,6 +66,8 @@ _MODIFIERS = {
     "nexus5": {"device": "nexus5"},
     "ideal": {"device": "ideal"},
     "nobias": {"extra_gyro_bias_deg_s": (0.0, 0.0, 0.0)},
+    "sway": {"standing_sway_deg": 0.2},
+    "gaps": {"dropouts": 3},
 }
 
 

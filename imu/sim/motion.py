@@ -8,7 +8,7 @@ no speed, no turning, no gait oscillation — the device is exactly still.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -50,7 +50,7 @@ class Plan:
     - gait: ``step_hz``, cadence wobble ``cadence_amp_rad``/``cadence_hz``/``cadence_phase``; ``speed_m_s``,
       ``speed_wobble``/``speed_wobble_hz``/``speed_phase``; meander ``meander_rad``/``meander_hz``/``meander_phase``;
       centre-of-mass oscillation ``com_amp_m`` (3,) (sway x at half, surge y and bounce z at the step frequency)
-      with ``com_phase`` (3,).
+      with ``com_phase`` (3,); standing sway ``sway_amp_rad`` with ``sway_hz`` / ``sway_phase`` (3, 2) per dev angle.
     """
 
     duration_s: float
@@ -73,6 +73,9 @@ class Plan:
     meander_phase: float
     com_amp_m: np.ndarray
     com_phase: np.ndarray
+    sway_amp_rad: float = 0.0
+    sway_hz: np.ndarray = field(default_factory=lambda: np.zeros((3, 2)))
+    sway_phase: np.ndarray = field(default_factory=lambda: np.zeros((3, 2)))
 
     # ---- signals ------------------------------------------------------------------------------------------
     def envelope(self, t: np.ndarray) -> Jet:
@@ -174,6 +177,7 @@ def _stop_times(a: float, b: float, n: int) -> np.ndarray:
 
 def make_plan(modes: tuple[str, ...], duration_s: float, *, still_start_s: float, still_end_s: float,
               stops: int, stop_s: float, no_still: bool, mode_change_s: float, stop_at_s: tuple[float, ...],
+              standing_sway_deg: float,
               speed_m_s: tuple[float, float], step_hz: tuple[float, float], turn_every_s: tuple[float, float],
               turn_deg: tuple[float, float], rng: np.random.Generator) -> Plan:
     """Draw a concrete walk (see :class:`Plan`) for the given timeline settings (s, m/s, Hz, deg)."""
@@ -234,4 +238,6 @@ def make_plan(modes: tuple[str, ...], duration_s: float, *, still_start_s: float
         meander_phase=rng.uniform(0, 2 * math.pi),
         com_amp_m=np.array([0.03, 0.015, 0.03]) * rng.uniform(0.7, 1.3, 3),
         com_phase=rng.uniform(0, 2 * math.pi, 3),
+        sway_amp_rad=math.radians(standing_sway_deg), sway_hz=rng.uniform(0.1, 0.5, (3, 2)),
+        sway_phase=rng.uniform(0, 2 * math.pi, (3, 2)),
     )

@@ -30,6 +30,10 @@ class Scenario:
       ``turn_every_s``: range of the gap between turns; ``turn_deg``: range of |heading change| per turn.
     - Overrides of the device profile when not None: ``accel_range_m_s2`` (clipping, e.g. 19.553 = ±2 g on the Nexus 5),
       ``mag_lag_s``, ``mag_hard_iron_uT`` (residual hard-iron, uniform in ±, constant in b).
+    - ``standing_sway_deg``: amplitude of a slow (0.1–0.5 Hz) sway of the device while the walker stands (0:
+      exactly still; with sway the ``quasi_static`` truth periods are "standing", rate small but not 0).
+    - ``dropouts``: number of logging dropouts of ``dropout_s`` each (every sensor stream loses the samples in
+      the window; truth streams stay complete; truth interval ``dropout``).
     - ``gravity_m_s2``: local gravity magnitude; ``with_mag`` / ``with_temperature``: include those streams.
     """
 
@@ -56,6 +60,9 @@ class Scenario:
     mag_lag_s: float | None = None
     mag_hard_iron_uT: float | None = None
     magnetic: MagneticParams = field(default_factory=MagneticParams)
+    standing_sway_deg: float = 0.0
+    dropouts: int = 0
+    dropout_s: float = 0.5
     gravity_m_s2: float = 9.80665
     with_mag: bool = True
     with_temperature: bool = True
@@ -71,6 +78,9 @@ class Scenario:
             raise ImuError(f"scenario '{self.name}': environment '{self.environment}' not in {ENVIRONMENTS}")
         if not self.duration_s > 0:
             raise ImuError(f"scenario '{self.name}': duration_s={self.duration_s} must be > 0")
+        if self.dropouts < 0 or not self.dropout_s > 0 or self.standing_sway_deg < 0:
+            raise ImuError(f"scenario '{self.name}': dropouts={self.dropouts}, dropout_s={self.dropout_s} and "
+                           f"standing_sway_deg={self.standing_sway_deg} must be >= 0 (dropout_s > 0)")
         if self.rate_hz is not None and not self.rate_hz > 0:
             raise ImuError(f"scenario '{self.name}': rate_hz={self.rate_hz} must be > 0")
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import zlib
 
@@ -81,7 +82,7 @@ def plan_for(scenario: Scenario, seed: int, duration_s: float) -> tuple[Plan, np
     s = scenario
     plan = make_plan(s.modes, duration_s, still_start_s=s.still_start_s, still_end_s=s.still_end_s,
                      stops=s.stops, stop_s=s.stop_s, no_still=s.no_still, mode_change_s=s.mode_change_s,
-                     stop_at_s=s.stop_at_s,
+                     stop_at_s=s.stop_at_s, standing_sway_deg=s.standing_sway_deg,
                      speed_m_s=s.speed_m_s, step_hz=s.step_hz, turn_every_s=s.turn_every_s,
                      turn_deg=s.turn_deg, rng=np.random.default_rng(plan_seed))
     return plan, rest
@@ -109,7 +110,7 @@ def simulate(scenario: Scenario, seed: int = 0, duration_s: float | None = None,
     g = scenario.gravity_m_s2
 
     plan, rest = plan_for(scenario, seed, dur)
-    r_field, r_err, r_time, r_gyro, r_acc, r_mag, r_temp = (np.random.default_rng(x) for x in rest.spawn(7))
+    r_field, r_err, r_time, r_gyro, r_acc, r_mag, r_temp, r_drop = (np.random.default_rng(x) for x in rest.spawn(8))
     traj = Trajectory(plan)
     path_m = float(traj._integral(np.array([dur + MARGIN_S]))[0, 2])
     field = draw_field(scenario.environment, path_m, scenario.magnetic, r_field)
@@ -167,6 +168,9 @@ def simulate(scenario: Scenario, seed: int = 0, duration_s: float | None = None,
         gyro_scale=err.gyro_scale.copy(),
         intervals=_intervals(plan, scenario, field, tg_ns, kin["s"]),
     )
+    drops = _dropouts(scenario, dur, r_drop)
+    if len(drops):
+        truth = dataclasses.replace(truth, intervals={**truth.intervals, "dropout": drops})
     meta = Metadata(
         device=profile.name, carry_mode=scenario.mode_label, environment=scenario.environment, source=src,
         format="sim", gyro_range_rad_s=profile.gyro_range, accel_range_m_s2=acc_range,
@@ -181,11 +185,30 @@ def simulate(scenario: Scenario, seed: int = 0, duration_s: float | None = None,
             "field_n_uT": field.fields_uT[0].tolist() if field.environment == "outdoor" else [],
         },
     )
-    return Recording(
-        gyro=Stream("gyro", tg_ns, gyro, f"{src}:gyro", gsat),
-        accel=Stream("accel", ta_ns, accel, f"{src}:accel", asat),
-        mag=mag_stream, temperature=temp_stream, truth=truth, meta=meta,
-    )
+    gyro_stream = Stream("gyro", tg_ns, gyro, f"{src}:gyro", gsat)
+    accel_stream = Stream("accel", ta_ns, accel, f"{src}:accel", asat)
+    if len(drops):
+        gyro_stream, accel_stream = _drop(gyro_stream, drops), _drop(accel_stream, drops)
+        mag_stream = None if mag_stream is None else _drop(mag_stream, drops)
+    return Recording(gyro=gyro_stream, accel=accel_stream, mag=mag_stream, temperature=temp_stream, truth=truth,
+                     meta=meta)
+
+
+def _dropouts(scenario: Scenario, dur: float, rng: np.random.Generator) -> pd.DataFrame:
+    """Logging dropouts: ``scenario.dropouts`` windows of ``dropout_s`` in the middle 80 % of the log."""
+    if scenario.dropouts == 0:
+        return pd.DataFrame({START_NS: np.array([], np.int64), END_NS: np.array([], np.int64)})
+    starts = np.sort(rng.uniform(0.1 * dur, 0.9 * dur - scenario.dropout_s, scenario.dropouts))
+    return pd.DataFrame({START_NS: np.array([_ns(a) for a in starts], np.int64),
+                         END_NS: np.array([_ns(a + scenario.dropout_s) for a in starts], np.int64)})
+
+
+def _drop(stream: Stream, drops: pd.DataFrame) -> Stream:
+    keep = np.ones(len(stream), bool)
+    for a, b in zip(drops[START_NS], drops[END_NS]):
+        keep &= ~((stream.t_ns >= a) & (stream.t_ns < b))
+    sat = None if stream.saturated is None else stream.saturated[keep]
+    return Stream(stream.name, stream.t_ns[keep], stream.values[keep], stream.source, sat)
 
 
 def _intervals(plan: Plan, scenario: Scenario, field: MagneticField, tg_ns: np.ndarray,

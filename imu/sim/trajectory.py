@@ -9,14 +9,16 @@ against 6 points).
 
 from __future__ import annotations
 
+import functools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from imu.sim.carry import ANGLE_SLOTS
 from imu.sim.jet import Jet, RotJet, VecJet
-from imu.sim.motion import RAMP_S, Plan
+from imu.sim.motion import RAMP_S, Plan, SlotDraw
 
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(4)
 _KNOT_STEP_S = 0.1
@@ -40,6 +42,10 @@ class Kinematics:
         """f_b = R_nbᵀ (a_n − g_n), g_n = [0, 0, −g] (N, 3) m/s²."""
         f_n = self.a_n + np.array([0.0, 0.0, gravity_m_s2])
         return np.einsum("nji,nj->ni", self.R_nb, f_n)
+
+
+def _base_angle(slot: SlotDraw, k: int, n: int) -> Jet:
+    return Jet.const(float(slot.base_rad[k]), n)
 
 
 def base_matrix(base_rad: np.ndarray) -> np.ndarray:
@@ -120,16 +126,17 @@ class Trajectory:
         p = VecJet(np.column_stack([integ[:, 0], integ[:, 1], zero]),
                    np.column_stack([vx.v, vy.v, zero]), np.column_stack([vx.d, vy.d, zero]))
 
-        def blend(fn):  # Σ_slots w_k · fn(slot)
-            acc = None
+        def blend(fn: Callable[[SlotDraw], Jet]) -> Jet:  # Σ_slots w_k · fn(slot)
+            acc: Jet | None = None
             for w, slot in zip(weights, slots):
                 term = fn(slot)
                 term = term * w if len(slots) > 1 else term
                 acc = term if acc is None else acc + term
+            assert acc is not None  # at least one slot is active at every sample
             return acc
 
-        def gait_angle(name: str):
-            def fn(slot):
+        def gait_angle(name: str) -> Jet:
+            def fn(slot: SlotDraw) -> Jet:
                 amp, mult, ph = slot.harmonics[name]
                 out = Jet.const(slot.swing_mean_rad if name == "swing" else 0.0, n)
                 osc = Jet.const(0.0, n)
@@ -149,7 +156,7 @@ class Trajectory:
         bounce = (phi + cp[2]).sin() * ca[2]
         com_scale = blend(lambda s: Jet.const(s.com_scale, n))
 
-        def shake(slot):
+        def shake(slot: SlotDraw) -> Jet:
             out = Jet.const(0.0, n)
             for a, m, p0 in zip(*slot.shake):
                 out = out + (phi * m + p0).sin() * a
@@ -163,6 +170,13 @@ class Trajectory:
         R_psi = RotJet.elementary("z", psi)
         p = p + R_psi.apply(offset)
         angles = {name: gait_angle(name) for name, _ in ANGLE_SLOTS}
+        if plan.sway_amp_rad > 0:  # slow sway while standing (fades in as the walk stops)
+            still = 1.0 - env
+            for i, name in enumerate(("dev_x", "dev_y", "dev_z")):
+                sway = Jet.const(0.0, n)
+                for f, p0 in zip(plan.sway_hz[i], plan.sway_phase[i]):
+                    sway = sway + (tj * (2 * math.pi * f) + p0).sin() * (plan.sway_amp_rad / math.sqrt(2.0))
+                angles[name] = angles[name] + still * sway
         R = R_psi
         for name, axis in ANGLE_SLOTS[:3]:
             R = R.rotate(axis, angles[name])
@@ -172,7 +186,7 @@ class Trajectory:
             R = R.times_const(base_matrix(slots[0].base_rad))
         else:
             for k, axis in enumerate(("z", "x", "y")):
-                R = R.rotate(axis, blend(lambda s, k=k: Jet.const(s.base_rad[k], n)))
+                R = R.rotate(axis, blend(functools.partial(_base_angle, k=k, n=n)))
         for name, axis in ANGLE_SLOTS[3:]:
             R = R.rotate(axis, angles[name])
         return Kinematics(R.R, R.body_rate(), p.v, p.d, p.dd, integ[:, 2])

@@ -1,0 +1,119 @@
+"""Stream time offsets (magnetometer vs gyro) on real Nexus 5 walks and simulated logs; saturation intervals."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from test_detect_support import NODIST, sim, tyrex, tyrex_seq
+
+from imu import ImuError, Recording, Stream
+from imu.columns import END_NS, START_NS
+from imu.detect import TimeOffsets, apply_time_offsets, estimate_time_offsets, saturated_intervals
+
+
+def test_nexus5_mag_lags_about_28_ms(tyrex_dir):
+    lags = {}
+    for motion in NODIST:
+        off = estimate_time_offsets(tyrex(tyrex_seq(tyrex_dir, False, motion)))
+        assert off.diagnostics["mag_reliable"], motion
+        assert off.accel_ns == 0
+        lags[motion] = off.mag_lag_ms
+    # REAL-DATA-NOTES pitfall 1: ~28 ms on most walks (the prototype found it on 9 of 10)
+    near = [m for m, v in lags.items() if abs(v - 28.0) <= 3.0]
+    assert len(near) >= 6, lags
+    assert all(20.0 <= v <= 38.0 for v in lags.values()), lags
+
+
+@pytest.mark.parametrize("name, lag_ms", [("tyrex-pocket", 28.0), ("handheld-indoor", 0.0)])
+def test_simulated_lag_recovered(name, lag_ms):
+    pytest.importorskip("imu.sim")
+    rec = sim(name, 0)
+    true_lag = 1e3 * float(rec.meta.extra.get("mag_lag_s", lag_ms * 1e-3))
+    off = estimate_time_offsets(rec)
+    assert off.diagnostics["mag_reliable"]
+    assert abs(off.mag_lag_ms - true_lag) < 2.0
+
+
+def test_known_shift_is_recovered():
+    pytest.importorskip("imu.sim")
+    rec = sim("handheld-indoor", 0)
+    base = estimate_time_offsets(rec)
+    shifted = apply_time_offsets(rec, TimeOffsets(mag_ns=45_000_000))  # mag stamped 45 ms late
+    off = estimate_time_offsets(shifted)
+    assert abs((off.mag_ns - base.mag_ns) - (-45_000_000)) < 2_000_000
+    # and applying the estimate puts it back
+    back = apply_time_offsets(shifted, off)
+    assert abs(estimate_time_offsets(back).mag_ns) < 2_000_000
+
+
+def test_static_log_is_unreliable_and_zero(tyrex_dir):
+    rec = tyrex(str(tyrex_dir / "android" / "calib_gyr_Nexus5_d1"))
+    if rec.mag is None:
+        pytest.skip("calibration recording without magnetometer")
+    off = estimate_time_offsets(rec)
+    assert off.mag_ns == 0
+    assert off.diagnostics["mag_reliable"] is False
+    assert "unreliable" in off.diagnostics["mag"]
+
+
+def _still_rec(n: int = 2000, with_mag: bool = False) -> Recording:
+    t = np.arange(n, dtype=np.int64) * 5_000_000
+    g = Stream("gyro", t, np.zeros((n, 3)))
+    a = Stream("accel", t, np.tile([0.0, 0.0, 9.81], (n, 1)))
+    mag = Stream("mag", t[::4], np.tile([20.0, 0.0, -40.0], (len(t[::4]), 1))) if with_mag else None
+    return Recording(g, a, mag=mag)
+
+
+def test_no_magnetometer_gives_zero_with_reason():
+    off = estimate_time_offsets(_still_rec())
+    assert (off.mag_ns, off.accel_ns) == (0, 0)
+    assert "no magnetometer" in off.diagnostics["mag"]
+    assert "not estimated" in off.diagnostics["accel"]
+
+
+def test_apply_time_offsets_returns_a_new_recording():
+    rec = _still_rec(with_mag=True)
+    assert rec.mag is not None
+    t_mag = rec.mag.t_ns.copy()
+    t_acc = rec.accel.t_ns.copy()
+    out = apply_time_offsets(rec, TimeOffsets(mag_ns=-28_000_000, accel_ns=7_000_000))
+    assert out is not rec and out.mag is not None
+    np.testing.assert_array_equal(out.mag.t_ns, t_mag - 28_000_000)
+    np.testing.assert_array_equal(out.accel.t_ns, t_acc + 7_000_000)
+    np.testing.assert_array_equal(out.gyro.t_ns, rec.gyro.t_ns)
+    np.testing.assert_array_equal(rec.mag.t_ns, t_mag)  # input untouched
+    assert len(out.repairs) == len(rec.repairs) + 2
+    assert "-28.0 ms" in out.repairs[-2] and "+7.0 ms" in out.repairs[-1]
+    assert apply_time_offsets(rec, TimeOffsets()) is rec  # nothing to do
+
+
+def test_time_offsets_frozen_and_lag_sign():
+    off = TimeOffsets(mag_ns=-28_000_000)
+    assert off.mag_lag_ms == pytest.approx(28.0)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        off.mag_ns = 0  # type: ignore[misc]
+
+
+def test_bad_arguments():
+    rec = _still_rec()
+    with pytest.raises(ImuError, match="max_offset_s"):
+        estimate_time_offsets(rec, max_offset_s=0.0)
+    with pytest.raises(ImuError, match="step_s"):
+        estimate_time_offsets(rec, max_offset_s=0.1, step_s=0.5)
+
+
+def test_saturated_intervals_pad_and_merge():
+    n = 1000
+    t = np.arange(n, dtype=np.int64) * 10_000_000  # 100 Hz
+    sat = np.zeros(n, bool)
+    sat[[100, 101, 102, 110, 500]] = True
+    s = Stream("accel", t, np.zeros((n, 3)), saturated=sat)
+    iv = saturated_intervals(s, pad_s=0.05)
+    assert len(iv) == 2  # 100-110 merge through their padding, 500 alone
+    assert iv[START_NS][0] == t[100] - 50_000_000 and iv[END_NS][0] == t[110] + 50_000_001
+    assert list(iv["n_saturated"]) == [4, 1]
+    assert len(saturated_intervals(Stream("accel", t, np.zeros((n, 3))), pad_s=0.1)) == 0
+    with pytest.raises(ImuError, match="pad_s"):
+        saturated_intervals(s, pad_s=-1.0)

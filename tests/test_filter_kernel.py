@@ -1,0 +1,151 @@
+"""The numba fast path against the readable reference path, and the streaming class against the functions."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from filter import FilterParams, GyroCalibrationEKF, Sample
+from filter import model
+from filter.ekf import INIT_S
+from filter.kernel import run_numba
+from filter.run import Detections, prepare, run_python
+from filter.state import make_state
+from filter.synthetic import rotating_log
+from filter.update import kalman_update
+
+
+def synthetic_detections(rec) -> Detections:
+    """Flags that exercise every branch: a fake quasi-static stretch (gate rejections on a rotating device),
+    all three acceleration levels, a QSMF gap and a second period."""
+    qs = np.zeros(len(rec.gyro), bool)
+    qs[1000:1600] = True
+    lev = np.zeros(len(rec.accel), np.int8)
+    lev[::7] = 1
+    lev[::13] = 2
+    pid = np.zeros(len(rec.mag), np.int64)
+    pid[200:260] = -1
+    pid[260:] = 1
+    return Detections(qs, lev, pid)
+
+
+@pytest.mark.parametrize("overrides", [
+    {},
+    {"mag_mode": "full", "mag_gate_nis": 16.27, "gyro_bias_tau_s": 100.0, "accel_scale_tau_s": 50.0,
+     "cov_every": 1, "accel_update_hz": 10.0},
+])
+def test_numba_matches_reference_synthetic(overrides: dict) -> None:
+    rec = rotating_log(20.0, seed=1)
+    params = FilterParams(**overrides)
+    inp = prepare(rec, params, synthetic_detections(rec))
+    fast = run_numba(inp, params)
+    ref = run_python(inp, params)
+    assert fast.counts == ref.counts
+    assert ref.counts["accel"] > 0 and ref.counts["mag"] > 0 and ref.counts["pos"] > 0
+    np.testing.assert_array_equal(fast.t_ns, ref.t_ns)
+    np.testing.assert_array_equal(fast.flags, ref.flags)
+    np.testing.assert_allclose(fast.x, ref.x, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(fast.sig, ref.sig, rtol=0, atol=1e-9)
+
+
+def test_numba_matches_reference_on_simulated_walk() -> None:
+    sim = pytest.importorskip("imu.sim")
+    rec = sim.simulate_scenario("pocket-indoor", seed=2)
+    rec = rec.slice(rec.t0_ns, rec.t0_ns + 25_000_000_000)
+    params = FilterParams()
+    inp = prepare(rec, params)  # the real causal detectors, fitted hard iron, time offsets
+    fast = run_numba(inp, params)
+    ref = run_python(inp, params)
+    assert fast.counts == ref.counts
+    np.testing.assert_array_equal(fast.flags, ref.flags)
+    np.testing.assert_allclose(fast.x, ref.x, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(fast.sig, ref.sig, rtol=0, atol=1e-9)
+
+
+def test_streaming_class_matches_pure_functions() -> None:
+    """Replay the class's first steps after start-up with model.mechanise / kalman_update by hand."""
+    rec = rotating_log(3.0, seed=4)
+    params = FilterParams(cov_every=1, use_pseudo_position=False, use_mag=False, use_zero_rate=False,
+                          accel_update_hz=1000.0)
+    ekf = GyroCalibrationEKF(params, rec.t0_ns)
+    tg, g = rec.gyro.t_ns, rec.gyro.values
+    ta, a = rec.accel.t_ns, rec.accel.values
+    # feed in time order until the filter has started
+    i = j = 0
+    while not ekf.initialised:
+        if j < len(ta) and ta[j] < tg[i]:
+            ekf.step(Sample("accel", int(ta[j]), a[j], flag=0))
+            j += 1
+        else:
+            ekf.step(Sample("gyro", int(tg[i]), g[i], flag=0))
+            i += 1
+    assert (tg[i - 1] - rec.t0_ns) * 1e-9 >= INIT_S
+    x, P = ekf.x.copy(), ekf.P.copy()
+    last_accel = a[j - 1]
+    for _ in range(40):
+        if ta[j] < tg[i]:
+            ekf.step_accel(int(ta[j]), a[j], level=0)
+            y, H = model.h_accel(x, ekf.g)
+            res = kalman_update(x, P, a[j] - y, H, np.eye(3) * params.accel_sigma_static**2,
+                                bias_max=params.gate_bias_max, step_sigma=params.gate_step_sigma)
+            assert res.accepted
+            x, P = res.x, res.P
+            last_accel = a[j]
+            j += 1
+        else:
+            dt = (tg[i] - tg[i - 1]) * 1e-9
+            F = model.error_dynamics(x, g[i - 1], g[i], last_accel, dt, params)
+            x = model.mechanise(x, g[i - 1], g[i], last_accel, dt, ekf.g, params)
+            P = model.propagate_covariance(P, F * dt, dt, params)
+            ekf.step_gyro(int(tg[i]), g[i], quasi_static=False)
+            i += 1
+        np.testing.assert_allclose(ekf.x, x, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(ekf.P, P, rtol=0, atol=1e-12)
+    snap = ekf.snapshot()
+    np.testing.assert_allclose(snap.bias_g, x[10:13])
+    assert snap.flags & 2  # accelerometer updates were applied since start-up
+
+
+def test_streaming_class_with_its_own_detectors_runs() -> None:
+    pytest.importorskip("imu.detect")
+    rec = rotating_log(6.0, seed=5)
+    ekf = GyroCalibrationEKF(FilterParams(), rec.t0_ns)
+    events = sorted([(int(t), 0, k) for k, t in enumerate(rec.gyro.t_ns)]
+                    + [(int(t), 1, k) for k, t in enumerate(rec.accel.t_ns)]
+                    + [(int(t), 2, k) for k, t in enumerate(rec.mag.t_ns)])
+    for t, kind, k in events:
+        if kind == 0:
+            ekf.step(Sample("gyro", t, rec.gyro.values[k]))
+        elif kind == 1:
+            ekf.step(Sample("accel", t, rec.accel.values[k]))
+        else:
+            ekf.step(Sample("mag", t, rec.mag.values[k]))
+    assert ekf.initialised and ekf.counts["accel"] > 0
+    assert np.all(np.isfinite(ekf.bias_g)) and np.all(ekf.sigma_g < np.radians(5.0))
+
+
+def test_time_order_is_enforced() -> None:
+    from filter import FilterError
+
+    ekf = GyroCalibrationEKF(FilterParams(), 0)
+    ekf.step_gyro(10_000_000, np.zeros(3), False)
+    with pytest.raises(FilterError, match="time order"):
+        ekf.step_gyro(5_000_000, np.zeros(3), False)
+
+
+@pytest.mark.parametrize("bias", [0.0, 0.05])
+def test_initial_attitude_is_level_from_gravity(bias: float) -> None:
+    rec = rotating_log(2.0, seed=6, amp_rad=(0.0, 0.0, 0.0), bias_g=(bias, -bias, bias))
+    params = dataclasses.replace(FilterParams(), use_mag=False)
+    inp = prepare(rec, params, synthetic_detections(rec))
+    out = run_python(inp, params)
+    q = out.x[0, 6:10]
+    R = model.quat_to_dcm(q)
+    tilt = np.arccos(np.clip(R[2, 2], -1, 1))  # angle between body z (lying flat) and up
+    # the start-up window integrates the gyro with its bias unknown: about bias * INIT_S / 2 of tilt, plus the
+    # accelerometer bias (0.06 m/s^2 here, ~0.35 deg); P0 must cover it
+    assert tilt < np.hypot(bias, 0.05) * INIT_S / 2 * 1.5 + np.radians(0.4)
+    assert tilt < 3 * params.att_sigma0_rad
+    assert make_state(q)[6] > 0
