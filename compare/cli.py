@@ -55,8 +55,11 @@ def simulate(
     from imu.sim import list_scenarios, simulate_scenario
 
     if list_:
+        from imu.sim.catalogue import MODIFIERS_HELP
+
         for name, desc in list_scenarios().items():
             typer.echo(f"{name:28s} {desc}")
+        typer.echo(MODIFIERS_HELP)
         return
     if out is None:
         raise typer.BadParameter("give -o OUT.mcap (or --list)")

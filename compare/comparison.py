@@ -9,6 +9,7 @@ scored against truth. An estimator that failed or does not apply gets rows with 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import time
@@ -215,6 +216,16 @@ def _plain(x: Any) -> Any:
     return str(x)
 
 
+def distrust(s: Score, reference: RefTrack) -> Score:
+    """A score against a reference whose solve did not converge: not judgeable, whatever its sigma says."""
+    if s.status == "no_overlap":
+        return s
+    table = s.table.assign(judgeable=False)
+    msg = (f"the reference did not converge (status '{reference.status}': {reference.message}); "
+           "scores against it are not judgeable")
+    return dataclasses.replace(s, status="not_judgeable", message=msg, table=table)
+
+
 def run_estimator(est: Estimator, rec: Recording) -> EstimateResult:
     """Run one estimator, catching its failure into the result (status 'failed' with the message)."""
     t = time.perf_counter()
@@ -263,8 +274,9 @@ def compare_log(rec: Recording, estimators: Sequence[Estimator], params: Compare
         if r.table is None:
             continue
         if use_ref and reference is not None:
-            scores.append(score(r.table, reference.table, estimator=r.name, target_kind="reference",
-                                t0_ns=rec.t0_ns, params=params.metrics))
+            s = score(r.table, reference.table, estimator=r.name, target_kind="reference", t0_ns=rec.t0_ns,
+                      params=params.metrics)
+            scores.append(distrust(s, reference) if reference.status != "ok" else s)
         if truth is not None:
             scores.append(score(r.table, truth, estimator=r.name, target_kind="truth", t0_ns=rec.t0_ns,
                                 params=params.metrics))

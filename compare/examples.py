@@ -1,7 +1,8 @@
 """Built-in studies: ``paper-sim`` (the paper's protocol on the simulator) and ``real`` (the real recordings).
 
 ``real`` looks in ``real_dir`` (default: ``$GYROREF_REAL_DIR`` or ``<repo>/../shared/data/real``) for the tyrex
-Nexus 5 walks (labels from the sequence names) and the other real folders listed in :data:`REAL_LOGS`.
+Nexus 5 walks that have Qualisys truth (labels from the sequence names) and the other real recordings listed in
+:data:`REAL_LOGS`.
 """
 
 from __future__ import annotations
@@ -50,7 +51,9 @@ def real(real_dir: str | Path | None = None) -> list[LogSpec]:
     specs = []
     tyrex = d / "tyrex-smartphone-attitude" / "android"
     if tyrex.is_dir():
-        for seq in sorted(p for p in tyrex.iterdir() if p.is_dir()):
+        qualisys = tyrex.parent / "qualisys"
+        walks = [p for p in tyrex.iterdir() if p.is_dir() and (qualisys / f"{p.name}.mat.gz").exists()]
+        for seq in sorted(walks):  # the walks (with mocap truth); not the static calib_* recordings
             parts = seq.name.split("_")  # e.g. Thibaud_Nexus5_NoDist_Phoning
             kind = parts[-1]
             env = "indoor-disturbed" if "Dist" in parts and "NoDist" not in parts else "indoor"

@@ -76,9 +76,9 @@ def wide(agg: pd.DataFrame, value: str = "rms_after_deg_s") -> pd.DataFrame:
     keys = [c for c in agg.columns if c not in (*AGG_COLUMNS, "axis")]
     if agg.empty:
         return pd.DataFrame(columns=[*keys, *[f"{value}_{a}" for a in AXES]])
-    w = agg.pivot_table(index=keys, columns="axis", values=value, dropna=False)
+    w = agg.pivot(index=keys, columns="axis", values=value)  # only the groups that exist
     w.columns = [f"{value}_{a}" for a in w.columns]
-    n = agg.groupby(keys)["n_logs"].max()
+    n = agg.groupby(keys)["n_logs"].max().astype(int)
     w.insert(0, "n_logs", n)
     return w.reset_index()
 
@@ -126,10 +126,10 @@ def bar_figure(table: pd.DataFrame, environment: str, target: str) -> bytes | No
             ax.bar(x + (i - (len(ests) - 1) / 2) * width, v, width, label=e)
         ax.set_ylabel(f"RMS {AXES[j]} (deg/s)")
         ax.grid(True, axis="y", alpha=0.3)
-        _log_y(ax)
     axs[-1].set_xticks(x, modes)
     axs[0].legend(fontsize=8, ncol=min(6, len(ests)))
-    axs[0].set_title(f"RMS gyro-bias error after convergence vs {target}: {environment or '(no environment)'}")
+    axs[0].set_title(f"RMS gyro-bias error after convergence vs {target}: {environment or '(no environment)'} "
+                     "(no bar: never converged)")
     fig.subplots_adjust(left=0.08, right=0.98, top=0.95, bottom=0.07, hspace=0.12)
     return _png(fig)
 
@@ -190,12 +190,51 @@ def headline(table: pd.DataFrame) -> pd.DataFrame:
         w = w.rename(columns={f"rms_after_deg_s_{x}": f"{tgt} RMS {x}" for x in AXES}).drop(columns="n_logs")
         conv = a.groupby(["mode", "environment", "estimator"]).agg(
             conv=("converged_share", "mean"), t=("conv_time_median_s", "median"), n=("n_logs", "max"))
+        conv["n"] = conv["n"].astype(int)
         w = w.merge(conv.rename(columns={"conv": f"{tgt} conv share", "t": f"{tgt} conv s", "n": "logs"}),
                     left_on=["mode", "environment", "estimator"], right_index=True)
         parts.append(w.set_index(["estimator", "mode", "environment"]))
     out = pd.concat(parts, axis=1)
     out = out.loc[:, ~out.columns.duplicated()]
     return out.reset_index().sort_values(["estimator", "environment", "mode"], ignore_index=True)
+
+
+def _xyz(g: pd.DataFrame) -> str:
+    """'x/y/z' of RMS after convergence; '(v)' = not converged: RMS over all epochs instead."""
+    out = []
+    for a in AXES:
+        r = g[g["axis"] == a]
+        if r.empty:
+            out.append("-")
+        elif float(r["converged_share"].iloc[0]) == 1.0:
+            out.append(f"{float(r['rms_after_deg_s'].iloc[0]):.3f}")
+        elif float(r["converged_share"].iloc[0]) == 0.0:
+            out.append(f"({float(r['rms_all_deg_s'].iloc[0]):.2f})")
+        else:  # some logs converged: pooled after-convergence RMS of those, marked
+            out.append(f"{float(r['rms_after_deg_s'].iloc[0]):.3f}*")
+    return "/".join(out)
+
+
+def compact_headline(table: pd.DataFrame, by: Sequence[str] = ("environment", "mode")) -> pd.DataFrame:
+    """One row per estimator × ``by``: RMS error after convergence x/y/z (deg/s) against the reference and
+    against truth in one cell each ('(v)': never converged, RMS over all epochs; 'v*': only some logs
+    converged), the median convergence time (s, slowest axis) and the share of log-axes converged."""
+    agg = aggregate(table, list(by))
+    if agg.empty:
+        return pd.DataFrame()
+    rows = []
+    for key, g in agg.groupby([*by, "estimator"], sort=True):
+        key = key if isinstance(key, tuple) else (key,)
+        row: dict[str, object] = dict(zip([*by, "estimator"], key))
+        row["logs"] = int(g["n_logs"].max())
+        for tgt in ("reference", "truth"):
+            gt = g[g["target"] == tgt]
+            row[f"vs {tgt} x/y/z (deg/s)"] = _xyz(gt) if len(gt) else ""
+            conv = gt["conv_time_median_s"].to_numpy(float)
+            row[f"conv {tgt} (s)"] = float(np.nanmax(conv)) if np.isfinite(conv).any() else math.nan
+            row[f"converged {tgt}"] = f"{gt['converged_share'].mean():.0%}" if len(gt) else ""
+        rows.append(row)
+    return pd.DataFrame(rows)
 
 
 def write_report(outdir: str | Path, table: pd.DataFrame, curves: pd.DataFrame, title: str = "gyroref study",
@@ -277,7 +316,10 @@ def render_html(title: str, table: pd.DataFrame, head: pd.DataFrame, aggs: dict[
              f"<p>{len(logs)} logs, {n_err} failed; estimators: "
              f"{html.escape(', '.join(sorted(set(scored_rows(table)['estimator']))))}. Errors in deg/s; "
              "convergence time in s since log start; RMS after convergence pooled over logs.</p>",
-             "<h2>Headline: estimator × carry mode × environment</h2>", _html_table(head)]
+             "<h2>Headline: estimator × carry mode × environment</h2>",
+             "<p>RMS after convergence x/y/z (deg/s); (v): never converged, RMS over all epochs; "
+             "v*: only some logs converged.</p>", _html_table(compact_headline(table)),
+             "<h2>Headline (all columns)</h2>", _html_table(head)]
     for name, agg in aggs.items():
         parts += [f"<h2>By {html.escape(name)} (RMS after convergence, deg/s)</h2>",
                   _html_table(wide(agg, "rms_after_deg_s"))]

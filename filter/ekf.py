@@ -23,18 +23,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
 from filter import model
 from filter.errors import FilterError
-from filter.params import FilterParams
-from filter.state import BG, DBG, NE, P, Q, V, make_state
-from filter.update import UpdateResult, kalman_update
+from filter.params import DEFAULT_PARAMS, FilterParams
 from filter.so3 import dcm2quat as dcm_to_quat
 from filter.so3 import exp3 as exp_so3
 from filter.so3 import quat2dcm as quat_to_dcm
+from filter.state import BG, DBG, NE, P, Q, V, make_state
+from filter.update import UpdateResult, kalman_update
 from imu.rotations import triad
 
 #: Start-up window: seconds of data averaged (in the first body frame) for the initial attitude.
@@ -94,14 +94,14 @@ class GyroCalibrationEKF:
     detectors (used only for samples given without a ``flag``).
     """
 
-    def __init__(self, params: FilterParams = FilterParams(), t0_ns: int = 0, gravity: float | None = None,
+    def __init__(self, params: FilterParams = DEFAULT_PARAMS, t0_ns: int = 0, gravity: float | None = None,
                  gyro_rate_hz: float = 200.0, mag_rate_hz: float = 50.0) -> None:
         self.params = params
         self.t0_ns = int(t0_ns)
         g = params.gravity if gravity is None else gravity
         self.g = 9.80665 if math.isnan(g) else float(g)
         self._rates = (gyro_rate_hz, mag_rate_hz)
-        self._detectors: dict[str, object] = {}
+        self._detectors: dict[str, Any] = {}
         self.x = make_state(np.array([1.0, 0, 0, 0]))
         self.P = model.initial_covariance(params)
         self.initialised = False
@@ -374,7 +374,7 @@ class GyroCalibrationEKF:
         self._pp_anchor = self.x[P].copy()
 
     # --- streaming detectors (only for samples without a flag) ----------------------------------------------
-    def _detector(self, name: str) -> object:
+    def _detector(self, name: str) -> Any:
         if name not in self._detectors:
             from imu import detect
 
@@ -383,10 +383,10 @@ class GyroCalibrationEKF:
             elif name == "level":
                 self._detectors[name] = detect.AccelLevelDetector(self.accel_level_params(), self._rates[0])
             else:
-                self._detectors[name] = detect.QsmfDetector(detect.QsmfParams(), self._rates[1])
+                self._detectors[name] = detect.QsmfDetector(detect.QsmfParams(), self._rates[1], np.zeros(3))
         return self._detectors[name]
 
-    def accel_level_params(self) -> object:
+    def accel_level_params(self) -> Any:
         """The :class:`imu.detect.AccelLevelParams` built from ``accel_t1`` / ``accel_t2`` and g."""
         from imu import detect
 
@@ -394,13 +394,13 @@ class GyroCalibrationEKF:
                                        gravity_m_s2=self.g)
 
     def _detect_qs(self, w: np.ndarray) -> bool:
-        return bool(self._detector("qs").update(w, self._accel))  # type: ignore[attr-defined]
+        return bool(self._detector("qs").update(w, self._accel))
 
     def _detect_level(self, f: np.ndarray, saturated: bool) -> int:
-        return int(self._detector("level").update(f, saturated))  # type: ignore[attr-defined]
+        return int(self._detector("level").update(f, saturated))
 
     def _detect_qsmf(self, m: np.ndarray) -> int:
-        return int(self._detector("qsmf").update(m, self._gyro_prev))  # type: ignore[attr-defined]
+        return int(self._detector("qsmf").update(m, self._gyro_prev))
 
 
 def state_parts(x: np.ndarray) -> dict[str, np.ndarray]:

@@ -55,10 +55,9 @@ def pack(params: FilterParams, gravity: float, gyro_rate_hz: float) -> tuple[np.
 
 
 # --- small helpers (3-vectors, 3x3) --------------------------------------------------------------------------
-_JIT = {"cache": True, "nogil": True, "fastmath": False}
 
 
-@numba.njit(**_JIT)
+@numba.njit(cache=True, nogil=True)
 def _quat2dcm(q, R):  # pragma: no cover - numba
     w, x, y, z = q[0], q[1], q[2], q[3]
     R[0, 0] = 1 - 2 * (y * y + z * z)
@@ -72,7 +71,7 @@ def _quat2dcm(q, R):  # pragma: no cover - numba
     R[2, 2] = 1 - 2 * (x * x + y * y)
 
 
-@numba.njit(**_JIT)
+@numba.njit(cache=True, nogil=True)
 def _dcm2quat(R, q):  # pragma: no cover - numba
     tr = R[0, 0] + R[1, 1] + R[2, 2]
     if tr > max(R[0, 0], R[1, 1], R[2, 2]):
@@ -105,7 +104,7 @@ def _dcm2quat(R, q):  # pragma: no cover - numba
         q[i] = sg * q[i] / n
 
 
-@numba.njit(**_JIT)
+@numba.njit(cache=True, nogil=True)
 def _exp3(phi, R):  # pragma: no cover - numba
     th2 = phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2]
     if th2 < 1e-16:
@@ -128,14 +127,14 @@ def _exp3(phi, R):  # pragma: no cover - numba
     R[2, 1] = a * x + b * y * z
 
 
-@numba.njit(**_JIT)
+@numba.njit(cache=True, nogil=True)
 def _mm3(A, B, C):  # pragma: no cover - numba
     for i in range(3):
         for j in range(3):
             C[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
 
 
-@numba.njit(**_JIT)
+@numba.njit(cache=True, nogil=True)
 def _inv_small(S, m, out):  # pragma: no cover - numba
     """Inverse of the leading m x m block of S (m <= 3) into out; False if singular."""
     if m == 1:
@@ -170,7 +169,7 @@ def _inv_small(S, m, out):  # pragma: no cover - numba
     return True
 
 
-@numba.njit(**_JIT)
+@numba.njit(cache=True, nogil=True)
 def _retract(x, dx, Rt, Rt2, Rt3):  # pragma: no cover - numba
     for i in range(3):
         x[i] -= dx[i]
@@ -184,7 +183,7 @@ def _retract(x, dx, Rt, Rt2, Rt3):  # pragma: no cover - numba
 
 
 # --- the sparse transition ------------------------------------------------------------------------------------
-@numba.njit(**_JIT)
+@numba.njit(cache=True, nogil=True)
 def _phi_rows(M, out, acc, decay):  # pragma: no cover - numba
     """out = Φ M for Φ = I + Σ F dt given by the accumulated blocks ``acc`` (see _kernel)."""
     dts = acc[0, 0, 0]
@@ -211,7 +210,7 @@ def _phi_rows(M, out, acc, decay):  # pragma: no cover - numba
             out[i, c] = decay[i] * M[i, c]
 
 
-@numba.njit(**_JIT)
+@numba.njit(cache=True, nogil=True)
 def _propagate(P, acc, tau_inv, qd, T1, T2):  # pragma: no cover - numba
     dts = acc[0, 0, 0]
     decay = np.empty(21)
@@ -233,9 +232,9 @@ def _propagate(P, acc, tau_inv, qd, T1, T2):  # pragma: no cover - numba
 
 
 # --- the update ------------------------------------------------------------------------------------------------
-@numba.njit(**_JIT)
+@numba.njit(cache=True, nogil=True)
 def _update(x, P, nu, H, R, m, nis_max, bias_max, step_sigma):  # pragma: no cover - numba
-    """Joseph-form update of the leading m rows; returns 0 accepted, 1 NIS rejected, 2 bias gate rejected."""
+    """Update with the leading m rows of H; returns 0 accepted, 1 NIS rejected, 2 bias gate rejected."""
     PHt = np.empty((21, 3))
     S = np.zeros((3, 3))
     Si = np.zeros((3, 3))
@@ -281,47 +280,22 @@ def _update(x, P, nu, H, R, m, nis_max, bias_max, step_sigma):  # pragma: no cov
             return 2
         if abs(dx[9 + i]) > step_sigma * math.sqrt(P[9 + i, 9 + i]):
             return 2
-    IKH = np.empty((21, 21))
-    for i in range(21):
-        for j in range(21):
-            s = 0.0
-            for a in range(m):
-                s += K[i, a] * H[a, j]
-            IKH[i, j] = (1.0 if i == j else 0.0) - s
-    T = np.empty((21, 21))
-    for i in range(21):
-        for j in range(21):
-            s = 0.0
-            for k in range(21):
-                s += IKH[i, k] * P[k, j]
-            T[i, j] = s
-    KR = np.empty((21, 3))
-    T2 = np.empty((21, 21))
-    for i in range(21):
-        for b in range(m):
-            s = 0.0
-            for a in range(m):
-                s += K[i, a] * R[a, b]
-            KR[i, b] = s
+    # P <- P - K (H P), symmetrised (P Hᵀ = PHt, so H P = PHtᵀ)
     for i in range(21):
         for j in range(i, 21):
-            s = 0.0
-            for k in range(21):
-                s += T[i, k] * IKH[j, k]
-            r = 0.0
-            for b in range(m):
-                r += KR[i, b] * K[j, b]
-            T2[i, j] = s + r
-    for i in range(21):
-        for j in range(i, 21):
-            v = T2[i, j]
-            P[i, j] = v
-            P[j, i] = v
+            u = P[i, j]
+            v = P[j, i]
+            for a in range(m):
+                u -= K[i, a] * PHt[j, a]
+                v -= K[j, a] * PHt[i, a]
+            w = 0.5 * (u + v)
+            P[i, j] = w
+            P[j, i] = w
     _retract(x, dx, np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)))
     return 0
 
 
-@numba.njit(**_JIT)
+@numba.njit(cache=True, nogil=True)
 def _triad(f, m, use_m, R_nb):  # pragma: no cover - numba
     """imu.rotations.triad: R_nb from f_b (+ m_b when use_m)."""
     nf = math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
@@ -349,7 +323,7 @@ def _triad(f, m, use_m, R_nb):  # pragma: no cover - numba
         R_nb[2, i] = up[i]
 
 
-@numba.njit(**_JIT)
+@numba.njit(cache=True, nogil=True)
 def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, level, t_mag, mag, pid, pf, pi,
             p0diag, out_t, out_x, out_sig, out_flags, counts):  # pragma: no cover - numba
     """The event loop; fills the out_* arrays and returns the number of output epochs (−1: time not increasing)."""
@@ -476,10 +450,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                     tmp3[j] = w[j] * (0.5 * dt)
                 _exp3(tmp3, E)
                 _mm3(C0, E, Cm)
-                for j in range(3):
-                    tmp3[j] = w[j] * dt
-                _exp3(tmp3, E)
-                _mm3(C0, E, C1)
+                _mm3(Cm, E, C1)  # C0 exp(w dt/2) exp(w dt/2) = C0 exp(w dt)
                 acc[0, 0, 0] += dt
                 for r in range(3):
                     fn = Cm[r, 0] * f[0] + Cm[r, 1] * f[1] + Cm[r, 2] * f[2]

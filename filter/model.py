@@ -19,11 +19,11 @@ import math
 import numpy as np
 
 from filter.params import FilterParams
-from filter.state import BA, BG, DBA, DBG, DR, DSA, DSG, DV, NE, PSI, SA, SG, V, P, Q
 from filter.so3 import dcm2quat as dcm_to_quat
 from filter.so3 import exp3 as exp_so3
 from filter.so3 import quat2dcm as quat_to_dcm
 from filter.so3 import skew3 as skew
+from filter.state import BA, BG, DBA, DBG, DR, DSA, DSG, DV, NE, PSI, SA, SG, P, Q, V
 
 
 def gravity_n(g: float) -> np.ndarray:

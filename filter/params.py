@@ -24,7 +24,8 @@ class FilterParams:
     First-order Gauss–Markov error states (METHOD.md eq. 3): ``*_tau_s`` correlation time (s; ``inf`` makes
     it a random walk), ``*_drive`` the driving-noise density (unit/√s), ``*_sigma0`` the initial 1-sigma (P0).
 
-    - gyro bias b_g (rad/s): sigma0 5 deg/s (paper Table 1), drive 5e-5 rad/s/√s (the simulated phones drift ~2e-5; the rest absorbs walking-acceleration errors).
+    - gyro bias b_g (rad/s): sigma0 5 deg/s (paper Table 1), drive 5e-5 rad/s/√s (the simulated phones drift
+      ~2e-5; the rest stands for walking-acceleration errors the accelerometer update does not model).
     - accel bias b_a (m/s²): sigma0 60 mg, drive 1e-4 m/s²/√s.
     - gyro / accel scale factors s_g, s_a (dimensionless): sigma0 1 % / 2 %, drive 1e-6/√s.
     - every tau defaults to ``inf`` (the random-walk limit of the Gauss–Markov model): a phone's gyro bias has a
@@ -135,7 +136,7 @@ class FilterParams:
     gate_bias_max: float = 20.0 * DEG
     gate_step_sigma: float = 6.0
 
-    cov_every: int = 4
+    cov_every: int = 8
     output_hz: float = 10.0
     kernel: Literal["numba", "python"] = "numba"
     gravity: float = float("nan")
@@ -148,7 +149,8 @@ class FilterParams:
         for name in ("pseudo_period_s", "accel_update_hz", "mag_update_hz", "output_hz"):
             if not getattr(self, name) > 0 or math.isinf(getattr(self, name)):
                 raise FilterError(f"FilterParams.{name} = {getattr(self, name)}: must be a positive finite number")
-        for name in ("cov_every", "mag_capture_samples", "mag_recapture_after", "zero_rate_samples", "pseudo_tune_periods"):
+        for name in ("cov_every", "mag_capture_samples", "mag_recapture_after", "zero_rate_samples",
+                     "pseudo_tune_periods"):
             if int(getattr(self, name)) < 1:
                 raise FilterError(f"FilterParams.{name} = {getattr(self, name)}: must be an integer >= 1")
         if self.accel_t2 < self.accel_t1:
@@ -166,3 +168,7 @@ class FilterParams:
         g = self.gravity
         if not math.isnan(g) and not 9.0 < g < 10.5:
             raise FilterError(f"FilterParams.gravity = {g} m/s^2 is implausible; use nan to estimate it")
+
+
+#: The default settings (a module-level instance, usable as a function default).
+DEFAULT_PARAMS = FilterParams()

@@ -11,7 +11,7 @@ import numpy as np
 
 from filter.ekf import FLAG_GATE, GyroCalibrationEKF
 from filter.errors import FilterError
-from filter.params import FilterParams
+from filter.params import DEFAULT_PARAMS, FilterParams
 from filter.track import STATUS_NO_OUTPUT, STATUS_OK, Track, table_from_arrays
 from imu.recording import Recording
 
@@ -108,7 +108,7 @@ def detect_all(rec: Recording, params: FilterParams, gravity: float,
     return Detections(qs, lev, pid)
 
 
-def prepare(rec: Recording, params: FilterParams = FilterParams(), detections: Detections | None = None
+def prepare(rec: Recording, params: FilterParams = DEFAULT_PARAMS, detections: Detections | None = None
             ) -> FilterInputs:
     """Flat, time-ordered kernel inputs from a Recording (see :class:`FilterInputs`).
 
@@ -221,7 +221,7 @@ def run_python(inp: FilterInputs, params: FilterParams) -> KernelOutput:
                         dict(ekf.counts))
 
 
-def run(rec: Recording, params: FilterParams = FilterParams(), detections: Detections | None = None) -> Track:
+def run(rec: Recording, params: FilterParams = DEFAULT_PARAMS, detections: Detections | None = None) -> Track:
     """The EKF over a whole log (``params.kernel``: 'numba' fast path or 'python' reference) -> :class:`Track`.
 
     Causal throughout: every estimate depends only on samples up to its time (the detectors too).

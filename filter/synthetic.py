@@ -16,7 +16,7 @@ from imu.rotations import dcm_to_quat
 
 def _rot(axis: int, a: np.ndarray) -> np.ndarray:
     c, s = np.cos(a), np.sin(a)
-    R = np.zeros(a.shape + (3, 3))
+    R = np.zeros((*a.shape, 3, 3))
     i, j = [(1, 2), (2, 0), (0, 1)][axis]
     R[..., axis, axis] = 1.0
     R[..., i, i] = c

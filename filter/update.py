@@ -34,7 +34,7 @@ class UpdateResult:
 
 def kalman_update(x: np.ndarray, Pm: np.ndarray, innovation: np.ndarray, H: np.ndarray, R: np.ndarray,
                   nis_max: float = np.inf, bias_max: float = np.inf, step_sigma: float = np.inf) -> UpdateResult:
-    """Error-state Kalman update with Joseph-form covariance and feedback ``x ← retract(x, K ν)``.
+    """Error-state Kalman update ``P ← P − K H P`` (symmetrised) with feedback ``x ← retract(x, K ν)``.
 
     Gates (rejections leave ``x`` and ``P`` unchanged): the innovation's NIS above ``nis_max``; the sanity
     gate on the gyro bias evaluated before feedback — any axis of the new bias beyond ``bias_max`` (rad/s) or a
@@ -56,7 +56,6 @@ def kalman_update(x: np.ndarray, Pm: np.ndarray, innovation: np.ndarray, H: np.n
     prior_sigma = np.sqrt(np.diag(Pm)[DBG])
     if np.any(np.abs(dx[DBG]) > step_sigma * prior_sigma):
         return UpdateResult(x, Pm, zero, innovation, std, nis, False, REJECT_BIAS_STEP)
-    IKH = np.eye(NE) - K @ H
-    Pn = IKH @ Pm @ IKH.T + K @ R @ K.T
+    Pn = Pm - K @ (H @ Pm)
     Pn = 0.5 * (Pn + Pn.T)
     return UpdateResult(retract(x, dx), Pn, dx, innovation, std, nis, True, "")

@@ -70,8 +70,9 @@ def displacement_error_func() -> ErrorFunc:
     return error
 
 
-def mag_factor(keys: list[int], z_b_uT: np.ndarray, noise: gtsam.noiseModel.Base,
-               dR_ib: np.ndarray | None = None) -> gtsam.CustomFactor:
+def mag_factor(
+    keys: list[int], z_b_uT: np.ndarray, noise: gtsam.noiseModel.Base, dR_ib: np.ndarray | None = None
+) -> gtsam.CustomFactor:
     """A :func:`mag_error_func` factor (3 keys = with hard iron)."""
     return gtsam.CustomFactor(noise, keys, mag_error_func(z_b_uT, dR_ib, with_hard_iron=len(keys) == 3))
 
@@ -81,8 +82,7 @@ def displacement_factor(key_i: int, key_j: int, noise: gtsam.noiseModel.Base) ->
     return gtsam.CustomFactor(noise, [key_i, key_j], displacement_error_func())
 
 
-def numerical_jacobians(factor: gtsam.NonlinearFactor, values: gtsam.Values, eps: float = 1e-6
-                        ) -> list[np.ndarray]:
+def numerical_jacobians(factor: gtsam.NonlinearFactor, values: gtsam.Values, eps: float = 1e-6) -> list[np.ndarray]:
     """Central differences of the whitened error on ``values.retract`` (as gtsam's factorTesting.h), one
     (dim_error, dim_key) matrix per key of ``factor``."""
     zero = values.zeroVectors()
@@ -93,8 +93,10 @@ def numerical_jacobians(factor: gtsam.NonlinearFactor, values: gtsam.Values, eps
         for d in range(dim):
             step = np.zeros(dim)
             step[d] = eps
-            J[:, d] = (factor.whitenedError(_retract_one(values, zero, key, step))
-                       - factor.whitenedError(_retract_one(values, zero, key, -step))) / (2 * eps)
+            J[:, d] = (
+                factor.whitenedError(_retract_one(values, zero, key, step))
+                - factor.whitenedError(_retract_one(values, zero, key, -step))
+            ) / (2 * eps)
         out.append(J)
     return out
 

@@ -128,8 +128,11 @@ def bias_walk_error_func(C_i: np.ndarray, C_j: np.ndarray) -> ErrorFunc:
 def _robust(base: gtsam.noiseModel.Base, kind: str, k: float) -> gtsam.noiseModel.Base:
     if kind == "none":
         return base
-    est = gtsam.noiseModel.mEstimator.Cauchy.Create(k) if kind == "cauchy" else \
-        gtsam.noiseModel.mEstimator.Huber.Create(k)
+    est = (
+        gtsam.noiseModel.mEstimator.Cauchy.Create(k)
+        if kind == "cauchy"
+        else gtsam.noiseModel.mEstimator.Huber.Create(k)
+    )
     return gtsam.noiseModel.Robust.Create(est, base)
 
 
@@ -143,8 +146,9 @@ def preintegration_params(p: SmootherParams, rate_hz: float) -> Any:
     return pp
 
 
-def preintegrate(prep: Prepared, p: SmootherParams, bias_hat: np.ndarray,
-                 tick: Callable[[int], None] | None = None) -> list[Any]:
+def preintegrate(
+    prep: Prepared, p: SmootherParams, bias_hat: np.ndarray, tick: Callable[[int], None] | None = None
+) -> list[Any]:
     """One PreintegratedImuMeasurements per keyframe interval (None where the interval crosses a gap).
 
     ``bias_hat`` (K, 6) [accel, gyro] linearisation point per keyframe.
@@ -170,16 +174,27 @@ def preintegrate(prep: Prepared, p: SmootherParams, bias_hat: np.ndarray,
     return out
 
 
-def build_graph(prep: Prepared, p: SmootherParams, pims: list[Any], *, stage: int, sigma_v: float,
-                speed_pp: float, values: gtsam.Values, C: np.ndarray | None = None,
-                scale_prior: float = 0.03, scale_mean: np.ndarray | None = None,
-                extent_m: float = float("inf")) -> Built:
+def build_graph(
+    prep: Prepared,
+    p: SmootherParams,
+    pims: list[Any],
+    *,
+    stage: int,
+    sigma_v: float,
+    speed_pp: float,
+    values: gtsam.Values,
+    C: np.ndarray | None = None,
+    scale_prior: float = 0.03,
+    scale_mean: np.ndarray | None = None,
+    extent_m: float = float("inf"),
+) -> Built:
     """The whole factor graph of a window (stage 1: Huber on mag; stage 2: ``p.mag_loss``)."""
     g = p.gravity_m_s2
     graph = gtsam.NonlinearFactorGraph()
     K = len(prep.kf)
-    counts = dict.fromkeys(("imu", "bias_between", "prior", "gravity", "mag", "zero_rate", "velocity",
-                            "pseudo_position"), 0)
+    counts = dict.fromkeys(
+        ("imu", "bias_between", "prior", "gravity", "mag", "zero_rate", "velocity", "pseudo_position"), 0
+    )
     active = {k: np.zeros(K, bool) for k in ("gravity", "mag", "zero_rate", "pseudo_position")}
     t_kf = prep.t_s[prep.kf]
 
@@ -187,12 +202,12 @@ def build_graph(prep: Prepared, p: SmootherParams, pims: list[Any], *, stage: in
     pose_sig = np.array([1.0, 1.0, 1.0, 1.0, 1.0, 1.0])
     first = np.flatnonzero(np.r_[True, prep.seg[1:] != prep.seg[:-1]])
     for i in first:
-        graph.add(gtsam.PriorFactorPose3(X(int(i)), values.atPose3(X(int(i))),
-                                         gtsam.noiseModel.Diagonal.Sigmas(pose_sig)))
+        graph.add(
+            gtsam.PriorFactorPose3(X(int(i)), values.atPose3(X(int(i))), gtsam.noiseModel.Diagonal.Sigmas(pose_sig))
+        )
         counts["prior"] += 1
     bsig = np.r_[np.full(3, p.accel_bias_prior_m_s2), np.full(3, p.gyro_bias_prior_rad_s)]
-    graph.add(gtsam.PriorFactorConstantBias(B(0), gtsam.imuBias.ConstantBias(),
-                                            gtsam.noiseModel.Diagonal.Sigmas(bsig)))
+    graph.add(gtsam.PriorFactorConstantBias(B(0), gtsam.imuBias.ConstantBias(), gtsam.noiseModel.Diagonal.Sigmas(bsig)))
     counts["prior"] += 1
 
     for i in range(K - 1):
@@ -229,8 +244,9 @@ def build_graph(prep: Prepared, p: SmootherParams, pims: list[Any], *, stage: in
             base = gtsam.noiseModel.Isotropic.Sigma(3, g * sig[lv])
             noise = _robust(base, "huber", p.gravity_huber_k)
             if C is not None and prep.grav_G is not None:
-                graph.add(gtsam.CustomFactor(noise, [X(i), B(i), S(0)],
-                                             gravity_error_func(prep.grav_f[i], g, prep.grav_G[i])))
+                graph.add(
+                    gtsam.CustomFactor(noise, [X(i), B(i), S(0)], gravity_error_func(prep.grav_f[i], g, prep.grav_G[i]))
+                )
             else:
                 graph.add(gtsam.CustomFactor(noise, [X(i), B(i)], gravity_error_func(prep.grav_f[i], g)))
             counts["gravity"] += 1
@@ -242,9 +258,13 @@ def build_graph(prep: Prepared, p: SmootherParams, pims: list[Any], *, stage: in
                 continue
             s_g = np.sqrt(prep.gyro_var_per_sample / max(prep.static_n[i], 1)) + 1e-5
             sig6 = np.r_[np.full(3, 100.0), np.full(3, s_g)]
-            graph.add(gtsam.PriorFactorConstantBias(
-                B(i), gtsam.imuBias.ConstantBias(np.zeros(3), prep.static_gyro[i]),
-                gtsam.noiseModel.Diagonal.Sigmas(sig6)))
+            graph.add(
+                gtsam.PriorFactorConstantBias(
+                    B(i),
+                    gtsam.imuBias.ConstantBias(np.zeros(3), prep.static_gyro[i]),
+                    gtsam.noiseModel.Diagonal.Sigmas(sig6),
+                )
+            )
             graph.add(gtsam.PriorFactorVector(V(i), np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, 0.05)))
             counts["zero_rate"] += 1
             active["zero_rate"][i] = True
@@ -253,7 +273,7 @@ def build_graph(prep: Prepared, p: SmootherParams, pims: list[Any], *, stage: in
         # displacement bounds at several baselines, sigma = min(speed × T, extent): the constraint follows the
         # actual extent of motion (a walker looping in a room vs a long walk); anchors every T keep it banded
         for base in p.pseudo_position_baselines_s:
-            step = max(1, int(round(base * p.keyframe_hz)))
+            step = max(1, round(base * p.keyframe_hz))
             for i in range(0, K - step, step):
                 j = i + step
                 if prep.seg[i] != prep.seg[j]:
@@ -278,17 +298,20 @@ def build_graph(prep: Prepared, p: SmootherParams, pims: list[Any], *, stage: in
             counts["mag"] += 1
             active["mag"][i] = True
         if with_h:
-            graph.add(gtsam.PriorFactorPoint3(H(0), prep.hard_iron0,
-                                              gtsam.noiseModel.Isotropic.Sigma(3, p.hard_iron_prior_uT)))
+            graph.add(
+                gtsam.PriorFactorPoint3(
+                    H(0), prep.hard_iron0, gtsam.noiseModel.Isotropic.Sigma(3, p.hard_iron_prior_uT)
+                )
+            )
             counts["prior"] += 1
 
-    ordering = time_ordering(K, prep, periods, p.mag and p.hard_iron == "estimate" and len(prep.mag_z) > 0,
-                             C is not None)
+    ordering = time_ordering(
+        K, prep, periods, p.mag and p.hard_iron == "estimate" and len(prep.mag_z) > 0, C is not None
+    )
     return Built(graph, ordering, counts, active, periods)
 
 
-def time_ordering(K: int, prep: Prepared, periods: list[int], with_h: bool, with_s: bool = False
-                  ) -> gtsam.Ordering:
+def time_ordering(K: int, prep: Prepared, periods: list[int], with_h: bool, with_s: bool = False) -> gtsam.Ordering:
     """Eliminate in time order (X, V, B per keyframe; each field after its period's last keyframe; H and the
     scale S last)."""
     last_kf: dict[int, int] = {}

@@ -51,8 +51,7 @@ def integrate_gyro(omega_b: np.ndarray, dt_s: np.ndarray, q0: np.ndarray | None 
     """Attitude q_nb (N, 4) from body rates ``omega_b`` (N, 3) rad/s held over ``dt_s`` (N,) s (the last dt is
     unused); starts at ``q0`` (identity by default)."""
     q0 = np.array([1.0, 0.0, 0.0, 0.0]) if q0 is None else np.asarray(q0, dtype=np.float64)
-    return _integrate(np.ascontiguousarray(omega_b, dtype=np.float64),
-                      np.ascontiguousarray(dt_s, dtype=np.float64), q0)
+    return _integrate(np.ascontiguousarray(omega_b, dtype=np.float64), np.ascontiguousarray(dt_s, dtype=np.float64), q0)
 
 
 def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -70,8 +69,9 @@ def rotate_inv(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     return rotate(qc, v)
 
 
-def windowed_means(t_s: np.ndarray, values: np.ndarray, centres_s: np.ndarray, width_s: float
-                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def windowed_means(
+    t_s: np.ndarray, values: np.ndarray, centres_s: np.ndarray, width_s: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Mean of ``values`` (N, k) over [c − w/2, c + w/2) for each centre (M,) via prefix sums.
 
     Returns (means (M, k), i0 (M,), i1 (M,)); rows with no sample are NaN.
@@ -86,15 +86,16 @@ def windowed_means(t_s: np.ndarray, values: np.ndarray, centres_s: np.ndarray, w
     return means, i0, i1
 
 
-def stride_period(t_s: np.ndarray, accel_m_s2: np.ndarray, lo_s: float = 0.7, hi_s: float = 1.6,
-                  default_s: float = 1.0) -> tuple[float, float]:
+def stride_period(
+    t_s: np.ndarray, accel_m_s2: np.ndarray, lo_s: float = 0.7, hi_s: float = 1.6, default_s: float = 1.0
+) -> tuple[float, float]:
     """Dominant stride period (s) of the specific-force norm (autocorrelation peak in [lo, hi]) and its
     normalised autocorrelation (0..1; low = no periodic gait). Falls back to ``default_s`` below 0.2."""
     if len(t_s) < 10:
         return default_s, 0.0
     dt = float(np.median(np.diff(t_s)))
     rate = 1.0 / dt
-    step = max(1, int(round(rate / 50.0)))  # ~50 Hz is plenty for cadence
+    step = max(1, round(rate / 50.0))  # ~50 Hz is plenty for cadence
     a = np.linalg.norm(accel_m_s2[::step], axis=1)
     a = a - a.mean()
     n = len(a)
@@ -195,8 +196,9 @@ def _quat_to_dcm1(q: np.ndarray) -> np.ndarray:  # pragma: no cover - numba
 
 
 @numba.njit(cache=True)
-def _complementary(omega: np.ndarray, dt: np.ndarray, f: np.ndarray, m: np.ndarray, has_mag: np.ndarray,
-                   tau: float, every: int) -> np.ndarray:  # pragma: no cover - numba
+def _complementary(
+    omega: np.ndarray, dt: np.ndarray, f: np.ndarray, m: np.ndarray, has_mag: np.ndarray, tau: float, every: int
+) -> np.ndarray:  # pragma: no cover - numba
     n = omega.shape[0]
     q = np.empty((n, 4))
     # start: TRIAD of the first second's mean
@@ -256,23 +258,35 @@ def _complementary(omega: np.ndarray, dt: np.ndarray, f: np.ndarray, m: np.ndarr
     return q
 
 
-def complementary_attitude(omega_b: np.ndarray, dt_s: np.ndarray, f_b: np.ndarray, m_b: np.ndarray | None,
-                           tau_s: float = 2.0, update_hz: float = 20.0) -> np.ndarray:
+def complementary_attitude(
+    omega_b: np.ndarray,
+    dt_s: np.ndarray,
+    f_b: np.ndarray,
+    m_b: np.ndarray | None,
+    tau_s: float = 2.0,
+    update_hz: float = 20.0,
+) -> np.ndarray:
     """Initial attitude q_nb (N, 4): gyro integration blended towards TRIAD(accel, mag) with time constant
     ``tau_s`` (REAL-DATA-NOTES pitfall 3). ``m_b`` (N, 3) µT hard-iron corrected, NaN rows = no reading;
     without a field the heading is the gyro's (starting at 0)."""
     n = len(omega_b)
     rate = 1.0 / max(float(np.median(dt_s)), 1e-6)
-    every = max(1, int(round(rate / update_hz)))
+    every = max(1, round(rate / update_hz))
     if m_b is None:
         m = np.zeros((n, 3))
         has = np.zeros(n, dtype=np.bool_)
     else:
         has = np.isfinite(m_b).all(axis=1)
         m = np.where(has[:, None], m_b, 0.0)
-    return _complementary(np.ascontiguousarray(omega_b, dtype=np.float64), np.ascontiguousarray(dt_s),
-                          np.ascontiguousarray(f_b, dtype=np.float64), np.ascontiguousarray(m), has,
-                          float(tau_s), every)
+    return _complementary(
+        np.ascontiguousarray(omega_b, dtype=np.float64),
+        np.ascontiguousarray(dt_s),
+        np.ascontiguousarray(f_b, dtype=np.float64),
+        np.ascontiguousarray(m),
+        has,
+        float(tau_s),
+        every,
+    )
 
 
 def dcm(q: np.ndarray) -> np.ndarray:
@@ -315,5 +329,8 @@ def scale_to_bias(omega_b: np.ndarray, dt_s: np.ndarray, kf: np.ndarray) -> np.n
     interval's preintegrated rotation equal to a bias change C_i s (first order): C_i = J_bgᵀ⁻¹… precisely
     C_i = J_bg⁻¹ J_s, with J_bg = Σ A_k and J_s = Σ A_k diag(ω_k), A_k = −ΔR_{k+1,j}ᵀ J_r(ω_k dt_k) dt_k.
     ``omega_b`` (N, 3) bias-corrected rates (rad/s); ``kf`` keyframe sample indices. The last row is 0."""
-    return _scale_jacobians(np.ascontiguousarray(omega_b, dtype=np.float64),
-                            np.ascontiguousarray(dt_s, dtype=np.float64), np.ascontiguousarray(kf, np.int64))
+    return _scale_jacobians(
+        np.ascontiguousarray(omega_b, dtype=np.float64),
+        np.ascontiguousarray(dt_s, dtype=np.float64),
+        np.ascontiguousarray(kf, np.int64),
+    )

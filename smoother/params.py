@@ -78,7 +78,7 @@ class SmootherParams:
 
     gravity: bool = True
     gravity_window_s: float = 0.0
-    gravity_sigma_rad: tuple[float, float] = (0.02, 0.06)
+    gravity_sigma_rad: tuple[float, float] = (0.1, 0.3)
     gravity_huber_k: float = 2.0
     saturation_pad_s: float = 0.25
 
@@ -99,7 +99,7 @@ class SmootherParams:
     hard_iron_prior_uT: float = 20.0
 
     zero_rate: bool = True
-    estimate_gyro_scale: bool = True
+    estimate_gyro_scale: bool = False
     gyro_scale_prior: float = 0.03
 
     max_iterations: int = 30
@@ -110,26 +110,50 @@ class SmootherParams:
     initial_tau_s: float = 2.0
 
     def __post_init__(self) -> None:
-        positive = ("keyframe_hz", "gyro_noise_density", "accel_noise_density", "gyro_bias_rw", "accel_bias_rw",
-                    "gyro_bias_prior_rad_s", "accel_bias_prior_m_s2", "gravity_m_s2", "mag_sigma_uT",
-                    "pseudo_position_min_extent_m", "hard_iron_prior_uT", "bias_tol_rad_s", "window_s",
-                    "initial_tau_s", "gravity_huber_k", "mag_loss_k", "gyro_scale_prior")
+        positive = (
+            "keyframe_hz",
+            "gyro_noise_density",
+            "accel_noise_density",
+            "gyro_bias_rw",
+            "accel_bias_rw",
+            "gyro_bias_prior_rad_s",
+            "accel_bias_prior_m_s2",
+            "gravity_m_s2",
+            "mag_sigma_uT",
+            "pseudo_position_min_extent_m",
+            "hard_iron_prior_uT",
+            "bias_tol_rad_s",
+            "window_s",
+            "initial_tau_s",
+            "gravity_huber_k",
+            "mag_loss_k",
+            "gyro_scale_prior",
+        )
         for name in positive:
             v = getattr(self, name)
             if not (v > 0):
                 raise SmootherError(f"SmootherParams.{name} must be > 0, got {v!r}")
-        for name in ("gravity_window_s", "velocity_sigma_m_s", "pseudo_position_speed_m_s", "pseudo_position_extent_factor", "saturation_pad_s",
-                     "window_overlap_s"):
+        for name in (
+            "gravity_window_s",
+            "velocity_sigma_m_s",
+            "pseudo_position_speed_m_s",
+            "pseudo_position_extent_factor",
+            "saturation_pad_s",
+            "window_overlap_s",
+        ):
             if not (getattr(self, name) >= 0):
                 raise SmootherError(f"SmootherParams.{name} must be >= 0, got {getattr(self, name)!r}")
         if self.keyframe_hz > 50:
             raise SmootherError(f"SmootherParams.keyframe_hz={self.keyframe_hz} is above 50 Hz; use 1-10 Hz")
         if len(self.gravity_sigma_rad) != 2 or min(self.gravity_sigma_rad) <= 0:
-            raise SmootherError(f"SmootherParams.gravity_sigma_rad must be two sigmas > 0 (none, low), "
-                                f"got {self.gravity_sigma_rad!r}")
+            raise SmootherError(
+                f"SmootherParams.gravity_sigma_rad must be two sigmas > 0 (none, low), got {self.gravity_sigma_rad!r}"
+            )
         if not self.pseudo_position_baselines_s or min(self.pseudo_position_baselines_s) <= 0:
-            raise SmootherError(f"SmootherParams.pseudo_position_baselines_s must be baselines > 0 s, got "
-                                f"{self.pseudo_position_baselines_s!r}")
+            raise SmootherError(
+                f"SmootherParams.pseudo_position_baselines_s must be baselines > 0 s, got "
+                f"{self.pseudo_position_baselines_s!r}"
+            )
         if self.mag_loss not in ("cauchy", "huber", "none"):
             raise SmootherError(f"SmootherParams.mag_loss must be 'cauchy', 'huber' or 'none', got {self.mag_loss!r}")
         if self.hard_iron not in ("estimate", "off"):
@@ -139,8 +163,10 @@ class SmootherParams:
         if self.max_iterations < 1:
             raise SmootherError(f"SmootherParams.max_iterations must be >= 1, got {self.max_iterations}")
         if self.window_overlap_s * 2 >= self.window_s:
-            raise SmootherError(f"SmootherParams.window_overlap_s={self.window_overlap_s} must be below half of "
-                                f"window_s={self.window_s}")
+            raise SmootherError(
+                f"SmootherParams.window_overlap_s={self.window_overlap_s} must be below half of "
+                f"window_s={self.window_s}"
+            )
 
     def as_dict(self) -> dict[str, object]:
         """Plain-data copy (for diagnostics)."""

@@ -28,8 +28,9 @@ def empty_table() -> pd.DataFrame:
 
 
 def empty_constraints() -> pd.DataFrame:
-    return pd.DataFrame({START_NS: np.array([], np.int64), END_NS: np.array([], np.int64),
-                         "kind": np.array([], dtype=object)})
+    return pd.DataFrame(
+        {START_NS: np.array([], np.int64), END_NS: np.array([], np.int64), "kind": np.array([], dtype=object)}
+    )
 
 
 @dataclass(frozen=True, eq=False)

@@ -48,9 +48,11 @@ from smoother.solve import bias_marginals, gauss_newton
 MIN_DURATION_S = 5.0
 #: Time offsets are estimated on at most this many seconds from the start of the log.
 TIME_OFFSET_SPAN_S = 300.0
+#: The default settings (frozen, so one shared instance is safe).
+DEFAULT_PARAMS = SmootherParams()
 
 
-def smooth(rec: Recording, params: SmootherParams = SmootherParams(), progress: bool = False) -> Reference:
+def smooth(rec: Recording, params: SmootherParams = DEFAULT_PARAMS, progress: bool = False) -> Reference:
     """Offline reference gyro bias of ``rec`` with marginal sigma at every keyframe (see module docstring).
 
     Raises :class:`SmootherError` for unusable input; a solve that does not converge returns
@@ -59,11 +61,15 @@ def smooth(rec: Recording, params: SmootherParams = SmootherParams(), progress: 
     if not isinstance(params, SmootherParams):
         raise SmootherError(f"params must be a SmootherParams, got {type(params).__name__}")
     if rec.duration_s < MIN_DURATION_S:
-        raise SmootherError(f"{rec.meta.source or 'recording'}: {rec.duration_s:.2f} s is too short for a "
-                            f"reference (need >= {MIN_DURATION_S} s of gyro and accelerometer)")
+        raise SmootherError(
+            f"{rec.meta.source or 'recording'}: {rec.duration_s:.2f} s is too short for a "
+            f"reference (need >= {MIN_DURATION_S} s of gyro and accelerometer)"
+        )
     if rec.duration_s * params.keyframe_hz < 4:
-        raise SmootherError(f"SmootherParams.keyframe_hz={params.keyframe_hz} gives fewer than 4 keyframes "
-                            f"over {rec.duration_s:.1f} s; raise it")
+        raise SmootherError(
+            f"SmootherParams.keyframe_hz={params.keyframe_hz} gives fewer than 4 keyframes "
+            f"over {rec.duration_s:.1f} s; raise it"
+        )
     t_all = time.perf_counter()
     diag: dict[str, Any] = {"params": params.as_dict()}
     offsets = {"mag_ns": 0, "accel_ns": 0}
@@ -120,8 +126,9 @@ def _smooth_windows(rec: Recording, p: SmootherParams, progress: bool, diag: dic
     status = "failed" if "failed" in statuses else "not_converged" if "not_converged" in statuses else "ok"
     diag["windows"] = wdiag
     diag["iterations"] = int(sum(d.get("iterations", 0) for d in wdiag))
-    diag["factor_counts"] = {k: int(sum(d.get("factor_counts", {}).get(k, 0) for d in wdiag))
-                             for k in wdiag[0].get("factor_counts", {})}
+    diag["factor_counts"] = {
+        k: int(sum(d.get("factor_counts", {}).get(k, 0) for d in wdiag)) for k in wdiag[0].get("factor_counts", {})
+    }
     timings: dict[str, float] = {}
     for d in wdiag:
         for k, v in d.get("timings_s", {}).items():
@@ -129,15 +136,14 @@ def _smooth_windows(rec: Recording, p: SmootherParams, progress: bool, diag: dic
                 timings[k] = timings.get(k, 0.0) + v
     diag["timings_s"] = timings
     constraints = pd.concat(cons, ignore_index=True) if cons else empty_constraints()
-    return Reference(table=table, status=status, message="; ".join(msgs), constraints=constraints,
-                     diagnostics=diag)
+    return Reference(table=table, status=status, message="; ".join(msgs), constraints=constraints, diagnostics=diag)
 
 
 # --------------------------------------------------------------------------------------------------------
 def _keyframes(t_s: np.ndarray, seg_start: np.ndarray, hz: float) -> tuple[np.ndarray, np.ndarray]:
     """Keyframe sample indices and their segment ids (segments begin at ``seg_start`` sample indices)."""
     n = len(t_s)
-    bounds = list(seg_start) + [n]
+    bounds = [*list(seg_start), n]
     kf: list[np.ndarray] = []
     seg: list[np.ndarray] = []
     for s in range(len(bounds) - 1):
@@ -151,8 +157,9 @@ def _keyframes(t_s: np.ndarray, seg_start: np.ndarray, hz: float) -> tuple[np.nd
         kf.append(idx)
         seg.append(np.full(len(idx), s))
     if not kf:
-        raise SmootherError("no segment between gaps is longer than one keyframe interval; "
-                            "lower SmootherParams.keyframe_hz")
+        raise SmootherError(
+            "no segment between gaps is longer than one keyframe interval; lower SmootherParams.keyframe_hz"
+        )
     return np.concatenate(kf).astype(np.int64), np.concatenate(seg).astype(np.int64)
 
 
@@ -217,7 +224,7 @@ def _prepare(rec: Recording, p: SmootherParams, diag: dict[str, Any]) -> tuple[P
             for i in range(K - 1):
                 if kf[i] >= i0 and kf[i + 1] <= i1 and seg[i] == seg[i + 1]:
                     static[i] = True
-                    static_gyro[i] = gyro[kf[i]:kf[i + 1]].mean(axis=0)
+                    static_gyro[i] = gyro[kf[i] : kf[i + 1]].mean(axis=0)
                     static_n[i] = kf[i + 1] - kf[i]
             qs_rows.append((int(a), int(b), "zero_rate"))
     # per-sample gyro noise variance (for zero-rate sigma): from the density and the rate
@@ -233,11 +240,24 @@ def _prepare(rec: Recording, p: SmootherParams, diag: dict[str, Any]) -> tuple[P
             clip_rows.append((int(t_ns[a]), int(t_ns[b - 1]) + 1, "clipped"))
     sat_cs = np.r_[0, np.cumsum(sat)]
     prep = Prepared(
-        t_s=t, dt_s=dt, gyro=gyro, accel=acc, kf=kf, seg=seg,
-        grav_f=np.full((K, 3), np.nan), grav_level=np.full(K, -1, np.int8),
-        static=static, static_gyro=static_gyro, static_n=static_n,
-        mag_z=np.zeros((0, 3)), mag_kf=np.zeros(0, np.int64), mag_dR=np.zeros((0, 3, 3)),
-        mag_period=np.zeros(0, np.int64), hard_iron0=h0, gyro_var_per_sample=gyro_var, info=info,
+        t_s=t,
+        dt_s=dt,
+        gyro=gyro,
+        accel=acc,
+        kf=kf,
+        seg=seg,
+        grav_f=np.full((K, 3), np.nan),
+        grav_level=np.full(K, -1, np.int8),
+        static=static,
+        static_gyro=static_gyro,
+        static_n=static_n,
+        mag_z=np.zeros((0, 3)),
+        mag_kf=np.zeros(0, np.int64),
+        mag_dR=np.zeros((0, 3, 3)),
+        mag_period=np.zeros(0, np.int64),
+        hard_iron0=h0,
+        gyro_var_per_sample=gyro_var,
+        info=info,
     )
     prep.info["_sat_cs"] = sat_cs
     prep.info["_win"] = win
@@ -290,7 +310,7 @@ def _refresh(prep: Prepared, p: SmootherParams, bias_kf: np.ndarray) -> None:
     # drop windows that cross a gap or come near clipping
     sat_cs = prep.info["_sat_cs"]
     rate = 1.0 / max(float(np.median(prep.dt_s[prep.dt_s > 0])), 1e-9)
-    pad = int(round(p.saturation_pad_s * rate))
+    pad = round(p.saturation_pad_s * rate)
     j0 = np.clip(i0 - pad, 0, n)
     j1 = np.clip(i1 + pad, 0, n)
     near_sat = (sat_cs[j1] - sat_cs[j0]) > 0
@@ -454,8 +474,9 @@ def _smooth_window(rec: Recording, p: SmootherParams, progress: bool, diag: dict
     _refresh(prep, p, bias[:, 3:])
     timings["prepare"] = time.perf_counter() - t0
     n_stages = 3 if p.estimate_gyro_scale else 2
-    bar = tqdm(total=n_stages * (K + p.max_iterations) + K, disable=not progress, desc="smoother",
-               unit="step", leave=False)
+    bar = tqdm(
+        total=n_stages * (K + p.max_iterations) + K, disable=not progress, desc="smoother", unit="step", leave=False
+    )
     values = _initial_values(prep, q_init, p)
     sol = None
     sigma_v = p.velocity_sigma_m_s if p.velocity_sigma_m_s > 0 else 2.0
@@ -488,8 +509,7 @@ def _smooth_window(rec: Recording, p: SmootherParams, progress: bool, diag: dict
             if p.pseudo_position_speed_m_s == 0:
                 speed_pp = max(0.5, _rms_speed(values, K))
             if stage == 2 and p.pseudo_position_extent_factor > 0:
-                extent = max(p.pseudo_position_min_extent_m,
-                             p.pseudo_position_extent_factor * _rms_extent(values, K))
+                extent = max(p.pseudo_position_min_extent_m, p.pseudo_position_extent_factor * _rms_extent(values, K))
         if p.estimate_gyro_scale and stage >= 2:
             # from stage 2 on: the scale's effect C_i needs the true rates ω ≈ ω̃ − b (known after stage 1)
             idx = np.clip(np.searchsorted(prep.kf, np.arange(len(prep.t_s)), side="right") - 1, 0, K - 1)
@@ -502,21 +522,43 @@ def _smooth_window(rec: Recording, p: SmootherParams, progress: bool, diag: dict
         ts = time.perf_counter()
         if p.mag and len(prep.mag_z):
             _add_mag_values(values, prep, p)
-        built = build_graph(prep, p, pims, stage=stage, sigma_v=sigma_v, speed_pp=speed_pp, values=values,
-                            C=C, scale_prior=p.gyro_scale_prior, scale_mean=-s_hat, extent_m=extent)
+        built = build_graph(
+            prep,
+            p,
+            pims,
+            stage=stage,
+            sigma_v=sigma_v,
+            speed_pp=speed_pp,
+            values=values,
+            C=C,
+            scale_prior=p.gyro_scale_prior,
+            scale_mean=-s_hat,
+            extent_m=extent,
+        )
         timings[f"graph_build_{stage}"] = time.perf_counter() - ts
         bar.set_description(f"smoother stage {stage}: solving")
-        sol = gauss_newton(built.graph, values, built.ordering, K, p.max_iterations, p.bias_tol_rad_s,
-                           tick=lambda: bar.update(1))
+        sol = gauss_newton(
+            built.graph, values, built.ordering, K, p.max_iterations, p.bias_tol_rad_s, tick=lambda: bar.update(1)
+        )
         values = sol.values
         iterations += sol.iterations
         converged = sol.converged
         timings[f"iterations_{stage}"] = sol.iter_times_s
-        stage_info.append({"stage": stage, "iterations": sol.iterations, "initial_error": sol.initial_error,
-                           "final_error": sol.final_error, "converged": sol.converged, "used_qr": sol.used_qr,
-                           "last_bias_step_rad_s": sol.max_bias_step, "message": sol.message,
-                           "sigma_v_m_s": sigma_v, "pseudo_position_speed_m_s": speed_pp,
-                           "extent_m": extent})
+        stage_info.append(
+            {
+                "stage": stage,
+                "iterations": sol.iterations,
+                "initial_error": sol.initial_error,
+                "final_error": sol.final_error,
+                "converged": sol.converged,
+                "used_qr": sol.used_qr,
+                "last_bias_step_rad_s": sol.max_bias_step,
+                "message": sol.message,
+                "sigma_v_m_s": sigma_v,
+                "pseudo_position_speed_m_s": speed_pp,
+                "extent_m": extent,
+            }
+        )
     assert built is not None and sol is not None
     ts = time.perf_counter()
     bar.set_description("smoother: marginals")
@@ -524,8 +566,7 @@ def _smooth_window(rec: Recording, p: SmootherParams, progress: bool, diag: dict
     message = "" if converged else sol.message
     scale_cov = None
     try:
-        cov, scale_cov = bias_marginals(built.graph, values, built.ordering, K,
-                                        int(S(0)) if C is not None else None, C)
+        cov, scale_cov = bias_marginals(built.graph, values, built.ordering, K, int(S(0)) if C is not None else None, C)
     except RuntimeError as e:
         cov = np.full((K, 6), np.nan)
         status = "failed"
@@ -559,19 +600,30 @@ def _smooth_window(rec: Recording, p: SmootherParams, progress: bool, diag: dict
     rows = [r for r in rows if r[2] != "mag"]
     for kind in ("gravity", "pseudo_position", "mag"):
         rows += _intervals_from_mask(t_kf, built.kinds_active[kind], kind)
-    constraints = pd.DataFrame(rows, columns=[START_NS, END_NS, "kind"]).sort_values(
-        [START_NS, "kind"], ignore_index=True) if rows else empty_constraints()
+    constraints = (
+        pd.DataFrame(rows, columns=[START_NS, END_NS, "kind"]).sort_values([START_NS, "kind"], ignore_index=True)
+        if rows
+        else empty_constraints()
+    )
     info = {k: v for k, v in prep.info.items() if not k.startswith("_")}
     if p.mag and len(prep.mag_z) and p.hard_iron == "estimate":
         info["hard_iron_uT"] = values.atPoint3(H(0)).tolist()
-    diag.update({
-        "iterations": iterations, "stages": stage_info,
-        "initial_error": stage_info[0]["initial_error"], "final_error": stage_info[-1]["final_error"],
-        "factor_counts": built.counts, "n_keyframes": K, "n_qsmf_periods": len(built.periods),
-        "timings_s": timings, "inputs": info, "n_gravity_levels": np.bincount(
-            prep.grav_level[prep.grav_level >= 0].astype(int), minlength=3).tolist(),
-    })
+    diag.update(
+        {
+            "iterations": iterations,
+            "stages": stage_info,
+            "initial_error": stage_info[0]["initial_error"],
+            "final_error": stage_info[-1]["final_error"],
+            "factor_counts": built.counts,
+            "n_keyframes": K,
+            "n_qsmf_periods": len(built.periods),
+            "timings_s": timings,
+            "inputs": info,
+            "n_gravity_levels": np.bincount(prep.grav_level[prep.grav_level >= 0].astype(int), minlength=3).tolist(),
+        }
+    )
     if status == "ok" and not np.isfinite(table[list(SIGMA)].to_numpy()).all():
         status, message = "failed", "non-finite marginal sigma"
-    return Reference(table=table, status=status, message=message, gyro_scale=gyro_scale,
-                     constraints=constraints, diagnostics=diag)
+    return Reference(
+        table=table, status=status, message=message, gyro_scale=gyro_scale, constraints=constraints, diagnostics=diag
+    )

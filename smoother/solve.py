@@ -42,8 +42,15 @@ def gyro_bias_step(delta: gtsam.VectorValues, n_kf: int) -> float:
     return m
 
 
-def gauss_newton(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, ordering: gtsam.Ordering, n_kf: int,
-                 max_iterations: int, bias_tol: float, tick: Callable[[], None] | None = None) -> Solution:
+def gauss_newton(
+    graph: gtsam.NonlinearFactorGraph,
+    values: gtsam.Values,
+    ordering: gtsam.Ordering,
+    n_kf: int,
+    max_iterations: int,
+    bias_tol: float,
+    tick: Callable[[], None] | None = None,
+) -> Solution:
     """Gauss–Newton with backtracking; stops when no keyframe gyro bias moves by more than ``bias_tol``."""
     err0 = graph.error(values)
     err = err0
@@ -88,8 +95,10 @@ def gauss_newton(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, orderi
             converged = True
             break
     else:
-        msg = (f"no convergence in max_iterations={max_iterations} (last gyro-bias step {step_b:.2e} rad/s > "
-               f"bias_tol_rad_s={bias_tol:.1e}); raise SmootherParams.max_iterations")
+        msg = (
+            f"no convergence in max_iterations={max_iterations} (last gyro-bias step {step_b:.2e} rad/s > "
+            f"bias_tol_rad_s={bias_tol:.1e}); raise SmootherParams.max_iterations"
+        )
     return Solution(values, converged, it, float(err0), float(err), float(step_b), used_qr, times, msg)
 
 
@@ -135,23 +144,28 @@ def bayes_net_covariances(bn: gtsam.GaussianBayesNet) -> dict[tuple[int, int], n
             for a, ka in enumerate(sep):
                 for b in range(a, len(sep)):
                     blk = get(ka, sep[b])
-                    Sss[offs[a]:offs[a + 1], offs[b]:offs[b + 1]] = blk
+                    Sss[offs[a] : offs[a + 1], offs[b] : offs[b + 1]] = blk
                     if b != a:
-                        Sss[offs[b]:offs[b + 1], offs[a]:offs[a + 1]] = blk.T
+                        Sss[offs[b] : offs[b + 1], offs[a] : offs[a + 1]] = blk.T
             G = -Rinv @ S
             Sfs = G @ Sss
             Sff = Rinv @ Rinv.T + Sfs @ G.T
             for j, k in enumerate(sep):
-                blocks[(f, k)] = Sfs[:, offs[j]:offs[j + 1]]
+                blocks[(f, k)] = Sfs[:, offs[j] : offs[j + 1]]
         else:
             Sff = Rinv @ Rinv.T
         blocks[(f, f)] = 0.5 * (Sff + Sff.T)
     return blocks
 
 
-def bias_marginals(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, ordering: gtsam.Ordering,
-                   n_kf: int, scale_key: int | None = None, C: np.ndarray | None = None
-                   ) -> tuple[np.ndarray, np.ndarray | None]:
+def bias_marginals(
+    graph: gtsam.NonlinearFactorGraph,
+    values: gtsam.Values,
+    ordering: gtsam.Ordering,
+    n_kf: int,
+    scale_key: int | None = None,
+    C: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray | None]:
     """Marginal covariance diagonals (K, 6) [accel, gyro] of every keyframe's physical bias, from a
     time-ordered QR elimination at ``values`` (gtsam.Marginals' Cholesky can reject these graphs as
     indeterminate). With a scale variable ``scale_key`` the physical gyro bias is B_g(i) − C_i s; its (3, 3)

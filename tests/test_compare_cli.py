@@ -12,7 +12,7 @@ from compare.metrics import DEG
 
 
 @pytest.fixture(scope="module")
-def sim_log(tmp_path_factory):  # type: ignore[no-untyped-def]
+def sim_log(tmp_path_factory):
     from imu.io import write_mcap
     from imu.sim import simulate_scenario
 
@@ -21,7 +21,7 @@ def sim_log(tmp_path_factory):  # type: ignore[no-untyped-def]
     return p
 
 
-def test_compare_command_writes_table_plot_and_metrics(sim_log, tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+def test_compare_command_writes_table_plot_and_metrics(sim_log, tmp_path, capsys) -> None:
     out = tmp_path / "out"
     assert main(["compare", str(sim_log), "--peers", "-o", str(out)]) == 0
     text = capsys.readouterr().out
@@ -47,7 +47,7 @@ def test_compare_command_writes_table_plot_and_metrics(sim_log, tmp_path, capsys
     assert "reference" not in set(m2["target"].dropna())
 
 
-def test_compare_command_errors_are_one_line(sim_log, tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+def test_compare_command_errors_are_one_line(sim_log, tmp_path, capsys) -> None:
     assert main(["compare", str(sim_log), "-o", str(tmp_path / "o"), "--estimator", "nope"]) == 1
     assert "unknown estimator 'nope'" in capsys.readouterr().err
     assert main(["compare", str(tmp_path / "missing.mcap"), "-o", str(tmp_path / "o2")]) == 1

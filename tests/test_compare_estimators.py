@@ -173,3 +173,18 @@ def test_measured_truth_with_uncertainty_is_judged_like_a_reference() -> None:
     np.testing.assert_allclose(t["target_sigma_median_rad_s"], spread)
     exact = compare_log(rec, [DeviceEstimator()], CompareParams(reference="none")).table
     assert set(exact["status"]) == {"ok"}
+
+
+def test_scores_against_an_unconverged_reference_are_not_judgeable() -> None:
+    rec = still_log((1.0, 2.0, 3.0), seconds=20.0, device_bias=True)
+    t = rec.gyro.t_ns[::50]
+    table = bias_frame(t, np.tile(np.radians([1.0, 2.0, 3.0]), (t.size, 1)), np.full((t.size, 3), 1e-5))
+    for status, want in (("ok", "ok"), ("not_converged", "not_judgeable")):
+        ref = RefTrack(table, pd.DataFrame(), status=status, message="max_iterations reached")
+        cmp = compare_log(rec, [DeviceEstimator()], reference=ref)
+        got = cmp.table.set_index(["estimator", "target"]).sort_index()
+        assert set(got.loc[("device", "reference"), "status"]) == {want}
+        assert set(got.loc[("device", "truth"), "status"]) == {"ok"}  # truth is unaffected
+    assert "max_iterations reached" in cmp.reference_message
+    failed = compare_log(rec, [DeviceEstimator()], reference=RefTrack(table, pd.DataFrame(), status="failed"))
+    assert set(failed.table["target"]) == {"truth"} and "skipped" in failed.reference_message

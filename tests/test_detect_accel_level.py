@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
-from test_detect_support import sim, tyrex, tyrex_seq
+from test_detect_support import sim, truth_of, tyrex, tyrex_seq
 
 from imu import ImuError, Recording, Stream
 from imu.columns import END_NS, START_NS
@@ -74,7 +74,7 @@ def test_simulated_rest_is_none():
     pytest.importorskip("imu.sim")
     rec = sim("pocket-outdoor", 0)
     t, lv = accel_level_rec(rec)
-    still = intervals_to_mask(t, rec.truth.intervals["quasi_static"])
+    still = intervals_to_mask(t, truth_of(rec).intervals["quasi_static"])
     assert (lv[still] == AccelLevel.NONE).mean() > 0.99
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
-from test_detect_support import DIST, NODIST, aligned, precision, recall, sim, tyrex, tyrex_seq
+from test_detect_support import DIST, NODIST, aligned, precision, recall, sim, truth_of, tyrex, tyrex_seq
 
 from imu import ImuError, Recording, Stream
 from imu.columns import END_NS, START_NS
@@ -140,8 +140,8 @@ def test_causal_vectorised_equals_streaming(tyrex_dir):
     h, b = hard_iron_and_bias(rec)
     in_p, ids = qsmf_causal(rec, params, hard_iron_uT=h, gyro_bias_rad_s=b)
     w, dt = mag_step_gyro(rec, b)
-    det = QsmfDetector(params, rec.mag.rate_hz, hard_iron_uT=h)
     assert rec.mag is not None
+    det = QsmfDetector(params, rec.mag.rate_hz, hard_iron_uT=h)
     stream = np.array([det.update(m, g, d) for m, g, d in zip(rec.mag.values, w, dt)])
     np.testing.assert_array_equal(ids, stream)
     np.testing.assert_array_equal(in_p, stream >= 0)
@@ -164,15 +164,19 @@ def test_causal_texting_coverage(tyrex_dir):
 def test_simulated_indoor_periods(name, seed):
     pytest.importorskip("imu.sim")
     rec = sim(name, seed)
-    truth = rec.truth.intervals["qsmf"]
+    truth = truth_of(rec).intervals["qsmf"]
     periods = qsmf(rec)
     assert recall(periods, truth) >= 0.9
     assert precision(periods, truth) >= 0.9
     trans = _real_transitions(rec)
     assert len(trans) >= 3  # the test has transitions to cross
     assert _spanning(periods, trans) == 0
-    # the causal ids: no id has samples on both sides of a real transition
-    _, ids = qsmf_causal(rec)
+    # the causal ids: no id has samples on both sides of a real transition. The rates are corrected by a bias
+    # good to ~0.3 deg/s, as a converged filter would pass them (without one, slow transitions cannot be told
+    # from gyro drift: see QsmfParams.ref_allow_raw_rad_s)
+    assert rec.truth is not None and rec.truth.gyro_bias is not None
+    b = rec.truth.gyro_bias.values.mean(axis=0) + 0.3 * DEG
+    _, ids = qsmf_causal(rec, gyro_bias_rad_s=b)
     assert rec.mag is not None
     t = rec.mag.t_ns
     for k in range(ids.max() + 1):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
-from test_detect_support import broad, precision, recall, sim, tyrex, tyrex_seq, windows, xio
+from test_detect_support import broad, precision, recall, sim, truth_of, tyrex, tyrex_seq, windows, xio
 
 from imu import ImuError, Metadata, Recording, Stream
 from imu.columns import END_NS, START_NS
@@ -144,9 +144,11 @@ def test_causal_flags_mean_no_rotation_in_simulation():
     pytest.importorskip("imu.sim")
     rec = sim("mixed-indoor", 1)
     c = quasi_static_causal(rec)
-    true_rate = rec.truth.rate.interp(rec.gyro.t_ns)
+    tr = truth_of(rec)
+    assert tr.rate is not None
+    true_rate = tr.rate.interp(rec.gyro.t_ns)
     rate = np.linalg.norm(true_rate, axis=1)
-    assert c.sum() > 0.5 * intervals_to_mask(rec.gyro.t_ns, rec.truth.intervals["quasi_static"]).sum()
+    assert c.sum() > 0.5 * intervals_to_mask(rec.gyro.t_ns, tr.intervals["quasi_static"]).sum()
     # a zero-rate update on these samples is off by the true rate there: the onset lag lets a few samples of
     # slow motion in (1 % above 0.015 rad/s), but their mean per axis must stay far below the bias accuracy
     # wanted (0.02 deg/s = 0.00035 rad/s) and 95 % must be at rest
@@ -169,12 +171,13 @@ def test_thresholds_follow_the_sensor_noise(tyrex_dir, real_dir):
 def test_simulated_quasi_static_overlap(name):
     pytest.importorskip("imu.sim")
     rec = sim(name, 1)
-    truth = rec.truth.intervals["quasi_static"]
+    truth = truth_of(rec).intervals["quasi_static"]
     q = quasi_static(rec)
     assert recall(q, truth) >= 0.9
     assert precision(q, truth) >= 0.9
     # the mean gyro over a detected period is the true bias there (still: rate = 0), to noise + scale level
-    tb = rec.truth.gyro_bias
+    tb = truth_of(rec).gyro_bias
+    assert tb is not None
     for _, row in q.iterrows():
         i0, i1 = np.searchsorted(tb.t_ns, [row[START_NS], row[END_NS]])
         np.testing.assert_allclose([row.gyro_x, row.gyro_y, row.gyro_z], tb.values[i0:i1].mean(axis=0),

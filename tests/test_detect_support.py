@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from imu import Metadata, Recording, Stream
+from imu import Metadata, Recording, Stream, Truth
 from imu.columns import END_NS, START_NS
 from imu.detect.intervals import overlap_ns, total_ns
 
@@ -80,6 +80,12 @@ def sim(name: str, seed: int = 0) -> Recording:
     from imu.sim import simulate_scenario
 
     return simulate_scenario(name, seed=seed)
+
+
+def truth_of(rec: Recording) -> Truth:
+    """The truth of a simulated log (which always has one)."""
+    assert rec.truth is not None
+    return rec.truth
 
 
 def windows(t0_ns: int, spans_s: list[tuple[float, float]]) -> pd.DataFrame:

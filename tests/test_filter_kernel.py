@@ -7,8 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from filter import FilterParams, GyroCalibrationEKF, Sample
-from filter import model
+from filter import FilterParams, GyroCalibrationEKF, Sample, model
 from filter.ekf import INIT_S
 from filter.kernel import run_numba
 from filter.run import Detections, prepare, run_python

@@ -111,7 +111,7 @@ def test_kalman_update_information_form() -> None:
     x = random_state(rng)
     A = rng.normal(size=(NE, NE))
     Pm = A @ A.T / NE + 0.1 * np.eye(NE)
-    y_pred, H = model.h_mag(x, np.array([0.0, 20.0, -40.0]))
+    _, H = model.h_mag(x, np.array([0.0, 20.0, -40.0]))
     R = np.diag([0.5, 0.7, 0.9])
     nu = rng.normal(size=3)
     res = kalman_update(x, Pm, nu, H, R)

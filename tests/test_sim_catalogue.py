@@ -168,3 +168,14 @@ def test_dropouts_and_standing_sway() -> None:
     assert 0.02 < np.sqrt(np.mean(w**2)) < 1.0
     plain = simulate_scenario("handheld-indoor", seed=1, duration_s=60.0)
     assert np.all(plain.truth.rate.slice(a, b).values == 0.0)
+
+
+@pytest.mark.parametrize(("changes", "needle"), [
+    ({"modes": ("skateboard",)}, "skateboard"),
+    ({"environment": "underwater"}, "underwater"),
+    ({"device": "tricorder"}, "tricorder"),
+    ({"dropout_s": 0.0}, "dropout_s"),
+])
+def test_bad_scenarios_name_the_setting(changes: dict, needle: str) -> None:
+    with pytest.raises(ImuError, match=needle):
+        simulate(dataclasses.replace(get_scenario("belt-indoor"), **changes), seed=0, duration_s=5.0)

@@ -30,11 +30,20 @@ def short_ref(short_rec: Recording) -> Reference:
     return smooth(short_rec, FAST)
 
 
-@pytest.mark.parametrize(("field", "value"), [
-    ("keyframe_hz", 0.0), ("keyframe_hz", 100.0), ("gyro_noise_density", -1.0), ("mag_loss", "l1"),
-    ("hard_iron", "maybe"), ("mag_per_keyframe", 0), ("max_iterations", 0), ("gravity_sigma_rad", (0.1,)),
-    ("window_overlap_s", 700.0),
-])
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("keyframe_hz", 0.0),
+        ("keyframe_hz", 100.0),
+        ("gyro_noise_density", -1.0),
+        ("mag_loss", "l1"),
+        ("hard_iron", "maybe"),
+        ("mag_per_keyframe", 0),
+        ("max_iterations", 0),
+        ("gravity_sigma_rad", (0.1,)),
+        ("window_overlap_s", 700.0),
+    ],
+)
 def test_bad_params_name_the_setting(field: str, value: object) -> None:
     with pytest.raises(SmootherError, match=field):
         dataclasses.replace(SmootherParams(), **{field: value})

@@ -21,7 +21,7 @@ def _analytic(factor: gtsam.NonlinearFactor, values: gtsam.Values) -> list[np.nd
     A, _ = factor.linearize(values).jacobian()
     dims = [int(values.zeroVectors().at(k).shape[0]) for k in factor.keys()]
     offs = np.cumsum([0, *dims])
-    return [A[:, offs[i]:offs[i + 1]] for i in range(len(dims))]
+    return [A[:, offs[i] : offs[i + 1]] for i in range(len(dims))]
 
 
 def _check(factor: gtsam.NonlinearFactor, values: gtsam.Values) -> None:
@@ -72,8 +72,11 @@ def test_gravity_factor_jacobians(with_scale: bool) -> None:
         v.insert(S(0), rng.normal(size=3) * 0.02)
         keys.append(S(0))
         G = rng.normal(size=(3, 3)) * 2
-    f = gtsam.CustomFactor(gtsam.noiseModel.Isotropic.Sigma(3, 0.2), keys,
-                           gravity_error_func(rng.normal(size=3) + [0, 0, 9.8], 9.80665, G))
+    f = gtsam.CustomFactor(
+        gtsam.noiseModel.Isotropic.Sigma(3, 0.2),
+        keys,
+        gravity_error_func(rng.normal(size=3) + np.array([0, 0, 9.8]), 9.80665, G),
+    )
     _check(f, v)
 
 
@@ -86,8 +89,7 @@ def test_gravity_factor_zero_at_rest() -> None:
     v = gtsam.Values()
     v.insert(X(0), pose)
     v.insert(B(0), gtsam.imuBias.ConstantBias(ba, np.zeros(3)))
-    f = gtsam.CustomFactor(gtsam.noiseModel.Isotropic.Sigma(3, 0.2), [X(0), B(0)],
-                           gravity_error_func(f_b, 9.80665))
+    f = gtsam.CustomFactor(gtsam.noiseModel.Isotropic.Sigma(3, 0.2), [X(0), B(0)], gravity_error_func(f_b, 9.80665))
     assert np.abs(f.unwhitenedError(v)).max() < 1e-12
 
 
@@ -97,9 +99,11 @@ def test_bias_walk_with_scale_jacobians() -> None:
     v.insert(B(0), gtsam.imuBias.ConstantBias(rng.normal(size=3), rng.normal(size=3) * 0.1))
     v.insert(B(1), gtsam.imuBias.ConstantBias(rng.normal(size=3), rng.normal(size=3) * 0.1))
     v.insert(S(0), rng.normal(size=3) * 0.02)
-    f = gtsam.CustomFactor(gtsam.noiseModel.Diagonal.Sigmas(np.r_[np.full(3, 0.01), np.full(3, 1e-4)]),
-                           [B(0), B(1), S(0)], bias_walk_error_func(rng.normal(size=(3, 3)),
-                                                                     rng.normal(size=(3, 3))))
+    f = gtsam.CustomFactor(
+        gtsam.noiseModel.Diagonal.Sigmas(np.r_[np.full(3, 0.01), np.full(3, 1e-4)]),
+        [B(0), B(1), S(0)],
+        bias_walk_error_func(rng.normal(size=(3, 3)), rng.normal(size=(3, 3))),
+    )
     _check(f, v)
 
 
@@ -113,8 +117,11 @@ def test_bayes_net_covariances_match_marginals() -> None:
         v.insert(X(i), rng.normal(size=3))
         g.add(gtsam.PriorFactorPoint3(X(i), rng.normal(size=3), gtsam.noiseModel.Isotropic.Sigma(3, 1.0 + i)))
         if i:
-            g.add(gtsam.BetweenFactorPoint3(X(i - 1), X(i), rng.normal(size=3),
-                                            gtsam.noiseModel.Diagonal.Sigmas([0.1, 0.2, 0.3])))
+            g.add(
+                gtsam.BetweenFactorPoint3(
+                    X(i - 1), X(i), rng.normal(size=3), gtsam.noiseModel.Diagonal.Sigmas([0.1, 0.2, 0.3])
+                )
+            )
     v.insert(H(0), np.zeros(3))
     for i in range(n):
         g.add(gtsam.BetweenFactorPoint3(X(i), H(0), np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, 2.0)))
@@ -124,5 +131,6 @@ def test_bayes_net_covariances_match_marginals() -> None:
     m = gtsam.Marginals(g, v)
     for key in [X(i) for i in range(n)] + [H(0)]:
         np.testing.assert_allclose(blocks[(int(key), int(key))], m.marginalCovariance(key), atol=1e-10)
-    np.testing.assert_allclose(blocks[(int(X(0)), int(X(1)))], m.jointMarginalCovariance([X(0), X(1)]).at(X(0), X(1)),
-                               atol=1e-10)
+    np.testing.assert_allclose(
+        blocks[(int(X(0)), int(X(1)))], m.jointMarginalCovariance([X(0), X(1)]).at(X(0), X(1)), atol=1e-10
+    )

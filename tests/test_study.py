@@ -18,7 +18,7 @@ ESTIMATORS = ("ekf", "device", "vqf", "offline_vqf", "fusion")
 
 
 @pytest.fixture(scope="module")
-def study_inputs(tmp_path_factory):  # type: ignore[no-untyped-def]
+def study_inputs(tmp_path_factory):
     from imu.io import write_mcap
     from imu.sim import simulate_scenario
 
@@ -33,7 +33,7 @@ def study_inputs(tmp_path_factory):  # type: ignore[no-untyped-def]
     return d
 
 
-def test_manifest_and_folder_specs(study_inputs) -> None:  # type: ignore[no-untyped-def]
+def test_manifest_and_folder_specs(study_inputs) -> None:
     specs = read_manifest(study_inputs / "all.csv")
     assert len(specs) == 7 and specs[0].is_sim and specs[0].sim_args()["duration_s"] == DURATION
     assert specs[-1].source == str(study_inputs / "corrupt.mcap")
@@ -46,7 +46,7 @@ def test_manifest_and_folder_specs(study_inputs) -> None:  # type: ignore[no-unt
         LogSpec("sim:belt-indoor:speed=3").sim_args()
 
 
-def test_study_on_local_cluster_with_error_row_and_resume(study_inputs, tmp_path, capsys, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+def test_study_on_local_cluster_with_error_row_and_resume(study_inputs, tmp_path, capsys, monkeypatch) -> None:
     # the key of a sim log includes the simulator's source; pin it so edits to imu/sim during the test's run
     # (several engineers share the tree) do not invalidate finished work (keys are computed in this process)
     monkeypatch.setattr("compare.study._sim_code_hash", lambda: "pinned-for-test")
@@ -100,10 +100,24 @@ def test_study_on_local_cluster_with_error_row_and_resume(study_inputs, tmp_path
                                   table.sort_values(["key", "estimator", "target", "axis"], ignore_index=True))
 
 
-def test_study_refuses_foreign_folder_and_unknown_estimator(tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_study_refuses_foreign_folder_and_unknown_estimator(tmp_path) -> None:
     (tmp_path / "mine.txt").write_text("user data")
     with pytest.raises(CompareError, match="not a gyroref study"):
         run_study([LogSpec("sim:belt-indoor")], tmp_path, progress=False)
     with pytest.raises(CompareError, match="unknown estimator 'nope'"):
         run_study([LogSpec("sim:belt-indoor")], tmp_path / "new", StudyParams(estimators=("nope",)),
                   progress=False)
+
+
+def test_builtin_studies(real_dir) -> None:
+    from compare import examples
+
+    sim = examples.paper_sim(duration_s=90)
+    assert len({s.label for s in sim}) == 12 and all(s.sim_args()["duration_s"] == 90 for s in sim)
+    assert {(s.mode, s.environment) for s in sim} == {(m, e) for m in examples.MODES for e in examples.ENVIRONMENTS}
+    real = examples.real(real_dir)
+    tyrex = [s for s in real if s.device == "nexus5"]
+    assert len(tyrex) == 10 and all(s.mode for s in tyrex)  # the walks with mocap truth, not calib_* folders
+    assert len({s.label for s in real}) == len(real)
+    with pytest.raises(CompareError, match="--real-dir"):
+        examples.real(real_dir / "nope")

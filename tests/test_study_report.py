@@ -52,13 +52,13 @@ def study_table() -> tuple[pd.DataFrame, pd.DataFrame]:
 
 
 @pytest.fixture(scope="module")
-def report_dir(study_table, tmp_path_factory):  # type: ignore[no-untyped-def]
+def report_dir(study_table, tmp_path_factory):
     d = tmp_path_factory.mktemp("report")
     table, curves = study_table
     return d, write_report(d, table, curves, title="synthetic study")
 
 
-def test_aggregates_pool_rms_over_logs(study_table) -> None:  # type: ignore[no-untyped-def]
+def test_aggregates_pool_rms_over_logs(study_table) -> None:
     table, _ = study_table
     agg = aggregate(table, ["mode"])
     dev = agg[(agg["estimator"] == "device") & (agg["target"] == "truth")]
@@ -76,7 +76,7 @@ def test_aggregates_pool_rms_over_logs(study_table) -> None:  # type: ignore[no-
     assert md.count("\n") == 3 and md.startswith("| estimator")
 
 
-def test_report_is_self_contained_and_lists_failures(report_dir) -> None:  # type: ignore[no-untyped-def]
+def test_report_is_self_contained_and_lists_failures(report_dir) -> None:
     d, paths = report_dir
     names = {p.name for p in paths}
     assert {"report.html", "by_mode.csv", "by_device.csv", "by_environment.csv", "by_estimator.csv"} <= names
@@ -91,7 +91,7 @@ def test_report_is_self_contained_and_lists_failures(report_dir) -> None:  # typ
 
 
 @pytest.mark.skipif(CHROMIUM is None, reason="chromium not installed")
-def test_report_renders_in_headless_chromium(report_dir, tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_report_renders_in_headless_chromium(report_dir, tmp_path) -> None:
     d, _ = report_dir
     n_img = (d / "report.html").read_text().count("<img ")
     assert n_img >= 4

@@ -178,10 +178,17 @@ def integrate_gyro(t_ns: np.ndarray, gyro_rad_s: np.ndarray, bias_rad_s: np.ndar
 
 
 def interp_quat(t_src: np.ndarray, q: np.ndarray, t_query: np.ndarray) -> np.ndarray:
-    """Normalised linear interpolation of unit quaternions (consecutive, same hemisphere) at ``t_query``."""
-    rel = (np.asarray(t_src, np.int64) - int(t_src[0])).astype(np.float64)
-    tq = (np.asarray(t_query, np.int64) - int(t_src[0])).astype(np.float64)
-    qq = np.column_stack([np.interp(tq, rel, q[:, j]) for j in range(4)])
+    """Normalised linear interpolation of unit quaternions (consecutive, same hemisphere) at ``t_query``
+    (held at the ends); ``t_src`` (N,) int64 increasing."""
+    t_src = np.asarray(t_src, np.int64)
+    tq = np.asarray(t_query, np.int64)
+    j = np.clip(np.searchsorted(t_src, tq, side="right"), 1, t_src.size - 1) if t_src.size > 1 else None
+    if j is None:
+        return np.repeat(q[:1], tq.size, axis=0)
+    t0 = t_src[j - 1]
+    span = (t_src[j] - t0).astype(np.float64)
+    a = np.clip((tq - t0).astype(np.float64) / span, 0.0, 1.0)[:, None]
+    qq = q[j - 1] * (1.0 - a) + q[j] * a
     return qq / np.linalg.norm(qq, axis=1, keepdims=True)
 
 

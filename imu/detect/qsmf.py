@@ -9,21 +9,29 @@ Two criteria, both needed (REAL-DATA-NOTES pitfall 4):
 
 ``h`` is the constant hard-iron offset in b (µT); by default it is fitted from the log together with the gyro bias
 (:func:`imu.detect.field.fit_field_model`), so an uncalibrated magnetometer (Nexus 5: ~400 µT on z) works and a
-gyro bias of several deg/s does not break long windows. Tolerances are ``max(floor, k × noise)`` with the noise
-estimated from the log and capped by a ceiling.
+gyro bias of several deg/s does not matter over the windows used. Tolerances are
+``clip(max(k × noise, median_k × median statistic), floor, ceiling)`` (:func:`tolerances`).
 
-Offline (:func:`qsmf`): a sample is in a period when the window of ``window_s`` centred on it passes (the window
-centred on a field transition sees half the old and half the new field and fails, so a period never runs
-across a sharp one; a slow one fails the magnitude or the deviation test); gaps shorter than
-``close_gap_s`` are closed only when the field before and after agrees (``join_tol_uT`` in the pseudo-navigation
-frame and in magnitude); a period whose magnitude drifts beyond ``period_norm_tol_uT`` is split; periods shorter
-than ``min_duration_s`` are dropped. Timestamps are the magnetometer's: apply
-:func:`imu.detect.apply_time_offsets` first to put it on the gyro clock.
+Offline (:func:`qsmf`):
 
-Causal (:func:`qsmf_causal`, :class:`QsmfDetector`): per magnetometer sample, the previous (low-passed) field
-propagated by the gyro over the step is compared with the new reading; a period starts after ``confirm_s`` of
-passing samples and survives failing stretches up to ``max_gap_s`` (those samples return -1) if the field after
-them agrees with the one propagated through them.
+- a sample passes when the window of ``window_s`` centred on it passes both criteria (the window centred on a
+  sharp field transition holds half the old and half the new field and fails);
+- a **step test** catches small or slow transitions that pass the windows: the pseudo-navigation field averaged
+  over ``step_window_s`` after each sample minus the average before it; the half-maximum part of each excursion
+  above ``clip(step_k × median, step_min_uT, step_max_uT)`` is excluded;
+- gaps are closed when the field before and after agrees (``join_tol_uT``): a transient disturbance (a steel
+  door) does not split a period, a real change of field does;
+- a period whose smoothed magnitude drifts beyond ``period_norm_tol_uT`` from its running mean is split;
+- periods shorter than ``min_duration_s`` are dropped.
+
+Timestamps are the magnetometer's: apply :func:`imu.detect.apply_time_offsets` first to put it on the gyro
+clock (on the Nexus 5 running walks this lifts the coverage from ~0.4 to >0.9).
+
+Causal (:func:`qsmf_causal`, :class:`QsmfDetector`): per magnetometer sample, the tracked (low-passed) field
+propagated by the gyro over the step is compared with the new reading (residual and magnitude); a period starts
+after ``confirm_s`` of passing samples and survives failing stretches up to ``max_gap_s`` (those samples return
+-1); a drift test against copies of the tracked field anchored every ``anchor_s`` ends a period on a slow field
+change — which needs bias-corrected rates (see ``QsmfParams.ref_allow_raw_rad_s``).
 """
 
 from __future__ import annotations
@@ -61,7 +69,7 @@ class QsmfParams:
       closed gap's samples are inside the period (they may be disturbed: give them a robust loss) but do not
       move its magnitude reference.
     - ``period_norm_tol_uT`` (3.0): offline split where the smoothed magnitude leaves the period's mean by this.
-    - ``step_window_s`` (1.0), ``step_k`` (2.5), ``step_min_uT`` (2.5), ``step_max_uT`` (8.0): offline step test
+    - ``step_window_s`` (1.0), ``step_k`` (2.5), ``step_min_uT`` (1.5), ``step_max_uT`` (8.0): offline step test
       — the pseudo-navigation field averaged over ``step_window_s`` before and after each sample; where the
       difference exceeds ``clip(step_k × its median over the log, min, max)``, the half-maximum part of that
       excursion is excluded (a slow or small field transition that passes the window tests is cut there).
@@ -70,8 +78,9 @@ class QsmfParams:
       ``causal_norm_tol_uT`` (3.0), ``confirm_s`` (0.5), ``max_gap_s`` (0.5); drift test: the tracked field vs
       copies of it anchored every ``anchor_s`` (2.0) and since propagated by the gyro alone must agree within
       ``ref_tol_uT`` (3.0) + ``ref_allow_rad_s`` (0.01 rad/s, the gyro-bias error allowed) × ‖m‖ × elapsed,
-      else the period ends (a slow transition); ``ref_allow_raw_rad_s`` (0.1 ≈ 6 deg/s) replaces it when the
-      rates are not bias-corrected.
+      else the period ends (a slow transition); ``ref_allow_raw_rad_s`` (0.25 ≈ 14 deg/s: a phone's bias of up
+      to ±8 deg/s per axis) replaces it when the rates are not bias-corrected — without a bias estimate a slow
+      field change cannot be told from gyro drift, so only the step and magnitude tests act then.
     """
 
     window_s: float = 1.0
@@ -90,7 +99,7 @@ class QsmfParams:
     period_norm_tol_uT: float = 3.0
     step_window_s: float = 1.0
     step_k: float = 2.5
-    step_min_uT: float = 2.5
+    step_min_uT: float = 1.5
     step_max_uT: float = 8.0
     min_duration_s: float = 1.0
     alpha: float = 0.2
@@ -101,7 +110,7 @@ class QsmfParams:
     anchor_s: float = 2.0
     ref_tol_uT: float = 3.0
     ref_allow_rad_s: float = 0.01
-    ref_allow_raw_rad_s: float = 0.1
+    ref_allow_raw_rad_s: float = 0.25
 
     def __post_init__(self) -> None:
         if isinstance(self.hard_iron, str):

@@ -8,14 +8,17 @@ A window of ``window_s`` is *still* when
 
 The thresholds follow the sensor: ``gyro_threshold = clip(k_gyro × σ_g, min, max)`` where ``σ_g`` is the gyro
 noise level — given (``gyro_noise_rad_s``), or estimated from the log as a low quantile of the window std over
-non-overlapping windows (offline), or as the running minimum of the window std seen so far (causal). The mean gyro
-is not used (the bias is unknown and may be several deg/s). A slow constant rotation also has a low gyro std; it
-is caught by the accelerometer std (gravity turns in the body frame).
+non-overlapping windows (offline), or as the running minimum of the window std seen so far (causal); the
+ceiling keeps walking out of a log that has no rest at all. The mean gyro is not used (the bias is unknown and
+may be several deg/s). A slow steady rotation (panning) has a low gyro std but its mean is not the bias: it is
+caught by gravity (and, for fast turns, the magnetic field) drifting in b — offline per block of
+``drift_block_s``, causally between the two halves of the window (``max_rotation_rad_s``).
 
-Offline (:func:`quasi_static`): centred windows; a sample is static when a still window covers it, then
-``trim_s`` is removed at both edges, gaps shorter than ``close_gap_s`` are closed and periods shorter than
+Offline (:func:`quasi_static`): a sample is static when a still window covers it, then ``trim_s`` is removed at
+both edges, gaps shorter than ``close_gap_s`` are closed, drifting blocks dropped and periods shorter than
 ``min_duration_s`` dropped. Causal (:func:`quasi_static_causal`, :class:`QuasiStaticDetector`): trailing windows
-of the last ``n`` samples; both run the same kernel so they agree exactly.
+of the last ``n`` samples plus an immediate motion-onset test (``k_inst``); both causal forms run the same
+numba kernel, so they agree exactly. Saturated samples (``Stream.saturated``) are never static.
 """
 
 from __future__ import annotations

@@ -94,9 +94,9 @@ def _usable_bias(fit: FieldFit) -> np.ndarray:
     return b if np.abs(b).max() < MAX_FIT_BIAS_RAD_S else np.zeros(3)
 
 
-def estimate_time_offsets(rec: Recording, max_offset_s: float = 0.1, step_s: float = 0.005,
+def estimate_time_offsets(rec: Recording, max_offset_s: float = 0.1, step_s: float = 0.01,
                           lag_s: float = 0.04, min_contrast: float = 0.015,
-                          max_samples: int = 20_000) -> TimeOffsets:
+                          max_samples: int = 10_000) -> TimeOffsets:
     """Estimate the magnetometer time offset vs the gyro over ±``max_offset_s``; ``accel_ns`` = 0.
 
     ``step_s``: coarse grid step (the fine grid is 8× finer); ``lag_s``: horizon of the field-change cost;

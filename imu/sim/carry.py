@@ -44,7 +44,8 @@ class CarryMode:
     - ``swing_mean_deg``: mean pendulum angle; ``base_deg``: (yaw, pitch, roll) of the device in the carrier frame.
     - ``osc``: per angle slot (see :data:`ANGLE_SLOTS`) a tuple of :class:`Harmonic`.
     - ``wander_deg``: slow (0.05-0.3 Hz) random wander amplitude of each ``dev_*`` angle while walking.
-    - ``com_scale``: scale of the centre-of-mass bounce/sway/surge felt by the device (1 = the walker's).
+    - ``com_scale``: scale of the centre-of-mass bounce/sway/surge felt by the device (1 = the walker's);
+      ``surge_scale``: a further factor on the forward surge alone.
     - ``shake``: small vertical translations of the device (:class:`Harmonic` with ``amp_deg`` read as mm),
       e.g. typing taps.
     """
@@ -58,6 +59,7 @@ class CarryMode:
     osc: Mapping[str, tuple[Harmonic, ...]] = field(default_factory=dict)
     wander_deg: float = 0.0
     com_scale: float = 1.0
+    surge_scale: float = 1.0
     shake: tuple[Harmonic, ...] = ()
 
     def __post_init__(self) -> None:
@@ -73,7 +75,7 @@ CARRY_MODES: Mapping[str, CarryMode] = MappingProxyType({
         pivot_m=(0.15, 0.30, 0.25), lever_m=0.0, swing_mean_deg=0.0, base_deg=(0.0, 10.0, 2.0),
         osc={"torso_yaw": (H(4.0, 0.5),), "swing": (H(0.8, 1.0),), "tilt": (H(1.5, 0.5),),
              "dev_x": (H(0.6, 1.0), H(0.5, 2.5)), "dev_y": (H(0.3, 1.0),)},
-        wander_deg=2.0, com_scale=0.25, shake=(H(1.6, 2.5),)),
+        wander_deg=2.0, com_scale=0.25, surge_scale=2.5, shake=(H(1.6, 2.5),)),
     "phoning": CarryMode(
         "phoning", "at the ear (screen facing the head, top up and back)",
         pivot_m=(0.10, 0.05, 0.60), lever_m=0.0, swing_mean_deg=0.0, base_deg=(17.5, 39.0, -116.5),
@@ -82,10 +84,10 @@ CARRY_MODES: Mapping[str, CarryMode] = MappingProxyType({
         wander_deg=3.0, com_scale=1.0),
     "dangling": CarryMode(
         "dangling", "in the hand of a swinging arm (arm pendulum at half the step frequency)",
-        pivot_m=(0.20, 0.0, 0.45), lever_m=0.35, swing_mean_deg=-3.0, base_deg=(-30.0, -6.0, 91.0),
+        pivot_m=(0.20, 0.0, 0.45), lever_m=0.5, swing_mean_deg=25.0, base_deg=(-30.0, -31.0, 91.0),
         osc={"torso_yaw": (H(5.0, 0.5),), "swing": (H(24.0, 0.5), H(3.0, 1.0)), "tilt": (H(6.0, 0.5),),
              "dev_y": (H(8.0, 0.5),), "dev_x": (H(10.0, 0.5),)},
-        wander_deg=2.0, com_scale=0.8),
+        wander_deg=2.0, com_scale=0.6),
     "pocket": CarryMode(
         "pocket", "front trouser pocket (top up, tilted, screen to the thigh; thigh swing)",
         pivot_m=(0.12, 0.05, -0.05), lever_m=0.45, swing_mean_deg=8.0, base_deg=(141.0, 60.0, -85.0),

@@ -3,7 +3,8 @@
 Names: ``"{mode}-{env}"`` for the paper's protocol (mode in handheld, phoning, dangling, pocket, belt, backpack;
 env in outdoor, indoor: 150 s walking in one mode ending with a 10 s still period, extra gyro biases +3, −3,
 +3 deg/s), ``mixed-indoor`` / ``mixed-outdoor`` (mode changes at stops), ``tyrex-{mode}`` (Nexus 5 walks like
-the tyrex recordings: small room, no still period, ±2 g clipping, mag 28 ms late).
+the tyrex recordings: a turn every 1–4 s as around a room (the path is not bounded), no still period,
+±2 g clipping, mag 28 ms late).
 
 Modifiers can be appended with ``+``: ``+nostill`` (no still period), ``+clip`` (accelerometer clips at
 ±19.553 m/s², ±2 g like the Nexus 5),
@@ -19,7 +20,7 @@ from collections.abc import Mapping
 from types import MappingProxyType
 
 from imu.errors import ImuError
-from imu.sim.carry import CARRY_MODES, MODES
+from imu.sim.carry import MODES
 from imu.sim.scenario import ENVIRONMENTS, Scenario
 
 _ENV_TURNS = {"outdoor": {"turn_deg": (20.0, 100.0), "turn_every_s": (10.0, 40.0)},
@@ -29,8 +30,8 @@ _ENV_TURNS = {"outdoor": {"turn_deg": (20.0, 100.0), "turn_every_s": (10.0, 40.0
 def _protocol(mode: str, env: str) -> Scenario:
     return Scenario(
         name=f"{mode}-{env}",
-        description=f"paper protocol: 150 s {mode} walk {env}s ({CARRY_MODES[mode].description}), 10 s still "
-                    "at the end, extra bias +3/-3/+3 deg/s",
+        description=f"paper protocol: 150 s {mode} walk {env}s, 10 s still at the end, extra bias "
+                    "+3/-3/+3 deg/s",
         modes=(mode,), environment=env, **_ENV_TURNS[env])  # type: ignore[arg-type]
 
 
@@ -48,7 +49,7 @@ def _build() -> dict[str, Scenario]:
             modes=mixed, environment=env, duration_s=300.0, still_start_s=5.0, **_ENV_TURNS[env])  # type: ignore[arg-type]
     for mode in ("handheld", "phoning", "pocket", "dangling"):
         out[f"tyrex-{mode}"] = Scenario(
-            name=f"tyrex-{mode}", description=f"like a tyrex Nexus 5 walk: 120 s {mode} in a small room, no still "
+            name=f"tyrex-{mode}", description=f"like a tyrex Nexus 5 walk: 120 s {mode}, a turn every 1-4 s, no still "
                                               "period, ±2 g clipping, mag 28 ms late, no extra bias",
             modes=(mode,), environment="indoor", duration_s=120.0, device="nexus5", no_still=True,
             extra_gyro_bias_deg_s=(0.0, 0.0, 0.0), turn_deg=(60.0, 180.0), turn_every_s=(1.0, 4.0),
@@ -83,6 +84,11 @@ def get_scenario(name: str) -> Scenario:
             raise ImuError(f"scenario '{name}': unknown modifier '+{m}'; known: {', '.join(_MODIFIERS)}")
         s = dataclasses.replace(s, **_MODIFIERS[m])  # type: ignore[arg-type]
     return dataclasses.replace(s, name=name)
+
+
+#: One-line help on the modifiers (the CLI prints it under the list).
+MODIFIERS_HELP = ("modifiers (append to any name, e.g. pocket-indoor+nexus5+nostill): +nostill, +clip (±2 g), "
+                  "+lag (mag 28 ms late), +hardiron (±5 µT), +nexus5, +ideal (error-free), +nobias, +sway, +gaps")
 
 
 def list_scenarios() -> dict[str, str]:

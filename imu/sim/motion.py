@@ -24,7 +24,7 @@ RAMP_S = 1.5
 class SlotDraw:
     """One carry-mode slot with its random draw: ``mode`` name; ``harmonics`` per angle slot:
     (amp_rad (H,), mult (H,), phase (H,)); ``wander`` per dev angle: (amp_rad (2,), freq_hz (2,), phase (2,));
-    ``base_rad`` (3,) yaw/pitch/roll; ``swing_mean_rad``; ``pivot_m`` (3,); ``lever_m``; ``com_scale``;
+    ``base_rad`` (3,) yaw/pitch/roll; ``swing_mean_rad``; ``pivot_m`` (3,); ``lever_m``; ``com_scale``; ``surge_scale``;
     ``shake`` (amp_m (S,), mult (S,), phase (S,)) vertical shakes."""
 
     mode: str
@@ -35,6 +35,7 @@ class SlotDraw:
     pivot_m: np.ndarray
     lever_m: float
     com_scale: float
+    surge_scale: float
     shake: tuple[np.ndarray, np.ndarray, np.ndarray]
 
 
@@ -168,7 +169,7 @@ def draw_slot(mode: str, rng: np.random.Generator) -> SlotDraw:
     shake = (np.array([h.amp_deg * 1e-3 for h in cm.shake]) * rng.uniform(0.8, 1.2, len(cm.shake)),
              np.array([h.mult for h in cm.shake]), rng.uniform(0, 2 * math.pi, len(cm.shake)))
     return SlotDraw(mode, harmonics, wander, base, math.radians(cm.swing_mean_deg), np.array(cm.pivot_m),
-                    cm.lever_m, cm.com_scale, shake)
+                    cm.lever_m, cm.com_scale, cm.surge_scale, shake)
 
 
 def _stop_times(a: float, b: float, n: int) -> np.ndarray:

@@ -215,8 +215,10 @@ def _intervals(plan: Plan, scenario: Scenario, field: MagneticField, tg_ns: np.n
                s_m: np.ndarray) -> dict[str, pd.DataFrame]:
     t_end = int(tg_ns[-1]) + 1
     qs = plan.quasi_static()
-    quasi = pd.DataFrame({START_NS: np.array([_ns(a) for a, _ in qs], np.int64),
+    t_start = int(tg_ns[0])
+    quasi = pd.DataFrame({START_NS: np.array([max(_ns(a), t_start) for a, _ in qs], np.int64),
                           END_NS: np.array([min(_ns(b), t_end) for _, b in qs], np.int64)})
+    quasi = quasi[quasi[END_NS] > quasi[START_NS]].reset_index(drop=True)
     stable = field.stable(s_m)
     standing = plan.envelope(_secs(tg_ns)).v == 0.0  # the field is constant in n while standing anywhere
     qsmf = _runs(stable | standing, tg_ns)

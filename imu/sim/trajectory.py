@@ -164,7 +164,8 @@ class Trajectory:
 
         bounce = bounce * com_scale + blend(shake)
         offset = VecJet.stack(blend(lambda s: Jet.const(s.pivot_m[0], n)) + env * com_scale * sway,
-                              blend(lambda s: Jet.const(s.pivot_m[1], n)) + env * com_scale * surge,
+                              blend(lambda s: Jet.const(s.pivot_m[1], n))
+                              + env * blend(lambda s: Jet.const(s.com_scale * s.surge_scale, n)) * surge,
                               blend(lambda s: Jet.const(s.pivot_m[2], n)) + env * bounce)
 
         R_psi = RotJet.elementary("z", psi)
