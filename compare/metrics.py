@@ -12,6 +12,8 @@ target's time span — the target is linearly interpolated, never extrapolated):
 - **after convergence** (``mean_err_after_rad_s``, ``rms_err_after_rad_s``, ``max_abs_err_after_rad_s``): over
   the epochs from the convergence time on (as the paper's error statistics); ``nan`` when not converged.
 - ``rms_err_all_rad_s`` / ``max_abs_err_all_rad_s``: over every scored epoch; ``final_err_rad_s``: the last one.
+- ``rms_err_late_rad_s``: over the second half of the scored span (a convergence-free figure for logs where
+  the threshold is never met, e.g. real walks judged against a mocap bias good to ±0.2 deg/s).
 - ``share_in_2sigma``: share of epochs with ``|e| <= 2 sqrt(sigma_est² + sigma_target²)`` — the estimate's own
   2-sigma band, widened by the target's uncertainty (zero for truth); ``nan`` when the estimate has no sigma.
 - **judgeable**: the target is precise enough to judge at the threshold: its median sigma over the scored
@@ -35,7 +37,8 @@ DEG = math.pi / 180.0
 #: Columns of a score table (one row per axis). ``_rad_s`` columns are rad/s; times in seconds.
 SCORE_COLUMNS = (
     "axis", "n_epochs", "converged", "conv_time_s", "mean_err_after_rad_s", "rms_err_after_rad_s",
-    "max_abs_err_after_rad_s", "rms_err_all_rad_s", "max_abs_err_all_rad_s", "final_err_rad_s",
+    "max_abs_err_after_rad_s", "rms_err_all_rad_s", "max_abs_err_all_rad_s", "rms_err_late_rad_s",
+    "final_err_rad_s",
     "share_in_2sigma", "target_sigma_median_rad_s", "judgeable",
 )
 
@@ -137,6 +140,7 @@ def axis_metrics(t_s: np.ndarray, err: np.ndarray, band: np.ndarray | None, targ
     comparison or None, ``target_sigma`` (N,) or None. Keys are :data:`SCORE_COLUMNS` without ``axis``."""
     a = np.abs(err)
     k = convergence_index(a, params.threshold_rad_s)
+    late = min(int(np.searchsorted(t_s, 0.5 * (t_s[0] + t_s[-1]))), err.size - 1)
     nan = float("nan")
     if target_sigma is not None:
         tsig = float(np.median(target_sigma))
@@ -151,6 +155,7 @@ def axis_metrics(t_s: np.ndarray, err: np.ndarray, band: np.ndarray | None, targ
         "max_abs_err_after_rad_s": float(np.max(a[k:])) if k is not None else nan,
         "rms_err_all_rad_s": float(np.sqrt(np.mean(err**2))),
         "max_abs_err_all_rad_s": float(np.max(a)),
+        "rms_err_late_rad_s": float(np.sqrt(np.mean(err[late:] ** 2))),
         "final_err_rad_s": float(err[-1]),
         "share_in_2sigma": float(np.mean(a <= 2.0 * band)) if band is not None else nan,
         "target_sigma_median_rad_s": tsig,

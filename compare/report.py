@@ -35,7 +35,7 @@ if TYPE_CHECKING:
 
 SCORED = ("ok", "not_judgeable")
 AGG_COLUMNS = ("n_logs", "converged_share", "conv_time_median_s", "rms_after_deg_s", "rms_all_deg_s",
-               "max_abs_deg_s", "share_in_2sigma")
+               "rms_late_deg_s", "max_abs_deg_s", "share_in_2sigma")
 GROUPINGS = {"device": ["device"], "mode": ["environment", "mode"], "environment": ["environment"],
              "estimator": []}
 
@@ -49,6 +49,7 @@ def _pool(g: pd.DataFrame) -> pd.Series:
     conv = g["converged"].fillna(False).astype(bool)
     after = g.loc[conv, "rms_err_after_rad_s"].to_numpy(float)
     allr = g["rms_err_all_rad_s"].to_numpy(float)
+    late = g["rms_err_late_rad_s"].to_numpy(float)
     s2 = g["share_in_2sigma"].to_numpy(float)
     return pd.Series({
         "n_logs": int(g["key"].nunique()),
@@ -56,6 +57,7 @@ def _pool(g: pd.DataFrame) -> pd.Series:
         "conv_time_median_s": float(np.median(g.loc[conv, "conv_time_s"])) if conv.any() else math.nan,
         "rms_after_deg_s": float(np.sqrt(np.mean(after**2))) / DEG if after.size else math.nan,
         "rms_all_deg_s": float(np.sqrt(np.mean(allr**2))) / DEG if allr.size else math.nan,
+        "rms_late_deg_s": float(np.sqrt(np.mean(late**2))) / DEG if late.size else math.nan,
         "max_abs_deg_s": float(np.nanmax(g["max_abs_err_all_rad_s"])) / DEG if len(g) else math.nan,
         "share_in_2sigma": float(np.nanmean(s2)) if np.isfinite(s2).any() else math.nan,
     })

@@ -44,6 +44,8 @@ def test_exponential_convergence_matches_analytic() -> None:
         ms = amp**2 * tau / 2 * (math.exp(-2 * tc / tau) - math.exp(-2 * T / tau)) / (T - tc)
         assert row["rms_err_after_rad_s"] == pytest.approx(math.sqrt(ms), rel=0.01)
         assert row["max_abs_err_after_rad_s"] == pytest.approx(thr, rel=0.01)
+        late = amp**2 * tau / 2 * (math.exp(-2 * (T / 2) / tau) - math.exp(-2 * T / tau)) / (T / 2)
+        assert row["rms_err_late_rad_s"] == pytest.approx(math.sqrt(late), rel=0.01)
         assert row["max_abs_err_all_rad_s"] == pytest.approx(amp, rel=1e-9)
         assert row["target_sigma_median_rad_s"] == 0.0 and row["judgeable"]
         assert np.isnan(row["share_in_2sigma"])  # no sigma in the estimate

@@ -1,0 +1,53 @@
+"""Accuracy of the reference smoother against simulated truth and real mocap-derived references.
+
+Tolerances are what the smoother achieves with margin (full tables in bench/RESULTS.md, "Smoother"):
+- simulated paper-protocol walks (handheld/belt outdoors, 160 s): per-axis RMS error <= 0.03 deg/s;
+- real Nexus 5 walks (tyrex; mocap-derived bias good to about ±0.2 deg/s): mean bias within 0.3 deg/s per axis.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from smoother import SmootherParams, smooth
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.mark.parametrize("scenario", ["handheld-outdoor", "belt-indoor"])
+def test_simulated_walk_bias_rms(scenario: str) -> None:
+    from imu.sim import simulate_scenario
+
+    rec = simulate_scenario(scenario, seed=0)
+    ref = smooth(rec, SmootherParams())
+    assert ref.status == "ok", ref.message
+    assert rec.truth is not None and rec.truth.gyro_bias is not None
+    err = ref.bias - rec.truth.gyro_bias.interp(ref.t_ns)
+    rms_deg = np.degrees(np.sqrt(np.mean(err**2, axis=0)))
+    assert rms_deg.max() <= 0.03, f"{scenario}: RMS error {rms_deg} deg/s"
+    # sigma is of the right order: normalised errors are not wildly off (see RESULTS.md for coverage)
+    z = np.abs(err) / ref.sigma
+    assert np.sqrt(np.mean(z**2)) < 4.0
+    # the extra +3, -3, +3 deg/s of the protocol are found (the sensor's own bias is within ±2 deg/s)
+    mean_deg = np.degrees(ref.bias.mean(axis=0))
+    assert mean_deg[0] > 0.5 and mean_deg[1] < -0.5 and mean_deg[2] > 0.5
+
+
+@pytest.mark.parametrize("seq", ["Thibaud_Nexus5_NoDist_AR", "Thibaud_Nexus5_NoDist_Phoning"])
+def test_tyrex_walk_matches_mocap_bias(tyrex_dir: Path, seq: str) -> None:
+    from imu.io import read_tyrex
+    from imu.io.tyrex import mocap_bias
+
+    d = tyrex_dir / "android" / seq
+    rec = read_tyrex(d)
+    b_ref, _half = mocap_bias(d)
+    ref = smooth(rec, SmootherParams())
+    assert ref.status == "ok", ref.message
+    err_deg = np.degrees(ref.bias.mean(axis=0) - b_ref)
+    assert np.abs(err_deg).max() <= 0.3, f"{seq}: bias error {err_deg} deg/s vs mocap"
+    # the magnetometer lag of the Nexus 5 (~28 ms) was found and applied
+    lag_ms = -ref.diagnostics["time_offsets_applied_ns"]["mag_ns"] * 1e-6
+    assert 15 < lag_ms < 45
