@@ -21,7 +21,7 @@ from pathlib import Path
 import pandas as pd
 
 from compare import examples
-from compare.report import aggregate, headline, markdown_table, write_report
+from compare.report import compact_headline, markdown_table, write_report
 from compare.study import LogSpec, StudyParams, run_study
 
 
@@ -37,29 +37,17 @@ def machine() -> str:
             f"load avg {load[0]:.1f}/{load[1]:.1f}/{load[2]:.1f} (machine shared by six engineers)")
 
 
-def headline_md(table: pd.DataFrame) -> str:
-    """Headline table: estimator × mode × environment, RMS error after convergence x/y/z (deg/s) against the
-    reference and against truth (where there is truth), logs converged, median convergence time."""
-    h = headline(table)
-    if h.empty:
-        return "(no scored rows)"
-    keep = [c for c in h.columns if not c.endswith("conv share")]
-    return markdown_table(h[keep])
-
-
-def overall_md(table: pd.DataFrame) -> str:
-    """Per estimator and environment: pooled RMS after convergence (deg/s) x/y/z vs reference/truth, share of
-    log-axes converged, median convergence time."""
-    agg = aggregate(table, ["environment"])
-    rows = []
-    for (env, est, tgt), g in agg.groupby(["environment", "estimator", "target"]):
-        g = g.set_index("axis")
-        rows.append({"environment": env, "estimator": est, "target": tgt,
-                     **{f"RMS {a} (deg/s)": g.loc[a, "rms_after_deg_s"] for a in "xyz" if a in g.index},
-                     "converged": f"{g['converged_share'].mean():.0%}",
-                     "conv median (s)": g["conv_time_median_s"].median(),
-                     "RMS all epochs z (deg/s)": g.loc["z", "rms_all_deg_s"] if "z" in g.index else float("nan")})
-    return markdown_table(pd.DataFrame(rows))
+def tables_md(table: pd.DataFrame, late: bool) -> str:
+    """Per estimator × environment, then × carry mode × environment (compact x/y/z cells, deg/s)."""
+    parts = ["RMS after convergence, x/y/z deg/s; `(v)` never converged: RMS over all epochs; `v*` only some "
+             "logs converged. conv = median convergence time (s, slowest axis).\n",
+             markdown_table(compact_headline(table, ("environment",))), "",
+             markdown_table(compact_headline(table, ("environment", "mode")))]
+    if late:
+        parts += ["", "RMS over the second half of each log, x/y/z deg/s (no convergence needed):\n",
+                  markdown_table(compact_headline(table, ("environment",), metric="late")), "",
+                  markdown_table(compact_headline(table, ("environment", "mode"), metric="late"))]
+    return "\n".join(parts)
 
 
 def errors_md(table: pd.DataFrame) -> str:
@@ -70,7 +58,7 @@ def errors_md(table: pd.DataFrame) -> str:
     return markdown_table(bad)
 
 
-def run_headline(specs: list[LogSpec], work: Path, name: str, workers: int) -> None:
+def run_headline(specs: list[LogSpec], work: Path, name: str, workers: int, late: bool = False) -> None:
     out = work / name
     t = time.perf_counter()
     res = run_study(specs, out, StudyParams(), workers=workers)
@@ -78,8 +66,7 @@ def run_headline(specs: list[LogSpec], work: Path, name: str, workers: int) -> N
     write_report(out, res.table, res.curves, title=f"gyroref bench: {name}")
     print(f"### {name}: {res.n_logs} logs, {workers} workers, {wall:.0f} s wall ({res.n_skipped} resumed)\n")
     print(f"machine: {machine()}\n")
-    print(overall_md(res.table), "\n")
-    print(headline_md(res.table), "\n")
+    print(tables_md(res.table, late=late), "\n")
     print("failures:\n")
     print(errors_md(res.table), "\n")
 
@@ -118,7 +105,7 @@ def main() -> None:
     if a.what == "headline-sim":
         run_headline(examples.paper_sim(duration_s=a.duration), a.work, "paper-sim", a.workers)
     elif a.what == "headline-real":
-        run_headline(examples.real(), a.work, "real", a.workers)
+        run_headline(examples.real(), a.work, "real", a.workers, late=True)
     else:
         run_scaling(a.logs, a.duration or 60.0, a.work)
 

@@ -107,6 +107,7 @@ class Comparison:
                 row[f"conv_time_{ax}_s"] = get("conv_time_s")
                 row[f"rms_after_{ax}_deg_s"] = get("rms_err_after_rad_s") / DEG
                 row[f"rms_all_{ax}_deg_s"] = get("rms_err_all_rad_s") / DEG
+                row[f"rms_late_{ax}_deg_s"] = get("rms_err_late_rad_s") / DEG
                 row[f"max_abs_{ax}_deg_s"] = get("max_abs_err_all_rad_s") / DEG
                 row[f"share_in_2sigma_{ax}"] = get("share_in_2sigma")
             out.append(row)
@@ -115,7 +116,7 @@ class Comparison:
     def format_table(self) -> str:
         """The metrics as a fixed-width text table (deg/s and s), plus failed estimators and notes."""
         head = (f"{'estimator':<12} {'target':<9} {'conv x/y/z (s)':>20} {'RMS after x/y/z (deg/s)':>24} "
-                f"{'RMS all x/y/z (deg/s)':>22} {'in 2σ':>6}  status")
+                f"{'RMS all x/y/z (deg/s)':>22} {'2nd half x/y/z':>18} {'in 2σ':>6}  status")
         lines = [f"log: {self.log}", head, "-" * len(head)]
 
         def f3(v: list[float], fmt: str) -> str:
@@ -125,10 +126,11 @@ class Comparison:
             conv = f3([r[f"conv_time_{a}_s"] for a in AXES], ".0f")
             rms = f3([r[f"rms_after_{a}_deg_s"] for a in AXES], ".3f")
             rall = f3([r[f"rms_all_{a}_deg_s"] for a in AXES], ".3f")
+            rlate = f3([r[f"rms_late_{a}_deg_s"] for a in AXES], ".3f")
             sh = [r[f"share_in_2sigma_{a}"] for a in AXES]
             share = "-" if not all(math.isfinite(x) for x in sh) else f"{100 * float(np.mean(sh)):.0f}%"
-            lines.append(f"{r['estimator']:<12} {r['target']:<9} {conv:>20} {rms:>24} {rall:>22} {share:>6}  "
-                         f"{r['status']}")
+            lines.append(f"{r['estimator']:<12} {r['target']:<9} {conv:>20} {rms:>24} {rall:>22} {rlate:>18} "
+                         f"{share:>6}  {r['status']}")
         for e in self.estimates:
             if e.status != "ok":
                 lines.append(f"{e.name:<12} {'':<9} {e.status}: {e.message}")
@@ -216,6 +218,18 @@ def _plain(x: Any) -> Any:
     return str(x)
 
 
+def describe_error(err: BaseException) -> str:
+    """One line: the exception type and message, and where it was raised (file:line in function)."""
+    import traceback
+
+    where = ""
+    tb = traceback.extract_tb(err.__traceback__)
+    if tb:
+        f = tb[-1]
+        where = f" (at {Path(f.filename).name}:{f.lineno} in {f.name})"
+    return " ".join(f"{type(err).__name__}: {err}{where}".split())
+
+
 def distrust(s: Score, reference: RefTrack) -> Score:
     """A score against a reference whose solve did not converge: not judgeable, whatever its sigma says."""
     if s.status == "no_overlap":
@@ -234,7 +248,7 @@ def run_estimator(est: Estimator, rec: Recording) -> EstimateResult:
     except EstimatorNotApplicable as err:
         return EstimateResult(est.name, "not_applicable", str(err))
     except Exception as err:  # any estimator's failure must not stop the others
-        return EstimateResult(est.name, "failed", f"{type(err).__name__}: {err}", None, time.perf_counter() - t)
+        return EstimateResult(est.name, "failed", describe_error(err), None, time.perf_counter() - t)
     return EstimateResult(est.name, "ok", "", df, time.perf_counter() - t)
 
 

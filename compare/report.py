@@ -201,29 +201,34 @@ def headline(table: pd.DataFrame) -> pd.DataFrame:
     return out.reset_index().sort_values(["estimator", "environment", "mode"], ignore_index=True)
 
 
-def _xyz(g: pd.DataFrame) -> str:
-    """'x/y/z' of RMS after convergence; '(v)' = not converged: RMS over all epochs instead."""
+def _xyz(g: pd.DataFrame, metric: str) -> str:
+    """'x/y/z' of pooled RMS (deg/s). metric 'after': after convergence, '(v)' = never converged (RMS over all
+    epochs instead), 'v*' = only some logs converged; metric 'late': over the second half of each log."""
     out = []
     for a in AXES:
         r = g[g["axis"] == a]
         if r.empty:
             out.append("-")
+        elif metric == "late":
+            out.append(f"{float(r['rms_late_deg_s'].iloc[0]):.3f}")
         elif float(r["converged_share"].iloc[0]) == 1.0:
             out.append(f"{float(r['rms_after_deg_s'].iloc[0]):.3f}")
         elif float(r["converged_share"].iloc[0]) == 0.0:
             out.append(f"({float(r['rms_all_deg_s'].iloc[0]):.2f})")
-        else:  # some logs converged: pooled after-convergence RMS of those, marked
+        else:
             out.append(f"{float(r['rms_after_deg_s'].iloc[0]):.3f}*")
     return "/".join(out)
 
 
-def compact_headline(table: pd.DataFrame, by: Sequence[str] = ("environment", "mode")) -> pd.DataFrame:
-    """One row per estimator × ``by``: RMS error after convergence x/y/z (deg/s) against the reference and
-    against truth in one cell each ('(v)': never converged, RMS over all epochs; 'v*': only some logs
-    converged), the median convergence time (s, slowest axis) and the share of log-axes converged."""
+def compact_headline(table: pd.DataFrame, by: Sequence[str] = ("environment", "mode"),
+                     metric: str = "after") -> pd.DataFrame:
+    """One row per ``by`` × estimator: pooled RMS error x/y/z (deg/s) against the reference and against truth
+    in one cell each (see :func:`_xyz` for ``metric``), the median convergence time (s, slowest axis) and the
+    share of log-axes converged."""
     agg = aggregate(table, list(by))
     if agg.empty:
         return pd.DataFrame()
+    label = "RMS after conv." if metric == "after" else "RMS 2nd half"
     rows = []
     for key, g in agg.groupby([*by, "estimator"], sort=True):
         key = key if isinstance(key, tuple) else (key,)
@@ -231,7 +236,7 @@ def compact_headline(table: pd.DataFrame, by: Sequence[str] = ("environment", "m
         row["logs"] = int(g["n_logs"].max())
         for tgt in ("reference", "truth"):
             gt = g[g["target"] == tgt]
-            row[f"vs {tgt} x/y/z (deg/s)"] = _xyz(gt) if len(gt) else ""
+            row[f"{label} vs {tgt} x/y/z"] = _xyz(gt, metric) if len(gt) else ""
             conv = gt["conv_time_median_s"].to_numpy(float)
             row[f"conv {tgt} (s)"] = float(np.nanmax(conv)) if np.isfinite(conv).any() else math.nan
             row[f"converged {tgt}"] = f"{gt['converged_share'].mean():.0%}" if len(gt) else ""
@@ -321,6 +326,8 @@ def render_html(title: str, table: pd.DataFrame, head: pd.DataFrame, aggs: dict[
              "<h2>Headline: estimator × carry mode × environment</h2>",
              "<p>RMS after convergence x/y/z (deg/s); (v): never converged, RMS over all epochs; "
              "v*: only some logs converged.</p>", _html_table(compact_headline(table)),
+             "<h2>RMS over the second half of each log (deg/s)</h2>",
+             _html_table(compact_headline(table, metric="late")),
              "<h2>Headline (all columns)</h2>", _html_table(head)]
     for name, agg in aggs.items():
         parts += [f"<h2>By {html.escape(name)} (RMS after convergence, deg/s)</h2>",

@@ -28,7 +28,7 @@ from typing import Any
 
 import pandas as pd
 
-from compare.comparison import TABLE_COLUMNS, CompareParams, compare_log
+from compare.comparison import TABLE_COLUMNS, CompareParams, compare_log, describe_error
 from compare.errors import CompareError
 from compare.estimators import DEFAULT_ESTIMATORS, get_estimator
 from imu.atomic import atomic_write
@@ -210,7 +210,7 @@ def run_job(spec: LogSpec, params: StudyParams, key: str) -> JobResult:
         ests = [get_estimator(n) for n in params.estimators]
         cmp = compare_log(rec, ests, params.compare, log=spec.label)
     except Exception as err:  # a bad log must not stop the study
-        msg = " ".join(f"{type(err).__name__}: {err}".split())
+        msg = describe_error(err)
         return JobResult(key, "error", msg, error_rows(key, spec, msg, time.perf_counter() - t),
                          pd.DataFrame(columns=list(CURVE_COLUMNS)), time.perf_counter() - t)
     labels = {"key": key, "log": spec.label, "source": spec.source,
@@ -352,14 +352,20 @@ def run_study(specs: Sequence[LogSpec], outdir: str | Path, params: StudyParams 
     pre = {r.key for r in pre_errors}
     done = done_keys(out, include_errors=not retry_errors)
     todo = [s for s in specs if keys[s.label] not in done and keys[s.label] not in pre]
-    n_err = len(pre_errors)
     if todo:
-        n_err += _run_on_dask(todo, keys, params, out, scheduler, workers, progress, client)
+        _run_on_dask(todo, keys, params, out, scheduler, workers, progress, client)
     table, curves = collect(out, keys.values())
     paths = _write_combined(out, table, curves)
-    n_err_total = int((table.groupby("key")["status"].agg(lambda s: (s == "error").all())).sum()) if len(table) else 0
+    n_err_total = failed_logs(table)
     return StudyResult(out, table, curves, len(specs), len(todo), len(specs) - len(todo) - len(pre_errors),
                        n_err_total, time.perf_counter() - t_start, paths)
+
+
+def failed_logs(table: pd.DataFrame) -> int:
+    """Number of logs whose only row is an error row."""
+    if table.empty:
+        return 0
+    return int(table.groupby("key")["status"].agg(lambda s: bool((s == "error").all())).sum())
 
 
 def _run_on_dask(todo: Sequence[LogSpec], keys: dict[str, str], params: StudyParams, out: Path,

@@ -113,11 +113,11 @@ class FilterParams:
     use_accel: bool = True
     accel_update_hz: float = 2.0
     accel_t1: float = 0.3
-    accel_t2: float = 3.0
+    accel_t2: float = 1.0
     accel_sigma_static: float = 0.5
     accel_sigma_low: float = 2.0
     accel_k: float = 1.0
-    accel_max_rate: float = math.inf
+    accel_max_rate: float = 2.0
 
     use_mag: bool = True
     mag_update_hz: float = 10.0

@@ -75,10 +75,25 @@ def describe(path: str | Path, **options: Any) -> dict[str, Any]:
         "device_bias_mean_deg_s": (np.round(np.rad2deg(rec.device_bias.values.mean(axis=0)), 3).tolist()
                                    if rec.device_bias is not None else None),
         "extra": {k: v for k, v in rec.meta.extra.items() if isinstance(v, str | int | float | bool | list)},
-        "quasi_static": _periods(rec, "quasi_static"),
-        "qsmf": _periods(rec, "qsmf") if rec.mag is not None else {"error": "no magnetometer"},
     }
+    det_rec, d["mag_lag_ms"] = _aligned_for_detection(rec)
+    d["quasi_static"] = _periods(det_rec, "quasi_static")
+    d["qsmf"] = _periods(det_rec, "qsmf") if rec.mag is not None else {"error": "no magnetometer"}
     return d
+
+
+def _aligned_for_detection(rec: Recording) -> tuple[Recording, float | None]:
+    """The magnetometer put on the gyro clock (estimated lag, REAL-DATA-NOTES pitfall 1) before detecting QSMF
+    periods, as the estimators do; returns the recording to detect on and the lag in ms (None: not estimated)."""
+    if rec.mag is None:
+        return rec, None
+    try:
+        from imu import detect
+
+        off = detect.estimate_time_offsets(rec)
+        return detect.apply_time_offsets(rec, off), round(float(off.mag_lag_ms), 2)
+    except Exception:  # an estimate that cannot be made leaves the log as recorded
+        return rec, None
 
 
 def _fmt_periods(name: str, p: dict[str, Any]) -> list[str]:
@@ -117,6 +132,8 @@ def format_info(d: dict[str, Any]) -> str:
         lines.append("truth: " + ", ".join(f"{k}={v}" for k, v in d["truth"].items()))
     lines.append(f"repairs: {len(d['repairs'])}")
     lines.extend(f"  - {r}" for r in d["repairs"])
+    if d.get("mag_lag_ms") is not None:
+        lines.append(f"magnetometer lag vs gyro: {d['mag_lag_ms']:.1f} ms (estimated; corrected before detection)")
     lines.extend(_fmt_periods("quasi-static", d["quasi_static"]))
     lines.extend(_fmt_periods("QSMF", d["qsmf"]))
     return "\n".join(lines)

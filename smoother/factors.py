@@ -14,9 +14,12 @@ from typing import Any
 import gtsam
 import numpy as np
 
-from imu.rotations import skew
-
 ErrorFunc = Callable[[Any, gtsam.Values, Any], np.ndarray]
+
+
+def skew3(v: np.ndarray) -> np.ndarray:
+    """[v×] (3, 3) of one 3-vector (the hot path of the factor callbacks; imu.rotations.skew is vectorised)."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
 def mag_error_func(z_b_uT: np.ndarray, dR_ib: np.ndarray | None = None, with_hard_iron: bool = True) -> ErrorFunc:
@@ -41,7 +44,7 @@ def mag_error_func(z_b_uT: np.ndarray, dR_ib: np.ndarray | None = None, with_har
             pred = pred + values.atPoint3(keys[2])
         if H is not None:
             J = np.zeros((3, 6))
-            J[:, :3] = dRt @ skew(u)
+            J[:, :3] = dRt @ skew3(u)
             H[0] = J
             H[1] = dRt @ R.T
             if with_hard_iron:

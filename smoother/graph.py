@@ -12,10 +12,9 @@ from typing import Any
 
 import gtsam
 import numpy as np
-from gtsam.symbol_shorthand import B, H, M, S, V, X
+from gtsam.symbol_shorthand import B, H, M, V, X
 
-from imu.rotations import skew
-from smoother.factors import ErrorFunc, displacement_factor, mag_factor
+from smoother.factors import ErrorFunc, displacement_factor, mag_factor, skew3
 from smoother.params import SmootherParams
 
 
@@ -48,7 +47,6 @@ class Prepared:
     mag_period: np.ndarray
     hard_iron0: np.ndarray
     gyro_var_per_sample: float
-    grav_G: np.ndarray | None = None
     info: dict[str, Any] = field(default_factory=dict)
 
 
@@ -63,64 +61,29 @@ class Built:
     periods: list[int]
 
 
-def gravity_error_func(f_b: np.ndarray, g: float, G: np.ndarray | None = None) -> ErrorFunc:
-    """Tightly coupled accelerometer residual (METHOD.md eqs. 6–8), keys [X(i), B(i)] (+ S(0) with ``G``):
+def gravity_error_func(f_b: np.ndarray, g: float) -> ErrorFunc:
+    """Tightly coupled accelerometer residual (METHOD.md eqs. 6–8), keys [X(i), B(i)]:
 
-    e = R_nbᵀ [0, 0, g] − (f̄_b + G δs − b_a)   (m/s²)
+    e = R_nbᵀ [0, 0, g] − (f̄_b − b_a)   (m/s²)
 
-    ``f_b`` (3,) stride-mean specific force in the keyframe body frame (gyro-rotated samples of one stride);
-    ``G`` (3, 3) its sensitivity to a residual gyro scale error δs (the rotation of the samples into the
-    keyframe frame depends on it).
+    ``f_b`` (3,) stride-mean specific force in the keyframe body frame (gyro-rotated samples of one stride).
     """
     f = np.asarray(f_b, dtype=np.float64).copy()
     up = np.array([0.0, 0.0, g])
-    Gm = None if G is None else np.asarray(G, dtype=np.float64).copy()
 
     def error(this: Any, values: gtsam.Values, Hs: Any) -> np.ndarray:
         keys = this.keys()
         R = values.atPose3(keys[0]).rotation().matrix()
         ba = values.atConstantBias(keys[1]).accelerometer()
         u = R.T @ up
-        fm = f
-        if Gm is not None:
-            fm = f + Gm @ values.atPoint3(keys[2])
         if Hs is not None:
             J0 = np.zeros((3, 6))
-            J0[:, :3] = skew(u)
+            J0[:, :3] = skew3(u)
             J1 = np.zeros((3, 6))
             J1[:, :3] = np.eye(3)
             Hs[0] = J0
             Hs[1] = J1
-            if Gm is not None:
-                Hs[2] = -Gm
-        return u - (fm - ba)
-
-    return error
-
-
-def bias_walk_error_func(C_i: np.ndarray, C_j: np.ndarray) -> ErrorFunc:
-    """Random walk of the physical bias with a gyro scale-factor variable, keys [B(i), B(j), S(0)]:
-
-    e = [b_a,j − b_a,i ; (b_g,j − C_j s) − (b_g,i − C_i s)]   (B = effective interval bias of the IMU factor,
-    physical gyro bias = B_g − C s; C from :func:`smoother.kinematics.scale_to_bias`).
-    """
-    Ci = np.asarray(C_i, dtype=np.float64).copy()
-    Cj = np.asarray(C_j, dtype=np.float64).copy()
-
-    def error(this: Any, values: gtsam.Values, Hs: Any) -> np.ndarray:
-        keys = this.keys()
-        bi = values.atConstantBias(keys[0]).vector()
-        bj = values.atConstantBias(keys[1]).vector()
-        s = values.atPoint3(keys[2])
-        if Hs is not None:
-            Hs[0] = -np.eye(6)
-            Hs[1] = np.eye(6)
-            J = np.zeros((6, 3))
-            J[3:] = Ci - Cj
-            Hs[2] = J
-        e = bj - bi
-        e[3:] += (Ci - Cj) @ s
-        return e
+        return u - (f - ba)
 
     return error
 
@@ -183,9 +146,6 @@ def build_graph(
     sigma_v: float,
     speed_pp: float,
     values: gtsam.Values,
-    C: np.ndarray | None = None,
-    scale_prior: float = 0.03,
-    scale_mean: np.ndarray | None = None,
     extent_m: float = float("inf"),
 ) -> Built:
     """The whole factor graph of a window (stage 1: Huber on mag; stage 2: ``p.mag_loss``)."""
@@ -217,16 +177,12 @@ def build_graph(
             graph.add(gtsam.ImuFactor(X(i), V(i), X(i + 1), V(i + 1), B(i), pim))
             counts["imu"] += 1
         rw = np.r_[np.full(3, p.accel_bias_rw), np.full(3, p.gyro_bias_rw)] * np.sqrt(max(dt, 1e-3))
-        rw_noise = gtsam.noiseModel.Diagonal.Sigmas(rw)
-        if C is None:
-            graph.add(gtsam.BetweenFactorConstantBias(B(i), B(i + 1), gtsam.imuBias.ConstantBias(), rw_noise))
-        else:
-            graph.add(gtsam.CustomFactor(rw_noise, [B(i), B(i + 1), S(0)], bias_walk_error_func(C[i], C[i + 1])))
+        graph.add(
+            gtsam.BetweenFactorConstantBias(
+                B(i), B(i + 1), gtsam.imuBias.ConstantBias(), gtsam.noiseModel.Diagonal.Sigmas(rw)
+            )
+        )
         counts["bias_between"] += 1
-    if C is not None:
-        mean = np.zeros(3) if scale_mean is None else np.asarray(scale_mean, dtype=np.float64)
-        graph.add(gtsam.PriorFactorPoint3(S(0), mean, gtsam.noiseModel.Isotropic.Sigma(3, scale_prior)))
-        counts["prior"] += 1
 
     if p.velocity_prior:
         vn = gtsam.noiseModel.Isotropic.Sigma(3, sigma_v)
@@ -243,12 +199,7 @@ def build_graph(
                 continue
             base = gtsam.noiseModel.Isotropic.Sigma(3, g * sig[lv])
             noise = _robust(base, "huber", p.gravity_huber_k)
-            if C is not None and prep.grav_G is not None:
-                graph.add(
-                    gtsam.CustomFactor(noise, [X(i), B(i), S(0)], gravity_error_func(prep.grav_f[i], g, prep.grav_G[i]))
-                )
-            else:
-                graph.add(gtsam.CustomFactor(noise, [X(i), B(i)], gravity_error_func(prep.grav_f[i], g)))
+            graph.add(gtsam.CustomFactor(noise, [X(i), B(i)], gravity_error_func(prep.grav_f[i], g)))
             counts["gravity"] += 1
             active["gravity"][i] = True
 
@@ -305,15 +256,12 @@ def build_graph(
             )
             counts["prior"] += 1
 
-    ordering = time_ordering(
-        K, prep, periods, p.mag and p.hard_iron == "estimate" and len(prep.mag_z) > 0, C is not None
-    )
+    ordering = time_ordering(K, prep, periods, p.mag and p.hard_iron == "estimate" and len(prep.mag_z) > 0)
     return Built(graph, ordering, counts, active, periods)
 
 
-def time_ordering(K: int, prep: Prepared, periods: list[int], with_h: bool, with_s: bool = False) -> gtsam.Ordering:
-    """Eliminate in time order (X, V, B per keyframe; each field after its period's last keyframe; H and the
-    scale S last)."""
+def time_ordering(K: int, prep: Prepared, periods: list[int], with_h: bool) -> gtsam.Ordering:
+    """Eliminate in time order (X, V, B per keyframe; each field after its period's last keyframe; H last)."""
     last_kf: dict[int, int] = {}
     for L in range(len(prep.mag_period)):
         k = int(prep.mag_period[L])
@@ -328,6 +276,4 @@ def time_ordering(K: int, prep: Prepared, periods: list[int], with_h: bool, with
             keys.append(M(k))
     if with_h:
         keys.append(H(0))
-    if with_s:
-        keys.append(S(0))
     return gtsam.Ordering(keys)

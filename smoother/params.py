@@ -53,10 +53,10 @@ class SmootherParams:
         zero_rate: on/off (gyro mean over the period = bias; velocity ≈ 0).
 
     Scale factor
-        estimate_gyro_scale: estimate a per-axis gyro scale-factor error jointly (a scale variable S whose
-            effect on each interval's preintegrated rotation is a bias change C_i s; stage 2 re-preintegrates
-            the gyro divided by (1 + s)). Default by measurement: see RESULTS.md.
-        gyro_scale_prior: 1-sigma prior of the scale-factor error (dimensionless, around 0).
+        estimate_gyro_scale: estimate a per-axis gyro scale-factor error s (measured = (1 + s) ω + b) from the
+            exact cost: warm re-solves with the gyro divided by (1 + s) at s = ±``gyro_scale_step`` per axis and
+            a quadratic fit of the final costs (10 extra solves). Off by default: see RESULTS.md.
+        gyro_scale_step: the step δ of that search (dimensionless); the estimate is clipped to ±3δ.
 
     Solver
         max_iterations: Gauss–Newton iterations per stage.
@@ -100,7 +100,7 @@ class SmootherParams:
 
     zero_rate: bool = True
     estimate_gyro_scale: bool = False
-    gyro_scale_prior: float = 0.03
+    gyro_scale_step: float = 0.01
 
     max_iterations: int = 30
     bias_tol_rad_s: float = 2.0e-6
@@ -127,7 +127,7 @@ class SmootherParams:
             "initial_tau_s",
             "gravity_huber_k",
             "mag_loss_k",
-            "gyro_scale_prior",
+            "gyro_scale_step",
         )
         for name in positive:
             v = getattr(self, name)

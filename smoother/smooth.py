@@ -14,6 +14,7 @@ Stages
 
 from __future__ import annotations
 
+import dataclasses
 import time
 import warnings
 from typing import Any
@@ -21,7 +22,7 @@ from typing import Any
 import gtsam
 import numpy as np
 import pandas as pd
-from gtsam.symbol_shorthand import B, H, M, S, V, X
+from gtsam.symbol_shorthand import B, H, M, V, X
 from tqdm.auto import tqdm
 
 from imu.align import imu_samples
@@ -35,7 +36,6 @@ from smoother.kinematics import (
     integrate_gyro,
     rotate,
     rotate_inv,
-    scale_to_bias,
     sphere_fit,
     stride_period,
     windowed_means,
@@ -294,19 +294,6 @@ def _refresh(prep: Prepared, p: SmootherParams, bias_kf: np.ndarray) -> None:
     w = prep.gyro - bias_kf[idx]
     q, fb, i0, i1 = _stride_means(prep, w)
     ok = np.isfinite(fb).all(axis=1)
-    if p.estimate_gyro_scale and prep.info.get("_scale_stage", False):
-        # sensitivity of the stride mean to a residual scale error δs (rates ω / (1 + δs) ≈ ω − δs ω)
-        G = np.zeros((K, 3, 3))
-        eps = 1e-3
-        for a in range(3):
-            e = np.zeros(3)
-            e[a] = eps
-            fp = _stride_means(prep, w * (1.0 - e))[1]
-            fm = _stride_means(prep, w * (1.0 + e))[1]
-            G[:, :, a] = (fp - fm) / (2 * eps)
-        prep.grav_G = np.nan_to_num(G)
-    else:
-        prep.grav_G = None
     # drop windows that cross a gap or come near clipping
     sat_cs = prep.info["_sat_cs"]
     rate = 1.0 / max(float(np.median(prep.dt_s[prep.dt_s > 0])), 1e-9)
@@ -334,7 +321,7 @@ def _refresh(prep: Prepared, p: SmootherParams, bias_kf: np.ndarray) -> None:
     tm = mag.t_ns
     zs: list[np.ndarray] = []
     kfs: list[int] = []
-    dRs: list[np.ndarray] = []
+    dRs: list[Any] = []
     pers: list[int] = []
     per_start = np.array([a for a, _ in periods], np.int64)
     per_end = np.array([b for _, b in periods], np.int64)
@@ -357,16 +344,16 @@ def _refresh(prep: Prepared, p: SmootherParams, bias_kf: np.ndarray) -> None:
                 continue
             ks = int(np.clip(np.searchsorted(t_ns, tl), kf[i], kf[i + 1]))
             ks = min(ks, n - 1)
-            qi = q[kf[i]]
-            qs = q[ks]
-            Ri = _qdcm(qi)
-            Rs = _qdcm(qs)
             zs.append(mag.values[L])
             kfs.append(i)
-            dRs.append(Ri.T @ Rs)
+            dRs.append(ks)
             pers.append(pk)
     if zs:
         z = np.asarray(zs)
+        kk = np.asarray(kfs, np.int64)
+        Ri = _qdcm(q[kf[kk]])
+        Rs = _qdcm(q[np.asarray(dRs, np.int64)])
+        dRs = list(np.einsum("nji,njk->nik", Ri, Rs))
         per = np.asarray(pers, np.int64)
         # keep periods with at least 3 readings (a single one only determines its own field)
         u, c = np.unique(per, return_counts=True)
@@ -439,6 +426,22 @@ def _rms_speed(values: gtsam.Values, K: int) -> float:
     return float(np.sqrt(np.mean(np.sum(v**2, axis=1))))
 
 
+def _stage_info(sol: Any, st: Any) -> dict[str, Any]:
+    return {
+        "stage": st.stage,
+        "iterations": sol.iterations,
+        "initial_error": sol.initial_error,
+        "final_error": sol.final_error,
+        "converged": sol.converged,
+        "used_qr": sol.used_qr,
+        "last_bias_step_rad_s": sol.max_bias_step,
+        "message": sol.message,
+        "sigma_v_m_s": st.sigma_v,
+        "pseudo_position_speed_m_s": st.speed_pp,
+        "extent_m": st.extent,
+    }
+
+
 def _rms_extent(values: gtsam.Values, K: int) -> float:
     """RMS distance (m) of the keyframe positions from their mean."""
     pos = np.array([values.atPose3(X(i)).translation() for i in range(K)])
@@ -454,13 +457,105 @@ def _intervals_from_mask(t_ns_kf: np.ndarray, mask: np.ndarray, kind: str) -> li
     return rows
 
 
-def _physical_bias(values: gtsam.Values, K: int, C: np.ndarray | None) -> np.ndarray:
-    """(K, 6) [accel, gyro] physical biases (gyro = effective B_g − C s when the scale is estimated)."""
-    est = _biases(values, K)
-    if C is not None:
-        s = values.atPoint3(S(0))
-        est[:, 3:] -= np.einsum("kij,j->ki", C, s)
-    return est
+@dataclasses.dataclass
+class _Stage:
+    """Settings shared by the solves of one stage (internal)."""
+
+    stage: int
+    sigma_v: float
+    speed_pp: float
+    extent: float
+
+
+def _solve_stage(
+    prep: Prepared,
+    p: SmootherParams,
+    values: gtsam.Values,
+    bias: np.ndarray,
+    st: _Stage,
+    timings: dict[str, Any],
+    label: str,
+    bar: Any,
+) -> tuple[Any, Any, float]:
+    """Refresh the bias-dependent inputs at ``bias`` (K, 6), preintegrate, build and solve one stage from
+    ``values``. Returns (solution, built graph, preintegration + build seconds)."""
+    ts = time.perf_counter()
+    _refresh(prep, p, bias[:, 3:])
+    pims = preintegrate(prep, p, bias, tick=bar.update)
+    if p.mag and len(prep.mag_z):
+        _add_mag_values(values, prep, p)
+    t_pre = time.perf_counter() - ts
+    built = build_graph(
+        prep, p, pims, stage=st.stage, sigma_v=st.sigma_v, speed_pp=st.speed_pp, values=values, extent_m=st.extent
+    )
+    timings[f"preintegration_{label}"] = t_pre
+    timings[f"graph_build_{label}"] = time.perf_counter() - ts - t_pre
+    sol = gauss_newton(
+        built.graph,
+        values,
+        built.ordering,
+        len(prep.kf),
+        p.max_iterations,
+        p.bias_tol_rad_s,
+        tick=lambda: bar.update(1),
+    )
+    timings[f"iterations_{label}"] = sol.iter_times_s
+    return sol, built, time.perf_counter() - ts
+
+
+def _with_bias(values: gtsam.Values, bias: np.ndarray) -> gtsam.Values:
+    out = gtsam.Values(values)
+    for i in range(len(bias)):
+        out.update(B(i), gtsam.imuBias.ConstantBias(bias[i, :3], bias[i, 3:]))
+    return out
+
+
+def _scale_search(
+    prep: Prepared,
+    p: SmootherParams,
+    values: gtsam.Values,
+    st: _Stage,
+    timings: dict[str, Any],
+    bar: Any,
+    diag: dict[str, Any],
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-axis gyro scale error from the exact cost: re-solve (warm) with the gyro divided by (1 + s) at
+    s = ±δ per axis and pairs, fit a quadratic to the final costs, one Newton step. Returns (s (3,),
+    sigma (3,)); 0 when the cost is not convex. The cost is ½χ², so its Hessian is the inverse covariance."""
+    K = len(prep.kf)
+    raw = prep.info["_gyro_raw"]
+    b0 = _biases(values, K)
+    delta = p.gyro_scale_step
+
+    def cost(s: np.ndarray, label: str) -> float:
+        prep.gyro = raw / (1.0 + s)
+        b = b0.copy()
+        b[:, 3:] /= 1.0 + s
+        sol, _, _ = _solve_stage(prep, p, _with_bias(values, b), b, st, timings, label, bar)
+        return float(sol.final_error)
+
+    # quadratic model of the cost in s from 10 solves: 0, ±δ e_a, δ (e_a + e_b); Newton step, clipped to ±3δ
+    j0 = cost(np.zeros(3), "scale_0")
+    jp = np.zeros(3)
+    jm = np.zeros(3)
+    eye = np.eye(3) * delta
+    for a in range(3):
+        jp[a] = cost(eye[a], f"scale_{a}p")
+        jm[a] = cost(-eye[a], f"scale_{a}m")
+    g = (jp - jm) / (2 * delta)
+    Hm = np.diag((jp - 2 * j0 + jm) / delta**2)
+    for a, b in ((0, 1), (0, 2), (1, 2)):
+        jab = cost(eye[a] + eye[b], f"scale_{a}{b}")
+        Hm[a, b] = Hm[b, a] = (jab - jp[a] - jp[b] + j0) / delta**2
+    curv = {"j0": j0, "jp": jp.tolist(), "jm": jm.tolist(), "hessian": Hm.tolist()}
+    s_hat = np.zeros(3)
+    sig = np.full(3, np.nan)
+    if np.linalg.eigvalsh(Hm).min() > 0:
+        s_hat = np.clip(-np.linalg.solve(Hm, g), -3 * delta, 3 * delta)
+        sig = np.sqrt(np.diag(np.linalg.inv(Hm)))
+    prep.gyro = raw
+    diag["gyro_scale_costs"] = curv
+    return s_hat, sig
 
 
 def _smooth_window(rec: Recording, p: SmootherParams, progress: bool, diag: dict[str, Any]) -> Reference:
@@ -468,105 +563,58 @@ def _smooth_window(rec: Recording, p: SmootherParams, progress: bool, diag: dict
     t0 = time.perf_counter()
     prep, q_init, cons = _prepare(rec, p, diag)
     K = len(prep.kf)
-    gyro_raw = prep.gyro
-    bias = np.zeros((K, 6))  # physical, in the current (scale-corrected) gyro units
-    s_hat = np.zeros(3)  # scale correction applied to the gyro: ω_c = ω_raw / (1 + s_hat)
-    _refresh(prep, p, bias[:, 3:])
+    prep.info["_gyro_raw"] = prep.gyro
     timings["prepare"] = time.perf_counter() - t0
-    n_stages = 3 if p.estimate_gyro_scale else 2
+    n_solves = 2 + (10 if p.estimate_gyro_scale else 0)
     bar = tqdm(
-        total=n_stages * (K + p.max_iterations) + K, disable=not progress, desc="smoother", unit="step", leave=False
+        total=n_solves * (K + p.max_iterations) + K, disable=not progress, desc="smoother", unit="step", leave=False
     )
     values = _initial_values(prep, q_init, p)
-    sol = None
     sigma_v = p.velocity_sigma_m_s if p.velocity_sigma_m_s > 0 else 2.0
     speed_pp = p.pseudo_position_speed_m_s if p.pseudo_position_speed_m_s > 0 else 2.0
-    extent = float("inf")
     stage_info: list[dict[str, Any]] = []
     iterations = 0
-    built = None
-    converged = False
-    C = None
-    stages = (1, 2, 3) if p.estimate_gyro_scale else (1, 2)
-    for stage in stages:
-        ts = time.perf_counter()
-        if stage >= 2:
-            prep.info["_scale_stage"] = p.estimate_gyro_scale
-            bias = _physical_bias(values, K, C)
-            if C is not None:
-                ds = values.atPoint3(S(0))
-                s_new = (1.0 + s_hat) * (1.0 + ds) - 1.0
-                ratio = (1.0 + s_hat) / (1.0 + s_new)
-                bias[:, 3:] *= ratio
-                s_hat = s_new
-                prep.gyro = gyro_raw / (1.0 + s_hat)
-                for i in range(K):
-                    values.update(B(i), gtsam.imuBias.ConstantBias(bias[i, :3], bias[i, 3:]))
-                values.update(S(0), np.zeros(3))
-            _refresh(prep, p, bias[:, 3:])
-            if p.velocity_sigma_m_s == 0:
-                sigma_v = max(0.5, _rms_speed(values, K))
-            if p.pseudo_position_speed_m_s == 0:
-                speed_pp = max(0.5, _rms_speed(values, K))
-            if stage == 2 and p.pseudo_position_extent_factor > 0:
-                extent = max(p.pseudo_position_min_extent_m, p.pseudo_position_extent_factor * _rms_extent(values, K))
-        if p.estimate_gyro_scale and stage >= 2:
-            # from stage 2 on: the scale's effect C_i needs the true rates ω ≈ ω̃ − b (known after stage 1)
-            idx = np.clip(np.searchsorted(prep.kf, np.arange(len(prep.t_s)), side="right") - 1, 0, K - 1)
-            C = scale_to_bias(prep.gyro - bias[idx, 3:], prep.dt_s, prep.kf)
-            if not values.exists(S(0)):
-                values.insert(S(0), np.zeros(3))
-        bar.set_description(f"smoother stage {stage}: preintegrating")
-        pims = preintegrate(prep, p, bias, tick=bar.update)
-        timings[f"preintegration_{stage}"] = time.perf_counter() - ts
-        ts = time.perf_counter()
-        if p.mag and len(prep.mag_z):
-            _add_mag_values(values, prep, p)
-        built = build_graph(
-            prep,
-            p,
-            pims,
-            stage=stage,
-            sigma_v=sigma_v,
-            speed_pp=speed_pp,
-            values=values,
-            C=C,
-            scale_prior=p.gyro_scale_prior,
-            scale_mean=-s_hat,
-            extent_m=extent,
-        )
-        timings[f"graph_build_{stage}"] = time.perf_counter() - ts
-        bar.set_description(f"smoother stage {stage}: solving")
-        sol = gauss_newton(
-            built.graph, values, built.ordering, K, p.max_iterations, p.bias_tol_rad_s, tick=lambda: bar.update(1)
-        )
-        values = sol.values
-        iterations += sol.iterations
-        converged = sol.converged
-        timings[f"iterations_{stage}"] = sol.iter_times_s
-        stage_info.append(
-            {
-                "stage": stage,
-                "iterations": sol.iterations,
-                "initial_error": sol.initial_error,
-                "final_error": sol.final_error,
-                "converged": sol.converged,
-                "used_qr": sol.used_qr,
-                "last_bias_step_rad_s": sol.max_bias_step,
-                "message": sol.message,
-                "sigma_v_m_s": sigma_v,
-                "pseudo_position_speed_m_s": speed_pp,
-                "extent_m": extent,
-            }
-        )
-    assert built is not None and sol is not None
+    bias = np.zeros((K, 6))
+    st = _Stage(1, sigma_v, speed_pp, float("inf"))
+    bar.set_description("smoother stage 1")
+    sol, built, _ = _solve_stage(prep, p, values, bias, st, timings, "1", bar)
+    stage_info.append(_stage_info(sol, st))
+    iterations += sol.iterations
+    values = sol.values
+    # stage 2: tune the pedestrian pseudo-observations from the stage-1 trajectory, warm start, mag loss
+    st = _Stage(
+        2,
+        p.velocity_sigma_m_s if p.velocity_sigma_m_s > 0 else max(0.5, _rms_speed(values, K)),
+        p.pseudo_position_speed_m_s if p.pseudo_position_speed_m_s > 0 else max(0.5, _rms_speed(values, K)),
+        max(p.pseudo_position_min_extent_m, p.pseudo_position_extent_factor * _rms_extent(values, K))
+        if p.pseudo_position_extent_factor > 0
+        else float("inf"),
+    )
+    gyro_scale = None
+    unit = np.ones(3)
+    if p.estimate_gyro_scale:
+        bar.set_description("smoother: gyro scale")
+        s1, s_sig = _scale_search(prep, p, values, st, timings, bar, diag)
+        gyro_scale = s1
+        unit = 1.0 + s1
+        diag["gyro_scale_sigma"] = s_sig.tolist()
+        prep.gyro = prep.info["_gyro_raw"] / unit
+        b = _biases(values, K)
+        b[:, 3:] /= unit
+        values = _with_bias(values, b)
+    bar.set_description("smoother stage 2")
+    bias = _biases(values, K)
+    sol, built, _ = _solve_stage(prep, p, values, bias, st, timings, "2", bar)
+    stage_info.append(_stage_info(sol, st))
+    iterations += sol.iterations
+    values = sol.values
+    converged = sol.converged
     ts = time.perf_counter()
     bar.set_description("smoother: marginals")
     status = "ok" if converged else "not_converged"
     message = "" if converged else sol.message
-    scale_cov = None
     try:
-        cov, scale_cov = bias_marginals(built.graph, values, built.ordering, K, int(S(0)) if C is not None else None, C)
+        cov = bias_marginals(built.graph, values, built.ordering, K)
     except RuntimeError as e:
         cov = np.full((K, 6), np.nan)
         status = "failed"
@@ -574,15 +622,7 @@ def _smooth_window(rec: Recording, p: SmootherParams, progress: bool, diag: dict
     timings["marginals"] = time.perf_counter() - ts
     bar.update(K)
     bar.close()
-    est = _physical_bias(values, K, C)
-    gyro_scale = None
-    unit = np.ones(3)
-    if C is not None:
-        ds = values.atPoint3(S(0))
-        gyro_scale = (1.0 + s_hat) * (1.0 + ds) - 1.0
-        unit = 1.0 + s_hat  # physical bias in raw gyro units = corrected-units bias × (1 + s_hat)
-        if scale_cov is not None:
-            diag["gyro_scale_sigma"] = (np.sqrt(np.diag(scale_cov)) * (1.0 + s_hat)).tolist()
+    est = _biases(values, K)
     t_kf = prep.info["_t_ns"][prep.kf]
     table = empty_table()
     data: dict[str, Any] = {T_NS: t_kf.astype(np.int64)}

@@ -159,30 +159,11 @@ def bayes_net_covariances(bn: gtsam.GaussianBayesNet) -> dict[tuple[int, int], n
 
 
 def bias_marginals(
-    graph: gtsam.NonlinearFactorGraph,
-    values: gtsam.Values,
-    ordering: gtsam.Ordering,
-    n_kf: int,
-    scale_key: int | None = None,
-    C: np.ndarray | None = None,
-) -> tuple[np.ndarray, np.ndarray | None]:
-    """Marginal covariance diagonals (K, 6) [accel, gyro] of every keyframe's physical bias, from a
-    time-ordered QR elimination at ``values`` (gtsam.Marginals' Cholesky can reject these graphs as
-    indeterminate). With a scale variable ``scale_key`` the physical gyro bias is B_g(i) − C_i s; its (3, 3)
-    marginal covariance is returned too (else None)."""
+    graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, ordering: gtsam.Ordering, n_kf: int
+) -> np.ndarray:
+    """Marginal covariance diagonals (K, 6) [accel, gyro] of every B(i), from a time-ordered QR elimination at
+    ``values`` (gtsam.Marginals' Cholesky can reject these graphs as indeterminate)."""
     lin = graph.linearize(values)
     bn = lin.eliminateSequential(ordering, gtsam.EliminateQR)
     blocks = bayes_net_covariances(bn)
-    out = np.empty((n_kf, 6))
-    for i in range(n_kf):
-        k = int(B(i))
-        cov = blocks[(k, k)].copy()
-        if scale_key is not None and C is not None:
-            Sss = blocks[(scale_key, scale_key)]
-            Sbs = blocks[(k, scale_key)] if (k, scale_key) in blocks else blocks[(scale_key, k)].T
-            T = np.zeros((6, 3))
-            T[3:] = C[i]
-            cov = cov - Sbs @ T.T - T @ Sbs.T + T @ Sss @ T.T
-        out[i] = np.diag(cov)
-    scale_cov = blocks[(scale_key, scale_key)] if scale_key is not None else None
-    return out, scale_cov
+    return np.array([np.diag(blocks[(int(B(i)), int(B(i)))]) for i in range(n_kf)])

@@ -236,3 +236,13 @@ def test_params_validated():
         QsmfParams(close_gap_s=-1.0)
     with pytest.raises(ImuError, match="rate_hz"):
         QsmfDetector(QsmfParams(), rate_hz=0.0)
+
+
+def test_no_period_spans_a_magnetometer_dropout():
+    rec = _synthetic(disturb_at_s=100.0, step_at_s=100.0)
+    assert rec.mag is not None
+    keep = (rec.mag.t_ns < 25_000_000_000) | (rec.mag.t_ns > 28_000_000_000)
+    cut = rec.replace(mag=Stream("mag", rec.mag.t_ns[keep], rec.mag.values[keep]))
+    periods = qsmf(cut)
+    assert len(periods) == 2
+    assert periods[END_NS].iloc[0] <= 25_100_000_000 and periods[START_NS].iloc[1] >= 28_000_000_000

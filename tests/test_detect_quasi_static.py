@@ -215,3 +215,15 @@ def test_saturated_samples_are_never_static():
     assert not m[995:1015].any()
     assert m[100:900].all() and m[1300:1900].all()
     assert not quasi_static_causal(rec)[1000:1010].any()
+
+
+def test_no_period_spans_a_data_gap():
+    rng = np.random.default_rng(5)
+    t = np.arange(4000, dtype=np.int64) * 5_000_000
+    t[2000:] += 2_000_000_000  # a 2 s dropout of both streams
+    g = rng.normal(0, 0.001, (4000, 3))
+    a = np.tile([0.0, 0.0, 9.81], (4000, 1)) + rng.normal(0, 0.02, (4000, 3))
+    rec = Recording(Stream("gyro", t, g), Stream("accel", t, a))
+    q = quasi_static(rec)
+    assert len(q) == 2
+    assert (q[END_NS] <= t[1999] + 5_000_000).iloc[0] and (q[START_NS] >= t[2000]).iloc[1]

@@ -1,7 +1,7 @@
 """Accuracy of the reference smoother against simulated truth and real mocap-derived references.
 
 Tolerances are what the smoother achieves with margin (full tables in bench/RESULTS.md, "Smoother"):
-- simulated paper-protocol walks (handheld/belt outdoors, 160 s): per-axis RMS error <= 0.03 deg/s;
+- simulated paper-protocol walks (handheld, belt; outdoors, 160 s): per-axis RMS error <= 0.03 deg/s;
 - real Nexus 5 walks (tyrex; mocap-derived bias good to about ±0.2 deg/s): mean bias within 0.3 deg/s per axis.
 """
 
@@ -17,7 +17,7 @@ from smoother import SmootherParams, smooth
 pytestmark = pytest.mark.slow
 
 
-@pytest.mark.parametrize("scenario", ["handheld-outdoor", "belt-indoor"])
+@pytest.mark.parametrize("scenario", ["handheld-outdoor", "belt-outdoor"])
 def test_simulated_walk_bias_rms(scenario: str) -> None:
     from imu.sim import simulate_scenario
 

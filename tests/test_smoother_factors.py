@@ -6,10 +6,10 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 import pytest
-from gtsam.symbol_shorthand import B, H, M, S, X
+from gtsam.symbol_shorthand import B, H, M, X
 
 from smoother.factors import displacement_factor, mag_factor, numerical_jacobians
-from smoother.graph import bias_walk_error_func, gravity_error_func
+from smoother.graph import gravity_error_func
 from smoother.solve import bayes_net_covariances
 
 
@@ -60,23 +60,13 @@ def test_displacement_factor_jacobians() -> None:
     np.testing.assert_allclose(f.unwhitenedError(v), v.atPose3(X(5)).translation() - v.atPose3(X(0)).translation())
 
 
-@pytest.mark.parametrize("with_scale", [False, True])
-def test_gravity_factor_jacobians(with_scale: bool) -> None:
+def test_gravity_factor_jacobians() -> None:
     rng = np.random.default_rng(3)
     v = gtsam.Values()
     v.insert(X(0), _random_pose(rng))
     v.insert(B(0), gtsam.imuBias.ConstantBias(rng.normal(size=3) * 0.3, rng.normal(size=3) * 0.05))
-    keys = [X(0), B(0)]
-    G = None
-    if with_scale:
-        v.insert(S(0), rng.normal(size=3) * 0.02)
-        keys.append(S(0))
-        G = rng.normal(size=(3, 3)) * 2
-    f = gtsam.CustomFactor(
-        gtsam.noiseModel.Isotropic.Sigma(3, 0.2),
-        keys,
-        gravity_error_func(rng.normal(size=3) + np.array([0, 0, 9.8]), 9.80665, G),
-    )
+    f_b = rng.normal(size=3) + np.array([0.0, 0.0, 9.8])
+    f = gtsam.CustomFactor(gtsam.noiseModel.Isotropic.Sigma(3, 0.2), [X(0), B(0)], gravity_error_func(f_b, 9.80665))
     _check(f, v)
 
 
@@ -91,20 +81,6 @@ def test_gravity_factor_zero_at_rest() -> None:
     v.insert(B(0), gtsam.imuBias.ConstantBias(ba, np.zeros(3)))
     f = gtsam.CustomFactor(gtsam.noiseModel.Isotropic.Sigma(3, 0.2), [X(0), B(0)], gravity_error_func(f_b, 9.80665))
     assert np.abs(f.unwhitenedError(v)).max() < 1e-12
-
-
-def test_bias_walk_with_scale_jacobians() -> None:
-    rng = np.random.default_rng(5)
-    v = gtsam.Values()
-    v.insert(B(0), gtsam.imuBias.ConstantBias(rng.normal(size=3), rng.normal(size=3) * 0.1))
-    v.insert(B(1), gtsam.imuBias.ConstantBias(rng.normal(size=3), rng.normal(size=3) * 0.1))
-    v.insert(S(0), rng.normal(size=3) * 0.02)
-    f = gtsam.CustomFactor(
-        gtsam.noiseModel.Diagonal.Sigmas(np.r_[np.full(3, 0.01), np.full(3, 1e-4)]),
-        [B(0), B(1), S(0)],
-        bias_walk_error_func(rng.normal(size=(3, 3)), rng.normal(size=(3, 3))),
-    )
-    _check(f, v)
 
 
 def test_bayes_net_covariances_match_marginals() -> None:

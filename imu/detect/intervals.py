@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pandas as pd
 
@@ -26,11 +28,48 @@ def runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.flatnonzero(d == 1).astype(np.int64), np.flatnonzero(d == -1).astype(np.int64)
 
 
-def mask_to_intervals(t_ns: np.ndarray, mask: np.ndarray) -> pd.DataFrame:
-    """Half-open intervals covering the slots of the True samples of ``mask`` (start_ns, end_ns int64)."""
-    i0, i1 = runs(mask)
-    ends = sample_ends(t_ns)
+def gap_after(t_ns: np.ndarray, factor: float = 5.0) -> np.ndarray:
+    """(N,) bool: True at sample i when the interval to sample i + 1 is a data gap (> factor × median)."""
     t = np.asarray(t_ns, dtype=np.int64)
+    out = np.zeros(t.shape, bool)
+    if t.size > 1:
+        dt = np.diff(t)
+        out[:-1] = dt > factor * np.median(dt)
+    return out
+
+
+def runs_split_at_gaps(mask: np.ndarray, t_ns: np.ndarray, factor: float = 5.0) -> tuple[np.ndarray, np.ndarray]:
+    """Index runs of True (first, last+1) that never contain a data gap (see :func:`gap_after`)."""
+    m = np.asarray(mask, dtype=bool).copy()
+    g = gap_after(t_ns, factor)
+    i0, i1 = runs(m)
+    if not g.any() or i0.size == 0:
+        return i0, i1
+    starts: list[int] = []
+    ends: list[int] = []
+    cut = np.flatnonzero(g)
+    for a, b in zip(i0.tolist(), i1.tolist()):
+        inner = cut[(cut >= a) & (cut < b - 1)]
+        edges = [a, *[int(c) + 1 for c in inner], b]
+        for x, y in itertools.pairwise(edges):
+            starts.append(x)
+            ends.append(y)
+    return np.array(starts, np.int64), np.array(ends, np.int64)
+
+
+def mask_to_intervals(t_ns: np.ndarray, mask: np.ndarray) -> pd.DataFrame:
+    """Half-open intervals covering the slots of the True samples of ``mask`` (start_ns, end_ns int64).
+
+    A run is split at a data gap (an interval > 5 × the median), and a run ending just before a gap ends one
+    median interval after its last sample (the gap itself is never covered).
+    """
+    t = np.asarray(t_ns, dtype=np.int64)
+    i0, i1 = runs_split_at_gaps(mask, t)
+    ends = sample_ends(t)
+    g = gap_after(t)
+    if t.size > 1:
+        med = max(int(np.median(np.diff(t))), 1)
+        ends = np.where(g, t + med, ends)
     return pd.DataFrame({START_NS: t[i0] if i0.size else np.array([], np.int64),
                          END_NS: ends[i1 - 1] if i1.size else np.array([], np.int64)})
 

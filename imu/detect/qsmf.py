@@ -44,7 +44,7 @@ import pandas as pd
 
 from imu.columns import END_NS, START_NS
 from imu.detect.field import fit_field_model, gyro_angle_integral, integrate_gyro, interp_quat, rotate
-from imu.detect.intervals import drop_short, runs, sample_ends
+from imu.detect.intervals import drop_short, gap_after, runs, runs_split_at_gaps, sample_ends
 from imu.errors import ImuError
 from imu.recording import Recording
 
@@ -286,17 +286,20 @@ def qsmf_mask(rec: Recording, params: QsmfParams = QsmfParams()) -> tuple[QsmfSi
 
 def _join_and_split(sig: QsmfSignals, mask: np.ndarray, params: QsmfParams, rate_hz: float) -> list[tuple[int, int]]:
     """Index runs [i0, i1) after gap closing with a continuity test and magnitude-drift splitting."""
-    i0s, i1s = runs(mask)
+    i0s, i1s = runs_split_at_gaps(mask, sig.t_ns)
     segs = list(zip(i0s.tolist(), i1s.tolist()))
     if not segs:
         return []
     t = sig.t_ns
+    gcum = np.concatenate([[0], np.cumsum(gap_after(t))])
     m_edge = max(2, round(0.25 * rate_hz))
     max_gap = round((params.close_gap_s + params.window_s + params.step_window_s) * 1e9)
     merged = [segs[0]]
     for a, b in segs[1:]:
         pa, pb = merged[-1]
-        gap_ok = t[a] - t[pb - 1] <= max_gap + (t[pb] - t[pb - 1] if pb < t.size else 0)
+        # never across a data gap (the field there is unknown)
+        gap_ok = (t[a] - t[pb - 1] <= max_gap + (t[pb] - t[pb - 1] if pb < t.size else 0)
+                  and gcum[a] - gcum[pb - 1] == 0)
         if gap_ok and params.close_gap_s > 0:
             before = sig.un_uT[max(pa, pb - m_edge):pb].mean(axis=0)
             after = sig.un_uT[a:min(b, a + m_edge)].mean(axis=0)
@@ -341,6 +344,9 @@ def qsmf(rec: Recording, params: QsmfParams = QsmfParams()) -> pd.DataFrame:
     sig, mask = qsmf_mask(rec, params)
     segs = _join_and_split(sig, mask, params, rec.mag.rate_hz)
     ends = sample_ends(sig.t_ns)
+    g = gap_after(sig.t_ns)
+    if sig.t_ns.size > 1:
+        ends = np.where(g, sig.t_ns + max(int(np.median(np.diff(sig.t_ns))), 1), ends)
     rows = [(int(sig.t_ns[a]), int(ends[b - 1]), float(np.median(sig.norm_uT[a:b])), int(b - a))
             for a, b in segs if b > a]
     df = pd.DataFrame(rows, columns=[START_NS, END_NS, "field_norm_uT", "n_samples"])

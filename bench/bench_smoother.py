@@ -1,0 +1,82 @@
+"""Smoother speed and memory: 1, 10, 60 min of 200 Hz IMU + 50 Hz mag, read from MCAP and smoothed.
+
+Each length runs in its own subprocess (clean peak RSS). Prints a markdown table: wall time including reading,
+peak RSS, keyframes, iterations, and where the time goes (the Reference's diagnostics).
+
+    .venv/bin/python bench/bench_smoother.py [--minutes 1 10 60] [--scenario handheld-outdoor]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+CHILD = r"""
+import json, resource, sys, time, warnings
+warnings.simplefilter("ignore")
+import numpy as np
+from imu.io import read, write_mcap
+from imu.sim import simulate_scenario
+import smoother
+
+scenario, minutes, path = sys.argv[1], float(sys.argv[2]), sys.argv[3]
+rec = simulate_scenario(scenario, seed=0, duration_s=minutes * 60.0, rate_hz=200.0)
+write_mcap(rec, path, overwrite=True)
+truth = rec.truth.gyro_bias
+del rec
+rss_before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+t0 = time.perf_counter()
+r = read(path)
+t_read = time.perf_counter() - t0
+ref = smoother.smooth(r)
+t_all = time.perf_counter() - t0
+tim = ref.diagnostics["timings_s"]
+def tot(prefix):
+    s = 0.0
+    for k, v in tim.items():
+        if k.startswith(prefix):
+            s += sum(v) if isinstance(v, list) else float(v)
+    return s
+err = ref.bias - truth.interp(ref.t_ns)
+print(json.dumps({
+    "minutes": minutes, "wall_s": t_all, "read_s": t_read,
+    "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+    "rss_before_mb": rss_before / 1024.0,
+    "keyframes": len(ref.table), "iterations": ref.diagnostics["iterations"], "status": ref.status,
+    "time_offsets_s": ref.diagnostics.get("time_offsets_s", 0.0),
+    "prepare_s": tot("prepare"), "preintegration_s": tot("preintegration"), "graph_build_s": tot("graph_build"),
+    "iterations_s": tot("iterations"), "marginals_s": tot("marginals"),
+    "rms_err_deg_s": np.degrees(np.sqrt(np.mean(err ** 2, axis=0))).round(4).tolist(),
+}))
+"""
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--minutes", type=float, nargs="+", default=[1.0, 10.0, 60.0])
+    ap.add_argument("--scenario", default="handheld-outdoor")
+    args = ap.parse_args()
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for m in args.minutes:
+            path = str(Path(tmp) / f"bench-{m:g}min.mcap")
+            out = subprocess.run([sys.executable, "-c", CHILD, args.scenario, str(m), path], check=True,
+                                 capture_output=True, text=True)
+            rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
+            print(f"done {m:g} min: {rows[-1]['wall_s']:.1f} s", file=sys.stderr, flush=True)
+    print("| minutes | wall incl. read (s) | read | time offsets | prepare | preintegration | graph build | "
+          "GN iterations | marginals | peak RSS (MB) | keyframes | iterations | status | RMS err (deg/s) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['minutes']:g} | {r['wall_s']:.1f} | {r['read_s']:.1f} | {r['time_offsets_s']:.1f} | "
+              f"{r['prepare_s']:.1f} | {r['preintegration_s']:.1f} | {r['graph_build_s']:.1f} | "
+              f"{r['iterations_s']:.1f} | {r['marginals_s']:.1f} | {r['peak_rss_mb']:.0f} | {r['keyframes']} | "
+              f"{r['iterations']} | {r['status']} | {r['rms_err_deg_s']} |")
+
+
+if __name__ == "__main__":
+    main()
