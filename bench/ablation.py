@@ -28,7 +28,6 @@ CONFIGS: dict[str, dict[str, object]] = {
     "no velocity prior": {"velocity_prior": False},
     "no zero-rate": {"zero_rate": False},
     "mag Gaussian (no Cauchy stage)": {"mag_loss": "none"},
-    "with gyro scale": {"estimate_gyro_scale": True},
 }
 DEFAULT_TYREX = Path(__file__).resolve().parents[1].parent / "shared/data/real/tyrex-smartphone-attitude"
 

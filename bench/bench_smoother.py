@@ -1,7 +1,7 @@
 """Smoother speed and memory: 1, 10, 60 min of 200 Hz IMU + 50 Hz mag, read from MCAP and smoothed.
 
-Each length runs in its own subprocess (clean peak RSS). Prints a markdown table: wall time including reading,
-peak RSS, keyframes, iterations, and where the time goes (the Reference's diagnostics).
+Each length is simulated in one subprocess and read + smoothed in another (clean peak RSS). Prints a markdown
+table: wall time including reading, peak RSS, keyframes, iterations, and where the time goes (diagnostics).
 
     .venv/bin/python bench/bench_smoother.py [--minutes 1 10 60] [--scenario handheld-outdoor]
 """
@@ -15,33 +15,41 @@ import sys
 import tempfile
 from pathlib import Path
 
-CHILD = r"""
-import json, resource, sys, time, warnings
+SIM = r"""
+import sys, warnings
 warnings.simplefilter("ignore")
-import numpy as np
-from imu.io import read, write_mcap
+from imu.io import write_mcap
 from imu.sim import simulate_scenario
-import smoother
 
 scenario, minutes, path = sys.argv[1], float(sys.argv[2]), sys.argv[3]
 rec = simulate_scenario(scenario, seed=0, duration_s=minutes * 60.0, rate_hz=200.0)
 write_mcap(rec, path, overwrite=True)
-truth = rec.truth.gyro_bias
-del rec
+"""
+
+CHILD = r"""
+import json, resource, sys, time, warnings
+warnings.simplefilter("ignore")
+import numpy as np
+from imu.io import read
+import smoother
+
+scenario, minutes, path = sys.argv[1], float(sys.argv[2]), sys.argv[3]
 rss_before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 t0 = time.perf_counter()
 r = read(path)
 t_read = time.perf_counter() - t0
 ref = smoother.smooth(r)
 t_all = time.perf_counter() - t0
-tim = ref.diagnostics["timings_s"]
+d = ref.diagnostics
+tims = [w["timings_s"] for w in d["windows"]] if "windows" in d else [d["timings_s"]]
 def tot(prefix):
     s = 0.0
-    for k, v in tim.items():
-        if k.startswith(prefix):
-            s += sum(v) if isinstance(v, list) else float(v)
+    for tim in tims:
+        for k, v in tim.items():
+            if k.startswith(prefix):
+                s += sum(v) if isinstance(v, list) else float(v)
     return s
-err = ref.bias - truth.interp(ref.t_ns)
+err = ref.bias - r.truth.gyro_bias.interp(ref.t_ns)
 print(json.dumps({
     "minutes": minutes, "wall_s": t_all, "read_s": t_read,
     "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
@@ -64,6 +72,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for m in args.minutes:
             path = str(Path(tmp) / f"bench-{m:g}min.mcap")
+            subprocess.run([sys.executable, "-c", SIM, args.scenario, str(m), path], check=True)
             out = subprocess.run([sys.executable, "-c", CHILD, args.scenario, str(m), path], check=True,
                                  capture_output=True, text=True)
             rows.append(json.loads(out.stdout.strip().splitlines()[-1]))

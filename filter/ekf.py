@@ -13,8 +13,8 @@ Sequence per sample (the contract both paths follow):
   sample (zero-order hold); F·dt accumulated, covariance propagated every ``cov_every`` samples and before any
   update; then the zero-rate update (quasi-static samples, mean of ``zero_rate_samples``), then the
   pseudo-position/velocity update when a pseudo period has elapsed.
-- accelerometer sample: stored; an update at most every 1/``accel_update_hz`` s unless its level is HIGH or it
-  is saturated.
+- accelerometer sample: stored; an update at most every 1/``accel_update_hz`` s unless its level is HIGH, it
+  is saturated, or the bias-corrected rate exceeds ``accel_max_rate`` (swinging device).
 - magnetometer sample (hard iron removed): inside a QSMF period, the first samples capture the reference field in
   n, later ones update at most every 1/``mag_update_hz`` s (NIS-gated).
 """

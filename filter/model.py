@@ -119,6 +119,17 @@ def propagate_covariance(Pm: np.ndarray, F_dt: np.ndarray, dt: float, params: Fi
     return 0.5 * (out + out.T)
 
 
+def predict(x: np.ndarray, Pm: np.ndarray, gyro_prev: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
+            dt: float, g: float, params: FilterParams) -> tuple[np.ndarray, np.ndarray]:
+    """One prediction step (mechanisation + covariance over ``dt``): new ``(x (22,), P (21, 21))``.
+
+    The filter itself propagates P every ``params.cov_every`` steps with the accumulated Σ F dt; this is the
+    single-step form (``cov_every=1``).
+    """
+    F = error_dynamics(x, gyro_prev, gyro, accel, dt, params)
+    return mechanise(x, gyro_prev, gyro, accel, dt, g, params), propagate_covariance(Pm, F * dt, dt, params)
+
+
 def initial_covariance(params: FilterParams) -> np.ndarray:
     """P0 (21, 21) diagonal from the parameters' initial sigmas (heading: ``heading_sigma0_rad`` on ψ_z)."""
     s = np.zeros(NE)

@@ -24,7 +24,7 @@ class FilterParams:
     First-order Gauss–Markov error states (METHOD.md eq. 3): ``*_tau_s`` correlation time (s; ``inf`` makes
     it a random walk), ``*_drive`` the driving-noise density (unit/√s), ``*_sigma0`` the initial 1-sigma (P0).
 
-    - gyro bias b_g (rad/s): sigma0 5 deg/s (paper Table 1), drive 5e-5 rad/s/√s (the simulated phones drift
+    - gyro bias b_g (rad/s): sigma0 5 deg/s (paper Table 1), drive 1e-4 rad/s/√s (the simulated phones drift
       ~2e-5; the rest stands for walking-acceleration errors the accelerometer update does not model).
     - accel bias b_a (m/s²): sigma0 60 mg, drive 1e-4 m/s²/√s.
     - gyro / accel scale factors s_g, s_a (dimensionless): sigma0 1 % / 2 %, drive 1e-6/√s.
@@ -37,13 +37,15 @@ class FilterParams:
     ``heading_sigma0_rad``; initial velocity
     ``vel_sigma0_m_s``; position ``pos_sigma0_m``.
 
-    Updates (each can be switched off):
+    Updates (each can be switched off). The update defaults (rates, sigmas, T2 = 1.0 m/s², the 2 rad/s rate
+    gate) were tuned by hand on the simulated scenarios and the ten tyrex walks that bench/RESULTS.md scores
+    them on, so those figures are optimistic.
 
     - pseudo-position (eq. 5) every ``pseudo_period_s``: the position change over that period is observed as
       zero, with a 1-sigma tuned from the INS position change over the previous ``pseudo_tune_periods`` periods
       times ``pseudo_sigma_factor``, clipped to [``pseudo_sigma_min_m``, ``pseudo_sigma_max_m``]; plus a
       pseudo-velocity v_n = 0 with 1-sigma ``pseudo_vel_sigma_m_s`` (bounded walking speed).
-    - accelerometer (eqs. 6–8) at ``accel_update_hz`` on the mean specific force of the interval; the level
+    - accelerometer (eqs. 6–8) at most ``accel_update_hz`` times a second, on one sample; the level
       Δa = |‖f‖ − g| selects R: Δa < ``accel_t1`` → (``accel_sigma_static``)², T1 ≤ Δa < T2 → the attitude part
       of P mapped to the measurement times ``accel_k`` plus ``accel_sigma_low``², Δa ≥ ``accel_t2`` → no update.
       Saturated accelerometer samples suppress the update, and so does a bias-corrected rotation rate above
@@ -85,7 +87,7 @@ class FilterParams:
     mag_noise_uT: float = 0.5
 
     gyro_bias_sigma0: float = 5.0 * DEG
-    gyro_bias_drive: float = 5e-5
+    gyro_bias_drive: float = 1e-4
     gyro_bias_tau_s: float = math.inf
     accel_bias_sigma0: float = 0.06 * 9.80665
     accel_bias_drive: float = 1e-4

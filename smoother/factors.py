@@ -85,7 +85,7 @@ def displacement_factor(key_i: int, key_j: int, noise: gtsam.noiseModel.Base) ->
     return gtsam.CustomFactor(noise, [key_i, key_j], displacement_error_func())
 
 
-def numerical_jacobians(factor: gtsam.NonlinearFactor, values: gtsam.Values, eps: float = 1e-6) -> list[np.ndarray]:
+def numerical_jacobians(factor: Any, values: gtsam.Values, eps: float = 1e-6) -> list[np.ndarray]:
     """Central differences of the whitened error on ``values.retract`` (as gtsam's factorTesting.h), one
     (dim_error, dim_key) matrix per key of ``factor``."""
     zero = values.zeroVectors()

@@ -161,9 +161,9 @@ def build_graph(
     # gauge priors on the first keyframe of every segment: weak rotation (fixes heading), position
     pose_sig = np.array([1.0, 1.0, 1.0, 1.0, 1.0, 1.0])
     first = np.flatnonzero(np.r_[True, prep.seg[1:] != prep.seg[:-1]])
-    for i in first:
+    for i_first in first.tolist():
         graph.add(
-            gtsam.PriorFactorPose3(X(int(i)), values.atPose3(X(int(i))), gtsam.noiseModel.Diagonal.Sigmas(pose_sig))
+            gtsam.PriorFactorPose3(X(i_first), values.atPose3(X(i_first)), gtsam.noiseModel.Diagonal.Sigmas(pose_sig))
         )
         counts["prior"] += 1
     bsig = np.r_[np.full(3, p.accel_bias_prior_m_s2), np.full(3, p.gyro_bias_prior_rad_s)]
@@ -192,12 +192,12 @@ def build_graph(
                 counts["velocity"] += 1
 
     if p.gravity:
-        sig = p.gravity_sigma_rad
+        gsig = p.gravity_sigma_rad
         for i in range(K):
             lv = int(prep.grav_level[i])
             if lv not in (0, 1) or not np.isfinite(prep.grav_f[i]).all():
                 continue
-            base = gtsam.noiseModel.Isotropic.Sigma(3, g * sig[lv])
+            base = gtsam.noiseModel.Isotropic.Sigma(3, g * gsig[lv])
             noise = _robust(base, "huber", p.gravity_huber_k)
             graph.add(gtsam.CustomFactor(noise, [X(i), B(i)], gravity_error_func(prep.grav_f[i], g)))
             counts["gravity"] += 1
@@ -223,15 +223,15 @@ def build_graph(
     if p.pseudo_position and speed_pp > 0:
         # displacement bounds at several baselines, sigma = min(speed × T, extent): the constraint follows the
         # actual extent of motion (a walker looping in a room vs a long walk); anchors every T keep it banded
-        for base in p.pseudo_position_baselines_s:
-            step = max(1, round(base * p.keyframe_hz))
+        for baseline_s in p.pseudo_position_baselines_s:
+            step = max(1, round(baseline_s * p.keyframe_hz))
             for i in range(0, K - step, step):
                 j = i + step
                 if prep.seg[i] != prep.seg[j]:
                     continue
                 T = t_kf[j] - t_kf[i]
-                sig = max(min(speed_pp * T, extent_m), 0.5)
-                graph.add(displacement_factor(X(i), X(j), gtsam.noiseModel.Isotropic.Sigma(3, sig)))
+                dsig = max(min(speed_pp * T, extent_m), 0.5)
+                graph.add(displacement_factor(X(i), X(j), gtsam.noiseModel.Isotropic.Sigma(3, dsig)))
                 counts["pseudo_position"] += 1
                 active["pseudo_position"][i:j] = True
 

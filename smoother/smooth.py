@@ -451,8 +451,8 @@ def _rms_extent(values: gtsam.Values, K: int) -> float:
 def _intervals_from_mask(t_ns_kf: np.ndarray, mask: np.ndarray, kind: str) -> list[tuple[int, int, str]]:
     rows = []
     d = np.diff(np.r_[0, mask.astype(np.int8), 0])
-    for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)):
-        end = int(t_ns_kf[min(b, len(t_ns_kf) - 1)]) if b < len(t_ns_kf) else int(t_ns_kf[-1]) + 1
+    for a, b in zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()):
+        end = int(t_ns_kf[b]) if b < len(t_ns_kf) else int(t_ns_kf[-1]) + 1
         rows.append((int(t_ns_kf[a]), end, kind))
     return rows
 

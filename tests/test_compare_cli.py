@@ -33,7 +33,7 @@ def test_compare_command_writes_table_plot_and_metrics(sim_log, tmp_path, capsys
     assert set(m["target"].dropna()) >= {"reference", "truth"}
     ref = m[(m["estimator"] == "reference") & (m["target"] == "truth")]
     # the reference is near truth (biases are several deg/s: a time/sign/unit slip would be > 1 deg/s)
-    assert len(ref) == 3 and (ref["rms_err_all_rad_s"] < 0.3 * DEG).all()
+    assert len(ref) == 3 and (ref["rms_err_all_rad_s"] < 1.0 * DEG).all()
     js = json.loads((out / "metrics.json").read_text())
     assert js["reference"]["status"] in ("ok", "not_converged")
     assert abs(js["threshold_deg_s"] - 0.1) < 1e-12

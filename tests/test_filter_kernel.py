@@ -95,9 +95,7 @@ def test_streaming_class_matches_pure_functions() -> None:
             j += 1
         else:
             dt = (tg[i] - tg[i - 1]) * 1e-9
-            F = model.error_dynamics(x, g[i - 1], g[i], last_accel, dt, params)
-            x = model.mechanise(x, g[i - 1], g[i], last_accel, dt, ekf.g, params)
-            P = model.propagate_covariance(P, F * dt, dt, params)
+            x, P = model.predict(x, P, g[i - 1], g[i], last_accel, dt, ekf.g, params)
             ekf.step_gyro(int(tg[i]), g[i], quasi_static=False)
             i += 1
         np.testing.assert_allclose(ekf.x, x, rtol=0, atol=1e-12)

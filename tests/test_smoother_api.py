@@ -136,3 +136,19 @@ def test_gap_splits_the_imu_chain(short_rec: Recording) -> None:
     err = ref.bias - short_rec.truth.gyro_bias.interp(ref.t_ns)
     assert np.degrees(np.sqrt((err**2).mean(axis=0))).max() < 0.15
     assert ACCEL_BIAS[0] in ref.table
+
+
+def test_cli_smooth_writes_reference(short_rec: Recording, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``gyroref smooth LOG -o OUT`` (in-process) writes the table and prints the summary; refuses to overwrite."""
+    from compare.cli import main
+    from imu.io import write_mcap
+
+    log = tmp_path / "walk.mcap"
+    write_mcap(short_rec, log)
+    out = tmp_path / "ref.csv"
+    assert main(["smooth", str(log), "-o", str(out)]) == 0
+    assert "gyro bias" in capsys.readouterr().out
+    df = pd.read_csv(out)
+    assert list(df.columns) == list(TABLE_COLUMNS) and len(df) > 50
+    assert main(["smooth", str(log), "-o", str(out)]) == 1
+    assert "exists" in capsys.readouterr().err

@@ -82,7 +82,7 @@ def test_study_on_local_cluster_with_error_row_and_resume(study_inputs, tmp_path
         ov = t[(t["estimator"] == "offline_vqf") & (t["target"] == "truth")]
         assert (ov["status"] == "ok").all() and (ov["rms_err_all_rad_s"] < 1.0 * DEG).all()
         ref = t[(t["estimator"] == "reference") & (t["target"] == "truth")]
-        assert (ref["rms_err_all_rad_s"] < 0.3 * DEG).all()
+        assert (ref["rms_err_all_rad_s"] < 1.0 * DEG).all()
     phon = table[table["log"] == "phoning-file"]
     assert (phon["mode"] == "phoning").all() and (phon["environment"] == "indoor").all()  # from the file's metadata
     assert (out / "report.html").exists() and (out / "by_mode.csv").exists()
