@@ -18,8 +18,14 @@ import numpy as np
 
 MODES = ("handheld", "phoning", "dangling", "pocket", "belt", "backpack")
 ENVS = ("outdoor", "indoor")
-ABLATION_SCENARIOS = ("handheld-outdoor", "phoning-indoor", "pocket-outdoor", "belt-indoor", "backpack-outdoor",
-                      "dangling-indoor")
+ABLATION_SCENARIOS = (
+    "handheld-outdoor",
+    "phoning-indoor",
+    "pocket-outdoor",
+    "belt-indoor",
+    "backpack-outdoor",
+    "dangling-indoor",
+)
 CONFIGS: dict[str, dict[str, object]] = {
     "default": {},
     "no gravity": {"gravity": False},
@@ -61,7 +67,7 @@ def sweep(seeds: list[int]) -> None:
     from smoother import SmootherParams
 
     p = SmootherParams()
-    print("| scenario | seed | RMS x | RMS y | RMS z (deg/s) | |err|<=2σ x | y | z | status | time (s) |")
+    print("| scenario | seed | RMS x | RMS y | RMS z (deg/s) | abs err <= 2σ: x | y | z | status | time (s) |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     allr = []
     for env in ENVS:
@@ -70,11 +76,15 @@ def sweep(seeds: list[int]) -> None:
                 name = f"{mode}-{env}"
                 rms, cov, st, el = _sim_errors(name, seed, p)
                 allr.append(rms)
-                print(f"| {name} | {seed} | {rms[0]:.4f} | {rms[1]:.4f} | {rms[2]:.4f} | {cov[0]:.2f} | {cov[1]:.2f} "
-                      f"| {cov[2]:.2f} | {st} | {el:.1f} |", flush=True)
+                print(
+                    f"| {name} | {seed} | {rms[0]:.4f} | {rms[1]:.4f} | {rms[2]:.4f} | {cov[0]:.2f} | {cov[1]:.2f} "
+                    f"| {cov[2]:.2f} | {st} | {el:.1f} |",
+                    flush=True,
+                )
     a = np.array(allr)
-    print(f"| **median** | | {np.median(a[:, 0]):.4f} | {np.median(a[:, 1]):.4f} | {np.median(a[:, 2]):.4f} | | | "
-          "| | |")
+    print(
+        f"| **median** | | {np.median(a[:, 0]):.4f} | {np.median(a[:, 1]):.4f} | {np.median(a[:, 2]):.4f} | | | | | |"
+    )
 
 
 def ablation(tyrex: Path | None) -> None:
@@ -83,8 +93,10 @@ def ablation(tyrex: Path | None) -> None:
     seqs = []
     if tyrex is not None and (tyrex / "android").exists():
         seqs = sorted(d for d in (tyrex / "android").iterdir() if d.name.startswith("Thibaud"))
-    print("| configuration | sim: mean RMS x, y, z (deg/s) | sim: worst axis RMS | real non-running: RMS of mean "
-          "error x, y, z (deg/s) | real running: x, y, z |")
+    print(
+        "| configuration | sim: mean RMS x, y, z (deg/s) | sim: worst axis RMS | real non-running: RMS of mean "
+        "error x, y, z (deg/s) | real running: x, y, z |"
+    )
     print("|---|---|---|---|---|")
     for label, changes in CONFIGS.items():
         p = dataclasses.replace(SmootherParams(), **changes)  # type: ignore[arg-type]
@@ -97,8 +109,9 @@ def ablation(tyrex: Path | None) -> None:
             real_txt = ", ".join(f"{v:.3f}" for v in np.sqrt(np.mean(walk**2, axis=0)))
             run_txt = ", ".join(f"{v:.3f}" for v in np.sqrt(np.mean(run**2, axis=0)))
         m = sim.mean(axis=0)
-        print(f"| {label} | {m[0]:.4f}, {m[1]:.4f}, {m[2]:.4f} | {sim.max():.4f} | {real_txt} | {run_txt} |",
-              flush=True)
+        print(
+            f"| {label} | {m[0]:.4f}, {m[1]:.4f}, {m[2]:.4f} | {sim.max():.4f} | {real_txt} | {run_txt} |", flush=True
+        )
 
 
 def main() -> None:

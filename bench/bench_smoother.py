@@ -73,18 +73,23 @@ def main() -> None:
         for m in args.minutes:
             path = str(Path(tmp) / f"bench-{m:g}min.mcap")
             subprocess.run([sys.executable, "-c", SIM, args.scenario, str(m), path], check=True)
-            out = subprocess.run([sys.executable, "-c", CHILD, args.scenario, str(m), path], check=True,
-                                 capture_output=True, text=True)
+            out = subprocess.run(
+                [sys.executable, "-c", CHILD, args.scenario, str(m), path], check=True, capture_output=True, text=True
+            )
             rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
             print(f"done {m:g} min: {rows[-1]['wall_s']:.1f} s", file=sys.stderr, flush=True)
-    print("| minutes | wall incl. read (s) | read | time offsets | prepare | preintegration | graph build | "
-          "GN iterations | marginals | peak RSS (MB) | keyframes | iterations | status | RMS err (deg/s) |")
+    print(
+        "| minutes | wall incl. read (s) | read | time offsets | prepare | preintegration | graph build | "
+        "GN iterations | marginals | peak RSS (MB) | keyframes | iterations | status | RMS err (deg/s) |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['minutes']:g} | {r['wall_s']:.1f} | {r['read_s']:.1f} | {r['time_offsets_s']:.1f} | "
-              f"{r['prepare_s']:.1f} | {r['preintegration_s']:.1f} | {r['graph_build_s']:.1f} | "
-              f"{r['iterations_s']:.1f} | {r['marginals_s']:.1f} | {r['peak_rss_mb']:.0f} | {r['keyframes']} | "
-              f"{r['iterations']} | {r['status']} | {r['rms_err_deg_s']} |")
+        print(
+            f"| {r['minutes']:g} | {r['wall_s']:.1f} | {r['read_s']:.1f} | {r['time_offsets_s']:.1f} | "
+            f"{r['prepare_s']:.1f} | {r['preintegration_s']:.1f} | {r['graph_build_s']:.1f} | "
+            f"{r['iterations_s']:.1f} | {r['marginals_s']:.1f} | {r['peak_rss_mb']:.0f} | {r['keyframes']} | "
+            f"{r['iterations']} | {r['status']} | {r['rms_err_deg_s']} |"
+        )
 
 
 if __name__ == "__main__":

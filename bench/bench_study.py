@@ -21,7 +21,7 @@ from pathlib import Path
 import pandas as pd
 
 from compare import examples
-from compare.report import compact_headline, markdown_table, write_report
+from compare.report import aggregate, compact_headline, markdown_table, write_report
 from compare.study import LogSpec, StudyParams, run_study
 
 
@@ -50,6 +50,18 @@ def tables_md(table: pd.DataFrame, late: bool) -> str:
     return "\n".join(parts)
 
 
+def sigma_md(table: pd.DataFrame) -> str:
+    """Sigma honesty: mean share of epochs with |error vs truth| <= 2 sigma (estimate's sigma, widened by the
+    truth's own when it has one), per environment × estimator, x/y/z (estimators without sigma omitted)."""
+    agg = aggregate(table, ["environment"])
+    agg = agg[(agg["target"] == "truth") & agg["share_in_2sigma"].notna()]
+    if agg.empty:
+        return "(no estimator with sigma scored against truth)"
+    w = agg.pivot(index=["environment", "estimator"], columns="axis", values="share_in_2sigma")
+    w = w.rename(columns={a: f"in 2σ {a}" for a in "xyz"}).reset_index()
+    return markdown_table(w)
+
+
 def errors_md(table: pd.DataFrame) -> str:
     bad = table[table["status"].isin(("error", "failed"))][["log", "estimator", "status", "message"]]
     if bad.empty:
@@ -67,6 +79,8 @@ def run_headline(specs: list[LogSpec], work: Path, name: str, workers: int, late
     print(f"### {name}: {res.n_logs} logs, {workers} workers, {wall:.0f} s wall ({res.n_skipped} resumed)\n")
     print(f"machine: {machine()}\n")
     print(tables_md(res.table, late=late), "\n")
+    print("sigma honesty vs truth (share of epochs inside 2σ; 0.95 is honest):\n")
+    print(sigma_md(res.table), "\n")
     print("failures:\n")
     print(errors_md(res.table), "\n")
 

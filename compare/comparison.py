@@ -272,6 +272,8 @@ def compare_log(rec: Recording, estimators: Sequence[Estimator], params: Compare
             reference = smoothed_reference(rec, params.smoother, progress=progress)
         except CompareError as err:
             ref_msg = str(err)
+        except Exception as err:  # a crash in the smoother must not hide the other scores
+            ref_msg = f"the reference smoother failed: {describe_error(err)}"
         else:
             diag = dict(reference.diagnostics)
             diag.setdefault("total_s", time.perf_counter() - t)

@@ -66,14 +66,19 @@ def comparison_figure(cmp: Comparison) -> Figure:
             b = cmp.truth[BIAS[j]].to_numpy() / DEG
             ax.plot(t, b, color="black", lw=1.0, ls="--", label="truth")
             lo, hi = min(lo, np.nanmin(b)), max(hi, np.nanmax(b))
+        lines = []
         for e in cmp.estimates:
             if e.table is None:
                 continue
             t = (e.table[T_NS].to_numpy() - t0) * 1e-9
-            ax.plot(t, e.table[BIAS[j]].to_numpy() / DEG, lw=1.0, label=e.name)
+            v = e.table[BIAS[j]].to_numpy() / DEG
+            lines.append((e.name, v, ax.plot(t, v, lw=1.0, label=e.name)[0]))
         if np.isfinite(lo):  # keep the reference readable: estimates far off are clipped by the axis
             pad = max(0.5, 0.3 * (hi - lo))
             ax.set_ylim(lo - pad, hi + pad)
+            for name, v, line in lines:
+                if j == 0 and (np.all(v < lo - pad) or np.all(v > hi + pad)):
+                    line.set_label(f"{name} (off scale on x)")
         ax.set_ylabel(f"bias {AXES[j]} (deg/s)")
         ax.grid(True, alpha=0.3)
         if kinds and ref is not None:

@@ -127,6 +127,12 @@ class GyroCalibrationEKF:
         self._pp_anchor = np.zeros(3)
         self._pp_hist: list[float] = []
         self._acc_t = -math.inf
+        self._aw_fn = np.zeros(3)
+        self._aw_ca = np.zeros((3, 3))
+        self._aw_caf = np.zeros((3, 3))
+        self._aw_t = 0.0
+        self._aw_bad = False
+        self._accel_sat = False
         self._mag_t = -math.inf
         self._mag_pid = -1
         self._mag_ref = np.zeros(3)
@@ -193,10 +199,20 @@ class GyroCalibrationEKF:
         self._Fdt = self._Fdt + model.error_dynamics(self.x, prev, w, self._accel, dt, p) * dt
         self._dt_acc += dt
         self._n_acc += 1
+        window = p.accel_mode == "window"
+        if window:
+            fn, ca, caf = model.accel_window_terms(self.x, prev, w, self._accel, dt)
+            self._aw_fn = self._aw_fn + fn
+            self._aw_ca = self._aw_ca + ca
+            self._aw_caf = self._aw_caf + caf
+            self._aw_t += dt
+            self._aw_bad = self._aw_bad or self._accel_sat
         self.x = model.mechanise(self.x, prev, w, self._accel, dt, self.g, p)
         self.t_s = t
         if self._n_acc >= p.cov_every:
             self._flush()
+        if window and self._aw_t >= p.accel_window_s:
+            self._accel_window_update()
         if p.use_zero_rate:
             if quasi_static:
                 self._zr_sum = self._zr_sum + w
@@ -216,6 +232,7 @@ class GyroCalibrationEKF:
         if level is None:
             level = int(self._detect_level(f, saturated))
         self._accel = f
+        self._accel_sat = bool(saturated)
         self._have_accel = True
         t = self._time(t_ns)
         if not self.initialised:
@@ -224,7 +241,7 @@ class GyroCalibrationEKF:
                 self._init_nf += 1
             return
         p = self.params
-        if not p.use_accel or level >= 2 or saturated or t - self._acc_t < 1.0 / p.accel_update_hz:
+        if p.accel_mode == "window" or not p.use_accel or level >= 2 or saturated or t - self._acc_t < 1.0 / p.accel_update_hz:
             return
         if self._gyro_prev is not None and np.linalg.norm(self._gyro_prev - self.x[BG]) > p.accel_max_rate:
             return  # fast rotation: centripetal/tangential acceleration of a swinging device
@@ -340,6 +357,21 @@ class GyroCalibrationEKF:
             self.counts["gate_rejected"] += 1
             self._flags |= FLAG_GATE
         return False
+
+    def _accel_window_update(self) -> None:
+        """The window accelerometer update (:func:`filter.model.h_accel_window`); windows holding a saturated
+        sample are skipped."""
+        p = self.params
+        if p.use_accel and not self._aw_bad:
+            self._flush()
+            y_pred, H = model.h_accel_window(self._aw_fn, self._aw_ca, self._aw_caf, self._aw_t)
+            R = np.eye(3) * p.accel_window_sigma**2
+            self._apply(np.array([0.0, 0.0, self.g]) - y_pred, H, R, "accel", FLAG_ACCEL)
+        self._aw_fn = np.zeros(3)
+        self._aw_ca = np.zeros((3, 3))
+        self._aw_caf = np.zeros((3, 3))
+        self._aw_t = 0.0
+        self._aw_bad = False
 
     def _zero_rate_update(self) -> None:
         p = self.params

@@ -21,10 +21,10 @@ from filter.run import FilterInputs, KernelOutput
 # float parameter slots
 (F_GN, F_AN, F_MN, F_BGD, F_BAD, F_SGD, F_SAD, F_TBG, F_TBA, F_TSG, F_TSA, F_PP, F_PPF, F_PPMIN, F_PPMAX,
  F_PV, F_AHZ, F_AS0, F_ASL, F_AK, F_MHZ, F_MFL, F_MGATE, F_ZRF, F_GBMAX, F_GSTEP, F_OUT, F_G, F_GRATE,
- F_INIT, F_AMR) = range(31)
+ F_INIT, F_AMR, F_AWIN, F_AWS, F_AWK) = range(34)
 # int parameter slots
-(I_PP, I_ACC, I_MAG, I_ZR, I_PPN, I_MCAP, I_ZRN, I_COV, I_MHEAD, I_MREC) = range(10)
-NF, NI = 31, 10
+(I_PP, I_ACC, I_MAG, I_ZR, I_PPN, I_MCAP, I_ZRN, I_COV, I_MHEAD, I_MREC, I_AWIN) = range(11)
+NF, NI = 34, 11
 
 
 def pack(params: FilterParams, gravity: float, gyro_rate_hz: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -42,13 +42,15 @@ def pack(params: FilterParams, gravity: float, gyro_rate_hz: float) -> tuple[np.
             F_MHZ: p.mag_update_hz, F_MFL: p.mag_sigma_floor_uT, F_MGATE: p.mag_gate_nis,
             F_ZRF: p.zero_rate_floor, F_GBMAX: p.gate_bias_max, F_GSTEP: p.gate_step_sigma,
             F_OUT: p.output_hz, F_G: gravity, F_GRATE: gyro_rate_hz, F_INIT: INIT_S,
-            F_AMR: p.accel_max_rate}
+            F_AMR: p.accel_max_rate, F_AWIN: p.accel_window_s, F_AWS: p.accel_window_sigma,
+            F_AWK: p.accel_window_spread_k}
     for k, v in vals.items():
         pf[k] = v
     pi = np.zeros(NI, np.int64)
     ivals = {I_PP: p.use_pseudo_position, I_ACC: p.use_accel, I_MAG: p.use_mag, I_ZR: p.use_zero_rate,
              I_PPN: p.pseudo_tune_periods, I_MCAP: p.mag_capture_samples, I_ZRN: p.zero_rate_samples,
-             I_COV: p.cov_every, I_MHEAD: p.mag_mode == "heading", I_MREC: p.mag_recapture_after}
+             I_COV: p.cov_every, I_MHEAD: p.mag_mode == "heading", I_MREC: p.mag_recapture_after,
+             I_AWIN: p.accel_mode == "window"}
     for k, v in ivals.items():
         pi[k] = int(v)
     return pf, pi, np.diag(initial_covariance(p)).copy()
@@ -384,6 +386,14 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
     mag_sum = np.zeros(3)
     mag_n = 0
     mag_rej = 0
+    aw_fn = np.zeros(3)  # window accel update: Σ f_n dt, Σ Ca dt, Σ Caf dt, Σ dt, any saturated sample
+    aw_fn2 = np.zeros(3)
+    aw_w2 = 0.0
+    aw_ca = np.zeros((3, 3))
+    aw_caf = np.zeros((3, 3))
+    aw_t = 0.0
+    aw_bad = False
+    asat_last = False
     flags = 0
     next_out = np.nan
     period = 1.0 / pf[F_OUT]
@@ -452,13 +462,21 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                 _mm3(C0, E, Cm)
                 _mm3(Cm, E, C1)  # C0 exp(w dt/2) exp(w dt/2) = C0 exp(w dt)
                 acc[0, 0, 0] += dt
+                aw_t += dt
+                aw_w2 += (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]) * dt
+                if asat_last:
+                    aw_bad = True
                 for r in range(3):
                     fn = Cm[r, 0] * f[0] + Cm[r, 1] * f[1] + Cm[r, 2] * f[2]
                     acc[1, 0, r] += fn * dt
+                    aw_fn[r] += fn * dt
+                    aw_fn2[r] += fn * fn * dt
                     for c in range(3):
                         ca = Cm[r, c] / (1.0 + x[19 + c])
                         acc[2, r, c] += ca * dt
                         acc[3, r, c] += (ca * f[c]) * dt
+                        aw_ca[r, c] += ca * dt
+                        aw_caf[r, c] += (ca * f[c]) * dt
                         cg = Cm[r, c] / (1.0 + x[16 + c])
                         acc[4, r, c] += cg * dt
                         acc[5, r, c] += (cg * w[c]) * dt
@@ -491,6 +509,47 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                 if n_acc >= pi[I_COV]:
                     _propagate(P, acc, tau_inv, qd, T1, T2)
                     n_acc = 0
+                if pi[I_AWIN] != 0 and aw_t >= pf[F_AWIN]:
+                    if pi[I_ACC] != 0 and not aw_bad and aw_w2 <= pf[F_AMR] ** 2 * aw_t:
+                        if n_acc > 0:
+                            _propagate(P, acc, tau_inv, qd, T1, T2)
+                            n_acc = 0
+                        H[:] = 0.0
+                        R[:] = 0.0
+                        fbx, fby, fbz = aw_fn[0] / aw_t, aw_fn[1] / aw_t, aw_fn[2] / aw_t
+                        nu[0] = -fbx
+                        nu[1] = -fby
+                        nu[2] = g - fbz
+                        # H on psi = -[f̄ x]
+                        H[0, 7] = fbz
+                        H[0, 8] = -fby
+                        H[1, 6] = -fbz
+                        H[1, 8] = fbx
+                        H[2, 6] = fby
+                        H[2, 7] = -fbx
+                        for r in range(3):
+                            for c in range(3):
+                                H[r, 12 + c] = aw_ca[r, c] / aw_t
+                                H[r, 18 + c] = aw_caf[r, c] / aw_t
+                            fb = aw_fn[r] / aw_t
+                            var = max(aw_fn2[r] / aw_t - fb * fb, 0.0)
+                            R[r, r] = pf[F_AWS] ** 2 + pf[F_AWK] ** 2 * var
+                        rc = _update(x, P, nu, H, R, 3, math.inf, pf[F_GBMAX], pf[F_GSTEP])
+                        if rc == 0:
+                            counts[2] += 1
+                            flags |= 2
+                        elif rc == 1:
+                            counts[6] += 1
+                        else:
+                            counts[5] += 1
+                            flags |= 16
+                    aw_fn[:] = 0.0
+                    aw_fn2[:] = 0.0
+                    aw_w2 = 0.0
+                    aw_ca[:] = 0.0
+                    aw_caf[:] = 0.0
+                    aw_t = 0.0
+                    aw_bad = False
                 if pi[I_ZR] != 0:
                     if qs[i]:
                         for j in range(3):
@@ -594,6 +653,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
             for j in range(3):
                 alast[j] = accel[i, j]
             have_accel = True
+            asat_last = asat[i]
             t = t_accel[i]
             if not init:
                 if not math.isnan(init_t0):
@@ -602,7 +662,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                     init_nf += 1
                 continue
             lev = level[i]
-            if pi[I_ACC] == 0 or lev >= 2 or asat[i] or t - acc_t < 1.0 / pf[F_AHZ]:
+            if pi[I_AWIN] != 0 or pi[I_ACC] == 0 or lev >= 2 or asat[i] or t - acc_t < 1.0 / pf[F_AHZ]:
                 continue
             if have_prev:
                 wr = math.sqrt((gprev[0] - x[10]) ** 2 + (gprev[1] - x[11]) ** 2 + (gprev[2] - x[12]) ** 2)

@@ -176,6 +176,37 @@ def h_accel(x: np.ndarray, g: float) -> tuple[np.ndarray, np.ndarray]:
     return y, H
 
 
+def accel_window_terms(x: np.ndarray, gyro_prev: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
+                       dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One mechanisation step's share of the window accelerometer update: ``(f_n dt (3,), C_a dt (3, 3),
+    C_a diag(f̂) dt (3, 3))`` with ``f_n = C_m f̂`` (m/s², n) at the mid-interval attitude and
+    ``C_a = C_m D_a⁻¹`` — the same quantities the error dynamics use (:func:`error_dynamics`)."""
+    w = corrected_rate(x, gyro_prev, gyro)
+    f = corrected_force(x, accel)
+    Cm = quat_to_dcm(x[Q]) @ exp_so3(w * (0.5 * dt))
+    Ca = Cm / (1.0 + x[SA])[None, :]
+    return (Cm @ f) * dt, Ca * dt, (Ca * f[None, :]) * dt
+
+
+def h_accel_window(sum_fn: np.ndarray, sum_ca: np.ndarray, sum_caf: np.ndarray, window_s: float
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Window accelerometer update: the mean specific force in n over a window (sums of
+    :func:`accel_window_terms` over ``window_s`` seconds) observes ``−g_n = [0, 0, g]``.
+
+    Walking accelerations alternate and the walker's velocity is bounded, so the true mean acceleration over a
+    window of about a stride is small (the measurement noise: ``FilterParams.accel_window_sigma``). The
+    "measurement" is the model's ``y = mean(C_nb f)`` (m/s², n) of the truth, ``y_pred = mean(C̃ f̂)``; to first
+    order with ψ constant over the window ``y = y_pred + H dx``, H on ψ: ``−[f̄_n×]``, on δb_a: ``mean(C_a)``,
+    on δs_a: ``mean(C_a diag(f̂))``. The innovation is ``[0, 0, g] − y_pred``.
+    """
+    fbar = sum_fn / window_s
+    H = np.zeros((3, NE))
+    H[:, PSI] = -skew(fbar)
+    H[:, DBA] = sum_ca / window_s
+    H[:, DSA] = sum_caf / window_s
+    return fbar, H
+
+
 def h_mag(x: np.ndarray, m_ref_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Magnetometer in a QSMF period (eqs. 9–10): y = C_nbᵀ m_ref_n (µT, b); H on ψ: ``C̃ᵀ [m_ref_n×]``."""
     C = quat_to_dcm(x[Q])

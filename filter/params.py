@@ -92,7 +92,7 @@ class FilterParams:
     accel_bias_sigma0: float = 0.06 * 9.80665
     accel_bias_drive: float = 1e-4
     accel_bias_tau_s: float = math.inf
-    gyro_scale_sigma0: float = 0.01
+    gyro_scale_sigma0: float = 0.03
     gyro_scale_drive: float = 1e-6
     gyro_scale_tau_s: float = math.inf
     accel_scale_sigma0: float = 0.02
@@ -104,7 +104,7 @@ class FilterParams:
     vel_sigma0_m_s: float = 1.0
     pos_sigma0_m: float = 1.0
 
-    use_pseudo_position: bool = True
+    use_pseudo_position: bool = False
     pseudo_period_s: float = 1.0
     pseudo_tune_periods: int = 3
     pseudo_sigma_factor: float = 1.0
@@ -120,6 +120,10 @@ class FilterParams:
     accel_sigma_low: float = 2.0
     accel_k: float = 1.0
     accel_max_rate: float = 2.0
+    accel_mode: Literal["window", "sample"] = "window"
+    accel_window_s: float = 1.0
+    accel_window_sigma: float = 0.5
+    accel_window_spread_k: float = 0.0
 
     use_mag: bool = True
     mag_update_hz: float = 10.0
@@ -148,7 +152,9 @@ class FilterParams:
             v = getattr(self, f.name)
             if isinstance(v, float) and f.name != "gravity" and (math.isnan(v) or v < 0):
                 raise FilterError(f"FilterParams.{f.name} = {v}: must be a non-negative number")
-        for name in ("pseudo_period_s", "accel_update_hz", "mag_update_hz", "output_hz"):
+        if self.accel_mode not in ("window", "sample"):
+            raise FilterError(f"FilterParams.accel_mode = {self.accel_mode!r}: use 'window' or 'sample'")
+        for name in ("pseudo_period_s", "accel_window_s", "accel_update_hz", "mag_update_hz", "output_hz"):
             if not getattr(self, name) > 0 or math.isinf(getattr(self, name)):
                 raise FilterError(f"FilterParams.{name} = {getattr(self, name)}: must be a positive finite number")
         for name in ("cov_every", "mag_capture_samples", "mag_recapture_after", "zero_rate_samples",

@@ -163,7 +163,7 @@ def _keyframes(t_s: np.ndarray, seg_start: np.ndarray, hz: float) -> tuple[np.nd
     return np.concatenate(kf).astype(np.int64), np.concatenate(seg).astype(np.int64)
 
 
-def _prepare(rec: Recording, p: SmootherParams, diag: dict[str, Any]) -> tuple[Prepared, np.ndarray, pd.DataFrame]:
+def _prepare(rec: Recording, p: SmootherParams) -> tuple[Prepared, np.ndarray, pd.DataFrame]:
     """Sample-rate inputs, keyframes, detectors; returns (prepared, initial q_nb at samples, constraint rows)."""
     from imu.detect import AccelLevelParams, accel_level, qsmf, quasi_static
 
@@ -385,7 +385,7 @@ def _qdcm(q: np.ndarray) -> np.ndarray:
     return quat_to_dcm(q)
 
 
-def _initial_values(prep: Prepared, q_init: np.ndarray, p: SmootherParams) -> gtsam.Values:
+def _initial_values(prep: Prepared, q_init: np.ndarray) -> gtsam.Values:
     v = gtsam.Values()
     for i, k in enumerate(prep.kf):
         R = gtsam.Rot3(_qdcm(q_init[k]))
@@ -561,7 +561,7 @@ def _scale_search(
 def _smooth_window(rec: Recording, p: SmootherParams, progress: bool, diag: dict[str, Any]) -> Reference:
     timings: dict[str, Any] = {}
     t0 = time.perf_counter()
-    prep, q_init, cons = _prepare(rec, p, diag)
+    prep, q_init, cons = _prepare(rec, p)
     K = len(prep.kf)
     prep.info["_gyro_raw"] = prep.gyro
     timings["prepare"] = time.perf_counter() - t0
@@ -569,7 +569,7 @@ def _smooth_window(rec: Recording, p: SmootherParams, progress: bool, diag: dict
     bar = tqdm(
         total=n_solves * (K + p.max_iterations) + K, disable=not progress, desc="smoother", unit="step", leave=False
     )
-    values = _initial_values(prep, q_init, p)
+    values = _initial_values(prep, q_init)
     sigma_v = p.velocity_sigma_m_s if p.velocity_sigma_m_s > 0 else 2.0
     speed_pp = p.pseudo_position_speed_m_s if p.pseudo_position_speed_m_s > 0 else 2.0
     stage_info: list[dict[str, Any]] = []

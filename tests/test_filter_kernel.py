@@ -33,7 +33,8 @@ def synthetic_detections(rec) -> Detections:
 @pytest.mark.parametrize("overrides", [
     {},
     {"mag_mode": "full", "mag_gate_nis": 16.27, "gyro_bias_tau_s": 100.0, "accel_scale_tau_s": 50.0,
-     "cov_every": 1, "accel_update_hz": 10.0},
+     "cov_every": 1, "accel_update_hz": 10.0, "accel_mode": "sample", "use_pseudo_position": True},
+    {"use_pseudo_position": True, "accel_window_s": 0.45, "accel_bias_tau_s": 80.0, "cov_every": 3},
 ])
 def test_numba_matches_reference_synthetic(overrides: dict) -> None:
     rec = rotating_log(20.0, seed=1)
@@ -42,7 +43,8 @@ def test_numba_matches_reference_synthetic(overrides: dict) -> None:
     fast = run_numba(inp, params)
     ref = run_python(inp, params)
     assert fast.counts == ref.counts
-    assert ref.counts["accel"] > 0 and ref.counts["mag"] > 0 and ref.counts["pos"] > 0
+    assert ref.counts["accel"] > 0 and ref.counts["mag"] > 0
+    assert (ref.counts["pos"] > 0) == params.use_pseudo_position
     np.testing.assert_array_equal(fast.t_ns, ref.t_ns)
     np.testing.assert_array_equal(fast.flags, ref.flags)
     np.testing.assert_allclose(fast.x, ref.x, rtol=0, atol=1e-9)
@@ -67,7 +69,7 @@ def test_streaming_class_matches_pure_functions() -> None:
     """Replay the class's first steps after start-up with model.mechanise / kalman_update by hand."""
     rec = rotating_log(3.0, seed=4)
     params = FilterParams(cov_every=1, use_pseudo_position=False, use_mag=False, use_zero_rate=False,
-                          accel_update_hz=1000.0)
+                          accel_update_hz=1000.0, accel_mode="sample")
     ekf = GyroCalibrationEKF(params, rec.t0_ns)
     tg, g = rec.gyro.t_ns, rec.gyro.values
     ta, a = rec.accel.t_ns, rec.accel.values
@@ -103,6 +105,52 @@ def test_streaming_class_matches_pure_functions() -> None:
     snap = ekf.snapshot()
     np.testing.assert_allclose(snap.bias_g, x[10:13])
     assert snap.flags & 2  # accelerometer updates were applied since start-up
+
+
+def test_streaming_class_window_update_matches_pure_functions() -> None:
+    """The window accelerometer update replayed by hand: model.predict per gyro sample, the window sums from
+    model.accel_window_terms, then model.h_accel_window + kalman_update when the window is full."""
+    rec = rotating_log(3.0, seed=4)
+    params = FilterParams(cov_every=1, use_mag=False, use_zero_rate=False, accel_window_s=0.0975)
+    ekf = GyroCalibrationEKF(params, rec.t0_ns)
+    tg, g = rec.gyro.t_ns, rec.gyro.values
+    ta, a = rec.accel.t_ns, rec.accel.values
+    i = j = 0
+    while not ekf.initialised:
+        if j < len(ta) and ta[j] < tg[i]:
+            ekf.step(Sample("accel", int(ta[j]), a[j], flag=0))
+            j += 1
+        else:
+            ekf.step(Sample("gyro", int(tg[i]), g[i], flag=0))
+            i += 1
+    x, P = ekf.x.copy(), ekf.P.copy()
+    last_accel = a[j - 1]
+    s_fn, s_ca, s_caf, s_t = np.zeros(3), np.zeros((3, 3)), np.zeros((3, 3)), 0.0
+    n_upd = 0
+    for it in range(150):
+        if ta[j] < tg[i]:
+            ekf.step_accel(int(ta[j]), a[j], level=0)
+            last_accel = a[j]
+            j += 1
+        else:
+            dt = (tg[i] - tg[i - 1]) * 1e-9
+            fn, ca, caf = model.accel_window_terms(x, g[i - 1], g[i], last_accel, dt)
+            s_fn, s_ca, s_caf, s_t = s_fn + fn, s_ca + ca, s_caf + caf, s_t + dt
+            x, P = model.predict(x, P, g[i - 1], g[i], last_accel, dt, ekf.g, params)
+            if s_t >= params.accel_window_s:
+                y, H = model.h_accel_window(s_fn, s_ca, s_caf, s_t)
+                res = kalman_update(x, P, np.array([0.0, 0.0, ekf.g]) - y, H,
+                                    np.eye(3) * params.accel_window_sigma**2, bias_max=params.gate_bias_max,
+                                    step_sigma=params.gate_step_sigma)
+                assert res.accepted
+                x, P = res.x, res.P
+                s_fn, s_ca, s_caf, s_t = np.zeros(3), np.zeros((3, 3)), np.zeros((3, 3)), 0.0
+                n_upd += 1
+            ekf.step_gyro(int(tg[i]), g[i], quasi_static=False)
+            i += 1
+        np.testing.assert_allclose(ekf.x, x, rtol=0, atol=1e-12, err_msg=f"step {it}, {n_upd} updates")
+        np.testing.assert_allclose(ekf.P, P, rtol=0, atol=1e-12, err_msg=f"step {it}, {n_upd} updates")
+    assert n_upd >= 2 and ekf.counts["accel"] == n_upd
 
 
 def test_streaming_class_with_its_own_detectors_runs() -> None:

@@ -147,3 +147,38 @@ def test_heading_mag_model_ignores_tilt_and_sees_heading() -> None:
     # the horizontal axis perpendicular to the field (east here) is not seen at all
     assert abs(H[0, 8]) == pytest.approx(np.hypot(m_ref[0], m_ref[1]), rel=1e-9)
     assert abs(H[0, 6]) < 1e-9
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_window_accel_jacobian(seed: int) -> None:
+    """The window accelerometer model: the mean of C_k f̂_k over a window whose attitudes C_k = C D_k share one
+    psi error (the truth is retract(x, dx) on every sample), differentiated by central differences."""
+    rng = np.random.default_rng(10 + seed)
+    x = random_state(rng)
+    D = [exp_so3(rng.normal(0, 0.5, 3)) for _ in range(6)]
+    acc = [rng.normal(0, 3.0, 3) + np.array([0, 0, G]) for _ in range(6)]
+    dt = 0.02
+    zero = np.zeros(3)
+
+    def sums(xt: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        C = model.quat_to_dcm(xt[6:10])
+        s_fn, s_ca, s_caf = np.zeros(3), np.zeros((3, 3)), np.zeros((3, 3))
+        for Dk, ak in zip(D, acc):
+            xk = xt.copy()
+            xk[6:10] = dcm_to_quat(C @ Dk)
+            fn, ca, caf = model.accel_window_terms(xk, zero, zero, ak, dt)
+            s_fn, s_ca, s_caf = s_fn + fn, s_ca + ca, s_caf + caf
+        return s_fn, s_ca, s_caf
+
+    W = dt * len(D)
+    y_pred, H = model.h_accel_window(*sums(x), W)
+    H_num = num_jacobian(lambda xt: sums(xt)[0] / W, x)
+    # psi, accel bias and accel scale: exact to first order
+    cols = np.r_[6:9, 12:15, 18:21]
+    np.testing.assert_allclose(H[:, cols], H_num[:, cols], atol=1e-6 * max(1.0, np.abs(H).max()))
+    # the gyro bias/scale enter only through the half-step rotation C_m = C exp(w dt / 2): neglected, O(|f| dt)
+    assert np.all(H[:, np.r_[9:12, 15:18]] == 0)
+    assert np.abs(H_num[:, np.r_[9:12, 15:18]]).max() < 0.5 * dt * (G + 10.0)
+    others = np.r_[0:6]
+    np.testing.assert_allclose(H_num[:, others], 0.0, atol=1e-8)
+    np.testing.assert_allclose(y_pred, sums(x)[0] / W)

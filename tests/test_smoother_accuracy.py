@@ -1,7 +1,8 @@
 """Accuracy of the reference smoother against simulated truth and real mocap-derived references.
 
 Tolerances are what the smoother achieves with margin (full tables in bench/RESULTS.md, "Smoother"):
-- simulated paper-protocol walks (handheld, belt; outdoors, 160 s): per-axis RMS error <= 0.03 deg/s;
+- simulated paper-protocol walks (handheld, belt outdoors; backpack indoors with QSMF periods; 160 s):
+  per-axis RMS error <= 0.03 deg/s;
 - real Nexus 5 walks (tyrex; mocap-derived bias good to about ±0.2 deg/s): mean bias within 0.3 deg/s per axis.
 """
 
@@ -17,7 +18,7 @@ from smoother import SmootherParams, smooth
 pytestmark = pytest.mark.slow
 
 
-@pytest.mark.parametrize("scenario", ["handheld-outdoor", "belt-outdoor"])
+@pytest.mark.parametrize("scenario", ["handheld-outdoor", "belt-outdoor", "backpack-indoor"])
 def test_simulated_walk_bias_rms(scenario: str) -> None:
     from imu.sim import simulate_scenario
 
@@ -36,7 +37,9 @@ def test_simulated_walk_bias_rms(scenario: str) -> None:
     assert mean_deg[0] > 0.5 and mean_deg[1] < -0.5 and mean_deg[2] > 0.5
 
 
-@pytest.mark.parametrize("seq", ["Thibaud_Nexus5_NoDist_AR", "Thibaud_Nexus5_NoDist_Phoning"])
+@pytest.mark.parametrize(
+    "seq", ["Thibaud_Nexus5_NoDist_AR", "Thibaud_Nexus5_NoDist_Phoning", "Thibaud_Nexus5_NoDist_Texting"]
+)
 def test_tyrex_walk_matches_mocap_bias(tyrex_dir: Path, seq: str) -> None:
     from imu.io import read_tyrex
     from imu.io.tyrex import mocap_bias

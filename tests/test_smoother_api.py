@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -16,6 +17,11 @@ from smoother.reference import TABLE_COLUMNS, empty_table
 
 # a cheap configuration for API tests (accuracy is tested in test_smoother_accuracy.py)
 FAST = SmootherParams(max_iterations=8, estimate_gyro_scale=False)
+
+
+def _true_bias(rec: Recording, t_ns: np.ndarray) -> np.ndarray:
+    assert rec.truth is not None and rec.truth.gyro_bias is not None
+    return rec.truth.gyro_bias.interp(t_ns)
 
 
 @pytest.fixture(scope="module")
@@ -44,9 +50,10 @@ def short_ref(short_rec: Recording) -> Reference:
         ("window_overlap_s", 700.0),
     ],
 )
-def test_bad_params_name_the_setting(field: str, value: object) -> None:
+def test_bad_params_name_the_setting(field: str, value: Any) -> None:
+    changes: dict[str, Any] = {field: value}
     with pytest.raises(SmootherError, match=field):
-        dataclasses.replace(SmootherParams(), **{field: value})
+        dataclasses.replace(SmootherParams(), **changes)
 
 
 def test_too_short_recording_is_an_error(short_rec: Recording) -> None:
@@ -72,7 +79,7 @@ def test_reference_table_and_status(short_rec: Recording, short_ref: Reference) 
     kinds = set(ref.constraints["kind"])
     assert {"gravity", "mag", "zero_rate"} <= kinds  # belt walk outdoors ending with a still period
     # the truth bias is within a few sigma of the estimate even on this short log
-    err = ref.bias - short_rec.truth.gyro_bias.interp(ref.t_ns)
+    err = ref.bias - _true_bias(short_rec, ref.t_ns)
     assert np.degrees(np.sqrt((err**2).mean(axis=0))).max() < 0.1
 
 
@@ -133,7 +140,7 @@ def test_gap_splits_the_imu_chain(short_rec: Recording) -> None:
     assert ref.diagnostics["factor_counts"]["imu"] == len(ref.table) - 2
     assert "gap" in set(ref.constraints["kind"])
     assert not ((ref.t_ns > t_mid) & (ref.t_ns < t_mid + 3_000_000_000)).any()
-    err = ref.bias - short_rec.truth.gyro_bias.interp(ref.t_ns)
+    err = ref.bias - _true_bias(short_rec, ref.t_ns)
     assert np.degrees(np.sqrt((err**2).mean(axis=0))).max() < 0.15
     assert ACCEL_BIAS[0] in ref.table
 
@@ -152,3 +159,14 @@ def test_cli_smooth_writes_reference(short_rec: Recording, tmp_path: Path, capsy
     assert list(df.columns) == list(TABLE_COLUMNS) and len(df) > 50
     assert main(["smooth", str(log), "-o", str(out)]) == 1
     assert "exists" in capsys.readouterr().err
+
+
+def test_without_magnetometer(short_rec: Recording) -> None:
+    """No magnetometer: no mag factors, heading held by the gauge prior; the bias is still found."""
+    rec = short_rec.replace(mag=None)
+    ref = smooth(rec, FAST)
+    assert ref.status == "ok", ref.message
+    assert ref.diagnostics["factor_counts"]["mag"] == 0
+    assert "mag" not in set(ref.constraints["kind"])
+    err = ref.bias - _true_bias(short_rec, ref.t_ns)
+    assert np.degrees(np.sqrt((err**2).mean(axis=0))).max() < 0.15

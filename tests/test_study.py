@@ -23,6 +23,12 @@ def study_inputs(tmp_path_factory):
     from imu.sim import simulate_scenario
 
     d = tmp_path_factory.mktemp("study_in")
+    # warm numba's on-disk cache (EKF kernel, smoother kinematics) in this process, so the worker processes load
+    # compiled code instead of each compiling it again (matters on a fresh CI checkout)
+    from compare.comparison import compare_log
+    from compare.estimators import EkfEstimator
+
+    compare_log(simulate_scenario("belt-outdoor", seed=9, duration_s=10.0), [EkfEstimator()])
     write_mcap(simulate_scenario("phoning-indoor", seed=6, duration_s=DURATION), d / "phoning.mcap")
     (d / "corrupt.mcap").write_bytes(b"\x89MCAP0\r\n" + bytes(range(256)) * 4)  # magic, then garbage
     rows = [{"source": f"sim:{m}-{e}:seed={s}:duration={DURATION:g}", "name": f"{m}-{e}"} for m, e, s in SIM]
