@@ -65,9 +65,22 @@ def simulate(
         raise typer.BadParameter("give -o OUT.mcap (or --list)")
     from imu.io import write_mcap
 
+    _check_out(out, force, (".mcap",))
     rec = simulate_scenario(scenario, seed=seed, duration_s=duration, rate_hz=rate, truth_rate_hz=truth_rate)
     write_mcap(rec, out, overwrite=force)
     typer.echo(f"wrote {out}: {scenario}, seed {seed}, {rec.duration_s:.1f} s, {len(rec.gyro)} gyro samples")
+
+
+def _check_out(out: Path, force: bool, suffixes: tuple[str, ...] | None = None) -> None:
+    """Fail before the work, not after it: the output must be new (or --force) and of a known type."""
+    from imu.atomic import check_writable
+    from imu.errors import ImuError
+    from imu.tables import TABLE_SUFFIXES
+
+    allowed = suffixes or TABLE_SUFFIXES
+    if out.suffix.lower() not in allowed:
+        raise ImuError(f"{out}: unknown output type '{out.suffix}'; use one of {', '.join(allowed)}")
+    check_writable(out, force)
 
 
 @app.command()
@@ -84,6 +97,7 @@ def smooth(
     from smoother import SmootherParams
     from smoother import smooth as run_smooth
 
+    _check_out(out, force)
     rec = imu.read(str(log))
     params = SmootherParams()
     if keyframe_hz is not None:
@@ -103,6 +117,7 @@ def filter_(
     import imu
     from filter import FilterParams, run
 
+    _check_out(out, force)
     rec = imu.read(str(log))
     track = run(rec, FilterParams())
     track.write(out, overwrite=force)
