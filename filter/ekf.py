@@ -11,10 +11,13 @@ Sequence per sample (the contract both paths follow):
   current sample. x0 = 0 error, v0 = 0, P0 from the parameters.
 - gyro sample: mechanisation over the interval since the previous gyro sample with the latest accelerometer
   sample (zero-order hold); F·dt accumulated, covariance propagated every ``cov_every`` samples and before any
-  update; then the zero-rate update (quasi-static samples, mean of ``zero_rate_samples``), then the
-  pseudo-position/velocity update when a pseudo period has elapsed.
-- accelerometer sample: stored; an update at most every 1/``accel_update_hz`` s unless its level is HIGH, it
-  is saturated, or the bias-corrected rate exceeds ``accel_max_rate`` (swinging device).
+  update; with ``accel_mode='window'`` the step's share of the window sums is added (before the mechanisation,
+  :func:`filter.model.accel_window_terms`) and a full window triggers the window accelerometer update; then the
+  zero-rate update (quasi-static samples, mean of ``zero_rate_samples``), then the pseudo-position/velocity
+  update when a pseudo period has elapsed.
+- accelerometer sample: stored (zero-order hold for the mechanisation); with ``accel_mode='sample'`` an update
+  at most every 1/``accel_update_hz`` s unless its level is HIGH, it is saturated, or the bias-corrected rate
+  exceeds ``accel_max_rate`` (swinging device).
 - magnetometer sample (hard iron removed): inside a QSMF period, the first samples capture the reference field in
   n, later ones update at most every 1/``mag_update_hz`` s (NIS-gated).
 """
@@ -131,6 +134,7 @@ class GyroCalibrationEKF:
         self._aw_ca = np.zeros((3, 3))
         self._aw_caf = np.zeros((3, 3))
         self._aw_t = 0.0
+        self._aw_w2 = 0.0
         self._aw_bad = False
         self._accel_sat = False
         self._mag_t = -math.inf
@@ -201,11 +205,12 @@ class GyroCalibrationEKF:
         self._n_acc += 1
         window = p.accel_mode == "window"
         if window:
-            fn, ca, caf = model.accel_window_terms(self.x, prev, w, self._accel, dt)
+            fn, ca, caf, w2 = model.accel_window_terms(self.x, prev, w, self._accel, dt)
             self._aw_fn = self._aw_fn + fn
             self._aw_ca = self._aw_ca + ca
             self._aw_caf = self._aw_caf + caf
             self._aw_t += dt
+            self._aw_w2 += w2
             self._aw_bad = self._aw_bad or self._accel_sat
         self.x = model.mechanise(self.x, prev, w, self._accel, dt, self.g, p)
         self.t_s = t
@@ -241,7 +246,9 @@ class GyroCalibrationEKF:
                 self._init_nf += 1
             return
         p = self.params
-        if p.accel_mode == "window" or not p.use_accel or level >= 2 or saturated or t - self._acc_t < 1.0 / p.accel_update_hz:
+        if p.accel_mode == "window" or not p.use_accel:
+            return
+        if level >= 2 or saturated or t - self._acc_t < 1.0 / p.accel_update_hz:
             return
         if self._gyro_prev is not None and np.linalg.norm(self._gyro_prev - self.x[BG]) > p.accel_max_rate:
             return  # fast rotation: centripetal/tangential acceleration of a swinging device
@@ -360,9 +367,9 @@ class GyroCalibrationEKF:
 
     def _accel_window_update(self) -> None:
         """The window accelerometer update (:func:`filter.model.h_accel_window`); windows holding a saturated
-        sample are skipped."""
+        sample, or whose rms corrected rate exceeds ``accel_max_rate``, are skipped."""
         p = self.params
-        if p.use_accel and not self._aw_bad:
+        if p.use_accel and not self._aw_bad and self._aw_w2 <= p.accel_max_rate**2 * self._aw_t:
             self._flush()
             y_pred, H = model.h_accel_window(self._aw_fn, self._aw_ca, self._aw_caf, self._aw_t)
             R = np.eye(3) * p.accel_window_sigma**2
@@ -371,6 +378,7 @@ class GyroCalibrationEKF:
         self._aw_ca = np.zeros((3, 3))
         self._aw_caf = np.zeros((3, 3))
         self._aw_t = 0.0
+        self._aw_w2 = 0.0
         self._aw_bad = False
 
     def _zero_rate_update(self) -> None:

@@ -21,10 +21,10 @@ from filter.run import FilterInputs, KernelOutput
 # float parameter slots
 (F_GN, F_AN, F_MN, F_BGD, F_BAD, F_SGD, F_SAD, F_TBG, F_TBA, F_TSG, F_TSA, F_PP, F_PPF, F_PPMIN, F_PPMAX,
  F_PV, F_AHZ, F_AS0, F_ASL, F_AK, F_MHZ, F_MFL, F_MGATE, F_ZRF, F_GBMAX, F_GSTEP, F_OUT, F_G, F_GRATE,
- F_INIT, F_AMR, F_AWIN, F_AWS, F_AWK) = range(34)
+ F_INIT, F_AMR, F_AWIN, F_AWS) = range(33)
 # int parameter slots
 (I_PP, I_ACC, I_MAG, I_ZR, I_PPN, I_MCAP, I_ZRN, I_COV, I_MHEAD, I_MREC, I_AWIN) = range(11)
-NF, NI = 34, 11
+NF, NI = 33, 11
 
 
 def pack(params: FilterParams, gravity: float, gyro_rate_hz: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -42,8 +42,7 @@ def pack(params: FilterParams, gravity: float, gyro_rate_hz: float) -> tuple[np.
             F_MHZ: p.mag_update_hz, F_MFL: p.mag_sigma_floor_uT, F_MGATE: p.mag_gate_nis,
             F_ZRF: p.zero_rate_floor, F_GBMAX: p.gate_bias_max, F_GSTEP: p.gate_step_sigma,
             F_OUT: p.output_hz, F_G: gravity, F_GRATE: gyro_rate_hz, F_INIT: INIT_S,
-            F_AMR: p.accel_max_rate, F_AWIN: p.accel_window_s, F_AWS: p.accel_window_sigma,
-            F_AWK: p.accel_window_spread_k}
+            F_AMR: p.accel_max_rate, F_AWIN: p.accel_window_s, F_AWS: p.accel_window_sigma}
     for k, v in vals.items():
         pf[k] = v
     pi = np.zeros(NI, np.int64)
@@ -386,8 +385,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
     mag_sum = np.zeros(3)
     mag_n = 0
     mag_rej = 0
-    aw_fn = np.zeros(3)  # window accel update: Σ f_n dt, Σ Ca dt, Σ Caf dt, Σ dt, any saturated sample
-    aw_fn2 = np.zeros(3)
+    aw_fn = np.zeros(3)  # window accel update: Σ f_n dt, Σ Ca dt, Σ Caf dt, Σ dt, Σ |w|² dt, saturated
     aw_w2 = 0.0
     aw_ca = np.zeros((3, 3))
     aw_caf = np.zeros((3, 3))
@@ -470,7 +468,6 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                     fn = Cm[r, 0] * f[0] + Cm[r, 1] * f[1] + Cm[r, 2] * f[2]
                     acc[1, 0, r] += fn * dt
                     aw_fn[r] += fn * dt
-                    aw_fn2[r] += fn * fn * dt
                     for c in range(3):
                         ca = Cm[r, c] / (1.0 + x[19 + c])
                         acc[2, r, c] += ca * dt
@@ -531,9 +528,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                             for c in range(3):
                                 H[r, 12 + c] = aw_ca[r, c] / aw_t
                                 H[r, 18 + c] = aw_caf[r, c] / aw_t
-                            fb = aw_fn[r] / aw_t
-                            var = max(aw_fn2[r] / aw_t - fb * fb, 0.0)
-                            R[r, r] = pf[F_AWS] ** 2 + pf[F_AWK] ** 2 * var
+                            R[r, r] = pf[F_AWS] ** 2
                         rc = _update(x, P, nu, H, R, 3, math.inf, pf[F_GBMAX], pf[F_GSTEP])
                         if rc == 0:
                             counts[2] += 1
@@ -544,7 +539,6 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                             counts[5] += 1
                             flags |= 16
                     aw_fn[:] = 0.0
-                    aw_fn2[:] = 0.0
                     aw_w2 = 0.0
                     aw_ca[:] = 0.0
                     aw_caf[:] = 0.0

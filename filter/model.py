@@ -177,15 +177,16 @@ def h_accel(x: np.ndarray, g: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def accel_window_terms(x: np.ndarray, gyro_prev: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
-                       dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                       dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """One mechanisation step's share of the window accelerometer update: ``(f_n dt (3,), C_a dt (3, 3),
-    C_a diag(f̂) dt (3, 3))`` with ``f_n = C_m f̂`` (m/s², n) at the mid-interval attitude and
-    ``C_a = C_m D_a⁻¹`` — the same quantities the error dynamics use (:func:`error_dynamics`)."""
+    C_a diag(f̂) dt (3, 3), |ω̂|² dt)`` with ``f_n = C_m f̂`` (m/s², n) at the mid-interval attitude,
+    ``C_a = C_m D_a⁻¹`` — the same quantities the error dynamics use (:func:`error_dynamics`) — and the
+    corrected rate ω̂ (rad/s; its window mean square gates the update)."""
     w = corrected_rate(x, gyro_prev, gyro)
     f = corrected_force(x, accel)
     Cm = quat_to_dcm(x[Q]) @ exp_so3(w * (0.5 * dt))
     Ca = Cm / (1.0 + x[SA])[None, :]
-    return (Cm @ f) * dt, Ca * dt, (Ca * f[None, :]) * dt
+    return (Cm @ f) * dt, Ca * dt, (Ca * f[None, :]) * dt, float(w @ w) * dt
 
 
 def h_accel_window(sum_fn: np.ndarray, sum_ca: np.ndarray, sum_caf: np.ndarray, window_s: float

@@ -109,3 +109,41 @@ def _retract_one(values: gtsam.Values, zero: gtsam.VectorValues, key: int, delta
     for k in values.keys():
         vv.insert(k, delta if k == key else zero.at(k))
     return values.retract(vv)
+
+
+def scale_bias_between_error_func(dA: np.ndarray) -> ErrorFunc:
+    """Bias random-walk link when a gyro scale-factor correction ``S`` (3,) is estimated jointly; keys
+    [B(i), B(j), S]:
+
+    e = (b_j − b_i) − [0₃; (A_j − A_i) S]   ([m/s², rad/s])
+
+    ``B(i)`` is the *effective* bias of interval i (the bias the preintegrated rotation sees): true bias
+    + A_i S, with A_i (3, 3) the interval's scale-to-bias map (:func:`smoother.kinematics.scale_to_bias`);
+    ``dA`` = A_j − A_i. The true bias is then a random walk.
+    """
+    dA = np.asarray(dA, dtype=np.float64).copy()
+    Hs = np.zeros((6, 3))
+    Hs[3:, :] = -dA
+    eye = np.eye(6)
+
+    def error(this: Any, values: gtsam.Values, H: Any) -> np.ndarray:
+        keys = this.keys()
+        bi = values.atConstantBias(keys[0]).vector()
+        bj = values.atConstantBias(keys[1]).vector()
+        s = values.atVector(keys[2])
+        if H is not None:
+            H[0] = -eye
+            H[1] = eye
+            H[2] = Hs
+        e = bj - bi
+        e[3:] -= dA @ s
+        return e
+
+    return error
+
+
+def scale_bias_between_factor(
+    key_i: int, key_j: int, key_s: int, dA: np.ndarray, noise: gtsam.noiseModel.Base
+) -> gtsam.CustomFactor:
+    """A :func:`scale_bias_between_error_func` factor."""
+    return gtsam.CustomFactor(noise, [key_i, key_j, key_s], scale_bias_between_error_func(dA))

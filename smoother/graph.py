@@ -1,7 +1,10 @@
 """Building the factor graph of one log (window) from prepared sample-rate data.
 
 Variables: ``X(i)`` Pose3 (R_nb, p_n), ``V(i)`` velocity n (m/s), ``B(i)`` imuBias.ConstantBias ([accel m/s²,
-gyro rad/s], frame b) per keyframe; ``M(k)`` field µT (n) per QSMF period; ``H(0)`` hard iron µT (b).
+gyro rad/s], frame b) per keyframe; ``M(k)`` field µT (n) per QSMF period; ``H(0)`` hard iron µT (b);
+``S(0)`` (when the gyro scale is estimated) the scale-factor correction δ (3,) about the current
+linearisation scale (then ``B(i)`` is the effective bias of interval i, see
+:func:`smoother.factors.scale_bias_between_error_func`).
 """
 
 from __future__ import annotations
@@ -12,9 +15,9 @@ from typing import Any
 
 import gtsam
 import numpy as np
-from gtsam.symbol_shorthand import B, H, M, V, X
+from gtsam.symbol_shorthand import B, H, M, S, V, X
 
-from smoother.factors import ErrorFunc, displacement_factor, mag_factor, skew3
+from smoother.factors import ErrorFunc, displacement_factor, mag_factor, scale_bias_between_factor, skew3
 from smoother.params import SmootherParams
 
 
@@ -147,8 +150,12 @@ def build_graph(
     speed_pp: float,
     values: gtsam.Values,
     extent_m: float = float("inf"),
+    scale: tuple[np.ndarray, np.ndarray, float] | None = None,
 ) -> Built:
-    """The whole factor graph of a window (stage 1: Huber on mag; stage 2: ``p.mag_loss``)."""
+    """The whole factor graph of a window (stage 1: Huber on mag; stage 2: ``p.mag_loss``).
+
+    ``scale`` = (A (K, 3, 3), prior mean (3,), prior sigma): add the scale correction ``S(0)`` with that prior
+    and the scale-aware bias links (A from :func:`smoother.kinematics.scale_to_bias`)."""
     g = p.gravity_m_s2
     graph = gtsam.NonlinearFactorGraph()
     K = len(prep.kf)
@@ -177,12 +184,19 @@ def build_graph(
             graph.add(gtsam.ImuFactor(X(i), V(i), X(i + 1), V(i + 1), B(i), pim))
             counts["imu"] += 1
         rw = np.r_[np.full(3, p.accel_bias_rw), np.full(3, p.gyro_bias_rw)] * np.sqrt(max(dt, 1e-3))
-        graph.add(
-            gtsam.BetweenFactorConstantBias(
-                B(i), B(i + 1), gtsam.imuBias.ConstantBias(), gtsam.noiseModel.Diagonal.Sigmas(rw)
+        if scale is None:
+            graph.add(
+                gtsam.BetweenFactorConstantBias(
+                    B(i), B(i + 1), gtsam.imuBias.ConstantBias(), gtsam.noiseModel.Diagonal.Sigmas(rw)
+                )
             )
-        )
+        else:
+            dA = scale[0][i + 1] - scale[0][i]
+            graph.add(scale_bias_between_factor(B(i), B(i + 1), S(0), dA, gtsam.noiseModel.Diagonal.Sigmas(rw)))
         counts["bias_between"] += 1
+    if scale is not None:
+        graph.add(gtsam.PriorFactorVector(S(0), scale[1], gtsam.noiseModel.Isotropic.Sigma(3, scale[2])))
+        counts["prior"] += 1
 
     if p.velocity_prior:
         vn = gtsam.noiseModel.Isotropic.Sigma(3, sigma_v)
@@ -256,12 +270,15 @@ def build_graph(
             )
             counts["prior"] += 1
 
-    ordering = time_ordering(K, prep, periods, p.mag and p.hard_iron == "estimate" and len(prep.mag_z) > 0)
+    ordering = time_ordering(
+        K, prep, periods, p.mag and p.hard_iron == "estimate" and len(prep.mag_z) > 0, with_s=scale is not None
+    )
     return Built(graph, ordering, counts, active, periods)
 
 
-def time_ordering(K: int, prep: Prepared, periods: list[int], with_h: bool) -> gtsam.Ordering:
-    """Eliminate in time order (X, V, B per keyframe; each field after its period's last keyframe; H last)."""
+def time_ordering(K: int, prep: Prepared, periods: list[int], with_h: bool, with_s: bool = False) -> gtsam.Ordering:
+    """Eliminate in time order (X, V, B per keyframe; each field after its period's last keyframe; H, then S
+    last)."""
     last_kf: dict[int, int] = {}
     for L in range(len(prep.mag_period)):
         k = int(prep.mag_period[L])
@@ -276,4 +293,6 @@ def time_ordering(K: int, prep: Prepared, periods: list[int], with_h: bool) -> g
             keys.append(M(k))
     if with_h:
         keys.append(H(0))
+    if with_s:
+        keys.append(S(0))
     return gtsam.Ordering(keys)

@@ -292,3 +292,44 @@ def complementary_attitude(
 def dcm(q: np.ndarray) -> np.ndarray:
     """R_nb (..., 3, 3) of q_nb (..., 4)."""
     return quat_to_dcm(q)
+
+
+def scale_to_bias(w_b: np.ndarray, g_b: np.ndarray, dt_s: np.ndarray, kf: np.ndarray, ok: np.ndarray) -> np.ndarray:
+    """Per keyframe interval, the map A (K, 3, 3) from a gyro scale-factor correction δ (3,) to the constant
+    bias with the same first-order effect on the preintegrated rotation.
+
+    Model: rate = g − b − δ ⊙ g per sample (``g_b`` (N, 3) the scale-corrected gyro, rad/s; ``w_b`` (N, 3) the
+    bias-corrected rate). With the right-perturbation Jacobian ∂ΔR_ij/∂ω_k = ΔR_{k+1,j}ᵀ J_r(ω_k dt) dt,
+    d(ΔR)/db = −Σ_k ΔR_{k+1,j}ᵀ J_r dt and d(ΔR)/dδ = −Σ_k ΔR_{k+1,j}ᵀ J_r diag(g_k) dt, so
+    A = (Σ_k R_{k+1} J_r dt)⁻¹ Σ_k R_{k+1} J_r diag(g_k) dt (the common R_jᵀ cancels). ``kf`` (K,) keyframe
+    sample indices; ``ok`` (K−1,) intervals with an IMU factor; A = 0 elsewhere (and for the last keyframe).
+    """
+    from imu.rotations import quat_to_dcm
+
+    n = len(dt_s)
+    q = integrate_gyro(w_b, dt_s)
+    R = quat_to_dcm(q)  # (N, 3, 3) R_nb at each sample
+    phi = w_b * dt_s[:, None]
+    Jr = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
+    Jr[:, 0, 1] += 0.5 * phi[:, 2]
+    Jr[:, 0, 2] -= 0.5 * phi[:, 1]
+    Jr[:, 1, 0] -= 0.5 * phi[:, 2]
+    Jr[:, 1, 2] += 0.5 * phi[:, 0]
+    Jr[:, 2, 0] += 0.5 * phi[:, 1]
+    Jr[:, 2, 1] -= 0.5 * phi[:, 0]
+    Rn = np.empty_like(R)
+    Rn[:-1] = R[1:]
+    Rn[-1] = R[-1]
+    P = np.einsum("nij,njk->nik", Rn, Jr) * dt_s[:, None, None]
+    Q = P * g_b[:, None, :]
+    cP = np.concatenate([np.zeros((1, 3, 3)), np.cumsum(P, axis=0)])
+    cQ = np.concatenate([np.zeros((1, 3, 3)), np.cumsum(Q, axis=0)])
+    K = len(kf)
+    A = np.zeros((K, 3, 3))
+    for i in np.flatnonzero(ok).tolist():
+        a, b = int(kf[i]), int(kf[i + 1])
+        SP = cP[b] - cP[a]
+        SQ = cQ[b] - cQ[a]
+        if abs(np.linalg.det(SP)) > 1e-12:
+            A[i] = np.linalg.solve(SP, SQ)
+    return A

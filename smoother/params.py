@@ -53,10 +53,13 @@ class SmootherParams:
         zero_rate: on/off (gyro mean over the period = bias; velocity ≈ 0).
 
     Scale factor
-        estimate_gyro_scale: estimate a per-axis gyro scale-factor error s (measured = (1 + s) ω + b) from the
-            exact cost: warm re-solves with the gyro divided by (1 + s) at s = ±``gyro_scale_step`` per axis and
-            a quadratic fit of the final costs (10 extra solves). Off by default: see RESULTS.md.
-        gyro_scale_step: the step δ of that search (dimensionless); the estimate is clipped to ±3δ.
+        estimate_gyro_scale: estimate a per-axis gyro scale-factor error s (measured = (1 + s) ω + b) jointly:
+            a variable S whose effect on each preintegrated rotation is linearised like the bias (the
+            interval's rotation Jacobian weighted by the measured rates), in an outer loop that re-preintegrates
+            the scale-corrected gyro. See RESULTS.md for its effect.
+        gyro_scale_prior: 1-sigma prior of s around 0 (dimensionless; consumer gyros are within 1–3 %).
+        gyro_scale_outer: maximum outer (re-preintegration) iterations of the scale estimate; stops earlier when
+            the scale moves by less than 1e-4.
 
     Solver
         max_iterations: Gauss–Newton iterations per stage.
@@ -100,7 +103,8 @@ class SmootherParams:
 
     zero_rate: bool = True
     estimate_gyro_scale: bool = False
-    gyro_scale_step: float = 0.01
+    gyro_scale_prior: float = 0.03
+    gyro_scale_outer: int = 6
 
     max_iterations: int = 30
     bias_tol_rad_s: float = 2.0e-6
@@ -127,7 +131,7 @@ class SmootherParams:
             "initial_tau_s",
             "gravity_huber_k",
             "mag_loss_k",
-            "gyro_scale_step",
+            "gyro_scale_prior",
         )
         for name in positive:
             v = getattr(self, name)
@@ -160,6 +164,8 @@ class SmootherParams:
             raise SmootherError(f"SmootherParams.hard_iron must be 'estimate' or 'off', got {self.hard_iron!r}")
         if self.mag_per_keyframe < 1:
             raise SmootherError(f"SmootherParams.mag_per_keyframe must be >= 1, got {self.mag_per_keyframe}")
+        if self.gyro_scale_outer < 1:
+            raise SmootherError(f"SmootherParams.gyro_scale_outer must be >= 1, got {self.gyro_scale_outer}")
         if self.max_iterations < 1:
             raise SmootherError(f"SmootherParams.max_iterations must be >= 1, got {self.max_iterations}")
         if self.window_overlap_s * 2 >= self.window_s:

@@ -22,7 +22,7 @@ from typing import Any
 import gtsam
 import numpy as np
 import pandas as pd
-from gtsam.symbol_shorthand import B, H, M, V, X
+from gtsam.symbol_shorthand import B, H, M, S, V, X
 from tqdm.auto import tqdm
 
 from imu.align import imu_samples
@@ -36,6 +36,7 @@ from smoother.kinematics import (
     integrate_gyro,
     rotate,
     rotate_inv,
+    scale_to_bias,
     sphere_fit,
     stride_period,
     windowed_means,
@@ -476,17 +477,41 @@ def _solve_stage(
     timings: dict[str, Any],
     label: str,
     bar: Any,
-) -> tuple[Any, Any, float]:
+    scale: tuple[np.ndarray, float] | None = None,
+) -> tuple[Any, Any, float, np.ndarray | None]:
     """Refresh the bias-dependent inputs at ``bias`` (K, 6), preintegrate, build and solve one stage from
-    ``values``. Returns (solution, built graph, preintegration + build seconds)."""
+    ``values``. ``scale`` = (current scale s0 (3,), prior sigma): add the scale correction S(0) (inserted at 0
+    in ``values``). Returns (solution, built graph, preintegration + build seconds, A (K, 3, 3) or None)."""
     ts = time.perf_counter()
     _refresh(prep, p, bias[:, 3:])
     pims = preintegrate(prep, p, bias, tick=bar.update)
+    scale_arg = None
+    A = None
+    if scale is not None:
+        s0, sig = scale
+        K = len(prep.kf)
+        idx = np.clip(np.searchsorted(prep.kf, np.arange(len(prep.t_s)), side="right") - 1, 0, K - 1)
+        ok = np.array([pim is not None for pim in pims], bool)
+        A = scale_to_bias(prep.gyro - bias[idx, 3:], prep.gyro, prep.dt_s, prep.kf, ok)
+        # prior s ~ N(0, sig) with 1 + s = (1 + s0)(1 + δ)
+        scale_arg = (A, -s0 / (1.0 + s0), sig / float(np.min(1.0 + s0)))
+        if values.exists(S(0)):
+            values.update(S(0), np.zeros(3))
+        else:
+            values.insert(S(0), np.zeros(3))
     if p.mag and len(prep.mag_z):
         _add_mag_values(values, prep, p)
     t_pre = time.perf_counter() - ts
     built = build_graph(
-        prep, p, pims, stage=st.stage, sigma_v=st.sigma_v, speed_pp=st.speed_pp, values=values, extent_m=st.extent
+        prep,
+        p,
+        pims,
+        stage=st.stage,
+        sigma_v=st.sigma_v,
+        speed_pp=st.speed_pp,
+        values=values,
+        extent_m=st.extent,
+        scale=scale_arg,
     )
     timings[f"preintegration_{label}"] = t_pre
     timings[f"graph_build_{label}"] = time.perf_counter() - ts - t_pre
@@ -500,7 +525,7 @@ def _solve_stage(
         tick=lambda: bar.update(1),
     )
     timings[f"iterations_{label}"] = sol.iter_times_s
-    return sol, built, time.perf_counter() - ts
+    return sol, built, time.perf_counter() - ts, A
 
 
 def _with_bias(values: gtsam.Values, bias: np.ndarray) -> gtsam.Values:
@@ -510,54 +535,6 @@ def _with_bias(values: gtsam.Values, bias: np.ndarray) -> gtsam.Values:
     return out
 
 
-def _scale_search(
-    prep: Prepared,
-    p: SmootherParams,
-    values: gtsam.Values,
-    st: _Stage,
-    timings: dict[str, Any],
-    bar: Any,
-    diag: dict[str, Any],
-) -> tuple[np.ndarray, np.ndarray]:
-    """Per-axis gyro scale error from the exact cost: re-solve (warm) with the gyro divided by (1 + s) at
-    s = ±δ per axis and pairs, fit a quadratic to the final costs, one Newton step. Returns (s (3,),
-    sigma (3,)); 0 when the cost is not convex. The cost is ½χ², so its Hessian is the inverse covariance."""
-    K = len(prep.kf)
-    raw = prep.info["_gyro_raw"]
-    b0 = _biases(values, K)
-    delta = p.gyro_scale_step
-
-    def cost(s: np.ndarray, label: str) -> float:
-        prep.gyro = raw / (1.0 + s)
-        b = b0.copy()
-        b[:, 3:] /= 1.0 + s
-        sol, _, _ = _solve_stage(prep, p, _with_bias(values, b), b, st, timings, label, bar)
-        return float(sol.final_error)
-
-    # quadratic model of the cost in s from 10 solves: 0, ±δ e_a, δ (e_a + e_b); Newton step, clipped to ±3δ
-    j0 = cost(np.zeros(3), "scale_0")
-    jp = np.zeros(3)
-    jm = np.zeros(3)
-    eye = np.eye(3) * delta
-    for a in range(3):
-        jp[a] = cost(eye[a], f"scale_{a}p")
-        jm[a] = cost(-eye[a], f"scale_{a}m")
-    g = (jp - jm) / (2 * delta)
-    Hm = np.diag((jp - 2 * j0 + jm) / delta**2)
-    for a, b in ((0, 1), (0, 2), (1, 2)):
-        jab = cost(eye[a] + eye[b], f"scale_{a}{b}")
-        Hm[a, b] = Hm[b, a] = (jab - jp[a] - jp[b] + j0) / delta**2
-    curv = {"j0": j0, "jp": jp.tolist(), "jm": jm.tolist(), "hessian": Hm.tolist()}
-    s_hat = np.zeros(3)
-    sig = np.full(3, np.nan)
-    if np.linalg.eigvalsh(Hm).min() > 0:
-        s_hat = np.clip(-np.linalg.solve(Hm, g), -3 * delta, 3 * delta)
-        sig = np.sqrt(np.diag(np.linalg.inv(Hm)))
-    prep.gyro = raw
-    diag["gyro_scale_costs"] = curv
-    return s_hat, sig
-
-
 def _smooth_window(rec: Recording, p: SmootherParams, progress: bool, diag: dict[str, Any]) -> Reference:
     timings: dict[str, Any] = {}
     t0 = time.perf_counter()
@@ -565,7 +542,7 @@ def _smooth_window(rec: Recording, p: SmootherParams, progress: bool, diag: dict
     K = len(prep.kf)
     prep.info["_gyro_raw"] = prep.gyro
     timings["prepare"] = time.perf_counter() - t0
-    n_solves = 2 + (10 if p.estimate_gyro_scale else 0)
+    n_solves = 1 + (p.gyro_scale_outer if p.estimate_gyro_scale else 1)
     bar = tqdm(
         total=n_solves * (K + p.max_iterations) + K, disable=not progress, desc="smoother", unit="step", leave=False
     )
@@ -577,7 +554,7 @@ def _smooth_window(rec: Recording, p: SmootherParams, progress: bool, diag: dict
     bias = np.zeros((K, 6))
     st = _Stage(1, sigma_v, speed_pp, float("inf"))
     bar.set_description("smoother stage 1")
-    sol, built, _ = _solve_stage(prep, p, values, bias, st, timings, "1", bar)
+    sol, built, _, _ = _solve_stage(prep, p, values, bias, st, timings, "1", bar)
     stage_info.append(_stage_info(sol, st))
     iterations += sol.iterations
     values = sol.values
@@ -592,33 +569,60 @@ def _smooth_window(rec: Recording, p: SmootherParams, progress: bool, diag: dict
     )
     gyro_scale = None
     unit = np.ones(3)
-    if p.estimate_gyro_scale:
-        bar.set_description("smoother: gyro scale")
-        s1, s_sig = _scale_search(prep, p, values, st, timings, bar, diag)
-        gyro_scale = s1
-        unit = 1.0 + s1
-        diag["gyro_scale_sigma"] = s_sig.tolist()
-        prep.gyro = prep.info["_gyro_raw"] / unit
-        b = _biases(values, K)
-        b[:, 3:] /= unit
-        values = _with_bias(values, b)
     bar.set_description("smoother stage 2")
     bias = _biases(values, K)
-    sol, built, _ = _solve_stage(prep, p, values, bias, st, timings, "2", bar)
-    stage_info.append(_stage_info(sol, st))
-    iterations += sol.iterations
-    values = sol.values
+    scale_A = None
+    if not p.estimate_gyro_scale:
+        sol, built, _, _ = _solve_stage(prep, p, values, bias, st, timings, "2", bar)
+        stage_info.append(_stage_info(sol, st))
+        iterations += sol.iterations
+        values = sol.values
+    else:
+        # outer loop: gyro corrected by the current scale (1 + s0), re-preintegrated; S(0) = δ with
+        # 1 + s = (1 + s0)(1 + δ) linearised like the bias; B(i) is the effective bias b + A_i δ
+        raw = prep.info["_gyro_raw"]
+        static_raw = prep.static_gyro.copy()
+        steps: list[list[float]] = []
+        for n_out in range(p.gyro_scale_outer):
+            prep.gyro = raw / unit
+            prep.static_gyro = static_raw / unit
+            sol, built, _, scale_A = _solve_stage(
+                prep, p, values, bias, st, timings, f"2s{n_out}", bar, scale=(unit - 1.0, p.gyro_scale_prior)
+            )
+            stage_info.append(_stage_info(sol, st))
+            iterations += sol.iterations
+            values = sol.values
+            d = values.atVector(S(0))
+            steps.append(d.tolist())
+            if n_out == p.gyro_scale_outer - 1 or np.max(np.abs(d)) < 1e-4 or scale_A is None:
+                break
+            # absorb δ into the scale: true bias b' = B − A δ (b' = b / (1 + s) to first order, unchanged)
+            bias = _biases(values, K)
+            bias[:, 3:] -= np.einsum("kij,j->ki", scale_A, d)
+            unit = unit * (1.0 + d)
+            values = _with_bias(values, bias)
+        diag["gyro_scale_steps"] = steps
     converged = sol.converged
     ts = time.perf_counter()
     bar.set_description("smoother: marginals")
     status = "ok" if converged else "not_converged"
     message = "" if converged else sol.message
     try:
-        cov = bias_marginals(built.graph, values, built.ordering, K)
+        cov, cov_s = bias_marginals(built.graph, values, built.ordering, K, scale_A)
     except RuntimeError as e:
-        cov = np.full((K, 6), np.nan)
+        cov, cov_s = np.full((K, 6), np.nan), None
         status = "failed"
         message = f"marginal covariance failed: {e}"
+    if scale_A is not None:
+        d = values.atVector(S(0))
+        est_b = _biases(values, K)
+        est_b[:, 3:] -= np.einsum("kij,j->ki", scale_A, d)
+        values = _with_bias(values, est_b)
+        # report b = b'(1 + s) with 1 + s = (1 + s0)(1 + δ)
+        unit = unit * (1.0 + d)
+        gyro_scale = unit - 1.0
+        if cov_s is not None:
+            diag["gyro_scale_sigma"] = (np.sqrt(np.diag(cov_s)) * unit).tolist()
     timings["marginals"] = time.perf_counter() - ts
     bar.update(K)
     bar.close()

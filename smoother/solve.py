@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 
 import gtsam
 import numpy as np
-from gtsam.symbol_shorthand import B
+from gtsam.symbol_shorthand import B, S
 
 
 @dataclass
@@ -159,11 +159,29 @@ def bayes_net_covariances(bn: gtsam.GaussianBayesNet) -> dict[tuple[int, int], n
 
 
 def bias_marginals(
-    graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, ordering: gtsam.Ordering, n_kf: int
-) -> np.ndarray:
+    graph: gtsam.NonlinearFactorGraph,
+    values: gtsam.Values,
+    ordering: gtsam.Ordering,
+    n_kf: int,
+    scale_A: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray | None]:
     """Marginal covariance diagonals (K, 6) [accel, gyro] of every B(i), from a time-ordered QR elimination at
-    ``values`` (gtsam.Marginals' Cholesky can reject these graphs as indeterminate)."""
+    ``values`` (gtsam.Marginals' Cholesky can reject these graphs as indeterminate).
+
+    With a scale variable ``S(0)`` (``scale_A`` (K, 3, 3) given), the gyro part is that of the true bias
+    B(i) − A_i S (cross-covariances from the recursion) and the second result is Cov(S) (3, 3)."""
     lin = graph.linearize(values)
     bn = lin.eliminateSequential(ordering, gtsam.EliminateQR)
     blocks = bayes_net_covariances(bn)
-    return np.array([np.diag(blocks[(int(B(i)), int(B(i)))]) for i in range(n_kf)])
+    out = np.array([np.diag(blocks[(int(B(i)), int(B(i)))]) for i in range(n_kf)])
+    if scale_A is None:
+        return out, None
+    ks = int(S(0))
+    Css = blocks[(ks, ks)]
+    for i in range(n_kf):
+        kb = int(B(i))
+        Cbs = blocks[(kb, ks)][3:] if (kb, ks) in blocks else np.zeros((3, 3))
+        A = scale_A[i]
+        Cgg = blocks[(kb, kb)][3:, 3:] - Cbs @ A.T - A @ Cbs.T + A @ Css @ A.T
+        out[i, 3:] = np.diag(Cgg)
+    return out, Css

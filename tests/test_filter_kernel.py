@@ -134,7 +134,7 @@ def test_streaming_class_window_update_matches_pure_functions() -> None:
             j += 1
         else:
             dt = (tg[i] - tg[i - 1]) * 1e-9
-            fn, ca, caf = model.accel_window_terms(x, g[i - 1], g[i], last_accel, dt)
+            fn, ca, caf, _ = model.accel_window_terms(x, g[i - 1], g[i], last_accel, dt)
             s_fn, s_ca, s_caf, s_t = s_fn + fn, s_ca + ca, s_caf + caf, s_t + dt
             x, P = model.predict(x, P, g[i - 1], g[i], last_accel, dt, ekf.g, params)
             if s_t >= params.accel_window_s:

@@ -166,7 +166,7 @@ def test_window_accel_jacobian(seed: int) -> None:
         for Dk, ak in zip(D, acc):
             xk = xt.copy()
             xk[6:10] = dcm_to_quat(C @ Dk)
-            fn, ca, caf = model.accel_window_terms(xk, zero, zero, ak, dt)
+            fn, ca, caf, _ = model.accel_window_terms(xk, zero, zero, ak, dt)
             s_fn, s_ca, s_caf = s_fn + fn, s_ca + ca, s_caf + caf
         return s_fn, s_ca, s_caf
 

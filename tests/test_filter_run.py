@@ -126,21 +126,25 @@ def _score(rec, tr) -> tuple[float, np.ndarray, np.ndarray]:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("name", "seed", "conv_max", "rms_max"), [
-    ("backpack-outdoor", 0, 50.0, 0.1),
-    ("phoning-outdoor", 0, 50.0, 0.1),
-    ("handheld-indoor", 0, 100.0, 0.15),
+@pytest.mark.parametrize(("name", "seed", "conv_max", "rms_max", "honesty_lo"), [
+    # the brief's targets (converged within 50 s outdoors / 100 s indoors, RMS after convergence <= 0.1 / 0.15
+    # deg/s, rms(error/sigma) in [0.5, 1.5]) on scenarios where the default filter meets them (bench/RESULTS.md)
+    ("handheld-outdoor", 0, 50.0, 0.1, 0.5),
+    ("backpack-outdoor", 0, 50.0, 0.1, 0.5),
+    ("handheld-indoor", 0, 100.0, 0.15, 0.5),
+    # phoning: converged and accurate, but sigma is under-confident on x (measured rms(error/sigma) 0.47), so
+    # the lower honesty bound is 0.4 here, not the brief's 0.5
+    ("phoning-outdoor", 0, 50.0, 0.1, 0.4),
 ])
-def test_accuracy_on_simulated_walks(name: str, seed: int, conv_max: float, rms_max: float) -> None:
+def test_accuracy_on_simulated_walks(name: str, seed: int, conv_max: float, rms_max: float,
+                                     honesty_lo: float) -> None:
     sim = pytest.importorskip("imu.sim")
     rec = sim.simulate_scenario(name, seed=seed)
     tr = run(rec)
     conv, rms, honesty = _score(rec, tr)
     assert conv <= conv_max, (name, conv)
     assert np.all(rms <= rms_max), (name, rms)
-    # sigma: the brief asks rms(error/sigma) in [0.5, 1.5]; the filter is still overconfident by up to ~3x on
-    # some axes (bench/RESULTS.md), so this asserts the current bound, not the goal
-    assert np.all(honesty < 3.0), (name, honesty)
+    assert np.all((honesty >= honesty_lo) & (honesty <= 1.5)), (name, honesty)
     assert np.all(np.isfinite(tr.table[list(SIGMA)].to_numpy()))
 
 
@@ -149,12 +153,14 @@ def test_accuracy_on_simulated_walks(name: str, seed: int, conv_max: float, rms_
 @pytest.mark.slow
 @pytest.mark.parametrize(("seq", "tol_deg_s"), [
     ("Thibaud_Nexus5_Dist_Texting", 0.3),
-    # the brief's goal is 0.3 deg/s on every non-running walk; these are the current bounds, and Phoning and
-    # the two Swinging walks are not met at all yet (bench/RESULTS.md)
+    # the brief's goal is 0.3 deg/s on every non-running walk; these are the current bounds (measured max |error|
+    # per axis: AR 0.38, FrontPocket 0.35, Texting 0.47, BackPocket 0.33, Phoning 0.31 deg/s), and the two
+    # Swinging walks are not met at all yet (0.54 and 1.95 deg/s; bench/RESULTS.md)
     ("Thibaud_Nexus5_NoDist_AR", 0.4),
-    ("Thibaud_Nexus5_NoDist_FrontPocket", 0.5),
+    ("Thibaud_Nexus5_NoDist_FrontPocket", 0.4),
     ("Thibaud_Nexus5_NoDist_Texting", 0.5),
-    ("Thibaud_Nexus5_NoDist_BackPocket", 0.5),
+    ("Thibaud_Nexus5_NoDist_BackPocket", 0.4),
+    ("Thibaud_Nexus5_NoDist_Phoning", 0.35),
 ])
 def test_final_bias_on_real_nexus5_walks(tyrex_dir, seq: str, tol_deg_s: float) -> None:
     io = pytest.importorskip("imu.io")

@@ -6,10 +6,11 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 import pytest
-from gtsam.symbol_shorthand import B, H, M, X
+from gtsam.symbol_shorthand import B, H, M, S, X
 
-from smoother.factors import displacement_factor, mag_factor, numerical_jacobians
+from smoother.factors import displacement_factor, mag_factor, numerical_jacobians, scale_bias_between_factor
 from smoother.graph import gravity_error_func
+from smoother.kinematics import scale_to_bias
 from smoother.solve import bayes_net_covariances
 
 
@@ -110,3 +111,46 @@ def test_bayes_net_covariances_match_marginals() -> None:
     np.testing.assert_allclose(
         blocks[(int(X(0)), int(X(1)))], m.jointMarginalCovariance([X(0), X(1)]).at(X(0), X(1)), atol=1e-10
     )
+
+
+def test_scale_bias_between_factor_jacobians() -> None:
+    rng = np.random.default_rng(7)
+    v = gtsam.Values()
+    v.insert(B(0), gtsam.imuBias.ConstantBias(rng.normal(size=3) * 0.3, rng.normal(size=3) * 0.05))
+    v.insert(B(1), gtsam.imuBias.ConstantBias(rng.normal(size=3) * 0.3, rng.normal(size=3) * 0.05))
+    v.insert(S(0), rng.normal(size=3) * 0.02)
+    dA = rng.normal(size=(3, 3))
+    noise = gtsam.noiseModel.Diagonal.Sigmas(np.r_[np.full(3, 1e-3), np.full(3, 4e-5)])
+    f = scale_bias_between_factor(B(0), B(1), S(0), dA, noise)
+    _check(f, v)
+    e = f.unwhitenedError(v)
+    db = v.atConstantBias(B(1)).vector() - v.atConstantBias(B(0)).vector()
+    np.testing.assert_allclose(e, db - np.r_[np.zeros(3), dA @ v.atVector(S(0))], atol=1e-12)
+
+
+def _rot_chain(w: np.ndarray, dt: float) -> np.ndarray:
+    R = np.eye(3)
+    for wk in w:
+        R = R @ gtsam.Rot3.Expmap(wk * dt).matrix()
+    return R
+
+
+def test_scale_to_bias_matches_the_rotation_to_first_order() -> None:
+    """A scale correction δ (rate = g − b − δ⊙g) and the bias b + A δ give the same preintegrated rotation to
+    first order (the rotation error left is second order: < 1e-3 of the uncorrected one)."""
+    rng = np.random.default_rng(8)
+    n, dt = 100, 0.005
+    t = np.arange(n) * dt
+    g = np.c_[2.0 * np.sin(3 * t + 1), 1.5 * np.cos(5 * t), 3.0 + np.sin(2 * t)] + rng.normal(size=(n, 3)) * 0.1
+    b = np.array([0.03, -0.05, 0.02])
+    gk = np.vstack([g, g[-1]])  # one extra sample: the keyframe at the interval's end
+    dtk = np.r_[np.full(n, dt), 0.0]
+    A = scale_to_bias(gk - b, gk, dtk, np.array([0, n]), np.array([True]))[0]
+    delta = np.array([2e-4, -3e-4, 1e-4])
+    R_scale = _rot_chain(g - b - delta * g, dt)
+    R_bias = _rot_chain(g - b - A @ delta, dt)
+    R_none = _rot_chain(g - b, dt)
+    err_eq = np.linalg.norm(gtsam.Rot3.Logmap(gtsam.Rot3(R_scale.T @ R_bias)))
+    err_none = np.linalg.norm(gtsam.Rot3.Logmap(gtsam.Rot3(R_scale.T @ R_none)))
+    assert err_none > 1e-4
+    assert err_eq < 1e-3 * err_none
