@@ -102,7 +102,7 @@ class SmootherParams:
     hard_iron_prior_uT: float = 20.0
 
     zero_rate: bool = True
-    estimate_gyro_scale: bool = False
+    estimate_gyro_scale: bool = True
     gyro_scale_prior: float = 0.03
     gyro_scale_outer: int = 6
 
