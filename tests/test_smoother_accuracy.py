@@ -1,8 +1,10 @@
 """Accuracy of the reference smoother against simulated truth and real mocap-derived references.
 
 Tolerances are what the smoother achieves with margin (full tables in bench/RESULTS.md, "Smoother"):
-- simulated paper-protocol walks (handheld, belt outdoors; backpack indoors with QSMF periods; 160 s):
-  per-axis RMS error <= 0.03 deg/s;
+- simulated paper-protocol walks (160 s, seed 0, 1–3 % gyro scale error): handheld and belt outdoors meet the
+  0.02 deg/s per-axis RMS target; pocket outdoors (the scale error on the turning axis made it 0.18 deg/s before
+  the joint scale estimate) and backpack indoors (QSMF periods) within 0.03; the estimated scale within 0.6 % of
+  the truth on every axis of the pocket walk;
 - real Nexus 5 walks (tyrex; mocap-derived bias good to about ±0.2 deg/s): mean bias within 0.3 deg/s per axis.
 """
 
@@ -18,8 +20,11 @@ from smoother import SmootherParams, smooth
 pytestmark = pytest.mark.slow
 
 
-@pytest.mark.parametrize("scenario", ["handheld-outdoor", "belt-outdoor", "backpack-indoor"])
-def test_simulated_walk_bias_rms(scenario: str) -> None:
+@pytest.mark.parametrize(
+    ("scenario", "tol_deg"),
+    [("handheld-outdoor", 0.02), ("belt-outdoor", 0.02), ("pocket-outdoor", 0.03), ("backpack-indoor", 0.03)],
+)
+def test_simulated_walk_bias_rms(scenario: str, tol_deg: float) -> None:
     from imu.sim import simulate_scenario
 
     rec = simulate_scenario(scenario, seed=0)
@@ -28,7 +33,10 @@ def test_simulated_walk_bias_rms(scenario: str) -> None:
     assert rec.truth is not None and rec.truth.gyro_bias is not None
     err = ref.bias - rec.truth.gyro_bias.interp(ref.t_ns)
     rms_deg = np.degrees(np.sqrt(np.mean(err**2, axis=0)))
-    assert rms_deg.max() <= 0.03, f"{scenario}: RMS error {rms_deg} deg/s"
+    assert rms_deg.max() <= tol_deg, f"{scenario}: RMS error {rms_deg} deg/s"
+    if scenario == "pocket-outdoor":
+        assert ref.gyro_scale is not None and rec.truth.gyro_scale is not None
+        np.testing.assert_allclose(ref.gyro_scale, rec.truth.gyro_scale, atol=0.006)
     # sigma is of the right order: normalised errors are not wildly off (see RESULTS.md for coverage)
     z = np.abs(err) / ref.sigma
     assert np.sqrt(np.mean(z**2)) < 4.0
