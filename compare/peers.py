@@ -36,13 +36,7 @@ HARD_IRON_KEYS = ("mag_hard_iron_uT",)
 
 def hard_iron_uT(rec: Recording) -> np.ndarray | None:
     """The hard-iron offset (3,) µT a reader recorded in ``meta.extra``, or None."""
-    for k in HARD_IRON_KEYS:
-        v = rec.meta.extra.get(k)
-        if v is not None:
-            a = np.asarray(v, np.float64).reshape(-1)
-            if a.size == 3 and np.isfinite(a).all():
-                return a
-    return None
+    return rec.meta.vector(*HARD_IRON_KEYS)
 
 
 @dataclass(frozen=True, eq=False)

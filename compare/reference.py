@@ -65,13 +65,7 @@ TRUTH_SIGMA_KEYS = ("truth_gyro_bias_sigma_rad_s", "mocap_bias_half_spread_rad_s
 
 def truth_sigma(rec: Recording) -> np.ndarray | None:
     """The uncertainty (3,) rad/s of ``rec``'s truth bias recorded by its reader, or None (exact)."""
-    for k in TRUTH_SIGMA_KEYS:
-        v = rec.meta.extra.get(k)
-        if v is not None:
-            a = np.asarray(v, np.float64).reshape(-1)
-            if a.size == 3 and np.isfinite(a).all():
-                return a
-    return None
+    return rec.meta.vector(*TRUTH_SIGMA_KEYS)
 
 
 def truth_bias_table(rec: Recording, hz: float = 10.0) -> pd.DataFrame | None:

@@ -136,6 +136,10 @@ class GyroCalibrationEKF:
         self._aw_t = 0.0
         self._aw_w2 = 0.0
         self._aw_bad = False
+        self._aw_g = np.zeros((3, 3))
+        self._aw_gs = np.zeros((3, 3))
+        self._aw_sg = np.zeros((3, 3))
+        self._aw_sgs = np.zeros((3, 3))
         self._accel_sat = False
         self._mag_t = -math.inf
         self._mag_pid = -1
@@ -212,6 +216,13 @@ class GyroCalibrationEKF:
             self._aw_t += dt
             self._aw_w2 += w2
             self._aw_bad = self._aw_bad or self._accel_sat
+            if p.accel_window_dynamics:
+                dg, dgs, dsg, dsgs = model.accel_window_gyro_terms(self.x, prev, w, self._accel, dt, self._aw_g,
+                                                                   self._aw_gs)
+                self._aw_g = self._aw_g + dg
+                self._aw_gs = self._aw_gs + dgs
+                self._aw_sg = self._aw_sg + dsg
+                self._aw_sgs = self._aw_sgs + dsgs
         self.x = model.mechanise(self.x, prev, w, self._accel, dt, self.g, p)
         self.t_s = t
         if self._n_acc >= p.cov_every:
@@ -371,7 +382,8 @@ class GyroCalibrationEKF:
         p = self.params
         if p.use_accel and not self._aw_bad and self._aw_w2 <= p.accel_max_rate**2 * self._aw_t:
             self._flush()
-            y_pred, H = model.h_accel_window(self._aw_fn, self._aw_ca, self._aw_caf, self._aw_t)
+            terms = (self._aw_g, self._aw_gs, self._aw_sg, self._aw_sgs) if p.accel_window_dynamics else None
+            y_pred, H = model.h_accel_window(self._aw_fn, self._aw_ca, self._aw_caf, self._aw_t, terms)
             R = np.eye(3) * p.accel_window_sigma**2
             self._apply(np.array([0.0, 0.0, self.g]) - y_pred, H, R, "accel", FLAG_ACCEL)
         self._aw_fn = np.zeros(3)
@@ -380,6 +392,10 @@ class GyroCalibrationEKF:
         self._aw_t = 0.0
         self._aw_w2 = 0.0
         self._aw_bad = False
+        self._aw_g = np.zeros((3, 3))
+        self._aw_gs = np.zeros((3, 3))
+        self._aw_sg = np.zeros((3, 3))
+        self._aw_sgs = np.zeros((3, 3))
 
     def _zero_rate_update(self) -> None:
         p = self.params

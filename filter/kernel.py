@@ -23,8 +23,8 @@ from filter.run import FilterInputs, KernelOutput
  F_PV, F_AHZ, F_AS0, F_ASL, F_AK, F_MHZ, F_MFL, F_MGATE, F_ZRF, F_GBMAX, F_GSTEP, F_OUT, F_G, F_GRATE,
  F_INIT, F_AMR, F_AWIN, F_AWS) = range(33)
 # int parameter slots
-(I_PP, I_ACC, I_MAG, I_ZR, I_PPN, I_MCAP, I_ZRN, I_COV, I_MHEAD, I_MREC, I_AWIN) = range(11)
-NF, NI = 33, 11
+(I_PP, I_ACC, I_MAG, I_ZR, I_PPN, I_MCAP, I_ZRN, I_COV, I_MHEAD, I_MREC, I_AWIN, I_AWDYN) = range(12)
+NF, NI = 33, 12
 
 
 def pack(params: FilterParams, gravity: float, gyro_rate_hz: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -49,7 +49,7 @@ def pack(params: FilterParams, gravity: float, gyro_rate_hz: float) -> tuple[np.
     ivals = {I_PP: p.use_pseudo_position, I_ACC: p.use_accel, I_MAG: p.use_mag, I_ZR: p.use_zero_rate,
              I_PPN: p.pseudo_tune_periods, I_MCAP: p.mag_capture_samples, I_ZRN: p.zero_rate_samples,
              I_COV: p.cov_every, I_MHEAD: p.mag_mode == "heading", I_MREC: p.mag_recapture_after,
-             I_AWIN: p.accel_mode == "window"}
+             I_AWIN: p.accel_mode == "window", I_AWDYN: p.accel_window_dynamics}
     for k, v in ivals.items():
         pi[k] = int(v)
     return pf, pi, np.diag(initial_covariance(p)).copy()
@@ -391,6 +391,11 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
     aw_caf = np.zeros((3, 3))
     aw_t = 0.0
     aw_bad = False
+    aw_g = np.zeros((3, 3))  # G(t) = ∫ C_g dt and G_s(t) = ∫ C_g diag(ω̂) dt since the window start
+    aw_gs = np.zeros((3, 3))
+    aw_sg = np.zeros((3, 3))  # ∫ [f_n×] G dt, ∫ [f_n×] G_s dt (mid-step G)
+    aw_sgs = np.zeros((3, 3))
+    fnv = np.zeros(3)
     asat_last = False
     flags = 0
     next_out = np.nan
@@ -466,6 +471,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                     aw_bad = True
                 for r in range(3):
                     fn = Cm[r, 0] * f[0] + Cm[r, 1] * f[1] + Cm[r, 2] * f[2]
+                    fnv[r] = fn
                     acc[1, 0, r] += fn * dt
                     aw_fn[r] += fn * dt
                     for c in range(3):
@@ -477,6 +483,24 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                         cg = Cm[r, c] / (1.0 + x[16 + c])
                         acc[4, r, c] += cg * dt
                         acc[5, r, c] += (cg * w[c]) * dt
+                if pi[I_AWIN] != 0 and pi[I_AWDYN] != 0:
+                    for c in range(3):
+                        g0 = aw_g[0, c] + 0.5 * dt * Cm[0, c] / (1.0 + x[16 + c])
+                        g1 = aw_g[1, c] + 0.5 * dt * Cm[1, c] / (1.0 + x[16 + c])
+                        g2 = aw_g[2, c] + 0.5 * dt * Cm[2, c] / (1.0 + x[16 + c])
+                        aw_sg[0, c] += (fnv[1] * g2 - fnv[2] * g1) * dt
+                        aw_sg[1, c] += (fnv[2] * g0 - fnv[0] * g2) * dt
+                        aw_sg[2, c] += (fnv[0] * g1 - fnv[1] * g0) * dt
+                        g0 = aw_gs[0, c] + 0.5 * dt * Cm[0, c] / (1.0 + x[16 + c]) * w[c]
+                        g1 = aw_gs[1, c] + 0.5 * dt * Cm[1, c] / (1.0 + x[16 + c]) * w[c]
+                        g2 = aw_gs[2, c] + 0.5 * dt * Cm[2, c] / (1.0 + x[16 + c]) * w[c]
+                        aw_sgs[0, c] += (fnv[1] * g2 - fnv[2] * g1) * dt
+                        aw_sgs[1, c] += (fnv[2] * g0 - fnv[0] * g2) * dt
+                        aw_sgs[2, c] += (fnv[0] * g1 - fnv[1] * g0) * dt
+                        for r in range(3):
+                            cg = Cm[r, c] / (1.0 + x[16 + c])
+                            aw_g[r, c] += cg * dt
+                            aw_gs[r, c] += cg * w[c] * dt
                 n_acc += 1
                 for r in range(3):
                     an = Cm[r, 0] * f[0] + Cm[r, 1] * f[1] + Cm[r, 2] * f[2] + (-g if r == 2 else 0.0)
@@ -529,6 +553,23 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                                 H[r, 12 + c] = aw_ca[r, c] / aw_t
                                 H[r, 18 + c] = aw_caf[r, c] / aw_t
                             R[r, r] = pf[F_AWS] ** 2
+                        if pi[I_AWDYN] != 0:
+                            # ψ(t) = ψ_end − (G(T) − G(t)) δb_g − (G_s(T) − G_s(t)) δs_g within the window
+                            for r in range(3):
+                                for c in range(3):
+                                    sk = 0.0
+                                    sks = 0.0
+                                    for m in range(3):
+                                        if r == 0:
+                                            fx = 0.0 if m == 0 else (-aw_fn[2] if m == 1 else aw_fn[1])
+                                        elif r == 1:
+                                            fx = aw_fn[2] if m == 0 else (0.0 if m == 1 else -aw_fn[0])
+                                        else:
+                                            fx = -aw_fn[1] if m == 0 else (aw_fn[0] if m == 1 else 0.0)
+                                        sk += fx * aw_g[m, c]
+                                        sks += fx * aw_gs[m, c]
+                                    H[r, 9 + c] = (sk - aw_sg[r, c]) / aw_t
+                                    H[r, 15 + c] = (sks - aw_sgs[r, c]) / aw_t
                         rc = _update(x, P, nu, H, R, 3, math.inf, pf[F_GBMAX], pf[F_GSTEP])
                         if rc == 0:
                             counts[2] += 1
@@ -544,6 +585,10 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                     aw_caf[:] = 0.0
                     aw_t = 0.0
                     aw_bad = False
+                    aw_g[:] = 0.0
+                    aw_gs[:] = 0.0
+                    aw_sg[:] = 0.0
+                    aw_sgs[:] = 0.0
                 if pi[I_ZR] != 0:
                     if qs[i]:
                         for j in range(3):

@@ -189,7 +189,23 @@ def accel_window_terms(x: np.ndarray, gyro_prev: np.ndarray, gyro: np.ndarray, a
     return (Cm @ f) * dt, Ca * dt, (Ca * f[None, :]) * dt, float(w @ w) * dt
 
 
-def h_accel_window(sum_fn: np.ndarray, sum_ca: np.ndarray, sum_caf: np.ndarray, window_s: float
+def accel_window_gyro_terms(x: np.ndarray, gyro_prev: np.ndarray, gyro: np.ndarray, accel: np.ndarray, dt: float,
+                            sum_g: np.ndarray, sum_gs: np.ndarray
+                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One step's share of the in-window attitude-error terms: ``(C_g dt, C_g diag(ω̂) dt, [f_n×] G_mid dt,
+    [f_n×] G_s,mid dt)`` (each (3, 3)) where ``G = sum_g``, ``G_s = sum_gs`` are the running window integrals
+    of ``C_g`` and ``C_g diag(ω̂)`` before this step and ``G_mid = G + C_g dt / 2`` (mid-step)."""
+    w = corrected_rate(x, gyro_prev, gyro)
+    f = corrected_force(x, accel)
+    Cm = quat_to_dcm(x[Q]) @ exp_so3(w * (0.5 * dt))
+    Cg = Cm / (1.0 + x[SG])[None, :]
+    Cgs = Cg * w[None, :]
+    sf = skew(Cm @ f)
+    return Cg * dt, Cgs * dt, sf @ (sum_g + 0.5 * dt * Cg) * dt, sf @ (sum_gs + 0.5 * dt * Cgs) * dt
+
+
+def h_accel_window(sum_fn: np.ndarray, sum_ca: np.ndarray, sum_caf: np.ndarray, window_s: float,
+                   gyro_terms: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
                    ) -> tuple[np.ndarray, np.ndarray]:
     """Window accelerometer update: the mean specific force in n over a window (sums of
     :func:`accel_window_terms` over ``window_s`` seconds) observes ``−g_n = [0, 0, g]``.
@@ -199,12 +215,22 @@ def h_accel_window(sum_fn: np.ndarray, sum_ca: np.ndarray, sum_caf: np.ndarray, 
     "measurement" is the model's ``y = mean(C_nb f)`` (m/s², n) of the truth, ``y_pred = mean(C̃ f̂)``; to first
     order with ψ constant over the window ``y = y_pred + H dx``, H on ψ: ``−[f̄_n×]``, on δb_a: ``mean(C_a)``,
     on δs_a: ``mean(C_a diag(f̂))``. The innovation is ``[0, 0, g] − y_pred``.
+
+    ``gyro_terms`` = the window sums ``(G(T), G_s(T), ∫[f_n×]G dt, ∫[f_n×]G_s dt)`` of
+    :func:`accel_window_gyro_terms`: ψ is then not taken constant but ``ψ(t) = ψ_end − (G(T) − G(t)) δb_g −
+    (G_s(T) − G_s(t)) δs_g``, which adds H on δb_g: ``([F×] G(T) − ∫[f_n×]G dt) / T`` (F = Σ f_n dt) and
+    likewise on δs_g.
     """
     fbar = sum_fn / window_s
     H = np.zeros((3, NE))
     H[:, PSI] = -skew(fbar)
     H[:, DBA] = sum_ca / window_s
     H[:, DSA] = sum_caf / window_s
+    if gyro_terms is not None:
+        G, Gs, SG_, SGs = gyro_terms
+        sF = skew(sum_fn)
+        H[:, DBG] = (sF @ G - SG_) / window_s
+        H[:, DSG] = (sF @ Gs - SGs) / window_s
     return fbar, H
 
 

@@ -53,7 +53,11 @@ class FilterParams:
       over ``accel_window_s`` (about a stride) observes −g_n with 1-sigma ``accel_window_sigma`` (m/s² per axis;
       the true mean acceleration over 1 s of simulated walking is 0.15–0.45 m/s² rms) — walking accelerations
       alternate and the velocity is bounded, so the mean is what carries the tilt
-      (:func:`filter.model.h_accel_window`). Windows holding a saturated sample, or whose rms bias-corrected
+      (:func:`filter.model.h_accel_window`). With ``accel_window_dynamics`` (default) the model keeps the
+      in-window attitude error dynamics: ψ(t) = ψ_end − ∫_t^end C_g (δb_g + diag(ω̂) δs_g) dτ, so H also has
+      gyro-bias and gyro-scale columns (a swinging arm's tangential/centripetal force correlates with the
+      scale-factor attitude error; without them the update mis-attributed that to tilt and bias). Windows
+      holding a saturated sample, or whose rms bias-corrected
       rate exceeds ``accel_max_rate`` (rad/s), are skipped. ``accel_mode='sample'``: the paper's per-sample form
       at most ``accel_update_hz`` times a second, on one sample; the level Δa = |‖f‖ − g| selects R: Δa <
       ``accel_t1`` → (``accel_sigma_static``)², T1 ≤ Δa < T2 → the attitude part of P mapped to the measurement
@@ -133,6 +137,7 @@ class FilterParams:
     accel_mode: Literal["window", "sample"] = "window"
     accel_window_s: float = 1.0
     accel_window_sigma: float = 0.5
+    accel_window_dynamics: bool = True
 
     use_mag: bool = True
     mag_update_hz: float = 10.0

@@ -179,6 +179,21 @@ class Metadata:
     def __post_init__(self) -> None:
         object.__setattr__(self, "extra", MappingProxyType(dict(self.extra)))
 
+    def vector(self, *keys: str, size: int = 3) -> np.ndarray | None:
+        """The first of ``keys`` in ``extra`` that holds a finite ``size``-vector, as float64; else None.
+
+        Known keys: ``'mag_hard_iron_uT'`` (the device's own hard-iron estimate, µT, frame b — readers),
+        ``'mocap_bias_half_spread_rad_s'`` (uncertainty of a measured truth bias — tyrex reader).
+        """
+        for k in keys:
+            v = self.extra.get(k)
+            if v is None:
+                continue
+            a = np.asarray(v, np.float64).reshape(-1)
+            if a.size == size and np.isfinite(a).all():
+                return a
+        return None
+
 
 @dataclass(frozen=True, eq=False)
 class Truth:

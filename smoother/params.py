@@ -56,7 +56,9 @@ class SmootherParams:
         estimate_gyro_scale: estimate a per-axis gyro scale-factor error s (measured = (1 + s) ω + b) jointly:
             a variable S whose effect on each preintegrated rotation is linearised like the bias (the
             interval's rotation Jacobian weighted by the measured rates), in an outer loop that re-preintegrates
-            the scale-corrected gyro. See RESULTS.md for its effect.
+            the scale-corrected gyro. On by default: on the 12 simulated walks (1–3 % scale errors) the worst
+            axis drops from 0.44 to 0.03 deg/s; on the real tyrex walks the pass count is unchanged (see
+            bench/RESULTS.md, "Smoother", for both tables). Costs ~2× the solve time.
         gyro_scale_prior: 1-sigma prior of s around 0 (dimensionless; consumer gyros are within 1–3 %).
         gyro_scale_outer: maximum outer (re-preintegration) iterations of the scale estimate; stops earlier when
             the scale moves by less than 1e-4.

@@ -8,8 +8,12 @@ Stages
    initial attitude, stride cadence.
 2. Stage 1: preintegrate at bias 0, Gauss–Newton with Huber losses.
 3. Stage 2: re-preintegrate at the stage-1 bias, tune the pedestrian pseudo-observations from the stage-1
-   trajectory (RMS speed), warm start, mag loss ``params.mag_loss`` (REAL-DATA-NOTES pitfall 5).
-4. Marginal covariance of every keyframe bias from a QR Bayes tree.
+   trajectory (RMS speed), warm start, mag loss ``params.mag_loss`` (REAL-DATA-NOTES pitfall 5). With
+   ``estimate_gyro_scale``: an outer loop of stage-2 solves with a scale correction S(0) (linearised like the
+   bias, :func:`smoother.kinematics.scale_to_bias`), each re-preintegrating the gyro divided by the current
+   (1 + s), until S moves by < 1e-4 (at most ``gyro_scale_outer`` solves); weak prior ``gyro_scale_prior``.
+4. Marginal covariance of every keyframe bias from a QR Bayes tree (with the scale: of B(i) − A_i S, so the
+   scale's uncertainty is in the bias sigma).
 """
 
 from __future__ import annotations
