@@ -136,6 +136,7 @@ class GyroCalibrationEKF:
         self._aw_t = 0.0
         self._aw_w2 = 0.0
         self._aw_bad = False
+        self._w_hat = np.zeros(3)
         self._aw_g = np.zeros((3, 3))
         self._aw_gs = np.zeros((3, 3))
         self._aw_sg = np.zeros((3, 3))
@@ -204,6 +205,7 @@ class GyroCalibrationEKF:
             self._init_gyro(prev, w, dt, t)
             return
         p = self.params
+        self._w_hat = model.corrected_rate(self.x, prev, w)
         self._Fdt = self._Fdt + model.error_dynamics(self.x, prev, w, self._accel, dt, p) * dt
         self._dt_acc += dt
         self._n_acc += 1
@@ -306,6 +308,9 @@ class GyroCalibrationEKF:
         self._mag_t = t
         self._flush()
         var = p.mag_noise_uT**2 + p.mag_sigma_floor_uT**2
+        # rotation × residual mag/gyro time-sync error (the kernel's R)
+        m_b = quat_to_dcm(self.x[Q]).T @ self._mag_ref
+        var += float(np.sum(np.cross(self._w_hat, m_b) ** 2)) * p.mag_sync_sigma_s**2
         if p.mag_mode == "heading":
             D = model.mag_heading_direction(self.x, self._mag_ref)
             y_pred, H = model.h_mag_heading(self.x, self._mag_ref, D)

@@ -21,10 +21,10 @@ from filter.run import FilterInputs, KernelOutput
 # float parameter slots
 (F_GN, F_AN, F_MN, F_BGD, F_BAD, F_SGD, F_SAD, F_TBG, F_TBA, F_TSG, F_TSA, F_PP, F_PPF, F_PPMIN, F_PPMAX,
  F_PV, F_AHZ, F_AS0, F_ASL, F_AK, F_MHZ, F_MFL, F_MGATE, F_ZRF, F_GBMAX, F_GSTEP, F_OUT, F_G, F_GRATE,
- F_INIT, F_AMR, F_AWIN, F_AWS) = range(33)
+ F_INIT, F_AMR, F_AWIN, F_AWS, F_MSYNC) = range(34)
 # int parameter slots
 (I_PP, I_ACC, I_MAG, I_ZR, I_PPN, I_MCAP, I_ZRN, I_COV, I_MHEAD, I_MREC, I_AWIN, I_AWDYN) = range(12)
-NF, NI = 33, 12
+NF, NI = 34, 12
 
 
 def pack(params: FilterParams, gravity: float, gyro_rate_hz: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -42,7 +42,8 @@ def pack(params: FilterParams, gravity: float, gyro_rate_hz: float) -> tuple[np.
             F_MHZ: p.mag_update_hz, F_MFL: p.mag_sigma_floor_uT, F_MGATE: p.mag_gate_nis,
             F_ZRF: p.zero_rate_floor, F_GBMAX: p.gate_bias_max, F_GSTEP: p.gate_step_sigma,
             F_OUT: p.output_hz, F_G: gravity, F_GRATE: gyro_rate_hz, F_INIT: INIT_S,
-            F_AMR: p.accel_max_rate, F_AWIN: p.accel_window_s, F_AWS: p.accel_window_sigma}
+            F_AMR: p.accel_max_rate, F_AWIN: p.accel_window_s, F_AWS: p.accel_window_sigma,
+            F_MSYNC: p.mag_sync_sigma_s}
     for k, v in vals.items():
         pf[k] = v
     pi = np.zeros(NI, np.int64)
@@ -791,6 +792,11 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                 H[r, 6] = C0[1, r] * mz_ - C0[2, r] * my_
                 H[r, 7] = -C0[0, r] * mz_ + C0[2, r] * mx_
                 H[r, 8] = C0[0, r] * my_ - C0[1, r] * mx_
+            # rotation × residual mag/gyro time-sync error: |ω̂ × m̂_b| σ_t per axis
+            cx = w[1] * tmp3[2] - w[2] * tmp3[1]
+            cy = w[2] * tmp3[0] - w[0] * tmp3[2]
+            cz = w[0] * tmp3[1] - w[1] * tmp3[0]
+            var += (cx * cx + cy * cy + cz * cz) * pf[F_MSYNC] ** 2
             if pi[I_MHEAD] != 0:
                 dvec = np.zeros(3)
                 for r in range(3):

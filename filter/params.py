@@ -65,7 +65,10 @@ class FilterParams:
       bias-corrected rate above ``accel_max_rate`` suppress it (its walking 'noise' is strongly correlated, which
       made the per-sample form overconfident).
     - magnetometer (eqs. 9–10) in causal QSMF periods at ``mag_update_hz``: the reference field in n is captured
-      from the first ``mag_capture_samples`` samples of each period; R = (``mag_noise_uT``² + ``mag_sigma_floor_uT``²);
+      from the first ``mag_capture_samples`` samples of each period; R = (``mag_noise_uT``² + ``mag_sigma_floor_uT``² +
+      (``mag_sync_sigma_s`` |ω̂ × C̃ᵀ m_ref|)²) — the last term is the residual magnetometer/gyro time-sync
+      error (after the latency estimate) and the magnetometer's own lag, which a rotating (swinging) device
+      turns into a field error;
       an innovation whose NIS exceeds ``mag_gate_nis`` is rejected (disturbance; 10.83 = χ²₁ 99.9 %, use
       16.27 with ``mag_mode='full'``). ``mag_mode='heading'`` (default) uses only the field component a heading
       change moves (:func:`filter.model.h_mag_heading`): the reference is captured with the current tilt
@@ -143,6 +146,7 @@ class FilterParams:
     mag_update_hz: float = 10.0
     mag_capture_samples: int = 5
     mag_sigma_floor_uT: float = 1.0
+    mag_sync_sigma_s: float = 0.03
     mag_gate_nis: float = 10.83
     mag_mode: Literal["heading", "full"] = "heading"
     mag_recapture_after: int = 10

@@ -115,6 +115,7 @@ def _smooth_windows(rec: Recording, p: SmootherParams, progress: bool, diag: dic
     statuses: list[str] = []
     msgs: list[str] = []
     wdiag: list[dict[str, Any]] = []
+    scales: list[np.ndarray] = []
     for n, s in enumerate(starts):
         sub = rec.slice(s, s + W + 1)
         r = _smooth_window(sub, p, progress, {"window": n})
@@ -127,7 +128,13 @@ def _smooth_windows(rec: Recording, p: SmootherParams, progress: bool, diag: dic
         if r.message:
             msgs.append(f"window {n}: {r.message}")
         wdiag.append(r.diagnostics)
+        if r.gyro_scale is not None:
+            scales.append(r.gyro_scale)
     table = pd.concat(parts, ignore_index=True)
+    # one scale per window (each window estimates its own); the log's is their mean, the spread in diagnostics
+    gyro_scale = np.mean(scales, axis=0) if len(scales) == len(starts) else None
+    if scales:
+        diag["gyro_scale_windows"] = [sc.tolist() for sc in scales]
     status = "failed" if "failed" in statuses else "not_converged" if "not_converged" in statuses else "ok"
     diag["windows"] = wdiag
     diag["iterations"] = int(sum(d.get("iterations", 0) for d in wdiag))
@@ -141,7 +148,14 @@ def _smooth_windows(rec: Recording, p: SmootherParams, progress: bool, diag: dic
                 timings[k] = timings.get(k, 0.0) + v
     diag["timings_s"] = timings
     constraints = pd.concat(cons, ignore_index=True) if cons else empty_constraints()
-    return Reference(table=table, status=status, message="; ".join(msgs), constraints=constraints, diagnostics=diag)
+    return Reference(
+        table=table,
+        status=status,
+        message="; ".join(msgs),
+        gyro_scale=gyro_scale,
+        constraints=constraints,
+        diagnostics=diag,
+    )
 
 
 # --------------------------------------------------------------------------------------------------------

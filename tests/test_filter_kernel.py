@@ -126,6 +126,7 @@ def test_streaming_class_window_update_matches_pure_functions() -> None:
     x, P = ekf.x.copy(), ekf.P.copy()
     last_accel = a[j - 1]
     s_fn, s_ca, s_caf, s_t = np.zeros(3), np.zeros((3, 3)), np.zeros((3, 3)), 0.0
+    s_gy = [np.zeros((3, 3)) for _ in range(4)]  # G, G_s, ∫[f×]G dt, ∫[f×]G_s dt
     n_upd = 0
     for it in range(150):
         if ta[j] < tg[i]:
@@ -136,15 +137,19 @@ def test_streaming_class_window_update_matches_pure_functions() -> None:
             dt = (tg[i] - tg[i - 1]) * 1e-9
             fn, ca, caf, _ = model.accel_window_terms(x, g[i - 1], g[i], last_accel, dt)
             s_fn, s_ca, s_caf, s_t = s_fn + fn, s_ca + ca, s_caf + caf, s_t + dt
+            d_gy = model.accel_window_gyro_terms(x, g[i - 1], g[i], last_accel, dt, s_gy[0], s_gy[1])
+            s_gy = [u + v for u, v in zip(s_gy, d_gy, strict=True)]
             x, P = model.predict(x, P, g[i - 1], g[i], last_accel, dt, ekf.g, params)
             if s_t >= params.accel_window_s:
-                y, H = model.h_accel_window(s_fn, s_ca, s_caf, s_t)
+                y, H = model.h_accel_window(s_fn, s_ca, s_caf, s_t, (s_gy[0], s_gy[1], s_gy[2], s_gy[3]))
+                assert np.abs(H[:, 9:12]).max() > 0.0  # the in-window bias columns are present
                 res = kalman_update(x, P, np.array([0.0, 0.0, ekf.g]) - y, H,
                                     np.eye(3) * params.accel_window_sigma**2, bias_max=params.gate_bias_max,
                                     step_sigma=params.gate_step_sigma)
                 assert res.accepted
                 x, P = res.x, res.P
                 s_fn, s_ca, s_caf, s_t = np.zeros(3), np.zeros((3, 3)), np.zeros((3, 3)), 0.0
+                s_gy = [np.zeros((3, 3)) for _ in range(4)]
                 n_upd += 1
             ekf.step_gyro(int(tg[i]), g[i], quasi_static=False)
             i += 1

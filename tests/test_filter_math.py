@@ -182,3 +182,49 @@ def test_window_accel_jacobian(seed: int) -> None:
     others = np.r_[0:6]
     np.testing.assert_allclose(H_num[:, others], 0.0, atol=1e-8)
     np.testing.assert_allclose(y_pred, sums(x)[0] / W)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_window_accel_gyro_columns(seed: int) -> None:
+    """The window model with the in-window attitude-error dynamics: the window's attitudes are those the gyro
+    (with the state's bias and scale) integrates back from the end-of-window attitude, so a gyro-bias or
+    gyro-scale error moves them; the H columns from :func:`filter.model.accel_window_gyro_terms` match central
+    differences (to the O(dt) of the mid-step sums), and without them the model misses that sensitivity."""
+    rng = np.random.default_rng(20 + seed)
+    x = random_state(rng)
+    n, dt = 100, 0.01
+    t = np.arange(n + 1) * dt
+    gyro = np.column_stack([3.0 * np.sin(2 * np.pi * t), 1.0 * np.cos(2 * np.pi * t), 0.3 + 0 * t])
+    acc = rng.normal(0, 3.0, (n + 1, 3)) + np.array([0, 0, G])
+
+    def sums(xt: np.ndarray) -> tuple[np.ndarray, ...]:
+        C = model.quat_to_dcm(xt[6:10])
+        Cs = [C]
+        for k in range(n, 0, -1):
+            w = model.corrected_rate(xt, gyro[k - 1], gyro[k])
+            C = C @ exp_so3(w * dt).T
+            Cs.append(C)
+        Cs = Cs[::-1]  # Cs[k] = attitude at sample k
+        s = [np.zeros(3), np.zeros((3, 3)), np.zeros((3, 3))]
+        gy = [np.zeros((3, 3)) for _ in range(4)]
+        for k in range(1, n + 1):
+            xk = xt.copy()
+            xk[6:10] = dcm_to_quat(Cs[k - 1])
+            fn, ca, caf, _ = model.accel_window_terms(xk, gyro[k - 1], gyro[k], acc[k], dt)
+            d = model.accel_window_gyro_terms(xk, gyro[k - 1], gyro[k], acc[k], dt, gy[0], gy[1])
+            s = [s[0] + fn, s[1] + ca, s[2] + caf]
+            gy = [u + v for u, v in zip(gy, d, strict=True)]
+        return s[0], s[1], s[2], gy[0], gy[1], gy[2], gy[3]
+
+    T = n * dt
+    sm = sums(x)
+    _, H = model.h_accel_window(sm[0], sm[1], sm[2], T, (sm[3], sm[4], sm[5], sm[6]))
+    _, H0 = model.h_accel_window(sm[0], sm[1], sm[2], T)
+    H_num = num_jacobian(lambda xt: sums(xt)[0] / T, x)
+    gcols = np.r_[9:12, 15:18]
+    scale = np.abs(H_num[:, gcols]).max()
+    assert scale > 1.0  # the window really is sensitive to the gyro bias/scale (m/s² per rad/s)
+    assert np.abs(H[:, gcols] - H_num[:, gcols]).max() < 0.03 * scale
+    assert np.abs(H0[:, gcols] - H_num[:, gcols]).max() > 0.5 * scale
+    cols = np.r_[6:9, 12:15, 18:21]
+    np.testing.assert_allclose(H[:, cols], H_num[:, cols], atol=1e-6 * max(1.0, np.abs(H).max()))

@@ -4,7 +4,8 @@ Tolerances are what the smoother achieves with margin (full tables in bench/RESU
 - simulated paper-protocol walks (160 s, seed 0, 1–3 % gyro scale error): handheld and belt outdoors meet the
   0.02 deg/s per-axis RMS target; pocket outdoors (the scale error on the turning axis made it 0.18 deg/s before
   the joint scale estimate) and backpack indoors (QSMF periods) within 0.03; the estimated scale within 0.6 % of
-  the truth on every axis of the pocket walk;
+  the truth on every axis of the pocket walk; at least 90 % of the keyframes within 2 sigma on every axis (the
+  sigma is conservative now, see RESULTS.md);
 - real Nexus 5 walks (tyrex; mocap-derived bias good to about ±0.2 deg/s): mean bias within 0.3 deg/s per axis.
 """
 
@@ -37,9 +38,12 @@ def test_simulated_walk_bias_rms(scenario: str, tol_deg: float) -> None:
     if scenario == "pocket-outdoor":
         assert ref.gyro_scale is not None and rec.truth.gyro_scale is not None
         np.testing.assert_allclose(ref.gyro_scale, rec.truth.gyro_scale, atol=0.006)
-    # sigma is of the right order: normalised errors are not wildly off (see RESULTS.md for coverage)
+    # sigma is of the right order and no longer over-confident (with the scale's uncertainty in it; before the
+    # joint scale 0.49-0.71 of the keyframes were within 2 sigma on some axis here; now 1.0, see RESULTS.md)
     z = np.abs(err) / ref.sigma
     assert np.sqrt(np.mean(z**2)) < 4.0
+    cover = np.mean(z <= 2.0, axis=0)
+    assert cover.min() >= 0.9, f"{scenario}: fraction within 2 sigma {cover}"
     # the extra +3, -3, +3 deg/s of the protocol are found (the sensor's own bias is within ±2 deg/s)
     mean_deg = np.degrees(ref.bias.mean(axis=0))
     assert mean_deg[0] > 0.5 and mean_deg[1] < -0.5 and mean_deg[2] > 0.5

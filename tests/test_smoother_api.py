@@ -170,3 +170,18 @@ def test_without_magnetometer(short_rec: Recording) -> None:
     assert "mag" not in set(ref.constraints["kind"])
     err = ref.bias - _true_bias(short_rec, ref.t_ns)
     assert np.degrees(np.sqrt((err**2).mean(axis=0))).max() < 0.15
+
+
+def test_windows_with_gyro_scale(short_rec: Recording) -> None:
+    """A log longer than window_s is solved in overlapping windows; each estimates its own scale, the
+    Reference carries their mean; keyframe times stay strictly increasing across the seams."""
+    p = dataclasses.replace(FAST, window_s=25.0, window_overlap_s=8.0, estimate_gyro_scale=True, gyro_scale_outer=2)
+    ref = smooth(short_rec, p)
+    assert len(ref.diagnostics["windows"]) == 2
+    t = ref.table[T_NS].to_numpy()
+    assert np.all(np.diff(t) > 0)
+    assert t[0] <= short_rec.t0_ns + 1e9 and t[-1] >= short_rec.t1_ns - 1e9
+    assert ref.gyro_scale is not None and ref.gyro_scale.shape == (3,)
+    np.testing.assert_allclose(ref.gyro_scale, np.mean(ref.diagnostics["gyro_scale_windows"], axis=0))
+    assert np.abs(ref.gyro_scale).max() < 0.1
+    assert np.isfinite(ref.table[list(SIGMA)].to_numpy()).all()
