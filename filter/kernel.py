@@ -235,6 +235,20 @@ def _propagate(P, acc, tau_inv, qd, T1, T2):  # pragma: no cover - numba
 
 # --- the update ------------------------------------------------------------------------------------------------
 @numba.njit(cache=True, nogil=True)
+def _tally(rc, counts, flags, kind, flag):  # pragma: no cover - numba
+    """Count one update's outcome (rc of :func:`_update`): accepted -> ``counts[kind]`` and ``flag``;
+    NIS-rejected -> ``counts[6]``; bias-gate rejected -> ``counts[5]`` and flag 16. Returns the new flags."""
+    if rc == 0:
+        counts[kind] += 1
+        return flags | flag
+    if rc == 1:
+        counts[6] += 1
+        return flags
+    counts[5] += 1
+    return flags | 16
+
+
+@numba.njit(cache=True, nogil=True)
 def _update(x, P, nu, H, R, m, nis_max, bias_max, step_sigma):  # pragma: no cover - numba
     """Update with the leading m rows of H; returns 0 accepted, 1 NIS rejected, 2 bias gate rejected."""
     PHt = np.empty((21, 3))
@@ -572,14 +586,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                                     H[r, 9 + c] = (sk - aw_sg[r, c]) / aw_t
                                     H[r, 15 + c] = (sks - aw_sgs[r, c]) / aw_t
                         rc = _update(x, P, nu, H, R, 3, math.inf, pf[F_GBMAX], pf[F_GSTEP])
-                        if rc == 0:
-                            counts[2] += 1
-                            flags |= 2
-                        elif rc == 1:
-                            counts[6] += 1
-                        else:
-                            counts[5] += 1
-                            flags |= 16
+                        flags = _tally(rc, counts, flags, 2, 2)
                     aw_fn[:] = 0.0
                     aw_w2 = 0.0
                     aw_ca[:] = 0.0
@@ -610,14 +617,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                                 H[j, 9 + j] = -1.0
                                 R[j, j] = var
                             rc = _update(x, P, nu, H, R, 3, math.inf, pf[F_GBMAX], math.inf)
-                            if rc == 0:
-                                counts[4] += 1
-                                flags |= 8
-                            elif rc == 1:
-                                counts[6] += 1
-                            else:
-                                counts[5] += 1
-                                flags |= 16
+                            flags = _tally(rc, counts, flags, 4, 8)
                     else:
                         zr_sum[:] = 0.0
                         zr_n = 0
@@ -649,14 +649,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                         H[j, j] = -1.0
                         R[j, j] = sig * sig
                     rc = _update(x, P, nu, H, R, 3, math.inf, pf[F_GBMAX], pf[F_GSTEP])
-                    if rc == 0:
-                        counts[0] += 1
-                        flags |= 1
-                    elif rc == 1:
-                        counts[6] += 1
-                    else:
-                        counts[5] += 1
-                        flags |= 16
+                    flags = _tally(rc, counts, flags, 0, 1)
                     if pf[F_PV] > 0:
                         H[:] = 0.0
                         R[:] = 0.0
@@ -665,14 +658,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                             H[j, 3 + j] = -1.0
                             R[j, j] = pf[F_PV] ** 2
                         rc = _update(x, P, nu, H, R, 3, math.inf, pf[F_GBMAX], pf[F_GSTEP])
-                        if rc == 0:
-                            counts[1] += 1
-                            flags |= 1
-                        elif rc == 1:
-                            counts[6] += 1
-                        else:
-                            counts[5] += 1
-                            flags |= 16
+                        flags = _tally(rc, counts, flags, 1, 1)
                     pp_t = t_s
                     pp_anchor[:] = x[0:3]
             if init:
@@ -738,14 +724,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                         R[a, b] = pf[F_AK] * s
                     R[a, a] += pf[F_ASL] ** 2
             rc = _update(x, P, nu, H, R, 3, math.inf, pf[F_GBMAX], pf[F_GSTEP])
-            if rc == 0:
-                counts[2] += 1
-                flags |= 2
-            elif rc == 1:
-                counts[6] += 1
-            else:
-                counts[5] += 1
-                flags |= 16
+            flags = _tally(rc, counts, flags, 2, 2)
         else:
             # ---------------------------------------------------------------- magnetometer
             t = t_mag[i]
@@ -821,14 +800,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                     R[r, r] = var
                 m_dim = 3
             rc = _update(x, P, nu, H, R, m_dim, pf[F_MGATE], pf[F_GBMAX], pf[F_GSTEP])
-            if rc == 0:
-                counts[3] += 1
-                flags |= 4
-            elif rc == 1:
-                counts[6] += 1
-            else:
-                counts[5] += 1
-                flags |= 16
+            flags = _tally(rc, counts, flags, 3, 4)
             if rc != 1:
                 mag_rej = 0
             else:
