@@ -19,7 +19,8 @@ ErrorFunc = Callable[[Any, gtsam.Values, Any], np.ndarray]
 
 def skew3(v: np.ndarray) -> np.ndarray:
     """[v×] (3, 3) of one 3-vector (the hot path of the factor callbacks; imu.rotations.skew is vectorised)."""
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    a, b, c = v.tolist()
+    return np.array((0.0, -c, b, c, 0.0, -a, -b, a, 0.0)).reshape(3, 3)
 
 
 def mag_error_func(z_b_uT: np.ndarray, dR_ib: np.ndarray | None = None, with_hard_iron: bool = True) -> ErrorFunc:
@@ -32,23 +33,22 @@ def mag_error_func(z_b_uT: np.ndarray, dR_ib: np.ndarray | None = None, with_har
     """
     z = np.asarray(z_b_uT, dtype=np.float64).copy()
     dRt = np.eye(3) if dR_ib is None else np.asarray(dR_ib, dtype=np.float64).T.copy()
+    eye3 = np.eye(3)  # gtsam copies the Jacobians, so constant blocks are shared between calls
 
     def error(this: Any, values: gtsam.Values, H: Any) -> np.ndarray:
         keys = this.keys()
-        pose = values.atPose3(keys[0])
-        R = pose.rotation().matrix()
-        m_n = values.atPoint3(keys[1])
-        u = R.T @ m_n
+        R = values.atPose3(keys[0]).rotation().matrix()
+        u = R.T @ values.atPoint3(keys[1])
         pred = dRt @ u
         if with_hard_iron:
-            pred = pred + values.atPoint3(keys[2])
+            pred += values.atPoint3(keys[2])
         if H is not None:
             J = np.zeros((3, 6))
             J[:, :3] = dRt @ skew3(u)
             H[0] = J
             H[1] = dRt @ R.T
             if with_hard_iron:
-                H[2] = np.eye(3)
+                H[2] = eye3
         return pred - z
 
     return error

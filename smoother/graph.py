@@ -73,6 +73,8 @@ def gravity_error_func(f_b: np.ndarray, g: float) -> ErrorFunc:
     """
     f = np.asarray(f_b, dtype=np.float64).copy()
     up = np.array([0.0, 0.0, g])
+    J1 = np.zeros((3, 6))  # constant; gtsam copies the Jacobians
+    J1[:, :3] = np.eye(3)
 
     def error(this: Any, values: gtsam.Values, Hs: Any) -> np.ndarray:
         keys = this.keys()
@@ -82,8 +84,6 @@ def gravity_error_func(f_b: np.ndarray, g: float) -> ErrorFunc:
         if Hs is not None:
             J0 = np.zeros((3, 6))
             J0[:, :3] = skew3(u)
-            J1 = np.zeros((3, 6))
-            J1[:, :3] = np.eye(3)
             Hs[0] = J0
             Hs[1] = J1
         return u - (f - ba)

@@ -62,6 +62,9 @@ class SmootherParams:
         gyro_scale_prior: 1-sigma prior of s around 0 (dimensionless; consumer gyros are within 1–3 %).
         gyro_scale_outer: maximum outer (re-preintegration) iterations of the scale estimate; stops earlier when
             the scale moves by less than 1e-4.
+        gyro_scale_inner_iterations: Gauss–Newton iterations of each outer solve but the last (warm-started,
+            each re-linearises the scale map, so the early ones need not converge); the last outer solve, and any
+            that has to stop the loop, runs to convergence (up to ``max_iterations``).
 
     Solver
         max_iterations: Gauss–Newton iterations per stage.
@@ -107,6 +110,7 @@ class SmootherParams:
     estimate_gyro_scale: bool = True
     gyro_scale_prior: float = 0.03
     gyro_scale_outer: int = 6
+    gyro_scale_inner_iterations: int = 8
 
     max_iterations: int = 30
     bias_tol_rad_s: float = 2.0e-6
@@ -168,6 +172,10 @@ class SmootherParams:
             raise SmootherError(f"SmootherParams.mag_per_keyframe must be >= 1, got {self.mag_per_keyframe}")
         if self.gyro_scale_outer < 1:
             raise SmootherError(f"SmootherParams.gyro_scale_outer must be >= 1, got {self.gyro_scale_outer}")
+        if self.gyro_scale_inner_iterations < 1:
+            raise SmootherError(
+                f"SmootherParams.gyro_scale_inner_iterations must be >= 1, got {self.gyro_scale_inner_iterations}"
+            )
         if self.max_iterations < 1:
             raise SmootherError(f"SmootherParams.max_iterations must be >= 1, got {self.max_iterations}")
         if self.window_overlap_s * 2 >= self.window_s:

@@ -496,10 +496,12 @@ def _solve_stage(
     label: str,
     bar: Any,
     scale: tuple[np.ndarray, float] | None = None,
+    max_iterations: int | None = None,
 ) -> tuple[Any, Any, float, np.ndarray | None]:
     """Refresh the bias-dependent inputs at ``bias`` (K, 6), preintegrate, build and solve one stage from
     ``values``. ``scale`` = (current scale s0 (3,), prior sigma): add the scale correction S(0) (inserted at 0
-    in ``values``). Returns (solution, built graph, preintegration + build seconds, A (K, 3, 3) or None)."""
+    in ``values``); ``max_iterations`` overrides ``p.max_iterations``. Returns (solution, built graph,
+    preintegration + build seconds, A (K, 3, 3) or None)."""
     ts = time.perf_counter()
     _refresh(prep, p, bias[:, 3:])
     pims = preintegrate(prep, p, bias, tick=bar.update)
@@ -538,7 +540,7 @@ def _solve_stage(
         values,
         built.ordering,
         len(prep.kf),
-        p.max_iterations,
+        p.max_iterations if max_iterations is None else max_iterations,
         p.bias_tol_rad_s,
         tick=lambda: bar.update(1),
     )
@@ -604,15 +606,27 @@ def _smooth_window(rec: Recording, p: SmootherParams, progress: bool, diag: dict
         for n_out in range(p.gyro_scale_outer):
             prep.gyro = raw / unit
             prep.static_gyro = static_raw / unit
+            last = n_out == p.gyro_scale_outer - 1
+            n_it = p.max_iterations if last else min(p.max_iterations, p.gyro_scale_inner_iterations)
             sol, built, _, scale_A = _solve_stage(
-                prep, p, values, bias, st, timings, f"2s{n_out}", bar, scale=(unit - 1.0, p.gyro_scale_prior)
+                prep,
+                p,
+                values,
+                bias,
+                st,
+                timings,
+                f"2s{n_out}",
+                bar,
+                scale=(unit - 1.0, p.gyro_scale_prior),
+                max_iterations=n_it,
             )
             stage_info.append(_stage_info(sol, st))
             iterations += sol.iterations
             values = sol.values
             d = values.atVector(S(0))
             steps.append(d.tolist())
-            if n_out == p.gyro_scale_outer - 1 or np.max(np.abs(d)) < 1e-4 or scale_A is None:
+            capped = not sol.converged and sol.iterations >= n_it < p.max_iterations
+            if last or scale_A is None or (np.max(np.abs(d)) < 1e-4 and not capped):
                 break
             # absorb δ into the scale: true bias b' = B − A δ (b' = b / (1 + s) to first order, unchanged)
             bias = _biases(values, K)

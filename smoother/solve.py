@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 import gtsam
 import numpy as np
 from gtsam.symbol_shorthand import B, S
+from scipy.linalg.lapack import dtrtri as _dtrtri
 
 
 @dataclass
@@ -102,6 +103,19 @@ def gauss_newton(
     return Solution(values, converged, it, float(err0), float(err), float(step_b), used_qr, times, msg)
 
 
+_UNIT_TOL = 1e-08 + 1e-05 * 1.0  # np.allclose(x, 1.0) tolerance
+
+
+def _inv_upper(R: np.ndarray) -> np.ndarray:
+    """R⁻¹ of a conditional's (n, n) R (upper triangular from the elimination): LAPACK trtri, falling back to a
+    general solve if R is not triangular or trtri reports singularity."""
+    if R.shape[0] == R.shape[1] and not np.any(np.tril(R, -1)):
+        inv, info = _dtrtri(R, lower=0)
+        if info == 0:
+            return np.asarray(inv)
+    return np.linalg.solve(R, np.eye(R.shape[0]))
+
+
 def bayes_net_covariances(bn: gtsam.GaussianBayesNet) -> dict[tuple[int, int], np.ndarray]:
     """Covariance blocks of a sequential Bayes net (one frontal per conditional) for every pair of variables
     that share a clique (each variable with itself and with its separator), by the sparse-inverse
@@ -127,12 +141,13 @@ def bayes_net_covariances(bn: gtsam.GaussianBayesNet) -> dict[tuple[int, int], n
         w = None
         if model is not None:
             sig = np.asarray(model.sigmas())
-            if not np.allclose(sig, 1.0):
+            # the test of np.allclose(sig, 1.0) without its overhead (this loop is the hot path)
+            if not bool(np.all(np.abs(sig - 1.0) <= _UNIT_TOL)):
                 w = 1.0 / sig
         if w is not None:
             R = R * w[:, None]
         dims[f] = R.shape[1]
-        Rinv = np.linalg.solve(R, np.eye(R.shape[0]))
+        Rinv = _inv_upper(R)
         sep = keys[1:]
         if sep:
             S = np.asarray(c.S())
