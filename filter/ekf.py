@@ -122,7 +122,6 @@ class GyroCalibrationEKF:
         # covariance propagation
         self._Fdt = np.zeros((NE, NE))
         self._dt_acc = 0.0
-        self._w2_acc = 0.0
         self._n_acc = 0
         # update bookkeeping
         self._zr_sum = np.zeros(3)
@@ -209,7 +208,6 @@ class GyroCalibrationEKF:
         self._w_hat = model.corrected_rate(self.x, prev, w)
         self._Fdt = self._Fdt + model.error_dynamics(self.x, prev, w, self._accel, dt, p) * dt
         self._dt_acc += dt
-        self._w2_acc += float(self._w_hat @ self._w_hat) * dt
         self._n_acc += 1
         window = p.accel_mode == "window"
         if window:
@@ -360,10 +358,9 @@ class GyroCalibrationEKF:
         """Propagate the covariance over the steps accumulated since the last propagation."""
         if self._n_acc == 0:
             return
-        self.P = model.propagate_covariance(self.P, self._Fdt, self._dt_acc, self.params, self._w2_acc)
+        self.P = model.propagate_covariance(self.P, self._Fdt, self._dt_acc, self.params)
         self._Fdt = np.zeros((NE, NE))
         self._dt_acc = 0.0
-        self._w2_acc = 0.0
         self._n_acc = 0
 
     def _apply(self, innovation: np.ndarray, H: np.ndarray, R: np.ndarray, kind: str, flag: int,

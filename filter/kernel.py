@@ -21,10 +21,10 @@ from filter.run import FilterInputs, KernelOutput
 # float parameter slots
 (F_GN, F_AN, F_MN, F_BGD, F_BAD, F_SGD, F_SAD, F_TBG, F_TBA, F_TSG, F_TSA, F_PP, F_PPF, F_PPMIN, F_PPMAX,
  F_PV, F_AHZ, F_AS0, F_ASL, F_AK, F_MHZ, F_MFL, F_MGATE, F_ZRF, F_GBMAX, F_GSTEP, F_OUT, F_G, F_GRATE,
- F_INIT, F_AMR, F_AWIN, F_AWS, F_MSYNC, F_BGRD, F_PSRN) = range(36)
+ F_INIT, F_AMR, F_AWIN, F_AWS, F_MSYNC) = range(34)
 # int parameter slots
 (I_PP, I_ACC, I_MAG, I_ZR, I_PPN, I_MCAP, I_ZRN, I_COV, I_MHEAD, I_MREC, I_AWIN, I_AWDYN) = range(12)
-NF, NI = 36, 12
+NF, NI = 34, 12
 
 
 def pack(params: FilterParams, gravity: float, gyro_rate_hz: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -43,8 +43,7 @@ def pack(params: FilterParams, gravity: float, gyro_rate_hz: float) -> tuple[np.
             F_ZRF: p.zero_rate_floor, F_GBMAX: p.gate_bias_max, F_GSTEP: p.gate_step_sigma,
             F_OUT: p.output_hz, F_G: gravity, F_GRATE: gyro_rate_hz, F_INIT: INIT_S,
             F_AMR: p.accel_max_rate, F_AWIN: p.accel_window_s, F_AWS: p.accel_window_sigma,
-            F_MSYNC: p.mag_sync_sigma_s, F_BGRD: p.gyro_bias_rate_drive,
-            F_PSRN: p.gyro_rate_att_noise}
+            F_MSYNC: p.mag_sync_sigma_s}
     for k, v in vals.items():
         pf[k] = v
     pi = np.zeros(NI, np.int64)
@@ -226,10 +225,6 @@ def _propagate(P, acc, tau_inv, qd, T1, T2):  # pragma: no cover - numba
     _phi_rows(T2, T1, acc, decay)       # T1 = Φ P Φᵀ
     for i in range(21):
         T1[i, i] += qd[i] * dts
-    for i in range(9, 12):
-        T1[i, i] += qd[21] * acc[1, 1, 0]  # rate-dependent gyro-bias drive: k² Σ |ω̂|² dt
-    for i in range(6, 9):
-        T1[i, i] += qd[22] * acc[1, 1, 0]  # rate-dependent attitude noise
     for i in range(21):
         for j in range(i, 21):
             v = 0.5 * (T1[i, j] + T1[j, i])
@@ -352,9 +347,9 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
     x = np.zeros(22)
     x[6] = 1.0
     P = np.zeros((21, 21))
-    acc = np.zeros((6, 3, 3))  # 0: dt sum, 1: Σ f_n dt (row 0), Σ|ω̂|² dt ([1, 1, 0]), 2: Σ Ca dt, 3: Σ Caf dt, 4: Σ Cg dt, 5: Σ Cgw dt
+    acc = np.zeros((6, 3, 3))  # 0: dt sum, 1: Σ f_n dt (row 0), 2: Σ Ca dt, 3: Σ Caf dt, 4: Σ Cg dt, 5: Σ Cgw dt
     tau_inv = np.zeros(21)
-    qd = np.zeros(23)  # 21 diagonal densities², [21]: gyro_bias_rate_drive², [22]: gyro_rate_att_noise²
+    qd = np.zeros(21)
     for i in range(3):
         tau_inv[9 + i] = 0.0 if math.isinf(pf[F_TBG]) else 1.0 / pf[F_TBG]
         tau_inv[12 + i] = 0.0 if math.isinf(pf[F_TBA]) else 1.0 / pf[F_TBA]
@@ -366,8 +361,6 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
         qd[12 + i] = pf[F_BAD] ** 2
         qd[15 + i] = pf[F_SGD] ** 2
         qd[18 + i] = pf[F_SAD] ** 2
-    qd[21] = pf[F_BGRD] ** 2
-    qd[22] = pf[F_PSRN] ** 2
     T1 = np.zeros((21, 21))
     T2 = np.zeros((21, 21))
     C0 = np.zeros((3, 3))
@@ -487,7 +480,6 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                 _mm3(C0, E, Cm)
                 _mm3(Cm, E, C1)  # C0 exp(w dt/2) exp(w dt/2) = C0 exp(w dt)
                 acc[0, 0, 0] += dt
-                acc[1, 1, 0] += (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]) * dt
                 aw_t += dt
                 aw_w2 += (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]) * dt
                 if asat_last:

@@ -100,12 +100,8 @@ def error_dynamics(x: np.ndarray, gyro_prev: np.ndarray, gyro: np.ndarray, accel
     return F
 
 
-def process_noise(dt: float, params: FilterParams, w2dt: float = 0.0) -> np.ndarray:
-    """Discrete process noise Qd (21, 21) for a propagation interval of ``dt`` seconds (diagonal).
-
-    ``w2dt`` = Σ |ω̂|² dt over the interval (rad²/s): adds ``gyro_bias_rate_drive² · w2dt`` on each gyro-bias axis and
-    ``gyro_rate_att_noise² · w2dt`` on each ψ axis.
-    """
+def process_noise(dt: float, params: FilterParams) -> np.ndarray:
+    """Discrete process noise Qd (21, 21) for a propagation interval of ``dt`` seconds (diagonal)."""
     q = np.zeros(NE)
     q[DV] = params.accel_noise**2
     q[PSI] = params.gyro_noise**2
@@ -113,19 +109,13 @@ def process_noise(dt: float, params: FilterParams, w2dt: float = 0.0) -> np.ndar
     q[DBA] = params.accel_bias_drive**2
     q[DSG] = params.gyro_scale_drive**2
     q[DSA] = params.accel_scale_drive**2
-    qd = q * dt
-    qd[DBG] += params.gyro_bias_rate_drive**2 * w2dt
-    qd[PSI] += params.gyro_rate_att_noise**2 * w2dt
-    return np.diag(qd)
+    return np.diag(q * dt)
 
 
-def propagate_covariance(Pm: np.ndarray, F_dt: np.ndarray, dt: float, params: FilterParams,
-                         w2dt: float = 0.0) -> np.ndarray:
-    """P ← Φ P Φᵀ + Qd with Φ = I + Σ F_k dt_k (``F_dt``, accumulated over the decimated steps); new (21, 21).
-
-    ``w2dt``: Σ |ω̂|² dt over the same steps (rate-dependent gyro-bias drive, :func:`process_noise`)."""
+def propagate_covariance(Pm: np.ndarray, F_dt: np.ndarray, dt: float, params: FilterParams) -> np.ndarray:
+    """P ← Φ P Φᵀ + Qd with Φ = I + Σ F_k dt_k (``F_dt``, accumulated over the decimated steps); new (21, 21)."""
     Phi = np.eye(NE) + F_dt
-    out = Phi @ Pm @ Phi.T + process_noise(dt, params, w2dt)
+    out = Phi @ Pm @ Phi.T + process_noise(dt, params)
     return 0.5 * (out + out.T)
 
 
@@ -137,9 +127,7 @@ def predict(x: np.ndarray, Pm: np.ndarray, gyro_prev: np.ndarray, gyro: np.ndarr
     single-step form (``cov_every=1``).
     """
     F = error_dynamics(x, gyro_prev, gyro, accel, dt, params)
-    w = corrected_rate(x, gyro_prev, gyro)
-    return (mechanise(x, gyro_prev, gyro, accel, dt, g, params),
-            propagate_covariance(Pm, F * dt, dt, params, float(w @ w) * dt))
+    return mechanise(x, gyro_prev, gyro, accel, dt, g, params), propagate_covariance(Pm, F * dt, dt, params)
 
 
 def initial_covariance(params: FilterParams) -> np.ndarray:

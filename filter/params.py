@@ -26,12 +26,6 @@ class FilterParams:
 
     - gyro bias b_g (rad/s): sigma0 5 deg/s (paper Table 1), drive 1e-4 rad/s/√s (the simulated phones drift
       ~2e-5; the rest stands for walking-acceleration errors the accelerometer update does not model).
-    - ``gyro_bias_rate_drive`` (1/√s): an extra gyro-bias drive density proportional to the rate,
-      ``gyro_bias_rate_drive · |ω̂|`` rad/s/√s on each axis — rate-dependent gyro errors the 21-state model
-      cannot absorb (misalignment / cross-axis ~0.5 %, scale on the small-rate axes) then widen σ instead of
-      passing as white; 0 = off.
-    - ``gyro_rate_att_noise`` (√s): the same errors as extra attitude (ψ) noise, density
-      ``gyro_rate_att_noise · |ω̂|`` rad/√s (≈ misalignment σ × √(2 τ_c) for a correlation time τ_c); 0 = off.
     - accel bias b_a (m/s²): sigma0 60 mg, drive 1e-4 m/s²/√s.
     - gyro / accel scale factors s_g, s_a (dimensionless): sigma0 3 % / 2 %, drive 1e-6/√s (phone gyros have
       scale-factor errors of 1–3 %; with 1 % the filter was overconfident and a swinging device's rate leaked
@@ -112,8 +106,6 @@ class FilterParams:
     gyro_bias_sigma0: float = 5.0 * DEG
     gyro_bias_drive: float = 1e-4
     gyro_bias_tau_s: float = math.inf
-    gyro_bias_rate_drive: float = 0.0
-    gyro_rate_att_noise: float = 0.0
     accel_bias_sigma0: float = 0.06 * 9.80665
     accel_bias_drive: float = 1e-4
     accel_bias_tau_s: float = math.inf

@@ -110,7 +110,7 @@ class SmootherParams:
     estimate_gyro_scale: bool = True
     gyro_scale_prior: float = 0.03
     gyro_scale_outer: int = 6
-    gyro_scale_inner_iterations: int = 8
+    gyro_scale_inner_iterations: int = 15
 
     max_iterations: int = 30
     bias_tol_rad_s: float = 2.0e-6

@@ -34,8 +34,7 @@ def synthetic_detections(rec) -> Detections:
     {},
     {"mag_mode": "full", "mag_gate_nis": 16.27, "gyro_bias_tau_s": 100.0, "accel_scale_tau_s": 50.0,
      "cov_every": 1, "accel_update_hz": 10.0, "accel_mode": "sample", "use_pseudo_position": True},
-    {"use_pseudo_position": True, "accel_window_s": 0.45, "accel_bias_tau_s": 80.0, "cov_every": 3,
-     "gyro_bias_rate_drive": 0.01, "gyro_rate_att_noise": 0.02},
+    {"use_pseudo_position": True, "accel_window_s": 0.45, "accel_bias_tau_s": 80.0, "cov_every": 3},
 ])
 def test_numba_matches_reference_synthetic(overrides: dict) -> None:
     rec = rotating_log(20.0, seed=1)

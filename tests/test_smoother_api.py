@@ -46,6 +46,7 @@ def short_ref(short_rec: Recording) -> Reference:
         ("hard_iron", "maybe"),
         ("mag_per_keyframe", 0),
         ("max_iterations", 0),
+        ("gyro_scale_inner_iterations", 0),
         ("gravity_sigma_rad", (0.1,)),
         ("window_overlap_s", 700.0),
     ],
