@@ -75,25 +75,21 @@ class Reference:
 
     def bias_at(self, t_ns: np.ndarray) -> np.ndarray:
         """Gyro bias (M, 3) rad/s linearly interpolated at ``t_ns`` (held constant beyond the ends)."""
-        t = np.asarray(t_ns, dtype=np.int64)
-        if len(self.table) == 0:
-            return np.full((t.shape[0], 3), np.nan)
-        tk = self.t_ns
-        x = (t - tk[0]).astype(np.float64)
-        xk = (tk - tk[0]).astype(np.float64)
-        b = self.bias
-        return np.column_stack([np.interp(x, xk, b[:, j]) for j in range(3)])
+        return self._at(self.bias, t_ns)
 
     def sigma_at(self, t_ns: np.ndarray) -> np.ndarray:
         """Marginal sigma (M, 3) rad/s interpolated at ``t_ns``."""
+        return self._at(self.sigma, t_ns)
+
+    def _at(self, v: np.ndarray, t_ns: np.ndarray) -> np.ndarray:
+        """Keyframe values ``v`` (N, 3) linearly interpolated at ``t_ns`` (M,); nan when there is no keyframe."""
         t = np.asarray(t_ns, dtype=np.int64)
         if len(self.table) == 0:
             return np.full((t.shape[0], 3), np.nan)
         tk = self.t_ns
         x = (t - tk[0]).astype(np.float64)
         xk = (tk - tk[0]).astype(np.float64)
-        s = self.sigma
-        return np.column_stack([np.interp(x, xk, s[:, j]) for j in range(3)])
+        return np.column_stack([np.interp(x, xk, v[:, j]) for j in range(3)])
 
     def write(self, path: str | Path, overwrite: bool = False) -> Path:
         """Write :attr:`table` (.parquet / .csv / .mcap sidecar) atomically; refuses to overwrite unless asked."""
