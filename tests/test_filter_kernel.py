@@ -65,15 +65,11 @@ def test_numba_matches_reference_on_simulated_walk() -> None:
     np.testing.assert_allclose(fast.sig, ref.sig, rtol=0, atol=1e-9)
 
 
-def test_streaming_class_matches_pure_functions() -> None:
-    """Replay the class's first steps after start-up with model.mechanise / kalman_update by hand."""
-    rec = rotating_log(3.0, seed=4)
-    params = FilterParams(cov_every=1, use_pseudo_position=False, use_mag=False, use_zero_rate=False,
-                          accel_update_hz=1000.0, accel_mode="sample")
-    ekf = GyroCalibrationEKF(params, rec.t0_ns)
+
+def _feed_until_initialised(ekf: GyroCalibrationEKF, rec) -> tuple[int, int]:
+    """Feed gyro and accel samples in time order until the filter has started; returns the next indices."""
     tg, g = rec.gyro.t_ns, rec.gyro.values
     ta, a = rec.accel.t_ns, rec.accel.values
-    # feed in time order until the filter has started
     i = j = 0
     while not ekf.initialised:
         if j < len(ta) and ta[j] < tg[i]:
@@ -82,6 +78,17 @@ def test_streaming_class_matches_pure_functions() -> None:
         else:
             ekf.step(Sample("gyro", int(tg[i]), g[i], flag=0))
             i += 1
+    return i, j
+
+def test_streaming_class_matches_pure_functions() -> None:
+    """Replay the class's first steps after start-up with model.mechanise / kalman_update by hand."""
+    rec = rotating_log(3.0, seed=4)
+    params = FilterParams(cov_every=1, use_pseudo_position=False, use_mag=False, use_zero_rate=False,
+                          accel_update_hz=1000.0, accel_mode="sample")
+    ekf = GyroCalibrationEKF(params, rec.t0_ns)
+    tg, g = rec.gyro.t_ns, rec.gyro.values
+    ta, a = rec.accel.t_ns, rec.accel.values
+    i, j = _feed_until_initialised(ekf, rec)
     assert (tg[i - 1] - rec.t0_ns) * 1e-9 >= INIT_S
     x, P = ekf.x.copy(), ekf.P.copy()
     last_accel = a[j - 1]
@@ -115,14 +122,7 @@ def test_streaming_class_window_update_matches_pure_functions() -> None:
     ekf = GyroCalibrationEKF(params, rec.t0_ns)
     tg, g = rec.gyro.t_ns, rec.gyro.values
     ta, a = rec.accel.t_ns, rec.accel.values
-    i = j = 0
-    while not ekf.initialised:
-        if j < len(ta) and ta[j] < tg[i]:
-            ekf.step(Sample("accel", int(ta[j]), a[j], flag=0))
-            j += 1
-        else:
-            ekf.step(Sample("gyro", int(tg[i]), g[i], flag=0))
-            i += 1
+    i, j = _feed_until_initialised(ekf, rec)
     x, P = ekf.x.copy(), ekf.P.copy()
     last_accel = a[j - 1]
     s_fn, s_ca, s_caf, s_t = np.zeros(3), np.zeros((3, 3)), np.zeros((3, 3)), 0.0
