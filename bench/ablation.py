@@ -4,6 +4,7 @@ constraint kind removed) on simulated and real (tyrex Nexus 5) walks. Prints mar
     .venv/bin/python bench/ablation.py sweep [--seeds 0] [--params JSON]   # 12 scenarios, RMS per axis + coverage
     .venv/bin/python bench/ablation.py real [--tyrex DIR] [--params JSON]  # tyrex walks vs the mocap bias
     .venv/bin/python bench/ablation.py ablation [--tyrex DIR]              # constraint kinds removed, sim + real
+    .venv/bin/python bench/ablation.py mocap [--tyrex DIR]                 # how rate-dependent the mocap bias is
 
 ``--params`` is a JSON object of SmootherParams changes, e.g. '{"estimate_gyro_scale": false}'.
 """
@@ -42,7 +43,9 @@ CONFIGS: dict[str, dict[str, object]] = {
 DEFAULT_TYREX = Path(__file__).resolve().parents[1].parent / "shared/data/real/tyrex-smartphone-attitude"
 
 
-def _sim_errors(name: str, seed: int, params: object) -> tuple[np.ndarray, np.ndarray, str, float]:
+def _sim_run(name: str, seed: int, params: object) -> dict[str, object]:
+    """One simulated scenario: RMS error (3,) deg/s, 2σ coverage (3,), rms(err/σ) (3,), gyro-matrix error
+    (max |E_est − E_true| over the diagonal and over the off-diagonals, %), status, time."""
     from imu.sim import simulate_scenario
     from smoother import smooth
 
@@ -53,7 +56,29 @@ def _sim_errors(name: str, seed: int, params: object) -> tuple[np.ndarray, np.nd
     err = ref.bias - rec.truth.gyro_bias.interp(ref.t_ns)  # type: ignore[union-attr]
     rms = np.degrees(np.sqrt(np.mean(err**2, axis=0)))
     cov = np.mean(np.abs(err) <= 2 * ref.sigma, axis=0)
-    return rms, cov, ref.status, el
+    zr = np.sqrt(np.mean((err / ref.sigma) ** 2, axis=0))
+    c2 = float(ref.diagnostics.get("chi2_per_dof", np.nan))
+    assert rec.truth is not None and rec.truth.gyro_scale is not None
+    m_true = np.diag(1.0 + rec.truth.gyro_scale) @ np.reshape(rec.meta.extra["gyro_misalignment"], (3, 3))
+    m_est = np.asarray(ref.diagnostics.get("gyro_matrix", np.eye(3)))
+    dm = 100 * np.abs(m_est - m_true)
+    off = ~np.eye(3, dtype=bool)
+    return {
+        "rms": rms,
+        "cov": cov,
+        "z": zr,
+        "status": ref.status,
+        "time": el,
+        "dE": (dm[~off].max(), dm[off].max()),
+        "chi2": c2,
+        # what the coverage would be with the sigma scaled by the variance of unit weight sqrt(chi2/dof)
+        "cov_s0": np.mean(np.abs(err) <= 2 * ref.sigma * np.sqrt(c2), axis=0),
+    }
+
+
+def _sim_errors(name: str, seed: int, params: object) -> tuple[np.ndarray, np.ndarray, str, float]:
+    r = _sim_run(name, seed, params)
+    return r["rms"], r["cov"], r["status"], r["time"]  # type: ignore[return-value]
 
 
 def _tyrex_errors(seq: Path, params: object) -> np.ndarray:
@@ -71,29 +96,46 @@ def sweep(seeds: list[int], changes: dict[str, object]) -> None:
     from smoother import SmootherParams
 
     p = dataclasses.replace(SmootherParams(), **changes)  # type: ignore[arg-type]
-    print("| scenario | seed | RMS x | RMS y | RMS z (deg/s) | abs err <= 2σ: x | y | z | status | time (s) |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print(
+        "| scenario | seed | RMS x | RMS y | RMS z (deg/s) | abs err <= 2σ: x | y | z | rms(err/σ) x, y, z "
+        "| max matrix error diag, off (%) | χ²/dof | 2σ cover with σ·√(χ²/dof) | status | time (s) |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     allr = []
     covs = []
+    zs = []
+    c0s: list[np.ndarray] = []
     for env in ENVS:
         for mode in MODES:
             for seed in seeds:
                 name = f"{mode}-{env}"
-                rms, cov, st, el = _sim_errors(name, seed, p)
+                r = _sim_run(name, seed, p)
+                rms, cov, z, dE = r["rms"], r["cov"], r["z"], r["dE"]
                 allr.append(rms)
                 covs.append(cov)
+                zs.append(z)
+                c0 = np.asarray(r["cov_s0"])
+                c0s.append(c0)
                 print(
-                    f"| {name} | {seed} | {rms[0]:.4f} | {rms[1]:.4f} | {rms[2]:.4f} | {cov[0]:.2f} | {cov[1]:.2f} "
-                    f"| {cov[2]:.2f} | {st} | {el:.1f} |",
+                    f"| {name} | {seed} | {rms[0]:.4f} | {rms[1]:.4f} | {rms[2]:.4f} | {cov[0]:.2f} | {cov[1]:.2f} "  # type: ignore[index]
+                    f"| {cov[2]:.2f} | {z[0]:.2f}, {z[1]:.2f}, {z[2]:.2f} | {dE[0]:.2f}, {dE[1]:.2f} "  # type: ignore[index]
+                    f"| {r['chi2']:.3f} | {c0[0]:.2f}, {c0[1]:.2f}, {c0[2]:.2f} "
+                    f"| {r['status']} | {r['time']:.1f} |",
                     flush=True,
                 )
     a = np.array(allr)
     c = np.array(covs)
+    zz = np.array(zs)
     print(
         f"| **median** | | {np.median(a[:, 0]):.4f} | {np.median(a[:, 1]):.4f} | {np.median(a[:, 2]):.4f} | "
-        f"{c[:, 0].mean():.2f} (mean) | {c[:, 1].mean():.2f} | {c[:, 2].mean():.2f} | | |"
+        f"{c[:, 0].mean():.2f} (mean) | {c[:, 1].mean():.2f} | {c[:, 2].mean():.2f} | "
+        f"{np.median(zz[:, 0]):.2f}, {np.median(zz[:, 1]):.2f}, {np.median(zz[:, 2]):.2f} | | | "
+        f"{', '.join(f'{v:.2f}' for v in np.mean(c0s, axis=0))} (mean) | | |"
     )
-    print(f"\n{int((a.max(axis=1) <= 0.02).sum())} of {len(a)} meet 0.02 deg/s on every axis; worst {a.max():.4f}")
+    print(
+        f"\n{int((a.max(axis=1) <= 0.02).sum())} of {len(a)} meet 0.02 deg/s on every axis; worst {a.max():.4f}; "
+        f"mean RMS {a.mean():.4f}; 2σ coverage over all epochs and axes {c.mean():.3f}"
+    )
 
 
 def real(tyrex: Path, changes: dict[str, object]) -> None:
@@ -104,8 +146,11 @@ def real(tyrex: Path, changes: dict[str, object]) -> None:
 
     p = dataclasses.replace(SmootherParams(), **changes)  # type: ignore[arg-type]
     seqs = sorted(d for d in (tyrex / "android").iterdir() if d.name.startswith("Thibaud"))
-    print("| walk | status | err x | err y | err z (deg/s) | mean σ x, y, z | gyro scale (%) | time (s) |")
-    print("|---|---|---|---|---|---|---|---|")
+    print(
+        "| walk | status | err x | err y | err z (deg/s) | mean σ x, y, z | gyro scale (%) | off-diagonals "
+        "xy, xz, yx, yz, zx, zy (%) | χ²/dof | time (s) |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|")
     walk: list[np.ndarray] = []
     run: list[np.ndarray] = []
     for seq in seqs:
@@ -118,9 +163,12 @@ def real(tyrex: Path, changes: dict[str, object]) -> None:
         sg = np.degrees(ref.sigma.mean(axis=0))
         (run if "Running" in seq.name else walk).append(e)
         sc = "—" if ref.gyro_scale is None else ", ".join(f"{100 * v:.1f}" for v in ref.gyro_scale)
+        mis = ref.gyro_misalignment
+        mt = "—" if mis is None else ", ".join(f"{100 * mis[i, j]:.2f}" for i in range(3) for j in range(3) if i != j)
+        c2 = float(ref.diagnostics.get("chi2_per_dof", np.nan))
         print(
             f"| {seq.name.replace('Thibaud_Nexus5_', '')} | {ref.status} | {e[0]:.3f} | {e[1]:.3f} | {e[2]:.3f} | "
-            f"{sg[0]:.3f}, {sg[1]:.3f}, {sg[2]:.3f} | {sc} | {el:.1f} |",
+            f"{sg[0]:.3f}, {sg[1]:.3f}, {sg[2]:.3f} | {sc} | {mt} | {c2:.3f} | {el:.1f} |",
             flush=True,
         )
     w = np.array(walk)
@@ -131,6 +179,64 @@ def real(tyrex: Path, changes: dict[str, object]) -> None:
         + f". running: {int((np.abs(r).max(axis=1) <= 0.6).sum())} of {len(r)} within 0.6; RMS "
         + ", ".join(f"{v:.3f}" for v in np.sqrt(np.mean(r**2, axis=0)))
     )
+
+
+def mocap(tyrex: Path) -> None:
+    """Sensitivity of the mocap-derived reference bias to the phone's rate errors: per mocap interval
+    r_k = mean raw gyro − ω_mocap (frame b); the reference is median(r); a robust least-squares fit
+    r = G ω + b with a full G (scale, cross-axis, mocap-to-IMU frame rotation) gives a bias free of the
+    rate-correlated part. Large differences mean the median reference carries G × the walk's rates."""
+    from imu.io import read_tyrex
+    from imu.io.tyrex import MOCAP_HZ, mocap_bias, mocap_truth
+    from imu.rotations import log_so3
+
+    seqs = sorted(d for d in (tyrex / "android").iterdir() if d.name.startswith("Thibaud"))
+    print(
+        "| walk | median reference x, y, z (deg/s) | LS fit r = G ω + b: b − median x, y, z | G − I (%) row-major "
+        "| mean ω x, y, z (deg/s) |"
+    )
+    print("|---|---|---|---|---|")
+    for seq in seqs:
+        mt = mocap_truth(seq)
+        if mt is None:
+            continue
+        rec = read_tyrex(seq, truth=False)
+        t = mt.t_ns
+        step = np.diff(t)
+        k = np.flatnonzero(np.abs(step - 1e9 / MOCAP_HZ) < 0.25e9 / MOCAP_HZ)  # consecutive valid frames
+        w = log_so3(np.einsum("kji,kjl->kil", mt.R_nb[k], mt.R_nb[k + 1])) * (1e9 / step[k])[:, None]
+        keep = np.linalg.norm(w, axis=1) <= 15.0
+        k, w = k[keep], w[keep]
+        tg = rec.gyro.t_ns
+        a = np.searchsorted(tg, t[k], side="left")
+        b = np.searchsorted(tg, t[k + 1], side="left")
+        use = b > a
+        cs = np.vstack([np.zeros((1, 3)), np.cumsum(rec.gyro.values, axis=0)])
+        avg = (cs[b[use]] - cs[a[use]]) / (b - a)[use, None]
+        w = w[use]
+        r = avg - w
+        med, _ = mocap_bias(seq)
+        X = np.c_[w, np.ones(len(w))]
+        ok = np.ones(len(r), bool)
+        for _ in range(5):
+            sol, *_ = np.linalg.lstsq(X[ok], r[ok], rcond=None)
+            res = r - X @ sol
+            mad = 1.4826 * np.median(np.abs(res - np.median(res, axis=0)), axis=0)
+            ok = (np.abs(res) <= 3 * mad).all(axis=1)
+        d = np.degrees(sol[3] - med)
+        G = 100 * sol[:3].T
+        print(
+            f"| {seq.name.replace('Thibaud_Nexus5_', '')} | "
+            + ", ".join(f"{v:.3f}" for v in np.degrees(med))
+            + " | "
+            + ", ".join(f"{v:+.3f}" for v in d)
+            + " | "
+            + ", ".join(f"{v:.1f}" for v in G.ravel())
+            + " | "
+            + ", ".join(f"{v:.1f}" for v in np.degrees(w.mean(axis=0)))
+            + " |",
+            flush=True,
+        )
 
 
 def ablation(tyrex: Path | None) -> None:
@@ -172,11 +278,15 @@ def main() -> None:
     r.add_argument("--params", type=json.loads, default={})
     a = sub.add_parser("ablation")
     a.add_argument("--tyrex", type=Path, default=DEFAULT_TYREX)
+    mo = sub.add_parser("mocap")
+    mo.add_argument("--tyrex", type=Path, default=DEFAULT_TYREX)
     args = ap.parse_args()
     if args.cmd == "sweep":
         sweep(args.seeds, args.params)
     elif args.cmd == "real":
         real(args.tyrex, args.params)
+    elif args.cmd == "mocap":
+        mocap(args.tyrex)
     else:
         ablation(args.tyrex)
     sys.stdout.flush()

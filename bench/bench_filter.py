@@ -1,7 +1,10 @@
 """Filter bench: speed of the numba kernel vs the numpy reference, accuracy on simulated walks and real Nexus 5
 walks. Prints markdown tables (recorded in bench/RESULTS.md, section "Filter (filter/)").
 
-    .venv/bin/python bench/bench_filter.py [speed|sim|tyrex|all] [--seeds 0,1]
+    .venv/bin/python bench/bench_filter.py [speed|sim|tyrex|all] [--seeds 0,1] [--set name=value ...]
+
+``--set`` overrides a FilterParams field for every run (e.g. ``--set use_gyro_misalignment=true``); the sim and
+tyrex tables end with a summary line (runs meeting the brief's convergence/RMS targets, σ honesty).
 """
 
 from __future__ import annotations
@@ -20,6 +23,9 @@ import numpy as np
 from filter import FilterParams, run
 from filter.run import prepare, run_python
 from imu.columns import BIAS, SIGMA, T_NS
+
+#: FilterParams overrides from ``--set`` (the bench's settings for every run)
+PARAMS: dict[str, object] = {}
 
 MODES = ("handheld", "phoning", "dangling", "pocket", "belt", "backpack")
 TYREX = Path(__file__).resolve().parents[2] / "shared" / "data" / "real" / "tyrex-smartphone-attitude" / "android"
@@ -43,7 +49,7 @@ def speed() -> None:
     print("|---|---|---|---|---|---|---|---|")
     for name, dur in (("handheld-outdoor", 600.0), ("pocket-indoor", 3600.0)):
         rec = simulate_scenario(name, seed=0, duration_s=dur)
-        p = FilterParams()
+        p = params()
         t0 = time.perf_counter()
         inp = prepare(rec, p)
         t_prep = time.perf_counter() - t0
@@ -59,9 +65,9 @@ def speed() -> None:
               f"{1e6 * t_k / n_g:.2f} | {1e6 * t_k / len(inp.kind):.2f} | {rss:.0f} |")
         assert len(out.t_ns) > 0
     rec = simulate_scenario("handheld-outdoor", seed=0, duration_s=20.0)
-    inp = prepare(rec, FilterParams())
+    inp = prepare(rec, params())
     t0 = time.perf_counter()
-    run_python(inp, FilterParams(kernel="python"))
+    run_python(inp, FilterParams(**{**PARAMS, "kernel": "python"}))  # type: ignore[arg-type]
     t_py = time.perf_counter() - t0
     print(f"| numpy reference, 20 s | {len(rec.gyro)} | {len(inp.kind)} | – | {t_py:.2f} | "
           f"{1e6 * t_py / len(rec.gyro):.0f} | {1e6 * t_py / len(inp.kind):.0f} | – |")
@@ -84,55 +90,103 @@ def score(rec, tr) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
     return float(t[i0]), np.degrees(np.sqrt((e**2).mean(0))), np.sqrt(((e / sig[i0:]) ** 2).mean(0)), rms50
 
 
+def params() -> FilterParams:
+    return FilterParams(**PARAMS)  # type: ignore[arg-type]
+
+
+def parse_set(items: list[str]) -> dict[str, object]:
+    """``name=value`` strings -> FilterParams overrides (bool/int/float/str by the field's default)."""
+    defaults = FilterParams()
+    out: dict[str, object] = {}
+    for item in items:
+        name, _, val = item.partition("=")
+        cur = getattr(defaults, name)
+        if isinstance(cur, bool):
+            out[name] = val.lower() in ("1", "true", "yes", "on")
+        elif isinstance(cur, int):
+            out[name] = int(val)
+        elif isinstance(cur, float):
+            out[name] = float(val)
+        else:
+            out[name] = val
+    return out
+
+
 def sim_table(seeds: list[int]) -> None:
     from imu.sim import simulate_scenario
 
     print("| scenario | seed | converged s | RMS after conv x/y/z deg/s | rms(err/σ) x/y/z | RMS after 50 s x/y/z |")
     print("|---|---|---|---|---|---|")
+    met = honest = 0
+    hons, worst50 = [], []
+    nis: dict[str, list[float]] = {"accel": [], "mag": []}
     for env in ("outdoor", "indoor"):
         for mode in MODES:
             for seed in seeds:
                 name = f"{mode}-{env}"
                 rec = simulate_scenario(name, seed=seed)
-                tr = run(rec)
+                tr = run(rec, params())
                 conv, rms, hon, rms50 = score(rec, tr)
                 f = lambda v: "/".join(f"{x:.3f}" for x in v)  # noqa: E731
                 g = lambda v: "/".join(f"{x:.2f}" for x in v)  # noqa: E731
                 print(f"| {name} | {seed} | {conv:.0f} | {f(rms)} | {g(hon)} | {f(rms50)} |", flush=True)
+                lim_t, lim_r = (50.0, 0.1) if env == "outdoor" else (100.0, 0.15)
+                ok = conv <= lim_t and bool(np.all(rms <= lim_r))
+                met += ok
+                honest += ok and bool(np.all((hon >= 0.5) & (hon <= 1.5)))
+                if np.all(np.isfinite(hon)):
+                    hons.extend(hon.tolist())
+                worst50.append(float(np.max(rms50)))
+                for k, v in tr.diagnostics.get("nis_mean", {}).items():
+                    if k in nis:
+                        nis[k].append(v)
+    n = len(worst50)
+    print(f"\nsims: {met} of {n} meet convergence + RMS after conv, {honest} of them with rms(err/σ) in 0.5–1.5 "
+          f"on every axis; rms(err/σ) range {min(hons):.2f}–{max(hons):.2f}, median {np.median(hons):.2f}; "
+          f"worst-axis RMS after 50 s: mean {np.mean(worst50):.3f}, max {np.max(worst50):.3f} deg/s; "
+          f"median mean-NIS accel {np.median(nis['accel']):.2f} (3-D), mag {np.median(nis['mag']):.2f} (1-D)")
 
 
 def tyrex_table() -> None:
     from imu.io import read_tyrex
     from imu.io.tyrex import mocap_bias
 
-    print("| walk | final error x/y/z deg/s | final σ x/y/z | mocap half-spread | mag updates | notes |")
-    print("|---|---|---|---|---|---|")
-    errs = []
+    print("| walk | final error x/y/z deg/s | final σ x/y/z | mocap half-spread | mag updates | mean NIS accel/mag "
+          "| notes |")
+    print("|---|---|---|---|---|---|---|")
+    errs, hons = [], []
     for seq in sorted(TYREX.glob("Thibaud_*")):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             rec = read_tyrex(seq)
         ref, half = mocap_bias(seq)
-        tr = run(rec)
+        tr = run(rec, params())
         e = np.degrees(tr.final_bias - ref)
         if "Running" not in seq.name:
             errs.append(e)
+            hons.append(e / np.degrees(tr.final_sigma))
         f = lambda v: "/".join(f"{x:+.2f}" for x in v)  # noqa: E731
+        nis = tr.diagnostics.get("nis_mean", {})
         print(f"| {seq.name.replace('Thibaud_Nexus5_', '')} | {f(e)} | {f(np.degrees(tr.final_sigma))} | "
               f"{f(np.degrees(half))} | {tr.diagnostics['updates']['mag']} | "
+              f"{nis.get('accel', math.nan):.2f}/{nis.get('mag', math.nan):.2f} | "
               f"{'; '.join(n for n in tr.diagnostics['notes'] if 'time offsets' in n)} |", flush=True)
     a = np.array(errs)
     print(f"\nnon-running walks: RMS {'/'.join(f'{x:.2f}' for x in np.sqrt((a**2).mean(0)))} deg/s, "
           f"max |err| {'/'.join(f'{x:.2f}' for x in np.abs(a).max(0))}, "
-          f"within 0.3 deg/s on all axes: {int((np.abs(a) <= 0.3).all(axis=1).sum())} of {len(a)}")
+          f"within 0.3 deg/s on all axes: {int((np.abs(a) <= 0.3).all(axis=1).sum())} of {len(a)}, "
+          f"all-axis RMS {np.sqrt((a**2).mean()):.2f}, "
+          f"rms(err/σ) {'/'.join(f'{x:.1f}' for x in np.sqrt((np.array(hons)**2).mean(0)))}")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("what", nargs="?", default="all", choices=["speed", "sim", "tyrex", "all"])
     ap.add_argument("--seeds", default="0")
+    ap.add_argument("--set", action="append", default=[], help="FilterParams override name=value")
     a = ap.parse_args()
-    print(f"machine: {machine()}\n")
+    PARAMS.update(parse_set(a.set))
+    print(f"machine: {machine()}; overrides: {PARAMS or 'none'}\n")
     if a.what in ("speed", "all"):
         speed()
         print()

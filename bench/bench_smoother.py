@@ -16,14 +16,17 @@ import tempfile
 from pathlib import Path
 
 SIM = r"""
-import sys, warnings
+import dataclasses, sys, warnings
 warnings.simplefilter("ignore")
+import numpy as np
 from imu.io import write_mcap
 from imu.sim import simulate_scenario
 
 scenario, minutes, path = sys.argv[1], float(sys.argv[2]), sys.argv[3]
 rec = simulate_scenario(scenario, seed=0, duration_s=minutes * 60.0, rate_hz=200.0)
-write_mcap(rec, path, overwrite=True)
+# the log a user has: IMU + magnetometer only; the true bias goes beside it for the error column
+np.savez(path + ".truth.npz", t_ns=rec.truth.gyro_bias.t_ns, bias=rec.truth.gyro_bias.values)
+write_mcap(dataclasses.replace(rec, truth=None), path, overwrite=True)
 """
 
 CHILD = r"""
@@ -49,15 +52,18 @@ def tot(prefix):
             if k.startswith(prefix):
                 s += sum(v) if isinstance(v, list) else float(v)
     return s
-err = ref.bias - r.truth.gyro_bias.interp(ref.t_ns)
+peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+tr = np.load(path + ".truth.npz")
+err = ref.bias - np.stack([np.interp(ref.t_ns, tr["t_ns"], tr["bias"][:, j]) for j in range(3)], axis=1)
 print(json.dumps({
     "minutes": minutes, "wall_s": t_all, "read_s": t_read,
-    "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+    "peak_rss_mb": peak_mb,
     "rss_before_mb": rss_before / 1024.0,
     "keyframes": len(ref.table), "iterations": ref.diagnostics["iterations"], "status": ref.status,
     "time_offsets_s": ref.diagnostics.get("time_offsets_s", 0.0),
     "prepare_s": tot("prepare"), "preintegration_s": tot("preintegration"), "graph_build_s": tot("graph_build"),
     "iterations_s": tot("iterations"), "marginals_s": tot("marginals"),
+    "linearize_s": tot("gn_linearize"), "eliminate_s": tot("gn_eliminate"), "line_search_s": tot("gn_line_search"),
     "rms_err_deg_s": np.degrees(np.sqrt(np.mean(err ** 2, axis=0))).round(4).tolist(),
 }))
 """
@@ -80,14 +86,16 @@ def main() -> None:
             print(f"done {m:g} min: {rows[-1]['wall_s']:.1f} s", file=sys.stderr, flush=True)
     print(
         "| minutes | wall incl. read (s) | read | time offsets | prepare | preintegration | graph build | "
-        "GN iterations | marginals | peak RSS (MB) | keyframes | iterations | status | RMS err (deg/s) |"
+        "GN iterations (linearize / eliminate / line search) | marginals | peak RSS (MB) | keyframes | iterations | "
+        "status | RMS err (deg/s) |"
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(
             f"| {r['minutes']:g} | {r['wall_s']:.1f} | {r['read_s']:.1f} | {r['time_offsets_s']:.1f} | "
             f"{r['prepare_s']:.1f} | {r['preintegration_s']:.1f} | {r['graph_build_s']:.1f} | "
-            f"{r['iterations_s']:.1f} | {r['marginals_s']:.1f} | {r['peak_rss_mb']:.0f} | {r['keyframes']} | "
+            f"{r['iterations_s']:.1f} ({r['linearize_s']:.1f} / {r['eliminate_s']:.1f} / {r['line_search_s']:.1f}) | "
+            f"{r['marginals_s']:.1f} | {r['peak_rss_mb']:.0f} | {r['keyframes']} | "
             f"{r['iterations']} | {r['status']} | {r['rms_err_deg_s']} |"
         )
 

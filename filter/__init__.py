@@ -1,4 +1,6 @@
-"""gyroref filter: the real-time 21-state EKF of the paper (METHOD.md sections 1-4).
+"""gyroref filter: the real-time 21-state EKF of the paper (METHOD.md sections 1-4), with an optional extension
+to 27 states (six gyro misalignment terms, ``FilterParams.use_gyro_misalignment``) and an optional
+innovation-based (NIS covariance-matching) R for the magnetometer/accelerometer updates.
 
 Public API: :class:`FilterParams`, :class:`GyroCalibrationEKF` (streaming, with :class:`Sample` and
 :class:`Snapshot`), :func:`run` (a whole Recording -> :class:`Track`), :class:`Detections` (optional precomputed

@@ -20,6 +20,8 @@ Sequence per sample (the contract both paths follow):
   exceeds ``accel_max_rate`` (swinging device).
 - magnetometer sample (hard iron removed): inside a QSMF period, the first samples capture the reference field in
   n, later ones update at most every 1/``mag_update_hz`` s (NIS-gated).
+- with ``mag_nis_window`` / ``accel_nis_window`` > 0 the R of those updates is scaled by
+  :meth:`GyroCalibrationEKF.adapt_factor` (covariance matching over the previous accepted updates of the kind).
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ from filter.params import DEFAULT_PARAMS, FilterParams
 from filter.so3 import dcm2quat as dcm_to_quat
 from filter.so3 import exp3 as exp_so3
 from filter.so3 import quat2dcm as quat_to_dcm
-from filter.state import BG, DBG, NE, P, Q, V, make_state
+from filter.state import BG, DBG, MG, NE, NE_MIS, P, Q, V, make_state
 from filter.update import UpdateResult, kalman_update
 from imu.rotations import triad
 
@@ -69,7 +71,8 @@ class Sample:
 
 @dataclass(frozen=True, eq=False)
 class Snapshot:
-    """The filter at one instant: ``t_ns``, nominal ``x`` (22,), covariance ``P`` (21, 21), ``flags`` (bits
+    """The filter at one instant: ``t_ns``, nominal ``x`` (22,), covariance ``P`` (21, 21) ((28,) / (27, 27)
+    with ``FilterParams.use_gyro_misalignment``), ``flags`` (bits
     FLAG_* OR-ed since the previous snapshot), ``initialised``."""
 
     t_ns: int
@@ -90,7 +93,8 @@ class Snapshot:
 
 
 class GyroCalibrationEKF:
-    """Streaming 21-state error-state EKF (METHOD.md sections 1–4); feed samples in time order.
+    """Streaming 21-state error-state EKF (METHOD.md sections 1–4; 27 states with the optional gyro
+    misalignment, ``FilterParams.use_gyro_misalignment``); feed samples in time order.
 
     ``t0_ns``: time origin (float seconds inside are relative to it). ``gravity``: |g| m/s² (default from
     ``params.gravity``, nan → 9.80665). ``gyro_rate_hz``/``mag_rate_hz``: nominal rates for the streaming
@@ -105,7 +109,8 @@ class GyroCalibrationEKF:
         self.g = 9.80665 if math.isnan(g) else float(g)
         self._rates = (gyro_rate_hz, mag_rate_hz)
         self._detectors: dict[str, Any] = {}
-        self.x = make_state(np.array([1.0, 0, 0, 0]))
+        self.ne = NE_MIS if params.use_gyro_misalignment else NE
+        self.x = self._initial_state(np.array([1.0, 0, 0, 0]))
         self.P = model.initial_covariance(params)
         self.initialised = False
         self.t_s = -math.inf  # time of the state (last gyro sample), s since t0
@@ -120,7 +125,7 @@ class GyroCalibrationEKF:
         self._init_m = np.zeros(3)
         self._init_nm = 0
         # covariance propagation
-        self._Fdt = np.zeros((NE, NE))
+        self._Fdt = np.zeros((self.ne, self.ne))
         self._dt_acc = 0.0
         self._n_acc = 0
         # update bookkeeping
@@ -141,6 +146,8 @@ class GyroCalibrationEKF:
         self._aw_gs = np.zeros((3, 3))
         self._aw_sg = np.zeros((3, 3))
         self._aw_sgs = np.zeros((3, 3))
+        self._aw_gm = np.zeros((3, 6))
+        self._aw_sgm = np.zeros((3, 6))
         self._accel_sat = False
         self._mag_t = -math.inf
         self._mag_pid = -1
@@ -150,6 +157,10 @@ class GyroCalibrationEKF:
         self._flags = 0
         self._mag_rej = 0
         self.counts = dict.fromkeys((*KINDS, "gate_rejected", "nis_rejected", "mag_recaptures"), 0)
+        #: Σ NIS of the accepted updates per kind (their mean is a consistency check: ≈ dimension when honest)
+        self.nis_sum = dict.fromkeys(KINDS, 0.0)
+        # innovation statistics for the NIS-adaptive R: per kind, rows (νᵀν, tr(H P Hᵀ), tr(R0))
+        self._adapt: dict[str, list[tuple[float, float, float]]] = {"accel": [], "mag": []}
         self.last_update: UpdateResult | None = None
 
     # --- public API -----------------------------------------------------------------------------------------
@@ -225,6 +236,10 @@ class GyroCalibrationEKF:
                 self._aw_gs = self._aw_gs + dgs
                 self._aw_sg = self._aw_sg + dsg
                 self._aw_sgs = self._aw_sgs + dsgs
+                if self.ne == NE_MIS:
+                    dgm, dsgm = model.accel_window_mis_terms(self.x, prev, w, self._accel, dt, self._aw_gm)
+                    self._aw_gm = self._aw_gm + dgm
+                    self._aw_sgm = self._aw_sgm + dsgm
         self.x = model.mechanise(self.x, prev, w, self._accel, dt, self.g, p)
         self.t_s = t
         if self._n_acc >= p.cov_every:
@@ -348,30 +363,56 @@ class GyroCalibrationEKF:
             m0 = self._init_m / self._init_nm if self._init_nm > 0 else None
             C0 = triad(f0, m0)  # R_nb at the first sample of the window
             q = dcm_to_quat(C0 @ self._init_R)
-            self.x = make_state(q)
+            self.x = self._initial_state(q)
             self.P = model.initial_covariance(self.params)
             self.initialised = True
             self._pp_t = t
             self._pp_anchor = self.x[P].copy()
+
+    def _initial_state(self, q: np.ndarray) -> np.ndarray:
+        return make_state(q, mis_g=np.zeros(6) if self.ne == NE_MIS else None)
 
     def _flush(self) -> None:
         """Propagate the covariance over the steps accumulated since the last propagation."""
         if self._n_acc == 0:
             return
         self.P = model.propagate_covariance(self.P, self._Fdt, self._dt_acc, self.params)
-        self._Fdt = np.zeros((NE, NE))
+        self._Fdt = np.zeros((self.ne, self.ne))
         self._dt_acc = 0.0
         self._n_acc = 0
 
+    def _adapt_window(self, kind: str) -> int:
+        p = self.params
+        return int(p.mag_nis_window if kind == "mag" else p.accel_nis_window if kind == "accel" else 0)
+
+    def adapt_factor(self, kind: str) -> float:
+        """The NIS-adaptive R factor α (>= 1) the next ``kind`` update ('accel' | 'mag') would use."""
+        n = self._adapt_window(kind)
+        rows = self._adapt.get(kind, [])
+        if n == 0 or len(rows) < n:
+            return 1.0
+        e, h, r = (sum(v) for v in zip(*rows))
+        return min(max((e - h) / r, self.params.nis_adapt_min), self.params.nis_adapt_max)
+
     def _apply(self, innovation: np.ndarray, H: np.ndarray, R: np.ndarray, kind: str, flag: int,
                nis_max: float = math.inf, step_gate: bool = True) -> bool:
+        """One Kalman update with R = α R0 (``R`` is R0; α from :meth:`adapt_factor`, 1 when not adaptive)."""
         p = self.params
-        res = kalman_update(self.x, self.P, innovation, H, R, nis_max=nis_max, bias_max=p.gate_bias_max,
-                            step_sigma=p.gate_step_sigma if step_gate else math.inf)
+        n_adapt = self._adapt_window(kind)
+        alpha = self.adapt_factor(kind)
+        hph = float(np.trace(H @ self.P @ H.T)) if n_adapt else 0.0
+        res = kalman_update(self.x, self.P, innovation, H, R * alpha if alpha != 1.0 else R, nis_max=nis_max,
+                            bias_max=p.gate_bias_max, step_sigma=p.gate_step_sigma if step_gate else math.inf)
         self.last_update = res
         if res.accepted:
             self.x, self.P = res.x, res.P
             self.counts[kind] += 1
+            self.nis_sum[kind] += res.nis
+            if n_adapt:
+                rows = self._adapt[kind]
+                rows.append((float(innovation @ innovation), hph, float(np.trace(R))))
+                if len(rows) > n_adapt:
+                    rows.pop(0)
             self._flags |= flag
             return True
         if res.reason == "nis":
@@ -388,7 +429,9 @@ class GyroCalibrationEKF:
         if p.use_accel and not self._aw_bad and self._aw_w2 <= p.accel_max_rate**2 * self._aw_t:
             self._flush()
             terms = (self._aw_g, self._aw_gs, self._aw_sg, self._aw_sgs) if p.accel_window_dynamics else None
-            y_pred, H = model.h_accel_window(self._aw_fn, self._aw_ca, self._aw_caf, self._aw_t, terms)
+            mis = (self._aw_gm, self._aw_sgm) if p.accel_window_dynamics and self.ne == NE_MIS else None
+            y_pred, H = model.h_accel_window(self._aw_fn, self._aw_ca, self._aw_caf, self._aw_t, terms, mis,
+                                             ne=self.ne)
             R = np.eye(3) * p.accel_window_sigma**2
             self._apply(np.array([0.0, 0.0, self.g]) - y_pred, H, R, "accel", FLAG_ACCEL)
         self._aw_fn = np.zeros(3)
@@ -401,6 +444,8 @@ class GyroCalibrationEKF:
         self._aw_gs = np.zeros((3, 3))
         self._aw_sg = np.zeros((3, 3))
         self._aw_sgs = np.zeros((3, 3))
+        self._aw_gm = np.zeros((3, 6))
+        self._aw_sgm = np.zeros((3, 6))
 
     def _zero_rate_update(self) -> None:
         p = self.params
@@ -465,6 +510,10 @@ class GyroCalibrationEKF:
 
 
 def state_parts(x: np.ndarray) -> dict[str, np.ndarray]:
-    """Named parts of a nominal state (copies): p_n_m, v_n_m_s, q_nb, bias_g, bias_a, scale_g, scale_a."""
-    return {"p_n_m": x[P].copy(), "v_n_m_s": x[V].copy(), "q_nb": x[Q].copy(), "bias_g": x[BG].copy(),
-            "bias_a": x[13:16].copy(), "scale_g": x[16:19].copy(), "scale_a": x[19:22].copy()}
+    """Named parts of a nominal state (copies): p_n_m, v_n_m_s, q_nb, bias_g, bias_a, scale_g, scale_a (and
+    mis_g with the misalignment states)."""
+    out = {"p_n_m": x[P].copy(), "v_n_m_s": x[V].copy(), "q_nb": x[Q].copy(), "bias_g": x[BG].copy(),
+           "bias_a": x[13:16].copy(), "scale_g": x[16:19].copy(), "scale_a": x[19:22].copy()}
+    if x.shape[0] > 22:
+        out["mis_g"] = x[MG].copy()
+    return out

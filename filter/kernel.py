@@ -3,7 +3,9 @@
 Same sequence of operations as :class:`filter.ekf.GyroCalibrationEKF` (the reference; a test runs both on the
 same log and requires agreement to 1e-9). What differs is how: the transition is hand-written sparse — the
 non-identity blocks of Φ = I + Σ F_k dt_k (``Σ f_n dt``, ``Σ C D⁻¹ dt``, …) are accumulated per gyro sample and
-Φ P Φᵀ is applied as row operations on those blocks only — and the small matrices are plain loops.
+Φ P Φᵀ is applied as row operations on those blocks only — and the small matrices are plain loops. The state
+size is 21 (22 nominal) or, with ``FilterParams.use_gyro_misalignment``, 27 (28): the extra ψ-row block
+``Σ C_g W(ω̂) dt`` (3, 6) and the window sums ``G_m``, ``∫[f_n×]G_m dt`` are accumulated only then.
 """
 
 from __future__ import annotations
@@ -21,10 +23,11 @@ from filter.run import FilterInputs, KernelOutput
 # float parameter slots
 (F_GN, F_AN, F_MN, F_BGD, F_BAD, F_SGD, F_SAD, F_TBG, F_TBA, F_TSG, F_TSA, F_PP, F_PPF, F_PPMIN, F_PPMAX,
  F_PV, F_AHZ, F_AS0, F_ASL, F_AK, F_MHZ, F_MFL, F_MGATE, F_ZRF, F_GBMAX, F_GSTEP, F_OUT, F_G, F_GRATE,
- F_INIT, F_AMR, F_AWIN, F_AWS, F_MSYNC) = range(34)
+ F_INIT, F_AMR, F_AWIN, F_AWS, F_MSYNC, F_MGD, F_TMG, F_NISMAX, F_NISMIN) = range(38)
 # int parameter slots
-(I_PP, I_ACC, I_MAG, I_ZR, I_PPN, I_MCAP, I_ZRN, I_COV, I_MHEAD, I_MREC, I_AWIN, I_AWDYN) = range(12)
-NF, NI = 34, 12
+(I_PP, I_ACC, I_MAG, I_ZR, I_PPN, I_MCAP, I_ZRN, I_COV, I_MHEAD, I_MREC, I_AWIN, I_AWDYN, I_MIS, I_ANW,
+ I_MNW) = range(15)
+NF, NI = 38, 15
 
 
 def pack(params: FilterParams, gravity: float, gyro_rate_hz: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -43,14 +46,16 @@ def pack(params: FilterParams, gravity: float, gyro_rate_hz: float) -> tuple[np.
             F_ZRF: p.zero_rate_floor, F_GBMAX: p.gate_bias_max, F_GSTEP: p.gate_step_sigma,
             F_OUT: p.output_hz, F_G: gravity, F_GRATE: gyro_rate_hz, F_INIT: INIT_S,
             F_AMR: p.accel_max_rate, F_AWIN: p.accel_window_s, F_AWS: p.accel_window_sigma,
-            F_MSYNC: p.mag_sync_sigma_s}
+            F_MSYNC: p.mag_sync_sigma_s, F_MGD: p.gyro_mis_drive, F_TMG: p.gyro_mis_tau_s,
+            F_NISMAX: p.nis_adapt_max, F_NISMIN: p.nis_adapt_min}
     for k, v in vals.items():
         pf[k] = v
     pi = np.zeros(NI, np.int64)
     ivals = {I_PP: p.use_pseudo_position, I_ACC: p.use_accel, I_MAG: p.use_mag, I_ZR: p.use_zero_rate,
              I_PPN: p.pseudo_tune_periods, I_MCAP: p.mag_capture_samples, I_ZRN: p.zero_rate_samples,
              I_COV: p.cov_every, I_MHEAD: p.mag_mode == "heading", I_MREC: p.mag_recapture_after,
-             I_AWIN: p.accel_mode == "window", I_AWDYN: p.accel_window_dynamics}
+             I_AWIN: p.accel_mode == "window", I_AWDYN: p.accel_window_dynamics, I_MIS: p.use_gyro_misalignment,
+             I_ANW: p.accel_nis_window, I_MNW: p.mag_nis_window}
     for k, v in ivals.items():
         pi[k] = int(v)
     return pf, pi, np.diag(initial_covariance(p)).copy()
@@ -180,17 +185,19 @@ def _retract(x, dx, Rt, Rt2, Rt3):  # pragma: no cover - numba
     _quat2dcm(x[6:10], Rt2)
     _mm3(Rt, Rt2, Rt3)
     _dcm2quat(Rt3, x[6:10])
-    for i in range(12):
+    for i in range(x.shape[0] - 10):
         x[10 + i] -= dx[9 + i]
 
 
 # --- the sparse transition ------------------------------------------------------------------------------------
 @numba.njit(cache=True, nogil=True)
-def _phi_rows(M, out, acc, decay):  # pragma: no cover - numba
-    """out = Φ M for Φ = I + Σ F dt given by the accumulated blocks ``acc`` (see _kernel)."""
+def _phi_rows(M, out, acc, accm, decay):  # pragma: no cover - numba
+    """out = Φ M for Φ = I + Σ F dt given by the accumulated blocks ``acc`` and, with the misalignment states
+    (M has 27 rows), ``accm`` = Σ C_g W(ω̂) dt (3, 6) (see _kernel)."""
     dts = acc[0, 0, 0]
     fx, fy, fz = acc[1, 0, 0], acc[1, 0, 1], acc[1, 0, 2]
     n = M.shape[1]
+    ne = M.shape[0]
     for c in range(n):
         for i in range(3):
             out[i, c] = M[i, c] + dts * M[3 + i, c]
@@ -207,39 +214,46 @@ def _phi_rows(M, out, acc, decay):  # pragma: no cover - numba
             t = M[6 + i, c]
             for j in range(3):
                 t += acc[4, i, j] * M[9 + j, c] + acc[5, i, j] * M[15 + j, c]
+            if ne > 21:
+                for j in range(6):
+                    t += accm[i, j] * M[21 + j, c]
             out[6 + i, c] = t
-        for i in range(9, 21):
+        for i in range(9, ne):
             out[i, c] = decay[i] * M[i, c]
 
 
 @numba.njit(cache=True, nogil=True)
-def _propagate(P, acc, tau_inv, qd, T1, T2):  # pragma: no cover - numba
+def _propagate(P, acc, accm, tau_inv, qd, T1, T2):  # pragma: no cover - numba
     dts = acc[0, 0, 0]
-    decay = np.empty(21)
-    for i in range(21):
+    ne = P.shape[0]
+    decay = np.empty(ne)
+    for i in range(ne):
         decay[i] = 1.0 - tau_inv[i] * dts
-    _phi_rows(P, T1, acc, decay)        # T1 = Φ P
-    for i in range(21):
-        for j in range(21):
-            T2[i, j] = T1[j, i]         # T2 = P Φᵀ (P symmetric)
-    _phi_rows(T2, T1, acc, decay)       # T1 = Φ P Φᵀ
-    for i in range(21):
+    _phi_rows(P, T1, acc, accm, decay)        # T1 = Φ P
+    for i in range(ne):
+        for j in range(ne):
+            T2[i, j] = T1[j, i]               # T2 = P Φᵀ (P symmetric)
+    _phi_rows(T2, T1, acc, accm, decay)       # T1 = Φ P Φᵀ
+    for i in range(ne):
         T1[i, i] += qd[i] * dts
-    for i in range(21):
-        for j in range(i, 21):
+    for i in range(ne):
+        for j in range(i, ne):
             v = 0.5 * (T1[i, j] + T1[j, i])
             P[i, j] = v
             P[j, i] = v
     acc[:] = 0.0
+    accm[:] = 0.0
 
 
 # --- the update ------------------------------------------------------------------------------------------------
 @numba.njit(cache=True, nogil=True)
-def _tally(rc, counts, flags, kind, flag):  # pragma: no cover - numba
-    """Count one update's outcome (rc of :func:`_update`): accepted -> ``counts[kind]`` and ``flag``;
-    NIS-rejected -> ``counts[6]``; bias-gate rejected -> ``counts[5]`` and flag 16. Returns the new flags."""
+def _tally(rc, counts, flags, kind, flag, nis_sum, st):  # pragma: no cover - numba
+    """Count one update's outcome (rc of :func:`_update`): accepted -> ``counts[kind]``, ``nis_sum[kind]`` and
+    ``flag``; NIS-rejected -> ``counts[6]``; bias-gate rejected -> ``counts[5]`` and flag 16. Returns the new
+    flags."""
     if rc == 0:
         counts[kind] += 1
+        nis_sum[kind] += st[0]
         return flags | flag
     if rc == 1:
         counts[6] += 1
@@ -249,21 +263,50 @@ def _tally(rc, counts, flags, kind, flag):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True, nogil=True)
-def _update(x, P, nu, H, R, m, nis_max, bias_max, step_sigma):  # pragma: no cover - numba
-    """Update with the leading m rows of H; returns 0 accepted, 1 NIS rejected, 2 bias gate rejected."""
-    PHt = np.empty((21, 3))
+def _alpha(ad, ad_n, k, n, amin, amax):  # pragma: no cover - numba
+    """The NIS-adaptive R factor of kind k from its last n rows (νᵀν, tr(H P Hᵀ), tr(R0)) in the ring ``ad``."""
+    if n == 0 or ad_n[k] < n:
+        return 1.0
+    e = 0.0
+    h = 0.0
+    r = 0.0
+    for j in range(n):
+        e += ad[k, j, 0]
+        h += ad[k, j, 1]
+        r += ad[k, j, 2]
+    return min(max((e - h) / r, amin), amax)
+
+
+@numba.njit(cache=True, nogil=True)
+def _adapt_push(ad, ad_n, k, n, st, r0):  # pragma: no cover - numba
+    """Store an accepted update's (νᵀν, tr(H P Hᵀ), tr(R0)) in kind k's ring of n rows."""
+    if n == 0:
+        return
+    j = ad_n[k] % n
+    ad[k, j, 0] = st[1]
+    ad[k, j, 1] = st[2]
+    ad[k, j, 2] = r0
+    ad_n[k] += 1
+
+
+@numba.njit(cache=True, nogil=True)
+def _update(x, P, nu, H, R, m, nis_max, bias_max, step_sigma, st):  # pragma: no cover - numba
+    """Update with the leading m rows of H; returns 0 accepted, 1 NIS rejected, 2 bias gate rejected.
+    ``st`` (3,) receives the NIS, νᵀν and tr(H P Hᵀ)."""
+    ne = P.shape[0]
+    PHt = np.empty((ne, 3))
     S = np.zeros((3, 3))
     Si = np.zeros((3, 3))
-    for i in range(21):
+    for i in range(ne):
         for k in range(m):
             s = 0.0
-            for j in range(21):
+            for j in range(ne):
                 s += P[i, j] * H[k, j]
             PHt[i, k] = s
     for a in range(m):
         for b in range(m):
             s = 0.0
-            for j in range(21):
+            for j in range(ne):
                 s += H[a, j] * PHt[j, b]
             S[a, b] = s + R[a, b]
     for a in range(m):
@@ -271,17 +314,24 @@ def _update(x, P, nu, H, R, m, nis_max, bias_max, step_sigma):  # pragma: no cov
             v = 0.5 * (S[a, b] + S[b, a])
             S[a, b] = v
             S[b, a] = v
+    st[0] = np.inf
+    st[1] = 0.0
+    st[2] = 0.0
+    for a in range(m):
+        st[1] += nu[a] * nu[a]
+        st[2] += S[a, a] - R[a, a]
     if not _inv_small(S, m, Si):
         return 1
     nis = 0.0
     for a in range(m):
         for b in range(m):
             nis += nu[a] * Si[a, b] * nu[b]
+    st[0] = nis
     if not nis <= nis_max:
         return 1
-    K = np.empty((21, 3))
-    dx = np.empty(21)
-    for i in range(21):
+    K = np.empty((ne, 3))
+    dx = np.empty(ne)
+    for i in range(ne):
         for b in range(m):
             s = 0.0
             for a in range(m):
@@ -297,8 +347,8 @@ def _update(x, P, nu, H, R, m, nis_max, bias_max, step_sigma):  # pragma: no cov
         if abs(dx[9 + i]) > step_sigma * math.sqrt(P[9 + i, 9 + i]):
             return 2
     # P <- P - K (H P), symmetrised (P Hᵀ = PHt, so H P = PHtᵀ)
-    for i in range(21):
-        for j in range(i, 21):
+    for i in range(ne):
+        for j in range(i, ne):
             u = P[i, j]
             v = P[j, i]
             for a in range(m):
@@ -341,15 +391,28 @@ def _triad(f, m, use_m, R_nb):  # pragma: no cover - numba
 
 @numba.njit(cache=True, nogil=True)
 def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, level, t_mag, mag, pid, pf, pi,
-            p0diag, out_t, out_x, out_sig, out_flags, counts):  # pragma: no cover - numba
+            p0diag, out_t, out_x, out_sig, out_flags, counts, nis_sum):  # pragma: no cover - numba
     """The event loop; fills the out_* arrays and returns the number of output epochs (−1: time not increasing)."""
     g = pf[F_G]
-    x = np.zeros(22)
+    mis = pi[I_MIS] != 0
+    ne = 27 if mis else 21
+    x = np.zeros(ne + 1)
     x[6] = 1.0
-    P = np.zeros((21, 21))
+    P = np.zeros((ne, ne))
     acc = np.zeros((6, 3, 3))  # 0: dt sum, 1: Σ f_n dt (row 0), 2: Σ Ca dt, 3: Σ Caf dt, 4: Σ Cg dt, 5: Σ Cgw dt
-    tau_inv = np.zeros(21)
-    qd = np.zeros(21)
+    accm = np.zeros((3, 6))  # Σ C_g W(ω̂) dt (misalignment columns of ψ̇)
+    st = np.zeros(3)  # NIS, νᵀν, tr(H P Hᵀ) of the last update
+    n_ad = (pi[I_ANW], pi[I_MNW])  # NIS-adaptive R windows (0 off): window accelerometer / per-sample, mag
+    ad = np.zeros((2, max(1, max(pi[I_ANW], pi[I_MNW])), 3))
+    ad_n = np.zeros(2, np.int64)
+    mis_r = np.array([0, 0, 1, 1, 2, 2])  # filter.state.MIS_PAIRS
+    mis_c = np.array([1, 2, 0, 2, 0, 1])
+    tau_inv = np.zeros(ne)
+    qd = np.zeros(ne)
+    if mis:
+        for i in range(6):
+            tau_inv[21 + i] = 0.0 if math.isinf(pf[F_TMG]) else 1.0 / pf[F_TMG]
+            qd[21 + i] = pf[F_MGD] ** 2
     for i in range(3):
         tau_inv[9 + i] = 0.0 if math.isinf(pf[F_TBG]) else 1.0 / pf[F_TBG]
         tau_inv[12 + i] = 0.0 if math.isinf(pf[F_TBA]) else 1.0 / pf[F_TBA]
@@ -361,13 +424,17 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
         qd[12 + i] = pf[F_BAD] ** 2
         qd[15 + i] = pf[F_SGD] ** 2
         qd[18 + i] = pf[F_SAD] ** 2
-    T1 = np.zeros((21, 21))
-    T2 = np.zeros((21, 21))
+    T1 = np.zeros((ne, ne))
+    T2 = np.zeros((ne, ne))
+    A = np.zeros((3, 3))
+    Ai = np.zeros((3, 3))
+    Cg = np.zeros((3, 3))
+    ug = np.zeros(3)
     C0 = np.zeros((3, 3))
     E = np.zeros((3, 3))
     Cm = np.zeros((3, 3))
     C1 = np.zeros((3, 3))
-    H = np.zeros((3, 21))
+    H = np.zeros((3, ne))
     R = np.zeros((3, 3))
     nu = np.zeros(3)
     w = np.zeros(3)
@@ -410,6 +477,8 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
     aw_gs = np.zeros((3, 3))
     aw_sg = np.zeros((3, 3))  # ∫ [f_n×] G dt, ∫ [f_n×] G_s dt (mid-step G)
     aw_sgs = np.zeros((3, 3))
+    aw_gm = np.zeros((3, 6))  # G_m(t) = ∫ C_g W(ω̂) dt and ∫ [f_n×] G_m dt (misalignment states)
+    aw_sgm = np.zeros((3, 6))
     fnv = np.zeros(3)
     asat_last = False
     flags = 0
@@ -462,7 +531,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                     for j in range(4):
                         x[6 + j] = q[j] / nq
                     P[:] = 0.0
-                    for j in range(21):
+                    for j in range(ne):
                         P[j, j] = p0diag[j]
                     init = True
                     pp_t = t
@@ -470,15 +539,38 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                 # init epochs fall through to the output check below
             else:
                 # mechanisation + accumulation of the transition blocks
-                for j in range(3):
-                    w[j] = (0.5 * (gprev[j] + gyro[i, j]) - x[10 + j]) / (1.0 + x[16 + j])
-                    f[j] = (alast[j] - x[13 + j]) / (1.0 + x[19 + j])
+                if mis:
+                    # ω̂ = A⁻¹ (gyro − b̂), A = diag(1 + ŝ) + N̂
+                    for r in range(3):
+                        ug[r] = 0.5 * (gprev[r] + gyro[i, r]) - x[10 + r]
+                        for c in range(3):
+                            A[r, c] = 0.0
+                        A[r, r] = 1.0 + x[16 + r]
+                    for kk in range(6):
+                        A[mis_r[kk], mis_c[kk]] = x[22 + kk]
+                    _inv_small(A, 3, Ai)
+                    for j in range(3):
+                        w[j] = Ai[j, 0] * ug[0] + Ai[j, 1] * ug[1] + Ai[j, 2] * ug[2]
+                        f[j] = (alast[j] - x[13 + j]) / (1.0 + x[19 + j])
+                else:
+                    for j in range(3):
+                        w[j] = (0.5 * (gprev[j] + gyro[i, j]) - x[10 + j]) / (1.0 + x[16 + j])
+                        f[j] = (alast[j] - x[13 + j]) / (1.0 + x[19 + j])
                 _quat2dcm(x[6:10], C0)
                 for j in range(3):
                     tmp3[j] = w[j] * (0.5 * dt)
                 _exp3(tmp3, E)
                 _mm3(C0, E, Cm)
                 _mm3(Cm, E, C1)  # C0 exp(w dt/2) exp(w dt/2) = C0 exp(w dt)
+                if mis:
+                    _mm3(Cm, Ai, Cg)
+                    for r in range(3):
+                        for kk in range(6):
+                            accm[r, kk] += Cg[r, mis_r[kk]] * w[mis_c[kk]] * dt
+                else:
+                    for r in range(3):
+                        for c in range(3):
+                            Cg[r, c] = Cm[r, c] / (1.0 + x[16 + c])
                 acc[0, 0, 0] += dt
                 aw_t += dt
                 aw_w2 += (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]) * dt
@@ -495,27 +587,39 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                         acc[3, r, c] += (ca * f[c]) * dt
                         aw_ca[r, c] += ca * dt
                         aw_caf[r, c] += (ca * f[c]) * dt
-                        cg = Cm[r, c] / (1.0 + x[16 + c])
+                        cg = Cg[r, c]
                         acc[4, r, c] += cg * dt
                         acc[5, r, c] += (cg * w[c]) * dt
                 if pi[I_AWIN] != 0 and pi[I_AWDYN] != 0:
                     for c in range(3):
-                        g0 = aw_g[0, c] + 0.5 * dt * Cm[0, c] / (1.0 + x[16 + c])
-                        g1 = aw_g[1, c] + 0.5 * dt * Cm[1, c] / (1.0 + x[16 + c])
-                        g2 = aw_g[2, c] + 0.5 * dt * Cm[2, c] / (1.0 + x[16 + c])
+                        g0 = aw_g[0, c] + 0.5 * dt * Cg[0, c]
+                        g1 = aw_g[1, c] + 0.5 * dt * Cg[1, c]
+                        g2 = aw_g[2, c] + 0.5 * dt * Cg[2, c]
                         aw_sg[0, c] += (fnv[1] * g2 - fnv[2] * g1) * dt
                         aw_sg[1, c] += (fnv[2] * g0 - fnv[0] * g2) * dt
                         aw_sg[2, c] += (fnv[0] * g1 - fnv[1] * g0) * dt
-                        g0 = aw_gs[0, c] + 0.5 * dt * Cm[0, c] / (1.0 + x[16 + c]) * w[c]
-                        g1 = aw_gs[1, c] + 0.5 * dt * Cm[1, c] / (1.0 + x[16 + c]) * w[c]
-                        g2 = aw_gs[2, c] + 0.5 * dt * Cm[2, c] / (1.0 + x[16 + c]) * w[c]
+                        g0 = aw_gs[0, c] + 0.5 * dt * Cg[0, c] * w[c]
+                        g1 = aw_gs[1, c] + 0.5 * dt * Cg[1, c] * w[c]
+                        g2 = aw_gs[2, c] + 0.5 * dt * Cg[2, c] * w[c]
                         aw_sgs[0, c] += (fnv[1] * g2 - fnv[2] * g1) * dt
                         aw_sgs[1, c] += (fnv[2] * g0 - fnv[0] * g2) * dt
                         aw_sgs[2, c] += (fnv[0] * g1 - fnv[1] * g0) * dt
                         for r in range(3):
-                            cg = Cm[r, c] / (1.0 + x[16 + c])
+                            cg = Cg[r, c]
                             aw_g[r, c] += cg * dt
                             aw_gs[r, c] += cg * w[c] * dt
+                    if mis:
+                        for kk in range(6):
+                            rr = mis_r[kk]
+                            wc = w[mis_c[kk]]
+                            g0 = aw_gm[0, kk] + 0.5 * dt * Cg[0, rr] * wc
+                            g1 = aw_gm[1, kk] + 0.5 * dt * Cg[1, rr] * wc
+                            g2 = aw_gm[2, kk] + 0.5 * dt * Cg[2, rr] * wc
+                            aw_sgm[0, kk] += (fnv[1] * g2 - fnv[2] * g1) * dt
+                            aw_sgm[1, kk] += (fnv[2] * g0 - fnv[0] * g2) * dt
+                            aw_sgm[2, kk] += (fnv[0] * g1 - fnv[1] * g0) * dt
+                            for r in range(3):
+                                aw_gm[r, kk] += Cg[r, rr] * wc * dt
                 n_acc += 1
                 for r in range(3):
                     an = Cm[r, 0] * f[0] + Cm[r, 1] * f[1] + Cm[r, 2] * f[2] + (-g if r == 2 else 0.0)
@@ -539,16 +643,20 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                     d = math.exp(-dt * tau_inv[18])
                     for j in range(3):
                         x[19 + j] *= d
+                if mis and tau_inv[21] != 0.0:
+                    d = math.exp(-dt * tau_inv[21])
+                    for j in range(6):
+                        x[22 + j] *= d
                 t_s = t
                 for j in range(3):
                     gprev[j] = gyro[i, j]
                 if n_acc >= pi[I_COV]:
-                    _propagate(P, acc, tau_inv, qd, T1, T2)
+                    _propagate(P, acc, accm, tau_inv, qd, T1, T2)
                     n_acc = 0
                 if pi[I_AWIN] != 0 and aw_t >= pf[F_AWIN]:
                     if pi[I_ACC] != 0 and not aw_bad and aw_w2 <= pf[F_AMR] ** 2 * aw_t:
                         if n_acc > 0:
-                            _propagate(P, acc, tau_inv, qd, T1, T2)
+                            _propagate(P, acc, accm, tau_inv, qd, T1, T2)
                             n_acc = 0
                         H[:] = 0.0
                         R[:] = 0.0
@@ -585,8 +693,28 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                                         sks += fx * aw_gs[m, c]
                                     H[r, 9 + c] = (sk - aw_sg[r, c]) / aw_t
                                     H[r, 15 + c] = (sks - aw_sgs[r, c]) / aw_t
-                        rc = _update(x, P, nu, H, R, 3, math.inf, pf[F_GBMAX], pf[F_GSTEP])
-                        flags = _tally(rc, counts, flags, 2, 2)
+                            if mis:
+                                for kk in range(6):
+                                    # ([F×] G_m(T))_r − ∫[f_n×]G_m dt, F = aw_fn
+                                    a0, a1, a2 = aw_gm[0, kk], aw_gm[1, kk], aw_gm[2, kk]
+                                    cx0 = aw_fn[1] * a2 - aw_fn[2] * a1
+                                    cx1 = aw_fn[2] * a0 - aw_fn[0] * a2
+                                    cx2 = aw_fn[0] * a1 - aw_fn[1] * a0
+                                    H[0, 21 + kk] = (cx0 - aw_sgm[0, kk]) / aw_t
+                                    H[1, 21 + kk] = (cx1 - aw_sgm[1, kk]) / aw_t
+                                    H[2, 21 + kk] = (cx2 - aw_sgm[2, kk]) / aw_t
+                        r0 = 0.0
+                        for a in range(3):
+                            r0 += R[a, a]
+                        alpha = _alpha(ad, ad_n, 0, n_ad[0], pf[F_NISMIN], pf[F_NISMAX])
+                        if alpha != 1.0:
+                            for a in range(3):
+                                for b in range(3):
+                                    R[a, b] *= alpha
+                        rc = _update(x, P, nu, H, R, 3, math.inf, pf[F_GBMAX], pf[F_GSTEP], st)
+                        flags = _tally(rc, counts, flags, 2, 2, nis_sum, st)
+                        if rc == 0:
+                            _adapt_push(ad, ad_n, 0, n_ad[0], st, r0)
                     aw_fn[:] = 0.0
                     aw_w2 = 0.0
                     aw_ca[:] = 0.0
@@ -597,6 +725,8 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                     aw_gs[:] = 0.0
                     aw_sg[:] = 0.0
                     aw_sgs[:] = 0.0
+                    aw_gm[:] = 0.0
+                    aw_sgm[:] = 0.0
                 if pi[I_ZR] != 0:
                     if qs[i]:
                         for j in range(3):
@@ -609,21 +739,21 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                             zr_sum[:] = 0.0
                             zr_n = 0
                             if n_acc > 0:
-                                _propagate(P, acc, tau_inv, qd, T1, T2)
+                                _propagate(P, acc, accm, tau_inv, qd, T1, T2)
                                 n_acc = 0
                             H[:] = 0.0
                             R[:] = 0.0
                             for j in range(3):
                                 H[j, 9 + j] = -1.0
                                 R[j, j] = var
-                            rc = _update(x, P, nu, H, R, 3, math.inf, pf[F_GBMAX], math.inf)
-                            flags = _tally(rc, counts, flags, 4, 8)
+                            rc = _update(x, P, nu, H, R, 3, math.inf, pf[F_GBMAX], math.inf, st)
+                            flags = _tally(rc, counts, flags, 4, 8, nis_sum, st)
                     else:
                         zr_sum[:] = 0.0
                         zr_n = 0
                 if pi[I_PP] != 0 and t - pp_t >= pf[F_PP]:
                     if n_acc > 0:
-                        _propagate(P, acc, tau_inv, qd, T1, T2)
+                        _propagate(P, acc, accm, tau_inv, qd, T1, T2)
                         n_acc = 0
                     dd = math.sqrt((x[0] - pp_anchor[0]) ** 2 + (x[1] - pp_anchor[1]) ** 2
                                    + (x[2] - pp_anchor[2]) ** 2)
@@ -648,8 +778,8 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                         nu[j] = pp_anchor[j] - x[j]
                         H[j, j] = -1.0
                         R[j, j] = sig * sig
-                    rc = _update(x, P, nu, H, R, 3, math.inf, pf[F_GBMAX], pf[F_GSTEP])
-                    flags = _tally(rc, counts, flags, 0, 1)
+                    rc = _update(x, P, nu, H, R, 3, math.inf, pf[F_GBMAX], pf[F_GSTEP], st)
+                    flags = _tally(rc, counts, flags, 0, 1, nis_sum, st)
                     if pf[F_PV] > 0:
                         H[:] = 0.0
                         R[:] = 0.0
@@ -657,8 +787,8 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                             nu[j] = -x[3 + j]
                             H[j, 3 + j] = -1.0
                             R[j, j] = pf[F_PV] ** 2
-                        rc = _update(x, P, nu, H, R, 3, math.inf, pf[F_GBMAX], pf[F_GSTEP])
-                        flags = _tally(rc, counts, flags, 1, 1)
+                        rc = _update(x, P, nu, H, R, 3, math.inf, pf[F_GBMAX], pf[F_GSTEP], st)
+                        flags = _tally(rc, counts, flags, 1, 1, nis_sum, st)
                     pp_t = t_s
                     pp_anchor[:] = x[0:3]
             if init:
@@ -667,7 +797,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                 if t >= next_out:
                     out_t[n_out] = t_gyro_ns[i]
                     out_x[n_out, :] = x
-                    for j in range(21):
+                    for j in range(ne):
                         out_sig[n_out, j] = math.sqrt(P[j, j])
                     out_flags[n_out] = flags
                     flags = 0
@@ -696,7 +826,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                     continue
             acc_t = t
             if n_acc > 0:
-                _propagate(P, acc, tau_inv, qd, T1, T2)
+                _propagate(P, acc, accm, tau_inv, qd, T1, T2)
                 n_acc = 0
             _quat2dcm(x[6:10], C0)
             H[:] = 0.0
@@ -723,8 +853,18 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                                 s += H[a, 6 + u] * P[6 + u, 6 + v] * H[b, 6 + v]
                         R[a, b] = pf[F_AK] * s
                     R[a, a] += pf[F_ASL] ** 2
-            rc = _update(x, P, nu, H, R, 3, math.inf, pf[F_GBMAX], pf[F_GSTEP])
-            flags = _tally(rc, counts, flags, 2, 2)
+            r0 = 0.0
+            for a in range(3):
+                r0 += R[a, a]
+            alpha = _alpha(ad, ad_n, 0, n_ad[0], pf[F_NISMIN], pf[F_NISMAX])
+            if alpha != 1.0:
+                for a in range(3):
+                    for b in range(3):
+                        R[a, b] *= alpha
+            rc = _update(x, P, nu, H, R, 3, math.inf, pf[F_GBMAX], pf[F_GSTEP], st)
+            flags = _tally(rc, counts, flags, 2, 2, nis_sum, st)
+            if rc == 0:
+                _adapt_push(ad, ad_n, 0, n_ad[0], st, r0)
         else:
             # ---------------------------------------------------------------- magnetometer
             t = t_mag[i]
@@ -757,7 +897,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                 continue
             mag_t = t
             if n_acc > 0:
-                _propagate(P, acc, tau_inv, qd, T1, T2)
+                _propagate(P, acc, accm, tau_inv, qd, T1, T2)
                 n_acc = 0
             _quat2dcm(x[6:10], C0)
             var = pf[F_MN] ** 2 + pf[F_MFL] ** 2
@@ -799,8 +939,18 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                     nu[r] = mag[i, r] - tmp3[r]
                     R[r, r] = var
                 m_dim = 3
-            rc = _update(x, P, nu, H, R, m_dim, pf[F_MGATE], pf[F_GBMAX], pf[F_GSTEP])
-            flags = _tally(rc, counts, flags, 3, 4)
+            r0 = 0.0
+            for a in range(m_dim):
+                r0 += R[a, a]
+            alpha = _alpha(ad, ad_n, 1, n_ad[1], pf[F_NISMIN], pf[F_NISMAX])
+            if alpha != 1.0:
+                for a in range(m_dim):
+                    for b in range(m_dim):
+                        R[a, b] *= alpha
+            rc = _update(x, P, nu, H, R, m_dim, pf[F_MGATE], pf[F_GBMAX], pf[F_GSTEP], st)
+            flags = _tally(rc, counts, flags, 3, 4, nis_sum, st)
+            if rc == 0:
+                _adapt_push(ad, ad_n, 1, n_ad[1], st, r0)
             if rc != 1:
                 mag_rej = 0
             else:
@@ -821,15 +971,18 @@ def run_numba(inp: FilterInputs, params: FilterParams) -> KernelOutput:
     pf, pi, p0 = pack(params, inp.gravity, inp.gyro_rate_hz)
     duration = float(inp.t_gyro[-1] - inp.t_gyro[0]) if len(inp.t_gyro) else 0.0
     n_max = int(duration * params.output_hz) + 16
+    ne = len(p0)
     out_t = np.zeros(n_max, np.int64)
-    out_x = np.zeros((n_max, 22))
-    out_sig = np.zeros((n_max, 21))
+    out_x = np.zeros((n_max, ne + 1))
+    out_sig = np.zeros((n_max, ne))
     out_flags = np.zeros(n_max, np.int64)
     counts = np.zeros(len(COUNT_NAMES), np.int64)
+    nis_sum = np.zeros(5)
     n = _kernel(inp.kind, inp.index, inp.t_gyro, inp.t_gyro_ns, inp.gyro, inp.quasi_static, inp.t_accel,
                 inp.accel, inp.accel_saturated, inp.accel_level.astype(np.int64), inp.t_mag, inp.mag,
-                inp.qsmf_id, pf, pi, p0, out_t, out_x, out_sig, out_flags, counts)
+                inp.qsmf_id, pf, pi, p0, out_t, out_x, out_sig, out_flags, counts, nis_sum)
     if n < 0:
         raise FilterError("gyro timestamps are not strictly increasing; read the log with repair=True")
     return KernelOutput(out_t[:n].copy(), out_x[:n].copy(), out_sig[:n].copy(), out_flags[:n].copy(),
-                        {name: int(c) for name, c in zip(COUNT_NAMES, counts)})
+                        {name: int(c) for name, c in zip(COUNT_NAMES, counts)},
+                        {name: float(v) for name, v in zip(COUNT_NAMES[:5], nis_sum)})

@@ -5,7 +5,9 @@ transport rate are neglected: far below the noise of consumer gyros over a walk 
 
 Sensor models (METHOD.md eqs. 1–2, in the simulator's form): ``gyro = (1 + s_g) ⊙ ω_b + b_g + w_g`` and
 ``accel = (1 + s_a) ⊙ f_b + b_a + w_a``; the mechanisation integrates the corrected measurements
-``ω̂ = (gyro − b̂_g) / (1 + ŝ_g)``, ``f̂ = (accel − b̂_a) / (1 + ŝ_a)``.
+``ω̂ = (gyro − b̂_g) / (1 + ŝ_g)``, ``f̂ = (accel − b̂_a) / (1 + ŝ_a)``. With the optional misalignment states
+(nominal state (28,), :mod:`filter.state`) the gyro is ``(A = diag(1 + s_g) + N) ω_b + b_g + w_g`` and
+``ω̂ = Â⁻¹ (gyro − b̂_g)``; every ``C_m D_g⁻¹`` below then reads ``C_m Â⁻¹``.
 
 Every measurement model returns ``(y_pred, H)`` with ``y ≈ y_pred + H @ dx`` for the true state
 ``retract(x, dx)``; the innovation is ``y − y_pred``. Their Jacobians and the transition are checked by central
@@ -18,6 +20,7 @@ import math
 
 import numpy as np
 
+from filter import state as st
 from filter.params import FilterParams
 from filter.so3 import dcm2quat as dcm_to_quat
 from filter.so3 import exp3 as exp_so3
@@ -31,9 +34,37 @@ def gravity_n(g: float) -> np.ndarray:
     return np.array([0.0, 0.0, -g])
 
 
+def gyro_axes(x: np.ndarray) -> np.ndarray:
+    """The gyro's axis matrix A (3, 3) of a nominal state: diag(1 + s_g), plus N with misalignment states."""
+    A = np.diag(1.0 + x[SG])
+    if x.shape[0] != st.NX:
+        for k, (r, c) in enumerate(st.MIS_PAIRS):
+            A[r, c] = x[st.MG][k]
+    return A
+
+
+def mis_rate_matrix(w: np.ndarray) -> np.ndarray:
+    """W(ω) (3, 6) with ``δN ω = W(ω) δn`` (the misalignment parameters' rate sensitivity): column k is
+    ``ω[c_k] e_{r_k}`` for ``(r_k, c_k) = MIS_PAIRS[k]``."""
+    W = np.zeros((3, 6))
+    for k, (r, c) in enumerate(st.MIS_PAIRS):
+        W[r, k] = w[c]
+    return W
+
+
 def corrected_rate(x: np.ndarray, gyro_prev: np.ndarray, gyro: np.ndarray) -> np.ndarray:
-    """ω̂_b (3,) rad/s over a gyro interval: trapezoid of the two raw samples, bias and scale removed."""
-    return (0.5 * (gyro_prev + gyro) - x[BG]) / (1.0 + x[SG])
+    """ω̂_b (3,) rad/s over a gyro interval: trapezoid of the two raw samples, bias and scale (and, with the
+    misalignment states, N) removed."""
+    if x.shape[0] == st.NX:
+        return (0.5 * (gyro_prev + gyro) - x[BG]) / (1.0 + x[SG])
+    return np.linalg.solve(gyro_axes(x), 0.5 * (gyro_prev + gyro) - x[BG])
+
+
+def gyro_cg(x: np.ndarray, Cm: np.ndarray) -> np.ndarray:
+    """C_g = C_m A⁻¹ (3, 3): maps a rate error in the gyro's axes to ψ̇ (``C_m D_g⁻¹`` without misalignment)."""
+    if x.shape[0] == st.NX:
+        return Cm / (1.0 + x[SG])[None, :]
+    return Cm @ np.linalg.inv(gyro_axes(x))
 
 
 def corrected_force(x: np.ndarray, accel: np.ndarray) -> np.ndarray:
@@ -66,6 +97,8 @@ def mechanise(x: np.ndarray, gyro_prev: np.ndarray, gyro: np.ndarray, accel: np.
     out[BA] = x[BA] * _decay(dt, params.accel_bias_tau_s)
     out[SG] = x[SG] * _decay(dt, params.gyro_scale_tau_s)
     out[SA] = x[SA] * _decay(dt, params.accel_scale_tau_s)
+    if x.shape[0] != st.NX:
+        out[st.MG] = x[st.MG] * _decay(dt, params.gyro_mis_tau_s)
     return out
 
 
@@ -79,14 +112,16 @@ def error_dynamics(x: np.ndarray, gyro_prev: np.ndarray, gyro: np.ndarray, accel
 
     Evaluated at the mid-interval attitude ``C_m`` the mechanisation uses:
     ``δṙ = δv``; ``δv̇ = [f_n×] ψ − C_m D_a⁻¹ (δb_a + diag(f̂) δs_a)``; ``ψ̇ = C_m D_g⁻¹ (δb_g + diag(ω̂) δs_g)``;
-    ``δḃ = −δb / τ`` for each Gauss–Markov state. ``D = diag(1 + ŝ)``.
+    ``δḃ = −δb / τ`` for each Gauss–Markov state. ``D = diag(1 + ŝ)``. With the misalignment states (27, 27):
+    ``ψ̇ = C_g (δb_g + diag(ω̂) δs_g + W(ω̂) δn_g)``, ``C_g = C_m Â⁻¹`` (:func:`mis_rate_matrix`).
     """
     w = corrected_rate(x, gyro_prev, gyro)
     f = corrected_force(x, accel)
     Cm = quat_to_dcm(x[Q]) @ exp_so3(w * (0.5 * dt))
     Ca = Cm / (1.0 + x[SA])[None, :]
-    Cg = Cm / (1.0 + x[SG])[None, :]
-    F = np.zeros((NE, NE))
+    Cg = gyro_cg(x, Cm)
+    ne = st.n_err(x)
+    F = np.zeros((ne, ne))
     F[DR, DV] = np.eye(3)
     F[DV, PSI] = skew(Cm @ f)
     F[DV, DBA] = -Ca
@@ -97,12 +132,17 @@ def error_dynamics(x: np.ndarray, gyro_prev: np.ndarray, gyro: np.ndarray, accel
     F[DBA, DBA] = -_inv_tau(params.accel_bias_tau_s) * np.eye(3)
     F[DSG, DSG] = -_inv_tau(params.gyro_scale_tau_s) * np.eye(3)
     F[DSA, DSA] = -_inv_tau(params.accel_scale_tau_s) * np.eye(3)
+    if ne == st.NE_MIS:
+        F[PSI, st.DMG] = Cg @ mis_rate_matrix(w)
+        F[st.DMG, st.DMG] = -_inv_tau(params.gyro_mis_tau_s) * np.eye(6)
     return F
 
 
-def process_noise(dt: float, params: FilterParams) -> np.ndarray:
-    """Discrete process noise Qd (21, 21) for a propagation interval of ``dt`` seconds (diagonal)."""
-    q = np.zeros(NE)
+def process_noise(dt: float, params: FilterParams, ne: int = NE) -> np.ndarray:
+    """Discrete process noise Qd (ne, ne) for a propagation interval of ``dt`` seconds (diagonal)."""
+    q = np.zeros(ne)
+    if ne == st.NE_MIS:
+        q[st.DMG] = params.gyro_mis_drive**2
     q[DV] = params.accel_noise**2
     q[PSI] = params.gyro_noise**2
     q[DBG] = params.gyro_bias_drive**2
@@ -113,9 +153,10 @@ def process_noise(dt: float, params: FilterParams) -> np.ndarray:
 
 
 def propagate_covariance(Pm: np.ndarray, F_dt: np.ndarray, dt: float, params: FilterParams) -> np.ndarray:
-    """P ← Φ P Φᵀ + Qd with Φ = I + Σ F_k dt_k (``F_dt``, accumulated over the decimated steps); new (21, 21)."""
-    Phi = np.eye(NE) + F_dt
-    out = Phi @ Pm @ Phi.T + process_noise(dt, params)
+    """P ← Φ P Φᵀ + Qd with Φ = I + Σ F_k dt_k (``F_dt``, accumulated over the decimated steps); new (ne, ne)."""
+    ne = Pm.shape[0]
+    Phi = np.eye(ne) + F_dt
+    out = Phi @ Pm @ Phi.T + process_noise(dt, params, ne)
     return 0.5 * (out + out.T)
 
 
@@ -131,8 +172,11 @@ def predict(x: np.ndarray, Pm: np.ndarray, gyro_prev: np.ndarray, gyro: np.ndarr
 
 
 def initial_covariance(params: FilterParams) -> np.ndarray:
-    """P0 (21, 21) diagonal from the parameters' initial sigmas (heading: ``heading_sigma0_rad`` on ψ_z)."""
-    s = np.zeros(NE)
+    """P0 (21, 21) — (27, 27) with ``use_gyro_misalignment`` — diagonal from the parameters' initial sigmas
+    (heading: ``heading_sigma0_rad`` on ψ_z)."""
+    s = np.zeros(st.NE_MIS if params.use_gyro_misalignment else NE)
+    if params.use_gyro_misalignment:
+        s[st.DMG] = params.gyro_mis_sigma0
     s[DR] = params.pos_sigma0_m
     s[DV] = params.vel_sigma0_m_s
     s[PSI] = params.att_sigma0_rad
@@ -148,14 +192,14 @@ def initial_covariance(params: FilterParams) -> np.ndarray:
 
 def h_position(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Pseudo-position (eq. 5): y = p_n (m); H = −I on δr."""
-    H = np.zeros((3, NE))
+    H = np.zeros((3, st.n_err(x)))
     H[:, DR] = -np.eye(3)
     return x[P].copy(), H
 
 
 def h_velocity(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Pseudo-velocity: y = v_n (m/s); H = −I on δv."""
-    H = np.zeros((3, NE))
+    H = np.zeros((3, st.n_err(x)))
     H[:, DV] = -np.eye(3)
     return x[V].copy(), H
 
@@ -169,7 +213,7 @@ def h_accel(x: np.ndarray, g: float) -> tuple[np.ndarray, np.ndarray]:
     u = -gravity_n(g)
     f0 = C.T @ u
     y = (1.0 + x[SA]) * f0 + x[BA]
-    H = np.zeros((3, NE))
+    H = np.zeros((3, st.n_err(x)))
     H[:, PSI] = (1.0 + x[SA])[:, None] * (C.T @ skew(u))
     H[:, DBA] = -np.eye(3)
     H[:, DSA] = -np.diag(f0)
@@ -198,14 +242,27 @@ def accel_window_gyro_terms(x: np.ndarray, gyro_prev: np.ndarray, gyro: np.ndarr
     w = corrected_rate(x, gyro_prev, gyro)
     f = corrected_force(x, accel)
     Cm = quat_to_dcm(x[Q]) @ exp_so3(w * (0.5 * dt))
-    Cg = Cm / (1.0 + x[SG])[None, :]
+    Cg = gyro_cg(x, Cm)
     Cgs = Cg * w[None, :]
     sf = skew(Cm @ f)
     return Cg * dt, Cgs * dt, sf @ (sum_g + 0.5 * dt * Cg) * dt, sf @ (sum_gs + 0.5 * dt * Cgs) * dt
 
 
+def accel_window_mis_terms(x: np.ndarray, gyro_prev: np.ndarray, gyro: np.ndarray, accel: np.ndarray, dt: float,
+                           sum_gm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The misalignment states' share of the in-window terms (nominal state (28,)): ``(C_g W(ω̂) dt,
+    [f_n×] G_m,mid dt)`` (each (3, 6)), ``G_m = sum_gm`` the running window integral of ``C_g W(ω̂)``
+    (:func:`mis_rate_matrix`) before this step, ``G_m,mid = G_m + C_g W dt / 2``."""
+    w = corrected_rate(x, gyro_prev, gyro)
+    f = corrected_force(x, accel)
+    Cm = quat_to_dcm(x[Q]) @ exp_so3(w * (0.5 * dt))
+    CgW = gyro_cg(x, Cm) @ mis_rate_matrix(w)
+    return CgW * dt, skew(Cm @ f) @ (sum_gm + 0.5 * dt * CgW) * dt
+
+
 def h_accel_window(sum_fn: np.ndarray, sum_ca: np.ndarray, sum_caf: np.ndarray, window_s: float,
-                   gyro_terms: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+                   gyro_terms: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None,
+                   mis_terms: tuple[np.ndarray, np.ndarray] | None = None, ne: int = NE
                    ) -> tuple[np.ndarray, np.ndarray]:
     """Window accelerometer update: the mean specific force in n over a window (sums of
     :func:`accel_window_terms` over ``window_s`` seconds) observes ``−g_n = [0, 0, g]``.
@@ -219,10 +276,11 @@ def h_accel_window(sum_fn: np.ndarray, sum_ca: np.ndarray, sum_caf: np.ndarray, 
     ``gyro_terms`` = the window sums ``(G(T), G_s(T), ∫[f_n×]G dt, ∫[f_n×]G_s dt)`` of
     :func:`accel_window_gyro_terms`: ψ is then not taken constant but ``ψ(t) = ψ_end − (G(T) − G(t)) δb_g −
     (G_s(T) − G_s(t)) δs_g``, which adds H on δb_g: ``([F×] G(T) − ∫[f_n×]G dt) / T`` (F = Σ f_n dt) and
-    likewise on δs_g.
+    likewise on δs_g. ``mis_terms`` = ``(G_m(T), ∫[f_n×]G_m dt)`` of :func:`accel_window_mis_terms` adds the
+    same form on δn_g (``ne`` = 27, the error-state size).
     """
     fbar = sum_fn / window_s
-    H = np.zeros((3, NE))
+    H = np.zeros((3, ne))
     H[:, PSI] = -skew(fbar)
     H[:, DBA] = sum_ca / window_s
     H[:, DSA] = sum_caf / window_s
@@ -231,13 +289,16 @@ def h_accel_window(sum_fn: np.ndarray, sum_ca: np.ndarray, sum_caf: np.ndarray, 
         sF = skew(sum_fn)
         H[:, DBG] = (sF @ G - SG_) / window_s
         H[:, DSG] = (sF @ Gs - SGs) / window_s
+        if mis_terms is not None:
+            Gm, SGm = mis_terms
+            H[:, st.DMG] = (sF @ Gm - SGm) / window_s
     return fbar, H
 
 
 def h_mag(x: np.ndarray, m_ref_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Magnetometer in a QSMF period (eqs. 9–10): y = C_nbᵀ m_ref_n (µT, b); H on ψ: ``C̃ᵀ [m_ref_n×]``."""
     C = quat_to_dcm(x[Q])
-    H = np.zeros((3, NE))
+    H = np.zeros((3, st.n_err(x)))
     H[:, PSI] = C.T @ skew(m_ref_n)
     return C.T @ m_ref_n, H
 
@@ -263,6 +324,6 @@ def h_mag_heading(x: np.ndarray, m_ref_n: np.ndarray, D: np.ndarray) -> tuple[np
 
 def h_zero_rate(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Quasi-static zero rate (eq. 11): y = raw gyro = b_g (rad/s, b) while ω_b = 0; H = −I on δb_g."""
-    H = np.zeros((3, NE))
+    H = np.zeros((3, st.n_err(x)))
     H[:, DBG] = -np.eye(3)
     return x[BG].copy(), H

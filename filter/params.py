@@ -34,6 +34,13 @@ class FilterParams:
       turn-on value of several deg/s, and a finite tau pulls the predicted estimate toward zero (with 3600 s,
       about 0.7 % of the bias over a minute on a synthetic log). Give a finite tau for the paper's GM form.
 
+    Gyro misalignment (an extension of the paper's 21 states, **on by default** — measured in bench/RESULTS.md
+    "Session 2: misalignment states"; ``use_gyro_misalignment=False`` gives the paper's 21-state model): six more
+    error states hold the off-diagonal terms N of the gyro's axis matrix, gyro = (diag(1 + s_g) + N) ω + b_g
+    (:mod:`filter.state`), random constants by default (``gyro_mis_tau_s`` inf, drive ``gyro_mis_drive``
+    1e-6/√s), prior 1-sigma ``gyro_mis_sigma0`` 0.5 % (phone gyros: cross-axis sensitivity of a few 0.1 %, which
+    × a 3 rad/s swing is ~1 deg/s of rate the 21 states cannot absorb; 0.25 % / 1 % measured no better).
+
     Initial attitude uncertainty ``att_sigma0_rad`` (roll/pitch: 3 deg — the start-up window integrates the
     gyro with its bias unknown, about bias × 0.5 s of tilt, plus walking accelerations) and
     ``heading_sigma0_rad``; initial velocity
@@ -78,6 +85,15 @@ class FilterParams:
     - zero rate (eq. 11) in causal quasi-static periods: the mean gyro over ``zero_rate_samples`` samples observes
       b_g with R = gyro white noise of the mean + ``zero_rate_floor``² (residual sway, rad/s).
 
+    Innovation-based R (bench/RESULTS.md "Session 2"): with ``mag_nis_window`` (default 20 updates, 0 = off) or
+    ``accel_nis_window`` (accelerometer updates; default 0: measured idle) = N > 0, the R of each update is its
+    nominal R0 times α = clip((Σ νᵀν − Σ tr(H P Hᵀ)) / Σ tr(R0), ``nis_adapt_min``, ``nis_adapt_max``) over the
+    previous N accepted updates of that kind (covariance matching, causal; α = 1 until N updates have been seen;
+    ``nis_adapt_min`` 1 = R is only ever inflated):
+    innovations larger than the model predicts (disturbed field indoors, time-correlated errors) weaken the
+    update and widen σ. On the real walks the mean NIS is already at or below its dimension, so it is idle
+    there; it does not address the slowly varying errors behind their overconfident σ.
+
     Hard iron (``mag_hard_iron``): ``'auto'`` subtracts the device's own hard-iron estimate when the recording
     carries it in ``meta.extra`` (``hard_iron_uT`` / ``mag_hard_iron_uT``; the tyrex reader puts the Android
     estimate there), else the one fitted over the log by :func:`imu.detect.fit_field_model` (a calibration
@@ -115,6 +131,10 @@ class FilterParams:
     accel_scale_sigma0: float = 0.02
     accel_scale_drive: float = 1e-6
     accel_scale_tau_s: float = math.inf
+    use_gyro_misalignment: bool = True
+    gyro_mis_sigma0: float = 0.005
+    gyro_mis_drive: float = 1e-6
+    gyro_mis_tau_s: float = math.inf
 
     att_sigma0_rad: float = 3.0 * DEG
     heading_sigma0_rad: float = 10.0 * DEG
@@ -153,6 +173,10 @@ class FilterParams:
     mag_hard_iron: Literal["auto", "none"] = "auto"
     time_offsets: Literal["estimate", "none"] = "estimate"
 
+    mag_nis_window: int = 20
+    accel_nis_window: int = 0
+    nis_adapt_max: float = 100.0
+    nis_adapt_min: float = 1.0
     use_zero_rate: bool = True
     zero_rate_samples: int = 20
     zero_rate_floor: float = 0.05 * DEG
@@ -179,6 +203,13 @@ class FilterParams:
                      "pseudo_tune_periods"):
             if int(getattr(self, name)) < 1:
                 raise FilterError(f"FilterParams.{name} = {getattr(self, name)}: must be an integer >= 1")
+        for name in ("mag_nis_window", "accel_nis_window"):
+            if int(getattr(self, name)) < 0:
+                raise FilterError(f"FilterParams.{name} = {getattr(self, name)}: must be an integer >= 0 (0 = off)")
+        if not self.nis_adapt_max >= 1.0:
+            raise FilterError(f"FilterParams.nis_adapt_max = {self.nis_adapt_max}: must be >= 1")
+        if not 0.0 < self.nis_adapt_min <= 1.0:
+            raise FilterError(f"FilterParams.nis_adapt_min = {self.nis_adapt_min}: must be in (0, 1]")
         if self.accel_t2 < self.accel_t1:
             raise FilterError(f"FilterParams.accel_t2 = {self.accel_t2} < accel_t1 = {self.accel_t1}")
         if self.pseudo_sigma_max_m < self.pseudo_sigma_min_m:

@@ -178,14 +178,16 @@ def prepare(rec: Recording, params: FilterParams = DEFAULT_PARAMS, detections: D
 
 @dataclass(frozen=True, eq=False)
 class KernelOutput:
-    """Output epochs of a kernel: ``t_ns`` (K,), ``x`` (K, 22), ``sig`` (K, 21), ``flags`` (K,), update
-    ``counts`` by kind."""
+    """Output epochs of a kernel: ``t_ns`` (K,), ``x`` (K, 22), ``sig`` (K, 21) ((K, 28) / (K, 27) with the
+    misalignment states), ``flags`` (K,), update ``counts`` by kind, ``nis_sum``: Σ NIS of the accepted updates
+    by kind."""
 
     t_ns: np.ndarray
     x: np.ndarray
     sig: np.ndarray
     flags: np.ndarray
     counts: dict[str, int]
+    nis_sum: dict[str, float]
 
 
 def run_python(inp: FilterInputs, params: FilterParams) -> KernelOutput:
@@ -215,10 +217,11 @@ def run_python(inp: FilterInputs, params: FilterParams) -> KernelOutput:
         else:
             ekf.step_mag(int(inp.t_mag_ns[i]), inp.mag[i], int(inp.qsmf_id[i]))
     if not ts:
-        return KernelOutput(np.zeros(0, np.int64), np.zeros((0, 22)), np.zeros((0, 21)), np.zeros(0, np.int64),
-                            dict(ekf.counts))
+        return KernelOutput(np.zeros(0, np.int64), np.zeros((0, ekf.ne + 1)), np.zeros((0, ekf.ne)),
+                            np.zeros(0, np.int64),
+                            dict(ekf.counts), dict(ekf.nis_sum))
     return KernelOutput(np.array(ts, np.int64), np.array(xs), np.array(ss), np.array(fs, np.int64),
-                        dict(ekf.counts))
+                        dict(ekf.counts), dict(ekf.nis_sum))
 
 
 def run(rec: Recording, params: FilterParams = DEFAULT_PARAMS, detections: Detections | None = None) -> Track:
@@ -245,6 +248,7 @@ def run(rec: Recording, params: FilterParams = DEFAULT_PARAMS, detections: Detec
         "gate_rejected": out.counts.get("gate_rejected", 0),
         "nis_rejected": out.counts.get("nis_rejected", 0),
         "gate_rejected_epochs": int(((out.flags & FLAG_GATE) != 0).sum()),
+        "nis_mean": {k: out.nis_sum[k] / out.counts[k] for k in out.nis_sum if out.counts.get(k, 0) > 0},
         "samples": n_samples,
         "kernel": params.kernel,
         "elapsed_s": elapsed,

@@ -3,7 +3,9 @@ fixed point (no translation), constant field, constant biases. Not a pedestrian 
 :mod:`imu.sim`); it exists so the filter can be exercised where its assumptions hold exactly.
 
 Attitude ``R_nb(t) = Rz(α) Rx(β) Ry(γ)`` with sinusoidal angles; body rate from their exact derivatives;
-``gyro = (1 + s_g) ⊙ ω_b + b_g + noise``, ``accel = C_nbᵀ [0, 0, g] + b_a + noise``, ``mag = C_nbᵀ m_n + noise``.
+``gyro = (diag(1 + s_g) + N) ω_b + b_g + noise`` (N: optional off-diagonal misalignment ``mis_g``, in the order of
+:data:`filter.state.MIS_PAIRS`; zero by default), ``accel = C_nbᵀ [0, 0, g] + b_a + noise``,
+``mag = C_nbᵀ m_n + noise``.
 """
 
 from __future__ import annotations
@@ -45,8 +47,10 @@ def rotating_log(duration_s: float = 60.0, rate_hz: float = 200.0, mag_rate_hz: 
                  bias_g: tuple[float, float, float] = (0.05, -0.05, 0.05), gyro_noise: float = 3e-4,
                  accel_noise: float = 2e-3, mag_noise_uT: float = 0.3,
                  amp_rad: tuple[float, float, float] = (1.2, 0.7, 0.5),
-                 freq_hz: tuple[float, float, float] = (0.05, 0.11, 0.07)) -> Recording:
-    """A ``duration_s`` log (gyro+accel at ``rate_hz``, mag at ``mag_rate_hz``) with truth; seeded."""
+                 freq_hz: tuple[float, float, float] = (0.05, 0.11, 0.07),
+                 mis_g: tuple[float, ...] | None = None) -> Recording:
+    """A ``duration_s`` log (gyro+accel at ``rate_hz``, mag at ``mag_rate_hz``) with truth; seeded. ``mis_g``:
+    six gyro misalignment terms (dimensionless; truth in ``meta.extra['gyro_mis']``)."""
     rng = np.random.default_rng(seed)
     g = 9.80665
     m_n = np.array([0.0, 22.0, -42.0])
@@ -64,6 +68,13 @@ def rotating_log(duration_s: float = 60.0, rate_hz: float = 200.0, mag_rate_hz: 
     sg = np.array([0.01, -0.005, 0.008])
     dt = 1.0 / rate_hz
     gyro = (1 + sg) * wg + b + rng.normal(0, gyro_noise / np.sqrt(dt), (n, 3))
+    N = np.zeros((3, 3))
+    if mis_g is not None:
+        from filter.state import MIS_PAIRS
+
+        for k, (r, c) in enumerate(MIS_PAIRS):
+            N[r, c] = mis_g[k]
+        gyro = gyro + wg @ N.T
     ba = np.array([0.03, -0.02, 0.05])
     accel = np.einsum("nji,j->ni", Ra, np.array([0.0, 0.0, g])) + ba + rng.normal(0, accel_noise / np.sqrt(dt),
                                                                                     (n, 3))
@@ -74,6 +85,7 @@ def rotating_log(duration_s: float = 60.0, rate_hz: float = 200.0, mag_rate_hz: 
         rate=Stream("rate", tg, wg),
         gyro_scale=sg,
     )
-    meta = Metadata(device="synthetic", source=f"filter.synthetic:rotating:seed={seed}", format="synthetic")
+    meta = Metadata(device="synthetic", source=f"filter.synthetic:rotating:seed={seed}", format="synthetic",
+                    extra={} if mis_g is None else {"gyro_mis": [float(v) for v in mis_g]})
     return Recording(gyro=Stream("gyro", tg, gyro), accel=Stream("accel", ta, accel), mag=Stream("mag", tm, mag),
                      truth=truth, meta=meta)

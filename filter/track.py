@@ -19,25 +19,30 @@ ACCEL_SCALE = ("accel_scale_x", "accel_scale_y", "accel_scale_z")
 QUAT = ("q_w", "q_x", "q_y", "q_z")
 POS = ("p_x", "p_y", "p_z")
 VEL = ("v_x", "v_y", "v_z")
+#: the gyro misalignment terms N[r, c] (:data:`filter.state.MIS_PAIRS`); nan when not estimated
+GYRO_MIS = ("gyro_mis_xy", "gyro_mis_xz", "gyro_mis_yx", "gyro_mis_yz", "gyro_mis_zx", "gyro_mis_zy")
 FLAGS = ("upd_pos", "upd_accel", "upd_mag", "upd_zero_rate", "gate_rejected")
 
 #: Every column of :attr:`Track.table`, in order.
 COLUMNS: tuple[str, ...] = (T_NS, *BIAS, *SIGMA, *ACCEL_BIAS, *ACCEL_SIGMA, *GYRO_SCALE, *ACCEL_SCALE, *QUAT,
-                            *POS, *VEL, *FLAGS)
+                            *POS, *VEL, *GYRO_MIS, *FLAGS)
 
 STATUS_OK = "ok"
 STATUS_NO_OUTPUT = "no_output"
 
 
 def table_from_arrays(t_ns: np.ndarray, x: np.ndarray, sig: np.ndarray, flags: np.ndarray) -> pd.DataFrame:
-    """The Track table from output epochs: ``t_ns`` (K,), nominal states ``x`` (K, 22), error-state sigmas
-    ``sig`` (K, 21), flag bits (K,) (see :mod:`filter.ekf`)."""
+    """The Track table from output epochs: ``t_ns`` (K,), nominal states ``x`` (K, 22) or (K, 28), error-state
+    sigmas ``sig`` (K, 21) or (K, 27), flag bits (K,) (see :mod:`filter.ekf`)."""
     cols: dict[str, Any] = {T_NS: np.asarray(t_ns, np.int64)}
     for names, arr in ((BIAS, x[:, 10:13]), (SIGMA, sig[:, 9:12]), (ACCEL_BIAS, x[:, 13:16]),
                        (ACCEL_SIGMA, sig[:, 12:15]), (GYRO_SCALE, x[:, 16:19]), (ACCEL_SCALE, x[:, 19:22]),
                        (QUAT, x[:, 6:10]), (POS, x[:, 0:3]), (VEL, x[:, 3:6])):
         for j, name in enumerate(names):
             cols[name] = arr[:, j].astype(np.float64)
+    mis = x[:, 22:28] if x.shape[1] >= 28 else np.full((len(x), 6), np.nan)
+    for j, name in enumerate(GYRO_MIS):
+        cols[name] = mis[:, j].astype(np.float64)
     f = np.asarray(flags, np.int64)
     for bit, name in enumerate(FLAGS):
         cols[name] = (f & (1 << bit)) != 0
@@ -50,7 +55,9 @@ class Track:
 
     ``table`` columns (:data:`COLUMNS`): ``t_ns`` int64; ``bias_x/y/z`` gyro bias (rad/s, b) and ``sigma_x/y/z``
     its 1-sigma (rad/s); ``accel_bias_*`` (m/s²) and ``accel_sigma_*``; ``gyro_scale_*``, ``accel_scale_*``
-    (dimensionless); ``q_w..q_z`` attitude q_nb; ``p_*`` (m, n), ``v_*`` (m/s, n); flags (bool, OR-ed over the
+    (dimensionless); ``q_w..q_z`` attitude q_nb; ``p_*`` (m, n), ``v_*`` (m/s, n); ``gyro_mis_*`` the gyro
+    misalignment terms N[r, c] (dimensionless, :data:`GYRO_MIS`; nan unless
+    ``FilterParams.use_gyro_misalignment``); flags (bool, OR-ed over the
     output interval): ``upd_pos`` (pseudo-position/velocity), ``upd_accel``, ``upd_mag``, ``upd_zero_rate``,
     ``gate_rejected`` (the sanity gate refused a bias update). ``status``: 'ok' or 'no_output' (the log ended
     before start-up); ``message`` says why; ``diagnostics``: updates per kind, rejections, timing, settings.

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from filter.state import BG, DBG, NE, retract
+from filter.state import BG, DBG, retract
 
 #: Why an update was not applied ('' when it was).
 REJECT_NIS = "nis"
@@ -16,10 +16,11 @@ REJECT_BIAS_STEP = "bias_step"
 
 @dataclass(frozen=True, eq=False)
 class UpdateResult:
-    """Outcome of one update: new nominal ``x`` (22,) and covariance ``P`` (21, 21) (the inputs when rejected).
+    """Outcome of one update: new nominal ``x`` (22,) and covariance ``P`` (21, 21) (the inputs when rejected;
+    (28,) / (27, 27) with the misalignment states).
 
     ``innovation`` (m,) = y − y_pred; ``standardised`` (m,) = innovation / sqrt(diag S); ``nis`` = νᵀ S⁻¹ ν;
-    ``dx`` (21,) the estimated error fed back; ``accepted``; ``reason`` '' or one of the REJECT_* codes.
+    ``dx`` (21,) or (27,) the estimated error fed back; ``accepted``; ``reason`` '' or one of the REJECT_* codes.
     """
 
     x: np.ndarray
@@ -45,7 +46,7 @@ def kalman_update(x: np.ndarray, Pm: np.ndarray, innovation: np.ndarray, H: np.n
     Sinv = np.linalg.inv(S)
     nis = float(innovation @ Sinv @ innovation)
     std = innovation / np.sqrt(np.diag(S))
-    zero = np.zeros(NE)
+    zero = np.zeros(Pm.shape[0])
     if not nis <= nis_max:
         return UpdateResult(x, Pm, zero, innovation, std, nis, False, REJECT_NIS)
     K = Pm @ H.T @ Sinv

@@ -54,6 +54,33 @@ def mag_error_func(z_b_uT: np.ndarray, dR_ib: np.ndarray | None = None, with_har
     return error
 
 
+def gravity_error_func(f_b: np.ndarray, g: float) -> ErrorFunc:
+    """Tightly coupled accelerometer residual (METHOD.md eqs. 6–8), keys [X(i), B(i)]:
+
+    e = R_nbᵀ [0, 0, g] − (f̄_b − b_a)   (m/s²)
+
+    ``f_b`` (3,) stride-mean specific force in the keyframe body frame (gyro-rotated samples of one stride).
+    """
+    f = np.asarray(f_b, dtype=np.float64).copy()
+    up = np.array([0.0, 0.0, g])
+    J1 = np.zeros((3, 6))  # constant; gtsam copies the Jacobians
+    J1[:, :3] = np.eye(3)
+
+    def error(this: Any, values: gtsam.Values, Hs: Any) -> np.ndarray:
+        keys = this.keys()
+        R = values.atPose3(keys[0]).rotation().matrix()
+        ba = values.atConstantBias(keys[1]).accelerometer()
+        u = R.T @ up
+        if Hs is not None:
+            J0 = np.zeros((3, 6))
+            J0[:, :3] = skew3(u)
+            Hs[0] = J0
+            Hs[1] = J1
+        return u - (f - ba)
+
+    return error
+
+
 def displacement_error_func() -> ErrorFunc:
     """Error of a pseudo-position displacement bound: e = p_j − p_i (m, frame n); keys [X(i), X(j)]."""
 
@@ -112,17 +139,19 @@ def _retract_one(values: gtsam.Values, zero: gtsam.VectorValues, key: int, delta
 
 
 def scale_bias_between_error_func(dA: np.ndarray) -> ErrorFunc:
-    """Bias random-walk link when a gyro scale-factor correction ``S`` (3,) is estimated jointly; keys
-    [B(i), B(j), S]:
+    """Bias random-walk link when a gyro scale-factor (and misalignment) correction ``S`` (n_s,) is estimated
+    jointly; keys [B(i), B(j), S]:
 
     e = (b_j − b_i) − [0₃; (A_j − A_i) S]   ([m/s², rad/s])
 
     ``B(i)`` is the *effective* bias of interval i (the bias the preintegrated rotation sees): true bias
-    + A_i S, with A_i (3, 3) the interval's scale-to-bias map (:func:`smoother.kinematics.scale_to_bias`);
-    ``dA`` = A_j − A_i. The true bias is then a random walk.
+    + A_i S, with A_i (3, n_s) the interval's gyro-matrix-to-bias map (:func:`smoother.kinematics.scale_to_bias`;
+    n_s = 3 scale, 6 or 9 with misalignment); ``dA`` (3, n_s) = A_j − A_i. The true bias is then a random walk.
     """
     dA = np.asarray(dA, dtype=np.float64).copy()
-    Hs = np.zeros((6, 3))
+    if dA.ndim != 2 or dA.shape[0] != 3:
+        raise ValueError(f"scale_bias_between_error_func: dA must be (3, n_s), got shape {dA.shape}")
+    Hs = np.zeros((6, dA.shape[1]))
     Hs[3:, :] = -dA
     eye = np.eye(6)
 

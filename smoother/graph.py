@@ -2,8 +2,8 @@
 
 Variables: ``X(i)`` Pose3 (R_nb, p_n), ``V(i)`` velocity n (m/s), ``B(i)`` imuBias.ConstantBias ([accel m/s²,
 gyro rad/s], frame b) per keyframe; ``M(k)`` field µT (n) per QSMF period; ``H(0)`` hard iron µT (b);
-``S(0)`` (when the gyro scale is estimated) the scale-factor correction δ (3,) about the current
-linearisation scale (then ``B(i)`` is the effective bias of interval i, see
+``S(0)`` (when the gyro scale is estimated) the gyro-matrix correction δ (n_s,: scale, + misalignment) about
+the current linearisation matrix (then ``B(i)`` is the effective bias of interval i, see
 :func:`smoother.factors.scale_bias_between_error_func`).
 """
 
@@ -17,8 +17,12 @@ import gtsam
 import numpy as np
 from gtsam.symbol_shorthand import B, H, M, S, V, X
 
-from smoother.factors import ErrorFunc, displacement_factor, mag_factor, scale_bias_between_factor, skew3
+from smoother.batch import CustomBatch, linear_scale_bias_links
+from smoother.factors import gravity_error_func
 from smoother.params import SmootherParams
+from smoother.preintegrate import collapse_blocks
+
+__all__ = ["Built", "Prepared", "build_graph", "gravity_error_func", "preintegrate", "time_ordering"]
 
 
 @dataclass
@@ -57,49 +61,31 @@ class Prepared:
 class Built:
     """A graph with the counts of factors by kind and the elimination ordering (internal)."""
 
-    graph: gtsam.NonlinearFactorGraph
+    graph: gtsam.NonlinearFactorGraph  # the factors gtsam linearises in C++
     ordering: gtsam.Ordering
     counts: dict[str, int]
     kinds_active: dict[str, np.ndarray]  # kind -> (K,) bool per keyframe
     periods: list[int]
+    batch: CustomBatch | None = None  # the custom factors, linearised in bulk (smoother.batch)
 
+    def linearize(self, values: gtsam.Values) -> gtsam.GaussianFactorGraph:
+        """The whole graph linearised at ``values`` (whitened)."""
+        lin = self.graph.linearize(values)
+        if self.batch is not None:
+            self.batch.linearize_into(values, lin)
+        return lin
 
-def gravity_error_func(f_b: np.ndarray, g: float) -> ErrorFunc:
-    """Tightly coupled accelerometer residual (METHOD.md eqs. 6–8), keys [X(i), B(i)]:
+    def error(self, values: gtsam.Values) -> float:
+        """The whole graph's error at ``values``."""
+        return float(self.graph.error(values)) + (0.0 if self.batch is None else self.batch.error(values))
 
-    e = R_nbᵀ [0, 0, g] − (f̄_b − b_a)   (m/s²)
-
-    ``f_b`` (3,) stride-mean specific force in the keyframe body frame (gyro-rotated samples of one stride).
-    """
-    f = np.asarray(f_b, dtype=np.float64).copy()
-    up = np.array([0.0, 0.0, g])
-    J1 = np.zeros((3, 6))  # constant; gtsam copies the Jacobians
-    J1[:, :3] = np.eye(3)
-
-    def error(this: Any, values: gtsam.Values, Hs: Any) -> np.ndarray:
-        keys = this.keys()
-        R = values.atPose3(keys[0]).rotation().matrix()
-        ba = values.atConstantBias(keys[1]).accelerometer()
-        u = R.T @ up
-        if Hs is not None:
-            J0 = np.zeros((3, 6))
-            J0[:, :3] = skew3(u)
-            Hs[0] = J0
-            Hs[1] = J1
-        return u - (f - ba)
-
-    return error
-
-
-def _robust(base: gtsam.noiseModel.Base, kind: str, k: float) -> gtsam.noiseModel.Base:
-    if kind == "none":
-        return base
-    est = (
-        gtsam.noiseModel.mEstimator.Cauchy.Create(k)
-        if kind == "cauchy"
-        else gtsam.noiseModel.mEstimator.Huber.Create(k)
-    )
-    return gtsam.noiseModel.Robust.Create(est, base)
+    def nonlinear(self) -> gtsam.NonlinearFactorGraph:
+        """One NonlinearFactorGraph with the custom factors as ``gtsam.CustomFactor`` s (the reference form)."""
+        out = gtsam.NonlinearFactorGraph(self.graph)
+        if self.batch is not None:
+            for f in self.batch.factors():
+                out.add(f)
+        return out
 
 
 def preintegration_params(p: SmootherParams, rate_hz: float) -> Any:
@@ -117,26 +103,31 @@ def preintegrate(
 ) -> list[Any]:
     """One PreintegratedImuMeasurements per keyframe interval (None where the interval crosses a gap).
 
-    ``bias_hat`` (K, 6) [accel, gyro] linearisation point per keyframe.
+    ``bias_hat`` (K, 6) [accel, gyro] linearisation point per keyframe. Samples are collapsed into blocks of
+    ``p.preintegration_block_s`` first (:func:`smoother.preintegrate.collapse_blocks`).
     """
-    pp = preintegration_params(p, 1.0 / max(float(np.median(prep.dt_s[prep.dt_s > 0])), 1e-9))
-    out: list[Any] = []
+    dt_med = max(float(np.median(prep.dt_s[prep.dt_s > 0])), 1e-9) if np.any(prep.dt_s > 0) else 1e-2
+    pp = preintegration_params(p, 1.0 / dt_med)
+    n_block = max(1, round(p.preintegration_block_s / dt_med)) if p.preintegration_block_s > 0 else 1
     kf = prep.kf
-    acc = prep.accel
-    gyr = prep.gyro
-    dts = prep.dt_s
-    for i in range(len(kf) - 1):
-        if prep.seg[i] != prep.seg[i + 1]:
+    K = len(kf)
+    ok = prep.seg[:-1] == prep.seg[1:]
+    a_eq, w_eq, t_eq, first = collapse_blocks(
+        prep.accel, prep.gyro, prep.dt_s, kf[:-1], kf[1:], bias_hat[: max(K - 1, 0)], n_block
+    )
+    out: list[Any] = []
+    for i in range(K - 1):
+        if not ok[i]:
             out.append(None)
             continue
         b = bias_hat[i]
         pim = gtsam.PreintegratedImuMeasurements(pp, gtsam.imuBias.ConstantBias(b[:3], b[3:]))
         integ = pim.integrateMeasurement
-        for k in range(kf[i], kf[i + 1]):
-            integ(acc[k], gyr[k], dts[k])
+        for r in range(int(first[i]), int(first[i + 1])):
+            integ(a_eq[r], w_eq[r], t_eq[r])
         out.append(pim)
         if tick is not None and i % 200 == 0:
-            tick(min(200, len(kf) - 1 - i))
+            tick(min(200, K - 1 - i))
     return out
 
 
@@ -150,12 +141,13 @@ def build_graph(
     speed_pp: float,
     values: gtsam.Values,
     extent_m: float = float("inf"),
-    scale: tuple[np.ndarray, np.ndarray, float] | None = None,
+    scale: tuple[np.ndarray, np.ndarray, np.ndarray | float] | None = None,
 ) -> Built:
     """The whole factor graph of a window (stage 1: Huber on mag; stage 2: ``p.mag_loss``).
 
-    ``scale`` = (A (K, 3, 3), prior mean (3,), prior sigma): add the scale correction ``S(0)`` with that prior
-    and the scale-aware bias links (A from :func:`smoother.kinematics.scale_to_bias`)."""
+    ``scale`` = (A (K, 3, n_s), prior mean (n_s,), prior sigma (scalar or (n_s,))): add the gyro-matrix
+    correction ``S(0)`` (scale, n_s = 3, or scale + misalignment, 6 or 9) with that prior and the scale-aware
+    bias links (A from :func:`smoother.kinematics.scale_to_bias`)."""
     g = p.gravity_m_s2
     graph = gtsam.NonlinearFactorGraph()
     K = len(prep.kf)
@@ -177,13 +169,15 @@ def build_graph(
     graph.add(gtsam.PriorFactorConstantBias(B(0), gtsam.imuBias.ConstantBias(), gtsam.noiseModel.Diagonal.Sigmas(bsig)))
     counts["prior"] += 1
 
+    link_rw: list[np.ndarray] = []
+    rw_base = np.array([p.accel_bias_rw] * 3 + [p.gyro_bias_rw] * 3)
     for i in range(K - 1):
         dt = t_kf[i + 1] - t_kf[i]
         pim = pims[i]
         if pim is not None:
             graph.add(gtsam.ImuFactor(X(i), V(i), X(i + 1), V(i + 1), B(i), pim))
             counts["imu"] += 1
-        rw = np.r_[np.full(3, p.accel_bias_rw), np.full(3, p.gyro_bias_rw)] * np.sqrt(max(dt, 1e-3))
+        rw = rw_base * np.sqrt(max(dt, 1e-3))
         if scale is None:
             graph.add(
                 gtsam.BetweenFactorConstantBias(
@@ -191,11 +185,18 @@ def build_graph(
                 )
             )
         else:
-            dA = scale[0][i + 1] - scale[0][i]
-            graph.add(scale_bias_between_factor(B(i), B(i + 1), S(0), dA, gtsam.noiseModel.Diagonal.Sigmas(rw)))
+            link_rw.append(rw)
         counts["bias_between"] += 1
+    if scale is not None and K > 1:
+        for f in linear_scale_bias_links(scale[0][1:] - scale[0][:-1], np.array(link_rw), values):
+            graph.add(f)
     if scale is not None:
-        graph.add(gtsam.PriorFactorVector(S(0), scale[1], gtsam.noiseModel.Isotropic.Sigma(3, scale[2])))
+        n_s = len(scale[1])
+        graph.add(
+            gtsam.PriorFactorVector(
+                S(0), scale[1], gtsam.noiseModel.Diagonal.Sigmas(np.broadcast_to(scale[2], (n_s,)).astype(float))
+            )
+        )
         counts["prior"] += 1
 
     if p.velocity_prior:
@@ -205,24 +206,23 @@ def build_graph(
                 graph.add(gtsam.PriorFactorVector(V(i), np.zeros(3), vn))
                 counts["velocity"] += 1
 
+    batch: dict[str, Any] = {"g": g}
     if p.gravity:
-        gsig = p.gravity_sigma_rad
-        for i in range(K):
-            lv = int(prep.grav_level[i])
-            if lv not in (0, 1) or not np.isfinite(prep.grav_f[i]).all():
-                continue
-            base = gtsam.noiseModel.Isotropic.Sigma(3, g * gsig[lv])
-            noise = _robust(base, "huber", p.gravity_huber_k)
-            graph.add(gtsam.CustomFactor(noise, [X(i), B(i)], gravity_error_func(prep.grav_f[i], g)))
-            counts["gravity"] += 1
-            active["gravity"][i] = True
+        gsig = np.asarray(p.gravity_sigma_rad, dtype=np.float64)
+        lv = prep.grav_level.astype(np.int64)
+        sel = np.flatnonzero(((lv == 0) | (lv == 1)) & np.isfinite(prep.grav_f).all(axis=1))
+        batch.update(
+            grav_kf=sel, grav_f=prep.grav_f[sel], grav_sigma=g * gsig[lv[sel]], grav_k=float(p.gravity_huber_k)
+        )
+        counts["gravity"] += len(sel)
+        active["gravity"][sel] = True
 
     if p.zero_rate:
         for i in range(K):
             if not prep.static[i]:
                 continue
             s_g = np.sqrt(prep.gyro_var_per_sample / max(prep.static_n[i], 1)) + 1e-5
-            sig6 = np.r_[np.full(3, 100.0), np.full(3, s_g)]
+            sig6 = np.array([100.0, 100.0, 100.0, s_g, s_g, s_g])
             graph.add(
                 gtsam.PriorFactorConstantBias(
                     B(i),
@@ -234,6 +234,9 @@ def build_graph(
             counts["zero_rate"] += 1
             active["zero_rate"][i] = True
 
+    d_i: list[int] = []
+    d_j: list[int] = []
+    d_s: list[float] = []
     if p.pseudo_position and speed_pp > 0:
         # displacement bounds at several baselines, sigma = min(speed × T, extent): the constraint follows the
         # actual extent of motion (a walker looping in a room vs a long walk); anchors every T keep it banded
@@ -245,23 +248,28 @@ def build_graph(
                     continue
                 T = t_kf[j] - t_kf[i]
                 dsig = max(min(speed_pp * T, extent_m), 0.5)
-                graph.add(displacement_factor(X(i), X(j), gtsam.noiseModel.Isotropic.Sigma(3, dsig)))
+                d_i.append(i)
+                d_j.append(j)
+                d_s.append(dsig)
                 counts["pseudo_position"] += 1
                 active["pseudo_position"][i:j] = True
 
     periods: list[int] = []
     if p.mag and len(prep.mag_z):
         with_h = p.hard_iron == "estimate"
-        base = gtsam.noiseModel.Isotropic.Sigma(3, p.mag_sigma_uT)
-        kind = "huber" if stage == 1 else p.mag_loss
-        noise = _robust(base, kind, p.mag_loss_k)
         periods = sorted(int(k) for k in np.unique(prep.mag_period))
-        for L in range(len(prep.mag_z)):
-            i = int(prep.mag_kf[L])
-            keys = [X(i), M(int(prep.mag_period[L]))] + ([H(0)] if with_h else [])
-            graph.add(mag_factor(keys, prep.mag_z[L], noise, prep.mag_dR[L]))
-            counts["mag"] += 1
-            active["mag"][i] = True
+        batch.update(
+            mag_kf=prep.mag_kf.astype(np.int64),
+            mag_period=prep.mag_period.astype(np.int64),
+            mag_z=np.asarray(prep.mag_z, dtype=np.float64),
+            mag_dRt=np.ascontiguousarray(np.swapaxes(prep.mag_dR, 1, 2)),
+            mag_sigma=float(p.mag_sigma_uT),
+            mag_loss="huber" if stage == 1 else p.mag_loss,
+            mag_k=float(p.mag_loss_k),
+            with_h=with_h,
+        )
+        counts["mag"] += len(prep.mag_z)
+        active["mag"][prep.mag_kf.astype(np.int64)] = True
         if with_h:
             graph.add(
                 gtsam.PriorFactorPoint3(
@@ -270,10 +278,12 @@ def build_graph(
             )
             counts["prior"] += 1
 
+    if d_i:
+        batch.update(disp_i=np.array(d_i, np.int64), disp_j=np.array(d_j, np.int64), disp_sigma=np.array(d_s))
     ordering = time_ordering(
         K, prep, periods, p.mag and p.hard_iron == "estimate" and len(prep.mag_z) > 0, with_s=scale is not None
     )
-    return Built(graph, ordering, counts, active, periods)
+    return Built(graph, ordering, counts, active, periods, CustomBatch(**batch))
 
 
 def time_ordering(K: int, prep: Prepared, periods: list[int], with_h: bool, with_s: bool = False) -> gtsam.Ordering:

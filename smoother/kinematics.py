@@ -294,42 +294,85 @@ def dcm(q: np.ndarray) -> np.ndarray:
     return quat_to_dcm(q)
 
 
-def scale_to_bias(w_b: np.ndarray, g_b: np.ndarray, dt_s: np.ndarray, kf: np.ndarray, ok: np.ndarray) -> np.ndarray:
-    """Per keyframe interval, the map A (K, 3, 3) from a gyro scale-factor correction δ (3,) to the constant
-    bias with the same first-order effect on the preintegrated rotation.
+#: Parameterisations of the gyro-matrix correction D (measured = (I + D) ω + b about the current matrix):
+#: name -> number of parameters. 'off': the per-axis scale only; 'symmetric': + the symmetric off-diagonal
+#: part (non-orthogonal sensing axes); 'full': + all six off-diagonals (the antisymmetric part is a rotation
+#: of the gyro frame that the attitude absorbs, see :class:`smoother.SmootherParams`).
+GYRO_MATRIX_PARAMS: dict[str, int] = {"off": 3, "symmetric": 6, "full": 9}
+_OFF = ((0, 1), (0, 2), (1, 0), (1, 2), (2, 0), (2, 1))  # row-major off-diagonals (the 'full' order)
+_SYM = ((0, 1), (0, 2), (1, 2))
 
-    Model: rate = g − b − δ ⊙ g per sample (``g_b`` (N, 3) the scale-corrected gyro, rad/s; ``w_b`` (N, 3) the
-    bias-corrected rate). With the right-perturbation Jacobian ∂ΔR_ij/∂ω_k = ΔR_{k+1,j}ᵀ J_r(ω_k dt) dt,
-    d(ΔR)/db = −Σ_k ΔR_{k+1,j}ᵀ J_r dt and d(ΔR)/dδ = −Σ_k ΔR_{k+1,j}ᵀ J_r diag(g_k) dt, so
-    A = (Σ_k R_{k+1} J_r dt)⁻¹ Σ_k R_{k+1} J_r diag(g_k) dt (the common R_jᵀ cancels). ``kf`` (K,) keyframe
-    sample indices; ``ok`` (K−1,) intervals with an IMU factor; A = 0 elsewhere (and for the last keyframe).
+
+def gyro_matrix(params: np.ndarray) -> np.ndarray:
+    """D (3, 3) from its parameters (n_s,): [s_x, s_y, s_z] on the diagonal, then (n_s = 6) the symmetric
+    off-diagonals [d_xy, d_xz, d_yz] or (n_s = 9) the row-major off-diagonals [d_xy, d_xz, d_yx, d_yz, d_zx,
+    d_zy] (dimensionless)."""
+    p = np.asarray(params, dtype=np.float64)
+    D = np.diag(p[:3])
+    if len(p) == 6:
+        for v, (i, j) in zip(p[3:].tolist(), _SYM):
+            D[i, j] = D[j, i] = v
+    elif len(p) == 9:
+        for v, (i, j) in zip(p[3:].tolist(), _OFF):
+            D[i, j] = v
+    elif len(p) != 3:
+        raise ValueError(f"gyro_matrix: 3, 6 or 9 parameters, got {len(p)}")
+    return D
+
+
+def gyro_matrix_params(D: np.ndarray, n_params: int) -> np.ndarray:
+    """The parameters (n_params,) of :func:`gyro_matrix` nearest to ``D`` (3, 3): its diagonal, and the mean of
+    each symmetric off-diagonal pair (6) or every off-diagonal (9)."""
+    D = np.asarray(D, dtype=np.float64)
+    out = [D[0, 0], D[1, 1], D[2, 2]]
+    if n_params == 6:
+        out += [0.5 * (D[i, j] + D[j, i]) for i, j in _SYM]
+    elif n_params == 9:
+        out += [D[i, j] for i, j in _OFF]
+    return np.array(out)
+
+
+def rate_jacobian(g_b: np.ndarray, n_params: int) -> np.ndarray:
+    """∂(D g)/∂params (N, 3, n_params) of the rates ``g_b`` (N, 3) for :func:`gyro_matrix`'s parameters."""
+    g = np.asarray(g_b, dtype=np.float64)
+    n = len(g)
+    G = np.zeros((n, 3, n_params))
+    for a in range(3):
+        G[:, a, a] = g[:, a]
+    if n_params == 6:
+        for c, (i, j) in enumerate(_SYM):
+            G[:, i, 3 + c] = g[:, j]
+            G[:, j, 3 + c] = g[:, i]
+    elif n_params == 9:
+        for c, (i, j) in enumerate(_OFF):
+            G[:, i, 3 + c] = g[:, j]
+    return G
+
+
+def scale_to_bias(
+    w_b: np.ndarray,
+    g_b: np.ndarray,
+    dt_s: np.ndarray,
+    kf: np.ndarray,
+    ok: np.ndarray,
+    n_params: int = 3,
+    q_nb: np.ndarray | None = None,
+) -> np.ndarray:
+    """Per keyframe interval, the map A (K, 3, n_params) from a gyro-matrix correction δ (n_params,) (the
+    parameters of :func:`gyro_matrix`; 3 = per-axis scale only) to the constant bias with the same first-order
+    effect on the preintegrated rotation.
+
+    Model: rate = g − b − D(δ) g per sample (``g_b`` (N, 3) the gyro corrected by the current matrix, rad/s;
+    ``w_b`` (N, 3) the bias-corrected rate). With the right-perturbation Jacobian ∂ΔR_ij/∂ω_k = ΔR_{k+1,j}ᵀ
+    J_r(ω_k dt) dt, d(ΔR)/db = −Σ_k ΔR_{k+1,j}ᵀ J_r dt and d(ΔR)/dδ = −Σ_k ΔR_{k+1,j}ᵀ J_r G_k dt with
+    G_k = ∂(D g_k)/∂δ (:func:`rate_jacobian`; diag(g_k) for the scale), so A = (Σ_k R_{k+1} J_r dt)⁻¹
+    Σ_k R_{k+1} J_r G_k dt (the common R_jᵀ cancels). ``kf`` (K,) keyframe sample indices; ``ok`` (K−1,)
+    intervals with an IMU factor; A = 0 elsewhere (and for the last keyframe). ``q_nb`` (N, 4): the attitude
+    integrated from ``w_b`` if the caller has it (:func:`integrate_gyro`). Compiled:
+    :func:`smoother.preintegrate.scale_to_bias_sums`.
     """
-    from imu.rotations import quat_to_dcm
+    from smoother.preintegrate import scale_to_bias_sums
 
-    n = len(dt_s)
-    q = integrate_gyro(w_b, dt_s)
-    R = quat_to_dcm(q)  # (N, 3, 3) R_nb at each sample
-    phi = w_b * dt_s[:, None]
-    Jr = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
-    Jr[:, 0, 1] += 0.5 * phi[:, 2]
-    Jr[:, 0, 2] -= 0.5 * phi[:, 1]
-    Jr[:, 1, 0] -= 0.5 * phi[:, 2]
-    Jr[:, 1, 2] += 0.5 * phi[:, 0]
-    Jr[:, 2, 0] += 0.5 * phi[:, 1]
-    Jr[:, 2, 1] -= 0.5 * phi[:, 0]
-    Rn = np.empty_like(R)
-    Rn[:-1] = R[1:]
-    Rn[-1] = R[-1]
-    P = np.einsum("nij,njk->nik", Rn, Jr) * dt_s[:, None, None]
-    Q = P * g_b[:, None, :]
-    cP = np.concatenate([np.zeros((1, 3, 3)), np.cumsum(P, axis=0)])
-    cQ = np.concatenate([np.zeros((1, 3, 3)), np.cumsum(Q, axis=0)])
-    K = len(kf)
-    A = np.zeros((K, 3, 3))
-    for i in np.flatnonzero(ok).tolist():
-        a, b = int(kf[i]), int(kf[i + 1])
-        SP = cP[b] - cP[a]
-        SQ = cQ[b] - cQ[a]
-        if abs(np.linalg.det(SP)) > 1e-12:
-            A[i] = np.linalg.solve(SP, SQ)
-    return A
+    q = integrate_gyro(w_b, dt_s) if q_nb is None else q_nb
+    src, row, col = np.nonzero(rate_jacobian(np.eye(3), n_params))  # G_k[row, col] = g_k[src]
+    return scale_to_bias_sums(q, w_b, g_b, dt_s, kf, ok, (row, col, src), n_params)

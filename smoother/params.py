@@ -21,6 +21,9 @@ class SmootherParams:
         gyro_bias_prior_rad_s: 1-sigma prior on the first gyro bias (rad/s); broad — phones are within ±5 deg/s.
         accel_bias_prior_m_s2: 1-sigma prior on the first accelerometer bias (m/s², 60 mg ≈ 0.6).
         gravity_m_s2: gravity magnitude for ``PreintegrationParams.MakeSharedU`` (ENU, z up).
+        preintegration_block_s: samples are collapsed into blocks of this duration (s), two equivalent
+            measurements each, before gtsam preintegrates them (the same ΔR, Δv, Δp per keyframe interval,
+            :mod:`smoother.preintegrate`; 10× fewer gtsam calls); ``0`` = every sample.
 
     Gravity-direction factors (specific force direction vs up, windowed over one stride)
         gravity: on/off.
@@ -60,16 +63,39 @@ class SmootherParams:
             axis drops from 0.44 to 0.03 deg/s; on the real tyrex walks the pass count is unchanged (see
             bench/RESULTS.md, "Smoother", for both tables). Costs ~2× the solve time.
         gyro_scale_prior: 1-sigma prior of s around 0 (dimensionless; consumer gyros are within 1–3 %).
+        gyro_misalignment: off-diagonal terms of the gyro matrix estimated with the scale (measured = (I + E) ω
+            + b, E = diag(s) + off-diagonals; ignored when ``estimate_gyro_scale`` is False): 'off' (scale only,
+            3 parameters), 'symmetric' (+ the 3 symmetric off-diagonals, non-orthogonal sensing axes: 6) or
+            'full' (+ all 6 off-diagonals: 9). The antisymmetric part of E is a small rotation of the gyro
+            frame against the accelerometer/magnetometer frame: the IMU factors are met exactly by the rotated
+            trajectory, so it barely changes the bias and is observed only through the gravity/mag factors
+            (0.1 rad / ~0.02 rad per factor against ~0.002 rad) — 'symmetric' estimates what the bias needs.
+            Off by default: its resolution on a 2–3 min walk is ~0.3 %, above typical cross-axis errors (the
+            simulator's 0.2 %), so on the 12 simulated and 10 real walks it moved error between axes without a
+            net gain; a 2 % misalignment is recovered to 0.1–0.2 % (bench/RESULTS.md, "Session 2").
+        gyro_misalignment_prior: 1-sigma prior of each off-diagonal term around 0 (dimensionless, rad).
         gyro_scale_outer: maximum outer (re-preintegration) iterations of the scale estimate; stops earlier when
-            the scale moves by less than 1e-4.
+            the scale moves by less than ``gyro_scale_tol``.
+        gyro_scale_tol: outer-loop tolerance on the gyro-matrix correction δ (dimensionless; the last δ is still
+            applied to first order through the scale-to-bias map: 1e-3 vs 1e-4 moved the bias by <= 0.00025 deg/s).
         gyro_scale_inner_iterations: Gauss–Newton iterations of each outer solve but the last (warm-started,
             each re-linearises the scale map, so the early ones need not converge); the last outer solve, and any
             that has to stop the loop, runs to convergence (up to ``max_iterations``).
 
+    Sigma
+        sigma_split_check: split-half consistency of the model: solve each half of the log alone and inflate every
+            gyro-bias sigma by f = max(1, rms over axes of (b̄₁ − b̄₂) / √(σ̄₁² + σ̄₂²)) (the halves' disagreement in
+            units of their own sigmas; a model error the residuals do not show — e.g. the real walks, where
+            χ²/dof < 1 yet the error is 2–10 σ — makes the halves disagree). About doubles the time; logs longer
+            than ``window_s`` are not checked. Off by default (see bench/RESULTS.md, "Session 2").
+        sigma_split_min_s: logs shorter than twice this (s) are not split.
+
     Solver
         max_iterations: Gauss–Newton iterations per stage.
-        bias_tol_rad_s: stop when no keyframe gyro bias changes by more than this (rad/s).
-        window_s: logs longer than this are solved in overlapping windows (bounded memory), s.
+        bias_tol_rad_s: stop when no keyframe gyro bias changes by more than this (rad/s; 1e-5 = 0.0006 deg/s,
+            30× below the accuracy target: tighter only adds iterations, see bench/RESULTS.md).
+        window_s: logs longer than this are solved in overlapping windows of at most this length (s; as few
+            as cover the log, of equal length: bounded memory, cost linear in length).
         window_overlap_s: overlap of consecutive windows (s); each keeps its central part.
         time_offsets: estimate and apply mag/accel time offsets against the gyro before anything else.
         initial_tau_s: time constant of the complementary filter that initialises the attitude (s).
@@ -83,6 +109,8 @@ class SmootherParams:
     gyro_bias_prior_rad_s: float = 0.2
     accel_bias_prior_m_s2: float = 0.6
     gravity_m_s2: float = 9.80665
+
+    preintegration_block_s: float = 0.1
 
     gravity: bool = True
     gravity_window_s: float = 0.0
@@ -109,11 +137,16 @@ class SmootherParams:
     zero_rate: bool = True
     estimate_gyro_scale: bool = True
     gyro_scale_prior: float = 0.03
+    gyro_misalignment: str = "off"
+    gyro_misalignment_prior: float = 0.01
     gyro_scale_outer: int = 6
     gyro_scale_inner_iterations: int = 15
+    gyro_scale_tol: float = 1.0e-3
+    sigma_split_check: bool = False
+    sigma_split_min_s: float = 30.0
 
     max_iterations: int = 30
-    bias_tol_rad_s: float = 2.0e-6
+    bias_tol_rad_s: float = 1.0e-5
     window_s: float = 1200.0
     window_overlap_s: float = 120.0
     time_offsets: bool = True
@@ -138,12 +171,16 @@ class SmootherParams:
             "gravity_huber_k",
             "mag_loss_k",
             "gyro_scale_prior",
+            "gyro_misalignment_prior",
+            "gyro_scale_tol",
+            "sigma_split_min_s",
         )
         for name in positive:
             v = getattr(self, name)
             if not (v > 0):
                 raise SmootherError(f"SmootherParams.{name} must be > 0, got {v!r}")
         for name in (
+            "preintegration_block_s",
             "gravity_window_s",
             "velocity_sigma_m_s",
             "pseudo_position_speed_m_s",
@@ -168,6 +205,10 @@ class SmootherParams:
             raise SmootherError(f"SmootherParams.mag_loss must be 'cauchy', 'huber' or 'none', got {self.mag_loss!r}")
         if self.hard_iron not in ("estimate", "off"):
             raise SmootherError(f"SmootherParams.hard_iron must be 'estimate' or 'off', got {self.hard_iron!r}")
+        if self.gyro_misalignment not in ("off", "symmetric", "full"):
+            raise SmootherError(
+                f"SmootherParams.gyro_misalignment must be 'off', 'symmetric' or 'full', got {self.gyro_misalignment!r}"
+            )
         if self.mag_per_keyframe < 1:
             raise SmootherError(f"SmootherParams.mag_per_keyframe must be >= 1, got {self.mag_per_keyframe}")
         if self.gyro_scale_outer < 1:

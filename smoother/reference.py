@@ -39,7 +39,12 @@ class Reference:
 
     - ``table``: columns :data:`TABLE_COLUMNS` — ``t_ns`` int64 keyframe times; ``bias_*`` gyro bias (rad/s,
       frame b); ``sigma_*`` its marginal 1-sigma (rad/s); ``accel_bias_*`` / ``accel_sigma_*`` (m/s², b).
-    - ``gyro_scale``: (3,) estimated gyro scale-factor error (measured = (1 + s) ω + b) or None.
+    - ``gyro_scale``: (3,) estimated gyro scale-factor error s (measured = (1 + s) ω + b) or None.
+    - ``gyro_misalignment``: (3, 3) estimated off-diagonal terms of the gyro matrix (zero diagonal;
+      measured = (I + diag(s) + gyro_misalignment) ω + b, dimensionless) when
+      ``SmootherParams.gyro_misalignment`` is not 'off', else None. Their sigmas (and the scale's) are in
+      ``diagnostics['gyro_misalignment_sigma']`` / ``['gyro_scale_sigma']``, the whole matrix in
+      ``diagnostics['gyro_matrix']``.
     - ``constraints``: (start_ns, end_ns, kind) — when each constraint kind was active (plus gaps, clipping).
     - ``status``: 'ok' | 'not_converged' | 'failed'; ``message`` says why; ``diagnostics``: iterations,
       errors, factor counts by kind, timings per stage (s), time offsets applied, tuned settings.
@@ -51,6 +56,7 @@ class Reference:
     gyro_scale: np.ndarray | None = None
     constraints: pd.DataFrame = field(default_factory=empty_constraints)
     diagnostics: dict[str, Any] = field(default_factory=dict)
+    gyro_misalignment: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if self.status not in STATUSES:
@@ -106,6 +112,20 @@ class Reference:
             lines.append(f"  gyro bias (deg/s, mean over {len(self.table)} keyframes): {axes}")
         if self.gyro_scale is not None:
             lines.append("  gyro scale error (%): " + ", ".join(f"{100 * v:+.2f}" for v in self.gyro_scale))
+            if d.get("gyro_scale_converged") is False:
+                last = d.get("gyro_scale_steps", [[float("nan")]])[-1]
+                lines.append(
+                    f"  (scale loop not converged: last step {100 * max(abs(v) for v in last):.2f} %; that axis's "
+                    "scale is poorly determined by this log — more outer iterations do not help)"
+                )
+        if self.gyro_misalignment is not None:
+            m = self.gyro_misalignment
+            lines.append(
+                "  gyro misalignment (%): "
+                + ", ".join(
+                    f"{a}{b} {100 * m[i, j]:+.2f}" for i, a in enumerate("xyz") for j, b in enumerate("xyz") if i != j
+                )
+            )
         it = d.get("iterations")
         tt = d.get("timings_s", {}).get("total")
         if it is not None or tt is not None:

@@ -9,11 +9,19 @@ Stages
 2. Stage 1: preintegrate at bias 0, Gauss–Newton with Huber losses.
 3. Stage 2: re-preintegrate at the stage-1 bias, tune the pedestrian pseudo-observations from the stage-1
    trajectory (RMS speed), warm start, mag loss ``params.mag_loss`` (REAL-DATA-NOTES pitfall 5). With
-   ``estimate_gyro_scale``: an outer loop of stage-2 solves with a scale correction S(0) (linearised like the
-   bias, :func:`smoother.kinematics.scale_to_bias`), each re-preintegrating the gyro divided by the current
-   (1 + s), until S moves by < 1e-4 (at most ``gyro_scale_outer`` solves); weak prior ``gyro_scale_prior``.
-4. Marginal covariance of every keyframe bias from a QR Bayes tree (with the scale: of B(i) − A_i S, so the
+   ``estimate_gyro_scale``: an outer loop of stage-2 solves with a gyro-matrix correction S(0) (the scale,
+   plus the off-diagonals selected by ``gyro_misalignment``; linearised like the bias,
+   :func:`smoother.kinematics.scale_to_bias`), each re-preintegrating the gyro corrected by the current matrix
+   (M⁻¹ g), until S moves by < ``gyro_scale_tol`` (at most ``gyro_scale_outer`` solves); weak priors
+   ``gyro_scale_prior``, ``gyro_misalignment_prior``.
+4. Marginal covariance of every keyframe bias from the time-ordered Bayes net (Cholesky, QR fallback) by the
+   compiled sparse-inverse recursion (:mod:`smoother.covariance`; with the scale: of B(i) − A_i S, so the
    scale's uncertainty is in the bias sigma).
+
+Where the time goes and why it is laid out so (``bench/RESULTS.md``): the custom factors are linearised in
+bulk (:mod:`smoother.batch`), the samples reach gtsam's preintegration in exact blocks
+(:mod:`smoother.preintegrate`), long logs are cut into the fewest equal windows, each window's gyro-matrix
+estimate starts from the previous one's.
 """
 
 from __future__ import annotations
@@ -36,7 +44,10 @@ from imu.recording import Recording
 from smoother.errors import SmootherError
 from smoother.graph import Prepared, build_graph, preintegrate
 from smoother.kinematics import (
+    GYRO_MATRIX_PARAMS,
     complementary_attitude,
+    gyro_matrix,
+    gyro_matrix_params,
     integrate_gyro,
     rotate,
     rotate_inv,
@@ -95,30 +106,70 @@ def smooth(rec: Recording, params: SmootherParams = DEFAULT_PARAMS, progress: bo
 
     if rec.duration_s <= params.window_s:
         ref = _smooth_window(rec, params, progress, diag)
+        if params.sigma_split_check:
+            ref = _split_check(rec, params, ref)
     else:
         ref = _smooth_windows(rec, params, progress, diag)
+        if params.sigma_split_check:
+            ref.diagnostics["sigma_split"] = {"applied": False, "reason": "windowed log (longer than window_s)"}
     ref.diagnostics.setdefault("timings_s", {})["total"] = time.perf_counter() - t_all
     return ref
 
 
+def _split_check(rec: Recording, p: SmootherParams, ref: Reference) -> Reference:
+    """Split-half consistency of the model: solve each half of ``rec`` alone; z = (b̄₁ − b̄₂) / √(σ̄₁² + σ̄₂²)
+    per axis (mean bias and mean sigma of each half); inflate every gyro-bias sigma of ``ref`` by
+    f = max(1, rms(z)). Returns a new Reference (``diagnostics['sigma_split']``: z, factor, or why not)."""
+    info: dict[str, Any] = {"applied": False}
+    if ref.status == "failed" or rec.duration_s < 2 * p.sigma_split_min_s:
+        info["reason"] = "failed solve" if ref.status == "failed" else "shorter than 2 × sigma_split_min_s"
+        return dataclasses.replace(ref, diagnostics={**ref.diagnostics, "sigma_split": info})
+    ts = time.perf_counter()
+    mid = (rec.t0_ns + rec.t1_ns) // 2
+    halves = []
+    try:
+        for a, b in ((rec.t0_ns, mid), (mid, rec.t1_ns + 1)):
+            halves.append(_smooth_window(rec.slice(a, b), p, False, {}))
+    except SmootherError as e:
+        info["reason"] = f"a half could not be solved: {e}"
+        return dataclasses.replace(ref, diagnostics={**ref.diagnostics, "sigma_split": info})
+    if any(h.status == "failed" for h in halves):
+        info["reason"] = "a half failed"
+        return dataclasses.replace(ref, diagnostics={**ref.diagnostics, "sigma_split": info})
+    d = halves[0].bias.mean(axis=0) - halves[1].bias.mean(axis=0)
+    sd = np.sqrt(np.nanmean(halves[0].sigma, axis=0) ** 2 + np.nanmean(halves[1].sigma, axis=0) ** 2)
+    z = d / sd
+    f = max(1.0, float(np.sqrt(np.mean(z**2))))
+    table = ref.table.copy()
+    for c in SIGMA:
+        table[c] = table[c] * f
+    info = {"applied": True, "z": z.tolist(), "factor": f, "half_status": [h.status for h in halves]}
+    diag = {**ref.diagnostics, "sigma_split": info}
+    diag["timings_s"] = {**diag.get("timings_s", {}), "sigma_split": time.perf_counter() - ts}
+    return dataclasses.replace(ref, table=table, diagnostics=diag)
+
+
 # --------------------------------------------------------------------------------------------------------
 def _smooth_windows(rec: Recording, p: SmootherParams, progress: bool, diag: dict[str, Any]) -> Reference:
-    """Overlapping windows of ``window_s``; each keeps the keyframes nearest its own centre (bounded memory)."""
+    """Overlapping windows of at most ``window_s``, as few as cover the log, of equal length (overlap
+    ``window_overlap_s``); each keeps the keyframes nearest its own centre (bounded memory)."""
     t0, t1 = rec.t0_ns, rec.t1_ns
-    W = int(p.window_s * 1e9)
-    step = int((p.window_s - p.window_overlap_s) * 1e9)
-    starts = list(range(t0, max(t1 - W, t0) + 1, step))
-    if starts[-1] + W < t1:
-        starts.append(t1 - W)
+    ov = int(p.window_overlap_s * 1e9)
+    n_win = max(2, int(np.ceil((t1 - t0 - ov) / ((p.window_s - p.window_overlap_s) * 1e9))))
+    W = -(-(t1 - t0 + (n_win - 1) * ov) // n_win)  # ceil: n_win windows of W overlapping by ov cover [t0, t1]
+    starts = [t0 + n * (W - ov) for n in range(n_win)]
     parts: list[pd.DataFrame] = []
     cons: list[pd.DataFrame] = []
     statuses: list[str] = []
     msgs: list[str] = []
     wdiag: list[dict[str, Any]] = []
     scales: list[np.ndarray] = []
+    mis: list[np.ndarray] = []
+    m_prev: Any = None
     for n, s in enumerate(starts):
         sub = rec.slice(s, s + W + 1)
-        r = _smooth_window(sub, p, progress, {"window": n})
+        r = _smooth_window(sub, p, progress, {"window": n}, gyro_matrix0=m_prev)
+        m_prev = r.diagnostics.get("gyro_matrix") if r.status == "ok" else None
         lo = t0 if n == 0 else (s + (starts[n - 1] + W)) // 2
         hi = t1 + 1 if n == len(starts) - 1 else (starts[n + 1] + s + W) // 2
         tk = r.table[T_NS]
@@ -130,11 +181,16 @@ def _smooth_windows(rec: Recording, p: SmootherParams, progress: bool, diag: dic
         wdiag.append(r.diagnostics)
         if r.gyro_scale is not None:
             scales.append(r.gyro_scale)
+        if r.gyro_misalignment is not None:
+            mis.append(r.gyro_misalignment)
     table = pd.concat(parts, ignore_index=True)
     # one scale per window (each window estimates its own); the log's is their mean, the spread in diagnostics
     gyro_scale = np.mean(scales, axis=0) if len(scales) == len(starts) else None
+    gyro_mis = np.mean(mis, axis=0) if mis and len(mis) == len(starts) else None
     if scales:
         diag["gyro_scale_windows"] = [sc.tolist() for sc in scales]
+    if mis:
+        diag["gyro_misalignment_windows"] = [m.tolist() for m in mis]
     status = "failed" if "failed" in statuses else "not_converged" if "not_converged" in statuses else "ok"
     diag["windows"] = wdiag
     diag["iterations"] = int(sum(d.get("iterations", 0) for d in wdiag))
@@ -155,6 +211,7 @@ def _smooth_windows(rec: Recording, p: SmootherParams, progress: bool, diag: dic
         gyro_scale=gyro_scale,
         constraints=constraints,
         diagnostics=diag,
+        gyro_misalignment=gyro_mis,
     )
 
 
@@ -312,6 +369,7 @@ def _refresh(prep: Prepared, p: SmootherParams, bias_kf: np.ndarray) -> None:
     idx = np.clip(np.searchsorted(kf, np.arange(n), side="right") - 1, 0, K - 1)
     w = prep.gyro - bias_kf[idx]
     q, fb, i0, i1 = _stride_means(prep, w)
+    prep.info["_q_refresh"] = q  # the attitude of these rates, reused by scale_to_bias in the same solve
     ok = np.isfinite(fb).all(axis=1)
     # drop windows that cross a gap or come near clipping
     sat_cs = prep.info["_sat_cs"]
@@ -338,49 +396,40 @@ def _refresh(prep: Prepared, p: SmootherParams, bias_kf: np.ndarray) -> None:
         return
     t_ns = prep.info["_t_ns"]
     tm = mag.t_ns
-    zs: list[np.ndarray] = []
-    kfs: list[int] = []
-    dRs: list[Any] = []
-    pers: list[int] = []
+    if len(tm) == 0:
+        prep.mag_z = np.zeros((0, 3))
+        return
     per_start = np.array([a for a, _ in periods], np.int64)
     per_end = np.array([b for _, b in periods], np.int64)
     m = p.mag_per_keyframe
-    for i in range(K - 1):
-        if prep.seg[i] != prep.seg[i + 1]:
-            continue
-        for j in range(m):
-            k = kf[i] + (kf[i + 1] - kf[i]) * j // m
-            tq = t_ns[k]
-            L = int(np.searchsorted(tm, tq))
-            # nearest mag sample
-            if L > 0 and (L == len(tm) or tq - tm[L - 1] < tm[L] - tq):
-                L -= 1
-            if abs(int(tm[L]) - int(tq)) > 0.05e9:
-                continue
-            tl = int(tm[L])
-            pk = int(np.searchsorted(per_end, tl, side="right"))
-            if pk >= len(periods) or per_start[pk] > tl:
-                continue
-            ks = int(np.clip(np.searchsorted(t_ns, tl), kf[i], kf[i + 1]))
-            ks = min(ks, n - 1)
-            zs.append(mag.values[L])
-            kfs.append(i)
-            dRs.append(ks)
-            pers.append(pk)
-    if zs:
-        z = np.asarray(zs)
-        kk = np.asarray(kfs, np.int64)
-        Ri = _qdcm(q[kf[kk]])
-        Rs = _qdcm(q[np.asarray(dRs, np.int64)])
-        dRs = list(np.einsum("nji,njk->nik", Ri, Rs))
-        per = np.asarray(pers, np.int64)
+    # m query samples per interval with an IMU factor (interval-major), each matched to its nearest mag reading
+    ii = np.flatnonzero(prep.seg[:-1] == prep.seg[1:])
+    span = (kf[ii + 1] - kf[ii]).astype(np.int64)
+    kq = (kf[ii].astype(np.int64)[:, None] + span[:, None] * np.arange(m)[None, :] // m).ravel()
+    iq = np.repeat(ii, m)
+    tq = t_ns[kq]
+    L = np.searchsorted(tm, tq)
+    prev = np.clip(L - 1, 0, len(tm) - 1)
+    nxt = np.clip(L, 0, len(tm) - 1)
+    take_prev = (L > 0) & ((L == len(tm)) | (tq - tm[prev] < tm[nxt] - tq))
+    L = np.where(take_prev, prev, nxt)
+    tl = tm[L].astype(np.int64)
+    pk = np.searchsorted(per_end, tl, side="right")
+    sel = (np.abs(tl - tq) <= 0.05e9) & (pk < len(periods))
+    sel[sel] &= per_start[pk[sel]] <= tl[sel]
+    L, tl, pk, iq = L[sel], tl[sel], pk[sel], iq[sel]
+    ks = np.minimum(np.clip(np.searchsorted(t_ns, tl), kf[iq], kf[iq + 1]), n - 1)
+    if len(L):
+        Ri = _qdcm(q[kf[iq]])
+        Rs = _qdcm(q[ks])
+        dR = np.einsum("nji,njk->nik", Ri, Rs)
         # keep periods with at least 3 readings (a single one only determines its own field)
-        u, c = np.unique(per, return_counts=True)
-        keep = np.isin(per, u[c >= 3])
-        prep.mag_z = z[keep]
-        prep.mag_kf = np.asarray(kfs, np.int64)[keep]
-        prep.mag_dR = np.asarray(dRs)[keep]
-        prep.mag_period = per[keep]
+        u, c = np.unique(pk, return_counts=True)
+        keep = np.isin(pk, u[c >= 3])
+        prep.mag_z = mag.values[L][keep]
+        prep.mag_kf = iq[keep].astype(np.int64)
+        prep.mag_dR = dR[keep]
+        prep.mag_period = pk[keep].astype(np.int64)
     else:
         prep.mag_z = np.zeros((0, 3))
 
@@ -420,13 +469,11 @@ def _add_mag_values(values: gtsam.Values, prep: Prepared, p: SmootherParams) -> 
     if with_h and not values.exists(H(0)):
         values.insert(H(0), prep.hard_iron0.copy())
     h = values.atPoint3(H(0)) if with_h else np.zeros(3)
-    for k in np.unique(prep.mag_period):
-        sel = prep.mag_period == k
-        acc = np.zeros(3)
-        for L in np.flatnonzero(sel):
-            R = values.atPose3(X(int(prep.mag_kf[L]))).rotation().matrix()
-            acc += R @ (prep.mag_dR[L] @ (prep.mag_z[L] - h))
-        mk = acc / sel.sum()
+    K = int(prep.mag_kf.max()) + 1
+    R = gtsam.utilities.extractPose3(values)[:K, :9].reshape(K, 3, 3)  # X(0..K-1): the only Pose3 values
+    m_n = np.einsum("nij,njk,nk->ni", R[prep.mag_kf], prep.mag_dR, prep.mag_z - h)
+    for k in np.unique(prep.mag_period).tolist():
+        mk = m_n[prep.mag_period == k].mean(axis=0)
         if values.exists(M(int(k))):
             values.update(M(int(k)), mk)
         else:
@@ -495,30 +542,36 @@ def _solve_stage(
     timings: dict[str, Any],
     label: str,
     bar: Any,
-    scale: tuple[np.ndarray, float] | None = None,
+    scale: tuple[np.ndarray, np.ndarray] | None = None,
     max_iterations: int | None = None,
 ) -> tuple[Any, Any, float, np.ndarray | None]:
     """Refresh the bias-dependent inputs at ``bias`` (K, 6), preintegrate, build and solve one stage from
-    ``values``. ``scale`` = (current scale s0 (3,), prior sigma): add the scale correction S(0) (inserted at 0
-    in ``values``); ``max_iterations`` overrides ``p.max_iterations``. Returns (solution, built graph,
-    preintegration + build seconds, A (K, 3, 3) or None)."""
+    ``values``. ``scale`` = (current gyro matrix I + E0 (3, 3), prior sigmas (n_s,)): add the gyro-matrix
+    correction S(0) (n_s = 3 scale, 6/9 with misalignment; inserted at 0 in ``values``); ``max_iterations``
+    overrides ``p.max_iterations``. Returns (solution, built graph, preintegration + build seconds,
+    A (K, 3, n_s) or None)."""
     ts = time.perf_counter()
     _refresh(prep, p, bias[:, 3:])
     pims = preintegrate(prep, p, bias, tick=bar.update)
     scale_arg = None
     A = None
     if scale is not None:
-        s0, sig = scale
+        M0, sig = scale
+        n_s = len(sig)
         K = len(prep.kf)
         idx = np.clip(np.searchsorted(prep.kf, np.arange(len(prep.t_s)), side="right") - 1, 0, K - 1)
         ok = np.array([pim is not None for pim in pims], bool)
-        A = scale_to_bias(prep.gyro - bias[idx, 3:], prep.gyro, prep.dt_s, prep.kf, ok)
-        # prior s ~ N(0, sig) with 1 + s = (1 + s0)(1 + δ)
-        scale_arg = (A, -s0 / (1.0 + s0), sig / float(np.min(1.0 + s0)))
+        A = scale_to_bias(
+            prep.gyro - bias[idx, 3:], prep.gyro, prep.dt_s, prep.kf, ok, n_params=n_s, q_nb=prep.info["_q_refresh"]
+        )
+        # prior E ~ N(0, sig) with I + E = M0 (I + D(δ)): the mean is the δ that brings E to 0, D = M0⁻¹ − I
+        # (for a diagonal M0 = 1 + s0 exactly −s0 / (1 + s0))
+        mean = gyro_matrix_params(np.linalg.inv(M0) - np.eye(3), n_s)
+        scale_arg = (A, mean, np.asarray(sig, dtype=np.float64) / float(np.min(np.diag(M0))))
         if values.exists(S(0)):
-            values.update(S(0), np.zeros(3))
+            values.update(S(0), np.zeros(n_s))
         else:
-            values.insert(S(0), np.zeros(3))
+            values.insert(S(0), np.zeros(n_s))
     if p.mag and len(prep.mag_z):
         _add_mag_values(values, prep, p)
     t_pre = time.perf_counter() - ts
@@ -536,7 +589,7 @@ def _solve_stage(
     timings[f"preintegration_{label}"] = t_pre
     timings[f"graph_build_{label}"] = time.perf_counter() - ts - t_pre
     sol = gauss_newton(
-        built.graph,
+        built,
         values,
         built.ordering,
         len(prep.kf),
@@ -545,17 +598,45 @@ def _solve_stage(
         tick=lambda: bar.update(1),
     )
     timings[f"iterations_{label}"] = sol.iter_times_s
+    for part, sec in sol.split_s.items():
+        timings[f"gn_{part}_{label}"] = sec
     return sol, built, time.perf_counter() - ts, A
 
 
+def _chi2_per_dof(built: Any, values: gtsam.Values, final_error: float, n_s: int, with_h: bool) -> float:
+    """χ² per degree of freedom of a solution, 2 × final error / (residual rows − variable dimensions) (the
+    variance of unit weight: ~1 when every sigma of the model matches its residuals)."""
+    c = built.counts
+    rows = 9 * c["imu"] + 6 * c["bias_between"] + 9 * c["zero_rate"]
+    rows += 3 * (c["gravity"] + c["mag"] + c["velocity"] + c["pseudo_position"])
+    n_other = int(n_s > 0) + int(with_h) + 1  # the scale prior, the hard-iron prior, the first-bias prior
+    rows += 6 * (c["prior"] - n_other) + n_s + 3 * int(with_h) + 6
+    dof = rows - int(values.dim())
+    return float(2.0 * final_error / dof) if dof > 0 else float("nan")
+
+
+def _corrected(raw: np.ndarray, Mg: np.ndarray) -> np.ndarray:
+    """Rates (N, 3) corrected by the gyro matrix: M⁻¹ g per row (a plain division while M is diagonal)."""
+    if not np.any(Mg - np.diag(np.diag(Mg))):
+        return raw / np.diag(Mg)
+    return np.linalg.solve(Mg, raw.T).T
+
+
 def _with_bias(values: gtsam.Values, bias: np.ndarray) -> gtsam.Values:
-    out = gtsam.Values(values)
+    """``values`` with B(i) = ``bias[i]`` (K, 6): one retract (ConstantBias is additive; ``Values.update`` costs
+    ~90 µs a call in pybind11 overload resolution)."""
+    cur = _biases(values, len(bias))
+    d = gtsam.VectorValues()
     for i in range(len(bias)):
-        out.update(B(i), gtsam.imuBias.ConstantBias(bias[i, :3], bias[i, 3:]))
-    return out
+        d.insert(B(i), bias[i] - cur[i])
+    return values.retract(d)
 
 
-def _smooth_window(rec: Recording, p: SmootherParams, progress: bool, diag: dict[str, Any]) -> Reference:
+def _smooth_window(
+    rec: Recording, p: SmootherParams, progress: bool, diag: dict[str, Any], gyro_matrix0: np.ndarray | None = None
+) -> Reference:
+    """One window. ``gyro_matrix0`` (3, 3): where the joint gyro-matrix estimate starts (the previous window's
+    estimate: the outer loop then needs fewer re-preintegrations; identity when None)."""
     timings: dict[str, Any] = {}
     t0 = time.perf_counter()
     prep, q_init, cons = _prepare(rec, p)
@@ -588,7 +669,9 @@ def _smooth_window(rec: Recording, p: SmootherParams, progress: bool, diag: dict
         else float("inf"),
     )
     gyro_scale = None
-    unit = np.ones(3)
+    gyro_mis = None
+    # current gyro matrix I + E (measured = (I + E) ω + b)
+    Mg = np.eye(3) if gyro_matrix0 is None else np.array(gyro_matrix0, dtype=np.float64)
     bar.set_description("smoother stage 2")
     bias = _biases(values, K)
     scale_A = None
@@ -598,14 +681,16 @@ def _smooth_window(rec: Recording, p: SmootherParams, progress: bool, diag: dict
         iterations += sol.iterations
         values = sol.values
     else:
-        # outer loop: gyro corrected by the current scale (1 + s0), re-preintegrated; S(0) = δ with
-        # 1 + s = (1 + s0)(1 + δ) linearised like the bias; B(i) is the effective bias b + A_i δ
+        # outer loop: gyro corrected by the current matrix M0 = I + E0, re-preintegrated; S(0) = δ with
+        # I + E = M0 (I + D(δ)) linearised like the bias; B(i) is the effective bias b + A_i δ
         raw = prep.info["_gyro_raw"]
         static_raw = prep.static_gyro.copy()
         steps: list[list[float]] = []
+        n_s = GYRO_MATRIX_PARAMS[p.gyro_misalignment]
+        sig_s = np.r_[np.full(3, p.gyro_scale_prior), np.full(n_s - 3, p.gyro_misalignment_prior)]
         for n_out in range(p.gyro_scale_outer):
-            prep.gyro = raw / unit
-            prep.static_gyro = static_raw / unit
+            prep.gyro = _corrected(raw, Mg)
+            prep.static_gyro = _corrected(static_raw, Mg)
             last = n_out == p.gyro_scale_outer - 1
             n_it = p.max_iterations if last else min(p.max_iterations, p.gyro_scale_inner_iterations)
             sol, built, _, scale_A = _solve_stage(
@@ -617,7 +702,7 @@ def _smooth_window(rec: Recording, p: SmootherParams, progress: bool, diag: dict
                 timings,
                 f"2s{n_out}",
                 bar,
-                scale=(unit - 1.0, p.gyro_scale_prior),
+                scale=(Mg, sig_s),
                 max_iterations=n_it,
             )
             stage_info.append(_stage_info(sol, st))
@@ -626,21 +711,31 @@ def _smooth_window(rec: Recording, p: SmootherParams, progress: bool, diag: dict
             d = values.atVector(S(0))
             steps.append(d.tolist())
             capped = not sol.converged and sol.iterations >= n_it < p.max_iterations
-            if last or scale_A is None or (np.max(np.abs(d)) < 1e-4 and not capped):
+            if last or scale_A is None or (np.max(np.abs(d)) < p.gyro_scale_tol and not capped):
                 break
-            # absorb δ into the scale: true bias b' = B − A δ (b' = b / (1 + s) to first order, unchanged)
+            # absorb δ into the matrix: true bias b' = B − A δ (b' = M⁻¹ b to first order, unchanged)
             bias = _biases(values, K)
             bias[:, 3:] -= np.einsum("kij,j->ki", scale_A, d)
-            unit = unit * (1.0 + d)
+            Mg = Mg @ (np.eye(3) + gyro_matrix(d))
             values = _with_bias(values, bias)
         diag["gyro_scale_steps"] = steps
+        # the outer loop can end on its iteration cap with δ still large (measured: belt-outdoor z walks to
+        # −25 % in steps −8.4 … −2.6 %, and on to −35 % with 15 outer solves); say so rather than hide it
+        diag["gyro_scale_converged"] = bool(steps) and float(np.max(np.abs(steps[-1]))) < p.gyro_scale_tol
     converged = sol.converged
+    diag["chi2_per_dof"] = _chi2_per_dof(
+        built,
+        values,
+        sol.final_error,
+        0 if scale_A is None else scale_A.shape[2],
+        bool(p.mag and len(prep.mag_z) and p.hard_iron == "estimate"),
+    )
     ts = time.perf_counter()
     bar.set_description("smoother: marginals")
     status = "ok" if converged else "not_converged"
     message = "" if converged else sol.message
     try:
-        cov, cov_s = bias_marginals(built.graph, values, built.ordering, K, scale_A)
+        cov, cov_s = bias_marginals(built, values, built.ordering, K, scale_A)
     except RuntimeError as e:
         cov, cov_s = np.full((K, 6), np.nan), None
         status = "failed"
@@ -650,11 +745,17 @@ def _smooth_window(rec: Recording, p: SmootherParams, progress: bool, diag: dict
         est_b = _biases(values, K)
         est_b[:, 3:] -= np.einsum("kij,j->ki", scale_A, d)
         values = _with_bias(values, est_b)
-        # report b = b'(1 + s) with 1 + s = (1 + s0)(1 + δ)
-        unit = unit * (1.0 + d)
-        gyro_scale = unit - 1.0
+        # report b = M b' with M = M0 (I + D(δ))
+        Mg = Mg @ (np.eye(3) + gyro_matrix(d))
+        gyro_scale = np.diag(Mg) - 1.0
+        diag["gyro_matrix"] = Mg.tolist()
+        if len(d) > 3:
+            gyro_mis = Mg - np.diag(np.diag(Mg))
         if cov_s is not None:
-            diag["gyro_scale_sigma"] = (np.sqrt(np.diag(cov_s)) * unit).tolist()
+            sd = np.sqrt(np.diag(cov_s))
+            diag["gyro_scale_sigma"] = (sd[:3] * np.diag(Mg)).tolist()
+            if len(d) > 3:
+                diag["gyro_misalignment_sigma"] = sd[3:].tolist()
     timings["marginals"] = time.perf_counter() - ts
     bar.update(K)
     bar.close()
@@ -662,8 +763,10 @@ def _smooth_window(rec: Recording, p: SmootherParams, progress: bool, diag: dict
     t_kf = prep.info["_t_ns"][prep.kf]
     table = empty_table()
     data: dict[str, Any] = {T_NS: t_kf.astype(np.int64)}
+    b_meas = est[:, 3:] @ Mg.T  # the bias in the measured gyro's units (Mg = I without a scale estimate)
+    unit = np.diag(Mg)  # sigma: scaled by the diagonal (the off-diagonals' share is ~0.2 % of it)
     for j, c in enumerate(BIAS):
-        data[c] = est[:, 3 + j] * unit[j]
+        data[c] = b_meas[:, j]
     with np.errstate(invalid="ignore"):
         for j, c in enumerate(SIGMA):
             data[c] = np.sqrt(cov[:, 3 + j]) * unit[j]
@@ -701,5 +804,11 @@ def _smooth_window(rec: Recording, p: SmootherParams, progress: bool, diag: dict
     if status == "ok" and not np.isfinite(table[list(SIGMA)].to_numpy()).all():
         status, message = "failed", "non-finite marginal sigma"
     return Reference(
-        table=table, status=status, message=message, gyro_scale=gyro_scale, constraints=constraints, diagnostics=diag
+        table=table,
+        status=status,
+        message=message,
+        gyro_scale=gyro_scale,
+        constraints=constraints,
+        diagnostics=diag,
+        gyro_misalignment=gyro_mis,
     )

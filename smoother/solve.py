@@ -1,16 +1,27 @@
 """Gauss–Newton driven from Python (a CustomFactor inside gtsam's C++ optimizers gets a copy of the whole
-Values on every callback), with time-ordered elimination, a QR fallback and Bayes-tree marginals."""
+Values on every callback), with time-ordered elimination, a QR fallback and Bayes-net marginals
+(:func:`smoother.covariance.bayes_net_covariances`)."""
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import gtsam
 import numpy as np
 from gtsam.symbol_shorthand import B, S
-from scipy.linalg.lapack import dtrtri as _dtrtri
+
+from smoother.covariance import bayes_net_covariances
+
+
+class Problem(Protocol):
+    """What the solver needs of a graph: a ``gtsam.NonlinearFactorGraph`` or :class:`smoother.graph.Built`."""
+
+    def linearize(self, values: gtsam.Values) -> gtsam.GaussianFactorGraph: ...
+
+    def error(self, values: gtsam.Values) -> float: ...
 
 
 @dataclass
@@ -26,6 +37,8 @@ class Solution:
     used_qr: bool
     iter_times_s: list[float] = field(default_factory=list)
     message: str = ""
+    line_steps: list[float] = field(default_factory=list)  # accepted fraction of each Gauss–Newton step
+    split_s: dict[str, float] = field(default_factory=dict)  # linearize / eliminate / line_search seconds
 
 
 def _solve_linear(lin: gtsam.GaussianFactorGraph, ordering: gtsam.Ordering) -> tuple[gtsam.VectorValues, bool]:
@@ -37,14 +50,14 @@ def _solve_linear(lin: gtsam.GaussianFactorGraph, ordering: gtsam.Ordering) -> t
 
 def gyro_bias_step(delta: gtsam.VectorValues, n_kf: int) -> float:
     """Largest gyro-bias change (rad/s) in a Gauss–Newton step."""
-    m = 0.0
-    for i in range(n_kf):
-        m = max(m, float(np.max(np.abs(delta.at(B(i))[3:]))))
-    return m
+    if n_kf == 0:
+        return 0.0
+    d = np.asarray(delta.vector([B(i) for i in range(n_kf)])).reshape(n_kf, 6)
+    return float(np.max(np.abs(d[:, 3:])))
 
 
 def gauss_newton(
-    graph: gtsam.NonlinearFactorGraph,
+    graph: Problem,
     values: gtsam.Values,
     ordering: gtsam.Ordering,
     n_kf: int,
@@ -57,13 +70,17 @@ def gauss_newton(
     err = err0
     used_qr = False
     times: list[float] = []
+    line_steps: list[float] = []
     step_b = float("inf")
     converged = False
     it = 0
     msg = ""
+    split = {"linearize": 0.0, "eliminate": 0.0, "line_search": 0.0}
     for it in range(1, max_iterations + 1):
         t0 = time.perf_counter()
         lin = graph.linearize(values)
+        t1 = time.perf_counter()
+        split["linearize"] += t1 - t0
         try:
             delta, qr = _solve_linear(lin, ordering)
         except RuntimeError as e:
@@ -71,6 +88,8 @@ def gauss_newton(
             times.append(time.perf_counter() - t0)
             break
         used_qr |= qr
+        t2 = time.perf_counter()
+        split["eliminate"] += t2 - t1
         step = 1.0
         accepted = False
         full_b = gyro_bias_step(delta, n_kf)
@@ -82,6 +101,8 @@ def gauss_newton(
                 break
             step *= 0.5
         times.append(time.perf_counter() - t0)
+        split["line_search"] += time.perf_counter() - t2
+        line_steps.append(step if accepted else 0.0)
         if tick is not None:
             tick()
         step_b = full_b * step
@@ -100,93 +121,32 @@ def gauss_newton(
             f"no convergence in max_iterations={max_iterations} (last gyro-bias step {step_b:.2e} rad/s > "
             f"bias_tol_rad_s={bias_tol:.1e}); raise SmootherParams.max_iterations"
         )
-    return Solution(values, converged, it, float(err0), float(err), float(step_b), used_qr, times, msg)
+    return Solution(
+        values, converged, it, float(err0), float(err), float(step_b), used_qr, times, msg, line_steps, split
+    )
 
 
-_UNIT_TOL = 1e-08 + 1e-05 * 1.0  # np.allclose(x, 1.0) tolerance
-
-
-def _inv_upper(R: np.ndarray) -> np.ndarray:
-    """R⁻¹ of a conditional's (n, n) R (upper triangular from the elimination): LAPACK trtri, falling back to a
-    general solve if R is not triangular or trtri reports singularity."""
-    if R.shape[0] == R.shape[1] and not np.any(np.tril(R, -1)):
-        inv, info = _dtrtri(R, lower=0)
-        if info == 0:
-            return np.asarray(inv)
-    return np.linalg.solve(R, np.eye(R.shape[0]))
-
-
-def bayes_net_covariances(bn: gtsam.GaussianBayesNet) -> dict[tuple[int, int], np.ndarray]:
-    """Covariance blocks of a sequential Bayes net (one frontal per conditional) for every pair of variables
-    that share a clique (each variable with itself and with its separator), by the sparse-inverse
-    (Takahashi) recursion over the elimination order — linear in the number of conditionals.
-
-    Each conditional is R x_f + S x_sep = d (whitened); from the last eliminated variable back,
-    Σ_fs = −R⁻¹ S Σ_ss and Σ_ff = R⁻¹ R⁻ᵀ − R⁻¹ S Σ_sf. Returns {(f, f): Σ_ff, (f, s): Σ_fs}.
-    """
-    blocks: dict[tuple[int, int], np.ndarray] = {}
-    dims: dict[int, int] = {}
-
-    def get(a: int, b: int) -> np.ndarray:
-        if (a, b) in blocks:
-            return blocks[(a, b)]
-        return blocks[(b, a)].T
-
-    for ci in range(bn.size() - 1, -1, -1):
-        c = bn.at(ci)
-        keys = [int(k) for k in c.keys()]
-        f = keys[0]
-        R = np.asarray(c.R())
-        model = c.get_model()
-        w = None
-        if model is not None:
-            sig = np.asarray(model.sigmas())
-            # the test of np.allclose(sig, 1.0) without its overhead (this loop is the hot path)
-            if not bool(np.all(np.abs(sig - 1.0) <= _UNIT_TOL)):
-                w = 1.0 / sig
-        if w is not None:
-            R = R * w[:, None]
-        dims[f] = R.shape[1]
-        Rinv = _inv_upper(R)
-        sep = keys[1:]
-        if sep:
-            S = np.asarray(c.S())
-            if w is not None:
-                S = S * w[:, None]
-            offs = np.cumsum([0] + [dims[k] for k in sep])
-            n = int(offs[-1])
-            Sss = np.empty((n, n))
-            for a, ka in enumerate(sep):
-                for b in range(a, len(sep)):
-                    blk = get(ka, sep[b])
-                    Sss[offs[a] : offs[a + 1], offs[b] : offs[b + 1]] = blk
-                    if b != a:
-                        Sss[offs[b] : offs[b + 1], offs[a] : offs[a + 1]] = blk.T
-            G = -Rinv @ S
-            Sfs = G @ Sss
-            Sff = Rinv @ Rinv.T + Sfs @ G.T
-            for j, k in enumerate(sep):
-                blocks[(f, k)] = Sfs[:, offs[j] : offs[j + 1]]
-        else:
-            Sff = Rinv @ Rinv.T
-        blocks[(f, f)] = 0.5 * (Sff + Sff.T)
-    return blocks
+__all__ = ["Problem", "Solution", "bayes_net_covariances", "bias_marginals", "gauss_newton"]
 
 
 def bias_marginals(
-    graph: gtsam.NonlinearFactorGraph,
+    graph: Problem,
     values: gtsam.Values,
     ordering: gtsam.Ordering,
     n_kf: int,
     scale_A: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray | None]:
-    """Marginal covariance diagonals (K, 6) [accel, gyro] of every B(i), from a time-ordered QR elimination at
-    ``values`` (gtsam.Marginals' Cholesky can reject these graphs as indeterminate).
+    """Marginal covariance diagonals (K, 6) [accel, gyro] of every B(i), from a time-ordered elimination at
+    ``values``: Cholesky, or QR where Cholesky rejects the system as indeterminate (as gtsam.Marginals can on
+    these graphs: weak position, strong rotation).
 
     With a scale variable ``S(0)`` (``scale_A`` (K, 3, 3) given), the gyro part is that of the true bias
     B(i) − A_i S (cross-covariances from the recursion) and the second result is Cov(S) (3, 3)."""
     lin = graph.linearize(values)
-    bn = lin.eliminateSequential(ordering, gtsam.EliminateQR)
+    try:
+        bn = lin.eliminateSequential(ordering)
+    except RuntimeError:
+        bn = lin.eliminateSequential(ordering, gtsam.EliminateQR)
     blocks = bayes_net_covariances(bn)
     out = np.array([np.diag(blocks[(int(B(i)), int(B(i)))]) for i in range(n_kf)])
     if scale_A is None:

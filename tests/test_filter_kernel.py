@@ -33,8 +33,15 @@ def synthetic_detections(rec) -> Detections:
 @pytest.mark.parametrize("overrides", [
     {},
     {"mag_mode": "full", "mag_gate_nis": 16.27, "gyro_bias_tau_s": 100.0, "accel_scale_tau_s": 50.0,
-     "cov_every": 1, "accel_update_hz": 10.0, "accel_mode": "sample", "use_pseudo_position": True},
-    {"use_pseudo_position": True, "accel_window_s": 0.45, "accel_bias_tau_s": 80.0, "cov_every": 3},
+     "cov_every": 1, "accel_update_hz": 10.0, "accel_mode": "sample", "use_pseudo_position": True,
+     "use_gyro_misalignment": False, "mag_nis_window": 0},
+    {"use_pseudo_position": True, "accel_window_s": 0.45, "accel_bias_tau_s": 80.0, "cov_every": 3,
+     "use_gyro_misalignment": False},
+    {"use_gyro_misalignment": True, "gyro_mis_tau_s": 100.0, "cov_every": 3, "accel_window_s": 0.45},
+    {"use_gyro_misalignment": True, "accel_mode": "sample", "mag_mode": "full", "mag_gate_nis": 16.27,
+     "mag_nis_window": 10, "accel_nis_window": 3},
+    {"mag_nis_window": 10, "accel_nis_window": 3, "nis_adapt_max": 5.0, "nis_adapt_min": 0.2,
+     "use_gyro_misalignment": False},
 ])
 def test_numba_matches_reference_synthetic(overrides: dict) -> None:
     rec = rotating_log(20.0, seed=1)
@@ -49,13 +56,21 @@ def test_numba_matches_reference_synthetic(overrides: dict) -> None:
     np.testing.assert_array_equal(fast.flags, ref.flags)
     np.testing.assert_allclose(fast.x, ref.x, rtol=0, atol=1e-9)
     np.testing.assert_allclose(fast.sig, ref.sig, rtol=0, atol=1e-9)
+    assert fast.nis_sum.keys() == ref.nis_sum.keys()
+    for k, v in ref.nis_sum.items():
+        assert fast.nis_sum[k] == pytest.approx(v, rel=1e-9, abs=1e-12), k
+    ne = 27 if params.use_gyro_misalignment else 21
+    assert fast.x.shape[1] == ne + 1 and fast.sig.shape[1] == ne
+    if params.use_gyro_misalignment:
+        assert np.abs(fast.x[-1, 22:28]).max() > 0  # the misalignment states were updated
 
 
-def test_numba_matches_reference_on_simulated_walk() -> None:
+@pytest.mark.parametrize("mis", [False, True])
+def test_numba_matches_reference_on_simulated_walk(mis: bool) -> None:
     sim = pytest.importorskip("imu.sim")
     rec = sim.simulate_scenario("pocket-indoor", seed=2)
-    rec = rec.slice(rec.t0_ns, rec.t0_ns + 25_000_000_000)
-    params = FilterParams()
+    rec = rec.slice(rec.t0_ns, rec.t0_ns + (25_000_000_000 if not mis else 15_000_000_000))
+    params = FilterParams(use_gyro_misalignment=mis)
     inp = prepare(rec, params)  # the real causal detectors, fitted hard iron, time offsets
     fast = run_numba(inp, params)
     ref = run_python(inp, params)
@@ -114,11 +129,14 @@ def test_streaming_class_matches_pure_functions() -> None:
     assert snap.flags & 2  # accelerometer updates were applied since start-up
 
 
-def test_streaming_class_window_update_matches_pure_functions() -> None:
+@pytest.mark.parametrize("mis", [False, True])
+def test_streaming_class_window_update_matches_pure_functions(mis: bool) -> None:
     """The window accelerometer update replayed by hand: model.predict per gyro sample, the window sums from
-    model.accel_window_terms, then model.h_accel_window + kalman_update when the window is full."""
+    model.accel_window_terms (and accel_window_mis_terms with the misalignment states), then
+    model.h_accel_window + kalman_update when the window is full."""
     rec = rotating_log(3.0, seed=4)
-    params = FilterParams(cov_every=1, use_mag=False, use_zero_rate=False, accel_window_s=0.0975)
+    params = FilterParams(cov_every=1, use_mag=False, use_zero_rate=False, accel_window_s=0.0975,
+                          use_gyro_misalignment=mis)
     ekf = GyroCalibrationEKF(params, rec.t0_ns)
     tg, g = rec.gyro.t_ns, rec.gyro.values
     ta, a = rec.accel.t_ns, rec.accel.values
@@ -127,6 +145,9 @@ def test_streaming_class_window_update_matches_pure_functions() -> None:
     last_accel = a[j - 1]
     s_fn, s_ca, s_caf, s_t = np.zeros(3), np.zeros((3, 3)), np.zeros((3, 3)), 0.0
     s_gy = [np.zeros((3, 3)) for _ in range(4)]  # G, G_s, ∫[f×]G dt, ∫[f×]G_s dt
+    s_gm = [np.zeros((3, 6)), np.zeros((3, 6))]  # G_m, ∫[f×]G_m dt
+    ne = 27 if mis else 21
+    assert x.shape == (ne + 1,) and P.shape == (ne, ne)
     n_upd = 0
     for it in range(150):
         if ta[j] < tg[i]:
@@ -139,10 +160,15 @@ def test_streaming_class_window_update_matches_pure_functions() -> None:
             s_fn, s_ca, s_caf, s_t = s_fn + fn, s_ca + ca, s_caf + caf, s_t + dt
             d_gy = model.accel_window_gyro_terms(x, g[i - 1], g[i], last_accel, dt, s_gy[0], s_gy[1])
             s_gy = [u + v for u, v in zip(s_gy, d_gy, strict=True)]
+            if mis:
+                d_gm = model.accel_window_mis_terms(x, g[i - 1], g[i], last_accel, dt, s_gm[0])
+                s_gm = [u + v for u, v in zip(s_gm, d_gm, strict=True)]
             x, P = model.predict(x, P, g[i - 1], g[i], last_accel, dt, ekf.g, params)
             if s_t >= params.accel_window_s:
-                y, H = model.h_accel_window(s_fn, s_ca, s_caf, s_t, (s_gy[0], s_gy[1], s_gy[2], s_gy[3]))
+                y, H = model.h_accel_window(s_fn, s_ca, s_caf, s_t, (s_gy[0], s_gy[1], s_gy[2], s_gy[3]),
+                                            (s_gm[0], s_gm[1]) if mis else None, ne=ne)
                 assert np.abs(H[:, 9:12]).max() > 0.0  # the in-window bias columns are present
+                assert (np.abs(H[:, 21:27]).max() > 0.0) if mis else H.shape == (3, 21)
                 res = kalman_update(x, P, np.array([0.0, 0.0, ekf.g]) - y, H,
                                     np.eye(3) * params.accel_window_sigma**2, bias_max=params.gate_bias_max,
                                     step_sigma=params.gate_step_sigma)
@@ -150,6 +176,7 @@ def test_streaming_class_window_update_matches_pure_functions() -> None:
                 x, P = res.x, res.P
                 s_fn, s_ca, s_caf, s_t = np.zeros(3), np.zeros((3, 3)), np.zeros((3, 3)), 0.0
                 s_gy = [np.zeros((3, 3)) for _ in range(4)]
+                s_gm = [np.zeros((3, 6)), np.zeros((3, 6))]
                 n_upd += 1
             ekf.step_gyro(int(tg[i]), g[i], quasi_static=False)
             i += 1

@@ -7,44 +7,51 @@ import pytest
 
 from filter import model
 from filter.params import FilterParams
-from filter.state import NE, local, make_state, retract
+from filter.state import NE, NE_MIS, local, make_state, n_err, retract
 from filter.update import REJECT_BIAS_MAX, REJECT_NIS, kalman_update
 from imu.rotations import dcm_to_quat, exp_so3
 
 G = 9.80665
 
 
-def random_state(rng: np.random.Generator) -> np.ndarray:
+def random_state(rng: np.random.Generator, mis: bool = False) -> np.ndarray:
+    """A random nominal state; with ``mis`` (28,) with gyro misalignment terms of ~1 %."""
     q = dcm_to_quat(exp_so3(rng.normal(size=3)))
     return make_state(q, p_n=rng.normal(size=3), v_n=rng.normal(size=3), bias_g=rng.normal(0, 0.05, 3),
                       bias_a=rng.normal(0, 0.3, 3), scale_g=rng.normal(0, 0.02, 3),
-                      scale_a=rng.normal(0, 0.02, 3))
+                      scale_a=rng.normal(0, 0.02, 3), mis_g=rng.normal(0, 0.01, 6) if mis else None)
 
 
 def num_jacobian(fun, x: np.ndarray, eps: float = 1e-6) -> np.ndarray:
-    """Central differences of fun(retract(x, dx)) over the 21 error coordinates."""
+    """Central differences of fun(retract(x, dx)) over the 21 (27) error coordinates."""
     cols = []
-    for j in range(NE):
-        e = np.zeros(NE)
+    ne = n_err(x)
+    for j in range(ne):
+        e = np.zeros(ne)
         e[j] = eps
         cols.append((fun(retract(x, e)) - fun(retract(x, -e))) / (2 * eps))
     return np.column_stack(cols)
 
 
-def test_retract_local_roundtrip() -> None:
+@pytest.mark.parametrize("mis", [False, True])
+def test_retract_local_roundtrip(mis: bool) -> None:
     rng = np.random.default_rng(1)
-    x = random_state(rng)
-    dx = rng.normal(0, 0.1, NE)
+    x = random_state(rng, mis)
+    ne = NE_MIS if mis else NE
+    assert n_err(x) == ne
+    dx = rng.normal(0, 0.1, ne)
     np.testing.assert_allclose(local(x, retract(x, dx)), dx, atol=1e-12)
-    np.testing.assert_allclose(local(x, x), np.zeros(NE), atol=1e-14)
+    np.testing.assert_allclose(local(x, x), np.zeros(ne), atol=1e-14)
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_transition_matches_numerical_derivative(seed: int) -> None:
+@pytest.mark.parametrize(("seed", "mis"), [(0, False), (1, False), (2, False), (0, True), (1, True), (2, True)])
+def test_transition_matches_numerical_derivative(seed: int, mis: bool) -> None:
+    """Φ = I + F dt against central differences of one mechanisation step (with ``mis``: the 27-state model,
+    whose misalignment columns ψ̇ = C_g W(ω̂) δn are checked along with the rest)."""
     rng = np.random.default_rng(seed)
     params = FilterParams(gyro_bias_tau_s=50.0, accel_bias_tau_s=80.0, gyro_scale_tau_s=200.0,
-                          accel_scale_tau_s=300.0)
-    x = random_state(rng)
+                          accel_scale_tau_s=300.0, gyro_mis_tau_s=400.0, use_gyro_misalignment=mis)
+    x = random_state(rng, mis)
     g0, g1 = rng.normal(0, 2.0, 3), rng.normal(0, 2.0, 3)
     acc = rng.normal(0, 5.0, 3) + np.array([0, 0, G])
     dt = 0.005
@@ -57,10 +64,15 @@ def test_transition_matches_numerical_derivative(seed: int) -> None:
     Phi_num = num_jacobian(step_err, x)
     F = model.error_dynamics(x, g0, g1, acc, dt, params)
     Fdt = F * dt
+    ne = n_err(x)
+    assert F.shape == (ne, ne)
     # the filter uses Phi = I + F dt; the exact step is expm(F dt) up to O(dt^3) and mechanisation details
-    Phi2 = np.eye(NE) + Fdt + 0.5 * Fdt @ Fdt
+    Phi2 = np.eye(ne) + Fdt + 0.5 * Fdt @ Fdt
     np.testing.assert_allclose(Phi2, Phi_num, atol=1e-6)
-    first = np.eye(NE) + Fdt
+    if mis:
+        # the misalignment columns are really there (2 rad/s × dt is far above the tolerance)
+        assert np.abs(Fdt[6:9, 21:27]).max() > 100 * 1e-6
+    first = np.eye(ne) + Fdt
     assert np.abs(first - Phi_num).max() < 0.5 * np.abs(Fdt @ Fdt).max() + 1e-6
 
 
@@ -72,10 +84,10 @@ def test_transition_gauss_markov_random_walk_limit() -> None:
     assert np.all(F[9:12, 9:12] == 0)
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2, 3])
-def test_measurement_jacobians(seed: int) -> None:
+@pytest.mark.parametrize(("seed", "mis"), [(0, False), (1, False), (2, False), (3, False), (0, True)])
+def test_measurement_jacobians(seed: int, mis: bool) -> None:
     rng = np.random.default_rng(seed)
-    x = random_state(rng)
+    x = random_state(rng, mis)
     m_ref = rng.normal(0, 30, 3)
     D = model.mag_heading_direction(x, m_ref)
     cases = {
@@ -228,3 +240,68 @@ def test_window_accel_gyro_columns(seed: int) -> None:
     assert np.abs(H0[:, gcols] - H_num[:, gcols]).max() > 0.5 * scale
     cols = np.r_[6:9, 12:15, 18:21]
     np.testing.assert_allclose(H[:, cols], H_num[:, cols], atol=1e-6 * max(1.0, np.abs(H).max()))
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_window_accel_misalignment_columns(seed: int) -> None:
+    """The 27-state window model: the window's attitudes are integrated back from the end state with its bias,
+    scale and misalignment (ω̂ = Â⁻¹ (gyro − b̂)), so a misalignment error moves them; the δn columns from
+    :func:`filter.model.accel_window_mis_terms` match central differences (to the O(dt) of the mid-step sums),
+    as do the bias/scale columns, and without them the model misses that sensitivity."""
+    rng = np.random.default_rng(30 + seed)
+    x = random_state(rng, mis=True)
+    n, dt = 100, 0.01
+    t = np.arange(n + 1) * dt
+    gyro = np.column_stack([3.0 * np.sin(2 * np.pi * t), 2.0 * np.cos(2 * np.pi * t), 0.3 + 1.5 * np.sin(np.pi * t)])
+    acc = rng.normal(0, 3.0, (n + 1, 3)) + np.array([0, 0, G])
+
+    def sums(xt: np.ndarray) -> tuple[np.ndarray, ...]:
+        C = model.quat_to_dcm(xt[6:10])
+        Cs = [C]
+        for k in range(n, 0, -1):
+            w = model.corrected_rate(xt, gyro[k - 1], gyro[k])
+            C = C @ exp_so3(w * dt).T
+            Cs.append(C)
+        Cs = Cs[::-1]
+        s = [np.zeros(3), np.zeros((3, 3)), np.zeros((3, 3))]
+        gy = [np.zeros((3, 3)) for _ in range(4)]
+        gm = [np.zeros((3, 6)), np.zeros((3, 6))]
+        for k in range(1, n + 1):
+            xk = xt.copy()
+            xk[6:10] = dcm_to_quat(Cs[k - 1])
+            fn, ca, caf, _ = model.accel_window_terms(xk, gyro[k - 1], gyro[k], acc[k], dt)
+            d = model.accel_window_gyro_terms(xk, gyro[k - 1], gyro[k], acc[k], dt, gy[0], gy[1])
+            dm = model.accel_window_mis_terms(xk, gyro[k - 1], gyro[k], acc[k], dt, gm[0])
+            s = [s[0] + fn, s[1] + ca, s[2] + caf]
+            gy = [u + v for u, v in zip(gy, d, strict=True)]
+            gm = [u + v for u, v in zip(gm, dm, strict=True)]
+        return s[0], s[1], s[2], gy[0], gy[1], gy[2], gy[3], gm[0], gm[1]
+
+    T = n * dt
+    sm = sums(x)
+    _, H = model.h_accel_window(sm[0], sm[1], sm[2], T, (sm[3], sm[4], sm[5], sm[6]), (sm[7], sm[8]), ne=NE_MIS)
+    _, H0 = model.h_accel_window(sm[0], sm[1], sm[2], T, (sm[3], sm[4], sm[5], sm[6]), ne=NE_MIS)
+    H_num = num_jacobian(lambda xt: sums(xt)[0] / T, x)
+    assert H.shape == H_num.shape == (3, NE_MIS)
+    for cols in (np.r_[21:27], np.r_[9:12, 15:18]):
+        scale = np.abs(H_num[:, cols]).max()
+        assert scale > 1.0  # the window really is sensitive to them (m/s² per unit)
+        assert np.abs(H[:, cols] - H_num[:, cols]).max() < 0.03 * scale
+    mcols = np.r_[21:27]
+    assert np.abs(H0[:, mcols] - H_num[:, mcols]).max() > 0.5 * np.abs(H_num[:, mcols]).max()
+    cols = np.r_[6:9, 12:15, 18:21]
+    np.testing.assert_allclose(H[:, cols], H_num[:, cols], atol=1e-6 * max(1.0, np.abs(H).max()))
+
+
+def test_misaligned_rate_is_removed() -> None:
+    """ω̂ = Â⁻¹ (gyro − b̂) recovers the rate of a gyro = (diag(1 + s) + N) ω + b, and W(ω) δn = δN ω."""
+    rng = np.random.default_rng(7)
+    x = random_state(rng, mis=True)
+    A = model.gyro_axes(x)
+    w = rng.normal(0, 2.0, 3)
+    raw = A @ w + x[10:13]
+    np.testing.assert_allclose(model.corrected_rate(x, raw, raw), w, atol=1e-12)
+    dn = rng.normal(0, 0.01, 6)
+    x2 = x.copy()
+    x2[22:28] += dn
+    np.testing.assert_allclose(model.mis_rate_matrix(w) @ dn, (model.gyro_axes(x2) - A) @ w, atol=1e-14)

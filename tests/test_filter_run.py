@@ -186,3 +186,50 @@ def test_run_python_kernel_equals_numba_kernel() -> None:
     b = run(rec, FilterParams(kernel="numba"), no_detections(rec))
     assert a.diagnostics["kernel"] == "python" and b.diagnostics["kernel"] == "numba"
     pd.testing.assert_frame_equal(a.table, b.table, check_exact=False, atol=1e-9, rtol=0)
+
+
+def test_track_misalignment_columns() -> None:
+    """The gyro_mis_* columns: nan with the paper's 21 states, the estimated terms with the 27-state model."""
+    from filter.track import GYRO_MIS
+
+    rec = rotating_log(6.0, seed=1)
+    off = run(rec, FilterParams(use_gyro_misalignment=False), no_detections(rec))
+    on = run(rec, FilterParams(use_gyro_misalignment=True), no_detections(rec))
+    assert list(on.table.columns) == list(off.table.columns) == list(COLUMNS)
+    assert off.table[list(GYRO_MIS)].isna().all().all()
+    m = on.table[list(GYRO_MIS)].to_numpy()
+    assert np.all(np.isfinite(m)) and np.abs(m[-1]).max() > 0
+
+
+def test_misalignment_states_recover_a_misaligned_gyro() -> None:
+    """A synthetic device whose gyro has ~1 % cross-axis terms (turned by hand, 0.2–0.3 rad/s rms): the 27-state
+    filter estimates the terms (same signs, strongly correlated with the truth) and its final bias is within
+    0.05 deg/s per axis and at most half the 21-state filter's worst-axis error."""
+    mis = (0.008, -0.006, 0.01, 0.004, -0.007, 0.009)
+    rec = rotating_log(60.0, seed=2, mis_g=mis)
+    truth = np.array([0.05, -0.05, 0.05])
+    e21 = np.degrees(run(rec, FilterParams(use_gyro_misalignment=False), no_detections(rec)).final_bias - truth)
+    tr = run(rec, FilterParams(use_gyro_misalignment=True), no_detections(rec))
+    e27 = np.degrees(tr.final_bias - truth)
+    assert np.all(np.abs(e27) < 0.05), e27
+    assert np.abs(e27).max() < 0.5 * np.abs(e21).max(), (e27, e21)
+    est = tr.table[[c for c in tr.table.columns if c.startswith("gyro_mis_")]].to_numpy()[-1]
+    assert np.all(np.sign(est) == np.sign(mis)), est
+    assert np.corrcoef(est, mis)[0, 1] > 0.9, est
+
+
+def test_nis_adaptive_mag_r() -> None:
+    """Magnetometer noise 4 µT against the filter's assumed ~1.1 µT: without adaptation the mag innovations are
+    3× too large on average (and most are NIS-rejected), the heading bias (z) goes wrong and σ is overconfident;
+    with ``mag_nis_window`` the covariance-matched R brings the mean NIS to ~1, fewer rejections, and a smaller
+    worst error / σ ratio."""
+    rec = rotating_log(30.0, seed=3, mag_noise_uT=4.0)
+    truth = np.array([0.05, -0.05, 0.05])
+    # the R adaptation isolated on the paper's 21-state model
+    runs = {w: run(rec, FilterParams(mag_nis_window=w, use_gyro_misalignment=False), no_detections(rec))
+            for w in (0, 20)}
+    nis = {w: tr.diagnostics["nis_mean"]["mag"] for w, tr in runs.items()}
+    ratio = {w: np.abs((tr.final_bias - truth) / tr.final_sigma).max() for w, tr in runs.items()}
+    assert nis[0] > 2.0 and 0.5 < nis[20] < 2.0, nis
+    assert runs[20].diagnostics["nis_rejected"] < 0.5 * runs[0].diagnostics["nis_rejected"]
+    assert ratio[20] < 0.5 * ratio[0], ratio

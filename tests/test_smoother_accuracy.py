@@ -44,6 +44,10 @@ def test_simulated_walk_bias_rms(scenario: str, tol_deg: float) -> None:
     assert np.sqrt(np.mean(z**2)) < 4.0
     cover = np.mean(z <= 2.0, axis=0)
     assert cover.min() >= 0.9, f"{scenario}: fraction within 2 sigma {cover}"
+    # the scale loop reports whether its last correction was below the tolerance
+    last = np.abs(ref.diagnostics["gyro_scale_steps"][-1]).max()
+    assert ref.diagnostics["gyro_scale_converged"] == bool(last < SmootherParams().gyro_scale_tol)
+    assert ref.gyro_misalignment is None  # 'off' by default
     # the extra +3, -3, +3 deg/s of the protocol are found (the sensor's own bias is within ±2 deg/s)
     mean_deg = np.degrees(ref.bias.mean(axis=0))
     assert mean_deg[0] > 0.5 and mean_deg[1] < -0.5 and mean_deg[2] > 0.5
@@ -66,3 +70,65 @@ def test_tyrex_walk_matches_mocap_bias(tyrex_dir: Path, seq: str) -> None:
     # the magnetometer lag of the Nexus 5 (~28 ms) was found and applied
     lag_ms = -ref.diagnostics["time_offsets_applied_ns"]["mag_ns"] * 1e-6
     assert 15 < lag_ms < 45
+
+
+def test_gyro_misalignment_recovered_when_large() -> None:
+    """A symmetric cross-axis misalignment of 2 % / −1.5 % put on top of a simulated pocket walk (whose own
+    misalignment is ~0.2 %) is recovered by ``gyro_misalignment='symmetric'`` (to 0.5 %; its sigma is ~0.3 %)
+    and the bias stays within the 0.03 deg/s of the walk without it. (Scale-only on the same log: RMS 0.04 /
+    0.06 deg/s on x / z at 160 s, RESULTS.md "Session 2".)"""
+    import dataclasses
+
+    from imu.recording import Stream
+    from imu.sim import simulate_scenario
+
+    rec = simulate_scenario("pocket-outdoor", seed=0, duration_s=100.0)
+    e_inj = np.array([[0.0, 0.02, 0.0], [0.02, 0.0, -0.015], [0.0, -0.015, 0.0]])
+    m_inj = np.eye(3) + e_inj
+    g = rec.gyro
+    rec2 = rec.replace(gyro=Stream(g.name, g.t_ns, g.values @ m_inj.T, g.source, g.saturated))
+    assert rec.truth is not None and rec.truth.gyro_bias is not None and rec.truth.gyro_scale is not None
+    m_true = m_inj @ np.diag(1.0 + rec.truth.gyro_scale) @ np.reshape(rec.meta.extra["gyro_misalignment"], (3, 3))
+    ref = smooth(rec2, dataclasses.replace(SmootherParams(), gyro_misalignment="symmetric"))
+    assert ref.status == "ok", ref.message
+    mis = ref.gyro_misalignment
+    assert mis is not None and mis.shape == (3, 3)
+    np.testing.assert_array_equal(np.diag(mis), 0.0)
+    # symmetric up to the second-order product with the scale, (1 + s_i) d_ij
+    np.testing.assert_allclose(mis, mis.T, atol=1e-3)
+    sym_true = 0.5 * (m_true + m_true.T)
+    np.testing.assert_allclose(mis[[0, 1], [1, 2]], sym_true[[0, 1], [1, 2]], atol=0.005)
+    sig = np.asarray(ref.diagnostics["gyro_misalignment_sigma"])
+    assert sig.shape == (3,) and np.all((sig > 0) & (sig < 0.01))
+    # the bias in the measured gyro's units: the injected matrix scales the true bias too
+    err = ref.bias - rec.truth.gyro_bias.interp(ref.t_ns) @ m_inj.T
+    rms_deg = np.degrees(np.sqrt(np.mean(err**2, axis=0)))
+    assert rms_deg.max() <= 0.03, f"RMS error {rms_deg} deg/s"
+    assert "misalignment" in ref.describe()
+
+
+def test_sigma_split_check_flags_a_model_error() -> None:
+    """``sigma_split_check``: on a consistent simulated walk the two halves agree within their sigmas (factor
+    near 1); a 0.5 deg/s gyro-bias step in the middle (which the bias random walk cannot follow) makes them
+    disagree by many sigmas and the sigma is inflated by that factor."""
+    import dataclasses
+
+    from imu.recording import Stream
+    from imu.sim import simulate_scenario
+
+    p = dataclasses.replace(SmootherParams(), sigma_split_check=True)
+    rec = simulate_scenario("handheld-outdoor", seed=0, duration_s=80.0)
+    ref = smooth(rec, p)
+    info = ref.diagnostics["sigma_split"]
+    assert info["applied"] and ref.status == "ok"
+    assert info["factor"] == max(1.0, float(np.sqrt(np.mean(np.square(info["z"])))))
+    assert info["factor"] < 2.0, info
+    g = rec.gyro
+    step = np.where((g.t_ns > (rec.t0_ns + rec.t1_ns) // 2)[:, None], np.radians([0.5, 0.0, 0.0]), 0.0)
+    ref_step = smooth(rec.replace(gyro=Stream(g.name, g.t_ns, g.values + step, g.source, g.saturated)), p)
+    info_s = ref_step.diagnostics["sigma_split"]
+    assert info_s["applied"] and info_s["factor"] > 3.0, info_s
+    assert abs(info_s["z"][0]) > 5.0  # the x axis carries the step
+    # too short to split: nothing applied, sigma untouched
+    short = smooth(rec.slice(rec.t0_ns, rec.t0_ns + int(50e9)), p)
+    assert short.diagnostics["sigma_split"]["applied"] is False

@@ -154,3 +154,72 @@ def test_scale_to_bias_matches_the_rotation_to_first_order() -> None:
     err_none = np.linalg.norm(gtsam.Rot3.Logmap(gtsam.Rot3(R_scale.T @ R_none)))
     assert err_none > 1e-4
     assert err_eq < 1e-3 * err_none
+
+
+@pytest.mark.parametrize("n_s", [6, 9])
+def test_scale_bias_between_factor_jacobians_with_misalignment(n_s: int) -> None:
+    """The same factor with dA (3, n_s): scale + misalignment parameters."""
+    rng = np.random.default_rng(9 + n_s)
+    v = gtsam.Values()
+    v.insert(B(0), gtsam.imuBias.ConstantBias(rng.normal(size=3) * 0.3, rng.normal(size=3) * 0.05))
+    v.insert(B(1), gtsam.imuBias.ConstantBias(rng.normal(size=3) * 0.3, rng.normal(size=3) * 0.05))
+    v.insert(S(0), rng.normal(size=n_s) * 0.02)
+    dA = rng.normal(size=(3, n_s))
+    noise = gtsam.noiseModel.Diagonal.Sigmas(np.r_[np.full(3, 1e-3), np.full(3, 4e-5)])
+    f = scale_bias_between_factor(B(0), B(1), S(0), dA, noise)
+    _check(f, v)
+    e = f.unwhitenedError(v)
+    db = v.atConstantBias(B(1)).vector() - v.atConstantBias(B(0)).vector()
+    np.testing.assert_allclose(e, db - np.r_[np.zeros(3), dA @ v.atVector(S(0))], atol=1e-12)
+    with pytest.raises(ValueError, match="dA must be"):
+        scale_bias_between_factor(B(0), B(1), S(0), np.zeros(6), noise)
+
+
+@pytest.mark.parametrize("n_s", [3, 6, 9])
+def test_gyro_matrix_parameters_round_trip_and_jacobian(n_s: int) -> None:
+    from smoother.kinematics import gyro_matrix, gyro_matrix_params, rate_jacobian
+
+    rng = np.random.default_rng(20 + n_s)
+    p = rng.normal(size=n_s) * 0.01
+    D = gyro_matrix(p)
+    np.testing.assert_allclose(gyro_matrix_params(D, n_s), p, atol=1e-15)
+    if n_s == 6:
+        np.testing.assert_allclose(D, D.T)
+    g = rng.normal(size=(5, 3))
+    G = rate_jacobian(g, n_s)
+    np.testing.assert_allclose(np.einsum("nij,j->ni", G, p), g @ D.T, atol=1e-15)
+
+
+@pytest.mark.parametrize("n_s", [6, 9])
+def test_misalignment_to_bias_matches_the_rotation_to_first_order(n_s: int) -> None:
+    """A gyro-matrix correction δ (rate = g − b − D(δ) g, off-diagonals included) and the bias b + A δ give the
+    same preintegrated rotation to first order (< 1e-3 of the uncorrected rotation error)."""
+    from smoother.kinematics import gyro_matrix
+
+    rng = np.random.default_rng(30 + n_s)
+    n, dt = 100, 0.005
+    t = np.arange(n) * dt
+    g = np.c_[2.0 * np.sin(3 * t + 1), 1.5 * np.cos(5 * t), 3.0 + np.sin(2 * t)] + rng.normal(size=(n, 3)) * 0.1
+    b = np.array([0.03, -0.05, 0.02])
+    gk = np.vstack([g, g[-1]])
+    dtk = np.r_[np.full(n, dt), 0.0]
+    A = scale_to_bias(gk - b, gk, dtk, np.array([0, n]), np.array([True]), n_params=n_s)[0]
+    assert A.shape == (3, n_s)
+    delta = np.zeros(n_s)
+    delta[3:] = rng.normal(size=n_s - 3) * 3e-4  # misalignment only: the scale part is tested above
+    R_mis = _rot_chain(g - b - g @ gyro_matrix(delta).T, dt)
+    R_bias = _rot_chain(g - b - A @ delta, dt)
+    R_none = _rot_chain(g - b, dt)
+    err_eq = np.linalg.norm(gtsam.Rot3.Logmap(gtsam.Rot3(R_mis.T @ R_bias)))
+    err_none = np.linalg.norm(gtsam.Rot3.Logmap(gtsam.Rot3(R_mis.T @ R_none)))
+    assert err_none > 1e-4
+    assert err_eq < 1e-3 * err_none
+
+
+@pytest.mark.parametrize(("field", "value"), [("gyro_misalignment", "diagonal"), ("gyro_misalignment_prior", 0.0)])
+def test_bad_misalignment_params_name_the_setting(field: str, value: object) -> None:
+    from smoother import SmootherParams
+    from smoother.errors import SmootherError
+
+    with pytest.raises(SmootherError, match=field):
+        SmootherParams(**{field: value})  # type: ignore[arg-type]

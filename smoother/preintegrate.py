@@ -1,0 +1,293 @@
+"""Sample blocks collapsed into equivalent IMU measurements, so gtsam preintegrates ~5× fewer steps.
+
+gtsam's ``integrateMeasurement`` costs ~4 µs per call from Python; an hour at 200 Hz is 720 k calls per
+(re-)preintegration. Within a block of consecutive samples (never across a keyframe or a gap) the bias-corrected
+increments are integrated here (compiled) exactly as gtsam integrates samples (rotation composed, velocity and
+position with the rotation at the start of each sample), and the block goes to gtsam as **two** measurements of
+half its duration τ whose result is the same rotation, velocity and position at the block's end:
+
+- rotation: gtsam's tangent preintegration adds J_r(θ)⁻¹ ω τ to its θ; each half-step's ω is chosen so that θ
+  lands on Log(ΔR) of the exact composition (half the block's rotation each);
+- velocity and position: with Δv and D (the position increment beyond v·T) of the block in its start frame and
+  E₁ the first half's rotation, the two accelerations solve Δv = (a₁ + E₁ a₂) τ and D = (3/2 a₁ + 1/2 E₁ a₂) τ².
+
+So ΔR, Δv and Δp of every keyframe interval equal the sample-rate values (to rounding); what changes are the
+bias Jacobians and the noise covariance, which gtsam accumulates over the coarser steps. An interval whose
+rotation leaves |θ| < 2.5 rad is handed over sample by sample. ``bench/RESULTS.md`` records the effect on the
+smoothed bias; ``tests/test_smoother_batch.py`` checks the increments against sample-rate preintegration.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True)
+def _log(R: np.ndarray) -> np.ndarray:  # pragma: no cover - numba
+    c = (R[0, 0] + R[1, 1] + R[2, 2] - 1.0) * 0.5
+    c = min(1.0, max(-1.0, c))
+    th = np.arccos(c)
+    v = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if th < 1e-6:
+        return 0.5 * v
+    return (th / (2.0 * np.sin(th))) * v
+
+
+@numba.njit(cache=True)
+def _step(R: np.ndarray, x: float, y: float, z: float) -> None:  # pragma: no cover - numba
+    """R ← R Exp([x, y, z]) in place (Rodrigues, scalar arithmetic)."""
+    th2 = x * x + y * y + z * z
+    if th2 < 1e-16:
+        s, c = 1.0, 0.5
+    else:
+        th = np.sqrt(th2)
+        s = np.sin(th) / th
+        c = (1.0 - np.cos(th)) / th2
+    # E = I + s K + c K², K = [v×]
+    e00 = 1.0 - c * (y * y + z * z)
+    e11 = 1.0 - c * (x * x + z * z)
+    e22 = 1.0 - c * (x * x + y * y)
+    e01 = -s * z + c * x * y
+    e10 = s * z + c * x * y
+    e02 = s * y + c * x * z
+    e20 = -s * y + c * x * z
+    e12 = -s * x + c * y * z
+    e21 = s * x + c * y * z
+    for r in range(3):
+        a0, a1, a2 = R[r, 0], R[r, 1], R[r, 2]
+        R[r, 0] = a0 * e00 + a1 * e10 + a2 * e20
+        R[r, 1] = a0 * e01 + a1 * e11 + a2 * e21
+        R[r, 2] = a0 * e02 + a1 * e12 + a2 * e22
+
+
+@numba.njit(cache=True)
+def _jr(t0: float, t1: float, t2: float) -> np.ndarray:  # pragma: no cover - numba
+    """Right Jacobian of SO(3) at θ = (t0, t1, t2): I − (1 − cos t)/t² [θ×] + (t − sin t)/t³ [θ×]²."""
+    th2 = t0 * t0 + t1 * t1 + t2 * t2
+    K = np.array([[0.0, -t2, t1], [t2, 0.0, -t0], [-t1, t0, 0.0]])
+    if th2 < 1e-12:
+        return np.eye(3) - 0.5 * K + (1.0 / 6.0) * (K @ K)
+    th = np.sqrt(th2)
+    return np.eye(3) - ((1.0 - np.cos(th)) / th2) * K + ((th - np.sin(th)) / (th2 * th)) * (K @ K)
+
+
+@numba.njit(cache=True)
+def _collapse(
+    acc: np.ndarray,
+    gyr: np.ndarray,
+    dts: np.ndarray,
+    starts: np.ndarray,
+    ends: np.ndarray,
+    bias: np.ndarray,
+    n_block: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover - numba
+    n_int = len(starts)
+    cap = 0
+    for i in range(n_int):
+        cap += ends[i] - starts[i]  # an upper bound: sample-by-sample hand-over
+    a_eq = np.zeros((cap + 2 * n_int, 3))
+    w_eq = np.zeros((cap + 2 * n_int, 3))
+    t_eq = np.zeros(cap + 2 * n_int)
+    first = np.zeros(n_int + 1, np.int64)
+    Racc = np.eye(3)
+    R = np.eye(3)
+    o = 0
+    for i in range(n_int):
+        first[i] = o
+        ba = bias[i, :3]
+        bg = bias[i, 3:]
+        Racc[:, :] = np.eye(3)
+        theta = np.zeros(3)
+        o_start = o
+        fallback = n_block == 1
+        k = starts[i]
+        while k < ends[i] and not fallback:
+            stop = min(k + n_block, ends[i])
+            R[:, :] = np.eye(3)
+            dv0 = dv1 = dv2 = 0.0
+            dp0 = dp1 = dp2 = 0.0
+            T = 0.0
+            for j in range(k, stop):
+                dt = dts[j]
+                f0 = (acc[j, 0] - ba[0]) * dt
+                f1 = (acc[j, 1] - ba[1]) * dt
+                f2 = (acc[j, 2] - ba[2]) * dt
+                r0 = R[0, 0] * f0 + R[0, 1] * f1 + R[0, 2] * f2
+                r1 = R[1, 0] * f0 + R[1, 1] * f1 + R[1, 2] * f2
+                r2 = R[2, 0] * f0 + R[2, 1] * f1 + R[2, 2] * f2
+                dp0 += dv0 * dt + 0.5 * r0 * dt
+                dp1 += dv1 * dt + 0.5 * r1 * dt
+                dp2 += dv2 * dt + 0.5 * r2 * dt
+                dv0 += r0
+                dv1 += r1
+                dv2 += r2
+                _step(R, (gyr[j, 0] - bg[0]) * dt, (gyr[j, 1] - bg[1]) * dt, (gyr[j, 2] - bg[2]) * dt)
+                T += dt
+            if T <= 0.0:
+                k = stop
+                continue
+            # D = Δp − (v at block start)·T: dp above starts from zero velocity, so it is D already
+            phi = _log(R)
+            E1 = _expm(0.5 * phi)
+            tau = 0.5 * T
+            th_mid = _log(Racc @ E1)
+            Racc = Racc @ R
+            th_end = _log(Racc)
+            if np.sqrt(th_end @ th_end) > 2.5 or np.sqrt(th_mid @ th_mid) > 2.5:
+                fallback = True
+                break
+            dv = np.array([dv0, dv1, dv2])
+            D = np.array([dp0, dp1, dp2])
+            a1 = D / (tau * tau) - 0.5 * dv / tau
+            c = 1.5 * dv / tau - D / (tau * tau)
+            a2 = E1.T @ c
+            w1 = _jr(theta[0], theta[1], theta[2]) @ (th_mid - theta) / tau
+            w2 = _jr(th_mid[0], th_mid[1], th_mid[2]) @ (th_end - th_mid) / tau
+            a_eq[o] = a1 + ba
+            w_eq[o] = w1 + bg
+            t_eq[o] = tau
+            a_eq[o + 1] = a2 + ba
+            w_eq[o + 1] = w2 + bg
+            t_eq[o + 1] = tau
+            o += 2
+            theta = th_end
+            k = stop
+        if fallback:
+            o = o_start
+            for j in range(starts[i], ends[i]):
+                a_eq[o] = acc[j]
+                w_eq[o] = gyr[j]
+                t_eq[o] = dts[j]
+                o += 1
+    first[n_int] = o
+    return a_eq[:o].copy(), w_eq[:o].copy(), t_eq[:o].copy(), first
+
+
+@numba.njit(cache=True)
+def _expm(phi: np.ndarray) -> np.ndarray:  # pragma: no cover - numba
+    E = np.eye(3)
+    _step(E, phi[0], phi[1], phi[2])
+    return E
+
+
+def collapse_blocks(
+    accel_m_s2: np.ndarray,
+    gyro_rad_s: np.ndarray,
+    dt_s: np.ndarray,
+    starts: np.ndarray,
+    ends: np.ndarray,
+    bias_hat: np.ndarray,
+    n_block: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Equivalent measurements of blocks of ``n_block`` samples within each interval [starts[i], ends[i]), two
+    per block (see the module docstring).
+
+    accel (N, 3) m/s², gyro (N, 3) rad/s (frame b), dt (N,) s hold times, ``bias_hat`` (n_int, 6) [accel, gyro]
+    linearisation bias per interval (gtsam's bias_hat: the same one must be given to the preintegration).
+    Returns (a_eq (n, 3), ω_eq (n, 3), τ (n,), first (n_int + 1,)): interval i's measurements are rows
+    first[i]:first[i + 1]. ``n_block`` = 1 returns the samples themselves.
+    """
+    if n_block < 1:
+        raise ValueError(f"n_block={n_block} must be >= 1")
+    return _collapse(
+        np.ascontiguousarray(accel_m_s2, dtype=np.float64),
+        np.ascontiguousarray(gyro_rad_s, dtype=np.float64),
+        np.ascontiguousarray(dt_s, dtype=np.float64),
+        np.ascontiguousarray(starts, dtype=np.int64),
+        np.ascontiguousarray(ends, dtype=np.int64),
+        np.ascontiguousarray(bias_hat, dtype=np.float64),
+        int(n_block),
+    )
+
+
+@numba.njit(cache=True)
+def _scale_to_bias(
+    q: np.ndarray,
+    w: np.ndarray,
+    g: np.ndarray,
+    dts: np.ndarray,
+    kf: np.ndarray,
+    ok: np.ndarray,
+    g_row: np.ndarray,
+    g_col: np.ndarray,
+    g_src: np.ndarray,
+    n_params: int,
+) -> np.ndarray:  # pragma: no cover - numba
+    n = len(dts)
+    K = len(kf)
+    A = np.zeros((K, 3, n_params))
+    R = np.empty((3, 3))
+    P = np.empty((3, 3))
+    for i in range(K - 1):
+        if not ok[i]:
+            continue
+        SP = np.zeros((3, 3))
+        SQ = np.zeros((3, n_params))
+        for k in range(kf[i], kf[i + 1]):
+            kn = k + 1 if k + 1 < n else n - 1
+            qw, qx, qy, qz = q[kn, 0], q[kn, 1], q[kn, 2], q[kn, 3]
+            nq = np.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+            qw, qx, qy, qz = qw / nq, qx / nq, qy / nq, qz / nq
+            R[0, 0] = 1 - 2 * (qy * qy + qz * qz)
+            R[0, 1] = 2 * (qx * qy - qw * qz)
+            R[0, 2] = 2 * (qx * qz + qw * qy)
+            R[1, 0] = 2 * (qx * qy + qw * qz)
+            R[1, 1] = 1 - 2 * (qx * qx + qz * qz)
+            R[1, 2] = 2 * (qy * qz - qw * qx)
+            R[2, 0] = 2 * (qx * qz - qw * qy)
+            R[2, 1] = 2 * (qy * qz + qw * qx)
+            R[2, 2] = 1 - 2 * (qx * qx + qy * qy)
+            dt = dts[k]
+            h0 = 0.5 * w[k, 0] * dt
+            h1 = 0.5 * w[k, 1] * dt
+            h2 = 0.5 * w[k, 2] * dt
+            # P = R J_r dt with J_r = I − ½ [φ×]
+            for r in range(3):
+                a0, a1, a2 = R[r, 0], R[r, 1], R[r, 2]
+                P[r, 0] = (a0 - a1 * h2 + a2 * h1) * dt
+                P[r, 1] = (a0 * h2 + a1 - a2 * h0) * dt
+                P[r, 2] = (-a0 * h1 + a1 * h0 + a2) * dt
+            for r in range(3):
+                for c in range(3):
+                    SP[r, c] += P[r, c]
+            for e in range(len(g_row)):
+                gr, gc, gv = g_row[e], g_col[e], g[k, g_src[e]]
+                for r in range(3):
+                    SQ[r, gc] += P[r, gr] * gv
+        if abs(np.linalg.det(SP)) > 1e-12:
+            A[i] = np.linalg.solve(SP, SQ)
+    return A
+
+
+def scale_to_bias_sums(
+    q_nb: np.ndarray,
+    w_b: np.ndarray,
+    g_b: np.ndarray,
+    dt_s: np.ndarray,
+    kf: np.ndarray,
+    ok: np.ndarray,
+    pattern: tuple[np.ndarray, np.ndarray, np.ndarray],
+    n_params: int,
+) -> np.ndarray:
+    """A (K, 3, n_params) = (Σ_k R_{k+1} J_r dt)⁻¹ Σ_k R_{k+1} J_r G_k dt per keyframe interval, compiled (the
+    arithmetic of :func:`smoother.kinematics.scale_to_bias`, which documents the model).
+
+    ``q_nb`` (N, 4) attitudes integrated from ``w_b`` (N, 3) rad/s, ``g_b`` (N, 3) rad/s the corrected gyro,
+    ``dt_s`` (N,), ``kf`` (K,), ``ok`` (K − 1,); ``pattern`` = (row, col, src) int arrays: G_k[row, col] =
+    g_k[src] (the non-zeros of ∂(D g)/∂params)."""
+    row, col, src = (np.ascontiguousarray(x, dtype=np.int64) for x in pattern)
+    okk = np.zeros(len(kf), np.bool_)
+    okk[: len(ok)] = ok
+    return _scale_to_bias(
+        np.ascontiguousarray(q_nb, dtype=np.float64),
+        np.ascontiguousarray(w_b, dtype=np.float64),
+        np.ascontiguousarray(g_b, dtype=np.float64),
+        np.ascontiguousarray(dt_s, dtype=np.float64),
+        np.ascontiguousarray(kf, dtype=np.int64),
+        okk,
+        row,
+        col,
+        src,
+        int(n_params),
+    )

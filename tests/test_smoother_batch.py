@@ -1,0 +1,219 @@
+"""The bulk linearisation of the smoother's custom factors (smoother.batch) against the same factors as
+``gtsam.CustomFactor`` s: same whitened normal equations and the same error, robust losses included."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import gtsam
+import numpy as np
+import pytest
+from gtsam.symbol_shorthand import B, H, M, S, X
+
+from smoother.batch import CustomBatch, linear_scale_bias_links, robust_weights
+from smoother.factors import scale_bias_between_factor
+
+
+def _values(rng: np.random.Generator, K: int, P: int, with_h: bool) -> gtsam.Values:
+    v = gtsam.Values()
+    for i in range(K):
+        v.insert(X(i), gtsam.Pose3(gtsam.Rot3.Expmap(rng.normal(size=3)), rng.normal(size=3) * 5))
+        v.insert(B(i), gtsam.imuBias.ConstantBias(rng.normal(size=3) * 0.1, rng.normal(size=3) * 0.01))
+    for k in range(P):
+        v.insert(M(k), rng.normal(size=3) * 30)
+    if with_h:
+        v.insert(H(0), rng.normal(size=3) * 10)
+    return v
+
+
+def _batch(rng: np.random.Generator, K: int, P: int, with_h: bool, loss: str) -> CustomBatch:
+    L = 2 * K
+    kf = np.repeat(np.arange(K), 2)
+    period = np.minimum(kf // 3, P - 1)
+    period[5] = (period[5] + 1) % P  # a keyframe whose two readings fall in different periods
+    dRt = np.array([gtsam.Rot3.Expmap(rng.normal(size=3) * 0.2).matrix().T for _ in range(L)])
+    G = np.array([0, 2, 3, 5, 7])
+    return CustomBatch(
+        g=9.80665,
+        grav_kf=G,
+        grav_f=rng.normal(size=(len(G), 3)) * 3 + [0, 0, 9.8],
+        grav_sigma=rng.uniform(0.5, 3.0, len(G)),
+        grav_k=1.345,
+        mag_kf=kf,
+        mag_period=period,
+        mag_z=rng.normal(size=(L, 3)) * 30,
+        mag_dRt=dRt,
+        mag_sigma=8.0,  # residuals of a few sigma: both branches of Huber, Cauchy far from quadratic
+        mag_loss=loss,
+        mag_k=3.0,
+        with_h=with_h,
+        disp_i=np.array([0, 2, 4]),
+        disp_j=np.array([3, 5, 7]),
+        disp_sigma=np.array([2.0, 5.0, 0.5]),
+    )
+
+
+def _ordering(K: int, P: int, with_h: bool) -> gtsam.Ordering:
+    keys = [X(i) for i in range(K)] + [B(i) for i in range(K)] + [M(k) for k in range(P)]
+    return gtsam.Ordering(keys + ([H(0)] if with_h else []))
+
+
+@pytest.mark.parametrize("loss", ["huber", "cauchy", "none"])
+@pytest.mark.parametrize("with_h", [True, False])
+def test_batch_matches_custom_factors(loss: str, with_h: bool) -> None:
+    rng = np.random.default_rng(7)
+    K, P = 8, 3
+    v = _values(rng, K, P, with_h)
+    batch = _batch(rng, K, P, with_h, loss)
+    ref = gtsam.NonlinearFactorGraph()
+    for f in batch.factors():
+        ref.add(f)
+    assert ref.size() == len(batch.grav_kf) + len(batch.mag_kf) + len(batch.disp_i)
+    lin = gtsam.GaussianFactorGraph()
+    batch.linearize_into(v, lin)
+    assert lin.size() < ref.size()  # readings of one keyframe and period are stacked
+    order = _ordering(K, P, with_h)
+    Hb = lin.augmentedHessian(order)
+    Hr = ref.linearize(v).augmentedHessian(order)
+    np.testing.assert_allclose(Hb, Hr, rtol=1e-10, atol=1e-10 * np.abs(Hr).max())
+    # the robust weights are active: the Gaussian form of the same factors differs
+    e_ref = ref.error(v)
+    assert batch.error(v) == pytest.approx(e_ref, rel=1e-12)
+    if loss != "none":
+        gauss = dataclasses.replace(batch, mag_loss="none")
+        assert abs(gauss.error(v) - e_ref) > 0.01 * e_ref
+
+
+def test_robust_weights_match_gtsam() -> None:
+    r = np.array([0.0, 0.5, 1.0, 2.9, 3.1, 10.0, 100.0])
+    for kind, est in (
+        ("huber", gtsam.noiseModel.mEstimator.Huber.Create(3.0)),
+        ("cauchy", gtsam.noiseModel.mEstimator.Cauchy.Create(3.0)),
+    ):
+        sw, rho = robust_weights(r, kind, 3.0)
+        np.testing.assert_allclose(sw**2, [est.weight(x) for x in r], rtol=1e-12)
+        np.testing.assert_allclose(rho, [est.loss(x) for x in r], rtol=1e-12)
+
+
+@pytest.mark.parametrize("n_s", [3, 9])
+def test_linear_scale_bias_links_match_custom_factors(n_s: int) -> None:
+    rng = np.random.default_rng(3)
+    K = 4
+    A = rng.normal(size=(K, 3, n_s)) * 0.5
+    sig = np.array([np.r_[np.full(3, 1e-3), np.full(3, 3e-5)] * (1 + 0.1 * i) for i in range(K - 1)])
+
+    def values() -> gtsam.Values:
+        v = gtsam.Values()
+        for i in range(K):
+            v.insert(B(i), gtsam.imuBias.ConstantBias(rng.normal(size=3) * 0.1, rng.normal(size=3) * 0.01))
+        v.insert(S(0), rng.normal(size=n_s) * 0.01)
+        return v
+
+    v0 = values()
+    links = linear_scale_bias_links(A[1:] - A[:-1], sig, v0)
+    refs = [
+        scale_bias_between_factor(B(i), B(i + 1), S(0), A[i + 1] - A[i], gtsam.noiseModel.Diagonal.Sigmas(sig[i]))
+        for i in range(K - 1)
+    ]
+    order = gtsam.Ordering([B(i) for i in range(K)] + [S(0)])
+    # evaluate away from the linearisation point too: the links are exact because the error is linear
+    for v in (v0, values()):
+        g1 = gtsam.GaussianFactorGraph()
+        g2 = gtsam.GaussianFactorGraph()
+        for lf, rf in zip(links, refs):
+            g1.push_back(lf.linearize(v))
+            g2.push_back(rf.linearize(v))
+        np.testing.assert_allclose(g1.augmentedHessian(order), g2.augmentedHessian(order), rtol=1e-9, atol=1e-3)
+        e1 = sum(lf.error(v) for lf in links)
+        e2 = sum(rf.error(v) for rf in refs)
+        assert e1 == pytest.approx(e2, rel=1e-9)
+        assert e2 > 1.0  # not a trivially zero residual
+
+
+def _exact_increments(acc: np.ndarray, gyr: np.ndarray, dt: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, ...]:
+    """ΔR, Δv, Δp of one interval by the per-sample scheme (rotation at the start of each sample)."""
+    R = np.eye(3)
+    v = np.zeros(3)
+    p = np.zeros(3)
+    for k in range(len(dt)):
+        f = R @ (acc[k] - b[:3])
+        p = p + v * dt[k] + 0.5 * f * dt[k] ** 2
+        v = v + f * dt[k]
+        R = R @ gtsam.Rot3.Expmap((gyr[k] - b[3:]) * dt[k]).matrix()
+    return R, v, p
+
+
+def test_collapsed_blocks_keep_the_interval_increments() -> None:
+    """Two equivalent measurements per block give gtsam the sample-rate ΔR, Δv, Δp of each interval, on a fast
+    swing (3 rad/s, 200 Hz, 0.5-s intervals) and with a bias."""
+    from smoother.preintegrate import collapse_blocks
+
+    rng = np.random.default_rng(11)
+    n, dt0 = 300, 0.005
+    t = np.arange(n) * dt0
+    gyr = np.c_[3.0 * np.sin(2 * np.pi * 1.1 * t), 1.5 * np.cos(2 * np.pi * 0.7 * t), 0.3 + 0 * t]
+    gyr += rng.normal(size=(n, 3)) * 0.02
+    acc = np.c_[4 * np.sin(2 * np.pi * 2 * t), 2 * np.cos(2 * np.pi * 1.3 * t), 9.8 + np.sin(2 * np.pi * 3 * t)]
+    dt = np.full(n, dt0)
+    starts = np.array([0, 100, 200])
+    ends = np.array([100, 200, 300])
+    bias = np.tile(np.r_[0.05, -0.02, 0.1, 0.01, -0.03, 0.02], (3, 1))
+    a_eq, w_eq, t_eq, first = collapse_blocks(acc, gyr, dt, starts, ends, bias, 10)
+    assert np.all(np.diff(first) == 20)  # 10 blocks of 10 samples, two measurements each
+    pp = gtsam.PreintegrationParams.MakeSharedU(9.81)
+    pp.setGyroscopeCovariance(np.eye(3) * 1e-6)
+    pp.setAccelerometerCovariance(np.eye(3) * 1e-4)
+    pp.setIntegrationCovariance(np.eye(3) * 1e-8)
+    for i in range(3):
+        pim = gtsam.PreintegratedImuMeasurements(pp, gtsam.imuBias.ConstantBias(bias[i, :3], bias[i, 3:]))
+        for r in range(first[i], first[i + 1]):
+            pim.integrateMeasurement(a_eq[r], w_eq[r], t_eq[r])
+        sl = slice(starts[i], ends[i])
+        R, v, p = _exact_increments(acc[sl], gyr[sl], dt[sl], bias[i])
+        np.testing.assert_allclose(pim.deltaRij().matrix(), R, atol=1e-10)
+        np.testing.assert_allclose(pim.deltaVij(), v, atol=1e-10)
+        np.testing.assert_allclose(pim.deltaPij(), p, atol=1e-10)
+        assert pim.deltaTij() == pytest.approx(0.5)
+        # gtsam's own sample-rate integration is close to the same values (its tangent-space steps are 1st order)
+        ref = gtsam.PreintegratedImuMeasurements(pp, gtsam.imuBias.ConstantBias(bias[i, :3], bias[i, 3:]))
+        for k in range(starts[i], ends[i]):
+            ref.integrateMeasurement(acc[k], gyr[k], dt[k])
+        assert np.abs(gtsam.Rot3.Logmap(ref.deltaRij().between(pim.deltaRij()))).max() < 1e-3
+        np.testing.assert_allclose(ref.deltaVij(), v, atol=2e-3)
+    # n_block = 1 hands the samples over unchanged
+    a1, w1, t1, f1 = collapse_blocks(acc, gyr, dt, starts, ends, bias, 1)
+    np.testing.assert_array_equal(a1, acc)
+    np.testing.assert_array_equal(w1, gyr)
+    np.testing.assert_array_equal(t1, dt)
+    np.testing.assert_array_equal(f1, [0, 100, 200, 300])
+
+
+@pytest.mark.parametrize("n_params", [3, 6, 9])
+def test_scale_to_bias_kernel_matches_numpy(n_params: int) -> None:
+    """The compiled scale-to-bias sums equal the plain numpy formula A = (Σ R_{k+1} J_r dt)⁻¹ Σ R_{k+1} J_r G_k dt."""
+    from imu.rotations import quat_to_dcm
+    from smoother.kinematics import integrate_gyro, rate_jacobian, scale_to_bias
+
+    rng = np.random.default_rng(5)
+    n = 400
+    dt = np.full(n, 0.005)
+    g = np.c_[2.0 * np.sin(np.arange(n) * 0.03), rng.normal(size=n) * 0.5, 0.2 + 0.1 * rng.normal(size=n)]
+    w = g - np.array([0.01, -0.02, 0.005])
+    kf = np.arange(0, n + 1, 100)[:-1]
+    ok = np.array([True, False, True])
+    A = scale_to_bias(w, g, dt, kf, ok, n_params=n_params)
+    R = quat_to_dcm(integrate_gyro(w, dt))
+    Rn = np.r_[R[1:], R[-1:]]
+    phi = w * dt[:, None]
+    K = np.zeros((n, 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -phi[:, 2], phi[:, 1], -phi[:, 0]
+    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = phi[:, 2], -phi[:, 1], phi[:, 0]
+    P = np.einsum("nij,njk->nik", Rn, np.eye(3) - 0.5 * K) * dt[:, None, None]
+    Q = np.einsum("nij,njk->nik", P, rate_jacobian(g, n_params))
+    for i in range(len(kf)):
+        if i == len(kf) - 1 or not ok[i]:
+            np.testing.assert_array_equal(A[i], 0.0)
+            continue
+        sl = slice(kf[i], kf[i + 1])
+        np.testing.assert_allclose(A[i], np.linalg.solve(P[sl].sum(0), Q[sl].sum(0)), rtol=1e-9, atol=1e-12)
+    assert np.abs(A[0]).max() > 0.01
