@@ -1,7 +1,9 @@
 """Smoother speed and memory: 1, 10, 60 min of 200 Hz IMU + 50 Hz mag, read from MCAP and smoothed.
 
-Each length is simulated in one subprocess and read + smoothed in another (clean peak RSS). Prints a markdown
-table: wall time including reading, peak RSS, keyframes, iterations, and where the time goes (diagnostics).
+Each length is simulated in one subprocess and read + smoothed in another (clean peak RSS). The MCAP holds what
+a user's log holds (IMU + magnetometer, no truth streams; the true bias goes to a side file for the error
+column). Prints a markdown table: wall time including reading, peak RSS, keyframes, iterations, and where the
+time goes (diagnostics; "preintegration" is each solve's preparation).
 
     .venv/bin/python bench/bench_smoother.py [--minutes 1 10 60] [--scenario handheld-outdoor]
 """

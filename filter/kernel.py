@@ -290,6 +290,27 @@ def _adapt_push(ad, ad_n, k, n, st, r0):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True, nogil=True)
+def _adaptive_update(
+    x, P, nu, H, R, m, nis_max, k, ad, ad_n, n_k, pf, counts, flags, kind, flag, nis_sum, st
+):  # pragma: no cover - numba
+    """One update of kind k with its R (m, m) scaled in place by the NIS-adaptive factor (:func:`_alpha`), its
+    tally, and (when accepted) its row in the adaptation ring. Returns (update code, flags)."""
+    r0 = 0.0
+    for a in range(m):
+        r0 += R[a, a]
+    alpha = _alpha(ad, ad_n, k, n_k, pf[F_NISMIN], pf[F_NISMAX])
+    if alpha != 1.0:
+        for a in range(m):
+            for b in range(m):
+                R[a, b] *= alpha
+    rc = _update(x, P, nu, H, R, m, nis_max, pf[F_GBMAX], pf[F_GSTEP], st)
+    flags = _tally(rc, counts, flags, kind, flag, nis_sum, st)
+    if rc == 0:
+        _adapt_push(ad, ad_n, k, n_k, st, r0)
+    return rc, flags
+
+
+@numba.njit(cache=True, nogil=True)
 def _update(x, P, nu, H, R, m, nis_max, bias_max, step_sigma, st):  # pragma: no cover - numba
     """Update with the leading m rows of H; returns 0 accepted, 1 NIS rejected, 2 bias gate rejected.
     ``st`` (3,) receives the NIS, νᵀν and tr(H P Hᵀ)."""
@@ -703,18 +724,9 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                                     H[0, 21 + kk] = (cx0 - aw_sgm[0, kk]) / aw_t
                                     H[1, 21 + kk] = (cx1 - aw_sgm[1, kk]) / aw_t
                                     H[2, 21 + kk] = (cx2 - aw_sgm[2, kk]) / aw_t
-                        r0 = 0.0
-                        for a in range(3):
-                            r0 += R[a, a]
-                        alpha = _alpha(ad, ad_n, 0, n_ad[0], pf[F_NISMIN], pf[F_NISMAX])
-                        if alpha != 1.0:
-                            for a in range(3):
-                                for b in range(3):
-                                    R[a, b] *= alpha
-                        rc = _update(x, P, nu, H, R, 3, math.inf, pf[F_GBMAX], pf[F_GSTEP], st)
-                        flags = _tally(rc, counts, flags, 2, 2, nis_sum, st)
-                        if rc == 0:
-                            _adapt_push(ad, ad_n, 0, n_ad[0], st, r0)
+                        rc, flags = _adaptive_update(
+                            x, P, nu, H, R, 3, math.inf, 0, ad, ad_n, n_ad[0], pf, counts, flags, 2, 2, nis_sum, st
+                        )
                     aw_fn[:] = 0.0
                     aw_w2 = 0.0
                     aw_ca[:] = 0.0
@@ -853,18 +865,9 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                                 s += H[a, 6 + u] * P[6 + u, 6 + v] * H[b, 6 + v]
                         R[a, b] = pf[F_AK] * s
                     R[a, a] += pf[F_ASL] ** 2
-            r0 = 0.0
-            for a in range(3):
-                r0 += R[a, a]
-            alpha = _alpha(ad, ad_n, 0, n_ad[0], pf[F_NISMIN], pf[F_NISMAX])
-            if alpha != 1.0:
-                for a in range(3):
-                    for b in range(3):
-                        R[a, b] *= alpha
-            rc = _update(x, P, nu, H, R, 3, math.inf, pf[F_GBMAX], pf[F_GSTEP], st)
-            flags = _tally(rc, counts, flags, 2, 2, nis_sum, st)
-            if rc == 0:
-                _adapt_push(ad, ad_n, 0, n_ad[0], st, r0)
+            rc, flags = _adaptive_update(
+                x, P, nu, H, R, 3, math.inf, 0, ad, ad_n, n_ad[0], pf, counts, flags, 2, 2, nis_sum, st
+            )
         else:
             # ---------------------------------------------------------------- magnetometer
             t = t_mag[i]
@@ -939,18 +942,9 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                     nu[r] = mag[i, r] - tmp3[r]
                     R[r, r] = var
                 m_dim = 3
-            r0 = 0.0
-            for a in range(m_dim):
-                r0 += R[a, a]
-            alpha = _alpha(ad, ad_n, 1, n_ad[1], pf[F_NISMIN], pf[F_NISMAX])
-            if alpha != 1.0:
-                for a in range(m_dim):
-                    for b in range(m_dim):
-                        R[a, b] *= alpha
-            rc = _update(x, P, nu, H, R, m_dim, pf[F_MGATE], pf[F_GBMAX], pf[F_GSTEP], st)
-            flags = _tally(rc, counts, flags, 3, 4, nis_sum, st)
-            if rc == 0:
-                _adapt_push(ad, ad_n, 1, n_ad[1], st, r0)
+            rc, flags = _adaptive_update(
+                x, P, nu, H, R, m_dim, pf[F_MGATE], 1, ad, ad_n, n_ad[1], pf, counts, flags, 3, 4, nis_sum, st
+            )
             if rc != 1:
                 mag_rej = 0
             else:

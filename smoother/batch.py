@@ -25,7 +25,7 @@ import gtsam
 import numpy as np
 from gtsam.symbol_shorthand import B, H, M, S, X
 
-from smoother.factors import displacement_factor, gravity_error_func, mag_factor
+from smoother.factors import displacement_factor, gravity_error_func, gravity_scale_error_func, mag_factor
 
 
 def robust_weights(r: np.ndarray, kind: str, k: float) -> tuple[np.ndarray, np.ndarray]:
@@ -73,7 +73,8 @@ class CustomBatch:
     """The custom (Python-arithmetic) factors of one graph as arrays.
 
     gravity: ``grav_kf`` (G,) keyframe, ``grav_f`` (G, 3) stride-mean specific force (m/s², b), ``grav_sigma``
-    (G,) m/s², Huber ``grav_k``; e = R_nbᵀ [0, 0, g] − (f − b_a).
+    (G,) m/s², Huber ``grav_k``; e = R_nbᵀ [0, 0, g] − (f − b_a); with a joint gyro-matrix estimate ``grav_C``
+    (G, 3, n_s): e = R_nbᵀ [0, 0, g] − (f − (b_a − C S)), keys [X, B, S] (:func:`gravity_scale_error_func`).
     magnetometer: ``mag_kf`` (L,), ``mag_period`` (L,), ``mag_z`` (L, 3) µT, ``mag_dRt`` (L, 3, 3) (ΔRᵀ, keyframe
     body → reading body, transposed), ``mag_sigma`` µT, loss ``mag_loss`` / ``mag_k``, ``with_h``;
     e = ΔRᵀ R_nbᵀ m_n + h_b − z.
@@ -96,6 +97,7 @@ class CustomBatch:
     disp_i: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     disp_j: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     disp_sigma: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    grav_C: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         # readings of one (keyframe, period) run are stacked into one JacobianFactor: group boundaries
@@ -121,11 +123,14 @@ class CustomBatch:
                 n = max(n, int(a.max()) + 1)
         return n
 
-    def _gravity(self, values: gtsam.Values, R: np.ndarray, jac: bool) -> tuple[np.ndarray, ...]:
+    def _gravity(self, values: gtsam.Values, R: np.ndarray, jac: bool) -> tuple[Any, ...]:
         i = self.grav_kf
         ba = np.array([values.atConstantBias(B(int(k))).accelerometer() for k in i]).reshape(-1, 3)
         u = np.einsum("nji,j->ni", R[i], self._up)  # R_nbᵀ up
-        e = (u - (self.grav_f - ba)) / self.grav_sigma[:, None]
+        e = u - (self.grav_f - ba)
+        if self.grav_C is not None:
+            e -= np.einsum("nij,j->ni", self.grav_C, values.atVector(S(0)))
+        e /= self.grav_sigma[:, None]
         sw, rho = robust_weights(np.linalg.norm(e, axis=1), "huber", self.grav_k)
         if not jac:
             return (rho,)
@@ -134,7 +139,8 @@ class CustomBatch:
         AX[:, :, :3] = _skew(u) * s
         AB = np.zeros((len(i), 3, 6))
         AB[:, :, :3] = np.eye(3) * s
-        return rho, AX, AB, -e * sw[:, None]
+        AS = None if self.grav_C is None else -self.grav_C * s
+        return rho, AX, AB, -e * sw[:, None], AS
 
     def _mag(self, values: gtsam.Values, R: np.ndarray, jac: bool) -> tuple[np.ndarray, ...]:
         kf = self.mag_kf
@@ -194,10 +200,15 @@ class CustomBatch:
         R, p = self._poses(values, n)
         add = lin.add
         if len(self.grav_kf):
-            _, AX, AB, b = self._gravity(values, R, True)
+            _, AX, AB, b, AS = self._gravity(values, R, True)
             u3 = _unit(3)
-            for r, k in enumerate(self.grav_kf.tolist()):
-                add(X(k), AX[r], B(k), AB[r], b[r], u3)
+            if AS is None:
+                for r, k in enumerate(self.grav_kf.tolist()):
+                    add(X(k), AX[r], B(k), AB[r], b[r], u3)
+            else:
+                ks = S(0)
+                for r, k in enumerate(self.grav_kf.tolist()):
+                    add(X(k), AX[r], B(k), AB[r], ks, AS[r], b[r], u3)
         if len(self.mag_kf):
             _, AX, AM, AH, b = self._mag(values, R, True)
             st = self._mag_starts.tolist()
@@ -224,7 +235,11 @@ class CustomBatch:
         out: list[gtsam.CustomFactor] = []
         for r, k in enumerate(self.grav_kf.tolist()):
             g_noise = robust_noise(gtsam.noiseModel.Isotropic.Sigma(3, float(self.grav_sigma[r])), "huber", self.grav_k)
-            out.append(gtsam.CustomFactor(g_noise, [X(k), B(k)], gravity_error_func(self.grav_f[r], self.g)))
+            if self.grav_C is None:
+                out.append(gtsam.CustomFactor(g_noise, [X(k), B(k)], gravity_error_func(self.grav_f[r], self.g)))
+            else:
+                fn = gravity_scale_error_func(self.grav_f[r], self.g, self.grav_C[r])
+                out.append(gtsam.CustomFactor(g_noise, [X(k), B(k), S(0)], fn))
         noise = robust_noise(gtsam.noiseModel.Isotropic.Sigma(3, self.mag_sigma), self.mag_loss, self.mag_k)
         for L in range(len(self.mag_kf)):
             keys = [X(int(self.mag_kf[L])), M(int(self.mag_period[L]))] + ([H(0)] if self.with_h else [])
@@ -251,16 +266,17 @@ def linear_scale_bias_links(
 ) -> list[gtsam.LinearContainerFactor]:
     """The scale-aware bias links B(i)–B(i+1) with S(0) (:func:`smoother.factors.scale_bias_between_error_func`)
     as ``LinearContainerFactor`` s linearised at ``values`` (exact: the error is linear in B(i), B(i+1), S).
-    ``dA`` (K−1, 3, n_s) = A_{i+1} − A_i, ``sigmas`` (K−1, 6) [accel, gyro]."""
+    ``dA`` (K−1, 6, n_s) = [C; A]_{i+1} − [C; A]_i (or (K−1, 3, n_s), the gyro part alone), ``sigmas`` (K−1, 6)
+    [accel, gyro]."""
     dA = np.asarray(dA, dtype=np.float64)
     n = len(dA)
     w = 1.0 / np.asarray(sigmas, dtype=np.float64)
     bias = np.array([values.atConstantBias(B(i)).vector() for i in range(n + 1)]).reshape(n + 1, 6)
     s = values.atVector(S(0))
-    err = bias[1:] - bias[:-1]
-    err[:, 3:] -= np.einsum("nij,j->ni", dA, s)
-    As = np.zeros((n, 6, dA.shape[2]))
-    As[:, 3:, :] = -dA
+    if dA.shape[1] == 3:
+        dA = np.concatenate([np.zeros_like(dA), dA], axis=1)
+    err = bias[1:] - bias[:-1] - np.einsum("nij,j->ni", dA, s)
+    As = -dA
     As *= w[:, :, None]
     Ai = np.zeros((n, 6, 6))
     Ai[:, np.arange(6), np.arange(6)] = w

@@ -81,6 +81,27 @@ def gravity_error_func(f_b: np.ndarray, g: float) -> ErrorFunc:
     return error
 
 
+def gravity_scale_error_func(f_b: np.ndarray, g: float, C: np.ndarray) -> ErrorFunc:
+    """:func:`gravity_error_func` when ``B(i)`` is the effective bias of a joint gyro-matrix estimate ``S``:
+    the true accelerometer bias is b_a − C S, so keys [X(i), B(i), S] and
+
+    e = R_nbᵀ [0, 0, g] − (f̄_b − (b_a − C S))   (m/s²)
+
+    with ``C`` (3, n_s) the keyframe's accelerometer share (:func:`smoother.preintegrate.accel_scale_map`)."""
+    base = gravity_error_func(f_b, g)
+    C = np.asarray(C, dtype=np.float64).copy()
+    mC = -C
+
+    def error(this: Any, values: gtsam.Values, H: Any) -> np.ndarray:
+        keys = this.keys()
+        e = base(this, values, H)
+        if H is not None:
+            H[2] = mC
+        return e - C @ values.atVector(keys[2])
+
+    return error
+
+
 def displacement_error_func() -> ErrorFunc:
     """Error of a pseudo-position displacement bound: e = p_j − p_i (m, frame n); keys [X(i), X(j)]."""
 
@@ -142,17 +163,20 @@ def scale_bias_between_error_func(dA: np.ndarray) -> ErrorFunc:
     """Bias random-walk link when a gyro scale-factor (and misalignment) correction ``S`` (n_s,) is estimated
     jointly; keys [B(i), B(j), S]:
 
-    e = (b_j − b_i) − [0₃; (A_j − A_i) S]   ([m/s², rad/s])
+    e = (b_j − b_i) − [(C_j − C_i) S; (A_j − A_i) S]   ([m/s², rad/s])
 
-    ``B(i)`` is the *effective* bias of interval i (the bias the preintegrated rotation sees): true bias
-    + A_i S, with A_i (3, n_s) the interval's gyro-matrix-to-bias map (:func:`smoother.kinematics.scale_to_bias`;
-    n_s = 3 scale, 6 or 9 with misalignment); ``dA`` (3, n_s) = A_j − A_i. The true bias is then a random walk.
+    ``B(i)`` is the *effective* bias of interval i (the bias the preintegration sees): true bias + [C_i; A_i] S,
+    with A_i (3, n_s) the interval's gyro-matrix-to-gyro-bias map (:func:`smoother.kinematics.scale_to_bias`: the
+    same end rotation) and C_i (3, n_s) the accelerometer-bias share that gives the same Δv
+    (:func:`smoother.preintegrate.accel_scale_map`); n_s = 3 scale, 6 or 9 with misalignment. ``dA`` is
+    (6, n_s) = [C_j − C_i; A_j − A_i], or (3, n_s) = A_j − A_i alone (C = 0). The true bias is then a random walk.
     """
     dA = np.asarray(dA, dtype=np.float64).copy()
-    if dA.ndim != 2 or dA.shape[0] != 3:
-        raise ValueError(f"scale_bias_between_error_func: dA must be (3, n_s), got shape {dA.shape}")
-    Hs = np.zeros((6, dA.shape[1]))
-    Hs[3:, :] = -dA
+    if dA.ndim != 2 or dA.shape[0] not in (3, 6):
+        raise ValueError(f"scale_bias_between_error_func: dA must be (3, n_s) or (6, n_s), got shape {dA.shape}")
+    if dA.shape[0] == 3:
+        dA = np.vstack([np.zeros((3, dA.shape[1])), dA])
+    Hs = -dA
     eye = np.eye(6)
 
     def error(this: Any, values: gtsam.Values, H: Any) -> np.ndarray:
@@ -164,9 +188,7 @@ def scale_bias_between_error_func(dA: np.ndarray) -> ErrorFunc:
             H[0] = -eye
             H[1] = eye
             H[2] = Hs
-        e = bj - bi
-        e[3:] -= dA @ s
-        return e
+        return bj - bi - dA @ s
 
     return error
 

@@ -141,13 +141,14 @@ def build_graph(
     speed_pp: float,
     values: gtsam.Values,
     extent_m: float = float("inf"),
-    scale: tuple[np.ndarray, np.ndarray, np.ndarray | float] | None = None,
+    scale: tuple[np.ndarray, np.ndarray, np.ndarray | float, np.ndarray | None] | None = None,
 ) -> Built:
     """The whole factor graph of a window (stage 1: Huber on mag; stage 2: ``p.mag_loss``).
 
-    ``scale`` = (A (K, 3, n_s), prior mean (n_s,), prior sigma (scalar or (n_s,))): add the gyro-matrix
-    correction ``S(0)`` (scale, n_s = 3, or scale + misalignment, 6 or 9) with that prior and the scale-aware
-    bias links (A from :func:`smoother.kinematics.scale_to_bias`)."""
+    ``scale`` = (A (K, 3, n_s), prior mean (n_s,), prior sigma (scalar or (n_s,)), C (K, 3, n_s) or None): add
+    the gyro-matrix correction ``S(0)`` (scale, n_s = 3, or scale + misalignment, 6 or 9) with that prior, the
+    scale-aware bias links and gravity factors (A from :func:`smoother.kinematics.scale_to_bias`, C from
+    :func:`smoother.preintegrate.accel_scale_map`)."""
     g = p.gravity_m_s2
     graph = gtsam.NonlinearFactorGraph()
     K = len(prep.kf)
@@ -188,7 +189,8 @@ def build_graph(
             link_rw.append(rw)
         counts["bias_between"] += 1
     if scale is not None and K > 1:
-        for f in linear_scale_bias_links(scale[0][1:] - scale[0][:-1], np.array(link_rw), values):
+        AC = scale[0] if scale[3] is None else np.concatenate([scale[3], scale[0]], axis=1)
+        for f in linear_scale_bias_links(AC[1:] - AC[:-1], np.array(link_rw), values):
             graph.add(f)
     if scale is not None:
         n_s = len(scale[1])
@@ -214,6 +216,8 @@ def build_graph(
         batch.update(
             grav_kf=sel, grav_f=prep.grav_f[sel], grav_sigma=g * gsig[lv[sel]], grav_k=float(p.gravity_huber_k)
         )
+        if scale is not None and scale[3] is not None:
+            batch.update(grav_C=np.ascontiguousarray(scale[3][sel]))
         counts["gravity"] += len(sel)
         active["gravity"][sel] = True
 

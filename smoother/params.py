@@ -86,7 +86,7 @@ class SmootherParams:
         sigma_split_check: split-half consistency of the model: solve each half of the log alone and inflate every
             gyro-bias sigma by f = max(1, rms over axes of (b̄₁ − b̄₂) / √(σ̄₁² + σ̄₂²)) (the halves' disagreement in
             units of their own sigmas; a model error the residuals do not show — e.g. the real walks, where
-            χ²/dof < 1 yet the error is 2–10 σ — makes the halves disagree). About doubles the time; logs longer
+            χ²/dof < 1 yet the error is 2–10 σ — makes the halves disagree). ≈ ×1.7 the time; logs longer
             than ``window_s`` are not checked. Off by default (see bench/RESULTS.md, "Session 2").
         sigma_split_min_s: logs shorter than twice this (s) are not split.
 

@@ -22,6 +22,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from smoother.kinematics import _quat_to_dcm1
+
 
 @numba.njit(cache=True)
 def _log(R: np.ndarray) -> np.ndarray:  # pragma: no cover - numba
@@ -217,7 +219,6 @@ def _scale_to_bias(
     n = len(dts)
     K = len(kf)
     A = np.zeros((K, 3, n_params))
-    R = np.empty((3, 3))
     P = np.empty((3, 3))
     for i in range(K - 1):
         if not ok[i]:
@@ -226,18 +227,8 @@ def _scale_to_bias(
         SQ = np.zeros((3, n_params))
         for k in range(kf[i], kf[i + 1]):
             kn = k + 1 if k + 1 < n else n - 1
-            qw, qx, qy, qz = q[kn, 0], q[kn, 1], q[kn, 2], q[kn, 3]
-            nq = np.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-            qw, qx, qy, qz = qw / nq, qx / nq, qy / nq, qz / nq
-            R[0, 0] = 1 - 2 * (qy * qy + qz * qz)
-            R[0, 1] = 2 * (qx * qy - qw * qz)
-            R[0, 2] = 2 * (qx * qz + qw * qy)
-            R[1, 0] = 2 * (qx * qy + qw * qz)
-            R[1, 1] = 1 - 2 * (qx * qx + qz * qz)
-            R[1, 2] = 2 * (qy * qz - qw * qx)
-            R[2, 0] = 2 * (qx * qz - qw * qy)
-            R[2, 1] = 2 * (qy * qz + qw * qx)
-            R[2, 2] = 1 - 2 * (qx * qx + qy * qy)
+            qk = q[kn]
+            R = _quat_to_dcm1(qk / np.sqrt(qk @ qk))
             dt = dts[k]
             h0 = 0.5 * w[k, 0] * dt
             h1 = 0.5 * w[k, 1] * dt
@@ -260,6 +251,25 @@ def _scale_to_bias(
     return A
 
 
+def _f64(a: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
+def _interval_args(
+    w_b: np.ndarray,
+    g_b: np.ndarray,
+    dt_s: np.ndarray,
+    kf: np.ndarray,
+    ok: np.ndarray,
+    pattern: tuple[np.ndarray, np.ndarray, np.ndarray],
+) -> tuple[np.ndarray, ...]:
+    """The kernels' common arguments: rates, corrected gyro, dt, keyframes, ok per keyframe, G's pattern."""
+    row, col, src = (np.ascontiguousarray(x, dtype=np.int64) for x in pattern)
+    okk = np.zeros(len(kf), np.bool_)
+    okk[: len(ok)] = ok
+    return _f64(w_b), _f64(g_b), _f64(dt_s), np.ascontiguousarray(kf, dtype=np.int64), okk, row, col, src
+
+
 def scale_to_bias_sums(
     q_nb: np.ndarray,
     w_b: np.ndarray,
@@ -276,18 +286,124 @@ def scale_to_bias_sums(
     ``q_nb`` (N, 4) attitudes integrated from ``w_b`` (N, 3) rad/s, ``g_b`` (N, 3) rad/s the corrected gyro,
     ``dt_s`` (N,), ``kf`` (K,), ``ok`` (K − 1,); ``pattern`` = (row, col, src) int arrays: G_k[row, col] =
     g_k[src] (the non-zeros of ∂(D g)/∂params)."""
-    row, col, src = (np.ascontiguousarray(x, dtype=np.int64) for x in pattern)
-    okk = np.zeros(len(kf), np.bool_)
-    okk[: len(ok)] = ok
-    return _scale_to_bias(
-        np.ascontiguousarray(q_nb, dtype=np.float64),
-        np.ascontiguousarray(w_b, dtype=np.float64),
-        np.ascontiguousarray(g_b, dtype=np.float64),
-        np.ascontiguousarray(dt_s, dtype=np.float64),
-        np.ascontiguousarray(kf, dtype=np.int64),
-        okk,
-        row,
-        col,
-        src,
-        int(n_params),
-    )
+    w, g, dt, k, okk, row, col, src = _interval_args(w_b, g_b, dt_s, kf, ok, pattern)
+    return _scale_to_bias(_f64(q_nb), w, g, dt, k, okk, row, col, src, int(n_params))
+
+
+@numba.njit(cache=True)
+def _jr_into(J: np.ndarray, t0: float, t1: float, t2: float) -> None:  # pragma: no cover - numba
+    """J ← the right Jacobian of SO(3) at θ = (t0, t1, t2) (as :func:`_jr`, without allocating)."""
+    th2 = t0 * t0 + t1 * t1 + t2 * t2
+    if th2 < 1e-12:
+        a, c = 0.5, 1.0 / 6.0
+    else:
+        th = np.sqrt(th2)
+        a = (1.0 - np.cos(th)) / th2
+        c = (th - np.sin(th)) / (th2 * th)
+    # J = I − a K + c K², K = [θ×], K² = θθᵀ − |θ|² I
+    J[0, 0] = 1.0 + c * (t0 * t0 - th2)
+    J[1, 1] = 1.0 + c * (t1 * t1 - th2)
+    J[2, 2] = 1.0 + c * (t2 * t2 - th2)
+    J[0, 1] = a * t2 + c * t0 * t1
+    J[1, 0] = -a * t2 + c * t0 * t1
+    J[0, 2] = -a * t1 + c * t0 * t2
+    J[2, 0] = a * t1 + c * t0 * t2
+    J[1, 2] = a * t0 + c * t1 * t2
+    J[2, 1] = -a * t0 + c * t1 * t2
+
+
+@numba.njit(cache=True)
+def _accel_scale_map(
+    w: np.ndarray,
+    f: np.ndarray,
+    g: np.ndarray,
+    dts: np.ndarray,
+    kf: np.ndarray,
+    ok: np.ndarray,
+    g_row: np.ndarray,
+    g_col: np.ndarray,
+    g_src: np.ndarray,
+    n_params: int,
+) -> np.ndarray:  # pragma: no cover - numba
+    K = len(kf)
+    ns = n_params
+    C = np.zeros((K, 3, ns))
+    E = np.empty((3, 3))
+    R = np.empty((3, 3))
+    Jr = np.empty((3, 3))
+    RF = np.empty((3, 3))
+    Pb = np.empty((3, 3))  # ∂φ_k/∂b_g (right perturbation of ΔR_k)
+    Pd = np.empty((3, ns))  # ∂φ_k/∂δ
+    Vb = np.empty((3, 3))  # ∂Δv/∂b_g
+    Vd = np.empty((3, ns))  # ∂Δv/∂δ
+    Va = np.empty((3, 3))  # ∂Δv/∂b_a
+    Gk = np.empty((3, ns))
+    Tb = np.empty((3, 3))
+    Td = np.empty((3, ns))
+    for i in range(K - 1):
+        if not ok[i]:
+            continue
+        R[:, :] = 0.0
+        R[0, 0] = R[1, 1] = R[2, 2] = 1.0
+        Pb[:, :] = 0.0
+        Pd[:, :] = 0.0
+        Vb[:, :] = 0.0
+        Vd[:, :] = 0.0
+        Va[:, :] = 0.0
+        for k in range(kf[i], kf[i + 1]):
+            dt = dts[k]
+            f0, f1, f2 = f[k, 0], f[k, 1], f[k, 2]
+            for r in range(3):  # RF = R [f×]
+                a0, a1, a2 = R[r, 0], R[r, 1], R[r, 2]
+                RF[r, 0] = a1 * f2 - a2 * f1
+                RF[r, 1] = -a0 * f2 + a2 * f0
+                RF[r, 2] = a0 * f1 - a1 * f0
+            for r in range(3):
+                for c in range(3):
+                    Va[r, c] -= R[r, c] * dt
+                    Vb[r, c] -= (RF[r, 0] * Pb[0, c] + RF[r, 1] * Pb[1, c] + RF[r, 2] * Pb[2, c]) * dt
+                for c in range(ns):
+                    Vd[r, c] -= (RF[r, 0] * Pd[0, c] + RF[r, 1] * Pd[1, c] + RF[r, 2] * Pd[2, c]) * dt
+            p0, p1, p2 = w[k, 0] * dt, w[k, 1] * dt, w[k, 2] * dt
+            _jr_into(Jr, p0, p1, p2)
+            E[:, :] = 0.0
+            E[0, 0] = E[1, 1] = E[2, 2] = 1.0
+            _step(E, p0, p1, p2)
+            Gk[:, :] = 0.0
+            for e in range(len(g_row)):
+                Gk[g_row[e], g_col[e]] += g[k, g_src[e]]
+            # Pb ← Eᵀ Pb − J_r dt; Pd ← Eᵀ Pd − J_r G_k dt
+            for r in range(3):
+                for c in range(3):
+                    Tb[r, c] = E[0, r] * Pb[0, c] + E[1, r] * Pb[1, c] + E[2, r] * Pb[2, c] - Jr[r, c] * dt
+                for c in range(ns):
+                    jg = Jr[r, 0] * Gk[0, c] + Jr[r, 1] * Gk[1, c] + Jr[r, 2] * Gk[2, c]
+                    Td[r, c] = E[0, r] * Pd[0, c] + E[1, r] * Pd[1, c] + E[2, r] * Pd[2, c] - jg * dt
+            Pb[:, :] = Tb
+            Pd[:, :] = Td
+            _step(R, p0, p1, p2)
+        if abs(np.linalg.det(Pb)) > 1e-15 and abs(np.linalg.det(Va)) > 1e-15:
+            C[i] = np.linalg.solve(Va, Vd - Vb @ np.linalg.solve(Pb, Pd))
+    return C
+
+
+def accel_scale_map(
+    w_b: np.ndarray,
+    f_b: np.ndarray,
+    g_b: np.ndarray,
+    dt_s: np.ndarray,
+    kf: np.ndarray,
+    ok: np.ndarray,
+    pattern: tuple[np.ndarray, np.ndarray, np.ndarray],
+    n_params: int,
+) -> np.ndarray:
+    """C (K, 3, n_params): the accelerometer-bias shift that, together with the gyro-bias shift A δ
+    (:func:`scale_to_bias_sums`), gives a gyro-matrix correction δ's first-order effect on each interval's Δv.
+
+    A constant gyro bias and a rate-proportional scale error with the same end rotation bend the attitude path
+    differently inside the interval, so they rotate the specific force differently: with Φ the rotation
+    Jacobians, ∂Δv/∂b_g = −Σ ΔR_k [f_k×] Φ_b,k dt, ∂Δv/∂δ = −Σ ΔR_k [f_k×] Φ_δ,k dt and ∂Δv/∂b_a = −Σ ΔR_k dt,
+    C = (∂Δv/∂b_a)⁻¹ (∂Δv/∂δ − ∂Δv/∂b_g A). ``w_b`` (N, 3) bias-corrected rates, ``f_b`` (N, 3) bias-corrected
+    specific force (m/s²), ``g_b`` (N, 3) the corrected gyro; the rest as :func:`scale_to_bias_sums`."""
+    w, g, dt, k, okk, row, col, src = _interval_args(w_b, g_b, dt_s, kf, ok, pattern)
+    return _accel_scale_map(w, _f64(f_b), g, dt, k, okk, row, col, src, int(n_params))

@@ -49,6 +49,7 @@ from smoother.kinematics import (
     gyro_matrix,
     gyro_matrix_params,
     integrate_gyro,
+    rate_jacobian,
     rotate,
     rotate_inv,
     scale_to_bias,
@@ -57,6 +58,7 @@ from smoother.kinematics import (
     windowed_means,
 )
 from smoother.params import SmootherParams
+from smoother.preintegrate import accel_scale_map
 from smoother.reference import Reference, empty_constraints, empty_table
 from smoother.solve import bias_marginals, gauss_newton
 
@@ -567,7 +569,13 @@ def _solve_stage(
         # prior E ~ N(0, sig) with I + E = M0 (I + D(δ)): the mean is the δ that brings E to 0, D = M0⁻¹ − I
         # (for a diagonal M0 = 1 + s0 exactly −s0 / (1 + s0))
         mean = gyro_matrix_params(np.linalg.inv(M0) - np.eye(3), n_s)
-        scale_arg = (A, mean, np.asarray(sig, dtype=np.float64) / float(np.min(np.diag(M0))))
+        # the accelerometer share C of δ's effect on Δv (without it the linearised δ bends Δv like a constant
+        # gyro bias, and the outer loop's fixed point is off on weakly excited axes)
+        src, row, col = np.nonzero(rate_jacobian(np.eye(3), n_s))
+        w_b, f_b = prep.gyro - bias[idx, 3:], prep.accel - bias[idx, :3]
+        C = accel_scale_map(w_b, f_b, prep.gyro, prep.dt_s, prep.kf, ok, (row, col, src), n_s)
+        prep.info["_scale_C"] = C
+        scale_arg = (A, mean, np.asarray(sig, dtype=np.float64) / float(np.min(np.diag(M0))), C)
         if values.exists(S(0)):
             values.update(S(0), np.zeros(n_s))
         else:
@@ -716,6 +724,7 @@ def _smooth_window(
             # absorb δ into the matrix: true bias b' = B − A δ (b' = M⁻¹ b to first order, unchanged)
             bias = _biases(values, K)
             bias[:, 3:] -= np.einsum("kij,j->ki", scale_A, d)
+            bias[:, :3] -= np.einsum("kij,j->ki", prep.info["_scale_C"], d)
             Mg = Mg @ (np.eye(3) + gyro_matrix(d))
             values = _with_bias(values, bias)
         diag["gyro_scale_steps"] = steps
@@ -735,7 +744,9 @@ def _smooth_window(
     status = "ok" if converged else "not_converged"
     message = "" if converged else sol.message
     try:
-        cov, cov_s = bias_marginals(built, values, built.ordering, K, scale_A)
+        cov, cov_s = bias_marginals(
+            built, values, built.ordering, K, scale_A, None if scale_A is None else prep.info.get("_scale_C")
+        )
     except RuntimeError as e:
         cov, cov_s = np.full((K, 6), np.nan), None
         status = "failed"
@@ -744,6 +755,7 @@ def _smooth_window(
         d = values.atVector(S(0))
         est_b = _biases(values, K)
         est_b[:, 3:] -= np.einsum("kij,j->ki", scale_A, d)
+        est_b[:, :3] -= np.einsum("kij,j->ki", prep.info["_scale_C"], d)
         values = _with_bias(values, est_b)
         # report b = M b' with M = M0 (I + D(δ))
         Mg = Mg @ (np.eye(3) + gyro_matrix(d))

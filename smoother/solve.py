@@ -135,13 +135,15 @@ def bias_marginals(
     ordering: gtsam.Ordering,
     n_kf: int,
     scale_A: np.ndarray | None = None,
+    scale_C: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """Marginal covariance diagonals (K, 6) [accel, gyro] of every B(i), from a time-ordered elimination at
     ``values``: Cholesky, or QR where Cholesky rejects the system as indeterminate (as gtsam.Marginals can on
     these graphs: weak position, strong rotation).
 
-    With a scale variable ``S(0)`` (``scale_A`` (K, 3, 3) given), the gyro part is that of the true bias
-    B(i) − A_i S (cross-covariances from the recursion) and the second result is Cov(S) (3, 3)."""
+    With a gyro-matrix variable ``S(0)`` (n_s,) (``scale_A`` (K, 3, n_s), and optionally ``scale_C`` (K, 3, n_s)
+    the accelerometer share), the parts are those of the true biases B(i) − [C_i; A_i] S (cross-covariances from
+    the recursion) and the second result is Cov(S) (n_s, n_s)."""
     lin = graph.linearize(values)
     try:
         bn = lin.eliminateSequential(ordering)
@@ -153,10 +155,15 @@ def bias_marginals(
         return out, None
     ks = int(S(0))
     Css = blocks[(ks, ks)]
+    n_s = Css.shape[0]
     for i in range(n_kf):
         kb = int(B(i))
-        Cbs = blocks[(kb, ks)][3:] if (kb, ks) in blocks else np.zeros((3, 3))
-        A = scale_A[i]
-        Cgg = blocks[(kb, kb)][3:, 3:] - Cbs @ A.T - A @ Cbs.T + A @ Css @ A.T
-        out[i, 3:] = np.diag(Cgg)
+        Cbs = blocks[(kb, ks)] if (kb, ks) in blocks else np.zeros((6, n_s))
+        Cbb = blocks[(kb, kb)]
+        for rows, T in ((slice(3, 6), scale_A[i]), (slice(0, 3), None if scale_C is None else scale_C[i])):
+            if T is None:
+                continue
+            Cxs = Cbs[rows]
+            Cxx = Cbb[rows, rows] - Cxs @ T.T - T @ Cxs.T + T @ Css @ T.T
+            out[i, rows] = np.diag(Cxx)
     return out, Css

@@ -217,3 +217,66 @@ def test_scale_to_bias_kernel_matches_numpy(n_params: int) -> None:
         sl = slice(kf[i], kf[i + 1])
         np.testing.assert_allclose(A[i], np.linalg.solve(P[sl].sum(0), Q[sl].sum(0)), rtol=1e-9, atol=1e-12)
     assert np.abs(A[0]).max() > 0.01
+
+
+def _exact_dv(acc: np.ndarray, rates: np.ndarray, dt: float) -> np.ndarray:
+    R = np.eye(3)
+    v = np.zeros(3)
+    for k in range(len(rates)):
+        v = v + R @ acc[k] * dt
+        R = R @ gtsam.Rot3.Expmap(rates[k] * dt).matrix()
+    return v
+
+
+@pytest.mark.parametrize("n_params", [3, 6])
+def test_accel_scale_map_reproduces_the_velocity_effect(n_params: int) -> None:
+    """With effective biases [b_a + C δ, b_g + A δ], an interval's Δv matches the Δv of the rate error D(δ) g to
+    second order in δ; with the gyro share A alone (C = 0) a first-order error remains (a 3 rad/s swing)."""
+    from smoother.kinematics import gyro_matrix, rate_jacobian, scale_to_bias
+    from smoother.preintegrate import accel_scale_map
+
+    rng = np.random.default_rng(8)
+    n, dt0 = 100, 0.005
+    t = np.arange(n) * dt0
+    g = np.c_[3.0 * np.sin(2 * np.pi * 1.0 * t), 1.2 * np.cos(2 * np.pi * 0.8 * t), 0.4 + 0 * t]
+    acc = np.c_[3 * np.sin(2 * np.pi * 2 * t), 2 * np.cos(2 * np.pi * 1.3 * t), 9.8 + np.sin(2 * np.pi * 3 * t)]
+    b = np.array([0.02, -0.01, 0.03])
+    dt = np.full(n, dt0)
+    kf = np.array([0, n - 1])
+    ok = np.array([True])
+    A = scale_to_bias(g - b, g, dt, kf, ok, n_params=n_params)[0]
+    src, row, col = np.nonzero(rate_jacobian(np.eye(3), n_params))
+    C = accel_scale_map(g - b, acc, g, dt, kf, ok, (row, col, src), n_params)[0]
+    assert np.abs(C).max() > 0.01
+    sl = slice(0, n - 1)
+    dv0 = _exact_dv(acc[sl], (g - b)[sl], dt0)
+    for scale in (1e-3, 2e-3):
+        d = rng.normal(size=n_params) * scale
+        true_rates = g - b - g @ gyro_matrix(d).T
+        dv_true = _exact_dv(acc[sl], true_rates[sl], dt0)
+        dv_eff = _exact_dv(acc[sl] - C @ d, (g - b - A @ d)[sl], dt0)
+        dv_gyro_only = _exact_dv(acc[sl], (g - b - A @ d)[sl], dt0)
+        effect = np.linalg.norm(dv_true - dv0)
+        # measured: 1e-4 of the effect with C (second order), 10-63 % without
+        assert np.linalg.norm(dv_eff - dv_true) < 2e-3 * effect
+        assert np.linalg.norm(dv_gyro_only - dv_true) > 0.05 * effect
+
+
+def test_batch_with_scale_coupled_gravity_matches_custom_factors() -> None:
+    rng = np.random.default_rng(12)
+    K, P, n_s = 8, 3, 6
+    v = _values(rng, K, P, True)
+    v.insert(S(0), rng.normal(size=n_s) * 0.02)
+    base = _batch(rng, K, P, True, "cauchy")
+    batch = dataclasses.replace(base, grav_C=rng.normal(size=(len(base.grav_kf), 3, n_s)) * 3.0)
+    ref = gtsam.NonlinearFactorGraph()
+    for f in batch.factors():
+        ref.add(f)
+    lin = gtsam.GaussianFactorGraph()
+    batch.linearize_into(v, lin)
+    keys = [X(i) for i in range(K)] + [B(i) for i in range(K)] + [M(k) for k in range(P)] + [H(0), S(0)]
+    order = gtsam.Ordering(keys)
+    Hr = ref.linearize(v).augmentedHessian(order)
+    np.testing.assert_allclose(lin.augmentedHessian(order), Hr, rtol=1e-10, atol=1e-10 * np.abs(Hr).max())
+    assert batch.error(v) == pytest.approx(ref.error(v), rel=1e-12)
+    assert abs(batch.error(v) - base.error(v)) > 1e-3 * base.error(v)  # the S coupling is active

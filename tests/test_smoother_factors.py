@@ -223,3 +223,33 @@ def test_bad_misalignment_params_name_the_setting(field: str, value: object) -> 
 
     with pytest.raises(SmootherError, match=field):
         SmootherParams(**{field: value})  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("n_s", [3, 6])
+def test_scale_coupled_gravity_and_link_jacobians(n_s: int) -> None:
+    """The gravity factor with the accelerometer share C of a gyro-matrix correction (keys X, B, S) and the
+    bias link with dA (6, n_s) = [C; A] differences: analytic Jacobians vs central differences."""
+    from smoother.factors import gravity_scale_error_func
+
+    rng = np.random.default_rng(20 + n_s)
+    v = gtsam.Values()
+    v.insert(X(0), _random_pose(rng))
+    v.insert(B(0), gtsam.imuBias.ConstantBias(rng.normal(size=3) * 0.3, rng.normal(size=3) * 0.05))
+    v.insert(B(1), gtsam.imuBias.ConstantBias(rng.normal(size=3) * 0.3, rng.normal(size=3) * 0.05))
+    v.insert(S(0), rng.normal(size=n_s) * 0.02)
+    C = rng.normal(size=(3, n_s)) * 2.0
+    f_b = rng.normal(size=3) + np.array([0.0, 0.0, 9.8])
+    fg = gtsam.CustomFactor(
+        gtsam.noiseModel.Isotropic.Sigma(3, 0.2), [X(0), B(0), S(0)], gravity_scale_error_func(f_b, 9.80665, C)
+    )
+    _check(fg, v)
+    # e = Rᵀ up − (f − (b_a − C S))
+    R = v.atPose3(X(0)).rotation().matrix()
+    ba_true = v.atConstantBias(B(0)).accelerometer() - C @ v.atVector(S(0))
+    np.testing.assert_allclose(fg.unwhitenedError(v), R.T @ [0, 0, 9.80665] - (f_b - ba_true), atol=1e-12)
+    dA6 = rng.normal(size=(6, n_s))
+    noise = gtsam.noiseModel.Diagonal.Sigmas(np.r_[np.full(3, 1e-3), np.full(3, 4e-5)])
+    fl = scale_bias_between_factor(B(0), B(1), S(0), dA6, noise)
+    _check(fl, v)
+    db = v.atConstantBias(B(1)).vector() - v.atConstantBias(B(0)).vector()
+    np.testing.assert_allclose(fl.unwhitenedError(v), db - dA6 @ v.atVector(S(0)), atol=1e-12)
