@@ -5,6 +5,7 @@ constraint kind removed) on simulated and real (tyrex Nexus 5) walks. Prints mar
     .venv/bin/python bench/ablation.py real [--tyrex DIR] [--params JSON]  # tyrex walks vs the mocap bias
     .venv/bin/python bench/ablation.py ablation [--tyrex DIR]              # constraint kinds removed, sim + real
     .venv/bin/python bench/ablation.py mocap [--tyrex DIR]                 # how rate-dependent the mocap bias is
+    .venv/bin/python bench/ablation.py oracle NAME:SEED ... [--params JSON] # one simulator error removed at a time
 
 ``--params`` is a JSON object of SmootherParams changes, e.g. '{"estimate_gyro_scale": false}'.
 """
@@ -63,7 +64,9 @@ def _sim_run(name: str, seed: int, params: object) -> dict[str, object]:
     m_est = np.asarray(ref.diagnostics.get("gyro_matrix", np.eye(3)))
     dm = 100 * np.abs(m_est - m_true)
     off = ~np.eye(3, dtype=bool)
+    s_est = np.diag(m_est) - 1.0
     return {
+        "dS": ", ".join(f"{100 * v:+.2f}" for v in s_est - np.diag(m_true) + 1.0),
         "rms": rms,
         "cov": cov,
         "z": zr,
@@ -239,6 +242,59 @@ def mocap(tyrex: Path) -> None:
         )
 
 
+# Simulator error sources removed one at a time (DeviceProfile fields set to "none"; every random draw of the
+# simulator is kept, so only that error changes). "perfect gyro" removes scale + misalignment together.
+ORACLES: dict[str, dict[str, object]] = {
+    "as simulated": {},
+    "no gyro scale": {"gyro_scale_range": (0.0, 0.0)},
+    "no gyro misalignment": {"gyro_misalignment": 1e-12},
+    "perfect gyro matrix": {"gyro_scale_range": (0.0, 0.0), "gyro_misalignment": 1e-12},
+    "no gyro temp drift": {"gyro_temp_coeff_max": 0.0},
+    "no gyro noise": {"gyro_noise_density": 0.0, "gyro_lsb": 0.0},
+    "no accel errors": {
+        "accel_scale_range": (0.0, 0.0),
+        "accel_misalignment": 1e-12,
+        "accel_bias_rw": 0.0,
+        "accel_temp_coeff_max": 0.0,
+        "accel_noise_density": 0.0,
+        "accel_lsb": 0.0,
+    },
+    "no mag noise": {"mag_noise": 0.0, "mag_lsb": 0.0},
+    "no jitter": {"jitter_s": 1e-15},
+}
+ORACLES["no sensor errors"] = {k: v for ch in list(ORACLES.values())[1:] for k, v in ch.items()} | {"gyro_bias_rw": 0.0}
+
+
+def oracle(cases: list[str], changes: dict[str, object], only: list[str] | None = None) -> None:
+    """For each NAME:SEED, the smoother's RMS error with one simulator error source removed (``ORACLES``)."""
+    import importlib
+
+    from imu.sim.profiles import get_profile
+
+    simmod = importlib.import_module("imu.sim.simulate")  # the module (imu.sim re-exports a function of that name)
+    from smoother import SmootherParams
+
+    p = dataclasses.replace(SmootherParams(), **changes)  # type: ignore[arg-type]
+    print("| case | sim change | RMS x, y, z (deg/s) | 2σ cover x, y, z | est. scale − truth (%) | status | time (s) |")
+    print("|---|---|---|---|---|---|---|")
+    for case in cases:
+        name, seed = case.rsplit(":", 1)
+        for label, ch in ORACLES.items():
+            if only and label not in only and label != "as simulated":
+                continue
+            setattr(simmod, "get_profile", lambda n, ch=ch: dataclasses.replace(get_profile(n), **ch))  # noqa: B010
+            try:
+                r = _sim_run(name, int(seed), p)
+            finally:
+                setattr(simmod, "get_profile", get_profile)  # noqa: B010
+            rms, cov = np.asarray(r["rms"]), np.asarray(r["cov"])
+            print(
+                f"| {name} {seed} | {label} | {', '.join(f'{v:.4f}' for v in rms)} | "
+                f"{', '.join(f'{v:.2f}' for v in cov)} | {r['dS']} | {r['status']} | {r['time']:.1f} |",
+                flush=True,
+            )
+
+
 def ablation(tyrex: Path | None) -> None:
     from smoother import SmootherParams
 
@@ -280,11 +336,17 @@ def main() -> None:
     a.add_argument("--tyrex", type=Path, default=DEFAULT_TYREX)
     mo = sub.add_parser("mocap")
     mo.add_argument("--tyrex", type=Path, default=DEFAULT_TYREX)
+    o = sub.add_parser("oracle")
+    o.add_argument("cases", nargs="+", help="NAME:SEED, e.g. dangling-indoor:1")
+    o.add_argument("--params", type=json.loads, default={})
+    o.add_argument("--only", nargs="*", default=None, help="oracle labels to run (plus 'as simulated')")
     args = ap.parse_args()
     if args.cmd == "sweep":
         sweep(args.seeds, args.params)
     elif args.cmd == "real":
         real(args.tyrex, args.params)
+    elif args.cmd == "oracle":
+        oracle(args.cases, args.params, args.only)
     elif args.cmd == "mocap":
         mocap(args.tyrex)
     else:

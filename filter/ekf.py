@@ -38,7 +38,7 @@ from filter.params import DEFAULT_PARAMS, FilterParams
 from filter.so3 import dcm2quat as dcm_to_quat
 from filter.so3 import exp3 as exp_so3
 from filter.so3 import quat2dcm as quat_to_dcm
-from filter.state import BG, DBG, MG, NE, NE_MIS, P, Q, V, make_state
+from filter.state import BG, DBG, DSG, MG, NE, NE_MIS, P, Q, V, make_state
 from filter.update import UpdateResult, kalman_update
 from imu.rotations import triad
 
@@ -402,7 +402,9 @@ class GyroCalibrationEKF:
         alpha = self.adapt_factor(kind)
         hph = float(np.trace(H @ self.P @ H.T)) if n_adapt else 0.0
         res = kalman_update(self.x, self.P, innovation, H, R * alpha if alpha != 1.0 else R, nis_max=nis_max,
-                            bias_max=p.gate_bias_max, step_sigma=p.gate_step_sigma if step_gate else math.inf)
+                            bias_max=p.gate_bias_max, step_sigma=p.gate_step_sigma if step_gate else math.inf,
+                            consider=DSG if p.gyro_scale_gain != 1.0 and kind != "accel" else None,
+                            consider_gain=p.gyro_scale_gain)
         self.last_update = res
         if res.accepted:
             self.x, self.P = res.x, res.P

@@ -23,11 +23,11 @@ from filter.run import FilterInputs, KernelOutput
 # float parameter slots
 (F_GN, F_AN, F_MN, F_BGD, F_BAD, F_SGD, F_SAD, F_TBG, F_TBA, F_TSG, F_TSA, F_PP, F_PPF, F_PPMIN, F_PPMAX,
  F_PV, F_AHZ, F_AS0, F_ASL, F_AK, F_MHZ, F_MFL, F_MGATE, F_ZRF, F_GBMAX, F_GSTEP, F_OUT, F_G, F_GRATE,
- F_INIT, F_AMR, F_AWIN, F_AWS, F_MSYNC, F_MGD, F_TMG, F_NISMAX, F_NISMIN) = range(38)
+ F_INIT, F_AMR, F_AWIN, F_AWS, F_MSYNC, F_MGD, F_TMG, F_NISMAX, F_NISMIN, F_CONS) = range(39)
 # int parameter slots
 (I_PP, I_ACC, I_MAG, I_ZR, I_PPN, I_MCAP, I_ZRN, I_COV, I_MHEAD, I_MREC, I_AWIN, I_AWDYN, I_MIS, I_ANW,
  I_MNW) = range(15)
-NF, NI = 38, 15
+NF, NI = 39, 15
 
 
 def pack(params: FilterParams, gravity: float, gyro_rate_hz: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -47,7 +47,8 @@ def pack(params: FilterParams, gravity: float, gyro_rate_hz: float) -> tuple[np.
             F_OUT: p.output_hz, F_G: gravity, F_GRATE: gyro_rate_hz, F_INIT: INIT_S,
             F_AMR: p.accel_max_rate, F_AWIN: p.accel_window_s, F_AWS: p.accel_window_sigma,
             F_MSYNC: p.mag_sync_sigma_s, F_MGD: p.gyro_mis_drive, F_TMG: p.gyro_mis_tau_s,
-            F_NISMAX: p.nis_adapt_max, F_NISMIN: p.nis_adapt_min}
+            F_NISMAX: p.nis_adapt_max, F_NISMIN: p.nis_adapt_min,
+            F_CONS: p.gyro_scale_gain}
     for k, v in vals.items():
         pf[k] = v
     pi = np.zeros(NI, np.int64)
@@ -303,7 +304,7 @@ def _adaptive_update(
         for a in range(m):
             for b in range(m):
                 R[a, b] *= alpha
-    rc = _update(x, P, nu, H, R, m, nis_max, pf[F_GBMAX], pf[F_GSTEP], st)
+    rc = _update(x, P, nu, H, R, m, nis_max, pf[F_GBMAX], pf[F_GSTEP], st, pf[F_CONS] if kind != 2 else 1.0)
     flags = _tally(rc, counts, flags, kind, flag, nis_sum, st)
     if rc == 0:
         _adapt_push(ad, ad_n, k, n_k, st, r0)
@@ -311,9 +312,12 @@ def _adaptive_update(
 
 
 @numba.njit(cache=True, nogil=True)
-def _update(x, P, nu, H, R, m, nis_max, bias_max, step_sigma, st):  # pragma: no cover - numba
+def _update(x, P, nu, H, R, m, nis_max, bias_max, step_sigma, st, cons):  # pragma: no cover - numba
     """Update with the leading m rows of H; returns 0 accepted, 1 NIS rejected, 2 bias gate rejected.
-    ``st`` (3,) receives the NIS, νᵀν and tr(H P Hᵀ)."""
+    ``st`` (3,) receives the NIS, νᵀν and tr(H P Hᵀ). ``cons`` != 1: the gain rows of the gyro scale states
+    (15:18) are multiplied by it (0 = Schmidt consider states), Joseph-form P update
+    (:func:`filter.update.kalman_update`); the callers pass ``FilterParams.gyro_scale_gain`` for every update
+    but the accelerometer's (1.0)."""
     ne = P.shape[0]
     PHt = np.empty((ne, 3))
     S = np.zeros((3, 3))
@@ -358,6 +362,9 @@ def _update(x, P, nu, H, R, m, nis_max, bias_max, step_sigma, st):  # pragma: no
             for a in range(m):
                 s += PHt[i, a] * Si[a, b]
             K[i, b] = s
+        if cons != 1.0 and 15 <= i < 18:
+            for b in range(m):
+                K[i, b] *= cons
         s = 0.0
         for b in range(m):
             s += K[i, b] * nu[b]
@@ -367,6 +374,27 @@ def _update(x, P, nu, H, R, m, nis_max, bias_max, step_sigma, st):  # pragma: no
             return 2
         if abs(dx[9 + i]) > step_sigma * math.sqrt(P[9 + i, 9 + i]):
             return 2
+    if cons != 1.0:
+        # Joseph form for the consider gain: P <- P - K H P - (K H P)ᵀ + K S Kᵀ, S = H P Hᵀ + R (symmetric)
+        KS = np.zeros((ne, 3))
+        for i in range(ne):
+            for b in range(m):
+                s = 0.0
+                for a in range(m):
+                    s += K[i, a] * S[a, b]
+                KS[i, b] = s
+        for i in range(ne):
+            for j in range(i, ne):
+                u = P[i, j]
+                v = P[j, i]
+                for a in range(m):
+                    u += -K[i, a] * PHt[j, a] - K[j, a] * PHt[i, a] + KS[i, a] * K[j, a]
+                    v += -K[j, a] * PHt[i, a] - K[i, a] * PHt[j, a] + KS[j, a] * K[i, a]
+                w = 0.5 * (u + v)
+                P[i, j] = w
+                P[j, i] = w
+        _retract(x, dx, np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)))
+        return 0
     # P <- P - K (H P), symmetrised (P Hᵀ = PHt, so H P = PHtᵀ)
     for i in range(ne):
         for j in range(i, ne):
@@ -758,7 +786,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                             for j in range(3):
                                 H[j, 9 + j] = -1.0
                                 R[j, j] = var
-                            rc = _update(x, P, nu, H, R, 3, math.inf, pf[F_GBMAX], math.inf, st)
+                            rc = _update(x, P, nu, H, R, 3, math.inf, pf[F_GBMAX], math.inf, st, pf[F_CONS])
                             flags = _tally(rc, counts, flags, 4, 8, nis_sum, st)
                     else:
                         zr_sum[:] = 0.0
@@ -790,7 +818,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                         nu[j] = pp_anchor[j] - x[j]
                         H[j, j] = -1.0
                         R[j, j] = sig * sig
-                    rc = _update(x, P, nu, H, R, 3, math.inf, pf[F_GBMAX], pf[F_GSTEP], st)
+                    rc = _update(x, P, nu, H, R, 3, math.inf, pf[F_GBMAX], pf[F_GSTEP], st, pf[F_CONS])
                     flags = _tally(rc, counts, flags, 0, 1, nis_sum, st)
                     if pf[F_PV] > 0:
                         H[:] = 0.0
@@ -799,7 +827,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                             nu[j] = -x[3 + j]
                             H[j, 3 + j] = -1.0
                             R[j, j] = pf[F_PV] ** 2
-                        rc = _update(x, P, nu, H, R, 3, math.inf, pf[F_GBMAX], pf[F_GSTEP], st)
+                        rc = _update(x, P, nu, H, R, 3, math.inf, pf[F_GBMAX], pf[F_GSTEP], st, pf[F_CONS])
                         flags = _tally(rc, counts, flags, 1, 1, nis_sum, st)
                     pp_t = t_s
                     pp_anchor[:] = x[0:3]

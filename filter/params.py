@@ -34,6 +34,17 @@ class FilterParams:
       turn-on value of several deg/s, and a finite tau pulls the predicted estimate toward zero (with 3600 s,
       about 0.7 % of the bias over a minute on a synthetic log). Give a finite tau for the paper's GM form.
 
+    ``gyro_scale_gain`` (default 1 = the ordinary EKF, i.e. off; bench/RESULTS.md "Session 2, round 2"): a
+    factor on the gain rows of the three gyro scale factors in the magnetometer, pseudo-position/velocity and
+    zero-rate updates — a partial Schmidt update (0 = Schmidt *consider* states: kept in P, so the bias σ
+    carries their uncertainty, but never corrected by those updates); P is then updated in the Joseph form,
+    valid for that suboptimal gain. The accelerometer update always keeps the full gain (a factor there
+    measured no effect). Rationale: while walking steadily a scale error × the mean body rate (coning, turns)
+    looks like a bias. Measured with 0.3: sims 14 of 24 meet the targets (13 with 1), σ less overconfident
+    on the real walks (rms(err/σ) x 9.2 → 5.6), all-axis RMS 0.36 → 0.34 deg/s, but some walks get worse
+    (FrontPocket y 0.44 → 0.68) and a hand-turned synthetic log's z bias 0.02 → 0.04 deg/s — so not the
+    default.
+
     Gyro misalignment (an extension of the paper's 21 states, **on by default** — measured in bench/RESULTS.md
     "Session 2: misalignment states"; ``use_gyro_misalignment=False`` gives the paper's 21-state model): six more
     error states hold the off-diagonal terms N of the gyro's axis matrix, gyro = (diag(1 + s_g) + N) ω + b_g
@@ -128,6 +139,7 @@ class FilterParams:
     gyro_scale_sigma0: float = 0.03
     gyro_scale_drive: float = 1e-6
     gyro_scale_tau_s: float = math.inf
+    gyro_scale_gain: float = 1.0
     accel_scale_sigma0: float = 0.02
     accel_scale_drive: float = 1e-6
     accel_scale_tau_s: float = math.inf
@@ -206,6 +218,8 @@ class FilterParams:
         for name in ("mag_nis_window", "accel_nis_window"):
             if int(getattr(self, name)) < 0:
                 raise FilterError(f"FilterParams.{name} = {getattr(self, name)}: must be an integer >= 0 (0 = off)")
+        if not self.gyro_scale_gain <= 1.0:
+            raise FilterError(f"FilterParams.gyro_scale_gain = {self.gyro_scale_gain}: must be in [0, 1]")
         if not self.nis_adapt_max >= 1.0:
             raise FilterError(f"FilterParams.nis_adapt_max = {self.nis_adapt_max}: must be >= 1")
         if not 0.0 < self.nis_adapt_min <= 1.0:

@@ -202,7 +202,9 @@ def build_graph(
         counts["prior"] += 1
 
     if p.velocity_prior:
-        vn = gtsam.noiseModel.Isotropic.Sigma(3, sigma_v)
+        # stage 1 (cold start) keeps the isotropic prior: its basin; stage 2 (warm) the horizontal factor
+        h = sigma_v * (p.velocity_horizontal_factor if stage >= 2 else 1.0)
+        vn = gtsam.noiseModel.Diagonal.Sigmas(np.array([h, h, sigma_v]))
         for i in range(K):
             if not prep.static[i]:
                 graph.add(gtsam.PriorFactorVector(V(i), np.zeros(3), vn))

@@ -35,6 +35,15 @@ class SmootherParams:
     Pedestrian pseudo-observations (the paper's limited-range constraint, following the motion's extent)
         velocity_prior: on/off: zero-mean prior on every keyframe velocity (a walker's speed is bounded).
         velocity_sigma_m_s: its sigma (m/s); ``0`` = tuned from the log (stage-1 RMS speed, floored at 0.5).
+        velocity_horizontal_factor: in stage 2 the horizontal (n-frame east/north) sigma of the velocity prior
+            is this × the vertical one (stage 1, cold, stays isotropic: with a loose prior there two dangling
+            walks did not converge). The zero-mean prior treats the keyframe velocities as independent; a walk
+            along straight legs has a non-zero, slowly varying mean (velocity correlation time 3–80 s on the
+            simulated walks vs 0.5–2.5 s on the tyrex mocap-room walks), so there it pulls the tilt and the
+            bias. 5 removes most of that pull on the simulated walks (seeds 0–2: 19 → 31 of 36 within 0.02 deg/s,
+            mean RMS 0.0139 → 0.0095), but the two magnetically disturbed tyrex walks need the tight prior
+            (Dist_Swinging x −0.01 → −0.55 deg/s; non-running 5 → 3 of 8 within 0.3): default 1
+            (bench/RESULTS.md, "Session 2, round 2"). Consider 2–5 for logs walked along open paths.
         pseudo_position: on/off: displacement over each baseline bounded by min(speed × baseline, extent).
         pseudo_position_baselines_s: the baselines (s) of the displacement bounds.
         pseudo_position_speed_m_s: speed (m/s) that sets their sigma; ``0`` = tuned from the log (stage-1 RMS
@@ -120,6 +129,7 @@ class SmootherParams:
 
     velocity_prior: bool = True
     velocity_sigma_m_s: float = 0.0
+    velocity_horizontal_factor: float = 1.0
     pseudo_position: bool = True
     pseudo_position_baselines_s: tuple[float, ...] = (10.0, 30.0, 90.0)
     pseudo_position_speed_m_s: float = 0.0
@@ -174,6 +184,7 @@ class SmootherParams:
             "gyro_misalignment_prior",
             "gyro_scale_tol",
             "sigma_split_min_s",
+            "velocity_horizontal_factor",
         )
         for name in positive:
             v = getattr(self, name)

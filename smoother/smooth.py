@@ -503,6 +503,7 @@ def _stage_info(sol: Any, st: Any) -> dict[str, Any]:
         "converged": sol.converged,
         "used_qr": sol.used_qr,
         "last_bias_step_rad_s": sol.max_bias_step,
+        "line_steps": list(sol.line_steps),  # accepted fraction of each Gauss–Newton step (1 = full step)
         "message": sol.message,
         "sigma_v_m_s": st.sigma_v,
         "pseudo_position_speed_m_s": st.speed_pp,

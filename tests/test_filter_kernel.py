@@ -42,6 +42,9 @@ def synthetic_detections(rec) -> Detections:
      "mag_nis_window": 10, "accel_nis_window": 3},
     {"mag_nis_window": 10, "accel_nis_window": 3, "nis_adapt_max": 5.0, "nis_adapt_min": 0.2,
      "use_gyro_misalignment": False},
+    {"gyro_scale_gain": 0.0},
+    {"gyro_scale_gain": 1.0, "cov_every": 3},
+    {"gyro_scale_gain": 0.5, "use_gyro_misalignment": False, "accel_mode": "sample", "cov_every": 3},
 ])
 def test_numba_matches_reference_synthetic(overrides: dict) -> None:
     rec = rotating_log(20.0, seed=1)

@@ -7,7 +7,7 @@ import pytest
 
 from filter import model
 from filter.params import FilterParams
-from filter.state import NE, NE_MIS, local, make_state, n_err, retract
+from filter.state import DSG, NE, NE_MIS, local, make_state, n_err, retract
 from filter.update import REJECT_BIAS_MAX, REJECT_NIS, kalman_update
 from imu.rotations import dcm_to_quat, exp_so3
 
@@ -137,6 +137,41 @@ def test_kalman_update_information_form() -> None:
     # inputs are not mutated and a gate rejection returns them unchanged
     rej = kalman_update(x, Pm, nu * 100, H, R, nis_max=1.0)
     assert not rej.accepted and rej.reason == REJECT_NIS and rej.x is x and rej.P is Pm
+
+
+def test_kalman_update_schmidt_consider_states() -> None:
+    """With the gyro scales as consider states: no correction of them, their P block unchanged, and P equal to
+    the Joseph form (I − KH) P (I − KH)ᵀ + K R Kᵀ of the gain with those rows zeroed (not the optimal P)."""
+    rng = np.random.default_rng(7)
+    x = random_state(rng, mis=True)
+    A = rng.normal(size=(NE_MIS, NE_MIS))
+    Pm = A @ A.T / NE_MIS + 0.1 * np.eye(NE_MIS)
+    _, H = model.h_accel(x, G)
+    H[:, DSG] = rng.normal(size=(3, 3))  # make the scale columns observed, so the consider gain matters
+    R = np.diag([0.3, 0.4, 0.5])
+    nu = rng.normal(size=3)
+    full = kalman_update(x, Pm, nu, H, R)
+    res = kalman_update(x, Pm, nu, H, R, consider=DSG)
+    assert res.accepted
+    np.testing.assert_array_equal(res.dx[DSG], 0.0)
+    np.testing.assert_allclose(res.x[16:19], x[16:19], rtol=0, atol=0)
+    np.testing.assert_allclose(res.P[DSG, DSG], Pm[DSG, DSG], rtol=1e-12, atol=1e-12)
+    K = Pm @ H.T @ np.linalg.inv(H @ Pm @ H.T + R)
+    K[DSG] = 0.0
+    IKH = np.eye(NE_MIS) - K @ H
+    np.testing.assert_allclose(res.P, IKH @ Pm @ IKH.T + K @ R @ K.T, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(res.dx, K @ nu, rtol=1e-9, atol=1e-12)
+    # the consider filter is less certain than the optimal one (it does not use what it learns on s_g)
+    assert np.all(np.diag(res.P) >= np.diag(full.P) - 1e-12)
+    assert np.trace(res.P) > np.trace(full.P) + 1e-6
+    # a partial update (gain factor 0.4 on the scale rows): the same Joseph form, between the two
+    part = kalman_update(x, Pm, nu, H, R, consider=DSG, consider_gain=0.4)
+    K = Pm @ H.T @ np.linalg.inv(H @ Pm @ H.T + R)
+    K[DSG] *= 0.4
+    IKH = np.eye(NE_MIS) - K @ H
+    np.testing.assert_allclose(part.P, IKH @ Pm @ IKH.T + K @ R @ K.T, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(part.dx, K @ nu, rtol=1e-9, atol=1e-12)
+    assert np.trace(full.P) < np.trace(part.P) < np.trace(res.P)
 
 
 def test_sanity_gate_rejects_implausible_bias() -> None:

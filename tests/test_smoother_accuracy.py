@@ -132,3 +132,22 @@ def test_sigma_split_check_flags_a_model_error() -> None:
     # too short to split: nothing applied, sigma untouched
     short = smooth(rec.slice(rec.t0_ns, rec.t0_ns + int(50e9)), p)
     assert short.diagnostics["sigma_split"]["applied"] is False
+
+
+def test_looser_horizontal_velocity_prior_removes_the_straight_leg_pull() -> None:
+    """The zero-mean velocity prior pulls the walking velocity of long straight legs toward 0 (the measured cause
+    of the backpack-indoor x miss, bench/RESULTS.md "Session 2, round 2"): default x 0.023 deg/s RMS on seed 0;
+    with the horizontal sigma 5× the vertical one 0.008 / 0.003 / 0.011 (not the default: it costs the
+    magnetically disturbed real walks)."""
+    from imu.sim import simulate_scenario
+    from smoother.errors import SmootherError
+
+    with pytest.raises(SmootherError, match="velocity_horizontal_factor"):
+        SmootherParams(velocity_horizontal_factor=0.0)
+    rec = simulate_scenario("backpack-indoor", seed=0)
+    ref = smooth(rec, SmootherParams(velocity_horizontal_factor=5.0))
+    assert ref.status == "ok", ref.message
+    assert rec.truth is not None
+    err = ref.bias - rec.truth.gyro_bias.interp(ref.t_ns)
+    rms_deg = np.degrees(np.sqrt(np.mean(err**2, axis=0)))
+    assert rms_deg.max() <= 0.015, f"RMS error {rms_deg} deg/s"
