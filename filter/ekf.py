@@ -101,6 +101,20 @@ class GyroCalibrationEKF:
     detectors (used only for samples given without a ``flag``).
     """
 
+    # the accelerometer window's running sums (set by _reset_accel_window)
+    _aw_fn: np.ndarray
+    _aw_ca: np.ndarray
+    _aw_caf: np.ndarray
+    _aw_t: float
+    _aw_w2: float
+    _aw_bad: bool
+    _aw_g: np.ndarray
+    _aw_gs: np.ndarray
+    _aw_sg: np.ndarray
+    _aw_sgs: np.ndarray
+    _aw_gm: np.ndarray
+    _aw_sgm: np.ndarray
+
     def __init__(self, params: FilterParams = DEFAULT_PARAMS, t0_ns: int = 0, gravity: float | None = None,
                  gyro_rate_hz: float = 200.0, mag_rate_hz: float = 50.0) -> None:
         self.params = params
@@ -135,19 +149,8 @@ class GyroCalibrationEKF:
         self._pp_anchor = np.zeros(3)
         self._pp_hist: list[float] = []
         self._acc_t = -math.inf
-        self._aw_fn = np.zeros(3)
-        self._aw_ca = np.zeros((3, 3))
-        self._aw_caf = np.zeros((3, 3))
-        self._aw_t = 0.0
-        self._aw_w2 = 0.0
-        self._aw_bad = False
         self._w_hat = np.zeros(3)
-        self._aw_g = np.zeros((3, 3))
-        self._aw_gs = np.zeros((3, 3))
-        self._aw_sg = np.zeros((3, 3))
-        self._aw_sgs = np.zeros((3, 3))
-        self._aw_gm = np.zeros((3, 6))
-        self._aw_sgm = np.zeros((3, 6))
+        self._reset_accel_window()
         self._accel_sat = False
         self._mag_t = -math.inf
         self._mag_pid = -1
@@ -436,6 +439,11 @@ class GyroCalibrationEKF:
                                              ne=self.ne)
             R = np.eye(3) * p.accel_window_sigma**2
             self._apply(np.array([0.0, 0.0, self.g]) - y_pred, H, R, "accel", FLAG_ACCEL)
+        self._reset_accel_window()
+
+    def _reset_accel_window(self) -> None:
+        """Empty the accelerometer window's running sums (mean specific force, attitude integrals, and the
+        in-window dynamics terms on bias, scale and misalignment)."""
         self._aw_fn = np.zeros(3)
         self._aw_ca = np.zeros((3, 3))
         self._aw_caf = np.zeros((3, 3))
