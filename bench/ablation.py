@@ -6,6 +6,9 @@ constraint kind removed) on simulated and real (tyrex Nexus 5) walks. Prints mar
     .venv/bin/python bench/ablation.py ablation [--tyrex DIR]              # constraint kinds removed, sim + real
     .venv/bin/python bench/ablation.py mocap [--tyrex DIR]                 # how rate-dependent the mocap bias is
     .venv/bin/python bench/ablation.py oracle NAME:SEED ... [--params JSON] # one simulator error removed at a time
+    .venv/bin/python bench/ablation.py samples [--params JSON]              # the bundled data/*.mcap vs truth
+    .venv/bin/python bench/ablation.py velstat [--seeds 0] [--tyrex DIR]    # travel-direction correlation vs truth
+    .venv/bin/python bench/ablation.py mistest [--seeds 0] [--tyrex DIR] [--params JSON]  # misalignment test stats
 
 ``--params`` is a JSON object of SmootherParams changes, e.g. '{"estimate_gyro_scale": false}'.
 """
@@ -76,7 +79,15 @@ def _sim_run(name: str, seed: int, params: object) -> dict[str, object]:
         "chi2": c2,
         # what the coverage would be with the sigma scaled by the variance of unit weight sqrt(chi2/dof)
         "cov_s0": np.mean(np.abs(err) <= 2 * ref.sigma * np.sqrt(c2), axis=0),
+        "travel": _travel_txt(ref),
     }
+
+
+def _travel_txt(ref: object) -> str:
+    """The travel-direction correlation time (s) and the horizontal velocity factor used."""
+    d = ref.diagnostics  # type: ignore[attr-defined]
+    t = d.get("travel_direction", {}).get("integral_s", float("nan"))
+    return f"{t:.1f}, {d.get('velocity_horizontal_factor', float('nan')):g}"
 
 
 def _sim_errors(name: str, seed: int, params: object) -> tuple[np.ndarray, np.ndarray, str, float]:
@@ -101,9 +112,10 @@ def sweep(seeds: list[int], changes: dict[str, object]) -> None:
     p = dataclasses.replace(SmootherParams(), **changes)  # type: ignore[arg-type]
     print(
         "| scenario | seed | RMS x | RMS y | RMS z (deg/s) | abs err <= 2σ: x | y | z | rms(err/σ) x, y, z "
-        "| max matrix error diag, off (%) | χ²/dof | 2σ cover with σ·√(χ²/dof) | status | time (s) |"
+        "| max matrix error diag, off (%) | χ²/dof | 2σ cover with σ·√(χ²/dof) | status | time (s) "
+        "| travel-direction time (s), horizontal factor |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     allr = []
     covs = []
     zs = []
@@ -123,7 +135,7 @@ def sweep(seeds: list[int], changes: dict[str, object]) -> None:
                     f"| {name} | {seed} | {rms[0]:.4f} | {rms[1]:.4f} | {rms[2]:.4f} | {cov[0]:.2f} | {cov[1]:.2f} "  # type: ignore[index]
                     f"| {cov[2]:.2f} | {z[0]:.2f}, {z[1]:.2f}, {z[2]:.2f} | {dE[0]:.2f}, {dE[1]:.2f} "  # type: ignore[index]
                     f"| {r['chi2']:.3f} | {c0[0]:.2f}, {c0[1]:.2f}, {c0[2]:.2f} "
-                    f"| {r['status']} | {r['time']:.1f} |",
+                    f"| {r['status']} | {r['time']:.1f} | {r['travel']} |",
                     flush=True,
                 )
     a = np.array(allr)
@@ -151,9 +163,9 @@ def real(tyrex: Path, changes: dict[str, object]) -> None:
     seqs = sorted(d for d in (tyrex / "android").iterdir() if d.name.startswith("Thibaud"))
     print(
         "| walk | status | err x | err y | err z (deg/s) | mean σ x, y, z | gyro scale (%) | off-diagonals "
-        "xy, xz, yx, yz, zx, zy (%) | χ²/dof | time (s) |"
+        "xy, xz, yx, yz, zx, zy (%) | χ²/dof | time (s) | travel-direction time (s), horizontal factor |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     walk: list[np.ndarray] = []
     run: list[np.ndarray] = []
     for seq in seqs:
@@ -171,7 +183,7 @@ def real(tyrex: Path, changes: dict[str, object]) -> None:
         c2 = float(ref.diagnostics.get("chi2_per_dof", np.nan))
         print(
             f"| {seq.name.replace('Thibaud_Nexus5_', '')} | {ref.status} | {e[0]:.3f} | {e[1]:.3f} | {e[2]:.3f} | "
-            f"{sg[0]:.3f}, {sg[1]:.3f}, {sg[2]:.3f} | {sc} | {mt} | {c2:.3f} | {el:.1f} |",
+            f"{sg[0]:.3f}, {sg[1]:.3f}, {sg[2]:.3f} | {sc} | {mt} | {c2:.3f} | {el:.1f} | {_travel_txt(ref)} |",
             flush=True,
         )
     w = np.array(walk)
@@ -295,6 +307,136 @@ def oracle(cases: list[str], changes: dict[str, object], only: list[str] | None 
             )
 
 
+def _grid_velocity(t_ns: np.ndarray, p_n: np.ndarray, step_s: float = 0.5) -> np.ndarray:
+    """Horizontal velocity (M, 2) m/s on a grid of ``step_s`` from positions (central differences)."""
+    t = (t_ns - t_ns[0]) * 1e-9
+    g = np.arange(0.5 * step_s, t[-1] - 0.5 * step_s, step_s)
+    pa = np.column_stack([np.interp(g - 0.5 * step_s, t, p_n[:, j]) for j in range(2)])
+    pb = np.column_stack([np.interp(g + 0.5 * step_s, t, p_n[:, j]) for j in range(2)])
+    return (pb - pa) / step_s
+
+
+def velstat(tyrex: Path, seeds: list[int]) -> None:
+    """The travel-direction correlation time (smoother.velocity) from the truth attitude and from the smoother's
+    stage 1, against the truth velocity's non-centred autocorrelation times (horizontal), sims and tyrex walks."""
+    from imu.io import read_tyrex
+    from imu.io.tyrex import mocap_truth
+    from imu.rotations import quat_to_dcm
+    from imu.sim import simulate_scenario
+    from smoother import smooth
+    from smoother.kinematics import stride_period
+    from smoother.velocity import autocorrelation_times, travel_direction_correlation
+
+    print(
+        "| log | truth velocity: mean speed, abs(mean v) (m/s) | 1/e, integral (s) | direction from truth attitude:"
+        " 1/e, integral (s) | from stage 1: 1/e, integral (s), axis, straightness |"
+    )
+    print("|---|---|---|---|---|")
+
+    def row(name: str, rec: object, t_ns: np.ndarray, p_n: np.ndarray, R_true: np.ndarray) -> None:
+        v = _grid_velocity(t_ns, p_n)
+        vs = autocorrelation_times(v, 0.5)
+        t_s = (rec.gyro.t_ns - rec.gyro.t_ns[0]) * 1e-9  # type: ignore[attr-defined]
+        stride, _ = stride_period(t_s, rec.accel.interp(rec.gyro.t_ns))  # type: ignore[attr-defined]
+        tt = (t_ns - t_ns[0]) * 1e-9
+        ds = travel_direction_correlation(tt, R_true, stride)
+        ref = smooth(rec)  # type: ignore[arg-type]
+        e = ref.diagnostics["travel_direction"]
+        print(
+            f"| {name} | {np.mean(np.linalg.norm(v, axis=1)):.2f}, {np.linalg.norm(v.mean(axis=0)):.2f} | "
+            f"{vs.efold_s:.1f}, {vs.integral_s:.1f} | {ds.efold_s:.1f}, {ds.integral_s:.1f} | "
+            f"{e['efold_s']:.1f}, {e['integral_s']:.1f}, {e['axis']}, {e['straightness']:.2f} |",
+            flush=True,
+        )
+
+    for env in ENVS:
+        for mode in MODES:
+            for seed in seeds:
+                rec = simulate_scenario(f"{mode}-{env}", seed=seed)
+                tr = rec.truth
+                assert tr is not None and tr.position is not None and tr.attitude is not None
+                row(f"{mode}-{env} {seed}", rec, tr.position.t_ns, tr.position.values, quat_to_dcm(tr.attitude.values))
+    seqs = sorted(d for d in (tyrex / "android").iterdir() if d.name.startswith("Thibaud"))
+    for seq in seqs:
+        mt = mocap_truth(seq)
+        if mt is None:
+            continue
+        rec = read_tyrex(seq)
+        row(seq.name.replace("Thibaud_Nexus5_", ""), rec, mt.t_ns, mt.p_n_m, mt.R_nb)
+
+
+def mistest(tyrex: Path, seeds: list[int], changes: dict[str, object]) -> None:
+    """``gyro_misalignment='auto'``'s nested-model test on every simulated and tyrex walk: the statistics (LR,
+    Wald, both scaled by the symmetric model's χ²/dof), the estimate and its sigma, and the error of both models
+    (sims: RMS vs truth per axis; tyrex: mean-bias error vs the mocap bias), so any threshold can be read off."""
+    from imu.io import read_tyrex
+    from imu.io.tyrex import mocap_bias
+    from imu.sim import simulate_scenario
+    from smoother import SmootherParams, smooth
+
+    p = dataclasses.replace(SmootherParams(), **({"gyro_misalignment": "auto"} | changes))  # type: ignore[arg-type]
+    print(
+        "| log | LR | Wald | χ²/dof off, sym | m̂ xy, xz, yz (%) | σ (%) | off: err x, y, z (deg/s) "
+        "| symmetric: err x, y, z | chosen | time (s) |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|")
+
+    def row(name: str, ref: object, err_of: object) -> None:
+        t = ref.diagnostics["gyro_misalignment_test"]  # type: ignore[attr-defined]
+        alt = np.asarray(t.get("unchosen_bias_rad_s", ref.bias))  # type: ignore[attr-defined]
+        e_ch, e_alt = err_of(ref.bias), err_of(alt)  # type: ignore[attr-defined, operator]
+        e_off, e_sym = (e_ch, e_alt) if t["chosen"] == "off" else (e_alt, e_ch)
+        print(
+            f"| {name} | {t.get('lr', float('nan')):.1f} | {t.get('wald', float('nan')):.1f} | "
+            f"{t.get('chi2_per_dof_off', float('nan')):.3f}, {t.get('chi2_per_dof_symmetric', float('nan')):.3f} | "
+            + ", ".join(f"{100 * v:+.2f}" for v in t.get("misalignment", [np.nan] * 3))
+            + " | "
+            + ", ".join(f"{100 * v:.2f}" for v in t.get("misalignment_sigma", [np.nan] * 3))
+            + " | "
+            + ", ".join(f"{v:.4f}" for v in e_off)
+            + " | "
+            + ", ".join(f"{v:.4f}" for v in e_sym)
+            + f" | {t['chosen']} | {ref.diagnostics['timings_s']['total']:.1f} |",  # type: ignore[attr-defined]
+            flush=True,
+        )
+
+    for env in ENVS:
+        for mode in MODES:
+            for seed in seeds:
+                rec = simulate_scenario(f"{mode}-{env}", seed=seed)
+                ref = smooth(rec, p)
+                tb = rec.truth.gyro_bias.interp(ref.t_ns)  # type: ignore[union-attr]
+                row(f"{mode}-{env} {seed}", ref, lambda b, tb=tb: np.degrees(np.sqrt(np.mean((b - tb) ** 2, axis=0))))
+    if tyrex is not None and (tyrex / "android").exists():
+        for seq in sorted(d for d in (tyrex / "android").iterdir() if d.name.startswith("Thibaud")):
+            rec = read_tyrex(seq)
+            mb, _ = mocap_bias(seq)
+            ref = smooth(rec, p)
+            row(seq.name.replace("Thibaud_Nexus5_", ""), ref, lambda b, mb=mb: np.degrees(b.mean(axis=0) - mb))
+
+
+def samples(changes: dict[str, object]) -> None:
+    """The bundled sample logs (``data/*.mcap``, simulated with truth): RMS error per axis (deg/s)."""
+    from imu.io import read
+    from smoother import SmootherParams, smooth
+
+    p = dataclasses.replace(SmootherParams(), **changes)  # type: ignore[arg-type]
+    print("| sample | RMS x, y, z (deg/s) | 2σ cover x, y, z | status | travel-direction time (s), horizontal factor |")
+    print("|---|---|---|---|---|")
+    for f in sorted((Path(__file__).resolve().parents[1] / "data").glob("*.mcap")):
+        rec = read(f)
+        ref = smooth(rec, p)
+        assert rec.truth is not None and rec.truth.gyro_bias is not None
+        err = ref.bias - rec.truth.gyro_bias.interp(ref.t_ns)
+        rms = np.degrees(np.sqrt(np.mean(err**2, axis=0)))
+        cov = np.mean(np.abs(err) <= 2 * ref.sigma, axis=0)
+        print(
+            f"| {f.name} | {', '.join(f'{v:.4f}' for v in rms)} | {', '.join(f'{v:.2f}' for v in cov)} | "
+            f"{ref.status} | {_travel_txt(ref)} |",
+            flush=True,
+        )
+
+
 def ablation(tyrex: Path | None) -> None:
     from smoother import SmootherParams
 
@@ -340,6 +482,15 @@ def main() -> None:
     o.add_argument("cases", nargs="+", help="NAME:SEED, e.g. dangling-indoor:1")
     o.add_argument("--params", type=json.loads, default={})
     o.add_argument("--only", nargs="*", default=None, help="oracle labels to run (plus 'as simulated')")
+    sa = sub.add_parser("samples")
+    sa.add_argument("--params", type=json.loads, default={})
+    mt = sub.add_parser("mistest")
+    mt.add_argument("--tyrex", type=Path, default=DEFAULT_TYREX)
+    mt.add_argument("--seeds", type=int, nargs="+", default=[0])
+    mt.add_argument("--params", type=json.loads, default={})
+    vs = sub.add_parser("velstat")
+    vs.add_argument("--tyrex", type=Path, default=DEFAULT_TYREX)
+    vs.add_argument("--seeds", type=int, nargs="+", default=[0])
     args = ap.parse_args()
     if args.cmd == "sweep":
         sweep(args.seeds, args.params)
@@ -347,6 +498,12 @@ def main() -> None:
         real(args.tyrex, args.params)
     elif args.cmd == "oracle":
         oracle(args.cases, args.params, args.only)
+    elif args.cmd == "samples":
+        samples(args.params)
+    elif args.cmd == "mistest":
+        mistest(args.tyrex, args.seeds, args.params)
+    elif args.cmd == "velstat":
+        velstat(args.tyrex, args.seeds)
     elif args.cmd == "mocap":
         mocap(args.tyrex)
     else:

@@ -15,7 +15,7 @@ from typing import Any
 
 import gtsam
 import numpy as np
-from gtsam.symbol_shorthand import B, H, M, S, V, X
+from gtsam.symbol_shorthand import B, H, M, S, V, W, X
 
 from smoother.batch import CustomBatch, linear_scale_bias_links
 from smoother.factors import gravity_error_func
@@ -142,13 +142,20 @@ def build_graph(
     values: gtsam.Values,
     extent_m: float = float("inf"),
     scale: tuple[np.ndarray, np.ndarray, np.ndarray | float, np.ndarray | None] | None = None,
+    velocity_h_factor: float | None = None,
+    velocity_gm: tuple[float, float, float] | None = None,
 ) -> Built:
     """The whole factor graph of a window (stage 1: Huber on mag; stage 2: ``p.mag_loss``).
 
     ``scale`` = (A (K, 3, n_s), prior mean (n_s,), prior sigma (scalar or (n_s,)), C (K, 3, n_s) or None): add
     the gyro-matrix correction ``S(0)`` (scale, n_s = 3, or scale + misalignment, 6 or 9) with that prior, the
     scale-aware bias links and gravity factors (A from :func:`smoother.kinematics.scale_to_bias`, C from
-    :func:`smoother.preintegrate.accel_scale_map`)."""
+    :func:`smoother.preintegrate.accel_scale_map`). ``velocity_h_factor``: the stage-2 horizontal factor of the
+    velocity prior (None: ``p.velocity_horizontal_factor``, 1 when that is 'auto' — the caller resolves 'auto'
+    from the log, :mod:`smoother.velocity`). ``velocity_gm`` = (τ s, σ_w m/s, σ_osc m/s), stage 2: instead of
+    the horizontal zero-mean prior, a Gauss–Markov walking velocity W(i) (2, east/north; inserted in ``values``
+    when missing) with W(i+1) − φ W(i) ~ N(0, σ_w² (1 − φ²)), φ = exp(−Δt/τ), W(0) ~ N(0, σ_w²), and
+    V(i) − [W(i); 0] ~ N(0, diag(σ_osc, σ_osc, sigma_v)) (the stride oscillation around it, white)."""
     g = p.gravity_m_s2
     graph = gtsam.NonlinearFactorGraph()
     K = len(prep.kf)
@@ -201,9 +208,40 @@ def build_graph(
         )
         counts["prior"] += 1
 
-    if p.velocity_prior:
+    use_gm = False
+    if p.velocity_prior and velocity_gm is not None and stage >= 2:
+        use_gm = True
+        tau, s_w, s_osc = velocity_gm
+        counts["velocity_gm"] = 0
+        for i in range(K):
+            if not values.exists(W(i)):
+                values.insert(W(i), np.zeros(2))
+        E = np.zeros((3, 2))
+        E[0, 0] = E[1, 1] = 1.0
+        wl = 1.0 / np.array([s_osc, s_osc, sigma_v])
+        u2, u3 = gtsam.noiseModel.Unit.Create(2), gtsam.noiseModel.Unit.Create(3)
+        for i in range(K):
+            if prep.static[i]:
+                continue
+            err = values.atVector(V(i)) - E @ values.atVector(W(i))
+            jf = gtsam.JacobianFactor(V(i), np.diag(wl), W(i), -E * wl[:, None], -err * wl, u3)
+            graph.add(gtsam.LinearContainerFactor(jf, values))
+            counts["velocity"] += 1
+        for i in range(K - 1):
+            phi = float(np.exp(-(t_kf[i + 1] - t_kf[i]) / tau))
+            sg = s_w * np.sqrt(max(1.0 - phi**2, 1e-12))
+            err = values.atVector(W(i + 1)) - phi * values.atVector(W(i))
+            jf = gtsam.JacobianFactor(W(i), -phi * np.eye(2) / sg, W(i + 1), np.eye(2) / sg, -err / sg, u2)
+            graph.add(gtsam.LinearContainerFactor(jf, values))
+            counts["velocity_gm"] += 1
+        graph.add(gtsam.PriorFactorVector(W(0), np.zeros(2), gtsam.noiseModel.Isotropic.Sigma(2, s_w)))
+        counts["velocity_gm"] += 1
+    elif p.velocity_prior:
         # stage 1 (cold start) keeps the isotropic prior: its basin; stage 2 (warm) the horizontal factor
-        h = sigma_v * (p.velocity_horizontal_factor if stage >= 2 else 1.0)
+        if velocity_h_factor is None:
+            vh = p.velocity_horizontal_factor
+            velocity_h_factor = 1.0 if isinstance(vh, str) else float(vh)
+        h = sigma_v * (velocity_h_factor if stage >= 2 else 1.0)
         vn = gtsam.noiseModel.Diagonal.Sigmas(np.array([h, h, sigma_v]))
         for i in range(K):
             if not prep.static[i]:
@@ -287,13 +325,20 @@ def build_graph(
     if d_i:
         batch.update(disp_i=np.array(d_i, np.int64), disp_j=np.array(d_j, np.int64), disp_sigma=np.array(d_s))
     ordering = time_ordering(
-        K, prep, periods, p.mag and p.hard_iron == "estimate" and len(prep.mag_z) > 0, with_s=scale is not None
+        K,
+        prep,
+        periods,
+        p.mag and p.hard_iron == "estimate" and len(prep.mag_z) > 0,
+        with_s=scale is not None,
+        with_w=use_gm,
     )
     return Built(graph, ordering, counts, active, periods, CustomBatch(**batch))
 
 
-def time_ordering(K: int, prep: Prepared, periods: list[int], with_h: bool, with_s: bool = False) -> gtsam.Ordering:
-    """Eliminate in time order (X, V, B per keyframe; each field after its period's last keyframe; H, then S
+def time_ordering(
+    K: int, prep: Prepared, periods: list[int], with_h: bool, with_s: bool = False, with_w: bool = False
+) -> gtsam.Ordering:
+    """Eliminate in time order (X, V, [W,] B per keyframe; each field after its period's last keyframe; H, then S
     last)."""
     last_kf: dict[int, int] = {}
     for L in range(len(prep.mag_period)):
@@ -304,7 +349,7 @@ def time_ordering(K: int, prep: Prepared, periods: list[int], with_h: bool, with
         by_kf.setdefault(last_kf[k], []).append(k)
     keys: list[int] = []
     for i in range(K):
-        keys += [X(i), V(i), B(i)]
+        keys += [X(i), V(i), W(i), B(i)] if with_w else [X(i), V(i), B(i)]
         for k in by_kf.get(i, []):
             keys.append(M(k))
     if with_h:

@@ -37,13 +37,35 @@ class SmootherParams:
         velocity_sigma_m_s: its sigma (m/s); ``0`` = tuned from the log (stage-1 RMS speed, floored at 0.5).
         velocity_horizontal_factor: in stage 2 the horizontal (n-frame east/north) sigma of the velocity prior
             is this × the vertical one (stage 1, cold, stays isotropic: with a loose prior there two dangling
-            walks did not converge). The zero-mean prior treats the keyframe velocities as independent; a walk
-            along straight legs has a non-zero, slowly varying mean (velocity correlation time 3–80 s on the
-            simulated walks vs 0.5–2.5 s on the tyrex mocap-room walks), so there it pulls the tilt and the
-            bias. 5 removes most of that pull on the simulated walks (seeds 0–2: 19 → 31 of 36 within 0.02 deg/s,
-            mean RMS 0.0139 → 0.0095), but the two magnetically disturbed tyrex walks need the tight prior
-            (Dist_Swinging x −0.01 → −0.55 deg/s; non-running 5 → 3 of 8 within 0.3): default 1
-            (bench/RESULTS.md, "Session 2, round 2"). Consider 2–5 for logs walked along open paths.
+            walks did not converge), or 'auto' (default): chosen from the log. The zero-mean prior treats the
+            keyframe velocities as independent; a walk along straight legs has a non-zero, slowly varying mean,
+            and there the prior pulls the tilt and the bias. 'auto' measures the travel-direction correlation
+            time T from the stage-1 attitude (:func:`smoother.velocity.travel_direction_correlation`: the
+            stride-mean horizontal body axis's autocorrelation integral; tyrex mocap-room walks 1.4–2.7 s, the
+            slow AR walk 6.4 s, simulated walks 7–46 s) and uses 1 for T <= ``velocity_auto_threshold_s``,
+            else ``velocity_auto_factor``. Measured (bench/RESULTS.md, "Session 3"): simulated seeds 0–2
+            19 → 31 of 36 within 0.02 deg/s on every axis (mean RMS 0.0139 → 0.0080), real tyrex walks
+            unchanged (5 of 8 within 0.3); a fixed 5 gives the sims the same but costs the two magnetically
+            disturbed room walks (Dist_Swinging x −0.01 → −0.55 deg/s), which need the tight prior.
+        velocity_auto_threshold_s: 'auto': the travel-direction correlation time (s) above which the horizontal
+            prior is loosened (between the room walks' <= 2.7 s and the simulated legs' >= 7 s; any value in
+            2.7–6.4 s gives the same choice on all 46 measured logs, up to 7.1 s on all but the AR walk).
+        velocity_auto_factor: 'auto': the horizontal factor above the threshold; ``0`` (default) = √(2 T
+            keyframe_hz), the independent-draw equivalent of a velocity correlated over T (6–14 on the
+            simulated walks; a fixed 5 measured the same count, mean RMS 0.0095 vs 0.0091 without the next).
+        velocity_auto_displacement: 'auto', when loosened: the displacement bounds' speed and extent are
+            multiplied by the same factor (stage 1's trajectory, under the tight prior, understates both on
+            straight walks: RMS speed 0.75–0.97 vs 1.34–1.47 m/s true, extent 15–20 m vs 33–110 m; mean RMS
+            0.0091 → 0.0080, the real walks unchanged).
+        velocity_model: 'prior' (default: the zero-mean prior on every keyframe velocity, above) or
+            'gauss_markov': where the horizontal factor is > 1 (loosened by 'auto', or set so, with T measured),
+            stage 2 instead gets a Gauss–Markov walking velocity W(i) (east/north) with correlation time T and
+            stationary sigma ``velocity_gm_sigma_factor`` × the stage-1 RMS speed, the keyframe velocity being
+            V(i) = W(i) + white stride oscillation (sigma: the stage-1 RMS speed). The room walks are unchanged.
+            Off by default: on the 36 simulated walks the same as the loose prior (31 of 36, mean RMS 0.0079 vs
+            0.0080 deg/s), with one more variable per keyframe (bench/RESULTS.md, "Session 3").
+        velocity_gm_sigma_factor: 'gauss_markov': W's stationary sigma over the stage-1 RMS speed (the stage-1
+            speed understates a straight walk's: 0.75–0.97 vs 1.34–1.47 m/s measured; 1 gave mean RMS 0.0087).
         pseudo_position: on/off: displacement over each baseline bounded by min(speed × baseline, extent).
         pseudo_position_baselines_s: the baselines (s) of the displacement bounds.
         pseudo_position_speed_m_s: speed (m/s) that sets their sigma; ``0`` = tuned from the log (stage-1 RMS
@@ -82,7 +104,18 @@ class SmootherParams:
             Off by default: its resolution on a 2–3 min walk is ~0.3 %, above typical cross-axis errors (the
             simulator's 0.2 %), so on the 12 simulated and 10 real walks it moved error between axes without a
             net gain; a 2 % misalignment is recovered to 0.1–0.2 % (bench/RESULTS.md, "Session 2").
+            'auto': chosen from the log by a nested-model test (:func:`smoother.smooth`): after the scale-only
+            outer loop, a warm-started symmetric one; the symmetric solution is kept when its statistic
+            (``gyro_misalignment_statistic``) exceeds ``gyro_misalignment_threshold``, else the scale-only one
+            (``diagnostics['gyro_misalignment_test']``: both statistics, both costs, the estimate and its sigma,
+            the unchosen model's keyframe biases). Costs one more outer loop (1–3 solves) on every log.
         gyro_misalignment_prior: 1-sigma prior of each off-diagonal term around 0 (dimensionless, rad).
+        gyro_misalignment_statistic: 'auto': 'lr' = 2 (E_off − E_sym) / c, the likelihood ratio of the two
+            models' final costs E, or 'wald' = m̂ᵀ Cov(m̂)⁻¹ m̂ / c of the symmetric estimate m̂ (3,); c is the
+            symmetric model's χ²/dof (variance of unit weight), so both are ~χ²₃ under "no misalignment" when the
+            model's sigmas are right up to one common factor.
+        gyro_misalignment_threshold: 'auto': the critical value of the statistic (χ²₃ quantiles: 11.34 at 0.99,
+            16.27 at 0.999).
         gyro_scale_outer: maximum outer (re-preintegration) iterations of the scale estimate; stops earlier when
             the scale moves by less than ``gyro_scale_tol``.
         gyro_scale_tol: outer-loop tolerance on the gyro-matrix correction δ (dimensionless; the last δ is still
@@ -129,7 +162,12 @@ class SmootherParams:
 
     velocity_prior: bool = True
     velocity_sigma_m_s: float = 0.0
-    velocity_horizontal_factor: float = 1.0
+    velocity_horizontal_factor: float | str = "auto"
+    velocity_auto_threshold_s: float = 4.5
+    velocity_auto_factor: float = 0.0
+    velocity_auto_displacement: bool = True
+    velocity_model: str = "prior"
+    velocity_gm_sigma_factor: float = 2.0
     pseudo_position: bool = True
     pseudo_position_baselines_s: tuple[float, ...] = (10.0, 30.0, 90.0)
     pseudo_position_speed_m_s: float = 0.0
@@ -149,6 +187,8 @@ class SmootherParams:
     gyro_scale_prior: float = 0.03
     gyro_misalignment: str = "off"
     gyro_misalignment_prior: float = 0.01
+    gyro_misalignment_statistic: str = "lr"
+    gyro_misalignment_threshold: float = 16.27
     gyro_scale_outer: int = 6
     gyro_scale_inner_iterations: int = 15
     gyro_scale_tol: float = 1.0e-3
@@ -182,9 +222,11 @@ class SmootherParams:
             "mag_loss_k",
             "gyro_scale_prior",
             "gyro_misalignment_prior",
+            "gyro_misalignment_threshold",
             "gyro_scale_tol",
             "sigma_split_min_s",
-            "velocity_horizontal_factor",
+            "velocity_auto_threshold_s",
+            "velocity_gm_sigma_factor",
         )
         for name in positive:
             v = getattr(self, name)
@@ -198,9 +240,18 @@ class SmootherParams:
             "pseudo_position_extent_factor",
             "saturation_pad_s",
             "window_overlap_s",
+            "velocity_auto_factor",
         ):
             if not (getattr(self, name) >= 0):
                 raise SmootherError(f"SmootherParams.{name} must be >= 0, got {getattr(self, name)!r}")
+        vh = self.velocity_horizontal_factor
+        if isinstance(vh, str):
+            if vh != "auto":
+                raise SmootherError(
+                    f"SmootherParams.velocity_horizontal_factor must be 'auto' or a number > 0, got {vh!r}"
+                )
+        elif isinstance(vh, bool) or not isinstance(vh, (int, float)) or not (vh > 0):
+            raise SmootherError(f"SmootherParams.velocity_horizontal_factor must be 'auto' or a number > 0, got {vh!r}")
         if self.keyframe_hz > 50:
             raise SmootherError(f"SmootherParams.keyframe_hz={self.keyframe_hz} is above 50 Hz; use 1-10 Hz")
         if len(self.gravity_sigma_rad) != 2 or min(self.gravity_sigma_rad) <= 0:
@@ -216,9 +267,19 @@ class SmootherParams:
             raise SmootherError(f"SmootherParams.mag_loss must be 'cauchy', 'huber' or 'none', got {self.mag_loss!r}")
         if self.hard_iron not in ("estimate", "off"):
             raise SmootherError(f"SmootherParams.hard_iron must be 'estimate' or 'off', got {self.hard_iron!r}")
-        if self.gyro_misalignment not in ("off", "symmetric", "full"):
+        if self.velocity_model not in ("prior", "gauss_markov"):
             raise SmootherError(
-                f"SmootherParams.gyro_misalignment must be 'off', 'symmetric' or 'full', got {self.gyro_misalignment!r}"
+                f"SmootherParams.velocity_model must be 'prior' or 'gauss_markov', got {self.velocity_model!r}"
+            )
+        if self.gyro_misalignment not in ("off", "symmetric", "full", "auto"):
+            raise SmootherError(
+                "SmootherParams.gyro_misalignment must be 'off', 'symmetric', 'full' or 'auto', got "
+                f"{self.gyro_misalignment!r}"
+            )
+        if self.gyro_misalignment_statistic not in ("lr", "wald"):
+            raise SmootherError(
+                "SmootherParams.gyro_misalignment_statistic must be 'lr' or 'wald', got "
+                f"{self.gyro_misalignment_statistic!r}"
             )
         if self.mag_per_keyframe < 1:
             raise SmootherError(f"SmootherParams.mag_per_keyframe must be >= 1, got {self.mag_per_keyframe}")

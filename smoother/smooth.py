@@ -46,6 +46,7 @@ from smoother.graph import Prepared, build_graph, preintegrate
 from smoother.kinematics import (
     GYRO_MATRIX_PARAMS,
     complementary_attitude,
+    dcm,
     gyro_matrix,
     gyro_matrix_params,
     integrate_gyro,
@@ -61,6 +62,7 @@ from smoother.params import SmootherParams
 from smoother.preintegrate import accel_scale_map
 from smoother.reference import Reference, empty_constraints, empty_table
 from smoother.solve import bias_marginals, gauss_newton
+from smoother.velocity import DirectionCorrelation, auto_horizontal_factor, travel_direction_correlation
 
 #: Shortest log the smoother accepts (s): a few keyframes are not a reference.
 MIN_DURATION_S = 5.0
@@ -457,9 +459,9 @@ def _qdcm(q: np.ndarray) -> np.ndarray:
 
 def _initial_values(prep: Prepared, q_init: np.ndarray) -> gtsam.Values:
     v = gtsam.Values()
-    for i, k in enumerate(prep.kf):
-        R = gtsam.Rot3(_qdcm(q_init[k]))
-        v.insert(X(i), gtsam.Pose3(R, np.zeros(3)))
+    Rs = _qdcm(q_init[prep.kf])  # (K, 3, 3) at once: quat_to_dcm costs ~0.2 ms a call
+    for i in range(len(prep.kf)):
+        v.insert(X(i), gtsam.Pose3(gtsam.Rot3(Rs[i]), np.zeros(3)))
         v.insert(V(i), np.zeros(3))
         v.insert(B(i), gtsam.imuBias.ConstantBias())
     return v
@@ -511,6 +513,32 @@ def _stage_info(sol: Any, st: Any) -> dict[str, Any]:
     }
 
 
+def _horizontal_factor(p: SmootherParams, travel: DirectionCorrelation) -> float:
+    """Stage 2's horizontal velocity-prior factor: the parameter, or ('auto') from the travel-direction
+    correlation time (:func:`smoother.velocity.auto_horizontal_factor`)."""
+    vh = p.velocity_horizontal_factor
+    if not isinstance(vh, str):
+        return float(vh)
+    return auto_horizontal_factor(
+        travel.integral_s, p.velocity_auto_threshold_s, p.velocity_auto_factor, keyframe_hz=p.keyframe_hz
+    )
+
+
+def _travel_direction(prep: Prepared, values: gtsam.Values, K: int) -> DirectionCorrelation:
+    """Travel-direction correlation time (:func:`smoother.velocity.travel_direction_correlation`) of the
+    stage-1 solution: the gyro corrected by the stage-1 biases, integrated at ~50 Hz samples and anchored on each
+    keyframe's attitude X(i) (R_nb(t) = R_X(i) R_q(t_i)ᵀ R_q(t) within interval i: no drift across keyframes)."""
+    n = len(prep.t_s)
+    idx = np.clip(np.searchsorted(prep.kf, np.arange(n), side="right") - 1, 0, K - 1)
+    q = integrate_gyro(prep.gyro - _biases(values, K)[idx, 3:], prep.dt_s)
+    dt_med = float(np.median(prep.dt_s[prep.dt_s > 0])) if np.any(prep.dt_s > 0) else 0.02
+    sel = np.arange(0, n, max(1, round(0.02 / dt_med)))
+    Rx = gtsam.utilities.extractPose3(values)[:K, :9].reshape(K, 3, 3)
+    C = np.einsum("kij,klj->kil", Rx, dcm(q[prep.kf]))  # R_X(i) R_q(t_i)ᵀ
+    R = np.einsum("nij,njk->nik", C[idx[sel]], dcm(q[sel]))
+    return travel_direction_correlation(prep.t_s[sel], R, float(prep.info["_win"]))
+
+
 def _rms_extent(values: gtsam.Values, K: int) -> float:
     """RMS distance (m) of the keyframe positions from their mean."""
     pos = np.array([values.atPose3(X(i)).translation() for i in range(K)])
@@ -534,6 +562,8 @@ class _Stage:
     sigma_v: float
     speed_pp: float
     extent: float
+    h_factor: float = 1.0  # horizontal factor of the velocity prior (stage 2; resolved from 'auto')
+    gm: tuple[float, float, float] | None = None  # Gauss–Markov walking velocity (τ, σ_w, σ_osc) or None
 
 
 def _solve_stage(
@@ -594,6 +624,8 @@ def _solve_stage(
         values=values,
         extent_m=st.extent,
         scale=scale_arg,
+        velocity_h_factor=st.h_factor,
+        velocity_gm=st.gm,
     )
     timings[f"preintegration_{label}"] = t_pre
     timings[f"graph_build_{label}"] = time.perf_counter() - ts - t_pre
@@ -617,7 +649,7 @@ def _chi2_per_dof(built: Any, values: gtsam.Values, final_error: float, n_s: int
     variance of unit weight: ~1 when every sigma of the model matches its residuals)."""
     c = built.counts
     rows = 9 * c["imu"] + 6 * c["bias_between"] + 9 * c["zero_rate"]
-    rows += 3 * (c["gravity"] + c["mag"] + c["velocity"] + c["pseudo_position"])
+    rows += 3 * (c["gravity"] + c["mag"] + c["velocity"] + c["pseudo_position"]) + 2 * c.get("velocity_gm", 0)
     n_other = int(n_s > 0) + int(with_h) + 1  # the scale prior, the hard-iron prior, the first-bias prior
     rows += 6 * (c["prior"] - n_other) + n_s + 3 * int(with_h) + 6
     dof = rows - int(values.dim())
@@ -641,6 +673,162 @@ def _with_bias(values: gtsam.Values, bias: np.ndarray) -> gtsam.Values:
     return values.retract(d)
 
 
+@dataclasses.dataclass
+class _Loop:
+    """The result of one gyro-matrix outer loop (internal): the last solve, its graph and values (S(0) = the
+    last δ, not yet absorbed), the gyro matrix it was linearised about, the scale-to-bias maps A, C, the δ of
+    every outer solve, and the stage records / iterations it spent."""
+
+    sol: Any
+    built: Any
+    values: gtsam.Values
+    Mg: np.ndarray
+    scale_A: np.ndarray | None
+    scale_C: np.ndarray | None
+    steps: list[list[float]]
+    stage_info: list[dict[str, Any]]
+    iterations: int
+
+
+def _gyro_matrix_loop(
+    prep: Prepared,
+    p: SmootherParams,
+    values: gtsam.Values,
+    bias: np.ndarray,
+    st: _Stage,
+    Mg: np.ndarray,
+    n_s: int,
+    timings: dict[str, Any],
+    bar: Any,
+    tag: str,
+) -> _Loop:
+    """Stage 2's outer loop with an n_s-parameter gyro-matrix correction (3 scale, 6 symmetric, 9 full) from the
+    gyro matrix ``Mg`` (3, 3) and ``values`` / ``bias`` (K, 6): re-preintegrate the gyro corrected by M⁻¹, solve,
+    absorb δ into M, until |δ| < ``gyro_scale_tol`` (at most ``gyro_scale_outer`` solves)."""
+    K = len(prep.kf)
+    raw = prep.info["_gyro_raw"]
+    static_raw = prep.info["_static_gyro_raw"]
+    steps: list[list[float]] = []
+    infos: list[dict[str, Any]] = []
+    iterations = 0
+    sig_s = np.r_[np.full(3, p.gyro_scale_prior), np.full(n_s - 3, p.gyro_misalignment_prior)]
+    sol = built = scale_A = None
+    for n_out in range(p.gyro_scale_outer):
+        prep.gyro = _corrected(raw, Mg)
+        prep.static_gyro = _corrected(static_raw, Mg)
+        last = n_out == p.gyro_scale_outer - 1
+        n_it = p.max_iterations if last else min(p.max_iterations, p.gyro_scale_inner_iterations)
+        sol, built, _, scale_A = _solve_stage(
+            prep, p, values, bias, st, timings, f"2{tag}s{n_out}", bar, scale=(Mg, sig_s), max_iterations=n_it
+        )
+        infos.append(_stage_info(sol, st))
+        iterations += sol.iterations
+        values = sol.values
+        d = values.atVector(S(0))
+        steps.append(d.tolist())
+        capped = not sol.converged and sol.iterations >= n_it < p.max_iterations
+        if last or scale_A is None or (np.max(np.abs(d)) < p.gyro_scale_tol and not capped):
+            break
+        # absorb δ into the matrix: true bias b' = B − A δ (b' = M⁻¹ b to first order, unchanged)
+        bias = _biases(values, K)
+        bias[:, 3:] -= np.einsum("kij,j->ki", scale_A, d)
+        bias[:, :3] -= np.einsum("kij,j->ki", prep.info["_scale_C"], d)
+        Mg = Mg @ (np.eye(3) + gyro_matrix(d))
+        values = _with_bias(values, bias)
+    return _Loop(sol, built, values, Mg, scale_A, prep.info.get("_scale_C"), steps, infos, iterations)
+
+
+def _absorbed(res: _Loop, K: int) -> tuple[gtsam.Values, np.ndarray, np.ndarray]:
+    """The loop's last δ absorbed: (values with the true biases B − [C; A] δ, those biases (K, 6), the gyro matrix
+    M (I + D(δ)))."""
+    d = res.values.atVector(S(0))
+    b = _biases(res.values, K)
+    if res.scale_A is not None:
+        b[:, 3:] -= np.einsum("kij,j->ki", res.scale_A, d)
+    if res.scale_C is not None:
+        b[:, :3] -= np.einsum("kij,j->ki", res.scale_C, d)
+    return _with_bias(res.values, b), b, res.Mg @ (np.eye(3) + gyro_matrix(d))
+
+
+def _s_covariance(sol: Any) -> np.ndarray | None:
+    """Cov(S(0)) (n_s, n_s) from the last elimination (S is eliminated last: its conditional is R S = d, so the
+    marginal is (RᵀR)⁻¹), or None without one."""
+    bn = sol.bayes_net
+    if bn is None or bn.size() == 0:
+        return None
+    R = np.asarray(bn.at(bn.size() - 1).R())
+    return np.linalg.inv(R.T @ R)
+
+
+def _misalignment_test(
+    prep: Prepared,
+    p: SmootherParams,
+    res_off: _Loop,
+    st: _Stage,
+    timings: dict[str, Any],
+    bar: Any,
+    with_h: bool,
+    diag: dict[str, Any],
+) -> _Loop:
+    """``gyro_misalignment='auto'``: the nested-model test of the symmetric off-diagonals. From the converged
+    scale-only loop, warm-started, the symmetric loop (n_s = 6); the statistic is the likelihood-ratio
+    2 (E_off − E_sym) / c (E: the final cost of each, c: the symmetric model's χ²/dof, the variance of unit
+    weight — the model's sigmas are several times the simulator's, χ²/dof ≈ 0.1), against χ²₃
+    (``gyro_misalignment_threshold``); the Wald form m̂ᵀ Cov(m̂)⁻¹ m̂ / c is reported as well. Keeps the
+    symmetric solution when the statistic is above the threshold, else the scale-only one (the unchosen model's
+    mean bias in the diagnostics)."""
+    ts = time.perf_counter()
+    K = len(prep.kf)
+    info: dict[str, Any] = {"threshold": p.gyro_misalignment_threshold, "statistic_name": p.gyro_misalignment_statistic}
+    if not res_off.sol.converged:
+        info.update({"chosen": "off", "reason": "the scale-only solve did not converge"})
+        diag["gyro_misalignment_test"] = info
+        return res_off
+    values, bias, Mg = _absorbed(res_off, K)
+    res_sym = _gyro_matrix_loop(prep, p, values, bias, st, Mg, 6, timings, bar, "m")
+    c_off = _chi2_per_dof(res_off.built, res_off.values, res_off.sol.final_error, 3, with_h)
+    c_sym = _chi2_per_dof(res_sym.built, res_sym.values, res_sym.sol.final_error, 6, with_h)
+    lr = 2.0 * (res_off.sol.final_error - res_sym.sol.final_error) / c_sym
+    _, _, M_sym = _absorbed(res_sym, K)
+    m = gyro_matrix_params(M_sym - np.diag(np.diag(M_sym)), 6)[3:]
+    cov = _s_covariance(res_sym.sol)
+    wald = float("nan")
+    sig_m = [float("nan")] * 3
+    if cov is not None:
+        cm = cov[3:, 3:]
+        sig_m = np.sqrt(np.diag(cm)).tolist()
+        wald = float(m @ np.linalg.solve(cm, m)) / c_sym
+    stat = lr if p.gyro_misalignment_statistic == "lr" else wald
+    take = bool(res_sym.sol.converged and np.isfinite(stat) and stat > p.gyro_misalignment_threshold)
+    chosen, other = (res_sym, res_off) if take else (res_off, res_sym)
+    _, b_other, M_other = _absorbed(other, K)
+    b_other_meas = b_other[:, 3:] @ M_other.T  # in the measured gyro's units, as Reference.bias
+    info.update(
+        {
+            "chosen": "symmetric" if take else "off",
+            "statistic": float(stat),
+            "lr": float(lr),
+            "wald": wald,
+            "final_error_off": float(res_off.sol.final_error),
+            "final_error_symmetric": float(res_sym.sol.final_error),
+            "chi2_per_dof_off": c_off,
+            "chi2_per_dof_symmetric": c_sym,
+            "misalignment": m.tolist(),
+            "misalignment_sigma": sig_m,
+            "symmetric_converged": bool(res_sym.sol.converged),
+            "unchosen_mean_bias_rad_s": b_other_meas.mean(axis=0).tolist(),
+            "unchosen_bias_rad_s": b_other_meas.tolist(),
+        }
+    )
+    diag["gyro_misalignment_test"] = info
+    timings["misalignment_test"] = time.perf_counter() - ts
+    return dataclasses.replace(
+        chosen,
+        stage_info=res_off.stage_info + res_sym.stage_info,
+        iterations=res_off.iterations + res_sym.iterations,
+    )
+
+
 def _smooth_window(
     rec: Recording, p: SmootherParams, progress: bool, diag: dict[str, Any], gyro_matrix0: np.ndarray | None = None
 ) -> Reference:
@@ -651,6 +839,7 @@ def _smooth_window(
     prep, q_init, cons = _prepare(rec, p)
     K = len(prep.kf)
     prep.info["_gyro_raw"] = prep.gyro
+    prep.info["_static_gyro_raw"] = prep.static_gyro.copy()
     timings["prepare"] = time.perf_counter() - t0
     n_solves = 1 + (p.gyro_scale_outer if p.estimate_gyro_scale else 1)
     bar = tqdm(
@@ -668,6 +857,10 @@ def _smooth_window(
     stage_info.append(_stage_info(sol, st))
     iterations += sol.iterations
     values = sol.values
+    ts = time.perf_counter()
+    travel = _travel_direction(prep, values, K)
+    diag["travel_direction"] = travel.as_dict()
+    timings["travel_direction"] = time.perf_counter() - ts
     # stage 2: tune the pedestrian pseudo-observations from the stage-1 trajectory, warm start, mag loss
     st = _Stage(
         2,
@@ -676,11 +869,21 @@ def _smooth_window(
         max(p.pseudo_position_min_extent_m, p.pseudo_position_extent_factor * _rms_extent(values, K))
         if p.pseudo_position_extent_factor > 0
         else float("inf"),
+        _horizontal_factor(p, travel),
     )
+    diag["velocity_horizontal_factor"] = st.h_factor
+    if p.velocity_auto_displacement and isinstance(p.velocity_horizontal_factor, str) and st.h_factor > 1.0:
+        # a straight walk: stage 1's trajectory (under the tight prior) understates the speed and the extent
+        # that size the displacement bounds; loosen them by the same factor
+        st = dataclasses.replace(st, speed_pp=st.speed_pp * st.h_factor, extent=st.extent * st.h_factor)
+    if p.velocity_model == "gauss_markov" and st.h_factor > 1.0 and np.isfinite(travel.integral_s):
+        st = dataclasses.replace(st, gm=(travel.integral_s, p.velocity_gm_sigma_factor * st.sigma_v, st.sigma_v))
     gyro_scale = None
     gyro_mis = None
     # current gyro matrix I + E (measured = (I + E) ω + b)
     Mg = np.eye(3) if gyro_matrix0 is None else np.array(gyro_matrix0, dtype=np.float64)
+    if p.gyro_misalignment == "auto":
+        Mg = np.diag(np.diag(Mg))  # the test starts from the scale-only model: no fixed off-diagonals
     bar.set_description("smoother stage 2")
     bias = _biases(values, K)
     scale_A = None
@@ -692,46 +895,19 @@ def _smooth_window(
     else:
         # outer loop: gyro corrected by the current matrix M0 = I + E0, re-preintegrated; S(0) = δ with
         # I + E = M0 (I + D(δ)) linearised like the bias; B(i) is the effective bias b + A_i δ
-        raw = prep.info["_gyro_raw"]
-        static_raw = prep.static_gyro.copy()
-        steps: list[list[float]] = []
-        n_s = GYRO_MATRIX_PARAMS[p.gyro_misalignment]
-        sig_s = np.r_[np.full(3, p.gyro_scale_prior), np.full(n_s - 3, p.gyro_misalignment_prior)]
-        for n_out in range(p.gyro_scale_outer):
-            prep.gyro = _corrected(raw, Mg)
-            prep.static_gyro = _corrected(static_raw, Mg)
-            last = n_out == p.gyro_scale_outer - 1
-            n_it = p.max_iterations if last else min(p.max_iterations, p.gyro_scale_inner_iterations)
-            sol, built, _, scale_A = _solve_stage(
-                prep,
-                p,
-                values,
-                bias,
-                st,
-                timings,
-                f"2s{n_out}",
-                bar,
-                scale=(Mg, sig_s),
-                max_iterations=n_it,
-            )
-            stage_info.append(_stage_info(sol, st))
-            iterations += sol.iterations
-            values = sol.values
-            d = values.atVector(S(0))
-            steps.append(d.tolist())
-            capped = not sol.converged and sol.iterations >= n_it < p.max_iterations
-            if last or scale_A is None or (np.max(np.abs(d)) < p.gyro_scale_tol and not capped):
-                break
-            # absorb δ into the matrix: true bias b' = B − A δ (b' = M⁻¹ b to first order, unchanged)
-            bias = _biases(values, K)
-            bias[:, 3:] -= np.einsum("kij,j->ki", scale_A, d)
-            bias[:, :3] -= np.einsum("kij,j->ki", prep.info["_scale_C"], d)
-            Mg = Mg @ (np.eye(3) + gyro_matrix(d))
-            values = _with_bias(values, bias)
-        diag["gyro_scale_steps"] = steps
+        with_h = bool(p.mag and len(prep.mag_z) and p.hard_iron == "estimate")
+        first = "off" if p.gyro_misalignment == "auto" else p.gyro_misalignment
+        res = _gyro_matrix_loop(prep, p, values, bias, st, Mg, GYRO_MATRIX_PARAMS[first], timings, bar, "")
+        if p.gyro_misalignment == "auto":
+            res = _misalignment_test(prep, p, res, st, timings, bar, with_h, diag)
+        stage_info += res.stage_info
+        iterations += res.iterations
+        sol, built, values, Mg, scale_A = res.sol, res.built, res.values, res.Mg, res.scale_A
+        prep.info["_scale_C"] = res.scale_C
+        diag["gyro_scale_steps"] = res.steps
         # the outer loop can end on its iteration cap with δ still large (measured: belt-outdoor z walks to
         # −25 % in steps −8.4 … −2.6 %, and on to −35 % with 15 outer solves); say so rather than hide it
-        diag["gyro_scale_converged"] = bool(steps) and float(np.max(np.abs(steps[-1]))) < p.gyro_scale_tol
+        diag["gyro_scale_converged"] = bool(res.steps) and float(np.max(np.abs(res.steps[-1]))) < p.gyro_scale_tol
     converged = sol.converged
     diag["chi2_per_dof"] = _chi2_per_dof(
         built,
@@ -746,7 +922,13 @@ def _smooth_window(
     message = "" if converged else sol.message
     try:
         cov, cov_s = bias_marginals(
-            built, values, built.ordering, K, scale_A, None if scale_A is None else prep.info.get("_scale_C")
+            built,
+            values,
+            built.ordering,
+            K,
+            scale_A,
+            None if scale_A is None else prep.info.get("_scale_C"),
+            bayes_net=sol.bayes_net if sol.converged else None,  # the last elimination: one fewer
         )
     except RuntimeError as e:
         cov, cov_s = np.full((K, 6), np.nan), None

@@ -11,7 +11,7 @@ from typing import Protocol
 
 import gtsam
 import numpy as np
-from gtsam.symbol_shorthand import B, S
+from gtsam.symbol_shorthand import B, S, X
 
 from smoother.covariance import bayes_net_covariances
 
@@ -39,13 +39,56 @@ class Solution:
     message: str = ""
     line_steps: list[float] = field(default_factory=list)  # accepted fraction of each Gauss–Newton step
     split_s: dict[str, float] = field(default_factory=dict)  # linearize / eliminate / line_search seconds
+    # the Bayes net of the last elimination (at the values before the last step; for the marginals at
+    # convergence, where that step is below the tolerance): saves one linearisation and elimination
+    bayes_net: gtsam.GaussianBayesNet | None = None
 
 
-def _solve_linear(lin: gtsam.GaussianFactorGraph, ordering: gtsam.Ordering) -> tuple[gtsam.VectorValues, bool]:
+def _eliminate(lin: gtsam.GaussianFactorGraph, ordering: gtsam.Ordering) -> tuple[gtsam.GaussianBayesNet, bool]:
+    """Cholesky elimination, QR where Cholesky rejects the system as indeterminate. Returns (net, used QR)."""
     try:
-        return lin.eliminateSequential(ordering).optimize(), False
+        return lin.eliminateSequential(ordering), False
     except RuntimeError:
-        return lin.eliminateSequential(ordering, gtsam.EliminateQR).optimize(), True
+        return lin.eliminateSequential(ordering, gtsam.EliminateQR), True
+
+
+def _expmap_V(w: np.ndarray) -> np.ndarray:
+    """SO(3)'s left Jacobian V(ω) (n, 3, 3) for rotation vectors ω (n, 3): Pose3's Expmap translation is V(ω) ρ."""
+    th2 = np.einsum("ni,ni->n", w, w)
+    th = np.sqrt(th2)
+    small = th2 < 1e-12
+    ths = np.where(small, 1.0, th)
+    a = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(ths)) / np.where(small, 1.0, th2))
+    b = np.where(small, 1.0 / 6.0 - th2 / 120.0, (ths - np.sin(ths)) / (ths * np.where(small, 1.0, th2)))
+    W = np.zeros((len(w), 3, 3))
+    W[:, 0, 1], W[:, 0, 2], W[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
+    W[:, 1, 0], W[:, 2, 0], W[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
+    return np.eye(3) + a[:, None, None] * W + b[:, None, None] * (W @ W)
+
+
+def retract(values: gtsam.Values, delta: gtsam.VectorValues, step: float, n_kf: int) -> gtsam.Values:
+    """``values`` moved by ``step`` × ``delta``, with the pose steps X(0..n_kf−1) taken as R Exp(ω), t + R ρ.
+
+    gtsam's Pose3 retraction is the exponential map, t + R V(ω) ρ: it couples the translation step to the
+    rotation step, and on these graphs the positions are weak (the whole track can shift by metres in one
+    Gauss–Newton step) while Δp between keyframes is known to millimetres, so the second-order term
+    ½ R [ω×] ρ (centimetres for a 1° step on a 6 m shift, and ω differs between neighbouring keyframes) made the
+    line search accept only 1/8–1/4 of the steps after the gyro-matrix variable enters. Both retractions agree
+    to first order, so the Gauss–Newton step (from gtsam's Jacobians) is the same; only the curve it is applied
+    along differs: here the n-frame shift is linear in ρ, ρ is fed to gtsam as V(ω)⁻¹ ρ."""
+    d = delta.scale(step)
+    if n_kf == 0:
+        return values.retract(d)
+    keys = [X(i) for i in range(n_kf)]
+    xi = np.asarray(d.vector(keys)).reshape(n_kf, 6)
+    rho = np.linalg.solve(_expmap_V(xi[:, :3]), xi[:, 3:, None])[:, :, 0]
+    xi[:, 3:] = rho
+    fix = gtsam.VectorValues()
+    insert = fix.insert
+    for k, row in zip(keys, xi):
+        insert(k, row)
+    d.update(fix)
+    return values.retract(d)
 
 
 def gyro_bias_step(delta: gtsam.VectorValues, n_kf: int) -> float:
@@ -68,6 +111,7 @@ def gauss_newton(
     """Gauss–Newton with backtracking; stops when no keyframe gyro bias moves by more than ``bias_tol``."""
     err0 = graph.error(values)
     err = err0
+    bn: gtsam.GaussianBayesNet | None = None
     used_qr = False
     times: list[float] = []
     line_steps: list[float] = []
@@ -82,7 +126,8 @@ def gauss_newton(
         t1 = time.perf_counter()
         split["linearize"] += t1 - t0
         try:
-            delta, qr = _solve_linear(lin, ordering)
+            bn, qr = _eliminate(lin, ordering)
+            delta = bn.optimize()
         except RuntimeError as e:
             msg = f"linear solve failed at iteration {it}: {e}"
             times.append(time.perf_counter() - t0)
@@ -94,7 +139,7 @@ def gauss_newton(
         accepted = False
         full_b = gyro_bias_step(delta, n_kf)
         for _ in range(10):
-            cand = values.retract(delta if step == 1.0 else delta.scale(step))
+            cand = retract(values, delta, step, n_kf)
             e_new = graph.error(cand)
             if np.isfinite(e_new) and e_new <= err * (1 + 1e-12) + 1e-12:
                 accepted = True
@@ -122,11 +167,11 @@ def gauss_newton(
             f"bias_tol_rad_s={bias_tol:.1e}); raise SmootherParams.max_iterations"
         )
     return Solution(
-        values, converged, it, float(err0), float(err), float(step_b), used_qr, times, msg, line_steps, split
+        values, converged, it, float(err0), float(err), float(step_b), used_qr, times, msg, line_steps, split, bn
     )
 
 
-__all__ = ["Problem", "Solution", "bayes_net_covariances", "bias_marginals", "gauss_newton"]
+__all__ = ["Problem", "Solution", "bayes_net_covariances", "bias_marginals", "gauss_newton", "retract"]
 
 
 def bias_marginals(
@@ -136,6 +181,7 @@ def bias_marginals(
     n_kf: int,
     scale_A: np.ndarray | None = None,
     scale_C: np.ndarray | None = None,
+    bayes_net: gtsam.GaussianBayesNet | None = None,
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """Marginal covariance diagonals (K, 6) [accel, gyro] of every B(i), from a time-ordered elimination at
     ``values``: Cholesky, or QR where Cholesky rejects the system as indeterminate (as gtsam.Marginals can on
@@ -143,12 +189,11 @@ def bias_marginals(
 
     With a gyro-matrix variable ``S(0)`` (n_s,) (``scale_A`` (K, 3, n_s), and optionally ``scale_C`` (K, 3, n_s)
     the accelerometer share), the parts are those of the true biases B(i) − [C_i; A_i] S (cross-covariances from
-    the recursion) and the second result is Cov(S) (n_s, n_s)."""
-    lin = graph.linearize(values)
-    try:
-        bn = lin.eliminateSequential(ordering)
-    except RuntimeError:
-        bn = lin.eliminateSequential(ordering, gtsam.EliminateQR)
+    the recursion) and the second result is Cov(S) (n_s, n_s).
+
+    ``bayes_net``: an elimination to reuse (:attr:`Solution.bayes_net` of a converged solve) instead of
+    linearising and eliminating at ``values``."""
+    bn = bayes_net if bayes_net is not None else _eliminate(graph.linearize(values), ordering)[0]
     blocks = bayes_net_covariances(bn)
     out = np.array([np.diag(blocks[(int(B(i)), int(B(i)))]) for i in range(n_kf)])
     if scale_A is None:

@@ -67,6 +67,11 @@ def test_tyrex_walk_matches_mocap_bias(tyrex_dir: Path, seq: str) -> None:
     assert ref.status == "ok", ref.message
     err_deg = np.degrees(ref.bias.mean(axis=0) - b_ref)
     assert np.abs(err_deg).max() <= 0.3, f"{seq}: bias error {err_deg} deg/s vs mocap"
+    # 'auto' velocity prior: walking loops in the mocap room decorrelate the direction within ~3 s (mocap
+    # attitude: Phoning 1.6 s, Texting 2.0 s) -> the tight prior; the slow AR walk (0.15 m/s) measures 6.4 s
+    travel = ref.diagnostics["travel_direction"]["integral_s"]
+    if "AR" not in seq:
+        assert travel < 4.0 and ref.diagnostics["velocity_horizontal_factor"] == 1.0, travel
     # the magnetometer lag of the Nexus 5 (~28 ms) was found and applied
     lag_ms = -ref.diagnostics["time_offsets_applied_ns"]["mag_ns"] * 1e-6
     assert 15 < lag_ms < 45
@@ -134,20 +139,34 @@ def test_sigma_split_check_flags_a_model_error() -> None:
     assert short.diagnostics["sigma_split"]["applied"] is False
 
 
-def test_looser_horizontal_velocity_prior_removes_the_straight_leg_pull() -> None:
+def test_auto_horizontal_velocity_prior_follows_the_walk() -> None:
     """The zero-mean velocity prior pulls the walking velocity of long straight legs toward 0 (the measured cause
-    of the backpack-indoor x miss, bench/RESULTS.md "Session 2, round 2"): default x 0.023 deg/s RMS on seed 0;
-    with the horizontal sigma 5× the vertical one 0.008 / 0.003 / 0.011 (not the default: it costs the
-    magnetically disturbed real walks)."""
+    of the backpack-indoor x miss, bench/RESULTS.md "Session 2, round 2"). ``velocity_horizontal_factor='auto'``
+    (default) measures the travel-direction correlation time T from the stage-1 attitude (9.6 s on this walk;
+    from the truth attitude 9.9 s, the truth velocity's 9.1 s; the tyrex mocap-room walks 1.4–2.7 s) and above
+    4.5 s loosens the horizontal sigma (and the displacement bounds) by √(2 T f_kf) ≈ 6.2: RMS x 0.023 → 0.005
+    deg/s on seed 0 (bench/RESULTS.md "Session 3")."""
     from imu.sim import simulate_scenario
-    from smoother.errors import SmootherError
 
-    with pytest.raises(SmootherError, match="velocity_horizontal_factor"):
-        SmootherParams(velocity_horizontal_factor=0.0)
     rec = simulate_scenario("backpack-indoor", seed=0)
-    ref = smooth(rec, SmootherParams(velocity_horizontal_factor=5.0))
-    assert ref.status == "ok", ref.message
-    assert rec.truth is not None
-    err = ref.bias - rec.truth.gyro_bias.interp(ref.t_ns)
-    rms_deg = np.degrees(np.sqrt(np.mean(err**2, axis=0)))
-    assert rms_deg.max() <= 0.015, f"RMS error {rms_deg} deg/s"
+    assert rec.truth is not None and rec.truth.gyro_bias is not None
+    rms = {}
+    for label, params in (("auto", SmootherParams()), ("tight", SmootherParams(velocity_horizontal_factor=1.0))):
+        ref = smooth(rec, params)
+        assert ref.status == "ok", ref.message
+        err = ref.bias - rec.truth.gyro_bias.interp(ref.t_ns)
+        rms[label] = np.degrees(np.sqrt(np.mean(err**2, axis=0)))
+        travel = ref.diagnostics["travel_direction"]
+        assert travel["status"] == "ok" and 7.0 < travel["integral_s"] < 20.0, travel
+        # auto: the independent-draw equivalent √(2 T f_kf) of a velocity correlated over T (≈ 6.2 here)
+        want = np.sqrt(2.0 * travel["integral_s"] * params.keyframe_hz) if label == "auto" else 1.0
+        assert ref.diagnostics["velocity_horizontal_factor"] == pytest.approx(want, rel=1e-12)
+    assert rms["auto"].max() <= 0.015, f"auto: RMS error {rms['auto']} deg/s"
+    assert rms["tight"][0] >= 0.02, f"the tight prior no longer pulls here: {rms['tight']} deg/s (test is moot)"
+    # the Gauss–Markov walking velocity (option): one W link per keyframe interval + its prior, as accurate
+    gm = smooth(rec, SmootherParams(velocity_model="gauss_markov"))
+    assert gm.status == "ok", gm.message
+    assert gm.diagnostics["factor_counts"]["velocity_gm"] == gm.diagnostics["n_keyframes"]
+    err = gm.bias - rec.truth.gyro_bias.interp(gm.t_ns)
+    rms_gm = np.degrees(np.sqrt(np.mean(err**2, axis=0)))
+    assert rms_gm.max() <= 0.015, f"gauss_markov: RMS error {rms_gm} deg/s"

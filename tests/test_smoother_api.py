@@ -49,6 +49,12 @@ def short_ref(short_rec: Recording) -> Reference:
         ("gyro_scale_inner_iterations", 0),
         ("gravity_sigma_rad", (0.1,)),
         ("window_overlap_s", 700.0),
+        ("velocity_horizontal_factor", 0.0),
+        ("velocity_horizontal_factor", "loose"),
+        ("velocity_auto_threshold_s", 0.0),
+        ("velocity_auto_factor", -1.0),
+        ("velocity_model", "kalman"),
+        ("velocity_gm_sigma_factor", 0.0),
     ],
 )
 def test_bad_params_name_the_setting(field: str, value: Any) -> None:
@@ -186,3 +192,62 @@ def test_windows_with_gyro_scale(short_rec: Recording) -> None:
     np.testing.assert_allclose(ref.gyro_scale, np.mean(ref.diagnostics["gyro_scale_windows"], axis=0))
     assert np.abs(ref.gyro_scale).max() < 0.1
     assert np.isfinite(ref.table[list(SIGMA)].to_numpy()).all()
+
+
+# --- the travel-direction correlation time (smoother.velocity) ---------------------------------------------
+def _walk_attitude(t_s: np.ndarray, heading_rad: np.ndarray, stride_s: float = 1.1) -> np.ndarray:
+    """R_nb (N, 3, 3) of a device carried at a fixed 30° yaw offset to the walking direction, swinging ±40° in
+    yaw and ±20° in pitch once per stride."""
+    ph = 2 * np.pi * t_s / stride_s
+    yaw = heading_rad + np.radians(30.0) + np.radians(40.0) * np.sin(ph)
+    pitch = np.radians(20.0) * np.cos(ph)
+    cy, sy, cp, sp = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch)
+    Rz = np.zeros((len(t_s), 3, 3))
+    Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = cy, -sy, sy, cy, 1.0
+    Ry = np.zeros((len(t_s), 3, 3))
+    Ry[:, 0, 0], Ry[:, 0, 2], Ry[:, 2, 0], Ry[:, 2, 2], Ry[:, 1, 1] = cp, sp, -sp, cp, 1.0
+    return np.einsum("nij,njk->nik", Rz, Ry)
+
+
+def test_travel_direction_correlation_time_of_known_walks() -> None:
+    """Straight walk: the full lag range (60 s); walking a circle of period P: the direction's autocorrelation is
+    cos(2πτ/P), integral to its first zero P/(2π); 90° turns every 12 s: in between (above the 4.5 s 'auto'
+    threshold that separates the tyrex mocap-room walks, ≤ 2.7 s, from the simulated legs, ≥ 7 s)."""
+    from smoother.velocity import auto_horizontal_factor, travel_direction_correlation
+
+    t = np.arange(0.0, 150.0, 0.02)
+    straight = travel_direction_correlation(t, _walk_attitude(t, np.zeros_like(t)), 1.1)
+    assert straight.status == "ok" and straight.max_lag_s == 60.0
+    assert straight.integral_s > 0.98 * 60.0 and straight.efold_s == 60.0
+    assert straight.straightness > 0.5
+    for period in (6.0, 10.0):
+        loop = travel_direction_correlation(t, _walk_attitude(t, 2 * np.pi * t / period), 1.1)
+        # the stride mean attenuates the swing, not the (slow) direction: within 10 % of P/(2π)
+        assert abs(loop.integral_s - period / (2 * np.pi)) < 0.1 * period / (2 * np.pi), (period, loop)
+        assert auto_horizontal_factor(loop.integral_s, 4.5, 5.0) == 1.0
+    legs = travel_direction_correlation(t, _walk_attitude(t, np.radians(90.0) * np.floor(t / 12.0)), 1.1)
+    assert 4.5 < legs.integral_s < 20.0, legs
+    assert auto_horizontal_factor(legs.integral_s, 4.5, 5.0) == 5.0
+    assert auto_horizontal_factor(float("nan"), 4.5, 5.0) == 1.0  # not measured: the tight (validated) prior
+    short = travel_direction_correlation(t[:50], _walk_attitude(t[:50], np.zeros(50)), 1.1)
+    assert short.status == "too_short"
+
+
+def test_autocorrelation_times_of_a_gauss_markov_velocity() -> None:
+    """A 2-D Gauss–Markov velocity with τ = 5 s (autocorrelation exp(−|lag|/τ)): integral time and 1/e time
+    ≈ τ; NaN rows are skipped."""
+    from smoother.velocity import autocorrelation_times
+
+    rng = np.random.default_rng(4)
+    step, tau, n = 0.5, 5.0, 40000
+    phi = np.exp(-step / tau)
+    e = rng.normal(size=(n, 2)) * np.sqrt(1 - phi**2)
+    v = np.empty((n, 2))
+    v[0] = rng.normal(size=2)
+    for k in range(1, n):
+        v[k] = phi * v[k - 1] + e[k]
+    v[rng.random(n) < 0.05] = np.nan
+    r = autocorrelation_times(v, step, max_lag_s=60.0)
+    assert r.status == "ok"
+    assert abs(r.integral_s - tau) < 0.15 * tau, r
+    assert abs(r.efold_s - tau) < 0.15 * tau, r
