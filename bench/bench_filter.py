@@ -144,7 +144,8 @@ def sim_table(seeds: list[int]) -> None:
     print(f"\nsims: {met} of {n} meet convergence + RMS after conv, {honest} of them with rms(err/σ) in 0.5–1.5 "
           f"on every axis; rms(err/σ) range {min(hons):.2f}–{max(hons):.2f}, median {np.median(hons):.2f}; "
           f"worst-axis RMS after 50 s: mean {np.mean(worst50):.3f}, max {np.max(worst50):.3f} deg/s; "
-          f"median mean-NIS accel {np.median(nis['accel']):.2f} (3-D), mag {np.median(nis['mag']):.2f} (1-D)")
+          f"median mean-NIS accel {np.median(nis['accel']):.2f} (3-D), mag {np.median(nis['mag']):.2f} "
+          f"({'1-D' if params().mag_mode == 'heading' else '3-D'})")
 
 
 def tyrex_table() -> None:

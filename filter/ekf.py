@@ -19,7 +19,11 @@ Sequence per sample (the contract both paths follow):
   at most every 1/``accel_update_hz`` s unless its level is HIGH, it is saturated, or the bias-corrected rate
   exceeds ``accel_max_rate`` (swinging device).
 - magnetometer sample (hard iron removed): inside a QSMF period, the first samples capture the reference field in
-  n, later ones update at most every 1/``mag_update_hz`` s (NIS-gated).
+  n, later ones update at most every 1/``mag_update_hz`` s (NIS-gated). With ``mag_mode='relative'`` the
+  capture also clones the reference field's error (and its cross-covariance) into extra states held beside P
+  (``_Pxe``, ``_Pee``: [δm, δh, dτ]; δm rows zero while no clone is held); every update then runs on the
+  augmented covariance and feeds the extra corrections back into the reference field, the residual hard iron
+  and the residual lag (the numba kernel holds the same extra rows inside its P).
 - with ``mag_nis_window`` / ``accel_nis_window`` > 0 the R of those updates is scaled by
   :meth:`GyroCalibrationEKF.adapt_factor` (covariance matching over the previous accepted updates of the kind).
 """
@@ -142,6 +146,7 @@ class GyroCalibrationEKF:
         self._Fdt = np.zeros((self.ne, self.ne))
         self._dt_acc = 0.0
         self._n_acc = 0
+        self._sat_q = 0.0  # velocity variance (m/s)² accumulated over clipped accelerometer steps
         # update bookkeeping
         self._zr_sum = np.zeros(3)
         self._zr_n = 0
@@ -159,6 +164,26 @@ class GyroCalibrationEKF:
         self._mag_n = 0
         self._flags = 0
         self._mag_rej = 0
+        # relative magnetometer update (mag_mode='relative'): extra error states e = [δm (3, µT, n): the cloned
+        # reference field's error; δh (3, µT, b): the residual hard iron, with mag_hard_iron_state; dτ (s): the
+        # residual magnetometer lag, with mag_lag_state], held beside P as cov(dx, e) and cov(e); the δm rows are
+        # zero while no clone is held (they then take part in nothing)
+        relative = params.mag_mode == "relative" and params.use_mag
+        hs, ls = relative and params.mag_hard_iron_state, relative and params.mag_lag_state
+        self._k = (3 + 3 * hs + ls) if relative else 0
+        self._ih = 3 if hs else -1  # index of δh within e
+        self._il = 3 + 3 * hs if ls else -1  # index of dτ within e
+        self._clone = False
+        self._clone_t = -math.inf
+        self._Pxe = np.zeros((self.ne, self._k))
+        self._Pee = np.zeros((self._k, self._k))
+        if hs:
+            self._Pee[3:6, 3:6] = np.eye(3) * params.mag_hard_iron_sigma0_uT**2
+        if ls:
+            self._Pee[self._il, self._il] = params.mag_lag_sigma0_s**2
+        self._lag = 0.0  # residual magnetometer lag estimate, s
+        self._hard = np.zeros(3)  # residual hard-iron estimate, µT, b
+        self._mag_csum = np.zeros((3, 3))  # Σ C̃ over the capture samples
         self.counts = dict.fromkeys((*KINDS, "gate_rejected", "nis_rejected", "mag_recaptures"), 0)
         #: Σ NIS of the accepted updates per kind (their mean is a consistency check: ≈ dimension when honest)
         self.nis_sum = dict.fromkeys(KINDS, 0.0)
@@ -223,6 +248,9 @@ class GyroCalibrationEKF:
         self._Fdt = self._Fdt + model.error_dynamics(self.x, prev, w, self._accel, dt, p) * dt
         self._dt_acc += dt
         self._n_acc += 1
+        if self._accel_sat:
+            # clipped specific force: its unknown excess goes into the velocity, not the tilt (accel_sat_vel_noise)
+            self._sat_q += p.accel_sat_vel_noise**2 * dt
         window = p.accel_mode == "window"
         if window:
             fn, ca, caf, w2 = model.accel_window_terms(self.x, prev, w, self._accel, dt)
@@ -310,16 +338,31 @@ class GyroCalibrationEKF:
             return
         if period_id < 0:
             self._mag_pid = -1
+            self._drop_clone()
             return
+        relative = p.mag_mode == "relative"
         if period_id != self._mag_pid:
             self._mag_pid = int(period_id)
             self._mag_sum = np.zeros(3)
             self._mag_n = 0
+            self._drop_clone()
+        if relative and self._clone and t - self._clone_t >= p.mag_clone_interval_s:
+            # scheduled recapture (mag_clone_interval_s): a new clone, a shorter relative interval
+            self._drop_clone()
+            self._mag_n = 0
+            self._mag_sum = np.zeros(3)
         if self._mag_n < p.mag_capture_samples:
-            self._mag_sum = self._mag_sum + quat_to_dcm(self.x[Q]) @ m
+            if self._mag_n == 0:
+                self._mag_csum = np.zeros((3, 3))
+            C = quat_to_dcm(self.x[Q])
+            self._mag_sum = self._mag_sum + C @ (m - self._hard)
+            self._mag_csum = self._mag_csum + C
             self._mag_n += 1
             if self._mag_n == p.mag_capture_samples:
                 self._mag_ref = self._mag_sum / self._mag_n
+                if relative:
+                    self._flush()
+                    self._capture_clone(t)
             return
         if t - self._mag_t < 1.0 / p.mag_update_hz:
             return
@@ -329,7 +372,16 @@ class GyroCalibrationEKF:
         # rotation × residual mag/gyro time-sync error (the kernel's R)
         m_b = quat_to_dcm(self.x[Q]).T @ self._mag_ref
         var += float(np.sum(np.cross(self._w_hat, m_b) ** 2)) * p.mag_sync_sigma_s**2
-        if p.mag_mode == "heading":
+        if relative:
+            y_pred, H, Hm, Hl = model.h_mag_relative(self.x, self._mag_ref, self._w_hat, self._lag, self._hard)
+            He = np.zeros((3, self._k))
+            He[:, :3] = Hm
+            if self._ih >= 0:
+                He[:, 3:6] = -np.eye(3)  # y = … + h: the residual hard iron does not rotate
+            if self._il >= 0:
+                He[:, self._il] = Hl
+            ok = self._apply(m - y_pred, H, np.eye(3) * var, "mag", FLAG_MAG, nis_max=p.mag_rel_gate_nis, He=He)
+        elif p.mag_mode == "heading":
             D = model.mag_heading_direction(self.x, self._mag_ref)
             y_pred, H = model.h_mag_heading(self.x, self._mag_ref, D)
             ok = self._apply(np.array([D @ m]) - y_pred, H, np.eye(1) * var, "mag", FLAG_MAG,
@@ -346,7 +398,45 @@ class GyroCalibrationEKF:
             self._mag_rej = 0
             self._mag_n = 0
             self._mag_sum = np.zeros(3)
+            self._drop_clone()
             self.counts["mag_recaptures"] += 1
+
+    def _capture_clone(self, t: float) -> None:
+        """Stochastic clone of the just-captured reference field (``mag_mode='relative'``): its error
+        δm = m̂_ref − m_n = [m̂_ref×] ψ(t0) + mean capture noise (µT, n) joins the state with its covariance and
+        cross-covariances (:func:`filter.model.clone_reference`; with the lag state, cov(δm, dτ) = [m×] cov(ψ, dτ))."""
+        ne = self.ne
+        Pa = self._augmented()
+        h_cols = None
+        if self._ih >= 0:
+            # the reference was captured with the hard-iron estimate removed: δm gains −C̄ δh
+            h_cols = (slice(ne + 3, ne + 6), self._mag_csum / self.params.mag_capture_samples)
+        rows, block = model.clone_reference(Pa, self._mag_ref, self._capture_var(), h_cols)
+        self._Pxe[:, :3] = rows[:, :ne].T
+        self._Pee[:3, :] = rows[:, ne:]
+        self._Pee[:, :3] = rows[:, ne:].T
+        self._Pee[:3, :3] = block
+        self._clone = True
+        self._clone_t = t
+
+    def _drop_clone(self) -> None:
+        """Forget the reference-field clone (its rows of the extra covariance become zero)."""
+        self._clone = False
+        if self._k:
+            self._Pxe[:, :3] = 0.0
+            self._Pee[:3, :] = 0.0
+            self._Pee[:, :3] = 0.0
+
+    def _augmented(self) -> np.ndarray:
+        """The covariance of [dx; e] ((ne + k) square; P itself without extra states)."""
+        if not self._k:
+            return self.P
+        return np.block([[self.P, self._Pxe], [self._Pxe.T, self._Pee]])
+
+    def _capture_var(self) -> float:
+        """Variance (µT² per axis) of the mean of the capture samples: (noise² + floor²) / n."""
+        p = self.params
+        return (p.mag_noise_uT**2 + p.mag_sigma_floor_uT**2) / p.mag_capture_samples
 
     # --- internals -----------------------------------------------------------------------------------------
     def _init_gyro(self, prev: np.ndarray, w: np.ndarray, dt: float, t: float) -> None:
@@ -380,6 +470,16 @@ class GyroCalibrationEKF:
         if self._n_acc == 0:
             return
         self.P = model.propagate_covariance(self.P, self._Fdt, self._dt_acc, self.params)
+        if self._sat_q:
+            self.P[3:6, 3:6] += np.eye(3) * self._sat_q
+            self._sat_q = 0.0
+        if self._k:
+            # the extra states are static: their cross-covariance follows the transition; the lag's drive
+            self._Pxe = self._Pxe + self._Fdt @ self._Pxe
+            if self._ih >= 0:
+                self._Pee[3:6, 3:6] += np.eye(3) * self.params.mag_hard_iron_drive**2 * self._dt_acc
+            if self._il >= 0:
+                self._Pee[self._il, self._il] += self.params.mag_lag_drive**2 * self._dt_acc
         self._Fdt = np.zeros((self.ne, self.ne))
         self._dt_acc = 0.0
         self._n_acc = 0
@@ -398,19 +498,38 @@ class GyroCalibrationEKF:
         return min(max((e - h) / r, self.params.nis_adapt_min), self.params.nis_adapt_max)
 
     def _apply(self, innovation: np.ndarray, H: np.ndarray, R: np.ndarray, kind: str, flag: int,
-               nis_max: float = math.inf, step_gate: bool = True) -> bool:
-        """One Kalman update with R = α R0 (``R`` is R0; α from :meth:`adapt_factor`, 1 when not adaptive)."""
+               nis_max: float = math.inf, step_gate: bool = True, He: np.ndarray | None = None) -> bool:
+        """One Kalman update with R = α R0 (``R`` is R0; α from :meth:`adapt_factor`, 1 when not adaptive).
+
+        With ``mag_mode='relative'`` the update runs on the augmented state [dx; e] (``He`` (m, k): the
+        measurement's columns on the extra states e = [δm, dτ], zero when None) and the corrections of e are fed
+        back into the reference field and the lag estimate."""
         p = self.params
         n_adapt = self._adapt_window(kind)
         alpha = self.adapt_factor(kind)
-        hph = float(np.trace(H @ self.P @ H.T)) if n_adapt else 0.0
-        res = kalman_update(self.x, self.P, innovation, H, R * alpha if alpha != 1.0 else R, nis_max=nis_max,
+        ne = self.ne
+        Pm = self._augmented()
+        if self._k:
+            H = np.hstack([H, np.zeros((H.shape[0], self._k)) if He is None else He])
+        hph = float(np.trace(H @ Pm @ H.T)) if n_adapt else 0.0
+        res = kalman_update(self.x, Pm, innovation, H, R * alpha if alpha != 1.0 else R, nis_max=nis_max,
                             bias_max=p.gate_bias_max, step_sigma=p.gate_step_sigma if step_gate else math.inf,
                             consider=DSG if p.gyro_scale_gain != 1.0 and kind != "accel" else None,
                             consider_gain=p.gyro_scale_gain)
         self.last_update = res
         if res.accepted:
-            self.x, self.P = res.x, res.P
+            self.x = res.x
+            if self._k:
+                self.P = res.P[:ne, :ne].copy()
+                self._Pxe = res.P[:ne, ne:].copy()
+                self._Pee = res.P[ne:, ne:].copy()
+                self._mag_ref = self._mag_ref - res.dx[ne:ne + 3]
+                if self._ih >= 0:
+                    self._hard = self._hard - res.dx[ne + 3:ne + 6]
+                if self._il >= 0:
+                    self._lag -= float(res.dx[ne + self._il])
+            else:
+                self.P = res.P
             self.counts[kind] += 1
             self.nis_sum[kind] += res.nis
             if n_adapt:

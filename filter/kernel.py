@@ -5,7 +5,11 @@ same log and requires agreement to 1e-9). What differs is how: the transition is
 non-identity blocks of Φ = I + Σ F_k dt_k (``Σ f_n dt``, ``Σ C D⁻¹ dt``, …) are accumulated per gyro sample and
 Φ P Φᵀ is applied as row operations on those blocks only — and the small matrices are plain loops. The state
 size is 21 (22 nominal) or, with ``FilterParams.use_gyro_misalignment``, 27 (28): the extra ψ-row block
-``Σ C_g W(ω̂) dt`` (3, 6) and the window sums ``G_m``, ``∫[f_n×]G_m dt`` are accumulated only then.
+``Σ C_g W(ω̂) dt`` (3, 6) and the window sums ``G_m``, ``∫[f_n×]G_m dt`` are accumulated only then. With
+``mag_mode='relative'`` P (and the nominal x) gain the extra rows of the relative magnetometer update after the
+error state: the reference-field clone δm (3; zero rows while no clone is held), the residual hard iron δh (3,
+``mag_hard_iron_state``) and the residual lag dτ (1, ``mag_lag_state``) — static states (Φ = I on them), so
+their cross-covariance follows Φ; the outputs are the leading 21/27 states.
 """
 
 from __future__ import annotations
@@ -23,11 +27,12 @@ from filter.run import FilterInputs, KernelOutput
 # float parameter slots
 (F_GN, F_AN, F_MN, F_BGD, F_BAD, F_SGD, F_SAD, F_TBG, F_TBA, F_TSG, F_TSA, F_PP, F_PPF, F_PPMIN, F_PPMAX,
  F_PV, F_AHZ, F_AS0, F_ASL, F_AK, F_MHZ, F_MFL, F_MGATE, F_ZRF, F_GBMAX, F_GSTEP, F_OUT, F_G, F_GRATE,
- F_INIT, F_AMR, F_AWIN, F_AWS, F_MSYNC, F_MGD, F_TMG, F_NISMAX, F_NISMIN, F_CONS) = range(39)
+ F_INIT, F_AMR, F_AWIN, F_AWS, F_MSYNC, F_MGD, F_TMG, F_NISMAX, F_NISMIN, F_CONS, F_MCLI, F_MRG, F_LAG0,
+ F_LAGD, F_HI0, F_HID, F_SATV) = range(46)
 # int parameter slots
 (I_PP, I_ACC, I_MAG, I_ZR, I_PPN, I_MCAP, I_ZRN, I_COV, I_MHEAD, I_MREC, I_AWIN, I_AWDYN, I_MIS, I_ANW,
- I_MNW) = range(15)
-NF, NI = 39, 15
+ I_MNW, I_MREL, I_MLAG, I_MHS) = range(18)
+NF, NI = 46, 18
 
 
 def pack(params: FilterParams, gravity: float, gyro_rate_hz: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -48,7 +53,9 @@ def pack(params: FilterParams, gravity: float, gyro_rate_hz: float) -> tuple[np.
             F_AMR: p.accel_max_rate, F_AWIN: p.accel_window_s, F_AWS: p.accel_window_sigma,
             F_MSYNC: p.mag_sync_sigma_s, F_MGD: p.gyro_mis_drive, F_TMG: p.gyro_mis_tau_s,
             F_NISMAX: p.nis_adapt_max, F_NISMIN: p.nis_adapt_min,
-            F_CONS: p.gyro_scale_gain}
+            F_CONS: p.gyro_scale_gain, F_MCLI: p.mag_clone_interval_s, F_MRG: p.mag_rel_gate_nis,
+            F_LAG0: p.mag_lag_sigma0_s, F_LAGD: p.mag_lag_drive, F_HI0: p.mag_hard_iron_sigma0_uT,
+            F_HID: p.mag_hard_iron_drive, F_SATV: p.accel_sat_vel_noise}
     for k, v in vals.items():
         pf[k] = v
     pi = np.zeros(NI, np.int64)
@@ -56,7 +63,9 @@ def pack(params: FilterParams, gravity: float, gyro_rate_hz: float) -> tuple[np.
              I_PPN: p.pseudo_tune_periods, I_MCAP: p.mag_capture_samples, I_ZRN: p.zero_rate_samples,
              I_COV: p.cov_every, I_MHEAD: p.mag_mode == "heading", I_MREC: p.mag_recapture_after,
              I_AWIN: p.accel_mode == "window", I_AWDYN: p.accel_window_dynamics, I_MIS: p.use_gyro_misalignment,
-             I_ANW: p.accel_nis_window, I_MNW: p.mag_nis_window}
+             I_ANW: p.accel_nis_window, I_MNW: p.mag_nis_window, I_MREL: p.mag_mode == "relative" and p.use_mag,
+             I_MLAG: p.mag_mode == "relative" and p.use_mag and p.mag_lag_state,
+             I_MHS: p.mag_mode == "relative" and p.use_mag and p.mag_hard_iron_state}
     for k, v in ivals.items():
         pi[k] = int(v)
     return pf, pi, np.diag(initial_covariance(p)).copy()
@@ -193,8 +202,9 @@ def _retract(x, dx, Rt, Rt2, Rt3):  # pragma: no cover - numba
 # --- the sparse transition ------------------------------------------------------------------------------------
 @numba.njit(cache=True, nogil=True)
 def _phi_rows(M, out, acc, accm, decay):  # pragma: no cover - numba
-    """out = Φ M for Φ = I + Σ F dt given by the accumulated blocks ``acc`` and, with the misalignment states
-    (M has 27 rows), ``accm`` = Σ C_g W(ω̂) dt (3, 6) (see _kernel)."""
+    """out = Φ M for Φ = I + Σ F dt given by the accumulated blocks ``acc`` and, with the misalignment states,
+    ``accm`` = Σ C_g W(ω̂) dt (3, 6) ((3, 0) without them; see _kernel). Rows from 9 on are scaled by ``decay``
+    (1 for the reference-field clone of the relative magnetometer update: a static state)."""
     dts = acc[0, 0, 0]
     fx, fy, fz = acc[1, 0, 0], acc[1, 0, 1], acc[1, 0, 2]
     n = M.shape[1]
@@ -215,8 +225,8 @@ def _phi_rows(M, out, acc, accm, decay):  # pragma: no cover - numba
             t = M[6 + i, c]
             for j in range(3):
                 t += acc[4, i, j] * M[9 + j, c] + acc[5, i, j] * M[15 + j, c]
-            if ne > 21:
-                for j in range(6):
+            if accm.shape[1] > 0:
+                for j in range(accm.shape[1]):
                     t += accm[i, j] * M[21 + j, c]
             out[6 + i, c] = t
         for i in range(9, ne):
@@ -225,23 +235,38 @@ def _phi_rows(M, out, acc, accm, decay):  # pragma: no cover - numba
 
 @numba.njit(cache=True, nogil=True)
 def _propagate(P, acc, accm, tau_inv, qd, T1, T2):  # pragma: no cover - numba
+    """P ← Φ P Φᵀ + Qd over the accumulated blocks. The error state is the leading ``T1.shape[0]`` rows; rows
+    after it (the relative magnetometer update's static extra states, Φ = I there) only get their
+    cross-covariance ``Φ P_xe`` and their own process noise — so their cost is ne × k, not (ne + k)²."""
     dts = acc[0, 0, 0]
-    ne = P.shape[0]
+    ne = T1.shape[0]
+    ntot = P.shape[0]
     decay = np.empty(ne)
     for i in range(ne):
         decay[i] = 1.0 - tau_inv[i] * dts
-    _phi_rows(P, T1, acc, accm, decay)        # T1 = Φ P
+    _phi_rows(P[:ne, :ne], T1, acc, accm, decay)  # T1 = Φ P
     for i in range(ne):
         for j in range(ne):
             T2[i, j] = T1[j, i]               # T2 = P Φᵀ (P symmetric)
     _phi_rows(T2, T1, acc, accm, decay)       # T1 = Φ P Φᵀ
     for i in range(ne):
         T1[i, i] += qd[i] * dts
+    for i in range(3, 6):
+        T1[i, i] += acc[0, 0, 2]  # velocity variance accumulated over clipped accelerometer steps
     for i in range(ne):
         for j in range(i, ne):
             v = 0.5 * (T1[i, j] + T1[j, i])
             P[i, j] = v
             P[j, i] = v
+    if ntot > ne:
+        _phi_rows(P[:ne, ne:], T2, acc, accm, decay)  # T2[:, :k] = Φ P_xe
+        for i in range(ne):
+            for j in range(ntot - ne):
+                v = T2[i, j]
+                P[i, ne + j] = v
+                P[ne + j, i] = v
+        for j in range(ne, ntot):
+            P[j, j] += qd[j] * dts
     acc[:] = 0.0
     accm[:] = 0.0
 
@@ -411,6 +436,59 @@ def _update(x, P, nu, H, R, m, nis_max, bias_max, step_sigma, st, cons):  # prag
 
 
 @numba.njit(cache=True, nogil=True)
+def _clone_reference(P, ne, m, cap_var, Mx, ih, Cbar, T):  # pragma: no cover - numba
+    """Fill the clone rows/columns ne..ne+2 of P (zero before) for a new reference field m (µT, n):
+    δm = J dx + ε with J = [m×] on ψ and, with the hard-iron state at ih >= 0, −C̄ on δh (``Cbar``, the mean
+    capture attitude) (:func:`filter.model.clone_reference`). ``T`` scratch (>= 3 rows)."""
+    Mx[0, 0] = 0.0
+    Mx[0, 1] = -m[2]
+    Mx[0, 2] = m[1]
+    Mx[1, 0] = m[2]
+    Mx[1, 1] = 0.0
+    Mx[1, 2] = -m[0]
+    Mx[2, 0] = -m[1]
+    Mx[2, 1] = m[0]
+    Mx[2, 2] = 0.0
+    n = P.shape[0]
+    for a in range(3):  # rows J P
+        for j in range(n):
+            s = 0.0
+            for b in range(3):
+                s += Mx[a, b] * P[6 + b, j]
+                if ih >= 0:
+                    s -= Cbar[a, b] * P[ih + b, j]
+            T[a, j] = s
+    for a in range(3):
+        for j in range(n):
+            if ne <= j < ne + 3:
+                continue
+            P[ne + a, j] = T[a, j]
+            P[j, ne + a] = T[a, j]
+    for a in range(3):  # block J P Jᵀ + cap_var I
+        for b in range(3):
+            s = 0.0
+            for c in range(3):
+                s += T[a, 6 + c] * Mx[b, c]
+                if ih >= 0:
+                    s -= T[a, ih + c] * Cbar[b, c]
+            P[ne + a, ne + b] = s + (cap_var if a == b else 0.0)
+    for a in range(3):
+        for b in range(a + 1, 3):
+            v = 0.5 * (P[ne + a, ne + b] + P[ne + b, ne + a])
+            P[ne + a, ne + b] = v
+            P[ne + b, ne + a] = v
+
+
+@numba.njit(cache=True, nogil=True)
+def _drop_clone(P, ne):  # pragma: no cover - numba
+    """Zero the clone rows/columns ne..ne+2 of P (no clone held: they then take part in nothing)."""
+    for a in range(ne, ne + 3):
+        for j in range(P.shape[0]):
+            P[a, j] = 0.0
+            P[j, a] = 0.0
+
+
+@numba.njit(cache=True, nogil=True)
 def _triad(f, m, use_m, R_nb):  # pragma: no cover - numba
     """imu.rotations.triad: R_nb from f_b (+ m_b when use_m)."""
     nf = math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
@@ -445,19 +523,34 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
     g = pf[F_G]
     mis = pi[I_MIS] != 0
     ne = 27 if mis else 21
-    x = np.zeros(ne + 1)
+    rel = pi[I_MREL] != 0
+    lagst = pi[I_MLAG] != 0
+    hs = pi[I_MHS] != 0
+    # with the relative magnetometer update the state is augmented by the reference-field clone δm (3, µT, n):
+    # error rows/columns ne..ne+2 (zero while no clone is held), its nominal (the reference field) in
+    # x[ne+1:ne+4]; with the hard-iron state δh (3, µT, b) at ih..ih+2 (nominal x[ih+1:ih+4]); with the lag
+    # state dτ (s) at il (nominal x[il+1])
+    ih = ne + 3
+    il = ne + 3 + (3 if hs else 0)
+    nea = (il + (1 if lagst else 0)) if rel else ne
+    x = np.zeros(nea + 1)
     x[6] = 1.0
-    P = np.zeros((ne, ne))
+    P = np.zeros((nea, nea))
     acc = np.zeros((6, 3, 3))  # 0: dt sum, 1: Σ f_n dt (row 0), 2: Σ Ca dt, 3: Σ Caf dt, 4: Σ Cg dt, 5: Σ Cgw dt
-    accm = np.zeros((3, 6))  # Σ C_g W(ω̂) dt (misalignment columns of ψ̇)
+    accm = np.zeros((3, 6 if mis else 0))  # Σ C_g W(ω̂) dt (misalignment columns of ψ̇)
     st = np.zeros(3)  # NIS, νᵀν, tr(H P Hᵀ) of the last update
     n_ad = (pi[I_ANW], pi[I_MNW])  # NIS-adaptive R windows (0 off): window accelerometer / per-sample, mag
     ad = np.zeros((2, max(1, max(pi[I_ANW], pi[I_MNW])), 3))
     ad_n = np.zeros(2, np.int64)
     mis_r = np.array([0, 0, 1, 1, 2, 2])  # filter.state.MIS_PAIRS
     mis_c = np.array([1, 2, 0, 2, 0, 1])
-    tau_inv = np.zeros(ne)
-    qd = np.zeros(ne)
+    tau_inv = np.zeros(nea)
+    qd = np.zeros(nea)
+    if lagst:
+        qd[il] = pf[F_LAGD] ** 2
+    if hs:
+        for j in range(3):
+            qd[ih + j] = pf[F_HID] ** 2
     if mis:
         for i in range(6):
             tau_inv[21 + i] = 0.0 if math.isinf(pf[F_TMG]) else 1.0 / pf[F_TMG]
@@ -473,8 +566,9 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
         qd[12 + i] = pf[F_BAD] ** 2
         qd[15 + i] = pf[F_SGD] ** 2
         qd[18 + i] = pf[F_SAD] ** 2
-    T1 = np.zeros((ne, ne))
+    T1 = np.zeros((ne, ne))  # propagation scratch (the error state; the extra rows are handled as a block)
     T2 = np.zeros((ne, ne))
+    Tc = np.zeros((3, nea))  # clone scratch
     A = np.zeros((3, 3))
     Ai = np.zeros((3, 3))
     Cg = np.zeros((3, 3))
@@ -483,7 +577,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
     E = np.zeros((3, 3))
     Cm = np.zeros((3, 3))
     C1 = np.zeros((3, 3))
-    H = np.zeros((3, ne))
+    H = np.zeros((3, nea))
     R = np.zeros((3, 3))
     nu = np.zeros(3)
     w = np.zeros(3)
@@ -516,6 +610,12 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
     mag_sum = np.zeros(3)
     mag_n = 0
     mag_rej = 0
+    clone = False
+    clone_t = -np.inf
+    cap_var = (pf[F_MN] ** 2 + pf[F_MFL] ** 2) / pi[I_MCAP]
+    Mx = np.zeros((3, 3))
+    L = np.zeros((3, 3))
+    csum = np.zeros((3, 3))  # Σ C̃ over the capture samples (hard-iron state)
     aw_fn = np.zeros(3)  # window accel update: Σ f_n dt, Σ Ca dt, Σ Caf dt, Σ dt, Σ |w|² dt, saturated
     aw_w2 = 0.0
     aw_ca = np.zeros((3, 3))
@@ -582,6 +682,11 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                     P[:] = 0.0
                     for j in range(ne):
                         P[j, j] = p0diag[j]
+                    if lagst:
+                        P[il, il] = pf[F_LAG0] ** 2
+                    if hs:
+                        for j in range(3):
+                            P[ih + j, ih + j] = pf[F_HI0] ** 2
                     init = True
                     pp_t = t
                     pp_anchor[:] = x[0:3]
@@ -625,6 +730,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                 aw_w2 += (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]) * dt
                 if asat_last:
                     aw_bad = True
+                    acc[0, 0, 2] += pf[F_SATV] ** 2 * dt  # clipped: velocity variance (accel_sat_vel_noise)
                 for r in range(3):
                     fn = Cm[r, 0] * f[0] + Cm[r, 1] * f[1] + Cm[r, 2] * f[2]
                     fnv[r] = fn
@@ -836,7 +942,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                     next_out = t
                 if t >= next_out:
                     out_t[n_out] = t_gyro_ns[i]
-                    out_x[n_out, :] = x
+                    out_x[n_out, :] = x[:ne + 1]
                     for j in range(ne):
                         out_sig[n_out, j] = math.sqrt(P[j, j])
                     out_flags[n_out] = flags
@@ -910,19 +1016,53 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
             p_id = pid[i]
             if p_id < 0:
                 mag_pid = -1
+                if clone:
+                    clone = False
+                    _drop_clone(P, ne)
                 continue
             if p_id != mag_pid:
                 mag_pid = p_id
                 mag_sum[:] = 0.0
                 mag_n = 0
+                if clone:
+                    clone = False
+                    _drop_clone(P, ne)
+            if rel and clone and t - clone_t >= pf[F_MCLI]:
+                clone = False
+                _drop_clone(P, ne)
+                mag_n = 0
+                mag_sum[:] = 0.0
             if mag_n < pi[I_MCAP]:
                 _quat2dcm(x[6:10], C0)
+                if hs:
+                    if mag_n == 0:
+                        csum[:] = 0.0
+                    for r in range(3):
+                        tmp3[r] = mag[i, r] - x[ih + 1 + r]
+                        for c in range(3):
+                            csum[r, c] += C0[r, c]
+                else:
+                    for r in range(3):
+                        tmp3[r] = mag[i, r]
                 for r in range(3):
-                    mag_sum[r] += C0[r, 0] * mag[i, 0] + C0[r, 1] * mag[i, 1] + C0[r, 2] * mag[i, 2]
+                    mag_sum[r] += C0[r, 0] * tmp3[0] + C0[r, 1] * tmp3[1] + C0[r, 2] * tmp3[2]
                 mag_n += 1
                 if mag_n == pi[I_MCAP]:
                     for r in range(3):
                         mag_ref[r] = mag_sum[r] / mag_n
+                    if rel:
+                        if n_acc > 0:
+                            _propagate(P, acc, accm, tau_inv, qd, T1, T2)
+                            n_acc = 0
+                        for r in range(3):
+                            x[ne + 1 + r] = mag_ref[r]
+                        if hs:
+                            for r in range(3):
+                                for c in range(3):
+                                    csum[r, c] /= mag_n
+                        _clone_reference(P, ne, mag_ref, cap_var, Mx, ih if hs else -1, csum, Tc)
+                        clone = True
+                        clone_t = t
                 continue
             if t - mag_t < 1.0 / pf[F_MHZ]:
                 continue
@@ -930,6 +1070,9 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
             if n_acc > 0:
                 _propagate(P, acc, accm, tau_inv, qd, T1, T2)
                 n_acc = 0
+            if rel:
+                for r in range(3):
+                    mag_ref[r] = x[ne + 1 + r]
             _quat2dcm(x[6:10], C0)
             var = pf[F_MN] ** 2 + pf[F_MFL] ** 2
             # full model rows: y_r = (C^T m)_r, H_r(psi) = (C^T [m x])_r
@@ -947,7 +1090,41 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
             cy = w[2] * tmp3[0] - w[0] * tmp3[2]
             cz = w[0] * tmp3[1] - w[1] * tmp3[0]
             var += (cx * cx + cy * cy + cz * cz) * pf[F_MSYNC] ** 2
-            if pi[I_MHEAD] != 0:
+            if rel:
+                # relative-attitude model (filter.model.h_mag_relative): y = L C̃ᵀ (m_ref − δm), L = I + τ̂ [ω̂×];
+                # H on ψ = L C̃ᵀ [m×], on δm = −L C̃ᵀ, on dτ = −(ω̂ × y_pred)
+                lag = x[il + 1] if lagst else 0.0
+                L[0, 0] = 1.0
+                L[0, 1] = -lag * w[2]
+                L[0, 2] = lag * w[1]
+                L[1, 0] = lag * w[2]
+                L[1, 1] = 1.0
+                L[1, 2] = -lag * w[0]
+                L[2, 0] = -lag * w[1]
+                L[2, 1] = lag * w[0]
+                L[2, 2] = 1.0
+                for r in range(3):
+                    for c in range(3):
+                        Mx[r, c] = L[r, 0] * H[0, 6 + c] + L[r, 1] * H[1, 6 + c] + L[r, 2] * H[2, 6 + c]
+                        E[r, c] = -(L[r, 0] * C0[c, 0] + L[r, 1] * C0[c, 1] + L[r, 2] * C0[c, 2])
+                for r in range(3):
+                    ug[r] = L[r, 0] * tmp3[0] + L[r, 1] * tmp3[1] + L[r, 2] * tmp3[2]  # y_pred
+                    nu[r] = mag[i, r] - ug[r]
+                    R[r, r] = var
+                    for c in range(3):
+                        H[r, 6 + c] = Mx[r, c]
+                        H[r, ne + c] = E[r, c]
+                if lagst:
+                    H[0, il] = -(w[1] * ug[2] - w[2] * ug[1])
+                    H[1, il] = -(w[2] * ug[0] - w[0] * ug[2])
+                    H[2, il] = -(w[0] * ug[1] - w[1] * ug[0])
+                if hs:
+                    # y = … + h (the residual hard iron does not rotate): y_pred + ĥ, H on δh = −I
+                    for r in range(3):
+                        nu[r] -= x[ih + 1 + r]
+                        H[r, ih + r] = -1.0
+                m_dim = 3
+            elif pi[I_MHEAD] != 0:
                 dvec = np.zeros(3)
                 for r in range(3):
                     dvec[r] = C0[0, r] * my_ + C0[1, r] * (-mx_)
@@ -971,7 +1148,8 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                     R[r, r] = var
                 m_dim = 3
             rc, flags = _adaptive_update(
-                x, P, nu, H, R, m_dim, pf[F_MGATE], 1, ad, ad_n, n_ad[1], pf, counts, flags, 3, 4, nis_sum, st
+                x, P, nu, H, R, m_dim, pf[F_MRG] if rel else pf[F_MGATE], 1, ad, ad_n, n_ad[1], pf, counts, flags,
+                3, 4, nis_sum, st
             )
             if rc != 1:
                 mag_rej = 0
@@ -981,6 +1159,9 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                     mag_rej = 0
                     mag_n = 0
                     mag_sum[:] = 0.0
+                    if clone:
+                        clone = False
+                        _drop_clone(P, ne)
                     counts[7] += 1
     return n_out
 

@@ -303,6 +303,56 @@ def h_mag(x: np.ndarray, m_ref_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return C.T @ m_ref_n, H
 
 
+def h_mag_relative(x: np.ndarray, m_ref_n: np.ndarray, w_hat: np.ndarray | None = None, lag_s: float = 0.0,
+                   hard_iron_uT: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Relative-attitude magnetometer model (``mag_mode='relative'``, stochastic cloning): y = m_b (µT, b).
+
+    The reference ``m_ref_n`` was captured at t0 with the attitude estimate of that time; its error
+    ``δm = m_ref_n − m_n`` (µT, n) is a cloned state (:func:`clone_reference`), so ``y = C_nbᵀ (m_ref_n − δm)``
+    and to first order ``y = C̃ᵀ m_ref_n + C̃ᵀ [m_ref_n×] ψ − C̃ᵀ δm``. With δm ≈ [m_ref_n×] ψ(t0) this observes
+    ``[m_ref_n×] (ψ(t) − ψ(t0))``: the gyro integration error over the interval (two axes: rotation about the
+    field is invisible), not the absolute tilt/heading.
+
+    Residual magnetometer lag τ (s; after :func:`imu.detect.estimate_time_offsets`): the sample stamped t saw
+    the field at t − τ, ``m_b(t − τ) ≈ (I + τ [ω×]) m_b`` (ṁ_b = −ω × m_b), so with ``L = I + τ̂ [ω̂×]``
+    (``w_hat`` rad/s, b, taken as given: its error × τ is second order) ``y_pred = L C̃ᵀ m_ref_n``, H and Hm are
+    multiplied by L, and the error dτ = τ̂ − τ has the column ``−(ω̂ × y_pred)`` (= −(ω̂ × C̃ᵀ m_ref_n) + O(τ̂)).
+    Residual hard iron h (µT, b; after the one removed in :func:`filter.run.prepare`): it does not rotate,
+    ``y = … + h``, so ``y_pred`` gains ``hard_iron_uT`` and the error δh = ĥ − h has the columns −I (not
+    returned).
+    Returns ``(y_pred (3,), H (3, ne) on dx, Hm (3, 3) on δm, Hl (3,) on dτ)``.
+    """
+    C = quat_to_dcm(x[Q])
+    y, H = h_mag(x, m_ref_n)
+    h = np.zeros(3) if hard_iron_uT is None else hard_iron_uT
+    if w_hat is None:
+        return y + h, H, -C.T, np.zeros(3)
+    L = np.eye(3) + lag_s * skew(w_hat)
+    y_pred = L @ y
+    return y_pred + h, L @ H, -L @ C.T, -np.cross(w_hat, y_pred)
+
+
+def clone_reference(Pa: np.ndarray, m_ref_n: np.ndarray, capture_var: float,
+                    hard_iron: tuple[slice, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Covariance rows of a new reference-field clone: ``δm = [m_ref_n×] ψ(t0) − C̄ δh + ε`` (µT, n).
+
+    ``Pa`` (n, n): the covariance of the (augmented) error state, whose clone rows are zero; ε the mean capture
+    noise with variance ``capture_var`` (µT² per axis, independent of the state); ``hard_iron`` = (slice of δh
+    in ``Pa``, C̄ (3, 3) the mean capture attitude): the reference was captured as mean(C̃ (m − ĥ)), so a
+    residual hard-iron error δh enters it (None: no such state). With J the (3, n) map of δm on the error state
+    (``[m×]`` on ψ, ``−C̄`` on δh), returns ``(J Pa (3, n): cov(δm, ·), J Pa Jᵀ + capture_var I (3, 3): cov(δm))``.
+    The clone is static afterwards (identity transition, no process noise): its cross-covariance with the
+    state follows the state's transition, ``cov(dx, δm) ← Φ cov(dx, δm)``.
+    """
+    J = np.zeros((3, Pa.shape[0]))
+    J[:, PSI] = skew(m_ref_n)
+    if hard_iron is not None:
+        J[:, hard_iron[0]] = -hard_iron[1]
+    rows = J @ Pa
+    block = rows @ J.T + capture_var * np.eye(3)
+    return rows, 0.5 * (block + block.T)
+
+
 def mag_heading_direction(x: np.ndarray, m_ref_n: np.ndarray) -> np.ndarray:
     """Unit direction D (3,) in b along which a heading error moves the field: ``C̃ᵀ (m_ref_n × e_up)``."""
     C = quat_to_dcm(x[Q])

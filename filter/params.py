@@ -88,11 +88,34 @@ class FilterParams:
       error (after the latency estimate) and the magnetometer's own lag, which a rotating (swinging) device
       turns into a field error;
       an innovation whose NIS exceeds ``mag_gate_nis`` is rejected (disturbance; 10.83 = χ²₁ 99.9 %, use
-      16.27 with ``mag_mode='full'``). ``mag_mode='heading'`` (default) uses only the field component a heading
-      change moves (:func:`filter.model.h_mag_heading`): the reference is captured with the current tilt
-      error, and the full 3-D model (eq. 10, ``'full'``) would make that error fight the accelerometer
+      16.27 with ``mag_mode='full'``). ``mag_mode='heading'`` (the default before session 3) uses only the field
+      component a heading change moves (:func:`filter.model.h_mag_heading`): the reference is captured with the
+      current tilt error, and the full 3-D model (eq. 10, ``'full'``) would make that error fight the accelerometer
       update and leak into the x/y bias. After ``mag_recapture_after`` consecutive NIS rejections the reference
       is captured again (the field moved within the detected period, or the heading drifted).
+    - ``mag_mode='relative'`` (**default**; bench/RESULTS.md "Session 3: relative-attitude magnetometer update"):
+      stochastic cloning. At each capture the reference field's error δm = [m̂_ref×] ψ(t0) (+ the capture noise, variance
+      (``mag_noise_uT``² + ``mag_sigma_floor_uT``²) / ``mag_capture_samples``) joins the state with its
+      cross-covariance, propagated with the transition afterwards; each update observes the full 3-D field,
+      ``y = C_nbᵀ (m̂_ref − δm)`` (:func:`filter.model.h_mag_relative`, gate ``mag_rel_gate_nis``, χ²₃ 99.9 %),
+      i.e. the rotation since the capture ψ(t) − ψ(t0) — the gyro integration error (bias × interval, scale ×
+      swing angle) — and not the absolute tilt/heading, so the capture-time tilt error no longer leaks into
+      x/y. A new clone at each QSMF period (and NIS recapture), and every ``mag_clone_interval_s`` (default
+      ``inf``: one per period; 1–5 s measured worse, the bias information grows with the interval). Extra states
+      with it: ``mag_lag_state`` — the residual magnetometer lag dτ (s, after ``time_offsets``; σ0
+      ``mag_lag_sigma0_s``, drive ``mag_lag_drive`` s/√s): the sample saw the field τ earlier,
+      ``(I + τ [ω×]) m_b``; ``mag_hard_iron_state`` — the residual hard iron δh (µT, b; σ0
+      ``mag_hard_iron_sigma0_uT`` = 3 µT, the measured spread between the Nexus 5's own estimate and the fitted
+      one; drive ``mag_hard_iron_drive`` µT/√s), ``y = … + h``, which does not rotate and would otherwise read
+      as attitude. The extra states are held beside P (``Snapshot.P`` is still the 21/27-state block).
+    - clipped accelerometer samples (``Stream.saturated``): the specific force beyond the range is unknown, so
+      every gyro step while the latest accelerometer sample is clipped adds ``accel_sat_vel_noise``² · dt
+      ((m/s)²; m/s/√s; ~5 ≈ the coherent velocity error of a stride's clipped peak, ~10 samples × 20 m/s² × 5 ms,
+      spread as white noise) to the velocity variance, so the pseudo-position/velocity updates correct the
+      velocity instead of tilting the attitude. Default **0 = off** (measured, bench/RESULTS.md "Session 3": with
+      the relative magnetometer update, 5 / 20 bring the two running walks — the Nexus 5's ±2 g clips 12–23 % of
+      their samples — from 0.55 to 0.46 / 0.36 deg/s all-walk RMS, but NoDist_FrontPocket (0.2 % clipped) y goes
+      0.71 → 0.95 / 0.97 and the 8 non-running walks 0.29 → 0.32; the sims do not clip).
     - zero rate (eq. 11) in causal quasi-static periods: the mean gyro over ``zero_rate_samples`` samples observes
       b_g with R = gyro white noise of the mean + ``zero_rate_floor``² (residual sway, rad/s).
 
@@ -173,6 +196,7 @@ class FilterParams:
     accel_window_s: float = 1.0
     accel_window_sigma: float = 0.5
     accel_window_dynamics: bool = True
+    accel_sat_vel_noise: float = 0.0
 
     use_mag: bool = True
     mag_update_hz: float = 10.0
@@ -180,7 +204,15 @@ class FilterParams:
     mag_sigma_floor_uT: float = 1.0
     mag_sync_sigma_s: float = 0.03
     mag_gate_nis: float = 10.83
-    mag_mode: Literal["heading", "full"] = "heading"
+    mag_mode: Literal["heading", "full", "relative"] = "relative"
+    mag_clone_interval_s: float = math.inf
+    mag_rel_gate_nis: float = 16.27
+    mag_hard_iron_state: bool = True
+    mag_hard_iron_sigma0_uT: float = 3.0
+    mag_hard_iron_drive: float = 0.01
+    mag_lag_state: bool = True
+    mag_lag_sigma0_s: float = 0.02
+    mag_lag_drive: float = 1e-4
     mag_recapture_after: int = 10
     mag_hard_iron: Literal["auto", "none"] = "auto"
     time_offsets: Literal["estimate", "none"] = "estimate"
@@ -230,8 +262,11 @@ class FilterParams:
             raise FilterError("FilterParams.pseudo_sigma_max_m must be >= pseudo_sigma_min_m")
         if self.kernel not in ("numba", "python"):
             raise FilterError(f"FilterParams.kernel = {self.kernel!r}: use 'numba' or 'python'")
-        if self.mag_mode not in ("heading", "full"):
-            raise FilterError(f"FilterParams.mag_mode = {self.mag_mode!r}: use 'heading' or 'full'")
+        if self.mag_mode not in ("heading", "full", "relative"):
+            raise FilterError(f"FilterParams.mag_mode = {self.mag_mode!r}: use 'heading', 'full' or 'relative'")
+        if not self.mag_clone_interval_s > 0:
+            raise FilterError(f"FilterParams.mag_clone_interval_s = {self.mag_clone_interval_s}: must be > 0 s "
+                              "(inf = one clone per QSMF period)")
         if self.time_offsets not in ("estimate", "none"):
             raise FilterError(f"FilterParams.time_offsets = {self.time_offsets!r}: use 'estimate' or 'none'")
         if self.mag_hard_iron not in ("auto", "none"):

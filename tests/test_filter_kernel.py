@@ -45,6 +45,11 @@ def synthetic_detections(rec) -> Detections:
     {"gyro_scale_gain": 0.0},
     {"gyro_scale_gain": 1.0, "cov_every": 3},
     {"gyro_scale_gain": 0.5, "use_gyro_misalignment": False, "accel_mode": "sample", "cov_every": 3},
+    {"mag_mode": "relative", "mag_clone_interval_s": 1.5},
+    {"mag_mode": "relative", "mag_clone_interval_s": 0.7, "use_gyro_misalignment": False, "cov_every": 3,
+     "mag_nis_window": 10, "mag_capture_samples": 2, "gyro_scale_gain": 0.5, "mag_hard_iron_state": False},
+    {"mag_mode": "relative", "mag_clone_interval_s": float("inf"), "accel_mode": "sample", "mag_rel_gate_nis": 6.0,
+     "mag_lag_state": False},
 ])
 def test_numba_matches_reference_synthetic(overrides: dict) -> None:
     rec = rotating_log(20.0, seed=1)
@@ -68,12 +73,32 @@ def test_numba_matches_reference_synthetic(overrides: dict) -> None:
         assert np.abs(fast.x[-1, 22:28]).max() > 0  # the misalignment states were updated
 
 
-@pytest.mark.parametrize("mis", [False, True])
-def test_numba_matches_reference_on_simulated_walk(mis: bool) -> None:
+def test_numba_matches_reference_with_clipped_accelerometer() -> None:
+    """Clipped accelerometer stretches (FilterParams.accel_sat_vel_noise): both paths add the same velocity
+    variance (to 1e-9), and it is really added (the velocity σ is larger than without it)."""
+    rec = rotating_log(20.0, seed=2)
+    params = FilterParams(accel_sat_vel_noise=5.0)
+    inp = prepare(rec, params, synthetic_detections(rec))
+    sat = np.zeros(len(inp.accel_saturated), bool)
+    sat[500:800] = True
+    sat[2500:2600] = True
+    inp = dataclasses.replace(inp, accel_saturated=sat)
+    fast = run_numba(inp, params)
+    ref = run_python(inp, params)
+    assert fast.counts == ref.counts
+    np.testing.assert_allclose(fast.x, ref.x, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(fast.sig, ref.sig, rtol=0, atol=1e-9)
+    off = run_numba(inp, dataclasses.replace(params, accel_sat_vel_noise=0.0))
+    k = np.searchsorted(fast.t_ns, inp.t_accel_ns[790])
+    assert fast.sig[k, 3:6].min() > 1.5 * off.sig[k, 3:6].max(), (fast.sig[k, 3:6], off.sig[k, 3:6])
+
+
+@pytest.mark.parametrize(("mis", "mag_mode"), [(False, "heading"), (True, "heading"), (True, "relative")])
+def test_numba_matches_reference_on_simulated_walk(mis: bool, mag_mode: str) -> None:
     sim = pytest.importorskip("imu.sim")
     rec = sim.simulate_scenario("pocket-indoor", seed=2)
     rec = rec.slice(rec.t0_ns, rec.t0_ns + (25_000_000_000 if not mis else 15_000_000_000))
-    params = FilterParams(use_gyro_misalignment=mis)
+    params = FilterParams(use_gyro_misalignment=mis, mag_mode=mag_mode)  # type: ignore[arg-type]
     inp = prepare(rec, params)  # the real causal detectors, fitted hard iron, time offsets
     fast = run_numba(inp, params)
     ref = run_python(inp, params)

@@ -340,3 +340,134 @@ def test_misaligned_rate_is_removed() -> None:
     x2 = x.copy()
     x2[22:28] += dn
     np.testing.assert_allclose(model.mis_rate_matrix(w) @ dn, (model.gyro_axes(x2) - A) @ w, atol=1e-14)
+
+
+@pytest.mark.parametrize(("seed", "mis", "lag"), [(0, False, 0.0), (1, True, 0.0), (2, True, 0.02)])
+def test_relative_mag_jacobian(seed: int, mis: bool, lag: float) -> None:
+    """h_mag_relative against central differences of the exact model y = exp([ω×] τ) C_nbᵀ (m_ref − δm) — the
+    field seen τ = τ̂ − dτ late by a device turning at ω (2–3 rad/s) — over the augmented error [dx; δm; dτ].
+    With τ̂ = 0 the model is exact to first order; with τ̂ = 20 ms its L = I + τ̂[ω×] differs from exp by
+    (τ̂ω)²/2, so the tolerance is 1 % there."""
+    rng = np.random.default_rng(seed)
+    x = random_state(rng, mis)
+    m_ref = rng.normal(0, 30, 3)
+    w = rng.normal(0, 1.0, 3) + 2.0
+    h = rng.normal(0, 3.0, 3)
+    y, H, Hm, Hl = model.h_mag_relative(x, m_ref, w, lag, h)
+
+    def truth(xt: np.ndarray, dm: np.ndarray, dtau: float, dh: np.ndarray | None = None) -> np.ndarray:
+        return exp_so3(w * (lag - dtau)) @ model.h_mag(xt, m_ref - dm)[0] + h - (0.0 if dh is None else dh)
+
+    tol = 1e-6 if lag == 0 else 1e-2
+    np.testing.assert_allclose(y, truth(x, np.zeros(3), 0.0), atol=tol * np.abs(y).max())
+    H_num = num_jacobian(lambda xt: truth(xt, np.zeros(3), 0.0), x)
+    np.testing.assert_allclose(H, H_num, atol=tol * max(1.0, np.abs(H).max()))
+    eps = 1e-6
+    Hm_num = np.column_stack([(truth(x, eps * e, 0.0) - truth(x, -eps * e, 0.0)) / (2 * eps) for e in np.eye(3)])
+    np.testing.assert_allclose(Hm, Hm_num, atol=tol * np.abs(Hm).max())
+    Hl_num = (truth(x, np.zeros(3), eps) - truth(x, np.zeros(3), -eps)) / (2 * eps)
+    assert np.abs(Hl).max() > 10.0  # µT/s: a turning device makes the lag visible
+    np.testing.assert_allclose(Hl, Hl_num, atol=max(tol, 0.05 if lag else 0.0) * np.abs(Hl).max())
+    # the residual hard iron: δh = ĥ − h enters with −I (what filter.ekf puts in its δh columns)
+    Hh_num = np.column_stack([(truth(x, np.zeros(3), 0.0, eps * e) - truth(x, np.zeros(3), 0.0, -eps * e)) / (2 * eps)
+                              for e in np.eye(3)])
+    np.testing.assert_allclose(Hh_num, -np.eye(3), atol=1e-6)
+    # without a rate the lag column vanishes and the model is h_mag's
+    y0, H0, _, Hl0 = model.h_mag_relative(x, m_ref)
+    np.testing.assert_array_equal(H0, model.h_mag(x, m_ref)[1])
+    np.testing.assert_allclose(y0, model.h_mag(x, m_ref)[0])
+    np.testing.assert_array_equal(Hl0, 0.0)
+
+
+@pytest.mark.parametrize(("seed", "mis"), [(0, False), (1, True), (2, True)])
+def test_relative_mag_clone_through_propagation(seed: int, mis: bool) -> None:
+    """The clone end to end: a reference field captured at t0 with the estimated attitude, the state propagated
+    over 0.2 s of fast rotation (2–3 rad/s), the field then predicted in b. Its derivative with respect to the
+    error at t0 (central differences; truth and estimate integrate the same raw samples) must equal
+    H Φ + Hm [m_ref×] E_ψ — the measurement model composed with the transition (the clone's cross-covariance
+    Φ P[:, ψ] [m×]ᵀ) and the clone's own sensitivity to ψ(t0) (:func:`filter.model.clone_reference`)."""
+    rng = np.random.default_rng(seed)
+    params = FilterParams(use_gyro_misalignment=mis)
+    x0 = random_state(rng, mis)
+    ne = n_err(x0)
+    m_b0 = rng.normal(0, 30, 3)
+    n, dt = 40, 0.005
+    gyro = rng.normal(0, 0.3, (n + 1, 3)) + rng.normal(0, 2.5, 3)
+    acc = rng.normal(0, 3.0, 3) + np.array([0, 0, G])
+
+    def run_to_end(x: np.ndarray) -> np.ndarray:
+        for k in range(n):
+            x = model.mechanise(x, gyro[k], gyro[k + 1], acc, dt, G, params)
+        return x
+
+    m_ref = model.st.dcm(x0) @ m_b0  # captured at t0 with the estimate
+    x1 = run_to_end(x0)
+    Phi = np.eye(ne)
+    xk = x0
+    for k in range(n):
+        Phi = (np.eye(ne) + model.error_dynamics(xk, gyro[k], gyro[k + 1], acc, dt, params) * dt) @ Phi
+        xk = model.mechanise(xk, gyro[k], gyro[k + 1], acc, dt, G, params)
+
+    def predicted(dx0: np.ndarray) -> np.ndarray:
+        # the true field: the true attitude at t0 times the (noise-free) captured sample
+        xt0 = retract(x0, dx0)
+        m_true = model.st.dcm(xt0) @ m_b0
+        return model.st.dcm(run_to_end(xt0)).T @ m_true
+
+    eps = 1e-6
+    J_num = np.column_stack([(predicted(eps * e) - predicted(-eps * e)) / (2 * eps) for e in np.eye(ne)])
+    _, H, Hm, _ = model.h_mag_relative(x1, m_ref)
+    E_psi = np.zeros((3, ne))
+    E_psi[:, 6:9] = np.eye(3)
+    J = H @ Phi + Hm @ (model.skew(m_ref) @ E_psi)
+    scale = np.abs(J_num).max()
+    # first-order transition over 40 steps: agreement to 1 % of the largest entry; the bias/scale columns (the
+    # gyro integration error the relative update observes) are really there
+    assert np.abs(J - J_num).max() < 0.01 * scale
+    assert np.abs(J_num[:, 9:12]).max() > 0.05 * np.abs(m_b0).max() * n * dt * 0.5
+    # cross-covariance form: Paug = [[P, P Eψᵀ [m×]ᵀ], ...] gives J P Jᵀ = [H Hm] Paug [H Hm]ᵀ
+    A = rng.normal(size=(ne, ne))
+    P0 = A @ A.T / ne + 0.01 * np.eye(ne)
+    P1 = Phi @ P0 @ Phi.T
+    rows, Pmm = model.clone_reference(P0, m_ref, 0.0)
+    Pxm = rows.T
+    Paug = np.block([[P1, Phi @ Pxm], [(Phi @ Pxm).T, Pmm]])
+    Ha = np.hstack([H, Hm])
+    np.testing.assert_allclose(Ha @ Paug @ Ha.T, J @ P0 @ J.T, rtol=1e-9, atol=1e-9 * scale**2)
+
+
+def test_clone_reference_with_hard_iron() -> None:
+    """clone_reference's map J of the reference-field error δm = m̂_ref − m_n on [ψ(t0), δh]: central differences
+    of the capture m̂_ref = mean C̃_k (m_k − ĥ) against the truth m_n = C_k (m_k − h) over 5 capture samples at
+    different attitudes (J = [m×] on ψ, −C̄ on δh; ψ taken equal over the capture); and J Pa Jᵀ + var I."""
+    rng = np.random.default_rng(11)
+    x = random_state(rng)
+    ne = n_err(x)
+    m_n = rng.normal(0, 30, 3)
+    h_true = rng.normal(0, 3, 3)
+    Cs = [exp_so3(rng.normal(0, 0.2, 3)) @ model.st.dcm(x) for _ in range(5)]  # estimated capture attitudes
+    meas = [C.T @ m_n + h_true for C in Cs]  # noise-free samples seen by the true attitudes (= estimates)
+
+    def delta_m(dpsi: np.ndarray, dh: np.ndarray) -> np.ndarray:
+        # estimate − truth when the estimates carry the error ψ (C̃ = (I − [ψ×]) C) and ĥ = h + δh
+        est = np.mean([exp_so3(-dpsi) @ C @ (m - (h_true + dh)) for C, m in zip(Cs, meas)], axis=0)
+        return est - m_n
+
+    eps = 1e-6
+    m_ref = delta_m(np.zeros(3), np.zeros(3)) + m_n
+    Cbar = np.mean(Cs, axis=0)
+    n = ne + 6  # [dx; δm; δh]
+    A = rng.normal(size=(n, n))
+    Pa = A @ A.T / n
+    Pa[ne:ne + 3, :] = 0.0
+    Pa[:, ne:ne + 3] = 0.0
+    rows, block = model.clone_reference(Pa, m_ref, 0.25, (slice(ne + 3, ne + 6), Cbar))
+    J = np.zeros((3, n))
+    J[:, 6:9] = np.column_stack([(delta_m(eps * e, np.zeros(3)) - delta_m(-eps * e, np.zeros(3))) / (2 * eps)
+                                 for e in np.eye(3)])
+    J[:, ne + 3:ne + 6] = np.column_stack([(delta_m(np.zeros(3), eps * e) - delta_m(np.zeros(3), -eps * e))
+                                           / (2 * eps) for e in np.eye(3)])
+    np.testing.assert_allclose(J[:, 6:9], model.skew(m_ref), atol=1e-6 * np.abs(m_ref).max())
+    np.testing.assert_allclose(J[:, ne + 3:ne + 6], -Cbar, atol=1e-6)
+    np.testing.assert_allclose(rows, J @ Pa, atol=1e-6 * np.abs(J @ Pa).max())
+    np.testing.assert_allclose(block, J @ Pa @ J.T + 0.25 * np.eye(3), rtol=1e-6, atol=1e-6)
