@@ -366,9 +366,11 @@ def velstat(tyrex: Path, seeds: list[int]) -> None:
 
 
 def mistest(tyrex: Path, seeds: list[int], changes: dict[str, object]) -> None:
-    """``gyro_misalignment='auto'``'s nested-model test on every simulated and tyrex walk: the statistics (LR,
-    Wald, both scaled by the symmetric model's χ²/dof), the estimate and its sigma, and the error of both models
-    (sims: RMS vs truth per axis; tyrex: mean-bias error vs the mocap bias), so any threshold can be read off."""
+    """``gyro_misalignment='auto'``'s test on every simulated and tyrex walk: the Wald statistic W (scaled by the
+    symmetric model's χ²/dof), the split-half factor f (computed only where W passes the threshold; pass
+    ``--params '{"gyro_misalignment_threshold": 1e-9}'`` to get it on every log), W / f², the estimate and its
+    sigma, and the error of both models (sims: RMS vs truth per axis; tyrex: mean-bias error vs the mocap bias,
+    deg/s), so any threshold can be read off."""
     from imu.io import read_tyrex
     from imu.io.tyrex import mocap_bias
     from imu.sim import simulate_scenario
@@ -376,10 +378,10 @@ def mistest(tyrex: Path, seeds: list[int], changes: dict[str, object]) -> None:
 
     p = dataclasses.replace(SmootherParams(), **({"gyro_misalignment": "auto"} | changes))  # type: ignore[arg-type]
     print(
-        "| log | LR | Wald | χ²/dof off, sym | m̂ xy, xz, yz (%) | σ (%) | off: err x, y, z (deg/s) "
+        "| log | Wald W | split f | W / f² | χ²/dof off, sym | m̂ xy, xz, yz (%) | σ (%) | off: err x, y, z (deg/s) "
         "| symmetric: err x, y, z | chosen | time (s) |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
 
     def row(name: str, ref: object, err_of: object) -> None:
         t = ref.diagnostics["gyro_misalignment_test"]  # type: ignore[attr-defined]
@@ -387,7 +389,8 @@ def mistest(tyrex: Path, seeds: list[int], changes: dict[str, object]) -> None:
         e_ch, e_alt = err_of(ref.bias), err_of(alt)  # type: ignore[attr-defined, operator]
         e_off, e_sym = (e_ch, e_alt) if t["chosen"] == "off" else (e_alt, e_ch)
         print(
-            f"| {name} | {t.get('lr', float('nan')):.1f} | {t.get('wald', float('nan')):.1f} | "
+            f"| {name} | {t.get('wald', float('nan')):.1f} | {t.get('split_factor', float('nan')):.2f} | "
+            f"{t.get('statistic', float('nan')):.1f} | "
             f"{t.get('chi2_per_dof_off', float('nan')):.3f}, {t.get('chi2_per_dof_symmetric', float('nan')):.3f} | "
             + ", ".join(f"{100 * v:+.2f}" for v in t.get("misalignment", [np.nan] * 3))
             + " | "

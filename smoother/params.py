@@ -101,21 +101,28 @@ class SmootherParams:
             frame against the accelerometer/magnetometer frame: the IMU factors are met exactly by the rotated
             trajectory, so it barely changes the bias and is observed only through the gravity/mag factors
             (0.1 rad / ~0.02 rad per factor against ~0.002 rad) — 'symmetric' estimates what the bias needs.
-            Off by default: its resolution on a 2–3 min walk is ~0.3 %, above typical cross-axis errors (the
-            simulator's 0.2 %), so on the 12 simulated and 10 real walks it moved error between axes without a
-            net gain; a 2 % misalignment is recovered to 0.1–0.2 % (bench/RESULTS.md, "Session 2").
-            'auto': chosen from the log by a nested-model test (:func:`smoother.smooth`): after the scale-only
-            outer loop, a warm-started symmetric one; the symmetric solution is kept when its statistic
-            (``gyro_misalignment_statistic``) exceeds ``gyro_misalignment_threshold``, else the scale-only one
-            (``diagnostics['gyro_misalignment_test']``: both statistics, both costs, the estimate and its sigma,
-            the unchosen model's keyframe biases). Costs one more outer loop (1–3 solves) on every log.
+            'full' is for measurement. 'auto' (default) decides from the log whether the symmetric terms are in it
+            (:func:`smoother.smooth`): after the scale-only outer loop, a warm-started symmetric one; its Wald
+            statistic W = m̂ᵀ Cov(m̂)⁻¹ m̂ / (χ²/dof) (~χ²₃ when the symmetric model is right and m = 0) is
+            compared with ``gyro_misalignment_threshold``; only if above, the split halves of the log (each
+            solved alone, symmetric) measure the model's over-confidence f (as ``sigma_split_check``) and the
+            symmetric solution is kept when W / f² is still above the threshold, else the scale-only one. Why
+            both: on the real tyrex walks the fitted terms (largest 0.26–3.3 % per walk, disagreeing across
+            walks of one phone) are "significant" by the model's own sigmas on 8 of 10 walks (W 38–190) because
+            they soak up other errors, and there the halves disagree (f 1.6–6.3; Dist_Swinging W 45 → 1.1,
+            FrontPocket 160 → 6); on the simulated walks f = 1 but on four. Measured (bench/RESULTS.md,
+            "Session 3b"): simulated seeds 0–2 32 → 35 of 36 within 0.02 deg/s on every axis (mean RMS 0.0080
+            → 0.0068; dangling-outdoor 0 / 1 fixed), seeds 3–4 (out of sample) 20 → 22 of 24, real tyrex
+            non-running unchanged 5 of 8, BROAD lab logs closer to their rest-phase bias; 'symmetric' always
+            gives the sims 35 but costs a real walk (Dist_Swinging x −0.01 → −0.30). Cost: the extra loop (+13 %
+            mean time on the sims) and, where W passes, the two halves (real walks ×2.9). The result is in
+            ``diagnostics['gyro_misalignment_test']`` (the statistics, the estimate and its sigma, the unchosen
+            model's keyframe biases); a log shorter than 2 × ``sigma_split_min_s`` whose W passes keeps the
+            scale-only solution (it cannot be checked). A 2 % misalignment is recovered to 0.1–0.2 %
+            (bench/RESULTS.md, "Session 2").
         gyro_misalignment_prior: 1-sigma prior of each off-diagonal term around 0 (dimensionless, rad).
-        gyro_misalignment_statistic: 'auto': 'lr' = 2 (E_off − E_sym) / c, the likelihood ratio of the two
-            models' final costs E, or 'wald' = m̂ᵀ Cov(m̂)⁻¹ m̂ / c of the symmetric estimate m̂ (3,); c is the
-            symmetric model's χ²/dof (variance of unit weight), so both are ~χ²₃ under "no misalignment" when the
-            model's sigmas are right up to one common factor.
-        gyro_misalignment_threshold: 'auto': the critical value of the statistic (χ²₃ quantiles: 11.34 at 0.99,
-            16.27 at 0.999).
+        gyro_misalignment_threshold: 'auto': the critical value of the Wald statistic of the symmetric terms
+            (χ²₃ quantiles: 11.34 at 0.99, 16.27 at 0.999).
         gyro_scale_outer: maximum outer (re-preintegration) iterations of the scale estimate; stops earlier when
             the scale moves by less than ``gyro_scale_tol``.
         gyro_scale_tol: outer-loop tolerance on the gyro-matrix correction δ (dimensionless; the last δ is still
@@ -131,6 +138,9 @@ class SmootherParams:
             χ²/dof < 1 yet the error is 2–10 σ — makes the halves disagree). ≈ ×1.7 the time; logs longer
             than ``window_s`` are not checked. Off by default (see bench/RESULTS.md, "Session 2").
         sigma_split_min_s: logs shorter than twice this (s) are not split.
+        sigma_unit_weight: scale every bias sigma by √(χ²/dof) of the solution (the a-posteriori variance of
+            unit weight: the factor by which the model's noise is over- or under-stated on this log; applied
+            per window, before ``sigma_split_check``). Off by default (bench/RESULTS.md, "Session 3").
 
     Solver
         max_iterations: Gauss–Newton iterations per stage.
@@ -185,15 +195,15 @@ class SmootherParams:
     zero_rate: bool = True
     estimate_gyro_scale: bool = True
     gyro_scale_prior: float = 0.03
-    gyro_misalignment: str = "off"
+    gyro_misalignment: str = "auto"
     gyro_misalignment_prior: float = 0.01
-    gyro_misalignment_statistic: str = "lr"
     gyro_misalignment_threshold: float = 16.27
     gyro_scale_outer: int = 6
     gyro_scale_inner_iterations: int = 15
     gyro_scale_tol: float = 1.0e-3
     sigma_split_check: bool = False
     sigma_split_min_s: float = 30.0
+    sigma_unit_weight: bool = False
 
     max_iterations: int = 30
     bias_tol_rad_s: float = 1.0e-5
@@ -275,11 +285,6 @@ class SmootherParams:
             raise SmootherError(
                 "SmootherParams.gyro_misalignment must be 'off', 'symmetric', 'full' or 'auto', got "
                 f"{self.gyro_misalignment!r}"
-            )
-        if self.gyro_misalignment_statistic not in ("lr", "wald"):
-            raise SmootherError(
-                "SmootherParams.gyro_misalignment_statistic must be 'lr' or 'wald', got "
-                f"{self.gyro_misalignment_statistic!r}"
             )
         if self.mag_per_keyframe < 1:
             raise SmootherError(f"SmootherParams.mag_per_keyframe must be >= 1, got {self.mag_per_keyframe}")

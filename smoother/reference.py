@@ -126,6 +126,14 @@ class Reference:
                     f"{a}{b} {100 * m[i, j]:+.2f}" for i, a in enumerate("xyz") for j, b in enumerate("xyz") if i != j
                 )
             )
+        mt = d.get("gyro_misalignment_test")
+        if mt:
+            stat = mt.get("statistic", float("nan"))
+            lines.append(
+                f"  misalignment test ('auto'): {mt.get('chosen')} (Wald / f² {stat:.1f} vs {mt.get('threshold')}"
+                + (f"; {mt['reason']}" if mt.get("reason") else "")
+                + ")"
+            )
         it = d.get("iterations")
         tt = d.get("timings_s", {}).get("total")
         if it is not None or tt is not None:

@@ -13,7 +13,9 @@ Stages
    plus the off-diagonals selected by ``gyro_misalignment``; linearised like the bias,
    :func:`smoother.kinematics.scale_to_bias`), each re-preintegrating the gyro corrected by the current matrix
    (M⁻¹ g), until S moves by < ``gyro_scale_tol`` (at most ``gyro_scale_outer`` solves); weak priors
-   ``gyro_scale_prior``, ``gyro_misalignment_prior``.
+   ``gyro_scale_prior``, ``gyro_misalignment_prior``. ``gyro_misalignment='auto'`` (default): then a
+   warm-started symmetric loop, kept only if its Wald statistic passes χ²₃ after deflation by the split-half
+   over-confidence factor (:func:`_misalignment_test`).
 4. Marginal covariance of every keyframe bias from the time-ordered Bayes net (Cholesky, QR fallback) by the
    compiled sparse-inverse recursion (:mod:`smoother.covariance`; with the scale: of B(i) − A_i S, so the
    scale's uncertainty is in the bias sigma).
@@ -761,6 +763,7 @@ def _s_covariance(sol: Any) -> np.ndarray | None:
 
 
 def _misalignment_test(
+    rec: Recording,
     prep: Prepared,
     p: SmootherParams,
     res_off: _Loop,
@@ -770,16 +773,19 @@ def _misalignment_test(
     with_h: bool,
     diag: dict[str, Any],
 ) -> _Loop:
-    """``gyro_misalignment='auto'``: the nested-model test of the symmetric off-diagonals. From the converged
-    scale-only loop, warm-started, the symmetric loop (n_s = 6); the statistic is the likelihood-ratio
-    2 (E_off − E_sym) / c (E: the final cost of each, c: the symmetric model's χ²/dof, the variance of unit
-    weight — the model's sigmas are several times the simulator's, χ²/dof ≈ 0.1), against χ²₃
-    (``gyro_misalignment_threshold``); the Wald form m̂ᵀ Cov(m̂)⁻¹ m̂ / c is reported as well. Keeps the
-    symmetric solution when the statistic is above the threshold, else the scale-only one (the unchosen model's
-    mean bias in the diagnostics)."""
+    """``gyro_misalignment='auto'``: is the symmetric misalignment m (xy, xz, yz) in this log? From the converged
+    scale-only loop, warm-started, the symmetric loop (n_s = 6); its Wald statistic W = m̂ᵀ Cov(m̂)⁻¹ m̂ / c
+    (c = χ²/dof, the variance of unit weight: the model's sigmas are ~3× the simulator's noise, c ≈ 0.1, and
+    ~1 on real walks) is χ²₃ if the symmetric model is right and m = 0. A model that is wrong elsewhere makes
+    W large too (the real walks: the fitted m soaks up other errors); that shows as over-confidence, which the
+    split halves measure: when W exceeds ``gyro_misalignment_threshold``, each half of ``rec`` is solved alone
+    with the symmetric model and W is divided by f² (f = max(1, rms of the halves' mean-bias difference in
+    their sigmas), as ``sigma_split_check``). The symmetric solution is kept when W / f² still exceeds the
+    threshold, else the scale-only one; ``diagnostics['gyro_misalignment_test']`` has the numbers and the
+    unchosen model's keyframe biases."""
     ts = time.perf_counter()
     K = len(prep.kf)
-    info: dict[str, Any] = {"threshold": p.gyro_misalignment_threshold, "statistic_name": p.gyro_misalignment_statistic}
+    info: dict[str, Any] = {"threshold": p.gyro_misalignment_threshold}
     if not res_off.sol.converged:
         info.update({"chosen": "off", "reason": "the scale-only solve did not converge"})
         diag["gyro_misalignment_test"] = info
@@ -788,34 +794,45 @@ def _misalignment_test(
     res_sym = _gyro_matrix_loop(prep, p, values, bias, st, Mg, 6, timings, bar, "m")
     c_off = _chi2_per_dof(res_off.built, res_off.values, res_off.sol.final_error, 3, with_h)
     c_sym = _chi2_per_dof(res_sym.built, res_sym.values, res_sym.sol.final_error, 6, with_h)
-    lr = 2.0 * (res_off.sol.final_error - res_sym.sol.final_error) / c_sym
     _, _, M_sym = _absorbed(res_sym, K)
     m = gyro_matrix_params(M_sym - np.diag(np.diag(M_sym)), 6)[3:]
     cov = _s_covariance(res_sym.sol)
     wald = float("nan")
     sig_m = [float("nan")] * 3
-    if cov is not None:
+    if cov is not None and np.isfinite(c_sym) and c_sym > 0:
         cm = cov[3:, 3:]
         sig_m = np.sqrt(np.diag(cm)).tolist()
         wald = float(m @ np.linalg.solve(cm, m)) / c_sym
-    stat = lr if p.gyro_misalignment_statistic == "lr" else wald
-    take = bool(res_sym.sol.converged and np.isfinite(stat) and stat > p.gyro_misalignment_threshold)
+    f = float("nan")
+    reason = ""
+    take = bool(res_sym.sol.converged and np.isfinite(wald) and wald > p.gyro_misalignment_threshold)
+    if not res_sym.sol.converged:
+        reason = "the symmetric solve did not converge"
+    elif take:
+        split = _split_factor(rec, dataclasses.replace(p, gyro_misalignment="symmetric", sigma_split_check=False))
+        if split is None:
+            take, reason = False, "too short to split (below 2 × sigma_split_min_s) or a half failed"
+        else:
+            f = split
+            take = wald / f**2 > p.gyro_misalignment_threshold
     chosen, other = (res_sym, res_off) if take else (res_off, res_sym)
     _, b_other, M_other = _absorbed(other, K)
     b_other_meas = b_other[:, 3:] @ M_other.T  # in the measured gyro's units, as Reference.bias
     info.update(
         {
             "chosen": "symmetric" if take else "off",
-            "statistic": float(stat),
-            "lr": float(lr),
+            "reason": reason,
             "wald": wald,
-            "final_error_off": float(res_off.sol.final_error),
-            "final_error_symmetric": float(res_sym.sol.final_error),
-            "chi2_per_dof_off": c_off,
-            "chi2_per_dof_symmetric": c_sym,
+            "split_factor": f,
+            "statistic": wald / f**2 if np.isfinite(f) else wald,
             "misalignment": m.tolist(),
             "misalignment_sigma": sig_m,
-            "symmetric_converged": bool(res_sym.sol.converged),
+            "chi2_per_dof_off": c_off,
+            "chi2_per_dof_symmetric": c_sym,
+            # the two loops' final costs; not a likelihood ratio: each outer solve re-preintegrates, so the cost
+            # is not one function (measured: the symmetric cost exceeds the scale-only one on 5 of 36 sims)
+            "final_error_off": float(res_off.sol.final_error),
+            "final_error_symmetric": float(res_sym.sol.final_error),
             "unchosen_mean_bias_rad_s": b_other_meas.mean(axis=0).tolist(),
             "unchosen_bias_rad_s": b_other_meas.tolist(),
         }
@@ -827,6 +844,27 @@ def _misalignment_test(
         stage_info=res_off.stage_info + res_sym.stage_info,
         iterations=res_off.iterations + res_sym.iterations,
     )
+
+
+def _split_factor(rec: Recording, p: SmootherParams) -> float | None:
+    """Split-half over-confidence factor of the model ``p`` on ``rec`` (time offsets already applied): each half
+    solved alone, f = max(1, rms over axes of (b̄₁ − b̄₂) / √(σ̄₁² + σ̄₂²)); None when too short or a half's
+    solve failed."""
+    if rec.duration_s < 2 * p.sigma_split_min_s:
+        return None
+    mid = (rec.t0_ns + rec.t1_ns) // 2
+    halves = []
+    p = dataclasses.replace(p, sigma_unit_weight=False)  # the test's f is in the model's own sigma units
+    try:
+        for a, b in ((rec.t0_ns, mid), (mid, rec.t1_ns + 1)):
+            halves.append(_smooth_window(rec.slice(a, b), p, False, {}))
+    except SmootherError:
+        return None
+    if any(h.status == "failed" for h in halves):
+        return None  # a half that did not converge still counts (as in sigma_split_check): its bias is an estimate
+    d = halves[0].bias.mean(axis=0) - halves[1].bias.mean(axis=0)
+    sd = np.sqrt(np.nanmean(halves[0].sigma, axis=0) ** 2 + np.nanmean(halves[1].sigma, axis=0) ** 2)
+    return max(1.0, float(np.sqrt(np.mean((d / sd) ** 2))))
 
 
 def _smooth_window(
@@ -899,7 +937,7 @@ def _smooth_window(
         first = "off" if p.gyro_misalignment == "auto" else p.gyro_misalignment
         res = _gyro_matrix_loop(prep, p, values, bias, st, Mg, GYRO_MATRIX_PARAMS[first], timings, bar, "")
         if p.gyro_misalignment == "auto":
-            res = _misalignment_test(prep, p, res, st, timings, bar, with_h, diag)
+            res = _misalignment_test(rec, prep, p, res, st, timings, bar, with_h, diag)
         stage_info += res.stage_info
         iterations += res.iterations
         sol, built, values, Mg, scale_A = res.sol, res.built, res.values, res.Mg, res.scale_A
@@ -962,13 +1000,17 @@ def _smooth_window(
     unit = np.diag(Mg)  # sigma: scaled by the diagonal (the off-diagonals' share is ~0.2 % of it)
     for j, c in enumerate(BIAS):
         data[c] = b_meas[:, j]
+    # a-posteriori variance of unit weight (sigma_unit_weight): the model's noise rescaled to this log's residuals
+    c2 = float(diag["chi2_per_dof"])
+    vuw = float(np.sqrt(c2)) if p.sigma_unit_weight and np.isfinite(c2) and c2 > 0 else 1.0
+    diag["sigma_unit_weight_factor"] = vuw
     with np.errstate(invalid="ignore"):
         for j, c in enumerate(SIGMA):
-            data[c] = np.sqrt(cov[:, 3 + j]) * unit[j]
+            data[c] = np.sqrt(cov[:, 3 + j]) * unit[j] * vuw
         for j, c in enumerate(ACCEL_BIAS):
             data[c] = est[:, j]
         for j, c in enumerate(ACCEL_SIGMA):
-            data[c] = np.sqrt(cov[:, j])
+            data[c] = np.sqrt(cov[:, j]) * vuw
     table = pd.DataFrame(data, columns=list(table.columns))
     rows = list(cons.itertuples(index=False, name=None))
     rows = [r for r in rows if r[2] != "mag"]

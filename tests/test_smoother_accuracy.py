@@ -47,7 +47,8 @@ def test_simulated_walk_bias_rms(scenario: str, tol_deg: float) -> None:
     # the scale loop reports whether its last correction was below the tolerance
     last = np.abs(ref.diagnostics["gyro_scale_steps"][-1]).max()
     assert ref.diagnostics["gyro_scale_converged"] == bool(last < SmootherParams().gyro_scale_tol)
-    assert ref.gyro_misalignment is None  # 'off' by default
+    # 'auto' (default): no significant symmetric misalignment on these four (Wald 1–11 < 16.27): scale only
+    assert ref.diagnostics["gyro_misalignment_test"]["chosen"] == "off" and ref.gyro_misalignment is None
     # the extra +3, -3, +3 deg/s of the protocol are found (the sensor's own bias is within ±2 deg/s)
     mean_deg = np.degrees(ref.bias.mean(axis=0))
     assert mean_deg[0] > 0.5 and mean_deg[1] < -0.5 and mean_deg[2] > 0.5
@@ -170,3 +171,49 @@ def test_auto_horizontal_velocity_prior_follows_the_walk() -> None:
     err = gm.bias - rec.truth.gyro_bias.interp(gm.t_ns)
     rms_gm = np.degrees(np.sqrt(np.mean(err**2, axis=0)))
     assert rms_gm.max() <= 0.015, f"gauss_markov: RMS error {rms_gm} deg/s"
+
+
+def test_auto_misalignment_taken_where_it_is_in_the_log() -> None:
+    """``gyro_misalignment='auto'`` on simulated dangling-outdoor 0, whose simulated gyro misalignment (~0.6 %
+    xy at ~3 rad/s swings) is the measured cause of its scale-only miss (bench/RESULTS.md "Session 2, round 2"):
+    the Wald statistic of the symmetric terms is far above χ²₃(0.999) and stays so after the split-half
+    deflation (~199 → ~34, bench/RESULTS.md "Session 3b"), the symmetric solution is kept and meets 0.01 deg/s
+    on every axis, while the unchosen scale-only one misses 0.02 (the test fails if the choice stops
+    mattering)."""
+    from imu.sim import simulate_scenario
+
+    rec = simulate_scenario("dangling-outdoor", seed=0)
+    assert rec.truth is not None and rec.truth.gyro_bias is not None
+    p = SmootherParams()  # gyro_misalignment='auto' by default
+    ref = smooth(rec, p)
+    assert ref.status == "ok", ref.message
+    t = ref.diagnostics["gyro_misalignment_test"]
+    assert t["chosen"] == "symmetric", t
+    assert t["wald"] > t["statistic"] > p.gyro_misalignment_threshold and t["split_factor"] >= 1.0
+    assert ref.gyro_misalignment is not None
+    tb = rec.truth.gyro_bias.interp(ref.t_ns)
+    rms = np.degrees(np.sqrt(np.mean((ref.bias - tb) ** 2, axis=0)))
+    rms_off = np.degrees(np.sqrt(np.mean((np.asarray(t["unchosen_bias_rad_s"]) - tb) ** 2, axis=0)))
+    assert rms.max() <= 0.01, f"auto (symmetric): RMS error {rms} deg/s"
+    assert rms_off.max() >= 0.02, f"scale-only no longer misses here: {rms_off} deg/s (test is moot)"
+
+
+def test_auto_misalignment_refused_where_it_soaks_up_other_errors(tyrex_dir: Path) -> None:
+    """On the magnetically disturbed tyrex Dist_Swinging walk the symmetric terms are significant by the
+    model's own sigmas (Wald ~45 > 16.27), but the split halves show the model over-confident by f ~6: the
+    deflated statistic (~1) keeps the scale-only solution, within 0.3 deg/s of the mocap bias; the symmetric
+    one gives x −0.30 (bench/RESULTS.md "Session 2", "Session 3b")."""
+    from imu.io import read_tyrex
+    from imu.io.tyrex import mocap_bias
+
+    d = tyrex_dir / "android" / "Thibaud_Nexus5_Dist_Swinging"
+    rec = read_tyrex(d)
+    b_ref, _half = mocap_bias(d)
+    p = SmootherParams()  # gyro_misalignment='auto' by default
+    ref = smooth(rec, p)
+    assert ref.status == "ok", ref.message
+    t = ref.diagnostics["gyro_misalignment_test"]
+    assert t["wald"] > p.gyro_misalignment_threshold, t  # the statistic alone would take it
+    assert t["split_factor"] > 3.0 and t["statistic"] < p.gyro_misalignment_threshold and t["chosen"] == "off", t
+    err_deg = np.degrees(ref.bias.mean(axis=0) - b_ref)
+    assert np.abs(err_deg).max() <= 0.3, f"bias error {err_deg} deg/s vs mocap"

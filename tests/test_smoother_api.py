@@ -55,6 +55,8 @@ def short_ref(short_rec: Recording) -> Reference:
         ("velocity_auto_factor", -1.0),
         ("velocity_model", "kalman"),
         ("velocity_gm_sigma_factor", 0.0),
+        ("gyro_misalignment", "sometimes"),
+        ("gyro_misalignment_threshold", 0.0),
     ],
 )
 def test_bad_params_name_the_setting(field: str, value: Any) -> None:
@@ -192,6 +194,26 @@ def test_windows_with_gyro_scale(short_rec: Recording) -> None:
     np.testing.assert_allclose(ref.gyro_scale, np.mean(ref.diagnostics["gyro_scale_windows"], axis=0))
     assert np.abs(ref.gyro_scale).max() < 0.1
     assert np.isfinite(ref.table[list(SIGMA)].to_numpy()).all()
+
+
+def test_auto_misalignment_on_a_log_too_short_to_split(short_rec: Recording) -> None:
+    """``gyro_misalignment='auto'`` on a 40 s log (shorter than 2 × ``sigma_split_min_s``, so a significant
+    symmetric term cannot be checked on split halves): the scale-only solution is kept, bit for bit the same as
+    'off', and the test's numbers (Wald statistic, the estimate, the unchosen keyframe biases) are reported."""
+    p = dataclasses.replace(FAST, estimate_gyro_scale=True, gyro_scale_outer=2, gyro_misalignment="auto")
+    off = smooth(short_rec, dataclasses.replace(p, gyro_misalignment="off"))
+    auto = smooth(short_rec, p)
+    t = auto.diagnostics["gyro_misalignment_test"]
+    assert t["chosen"] == "off" and auto.gyro_misalignment is None
+    np.testing.assert_array_equal(auto.bias, off.bias)
+    np.testing.assert_array_equal(auto.sigma, off.sigma)
+    assert np.isfinite(t["wald"]) and t["wald"] >= 0 and len(t["misalignment"]) == 3
+    if t["wald"] > p.gyro_misalignment_threshold:
+        assert "too short" in t["reason"]
+    alt = np.asarray(t["unchosen_bias_rad_s"])
+    assert alt.shape == auto.bias.shape and np.isfinite(alt).all()
+    assert np.abs(np.degrees(alt - auto.bias)).max() < 0.5  # the other model, same log: close, not equal
+    assert np.any(alt != auto.bias)
 
 
 # --- the travel-direction correlation time (smoother.velocity) ---------------------------------------------
