@@ -31,6 +31,7 @@ Sequence per sample (the contract both paths follow):
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -157,6 +158,9 @@ class GyroCalibrationEKF:
         self._w_hat = np.zeros(3)
         self._reset_accel_window()
         self._accel_sat = False
+        self._accel_sat_sustained = False  # clipped within sustained clipping (accel_sat_min_fraction)
+        self._sat_hist: deque[tuple[int, bool]] = deque()  # (t_ns, clipped) over the last accel_sat_window_s
+        self._sat_n = 0
         self._mag_t = -math.inf
         self._mag_pid = -1
         self._mag_ref = np.zeros(3)
@@ -248,7 +252,7 @@ class GyroCalibrationEKF:
         self._Fdt = self._Fdt + model.error_dynamics(self.x, prev, w, self._accel, dt, p) * dt
         self._dt_acc += dt
         self._n_acc += 1
-        if self._accel_sat:
+        if self._accel_sat_sustained:
             # clipped specific force: its unknown excess goes into the velocity, not the tilt (accel_sat_vel_noise)
             self._sat_q += p.accel_sat_vel_noise**2 * dt
         window = p.accel_mode == "window"
@@ -297,6 +301,7 @@ class GyroCalibrationEKF:
             level = int(self._detect_level(f, saturated))
         self._accel = f
         self._accel_sat = bool(saturated)
+        self._accel_sat_sustained = self._sustained_clipping(int(t_ns), bool(saturated))
         self._have_accel = True
         t = self._time(t_ns)
         if not self.initialised:
@@ -630,6 +635,18 @@ class GyroCalibrationEKF:
 
     def _detect_qs(self, w: np.ndarray) -> bool:
         return bool(self._detector("qs").update(w, self._accel))
+
+    def _sustained_clipping(self, t_ns: int, saturated: bool) -> bool:
+        """Whether this sample is clipped within sustained clipping (same rule as
+        :func:`filter.model.sustained_clipping`, streaming)."""
+        p = self.params
+        hist = self._sat_hist
+        hist.append((t_ns, saturated))
+        self._sat_n += saturated
+        w_ns = round(p.accel_sat_window_s * 1e9)
+        while hist[0][0] <= t_ns - w_ns:
+            self._sat_n -= hist.popleft()[1]
+        return saturated and self._sat_n >= p.accel_sat_min_fraction * len(hist)
 
     def _detect_level(self, f: np.ndarray, saturated: bool) -> int:
         return int(self._detector("level").update(f, saturated))

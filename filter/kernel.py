@@ -21,6 +21,7 @@ import numpy as np
 
 from filter.ekf import INIT_S
 from filter.errors import FilterError
+from filter.model import sustained_clipping
 from filter.params import FilterParams
 from filter.run import FilterInputs, KernelOutput
 
@@ -517,8 +518,8 @@ def _triad(f, m, use_m, R_nb):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True, nogil=True)
-def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, level, t_mag, mag, pid, pf, pi,
-            p0diag, out_t, out_x, out_sig, out_flags, counts, nis_sum):  # pragma: no cover - numba
+def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus, level, t_mag, mag, pid, pf,
+            pi, p0diag, out_t, out_x, out_sig, out_flags, counts, nis_sum):  # pragma: no cover - numba
     """The event loop; fills the out_* arrays and returns the number of output epochs (−1: time not increasing)."""
     g = pf[F_G]
     mis = pi[I_MIS] != 0
@@ -630,6 +631,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
     aw_sgm = np.zeros((3, 6))
     fnv = np.zeros(3)
     asat_last = False
+    asus_last = False
     flags = 0
     next_out = np.nan
     period = 1.0 / pf[F_OUT]
@@ -730,7 +732,8 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                 aw_w2 += (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]) * dt
                 if asat_last:
                     aw_bad = True
-                    acc[0, 0, 2] += pf[F_SATV] ** 2 * dt  # clipped: velocity variance (accel_sat_vel_noise)
+                if asus_last:
+                    acc[0, 0, 2] += pf[F_SATV] ** 2 * dt  # sustained clipping: velocity variance
                 for r in range(3):
                     fn = Cm[r, 0] * f[0] + Cm[r, 1] * f[1] + Cm[r, 2] * f[2]
                     fnv[r] = fn
@@ -956,6 +959,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, leve
                 alast[j] = accel[i, j]
             have_accel = True
             asat_last = asat[i]
+            asus_last = asus[i]
             t = t_accel[i]
             if not init:
                 if not math.isnan(init_t0):
@@ -1181,8 +1185,10 @@ def run_numba(inp: FilterInputs, params: FilterParams) -> KernelOutput:
     out_flags = np.zeros(n_max, np.int64)
     counts = np.zeros(len(COUNT_NAMES), np.int64)
     nis_sum = np.zeros(5)
+    asus = sustained_clipping(inp.t_accel_ns, inp.accel_saturated, params.accel_sat_window_s,
+                              params.accel_sat_min_fraction)
     n = _kernel(inp.kind, inp.index, inp.t_gyro, inp.t_gyro_ns, inp.gyro, inp.quasi_static, inp.t_accel,
-                inp.accel, inp.accel_saturated, inp.accel_level.astype(np.int64), inp.t_mag, inp.mag,
+                inp.accel, inp.accel_saturated, asus, inp.accel_level.astype(np.int64), inp.t_mag, inp.mag,
                 inp.qsmf_id, pf, pi, p0, out_t, out_x, out_sig, out_flags, counts, nis_sum)
     if n < 0:
         raise FilterError("gyro timestamps are not strictly increasing; read the log with repair=True")

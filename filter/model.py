@@ -377,3 +377,24 @@ def h_zero_rate(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     H = np.zeros((3, st.n_err(x)))
     H[:, DBG] = -np.eye(3)
     return x[BG].copy(), H
+
+
+def sustained_clipping(t_ns: np.ndarray, saturated: np.ndarray, window_s: float, min_fraction: float
+                       ) -> np.ndarray:
+    """Clipped accelerometer samples within sustained clipping (N,) bool — causal.
+
+    Sample k counts when it is clipped and at least ``min_fraction`` of the accelerometer samples with time in
+    (t_k − ``window_s``, t_k] are clipped (integer-ns window; ``min_fraction`` 0 = every clipped sample). The
+    streaming EKF computes the same flag sample by sample (:meth:`filter.GyroCalibrationEKF.step_accel`).
+    """
+    t = np.asarray(t_ns, np.int64)
+    sat = np.asarray(saturated, bool)
+    if len(t) == 0:
+        return np.zeros(0, bool)
+    w_ns = round(window_s * 1e9)
+    first = np.searchsorted(t, t - w_ns, side="right")
+    csum = np.concatenate([[0], np.cumsum(sat, dtype=np.int64)])
+    idx = np.arange(len(t))
+    n_all = idx + 1 - first
+    n_sat = csum[idx + 1] - csum[first]
+    return sat & (n_sat >= min_fraction * n_all)

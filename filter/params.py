@@ -108,14 +108,22 @@ class FilterParams:
       ``mag_hard_iron_sigma0_uT`` = 3 µT, the measured spread between the Nexus 5's own estimate and the fitted
       one; drive ``mag_hard_iron_drive`` µT/√s), ``y = … + h``, which does not rotate and would otherwise read
       as attitude. The extra states are held beside P (``Snapshot.P`` is still the 21/27-state block).
-    - clipped accelerometer samples (``Stream.saturated``): the specific force beyond the range is unknown, so
-      every gyro step while the latest accelerometer sample is clipped adds ``accel_sat_vel_noise``² · dt
-      ((m/s)²; m/s/√s; ~5 ≈ the coherent velocity error of a stride's clipped peak, ~10 samples × 20 m/s² × 5 ms,
-      spread as white noise) to the velocity variance, so the pseudo-position/velocity updates correct the
-      velocity instead of tilting the attitude. Default **0 = off** (measured, bench/RESULTS.md "Session 3": with
-      the relative magnetometer update, 5 / 20 bring the two running walks — the Nexus 5's ±2 g clips 12–23 % of
-      their samples — from 0.55 to 0.46 / 0.36 deg/s all-walk RMS, but NoDist_FrontPocket (0.2 % clipped) y goes
-      0.71 → 0.95 / 0.97 and the 8 non-running walks 0.29 → 0.32; the sims do not clip).
+    - clipped accelerometer samples (``Stream.saturated``) in **sustained clipping**: the specific force beyond
+      the range is unknown, so every gyro step while the latest accelerometer sample is clipped *and* at least
+      ``accel_sat_min_fraction`` (default 0.05) of the accelerometer samples of the last ``accel_sat_window_s``
+      (default 2 s; causal) are clipped adds ``accel_sat_vel_noise``² · dt ((m/s)²; m/s/√s; default 20: each
+      clipped 5 ms sample adds (1.4 m/s)², i.e. the velocity forgets — the missing force is systematic, one-signed
+      every stride, and white noise of its physical size (≈ 1 m/s/√s) measured no help) to the velocity variance,
+      so the pseudo-position/velocity updates correct the velocity instead of tilting the attitude and driving
+      the gyro scale/bias (bench/RESULTS.md "Session 3c": on the Nexus 5's ±2 g running walks, 12–23 % of samples
+      clipped, the pseudo-velocity NIS was 5–16 for 3 dimensions, the gyro scale estimates reached +8 %, the
+      accelerometer bias −3 m/s², and the final bias errors 1–1.8 deg/s; with the rule the all-10-walk RMS is
+      0.55 → 0.33 deg/s). Sporadic clipping (pocket walks: ≤ 5-sample runs, ≤ 3 % of any 2 s) is left alone: the
+      force lost there is small (≤ 0.04 m/s per run), and the noise on those samples cost NoDist_FrontPocket y
+      0.71 → 0.97 deg/s. ``accel_sat_min_fraction`` 0 applies the noise on every clipped sample (the session-3
+      option); ``accel_sat_vel_noise`` 0 switches it off. With ``mag_mode='heading'`` set it to 0: that mode
+      has no tilt information while running once the velocity is decoupled (measured RunningHand y/z −3.8/−4.0
+      deg/s with 20, −0.2/+0.07/−0.7 with 0).
     - zero rate (eq. 11) in causal quasi-static periods: the mean gyro over ``zero_rate_samples`` samples observes
       b_g with R = gyro white noise of the mean + ``zero_rate_floor``² (residual sway, rad/s).
 
@@ -196,7 +204,9 @@ class FilterParams:
     accel_window_s: float = 1.0
     accel_window_sigma: float = 0.5
     accel_window_dynamics: bool = True
-    accel_sat_vel_noise: float = 0.0
+    accel_sat_vel_noise: float = 20.0
+    accel_sat_min_fraction: float = 0.05
+    accel_sat_window_s: float = 2.0
 
     use_mag: bool = True
     mag_update_hz: float = 10.0
@@ -267,6 +277,12 @@ class FilterParams:
         if not self.mag_clone_interval_s > 0:
             raise FilterError(f"FilterParams.mag_clone_interval_s = {self.mag_clone_interval_s}: must be > 0 s "
                               "(inf = one clone per QSMF period)")
+        if not self.accel_sat_min_fraction <= 1.0:
+            raise FilterError(f"FilterParams.accel_sat_min_fraction = {self.accel_sat_min_fraction}: must be in "
+                              "[0, 1] (a fraction of the accelerometer samples)")
+        if not 0.0 < self.accel_sat_window_s < math.inf:
+            raise FilterError(f"FilterParams.accel_sat_window_s = {self.accel_sat_window_s}: must be a positive "
+                              "finite number of seconds")
         if self.time_offsets not in ("estimate", "none"):
             raise FilterError(f"FilterParams.time_offsets = {self.time_offsets!r}: use 'estimate' or 'none'")
         if self.mag_hard_iron not in ("auto", "none"):

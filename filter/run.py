@@ -241,6 +241,21 @@ def run(rec: Recording, params: FilterParams = DEFAULT_PARAMS, detections: Detec
     elapsed = time.perf_counter() - t_start
     table = table_from_arrays(out.t_ns, out.x, out.sig, out.flags)
     n_samples = len(inp.kind)
+    notes = list(inp.notes)
+    from filter.model import sustained_clipping
+
+    sus = sustained_clipping(inp.t_accel_ns, inp.accel_saturated, params.accel_sat_window_s,
+                             params.accel_sat_min_fraction)
+    sus_frac = float(sus.mean()) if len(sus) else 0.0
+    if sus_frac > 0 and params.accel_sat_vel_noise > 0:
+        notes.append(f"sustained accelerometer clipping on {100 * sus_frac:.1f} % of the accelerometer samples "
+                     f"(>= {100 * params.accel_sat_min_fraction:g} % clipped within {params.accel_sat_window_s:g} s): "
+                     "the velocity is decoupled there (FilterParams.accel_sat_vel_noise); the bias relies on the "
+                     "magnetometer and is less certain (larger sigma)")
+    elif sus_frac > 0:
+        notes.append(f"sustained accelerometer clipping on {100 * sus_frac:.1f} % of the accelerometer samples and "
+                     "FilterParams.accel_sat_vel_noise = 0: the clipped force tilts the attitude and the bias may be "
+                     "off by ~1 deg/s")
     diag = {
         "updates": {k: v for k, v in out.counts.items()
                     if k not in ("gate_rejected", "nis_rejected", "mag_recaptures")},
@@ -255,7 +270,9 @@ def run(rec: Recording, params: FilterParams = DEFAULT_PARAMS, detections: Detec
         "prepare_s": t_prep,
         "us_per_sample": 1e6 * (elapsed - t_prep) / max(n_samples, 1),
         "gravity_m_s2": inp.gravity,
-        "notes": list(inp.notes),
+        "notes": notes,
+        "accel_clipped_fraction": float(inp.accel_saturated.mean()) if len(inp.accel_saturated) else 0.0,
+        "accel_sustained_clipping_fraction": sus_frac,
         "quasi_static_fraction": float(inp.quasi_static.mean()) if len(inp.quasi_static) else 0.0,
         "qsmf_fraction": float((inp.qsmf_id >= 0).mean()) if len(inp.qsmf_id) else 0.0,
     }

@@ -118,7 +118,9 @@ class SmootherParams:
             mean time on the sims) and, where W passes, the two halves (real walks ×2.9). The result is in
             ``diagnostics['gyro_misalignment_test']`` (the statistics, the estimate and its sigma, the unchosen
             model's keyframe biases); a log shorter than 2 × ``sigma_split_min_s`` whose W passes keeps the
-            scale-only solution (it cannot be checked). A 2 % misalignment is recovered to 0.1–0.2 %
+            scale-only solution (it cannot be checked); a log longer than ``window_s`` is tested on its first
+            window and the later windows solve the chosen model (``diagnostics['gyro_misalignment_decided']``).
+            A 2 % misalignment is recovered to 0.1–0.2 %
             (bench/RESULTS.md, "Session 2").
         gyro_misalignment_prior: 1-sigma prior of each off-diagonal term around 0 (dimensionless, rad).
         gyro_misalignment_threshold: 'auto': the critical value of the Wald statistic of the symmetric terms
@@ -136,11 +138,16 @@ class SmootherParams:
             gyro-bias sigma by f = max(1, rms over axes of (b̄₁ − b̄₂) / √(σ̄₁² + σ̄₂²)) (the halves' disagreement in
             units of their own sigmas; a model error the residuals do not show — e.g. the real walks, where
             χ²/dof < 1 yet the error is 2–10 σ — makes the halves disagree). ≈ ×1.7 the time; logs longer
-            than ``window_s`` are not checked. Off by default (see bench/RESULTS.md, "Session 2").
+            than ``window_s`` are not checked; with ``gyro_misalignment='auto'`` the halves solve the model
+            chosen on the whole log. On by default since session 3 (with ``sigma_unit_weight``: simulated
+            seeds 0–2 pooled 2σ coverage 0.977, the tyrex walks 19 of 30 axes within 2σ of the mocap bias, was
+            11; bench/RESULTS.md, "Session 3"); ``False`` for speed.
         sigma_split_min_s: logs shorter than twice this (s) are not split.
         sigma_unit_weight: scale every bias sigma by √(χ²/dof) of the solution (the a-posteriori variance of
             unit weight: the factor by which the model's noise is over- or under-stated on this log; applied
-            per window, before ``sigma_split_check``). Off by default (bench/RESULTS.md, "Session 3").
+            per window, before ``sigma_split_check``). On by default: the simulated walks have χ²/dof ≈ 0.1 (the
+            model's noise is ~3× the simulator's) and their pooled 2σ coverage was 1.000; with it 0.947 (0.977 with
+            the split check). On the real walks χ²/dof is 0.34–1.34 and the split check carries the honesty.
 
     Solver
         max_iterations: Gauss–Newton iterations per stage.
@@ -201,9 +208,9 @@ class SmootherParams:
     gyro_scale_outer: int = 6
     gyro_scale_inner_iterations: int = 15
     gyro_scale_tol: float = 1.0e-3
-    sigma_split_check: bool = False
+    sigma_split_check: bool = True
     sigma_split_min_s: float = 30.0
-    sigma_unit_weight: bool = False
+    sigma_unit_weight: bool = True
 
     max_iterations: int = 30
     bias_tol_rad_s: float = 1.0e-5

@@ -133,6 +133,9 @@ def _split_check(rec: Recording, p: SmootherParams, ref: Reference) -> Reference
     ts = time.perf_counter()
     mid = (rec.t0_ns + rec.t1_ns) // 2
     halves = []
+    chosen = ref.diagnostics.get("gyro_misalignment_test", {}).get("chosen")
+    if p.gyro_misalignment == "auto" and chosen in ("off", "symmetric"):
+        p = dataclasses.replace(p, gyro_misalignment=chosen)  # the halves solve the model chosen on the whole log
     try:
         for a, b in ((rec.t0_ns, mid), (mid, rec.t1_ns + 1)):
             halves.append(_smooth_window(rec.slice(a, b), p, False, {}))
@@ -176,6 +179,13 @@ def _smooth_windows(rec: Recording, p: SmootherParams, progress: bool, diag: dic
         sub = rec.slice(s, s + W + 1)
         r = _smooth_window(sub, p, progress, {"window": n}, gyro_matrix0=m_prev)
         m_prev = r.diagnostics.get("gyro_matrix") if r.status == "ok" else None
+        if n == 0 and p.gyro_misalignment == "auto" and r.status == "ok":
+            # the misalignment is the device's: decided once, on the first window (a whole window_s of data),
+            # and the later windows solve that model (each test costs a symmetric loop and two half solves)
+            chosen = r.diagnostics.get("gyro_misalignment_test", {}).get("chosen")
+            if chosen in ("off", "symmetric"):
+                p = dataclasses.replace(p, gyro_misalignment=chosen)
+                diag["gyro_misalignment_decided"] = {"window": 0, "chosen": chosen}
         lo = t0 if n == 0 else (s + (starts[n - 1] + W)) // 2
         hi = t1 + 1 if n == len(starts) - 1 else (starts[n + 1] + s + W) // 2
         tk = r.table[T_NS]

@@ -73,15 +73,17 @@ def test_numba_matches_reference_synthetic(overrides: dict) -> None:
         assert np.abs(fast.x[-1, 22:28]).max() > 0  # the misalignment states were updated
 
 
-def test_numba_matches_reference_with_clipped_accelerometer() -> None:
-    """Clipped accelerometer stretches (FilterParams.accel_sat_vel_noise): both paths add the same velocity
-    variance (to 1e-9), and it is really added (the velocity σ is larger than without it)."""
+@pytest.mark.parametrize("min_fraction", [0.05, 0.0])
+def test_numba_matches_reference_with_clipped_accelerometer(min_fraction: float) -> None:
+    """Clipped accelerometer stretches (FilterParams.accel_sat_vel_noise / accel_sat_min_fraction): a sustained
+    block and sporadic clipped samples (1 in 40 = 2.5 % < 5 %). Both paths add the same velocity variance (to
+    1e-9), and it is really added in the sustained block (velocity σ larger than without the noise)."""
     rec = rotating_log(20.0, seed=2)
-    params = FilterParams(accel_sat_vel_noise=5.0)
+    params = FilterParams(accel_sat_vel_noise=5.0, accel_sat_min_fraction=min_fraction)
     inp = prepare(rec, params, synthetic_detections(rec))
     sat = np.zeros(len(inp.accel_saturated), bool)
     sat[500:800] = True
-    sat[2500:2600] = True
+    sat[1500:2600:40] = True
     inp = dataclasses.replace(inp, accel_saturated=sat)
     fast = run_numba(inp, params)
     ref = run_python(inp, params)
@@ -91,6 +93,40 @@ def test_numba_matches_reference_with_clipped_accelerometer() -> None:
     off = run_numba(inp, dataclasses.replace(params, accel_sat_vel_noise=0.0))
     k = np.searchsorted(fast.t_ns, inp.t_accel_ns[790])
     assert fast.sig[k, 3:6].min() > 1.5 * off.sig[k, 3:6].max(), (fast.sig[k, 3:6], off.sig[k, 3:6])
+
+
+def test_sporadic_clipping_adds_no_velocity_noise() -> None:
+    """Sporadic clipped samples (2.5 % of every 2 s, below accel_sat_min_fraction 0.05) leave the filter exactly
+    as without the noise; with accel_sat_min_fraction 0 (every clipped sample) they change it."""
+    rec = rotating_log(20.0, seed=2)
+    params = FilterParams(accel_sat_vel_noise=20.0)
+    inp = prepare(rec, params, synthetic_detections(rec))
+    sat = np.zeros(len(inp.accel_saturated), bool)
+    sat[300:3000:40] = True
+    inp = dataclasses.replace(inp, accel_saturated=sat)
+    on = run_numba(inp, params)
+    off = run_numba(inp, dataclasses.replace(params, accel_sat_vel_noise=0.0))
+    every = run_numba(inp, dataclasses.replace(params, accel_sat_min_fraction=0.0))
+    np.testing.assert_array_equal(on.sig, off.sig)
+    np.testing.assert_array_equal(on.x, off.x)
+    assert np.abs(every.sig[:, 3:6] - off.sig[:, 3:6]).max() > 0.1
+
+
+def test_sustained_clipping_rule_against_brute_force() -> None:
+    """filter.model.sustained_clipping (vectorised, used by the numba path) against a direct count over
+    (t_k − window, t_k] on irregular timestamps, and the streaming EKF's own rule on the same samples."""
+    rng = np.random.default_rng(5)
+    t = np.cumsum(rng.integers(3_000_000, 7_000_000, 3000)).astype(np.int64)
+    sat = rng.random(3000) < np.where(np.arange(3000) % 1000 < 400, 0.2, 0.01)
+    got = model.sustained_clipping(t, sat, 0.5, 0.05)
+    want = np.array([sat[k] and sat[(t > t[k] - 500_000_000) & (t <= t[k])].sum()
+                     >= 0.05 * ((t > t[k] - 500_000_000) & (t <= t[k])).sum() for k in range(len(t))])
+    np.testing.assert_array_equal(got, want)
+    assert 0 < got.sum() < sat.sum()  # both kinds present
+    ekf = GyroCalibrationEKF(FilterParams(accel_sat_min_fraction=0.05, accel_sat_window_s=0.5), int(t[0]))
+    stream = np.array([ekf._sustained_clipping(int(tk), bool(sk)) for tk, sk in zip(t, sat)])
+    np.testing.assert_array_equal(stream, want)
+    assert not model.sustained_clipping(t, sat, 0.5, 1.0)[~sat].any()
 
 
 @pytest.mark.parametrize(("mis", "mag_mode"), [(False, "heading"), (True, "heading"), (True, "relative")])
@@ -217,6 +253,7 @@ def test_streaming_class_with_its_own_detectors_runs() -> None:
     pytest.importorskip("imu.detect")
     rec = rotating_log(6.0, seed=5)
     ekf = GyroCalibrationEKF(FilterParams(), rec.t0_ns)
+    assert rec.mag is not None
     events = sorted([(int(t), 0, k) for k, t in enumerate(rec.gyro.t_ns)]
                     + [(int(t), 1, k) for k, t in enumerate(rec.accel.t_ns)]
                     + [(int(t), 2, k) for k, t in enumerate(rec.mag.t_ns)])

@@ -100,6 +100,7 @@ def test_bad_hard_iron_in_metadata_is_named() -> None:
     h = np.array([10.0, -20.0, 300.0])
     rec2 = rotating_log(20.0, seed=1)
     rec2 = rec2.replace(meta=dataclasses.replace(rec2.meta, extra={"mag_hard_iron_uT": [0.0, 0.0, 0.0]}))
+    assert rec2.mag is not None
     shifted = rec2.replace(mag=dataclasses.replace(rec2.mag, values=rec2.mag.values + h),
                            meta=dataclasses.replace(rec2.meta, extra={"mag_hard_iron_uT": h.tolist()}))
     a = run(rec2, FilterParams(), no_detections(rec2))
@@ -164,6 +165,11 @@ def test_accuracy_on_simulated_walks(name: str, seed: int, conv_max: float, rms_
     ("Thibaud_Nexus5_NoDist_Texting", 0.3),
     ("Thibaud_Nexus5_NoDist_BackPocket", 0.45),
     ("Thibaud_Nexus5_NoDist_Phoning", 0.3),
+    # running (the Nexus 5's ±2 g clips 12–23 % of the samples): the sustained-clipping velocity noise
+    # (bench/RESULTS.md "Session 3c"; measured max |error| RunningHand 0.77, RunningPocket 0.41 deg/s; without it
+    # 1.12 / 1.83)
+    ("Thibaud_Nexus5_NoDist_RunningHand", 0.85),
+    ("Thibaud_Nexus5_NoDist_RunningPocket", 0.6),
 ])
 def test_final_bias_on_real_nexus5_walks(tyrex_dir, seq: str, tol_deg_s: float) -> None:
     io = pytest.importorskip("imu.io")
@@ -244,6 +250,7 @@ def test_relative_mag_update_estimates_a_residual_hard_iron(seed: int) -> None:
     attitude and the bias goes 0.1–0.3 deg/s wrong (measured 0.28 deg/s on x, σ 0.04); with the state (default)
     the bias is recovered as on the clean log (measured ≤ 0.013 deg/s)."""
     rec = rotating_log(40.0, seed=seed)
+    assert rec.mag is not None
     rec = dataclasses.replace(rec, mag=dataclasses.replace(rec.mag, values=rec.mag.values + np.array([3.0, -2.0, 2.5])))
     truth = np.array([0.05, -0.05, 0.05])
     err = {}

@@ -216,6 +216,39 @@ def test_auto_misalignment_on_a_log_too_short_to_split(short_rec: Recording) -> 
     assert np.any(alt != auto.bias)
 
 
+def test_windowed_auto_misalignment_is_decided_on_the_first_window(short_rec: Recording) -> None:
+    """A log longer than window_s with ``gyro_misalignment='auto'``: the first window runs the test, the later
+    windows solve the model it chose (no second test), and the decision is in the diagnostics."""
+    p = dataclasses.replace(
+        FAST, window_s=25.0, window_overlap_s=8.0, estimate_gyro_scale=True, gyro_scale_outer=2,
+        gyro_misalignment="auto",
+    )  # fmt: skip
+    ref = smooth(short_rec, p)
+    w = ref.diagnostics["windows"]
+    assert len(w) == 2
+    chosen = w[0]["gyro_misalignment_test"]["chosen"]
+    assert chosen in ("off", "symmetric")
+    assert "gyro_misalignment_test" not in w[1]
+    assert ref.diagnostics["gyro_misalignment_decided"] == {"window": 0, "chosen": chosen}
+
+
+def test_sigma_unit_weight_rescales_sigma_by_the_residuals(short_rec: Recording) -> None:
+    """``sigma_unit_weight``: every bias sigma × √(χ²/dof) of the same solution, the bias untouched; on the
+    simulator the model's noise is ~3× the simulated one, so the factor is well below 1 (measured χ²/dof ≈ 0.1)."""
+    plain = smooth(short_rec, dataclasses.replace(FAST, sigma_unit_weight=False))
+    scaled = smooth(short_rec, dataclasses.replace(FAST, sigma_unit_weight=True))
+    np.testing.assert_array_equal(scaled.bias, plain.bias)
+    c2 = plain.diagnostics["chi2_per_dof"]
+    f = scaled.diagnostics["sigma_unit_weight_factor"]
+    assert plain.diagnostics["sigma_unit_weight_factor"] == 1.0
+    np.testing.assert_allclose(f**2, c2, rtol=1e-12)
+    assert 0.01 < f**2 < 0.5
+    np.testing.assert_allclose(scaled.sigma, plain.sigma * f, rtol=1e-12)
+    np.testing.assert_allclose(
+        scaled.table[list(ACCEL_SIGMA)].to_numpy(), plain.table[list(ACCEL_SIGMA)].to_numpy() * f, rtol=1e-12
+    )
+
+
 # --- the travel-direction correlation time (smoother.velocity) ---------------------------------------------
 def _walk_attitude(t_s: np.ndarray, heading_rad: np.ndarray, stride_s: float = 1.1) -> np.ndarray:
     """R_nb (N, 3, 3) of a device carried at a fixed 30° yaw offset to the walking direction, swinging ±40° in
