@@ -254,7 +254,7 @@ class GyroCalibrationEKF:
         self._n_acc += 1
         if self._accel_sat_sustained:
             # clipped specific force: its unknown excess goes into the velocity, not the tilt (accel_sat_vel_noise)
-            self._sat_q += p.accel_sat_vel_noise**2 * dt
+            self._sat_q += p.sat_vel_noise**2 * dt
         window = p.accel_mode == "window"
         if window:
             fn, ca, caf, w2 = model.accel_window_terms(self.x, prev, w, self._accel, dt)

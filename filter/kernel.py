@@ -56,7 +56,7 @@ def pack(params: FilterParams, gravity: float, gyro_rate_hz: float) -> tuple[np.
             F_NISMAX: p.nis_adapt_max, F_NISMIN: p.nis_adapt_min,
             F_CONS: p.gyro_scale_gain, F_MCLI: p.mag_clone_interval_s, F_MRG: p.mag_rel_gate_nis,
             F_LAG0: p.mag_lag_sigma0_s, F_LAGD: p.mag_lag_drive, F_HI0: p.mag_hard_iron_sigma0_uT,
-            F_HID: p.mag_hard_iron_drive, F_SATV: p.accel_sat_vel_noise}
+            F_HID: p.mag_hard_iron_drive, F_SATV: p.sat_vel_noise}
     for k, v in vals.items():
         pf[k] = v
     pi = np.zeros(NI, np.int64)

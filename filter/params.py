@@ -121,9 +121,10 @@ class FilterParams:
       0.55 → 0.33 deg/s). Sporadic clipping (pocket walks: ≤ 5-sample runs, ≤ 3 % of any 2 s) is left alone: the
       force lost there is small (≤ 0.04 m/s per run), and the noise on those samples cost NoDist_FrontPocket y
       0.71 → 0.97 deg/s. ``accel_sat_min_fraction`` 0 applies the noise on every clipped sample (the session-3
-      option); ``accel_sat_vel_noise`` 0 switches it off. With ``mag_mode='heading'`` set it to 0: that mode
-      has no tilt information while running once the velocity is decoupled (measured RunningHand y/z −3.8/−4.0
-      deg/s with 20, −0.2/+0.07/−0.7 with 0).
+      option); ``accel_sat_vel_noise`` 0 switches it off. ``None`` (default) resolves by ``mag_mode``
+      (:attr:`FilterParams.sat_vel_noise`): 20 with 'relative', 0 with 'heading' / 'full' — those modes have no
+      tilt information while running once the velocity is decoupled (measured RunningHand y/z −3.8/−4.0 deg/s
+      with 20 in 'heading', −0.2/+0.07/−0.7 with 0).
     - zero rate (eq. 11) in causal quasi-static periods: the mean gyro over ``zero_rate_samples`` samples observes
       b_g with R = gyro white noise of the mean + ``zero_rate_floor``² (residual sway, rad/s).
 
@@ -204,7 +205,7 @@ class FilterParams:
     accel_window_s: float = 1.0
     accel_window_sigma: float = 0.5
     accel_window_dynamics: bool = True
-    accel_sat_vel_noise: float = 20.0
+    accel_sat_vel_noise: float | None = None
     accel_sat_min_fraction: float = 0.05
     accel_sat_window_s: float = 2.0
 
@@ -277,6 +278,10 @@ class FilterParams:
         if not self.mag_clone_interval_s > 0:
             raise FilterError(f"FilterParams.mag_clone_interval_s = {self.mag_clone_interval_s}: must be > 0 s "
                               "(inf = one clone per QSMF period)")
+        v = self.accel_sat_vel_noise
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 <= v < math.inf):
+            raise FilterError(f"FilterParams.accel_sat_vel_noise = {v!r}: must be None (by mag_mode) or a "
+                              "non-negative number (m/s/√s)")
         if not self.accel_sat_min_fraction <= 1.0:
             raise FilterError(f"FilterParams.accel_sat_min_fraction = {self.accel_sat_min_fraction}: must be in "
                               "[0, 1] (a fraction of the accelerometer samples)")
@@ -290,6 +295,14 @@ class FilterParams:
         g = self.gravity
         if not math.isnan(g) and not 9.0 < g < 10.5:
             raise FilterError(f"FilterParams.gravity = {g} m/s^2 is implausible; use nan to estimate it")
+
+    @property
+    def sat_vel_noise(self) -> float:
+        """The velocity noise under sustained accelerometer clipping (m/s/√s) that applies: ``accel_sat_vel_noise``,
+        or when it is None 20 with ``mag_mode='relative'`` and 0 otherwise."""
+        if self.accel_sat_vel_noise is not None:
+            return float(self.accel_sat_vel_noise)
+        return 20.0 if self.mag_mode == "relative" else 0.0
 
 
 #: The default settings (a module-level instance, usable as a function default).

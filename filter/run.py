@@ -247,14 +247,15 @@ def run(rec: Recording, params: FilterParams = DEFAULT_PARAMS, detections: Detec
     sus = sustained_clipping(inp.t_accel_ns, inp.accel_saturated, params.accel_sat_window_s,
                              params.accel_sat_min_fraction)
     sus_frac = float(sus.mean()) if len(sus) else 0.0
-    if sus_frac > 0 and params.accel_sat_vel_noise > 0:
+    if sus_frac > 0 and params.sat_vel_noise > 0:
         notes.append(f"sustained accelerometer clipping on {100 * sus_frac:.1f} % of the accelerometer samples "
                      f"(>= {100 * params.accel_sat_min_fraction:g} % clipped within {params.accel_sat_window_s:g} s): "
                      "the velocity is decoupled there (FilterParams.accel_sat_vel_noise); the bias relies on the "
                      "magnetometer and is less certain (larger sigma)")
     elif sus_frac > 0:
         notes.append(f"sustained accelerometer clipping on {100 * sus_frac:.1f} % of the accelerometer samples and "
-                     "FilterParams.accel_sat_vel_noise = 0: the clipped force tilts the attitude and the bias may be "
+                     f"no velocity noise there (FilterParams.accel_sat_vel_noise resolves to 0 with mag_mode="
+                     f"{params.mag_mode!r}): the clipped force tilts the attitude and the bias may be "
                      "off by ~1 deg/s")
     diag = {
         "updates": {k: v for k, v in out.counts.items()

@@ -89,6 +89,18 @@ def test_bad_detections_and_params_raise_filter_error() -> None:
         FilterParams(kernel="fortran")  # type: ignore[arg-type]
     with pytest.raises(FilterError, match="gyro_noise"):
         FilterParams(gyro_noise=-1.0)
+    with pytest.raises(FilterError, match="accel_sat_vel_noise"):
+        FilterParams(accel_sat_vel_noise=-1.0)
+
+
+def test_clipping_velocity_noise_resolves_by_magnetometer_mode() -> None:
+    """``accel_sat_vel_noise=None`` (default): 20 m/s/√s with the relative magnetometer update, 0 with the
+    heading / full updates (there it made the running walks 3.8–4.0 deg/s worse); a number is taken as given."""
+    assert FilterParams().mag_mode == "relative" and FilterParams().sat_vel_noise == 20.0
+    assert FilterParams(mag_mode="heading").sat_vel_noise == 0.0
+    assert FilterParams(mag_mode="full").sat_vel_noise == 0.0
+    assert FilterParams(mag_mode="heading", accel_sat_vel_noise=5.0).sat_vel_noise == 5.0
+    assert FilterParams(accel_sat_vel_noise=0.0).sat_vel_noise == 0.0
 
 
 def test_bad_hard_iron_in_metadata_is_named() -> None:
