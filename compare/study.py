@@ -5,10 +5,11 @@ A study is a list of :class:`LogSpec` (files/folders, or simulator specs ``sim:<
 process workers by default, or an existing scheduler by address), and as each task finishes writes its rows
 atomically to ``<outdir>/parts/<key>.parquet`` (and the error curves to ``<key>.curves.parquet``). The key of a
 log is a hash of its content (file bytes; folder: every file's path and bytes; sim spec: the spec and the
-simulator's source) and of the study parameters, so a rerun skips finished logs and recomputes only what
-changed. A failing log becomes one error row (status 'error', its message) and the study goes on; rerun with
-``retry_errors=True`` to try failed logs again. At the end every part is combined into
-``<outdir>/results.parquet`` and ``<outdir>/curves.parquet``.
+simulator's source) and of the study parameters and gyroref's own source code (every ``.py`` of ``imu``,
+``smoother``, ``filter``, ``compare``: a changed default or a fixed bug is a different result), so a rerun
+skips finished logs and recomputes only what changed. A failing log becomes one error row (status 'error',
+its message) and the study goes on; rerun with ``retry_errors=True`` to try failed logs again. At the end
+every part is combined into ``<outdir>/results.parquet`` and ``<outdir>/curves.parquet``.
 
 Tidy table columns (:data:`RESULT_COLUMNS`): ``key, log, source, device, mode, environment, duration_s`` +
 the comparison table's columns (``estimator, target, status, message, axis``, metrics in rad/s and s,
@@ -115,6 +116,28 @@ def _hash_file(h: Any, f: Path) -> None:
             h.update(chunk)
 
 
+def _code_hash() -> str:
+    """sha256 of gyroref's source (the ``.py`` files of imu, smoother, filter, compare), cached per process."""
+    global _CODE_HASH
+    if _CODE_HASH is None:
+        import compare
+        import filter as filt
+        import imu
+        import smoother
+
+        h = hashlib.sha256()
+        for pkg in (imu, smoother, filt, compare):
+            root = Path(pkg.__file__).parent
+            for f in sorted(root.rglob("*.py")):
+                h.update(str(f.relative_to(root.parent)).encode())
+                h.update(f.read_bytes())
+        _CODE_HASH = h.hexdigest()
+    return _CODE_HASH
+
+
+_CODE_HASH: str | None = None
+
+
 def _sim_code_hash() -> str:
     import imu.sim
 
@@ -148,14 +171,14 @@ class StudyParams:
     compare: CompareParams = field(default_factory=CompareParams)
 
     def fingerprint(self) -> str:
-        """Stable text of every setting (part of each log's key)."""
+        """Stable text of every setting and of the code that applies them (part of each log's key)."""
         from importlib.metadata import version
 
         try:
             v = version("gyroref")
         except Exception:  # not installed (running from a source tree)
             v = "unknown"
-        return json.dumps({"gyroref": v, "params": repr(self)}, sort_keys=True)
+        return json.dumps({"gyroref": v, "code": _code_hash(), "params": repr(self)}, sort_keys=True)
 
 
 def job_key(content: str, params: StudyParams) -> str:

@@ -127,3 +127,15 @@ def test_builtin_studies(real_dir) -> None:
     assert len({s.label for s in real}) == len(real)
     with pytest.raises(CompareError, match="--real-dir"):
         examples.real(real_dir / "nope")
+
+
+def test_job_key_changes_with_the_code(monkeypatch) -> None:
+    """A study resumes a log only when its content, the settings and gyroref's own source are unchanged: a changed
+    default inside the smoother or the filter (not in StudyParams) must not serve the old result."""
+    import compare.study as cs
+
+    params = cs.StudyParams()
+    k0 = cs.job_key("abc", params)
+    assert cs.job_key("abc", params) == k0 and len(cs._code_hash()) == 64
+    monkeypatch.setattr(cs, "_CODE_HASH", "0" * 64)
+    assert cs.job_key("abc", params) != k0
