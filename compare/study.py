@@ -127,7 +127,7 @@ def _code_hash() -> str:
 
         h = hashlib.sha256()
         for pkg in (imu, smoother, filt, compare):
-            root = Path(pkg.__file__).parent
+            root = Path(str(pkg.__file__)).parent
             for f in sorted(root.rglob("*.py")):
                 h.update(str(f.relative_to(root.parent)).encode())
                 h.update(f.read_bytes())

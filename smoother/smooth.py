@@ -123,36 +123,26 @@ def smooth(rec: Recording, params: SmootherParams = DEFAULT_PARAMS, progress: bo
 
 
 def _split_check(rec: Recording, p: SmootherParams, ref: Reference) -> Reference:
-    """Split-half consistency of the model: solve each half of ``rec`` alone; z = (b̄₁ − b̄₂) / √(σ̄₁² + σ̄₂²)
-    per axis (mean bias and mean sigma of each half); inflate every gyro-bias sigma of ``ref`` by
+    """Split-half consistency of the model (:func:`_split_halves`): inflate every gyro-bias sigma of ``ref`` by
     f = max(1, rms(z)). Returns a new Reference (``diagnostics['sigma_split']``: z, factor, or why not)."""
-    info: dict[str, Any] = {"applied": False}
-    if ref.status == "failed" or rec.duration_s < 2 * p.sigma_split_min_s:
-        info["reason"] = "failed solve" if ref.status == "failed" else "shorter than 2 × sigma_split_min_s"
-        return dataclasses.replace(ref, diagnostics={**ref.diagnostics, "sigma_split": info})
+    if ref.status == "failed":
+        return dataclasses.replace(
+            ref, diagnostics={**ref.diagnostics, "sigma_split": {"applied": False, "reason": "failed solve"}}
+        )
     ts = time.perf_counter()
-    mid = (rec.t0_ns + rec.t1_ns) // 2
-    halves = []
     chosen = ref.diagnostics.get("gyro_misalignment_test", {}).get("chosen")
     if p.gyro_misalignment == "auto" and chosen in ("off", "symmetric"):
         p = dataclasses.replace(p, gyro_misalignment=chosen)  # the halves solve the model chosen on the whole log
-    try:
-        for a, b in ((rec.t0_ns, mid), (mid, rec.t1_ns + 1)):
-            halves.append(_smooth_window(rec.slice(a, b), p, False, {}))
-    except SmootherError as e:
-        info["reason"] = f"a half could not be solved: {e}"
-        return dataclasses.replace(ref, diagnostics={**ref.diagnostics, "sigma_split": info})
-    if any(h.status == "failed" for h in halves):
-        info["reason"] = "a half failed"
-        return dataclasses.replace(ref, diagnostics={**ref.diagnostics, "sigma_split": info})
-    d = halves[0].bias.mean(axis=0) - halves[1].bias.mean(axis=0)
-    sd = np.sqrt(np.nanmean(halves[0].sigma, axis=0) ** 2 + np.nanmean(halves[1].sigma, axis=0) ** 2)
-    z = d / sd
-    f = max(1.0, float(np.sqrt(np.mean(z**2))))
+    res = _split_halves(rec, p)
+    if isinstance(res, str):
+        return dataclasses.replace(
+            ref, diagnostics={**ref.diagnostics, "sigma_split": {"applied": False, "reason": res}}
+        )
+    z, f, statuses = res
     table = ref.table.copy()
     for c in SIGMA:
         table[c] = table[c] * f
-    info = {"applied": True, "z": z.tolist(), "factor": f, "half_status": [h.status for h in halves]}
+    info = {"applied": True, "z": z.tolist(), "factor": f, "half_status": statuses}
     diag = {**ref.diagnostics, "sigma_split": info}
     diag["timings_s"] = {**diag.get("timings_s", {}), "sigma_split": time.perf_counter() - ts}
     return dataclasses.replace(ref, table=table, diagnostics=diag)
@@ -856,25 +846,33 @@ def _misalignment_test(
     )
 
 
-def _split_factor(rec: Recording, p: SmootherParams) -> float | None:
-    """Split-half over-confidence factor of the model ``p`` on ``rec`` (time offsets already applied): each half
-    solved alone, f = max(1, rms over axes of (b̄₁ − b̄₂) / √(σ̄₁² + σ̄₂²)); None when too short or a half's
-    solve failed."""
+def _split_halves(rec: Recording, p: SmootherParams) -> tuple[np.ndarray, float, list[str]] | str:
+    """Split-half consistency of the model ``p`` on ``rec`` (time offsets already applied): each half solved
+    alone; returns (z (3,), f, the halves' statuses) with z = (b̄₁ − b̄₂) / √(σ̄₁² + σ̄₂²) per axis (mean bias
+    and mean sigma of each half) and f = max(1, rms(z)), or why not (too short, a half could not be solved or
+    failed; a half that did not converge still counts: its bias is an estimate)."""
     if rec.duration_s < 2 * p.sigma_split_min_s:
-        return None
+        return "shorter than 2 × sigma_split_min_s"
     mid = (rec.t0_ns + rec.t1_ns) // 2
     halves = []
-    p = dataclasses.replace(p, sigma_unit_weight=False)  # the test's f is in the model's own sigma units
     try:
         for a, b in ((rec.t0_ns, mid), (mid, rec.t1_ns + 1)):
             halves.append(_smooth_window(rec.slice(a, b), p, False, {}))
-    except SmootherError:
-        return None
+    except SmootherError as e:
+        return f"a half could not be solved: {e}"
     if any(h.status == "failed" for h in halves):
-        return None  # a half that did not converge still counts (as in sigma_split_check): its bias is an estimate
+        return "a half failed"
     d = halves[0].bias.mean(axis=0) - halves[1].bias.mean(axis=0)
     sd = np.sqrt(np.nanmean(halves[0].sigma, axis=0) ** 2 + np.nanmean(halves[1].sigma, axis=0) ** 2)
-    return max(1.0, float(np.sqrt(np.mean((d / sd) ** 2))))
+    z = d / sd
+    return z, max(1.0, float(np.sqrt(np.mean(z**2)))), [h.status for h in halves]
+
+
+def _split_factor(rec: Recording, p: SmootherParams) -> float | None:
+    """The misalignment test's over-confidence factor f of the model ``p`` (:func:`_split_halves`, in the model's
+    own sigma units: no unit-weight scaling); None when the halves cannot say."""
+    res = _split_halves(rec, dataclasses.replace(p, sigma_unit_weight=False))
+    return None if isinstance(res, str) else res[1]
 
 
 def _smooth_window(
