@@ -370,13 +370,18 @@ def mistest(tyrex: Path, seeds: list[int], changes: dict[str, object]) -> None:
     symmetric model's χ²/dof), the split-half factor f (computed only where W passes the threshold; pass
     ``--params '{"gyro_misalignment_threshold": 1e-9}'`` to get it on every log), W / f², the estimate and its
     sigma, and the error of both models (sims: RMS vs truth per axis; tyrex: mean-bias error vs the mocap bias,
-    deg/s), so any threshold can be read off."""
+    deg/s), so any threshold can be read off (``gyro_misalignment_screen`` is off here unless ``--params`` sets
+    it)."""
     from imu.io import read_tyrex
     from imu.io.tyrex import mocap_bias
     from imu.sim import simulate_scenario
     from smoother import SmootherParams, smooth
 
-    p = dataclasses.replace(SmootherParams(), **({"gyro_misalignment": "auto"} | changes))  # type: ignore[arg-type]
+    # the loop on every log (no one-step screen): both models' errors and W are then always there
+    p = dataclasses.replace(
+        SmootherParams(),
+        **({"gyro_misalignment": "auto", "gyro_misalignment_screen": 0.0} | changes),  # type: ignore[arg-type]
+    )
     print(
         "| log | Wald W | split f | W / f² | χ²/dof off, sym | m̂ xy, xz, yz (%) | σ (%) | off: err x, y, z (deg/s) "
         "| symmetric: err x, y, z | chosen | time (s) |"

@@ -54,6 +54,56 @@ def mag_error_func(z_b_uT: np.ndarray, dR_ib: np.ndarray | None = None, with_har
     return error
 
 
+def mag_scale_error_func(
+    z_b_uT: np.ndarray,
+    dR_ib: np.ndarray,
+    J_b: np.ndarray,
+    J_s: np.ndarray,
+    b_g0: np.ndarray,
+    with_hard_iron: bool = True,
+) -> ErrorFunc:
+    """:func:`mag_error_func` when the reading's rotation ΔR (keyframe body → reading body, gyro-integrated at
+    the keyframe gyro bias ``b_g0`` (3,) rad/s and S = 0) follows the keyframe's gyro bias and the joint gyro-
+    matrix correction S to first order: ΔR(b, S) = ΔR Exp(φ), φ = J_b (b_g − b_g0) + J_s S
+    (:func:`smoother.preintegrate.reading_rotation_jacobians`; ``J_b`` (3, 3), ``J_s`` (3, n_s)), and
+
+    e = ΔR(b, S)ᵀ R_nbᵀ m_n + h_b − z_b   (µT)
+
+    keys: [X(i), M(k), B(i), S] or [X(i), M(k), H, B(i), S]."""
+    z = np.asarray(z_b_uT, dtype=np.float64).copy()
+    dRt = np.asarray(dR_ib, dtype=np.float64).T.copy()
+    Jb = np.asarray(J_b, dtype=np.float64).copy()
+    Js = np.asarray(J_s, dtype=np.float64).copy()
+    b0 = np.asarray(b_g0, dtype=np.float64).copy()
+    eye3 = np.eye(3)
+    o = 1 if with_hard_iron else 0
+
+    def error(this: Any, values: gtsam.Values, H: Any) -> np.ndarray:
+        keys = this.keys()
+        R = values.atPose3(keys[0]).rotation().matrix()
+        bg = values.atConstantBias(keys[2 + o]).gyroscope()
+        phi = Jb @ (bg - b0) + Js @ values.atVector(keys[3 + o])
+        Rt = gtsam.Rot3.Expmap(-phi).matrix() @ dRt  # ΔR(φ)ᵀ = Exp(−φ) ΔRᵀ
+        u = R.T @ values.atPoint3(keys[1])
+        v = Rt @ u
+        pred = v + values.atPoint3(keys[2]) if with_hard_iron else v
+        if H is not None:
+            J = np.zeros((3, 6))
+            J[:, :3] = Rt @ skew3(u)
+            H[0] = J
+            H[1] = Rt @ R.T
+            if with_hard_iron:
+                H[2] = eye3
+            Aphi = skew3(v) @ gtsam.Rot3.ExpmapDerivative(phi)  # ∂e/∂φ = [v×] J_r(φ)
+            JB = np.zeros((3, 6))
+            JB[:, 3:] = Aphi @ Jb
+            H[2 + o] = JB
+            H[3 + o] = Aphi @ Js
+        return pred - z
+
+    return error
+
+
 def gravity_error_func(f_b: np.ndarray, g: float) -> ErrorFunc:
     """Tightly coupled accelerometer residual (METHOD.md eqs. 6–8), keys [X(i), B(i)]:
 

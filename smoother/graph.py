@@ -144,6 +144,7 @@ def build_graph(
     scale: tuple[np.ndarray, np.ndarray, np.ndarray | float, np.ndarray | None] | None = None,
     velocity_h_factor: float | None = None,
     velocity_gm: tuple[float, float, float] | None = None,
+    mag_rotation: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> Built:
     """The whole factor graph of a window (stage 1: Huber on mag; stage 2: ``p.mag_loss``).
 
@@ -155,7 +156,10 @@ def build_graph(
     from the log, :mod:`smoother.velocity`). ``velocity_gm`` = (τ s, σ_w m/s, σ_osc m/s), stage 2: instead of
     the horizontal zero-mean prior, a Gauss–Markov walking velocity W(i) (2, east/north; inserted in ``values``
     when missing) with W(i+1) − φ W(i) ~ N(0, σ_w² (1 − φ²)), φ = exp(−Δt/τ), W(0) ~ N(0, σ_w²), and
-    V(i) − [W(i); 0] ~ N(0, diag(σ_osc, σ_osc, sigma_v)) (the stride oscillation around it, white)."""
+    V(i) − [W(i); 0] ~ N(0, diag(σ_osc, σ_osc, sigma_v)) (the stride oscillation around it, white).
+    ``mag_rotation`` = (J_b (L, 3, 3), J_S (L, 3, n_s), b_g0 (L, 3)), with ``scale``: each magnetometer reading's
+    rotation from its keyframe follows that keyframe's gyro bias and S(0) to first order
+    (:func:`smoother.factors.mag_scale_error_func`; keys B(i), S(0) added to the magnetometer factors)."""
     g = p.gravity_m_s2
     graph = gtsam.NonlinearFactorGraph()
     K = len(prep.kf)
@@ -312,6 +316,8 @@ def build_graph(
             mag_k=float(p.mag_loss_k),
             with_h=with_h,
         )
+        if mag_rotation is not None and scale is not None:
+            batch.update(mag_JB=mag_rotation[0], mag_JS=mag_rotation[1], mag_B0=mag_rotation[2])
         counts["mag"] += len(prep.mag_z)
         active["mag"][prep.mag_kf.astype(np.int64)] = True
         if with_h:

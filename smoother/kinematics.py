@@ -38,12 +38,30 @@ def _qexp(phi: np.ndarray) -> np.ndarray:  # pragma: no cover - numba
 
 @numba.njit(cache=True)
 def _integrate(omega: np.ndarray, dt: np.ndarray, q0: np.ndarray) -> np.ndarray:  # pragma: no cover - numba
+    # the arithmetic of _qmul(q, _qexp(ω dt)) and the normalisation, in scalars (no per-sample allocation)
     n = omega.shape[0]
     q = np.empty((n, 4))
     q[0] = q0
     for k in range(n - 1):
-        qn = _qmul(q[k], _qexp(omega[k] * dt[k]))
-        q[k + 1] = qn / np.sqrt(np.sum(qn * qn))
+        p0 = omega[k, 0] * dt[k]
+        p1 = omega[k, 1] * dt[k]
+        p2 = omega[k, 2] * dt[k]
+        th = np.sqrt(p0**2 + p1**2 + p2**2)
+        if th < 1e-12:
+            e0, e1, e2, e3 = 1.0, 0.5 * p0, 0.5 * p1, 0.5 * p2
+        else:
+            s = np.sin(0.5 * th) / th
+            e0, e1, e2, e3 = np.cos(0.5 * th), s * p0, s * p1, s * p2
+        a0, a1, a2, a3 = q[k, 0], q[k, 1], q[k, 2], q[k, 3]
+        r0 = a0 * e0 - a1 * e1 - a2 * e2 - a3 * e3
+        r1 = a0 * e1 + a1 * e0 + a2 * e3 - a3 * e2
+        r2 = a0 * e2 - a1 * e3 + a2 * e0 + a3 * e1
+        r3 = a0 * e3 + a1 * e2 - a2 * e1 + a3 * e0
+        nrm = np.sqrt(r0 * r0 + r1 * r1 + r2 * r2 + r3 * r3)
+        q[k + 1, 0] = r0 / nrm
+        q[k + 1, 1] = r1 / nrm
+        q[k + 1, 2] = r2 / nrm
+        q[k + 1, 3] = r3 / nrm
     return q
 
 

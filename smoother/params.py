@@ -78,8 +78,20 @@ class SmootherParams:
         mag: on/off.
         mag_sigma_uT: magnetometer noise (µT, 1-sigma per axis).
         mag_per_keyframe: magnetometer factors per keyframe interval (readings placed through the gyro).
+        mag_rotation_jacobian: with the joint gyro matrix, each reading's gyro-integrated rotation from its
+            keyframe follows that keyframe's gyro bias and the correction S(0) to first order inside every solve
+            (keys B(i), S(0) on the magnetometer factors). Without it those rotations change only when the outer
+            loop re-integrates them: the loop converges linearly (each δ step about half the previous one, five
+            outer solves on the hour's windows) and to a fixed point that is not the model's optimum (the gradient
+            in δ misses the readings' share; bench/RESULTS.md, "Session 4: the hour again").
         mag_loss: robust loss of stage 2: 'cauchy' | 'huber' | 'none' (stage 1 always uses Huber).
         mag_loss_k: its threshold in sigmas.
+        mag_join_periods: after stage 1, join time-adjacent QSMF periods whose fields in n (stage-1 attitude)
+            agree within ``mag_join_tol_uT`` in vector and magnitude: one field variable for them from stage 2
+            on (:mod:`smoother.fields`; the detector splits a uniform field where the reading's dynamic errors
+            move its magnitude: tyrex BackPocket y −0.60 → −0.09 deg/s, bench/RESULTS.md "Session 4").
+        mag_join_tol_uT: that tolerance (µT), or 'auto' = max(the detector's ``join_tol_uT`` 3 µT, 2 × the median
+            RMS scatter of the stage-1 readings about their own period's field).
         hard_iron: 'estimate' (one constant offset in b, prior around a sphere fit) | 'off' (assume calibrated).
         hard_iron_prior_uT: 1-sigma of the hard-iron prior around its initial value (µT).
 
@@ -125,6 +137,12 @@ class SmootherParams:
         gyro_misalignment_prior: 1-sigma prior of each off-diagonal term around 0 (dimensionless, rad).
         gyro_misalignment_threshold: 'auto': the critical value of the Wald statistic of the symmetric terms
             (χ²₃ quantiles: 11.34 at 0.99, 16.27 at 0.999).
+        gyro_misalignment_screen: 'auto': before the symmetric loop, one Gauss–Newton step of the symmetric model
+            from the scale-only solution gives a one-step Wald statistic W₁ (m̂ and its covariance from that step's
+            elimination); when the step was a full one and W₁ is below this fraction of the threshold, the
+            scale-only model is kept without the loop (0 = always the loop). Where the first step is full, W₁ is
+            0.93–0.97 of the loop's W; measured: the same decision on all 36 simulated and 10 tyrex walks, 20
+            and 2 of them screened (bench/RESULTS.md, "Session 4").
         gyro_scale_outer: maximum outer (re-preintegration) iterations of the scale estimate; stops earlier when
             the scale moves by less than ``gyro_scale_tol``.
         gyro_scale_tol: outer-loop tolerance on the gyro-matrix correction δ (dimensionless; the last δ is still
@@ -151,6 +169,14 @@ class SmootherParams:
 
     Solver
         max_iterations: Gauss–Newton iterations per stage.
+        predictive_stop: a Gauss–Newton solve also stops after a full step whose successor, predicted at the last
+            contraction rate (step_k² / step_{k−1}, after two full steps), is below ``bias_tol_rad_s``: it saves
+            the iteration that only confirms convergence. On by default: the 36 simulated walks move by ≤ 0.0001
+            deg/s and the tyrex walks by < 0.001, the hour takes 27 instead of 36 iterations (bench/RESULTS.md,
+            "Session 4"). ``False``: every solve ends on a step below the tolerance.
+        early_bias_tol_factor: the solves that another solve always follows (stage 1; an outer scale solve whose
+            δ is still above ``gyro_scale_tol``) stop at ``bias_tol_rad_s`` × this; a solve that ends the outer
+            loop continues on its graph to ``bias_tol_rad_s``. 1 = every solve to the final tolerance.
         bias_tol_rad_s: stop when no keyframe gyro bias changes by more than this (rad/s; 1e-5 = 0.0006 deg/s,
             30× below the accuracy target: tighter only adds iterations, see bench/RESULTS.md).
         window_s: logs longer than this are solved in overlapping windows of at most this length (s; as few
@@ -194,8 +220,11 @@ class SmootherParams:
     mag: bool = True
     mag_sigma_uT: float = 1.0
     mag_per_keyframe: int = 2
+    mag_rotation_jacobian: bool = True
     mag_loss: str = "cauchy"
     mag_loss_k: float = 3.0
+    mag_join_periods: bool = True
+    mag_join_tol_uT: float | str = "auto"
     hard_iron: str = "estimate"
     hard_iron_prior_uT: float = 20.0
 
@@ -205,6 +234,7 @@ class SmootherParams:
     gyro_misalignment: str = "auto"
     gyro_misalignment_prior: float = 0.01
     gyro_misalignment_threshold: float = 16.27
+    gyro_misalignment_screen: float = 0.5
     gyro_scale_outer: int = 6
     gyro_scale_inner_iterations: int = 15
     gyro_scale_tol: float = 1.0e-3
@@ -213,6 +243,8 @@ class SmootherParams:
     sigma_unit_weight: bool = True
 
     max_iterations: int = 30
+    early_bias_tol_factor: float = 1.0
+    predictive_stop: bool = True
     bias_tol_rad_s: float = 1.0e-5
     window_s: float = 1200.0
     window_overlap_s: float = 120.0
@@ -241,6 +273,7 @@ class SmootherParams:
             "gyro_misalignment_prior",
             "gyro_misalignment_threshold",
             "gyro_scale_tol",
+            "early_bias_tol_factor",
             "sigma_split_min_s",
             "velocity_auto_threshold_s",
             "velocity_gm_sigma_factor",
@@ -258,6 +291,7 @@ class SmootherParams:
             "saturation_pad_s",
             "window_overlap_s",
             "velocity_auto_factor",
+            "gyro_misalignment_screen",
         ):
             if not (getattr(self, name) >= 0):
                 raise SmootherError(f"SmootherParams.{name} must be >= 0, got {getattr(self, name)!r}")
@@ -269,6 +303,10 @@ class SmootherParams:
                 )
         elif isinstance(vh, bool) or not isinstance(vh, (int, float)) or not (vh > 0):
             raise SmootherError(f"SmootherParams.velocity_horizontal_factor must be 'auto' or a number > 0, got {vh!r}")
+        jt = self.mag_join_tol_uT
+        if isinstance(jt, str) or isinstance(jt, bool) or not isinstance(jt, (int, float)) or not (jt > 0):
+            if jt != "auto":
+                raise SmootherError(f"SmootherParams.mag_join_tol_uT must be 'auto' or a number > 0 (µT), got {jt!r}")
         if self.keyframe_hz > 50:
             raise SmootherError(f"SmootherParams.keyframe_hz={self.keyframe_hz} is above 50 Hz; use 1-10 Hz")
         if len(self.gravity_sigma_rad) != 2 or min(self.gravity_sigma_rad) <= 0:

@@ -407,3 +407,94 @@ def accel_scale_map(
     specific force (m/s²), ``g_b`` (N, 3) the corrected gyro; the rest as :func:`scale_to_bias_sums`."""
     w, g, dt, k, okk, row, col, src = _interval_args(w_b, g_b, dt_s, kf, ok, pattern)
     return _accel_scale_map(w, _f64(f_b), g, dt, k, okk, row, col, src, int(n_params))
+
+
+def reading_rotation_jacobians(
+    q_nb: np.ndarray,
+    w_b: np.ndarray,
+    g_b: np.ndarray,
+    dt_s: np.ndarray,
+    start: np.ndarray,
+    stop: np.ndarray,
+    pattern: tuple[np.ndarray, np.ndarray, np.ndarray],
+    n_params: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """First-order sensitivities of gyro-integrated rotations ΔR = R(q[start])ᵀ R(q[stop]) (L readings, e.g. a
+    keyframe to a magnetometer reading inside its interval) to a constant rate bias b and to a gyro-matrix
+    correction δ (the model of :func:`smoother.kinematics.scale_to_bias`: rate = g − b − D(δ) g).
+
+    With ΔR(b, δ) = ΔR Exp(φ): φ = J_b Δb + J_δ δ, J_b = −R_sᵀ Σ_k R_{k+1} J_r dt and J_δ = −R_sᵀ Σ_k R_{k+1} J_r
+    G_k dt over the samples k = start … stop − 1 (R_s = R(q[stop]); J_r to first order, as the scale map).
+    ``q_nb`` (N, 4) attitudes integrated from ``w_b`` (N, 3) rad/s, ``g_b`` (N, 3) the corrected gyro, ``dt_s``
+    (N,); ``start``, ``stop`` (L,) sample indices (start <= stop); ``pattern`` as :func:`scale_to_bias_sums`.
+    Returns (J_b (L, 3, 3), J_δ (L, 3, n_params)). Compiled."""
+    row, col, src = (np.ascontiguousarray(x, dtype=np.int64) for x in pattern)
+    return _reading_jacobians(
+        _f64(q_nb),
+        _f64(w_b),
+        _f64(g_b),
+        _f64(dt_s),
+        np.ascontiguousarray(start, dtype=np.int64),
+        np.ascontiguousarray(stop, dtype=np.int64),
+        row,
+        col,
+        src,
+        int(n_params),
+    )
+
+
+@numba.njit(cache=True)
+def _reading_jacobians(
+    q: np.ndarray,
+    w: np.ndarray,
+    g: np.ndarray,
+    dts: np.ndarray,
+    start: np.ndarray,
+    stop: np.ndarray,
+    g_row: np.ndarray,
+    g_col: np.ndarray,
+    g_src: np.ndarray,
+    n_params: int,
+) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover - numba
+    n = len(dts)
+    L = len(start)
+    JB = np.zeros((L, 3, 3))
+    JS = np.zeros((L, 3, n_params))
+    P = np.empty((3, 3))
+    for m in range(L):
+        SP = np.zeros((3, 3))
+        SQ = np.zeros((3, n_params))
+        for k in range(start[m], stop[m]):
+            kn = k + 1 if k + 1 < n else n - 1
+            qk = q[kn]
+            R = _quat_to_dcm1(qk / np.sqrt(qk @ qk))
+            dt = dts[k]
+            h0 = 0.5 * w[k, 0] * dt
+            h1 = 0.5 * w[k, 1] * dt
+            h2 = 0.5 * w[k, 2] * dt
+            for r in range(3):
+                a0, a1, a2 = R[r, 0], R[r, 1], R[r, 2]
+                P[r, 0] = (a0 - a1 * h2 + a2 * h1) * dt
+                P[r, 1] = (a0 * h2 + a1 - a2 * h0) * dt
+                P[r, 2] = (-a0 * h1 + a1 * h0 + a2) * dt
+            for r in range(3):
+                for c in range(3):
+                    SP[r, c] += P[r, c]
+            for e in range(len(g_row)):
+                gr, gc, gv = g_row[e], g_col[e], g[k, g_src[e]]
+                for r in range(3):
+                    SQ[r, gc] += P[r, gr] * gv
+        qs = q[stop[m]]
+        Rs = _quat_to_dcm1(qs / np.sqrt(qs @ qs))
+        for r in range(3):
+            for c in range(3):
+                acc = 0.0
+                for j in range(3):
+                    acc -= Rs[j, r] * SP[j, c]
+                JB[m, r, c] = acc
+            for c in range(n_params):
+                acc = 0.0
+                for j in range(3):
+                    acc -= Rs[j, r] * SQ[j, c]
+                JS[m, r, c] = acc
+    return JB, JS

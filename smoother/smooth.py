@@ -12,7 +12,9 @@ Stages
    ``estimate_gyro_scale``: an outer loop of stage-2 solves with a gyro-matrix correction S(0) (the scale,
    plus the off-diagonals selected by ``gyro_misalignment``; linearised like the bias,
    :func:`smoother.kinematics.scale_to_bias`), each re-preintegrating the gyro corrected by the current matrix
-   (M⁻¹ g), until S moves by < ``gyro_scale_tol`` (at most ``gyro_scale_outer`` solves); weak priors
+   (M⁻¹ g), until S moves by < ``gyro_scale_tol`` (at most ``gyro_scale_outer`` solves; the magnetometer
+   readings' rotations from their keyframes follow B(i) and S to first order, ``mag_rotation_jacobian``, so
+   two solves usually do); weak priors
    ``gyro_scale_prior``, ``gyro_misalignment_prior``. ``gyro_misalignment='auto'`` (default): then a
    warm-started symmetric loop, kept only if its Wald statistic passes χ²₃ after deflation by the split-half
    over-confidence factor (:func:`_misalignment_test`).
@@ -44,6 +46,7 @@ from imu.columns import ACCEL_BIAS, ACCEL_SIGMA, BIAS, END_NS, SIGMA, START_NS, 
 from imu.errors import ImuError
 from imu.recording import Recording
 from smoother.errors import SmootherError
+from smoother.fields import join_periods
 from smoother.graph import Prepared, build_graph, preintegrate
 from smoother.kinematics import (
     GYRO_MATRIX_PARAMS,
@@ -61,7 +64,7 @@ from smoother.kinematics import (
     windowed_means,
 )
 from smoother.params import SmootherParams
-from smoother.preintegrate import accel_scale_map
+from smoother.preintegrate import accel_scale_map, reading_rotation_jacobians
 from smoother.reference import Reference, empty_constraints, empty_table
 from smoother.solve import bias_marginals, gauss_newton
 from smoother.velocity import DirectionCorrelation, auto_horizontal_factor, travel_direction_correlation
@@ -424,11 +427,14 @@ def _refresh(prep: Prepared, p: SmootherParams, bias_kf: np.ndarray) -> None:
     sel = (np.abs(tl - tq) <= 0.05e9) & (pk < len(periods))
     sel[sel] &= per_start[pk[sel]] <= tl[sel]
     L, tl, pk, iq = L[sel], tl[sel], pk[sel], iq[sel]
+    group = prep.info.get("_period_group")
+    if group is not None:  # periods joined after stage 1 (smoother.fields) share one field variable
+        pk = group[pk]
     ks = np.minimum(np.clip(np.searchsorted(t_ns, tl), kf[iq], kf[iq + 1]), n - 1)
     if len(L):
         Ri = _qdcm(q[kf[iq]])
         Rs = _qdcm(q[ks])
-        dR = np.einsum("nji,njk->nik", Ri, Rs)
+        dR = Ri.transpose(0, 2, 1) @ Rs
         # keep periods with at least 3 readings (a single one only determines its own field)
         u, c = np.unique(pk, return_counts=True)
         keep = np.isin(pk, u[c >= 3])
@@ -436,6 +442,7 @@ def _refresh(prep: Prepared, p: SmootherParams, bias_kf: np.ndarray) -> None:
         prep.mag_kf = iq[keep].astype(np.int64)
         prep.mag_dR = dR[keep]
         prep.mag_period = pk[keep].astype(np.int64)
+        prep.info["_mag_ks"] = ks[keep].astype(np.int64)  # the reading's sample (its rotation's end)
     else:
         prep.mag_z = np.zeros((0, 3))
 
@@ -459,14 +466,49 @@ def _qdcm(q: np.ndarray) -> np.ndarray:
     return quat_to_dcm(q)
 
 
-def _initial_values(prep: Prepared, q_init: np.ndarray) -> gtsam.Values:
+_ZERO_BIASES: list[gtsam.Values] = []  # B(0..n−1) = 0, grown on demand (see _zero_biases)
+
+
+def _zero_biases(K: int) -> gtsam.Values:
+    """A Values with B(0..K−1) = ConstantBias() (pybind11's overload resolution makes ``Values.insert`` of a
+    ConstantBias ~70–100 µs a call; merging a cached Values and erasing its surplus ~1 µs a key)."""
+    if not _ZERO_BIASES or _ZERO_BIASES[0].size() < K:
+        c = gtsam.Values()
+        zero = gtsam.imuBias.ConstantBias()
+        for i in range(max(K, 2 * _ZERO_BIASES[0].size() if _ZERO_BIASES else K)):
+            c.insert(B(i), zero)
+        _ZERO_BIASES[:] = [c]
     v = gtsam.Values()
+    v.insert(_ZERO_BIASES[0])
+    for i in range(K, _ZERO_BIASES[0].size()):
+        v.erase(B(i))
+    return v
+
+
+def _initial_values(prep: Prepared, q_init: np.ndarray) -> gtsam.Values:
+    v = _zero_biases(len(prep.kf))
     Rs = _qdcm(q_init[prep.kf])  # (K, 3, 3) at once: quat_to_dcm costs ~0.2 ms a call
     for i in range(len(prep.kf)):
         v.insert(X(i), gtsam.Pose3(gtsam.Rot3(Rs[i]), np.zeros(3)))
         v.insert(V(i), np.zeros(3))
-        v.insert(B(i), gtsam.imuBias.ConstantBias())
     return v
+
+
+def _join_fields(prep: Prepared, values: gtsam.Values, p: SmootherParams, diag: dict[str, Any]) -> None:
+    """Join adjacent QSMF periods whose stage-1 fields agree (:mod:`smoother.fields`): from stage 2 on they share
+    one field variable (``prep.info['_period_group']``, read by :func:`_refresh`); the old field variables
+    leave ``values`` (stage 2 inserts the joined ones)."""
+    with_h = p.hard_iron == "estimate" and values.exists(H(0))
+    h = values.atPoint3(H(0)) if with_h else np.zeros(3)
+    K = int(prep.mag_kf.max()) + 1
+    R = gtsam.utilities.extractPose3(values)[:K, :9].reshape(K, 3, 3)  # X(0..K-1): the only Pose3 values
+    m_n = np.einsum("nij,njk,nk->ni", R[prep.mag_kf], prep.mag_dR, prep.mag_z - h)
+    res = join_periods(prep.info["_periods"], prep.mag_period, m_n, p.mag_join_tol_uT)
+    for k in np.unique(prep.mag_period).tolist():
+        if values.exists(M(int(k))):
+            values.erase(M(int(k)))
+    prep.info["_period_group"] = res.group
+    diag["mag_period_join"] = res.as_dict()
 
 
 def _add_mag_values(values: gtsam.Values, prep: Prepared, p: SmootherParams) -> None:
@@ -477,7 +519,7 @@ def _add_mag_values(values: gtsam.Values, prep: Prepared, p: SmootherParams) -> 
     h = values.atPoint3(H(0)) if with_h else np.zeros(3)
     K = int(prep.mag_kf.max()) + 1
     R = gtsam.utilities.extractPose3(values)[:K, :9].reshape(K, 3, 3)  # X(0..K-1): the only Pose3 values
-    m_n = np.einsum("nij,njk,nk->ni", R[prep.mag_kf], prep.mag_dR, prep.mag_z - h)
+    m_n = (R[prep.mag_kf] @ (prep.mag_dR @ (prep.mag_z - h)[:, :, None]))[:, :, 0]
     for k in np.unique(prep.mag_period).tolist():
         mk = m_n[prep.mag_period == k].mean(axis=0)
         if values.exists(M(int(k))):
@@ -536,8 +578,8 @@ def _travel_direction(prep: Prepared, values: gtsam.Values, K: int) -> Direction
     dt_med = float(np.median(prep.dt_s[prep.dt_s > 0])) if np.any(prep.dt_s > 0) else 0.02
     sel = np.arange(0, n, max(1, round(0.02 / dt_med)))
     Rx = gtsam.utilities.extractPose3(values)[:K, :9].reshape(K, 3, 3)
-    C = np.einsum("kij,klj->kil", Rx, dcm(q[prep.kf]))  # R_X(i) R_q(t_i)ᵀ
-    R = np.einsum("nij,njk->nik", C[idx[sel]], dcm(q[sel]))
+    C = Rx @ dcm(q[prep.kf]).transpose(0, 2, 1)  # R_X(i) R_q(t_i)ᵀ
+    R = C[idx[sel]] @ dcm(q[sel])
     return travel_direction_correlation(prep.t_s[sel], R, float(prep.info["_win"]))
 
 
@@ -579,17 +621,19 @@ def _solve_stage(
     bar: Any,
     scale: tuple[np.ndarray, np.ndarray] | None = None,
     max_iterations: int | None = None,
+    bias_tol: float | None = None,
 ) -> tuple[Any, Any, float, np.ndarray | None]:
     """Refresh the bias-dependent inputs at ``bias`` (K, 6), preintegrate, build and solve one stage from
     ``values``. ``scale`` = (current gyro matrix I + E0 (3, 3), prior sigmas (n_s,)): add the gyro-matrix
     correction S(0) (n_s = 3 scale, 6/9 with misalignment; inserted at 0 in ``values``); ``max_iterations``
-    overrides ``p.max_iterations``. Returns (solution, built graph, preintegration + build seconds,
-    A (K, 3, n_s) or None)."""
+    overrides ``p.max_iterations``, ``bias_tol`` ``p.bias_tol_rad_s``. Returns (solution, built graph,
+    preintegration + build seconds, A (K, 3, n_s) or None)."""
     ts = time.perf_counter()
     _refresh(prep, p, bias[:, 3:])
     pims = preintegrate(prep, p, bias, tick=bar.update)
     scale_arg = None
     A = None
+    mag_rot = None
     if scale is not None:
         M0, sig = scale
         n_s = len(sig)
@@ -609,6 +653,22 @@ def _solve_stage(
         C = accel_scale_map(w_b, f_b, prep.gyro, prep.dt_s, prep.kf, ok, (row, col, src), n_s)
         prep.info["_scale_C"] = C
         scale_arg = (A, mean, np.asarray(sig, dtype=np.float64) / float(np.min(np.diag(M0))), C)
+        if p.mag_rotation_jacobian and p.mag and len(prep.mag_z):
+            # the readings' intra-interval rotations follow b and δ too (without this the outer loop sees their
+            # δ-dependence only through the re-preintegration: a linear fixed-point iteration)
+            mk = prep.mag_kf
+            JB, JQ = reading_rotation_jacobians(
+                prep.info["_q_refresh"],
+                w_b,
+                prep.gyro,
+                prep.dt_s,
+                prep.kf[mk],
+                prep.info["_mag_ks"],
+                (row, col, src),
+                n_s,
+            )
+            # B(i) is the effective bias b + A_i δ: φ = J_b (b − b0) + J_Q δ = J_b (B − b0) + (J_Q − J_b A_i) δ
+            mag_rot = (JB, JQ - JB @ A[mk], np.ascontiguousarray(bias[mk, 3:]))
         if values.exists(S(0)):
             values.update(S(0), np.zeros(n_s))
         else:
@@ -628,6 +688,7 @@ def _solve_stage(
         scale=scale_arg,
         velocity_h_factor=st.h_factor,
         velocity_gm=st.gm,
+        mag_rotation=mag_rot,
     )
     timings[f"preintegration_{label}"] = t_pre
     timings[f"graph_build_{label}"] = time.perf_counter() - ts - t_pre
@@ -637,8 +698,9 @@ def _solve_stage(
         built.ordering,
         len(prep.kf),
         p.max_iterations if max_iterations is None else max_iterations,
-        p.bias_tol_rad_s,
+        p.bias_tol_rad_s if bias_tol is None else bias_tol,
         tick=lambda: bar.update(1),
+        predictive_stop=p.predictive_stop,
     )
     timings[f"iterations_{label}"] = sol.iter_times_s
     for part, sec in sol.split_s.items():
@@ -720,16 +782,24 @@ def _gyro_matrix_loop(
         prep.static_gyro = _corrected(static_raw, Mg)
         last = n_out == p.gyro_scale_outer - 1
         n_it = p.max_iterations if last else min(p.max_iterations, p.gyro_scale_inner_iterations)
+        # a solve that another outer solve follows need not reach the final tolerance; one that ends the loop
+        # (δ below gyro_scale_tol) continues on the same graph to it
+        tol = p.bias_tol_rad_s if last else p.bias_tol_rad_s * p.early_bias_tol_factor
         sol, built, _, scale_A = _solve_stage(
-            prep, p, values, bias, st, timings, f"2{tag}s{n_out}", bar, scale=(Mg, sig_s), max_iterations=n_it
-        )
+            prep, p, values, bias, st, timings, f"2{tag}s{n_out}", bar, scale=(Mg, sig_s), max_iterations=n_it,
+            bias_tol=tol,
+        )  # fmt: skip
+        d = sol.values.atVector(S(0))
+        capped = not sol.converged and sol.iterations >= n_it < p.max_iterations
+        ends = last or scale_A is None or (np.max(np.abs(d)) < p.gyro_scale_tol and not capped)
+        if ends and tol > p.bias_tol_rad_s and sol.converged:
+            sol = _continue(sol, built, prep, p, timings, f"2{tag}s{n_out}c", bar)
         infos.append(_stage_info(sol, st))
         iterations += sol.iterations
         values = sol.values
         d = values.atVector(S(0))
         steps.append(d.tolist())
-        capped = not sol.converged and sol.iterations >= n_it < p.max_iterations
-        if last or scale_A is None or (np.max(np.abs(d)) < p.gyro_scale_tol and not capped):
+        if ends or scale_A is None:
             break
         # absorb δ into the matrix: true bias b' = B − A δ (b' = M⁻¹ b to first order, unchanged)
         bias = _biases(values, K)
@@ -738,6 +808,35 @@ def _gyro_matrix_loop(
         Mg = Mg @ (np.eye(3) + gyro_matrix(d))
         values = _with_bias(values, bias)
     return _Loop(sol, built, values, Mg, scale_A, prep.info.get("_scale_C"), steps, infos, iterations)
+
+
+def _continue(
+    sol: Any, built: Any, prep: Prepared, p: SmootherParams, timings: dict[str, Any], label: str, bar: Any
+) -> Any:
+    """Gauss–Newton on the same graph from ``sol`` (stopped at a looser tolerance) to ``p.bias_tol_rad_s``; the
+    two runs' records merged (iterations, line steps, initial error of the first)."""
+    more = gauss_newton(
+        built,
+        sol.values,
+        built.ordering,
+        len(prep.kf),
+        max(1, p.max_iterations - sol.iterations),
+        p.bias_tol_rad_s,
+        tick=lambda: bar.update(1),
+        predictive_stop=p.predictive_stop,
+    )
+    timings[f"iterations_{label}"] = more.iter_times_s
+    for part, sec in more.split_s.items():
+        timings[f"gn_{part}_{label}"] = sec
+    return dataclasses.replace(
+        more,
+        iterations=sol.iterations + more.iterations,
+        initial_error=sol.initial_error,
+        used_qr=sol.used_qr or more.used_qr,
+        iter_times_s=sol.iter_times_s + more.iter_times_s,
+        line_steps=sol.line_steps + more.line_steps,
+        bayes_net=more.bayes_net if more.bayes_net is not None else sol.bayes_net,
+    )
 
 
 def _absorbed(res: _Loop, K: int) -> tuple[gtsam.Values, np.ndarray, np.ndarray]:
@@ -791,6 +890,49 @@ def _misalignment_test(
         diag["gyro_misalignment_test"] = info
         return res_off
     values, bias, Mg = _absorbed(res_off, K)
+    if p.gyro_misalignment_screen > 0:
+        # one Gauss–Newton step of the symmetric model from the converged scale-only solution: m̂ and Cov(m̂) to
+        # first order (the step's elimination); clearly below the threshold -> 'off' without the loop
+        sig6 = np.r_[np.full(3, p.gyro_scale_prior), np.full(3, p.gyro_misalignment_prior)]
+        prep.gyro = _corrected(prep.info["_gyro_raw"], Mg)
+        prep.static_gyro = _corrected(prep.info["_static_gyro_raw"], Mg)
+        sol1, built1, _, _ = _solve_stage(
+            prep, p, gtsam.Values(values), bias, st, timings, "2m1", bar, scale=(Mg, sig6), max_iterations=1
+        )
+        c1 = _chi2_per_dof(built1, sol1.values, sol1.final_error, 6, with_h)
+        M1 = Mg @ (np.eye(3) + gyro_matrix(sol1.values.atVector(S(0))))
+        m1 = gyro_matrix_params(M1 - np.diag(np.diag(M1)), 6)[3:]
+        cov1 = _s_covariance(sol1)
+        w1 = float("nan")
+        if cov1 is not None and np.isfinite(c1) and c1 > 0:
+            w1 = float(m1 @ np.linalg.solve(cov1[3:, 3:], m1)) / c1
+        info["wald_one_step"] = w1
+        full_step = bool(sol1.line_steps) and sol1.line_steps[-1] == 1.0
+        if full_step and np.isfinite(w1) and w1 < p.gyro_misalignment_screen * p.gyro_misalignment_threshold:
+            info.update(
+                {
+                    "chosen": "off",
+                    "reason": f"one-step Wald {w1:.2f} below gyro_misalignment_screen × threshold",
+                    "wald": float("nan"),
+                    "split_factor": float("nan"),
+                    "statistic": w1,
+                    "misalignment": m1.tolist(),
+                    "chi2_per_dof_off": _chi2_per_dof(
+                        res_off.built, res_off.values, res_off.sol.final_error, 3, with_h
+                    ),
+                    "final_error_off": float(res_off.sol.final_error),
+                }
+            )
+            diag["gyro_misalignment_test"] = info
+            timings["misalignment_test"] = time.perf_counter() - ts
+            # the loop's gyro input (prep.gyro) must be the scale-only model's again for the marginals' C/A
+            prep.gyro = _corrected(prep.info["_gyro_raw"], res_off.Mg)
+            prep.static_gyro = _corrected(prep.info["_static_gyro_raw"], res_off.Mg)
+            return dataclasses.replace(
+                res_off,
+                stage_info=[*res_off.stage_info, _stage_info(sol1, st)],
+                iterations=res_off.iterations + sol1.iterations,
+            )
     res_sym = _gyro_matrix_loop(prep, p, values, bias, st, Mg, 6, timings, bar, "m")
     c_off = _chi2_per_dof(res_off.built, res_off.values, res_off.sol.final_error, 3, with_h)
     c_sym = _chi2_per_dof(res_sym.built, res_sym.values, res_sym.sol.final_error, 6, with_h)
@@ -899,13 +1041,17 @@ def _smooth_window(
     bias = np.zeros((K, 6))
     st = _Stage(1, sigma_v, speed_pp, float("inf"))
     bar.set_description("smoother stage 1")
-    sol, built, _, _ = _solve_stage(prep, p, values, bias, st, timings, "1", bar)
+    # stage 1 is always followed by stage 2's solves: it need not reach the final tolerance
+    tol1 = p.bias_tol_rad_s * p.early_bias_tol_factor
+    sol, built, _, _ = _solve_stage(prep, p, values, bias, st, timings, "1", bar, bias_tol=tol1)
     stage_info.append(_stage_info(sol, st))
     iterations += sol.iterations
     values = sol.values
     ts = time.perf_counter()
     travel = _travel_direction(prep, values, K)
     diag["travel_direction"] = travel.as_dict()
+    if p.mag_join_periods and p.mag and len(prep.mag_z):
+        _join_fields(prep, values, p, diag)
     timings["travel_direction"] = time.perf_counter() - ts
     # stage 2: tune the pedestrian pseudo-observations from the stage-1 trajectory, warm start, mag loss
     st = _Stage(

@@ -11,6 +11,7 @@ Tolerances are what the smoother achieves with margin (full tables in bench/RESU
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -192,7 +193,7 @@ def test_auto_misalignment_taken_where_it_is_in_the_log() -> None:
     assert ref.status == "ok", ref.message
     t = ref.diagnostics["gyro_misalignment_test"]
     assert t["chosen"] == "symmetric", t
-    assert t["wald"] > t["statistic"] > p.gyro_misalignment_threshold and t["split_factor"] >= 1.0
+    assert t["wald"] >= t["statistic"] > p.gyro_misalignment_threshold and t["split_factor"] >= 1.0
     assert ref.gyro_misalignment is not None
     tb = rec.truth.gyro_bias.interp(ref.t_ns)
     rms = np.degrees(np.sqrt(np.mean((ref.bias - tb) ** 2, axis=0)))
@@ -220,3 +221,46 @@ def test_auto_misalignment_refused_where_it_soaks_up_other_errors(tyrex_dir: Pat
     assert t["split_factor"] > 3.0 and t["statistic"] < p.gyro_misalignment_threshold and t["chosen"] == "off", t
     err_deg = np.degrees(ref.bias.mean(axis=0) - b_ref)
     assert np.abs(err_deg).max() <= 0.3, f"bias error {err_deg} deg/s vs mocap"
+
+
+def test_gyro_matrix_outer_loop_converges_in_few_solves() -> None:
+    """With the magnetometer readings' rotations coupled to B(i) and S(0) (``mag_rotation_jacobian``), the
+    linearised model of each outer solve carries δ's whole first-order effect, so the symmetric outer loop on
+    simulated dangling-outdoor 0 converges like Newton's method (each δ step a tiny fraction of the previous one)
+    and stops within three solves. Without the coupling it is a linear fixed-point iteration after the first step
+    (each step ~half the previous one) to a different fixed point (bench/RESULTS.md "Session 4")."""
+    from imu.sim import simulate_scenario
+
+    rec = simulate_scenario("dangling-outdoor", seed=0)
+    p = SmootherParams(gyro_misalignment="symmetric", sigma_split_check=False)
+    steps = {}
+    for coupled in (True, False):
+        ref = smooth(rec, dataclasses.replace(p, mag_rotation_jacobian=coupled))
+        assert ref.status == "ok", ref.message
+        steps[coupled] = np.abs(np.asarray(ref.diagnostics["gyro_scale_steps"])).max(axis=1)
+    s = steps[True]  # measured: 2.2 %, 0.12 %, 0.0009 %
+    assert len(s) <= 3 and (len(s) < 3 or s[2] < 0.05 * s[1]), f"coupled steps {s}"
+    s0 = steps[False]  # measured: 2.6 %, 0.26 %, 0.12 %, 0.066 %
+    assert len(s0) > len(s) and s0[2] > 0.3 * s0[1], f"uncoupled steps {s0} (the test's premise is gone)"
+
+
+def test_misalignment_screen_keeps_the_decision_and_the_result() -> None:
+    """``gyro_misalignment_screen``: on simulated pocket-outdoor 0 one full Gauss–Newton step of the symmetric
+    model from the scale-only solution gives a Wald statistic well below the threshold (measured 5.6; the loop's
+    converged W is 5.9), so 'auto' keeps the scale-only model without the symmetric loop — bit for bit the 'off'
+    result — and the loop (screen 0) reaches the same decision."""
+    from imu.sim import simulate_scenario
+
+    rec = simulate_scenario("pocket-outdoor", seed=0)
+    p = SmootherParams(sigma_split_check=False)
+    screened = smooth(rec, p)
+    t = screened.diagnostics["gyro_misalignment_test"]
+    assert t["chosen"] == "off" and "one-step" in t["reason"], t
+    assert t["wald_one_step"] < p.gyro_misalignment_screen * p.gyro_misalignment_threshold
+    off = smooth(rec, dataclasses.replace(p, gyro_misalignment="off"))
+    np.testing.assert_array_equal(screened.bias, off.bias)
+    np.testing.assert_array_equal(screened.sigma, off.sigma)
+    looped = smooth(rec, dataclasses.replace(p, gyro_misalignment_screen=0.0))
+    tl = looped.diagnostics["gyro_misalignment_test"]
+    assert tl["chosen"] == "off" and tl["wald"] < p.gyro_misalignment_threshold, tl
+    assert 0.5 * tl["wald"] < t["wald_one_step"] < 2.0 * tl["wald"], (t["wald_one_step"], tl["wald"])

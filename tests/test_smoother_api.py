@@ -200,7 +200,9 @@ def test_auto_misalignment_on_a_log_too_short_to_split(short_rec: Recording) -> 
     """``gyro_misalignment='auto'`` on a 40 s log (shorter than 2 × ``sigma_split_min_s``, so a significant
     symmetric term cannot be checked on split halves): the scale-only solution is kept, bit for bit the same as
     'off', and the test's numbers (Wald statistic, the estimate, the unchosen keyframe biases) are reported."""
-    p = dataclasses.replace(FAST, estimate_gyro_scale=True, gyro_scale_outer=2, gyro_misalignment="auto")
+    p = dataclasses.replace(
+        FAST, estimate_gyro_scale=True, gyro_scale_outer=2, gyro_misalignment="auto", gyro_misalignment_screen=0.0
+    )  # the loop, not the one-step screen: the test's numbers are then all there
     off = smooth(short_rec, dataclasses.replace(p, gyro_misalignment="off"))
     auto = smooth(short_rec, p)
     t = auto.diagnostics["gyro_misalignment_test"]

@@ -84,6 +84,135 @@ def test_batch_matches_custom_factors(loss: str, with_h: bool) -> None:
         assert abs(gauss.error(v) - e_ref) > 0.01 * e_ref
 
 
+@pytest.mark.parametrize("loss", ["cauchy", "none"])
+@pytest.mark.parametrize("with_h", [True, False])
+def test_batch_with_scale_coupled_mag_matches_custom_factors(loss: str, with_h: bool) -> None:
+    """Magnetometer readings whose rotations follow B(i) and S(0) (five keys per stacked factor): the bulk
+    linearisation and error equal the CustomFactors' (:func:`smoother.factors.mag_scale_error_func`)."""
+    rng = np.random.default_rng(8)
+    K, P, n_s = 8, 3, 6
+    v = _values(rng, K, P, with_h)
+    v.insert(S(0), rng.normal(size=n_s) * 0.02)
+    base = _batch(rng, K, P, with_h, loss)
+    L = len(base.mag_kf)
+    batch = dataclasses.replace(
+        base,
+        mag_JB=rng.normal(size=(L, 3, 3)) * 0.2,
+        mag_JS=rng.normal(size=(L, 3, n_s)) * 0.5,
+        mag_B0=np.array([v.atConstantBias(B(int(k))).gyroscope() for k in base.mag_kf])
+        + rng.normal(size=(L, 3)) * 0.01,
+    )
+    ref = gtsam.NonlinearFactorGraph()
+    for f in batch.factors():
+        ref.add(f)
+    lin = gtsam.GaussianFactorGraph()
+    batch.linearize_into(v, lin)
+    order = _ordering(K, P, with_h)
+    order.push_back(S(0))
+    Hb = lin.augmentedHessian(order)
+    Hr = ref.linearize(v).augmentedHessian(order)
+    np.testing.assert_allclose(Hb, Hr, rtol=1e-10, atol=1e-10 * np.abs(Hr).max())
+    assert batch.error(v) == pytest.approx(ref.error(v), rel=1e-12)
+    # the five-key factors (GaussianConditionals without a noise model) eliminate alike by Cholesky and QR
+    reg = gtsam.GaussianFactorGraph()
+    reg.push_back(lin)
+    for i in range(order.size()):
+        k = order.at(i)
+        dim = int(v.zeroVectors().at(k).shape[0])
+        reg.add(k, np.eye(dim), np.zeros(dim), gtsam.noiseModel.Isotropic.Sigma(dim, 10.0))  # weak: full rank
+    x_chol = reg.eliminateSequential(order).optimize()
+    x_qr = reg.eliminateSequential(order, gtsam.EliminateQR).optimize()
+    for i in range(order.size()):
+        k = order.at(i)
+        np.testing.assert_allclose(x_chol.at(k), x_qr.at(k), rtol=1e-8, atol=1e-10)
+    # the coupling is active: S(0) (the last block) has information, and without it the error differs
+    assert np.abs(Hb[-1 - n_s : -1, -1 - n_s : -1]).max() > 1e-3 * np.abs(Hb[:-1, :-1]).max()
+    assert base.error(v) != pytest.approx(ref.error(v), rel=1e-6)
+
+
+def test_batch_keyframe_meeting_one_period_twice() -> None:
+    """A keyframe whose readings run through periods 0, 1, 0 (periods joined across a third): the bulk path
+    splits its runs into separate factors (one key per factor) and still equals the CustomFactors."""
+    rng = np.random.default_rng(9)
+    K, P = 4, 2
+    v = _values(rng, K, P, True)
+    kf = np.array([0, 0, 1, 1, 1, 2, 3, 3])
+    per = np.array([0, 0, 0, 1, 0, 1, 1, 1])
+    L = len(kf)
+    batch = CustomBatch(
+        g=9.80665,
+        grav_kf=np.array([0, 1, 3]),
+        grav_f=rng.normal(size=(3, 3)) * 3 + [0, 0, 9.8],
+        grav_sigma=np.full(3, 1.0),
+        mag_kf=kf,
+        mag_period=per,
+        mag_z=rng.normal(size=(L, 3)) * 30,
+        mag_dRt=np.array([gtsam.Rot3.Expmap(rng.normal(size=3) * 0.2).matrix().T for _ in range(L)]),
+        mag_sigma=8.0,
+        mag_loss="cauchy",
+        mag_k=3.0,
+        with_h=True,
+    )
+    ref = gtsam.NonlinearFactorGraph()
+    for f in batch.factors():
+        ref.add(f)
+    lin = gtsam.GaussianFactorGraph()
+    batch.linearize_into(v, lin)
+    for i in range(lin.size()):
+        keys = list(lin.at(i).keys())
+        assert len(keys) == len(set(keys))
+    order = _ordering(K, P, True)
+    Hb = lin.augmentedHessian(order)
+    Hr = ref.linearize(v).augmentedHessian(order)
+    np.testing.assert_allclose(Hb, Hr, rtol=1e-10, atol=1e-10 * np.abs(Hr).max())
+
+
+@pytest.mark.parametrize("n_params", [3, 6, 9])
+def test_reading_rotation_jacobians_match_the_integrated_rotation(n_params: int) -> None:
+    """J_b, J_δ of :func:`smoother.preintegrate.reading_rotation_jacobians` against central differences of the
+    gyro-integrated rotation R(q[start])ᵀ R(q[stop]) under rate = g − b − D(δ) g (first-order J_r: rtol 1e-3)."""
+    from imu.rotations import quat_to_dcm
+    from smoother.kinematics import gyro_matrix, integrate_gyro, rate_jacobian
+    from smoother.preintegrate import reading_rotation_jacobians
+
+    n = 120
+    dt = np.full(n, 0.005)
+    t = np.arange(n) * 0.005
+    g = np.stack(
+        [3 * np.sin(2 * np.pi * 1.3 * t), 2 * np.cos(2 * np.pi * 0.9 * t + 0.3), 1.5 * np.sin(2 * np.pi * 2.1 * t + 1)],
+        axis=1,
+    )
+    b = np.array([0.02, -0.01, 0.03])
+    w = g - b
+    src, row, col = np.nonzero(rate_jacobian(np.eye(3), n_params))
+    start, stop = np.array([0, 10, 30]), np.array([50, 110, 30])
+    JB, JS = reading_rotation_jacobians(integrate_gyro(w, dt), w, g, dt, start, stop, (row, col, src), n_params)
+
+    def rel(bb: np.ndarray, d: np.ndarray) -> list[np.ndarray]:
+        R = quat_to_dcm(integrate_gyro(g - bb - g @ gyro_matrix(d).T, dt))
+        return [R[a].T @ R[c] for a, c in zip(start.tolist(), stop.tolist())]
+
+    eps = 1e-6
+    for m in range(len(start)):
+        num_b = np.zeros((3, 3))
+        num_s = np.zeros((3, n_params))
+        for j in range(3):
+            db = np.zeros(3)
+            db[j] = eps
+            lo, hi = rel(b - db, np.zeros(n_params))[m], rel(b + db, np.zeros(n_params))[m]
+            num_b[:, j] = gtsam.Rot3.Logmap(gtsam.Rot3(lo.T @ hi)) / (2 * eps)
+        for j in range(n_params):
+            d = np.zeros(n_params)
+            d[j] = eps
+            lo, hi = rel(b, -d)[m], rel(b, d)[m]
+            num_s[:, j] = gtsam.Rot3.Logmap(gtsam.Rot3(lo.T @ hi)) / (2 * eps)
+        scale = max(np.abs(num_s).max(), np.abs(num_b).max(), 1e-12)
+        np.testing.assert_allclose(JB[m], num_b, atol=1e-4 * scale)
+        np.testing.assert_allclose(JS[m], num_s, atol=1e-4 * scale)
+    assert np.abs(JB[2]).max() == 0.0 and np.abs(JS[2]).max() == 0.0  # start == stop: no rotation
+    assert np.abs(JS[1]).max() > 0.1  # the sums are not trivially zero
+
+
 def test_robust_weights_match_gtsam() -> None:
     r = np.array([0.0, 0.5, 1.0, 2.9, 3.1, 10.0, 100.0])
     for kind, est in (

@@ -8,7 +8,13 @@ import numpy as np
 import pytest
 from gtsam.symbol_shorthand import B, H, M, S, X
 
-from smoother.factors import displacement_factor, mag_factor, numerical_jacobians, scale_bias_between_factor
+from smoother.factors import (
+    displacement_factor,
+    mag_factor,
+    mag_scale_error_func,
+    numerical_jacobians,
+    scale_bias_between_factor,
+)
 from smoother.graph import gravity_error_func
 from smoother.kinematics import scale_to_bias
 from smoother.solve import bayes_net_covariances
@@ -49,6 +55,35 @@ def test_mag_factor_jacobians(with_h: bool, with_dR: bool) -> None:
     z = (np.eye(3) if dR is None else dR).T @ R.T @ v.atPoint3(M(3)) + (v.atPoint3(H(0)) if with_h else 0.0)
     f0 = mag_factor(keys, z, gtsam.noiseModel.Isotropic.Sigma(3, 0.7), dR)
     assert np.abs(f0.unwhitenedError(v)).max() < 1e-9
+
+
+@pytest.mark.parametrize("with_h", [False, True])
+@pytest.mark.parametrize("n_s", [3, 6])
+def test_mag_scale_factor_jacobians(with_h: bool, n_s: int) -> None:
+    """The magnetometer factor whose reading rotation follows the keyframe gyro bias and S (keys X, M, (H), B,
+    S): analytic vs numerical Jacobians away from the linearisation point (φ ≠ 0), and at b = b0, S = 0 it is
+    :func:`mag_factor` exactly."""
+    rng = np.random.default_rng(4)
+    v = gtsam.Values()
+    v.insert(X(0), _random_pose(rng))
+    v.insert(M(3), rng.normal(size=3) * 30)
+    keys = [X(0), M(3)]
+    if with_h:
+        v.insert(H(0), rng.normal(size=3) * 10)
+        keys.append(H(0))
+    b0 = rng.normal(size=3) * 0.02
+    v.insert(B(0), gtsam.imuBias.ConstantBias(rng.normal(size=3) * 0.1, b0 + rng.normal(size=3) * 0.05))
+    v.insert(S(0), rng.normal(size=n_s) * 0.05)
+    dR = gtsam.Rot3.Expmap(rng.normal(size=3) * 0.3).matrix()
+    Jb, Js = rng.normal(size=(3, 3)) * 0.3, rng.normal(size=(3, n_s)) * 0.5
+    noise = gtsam.noiseModel.Isotropic.Sigma(3, 0.7)
+    z = rng.normal(size=3) * 30
+    f = gtsam.CustomFactor(noise, [*keys, B(0), S(0)], mag_scale_error_func(z, dR, Jb, Js, b0, with_h))
+    _check(f, v)
+    v0 = gtsam.Values(v)
+    v0.update(B(0), gtsam.imuBias.ConstantBias(np.zeros(3), b0))
+    v0.update(S(0), np.zeros(n_s))
+    np.testing.assert_allclose(f.unwhitenedError(v0), mag_factor(keys, z, noise, dR).unwhitenedError(v0), atol=1e-12)
 
 
 def test_displacement_factor_jacobians() -> None:

@@ -96,3 +96,21 @@ def test_gauss_newton_converges_and_its_bayes_net_gives_the_marginals() -> None:
     # and it is the true marginal (gtsam.Marginals on this well-posed graph)
     m = gtsam.Marginals(g, sol.values)
     np.testing.assert_allclose(fresh[3], np.diag(m.marginalCovariance(B(3))), rtol=1e-6)
+
+
+def test_predictive_stop_saves_the_confirming_iteration_not_accuracy() -> None:
+    """``SmootherParams.predictive_stop`` on a simulated walk: fewer Gauss–Newton iterations, and the biases
+    within the tolerance of the solve that runs until a step is below it (the skipped step is predicted below
+    ``bias_tol_rad_s``)."""
+    import dataclasses
+
+    from imu.sim import simulate_scenario
+    from smoother import SmootherParams, smooth
+
+    rec = simulate_scenario("handheld-outdoor", seed=1)
+    p = SmootherParams(sigma_split_check=False, gyro_misalignment="off", predictive_stop=False)
+    full = smooth(rec, p)
+    early = smooth(rec, dataclasses.replace(p, predictive_stop=True))
+    assert full.status == early.status == "ok"
+    assert early.diagnostics["iterations"] < full.diagnostics["iterations"]
+    assert np.abs(early.bias - full.bias).max() < 2 * p.bias_tol_rad_s
