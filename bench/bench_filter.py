@@ -152,7 +152,8 @@ def tyrex_table() -> None:
     from imu.io import read_tyrex
     from imu.io.tyrex import mocap_bias
 
-    print("| walk | final error x/y/z deg/s | final σ x/y/z | mocap half-spread | mag updates | mean NIS accel/mag "
+    print("| walk | final error x/y/z deg/s | final σ x/y/z | mocap half-spread | mag updates (joins/recaptures) "
+          "| mean NIS accel/mag "
           "| notes |")
     print("|---|---|---|---|---|---|---|")
     errs, hons = [], []
@@ -169,7 +170,8 @@ def tyrex_table() -> None:
         f = lambda v: "/".join(f"{x:+.2f}" for x in v)  # noqa: E731
         nis = tr.diagnostics.get("nis_mean", {})
         print(f"| {seq.name.replace('Thibaud_Nexus5_', '')} | {f(e)} | {f(np.degrees(tr.final_sigma))} | "
-              f"{f(np.degrees(half))} | {tr.diagnostics['updates']['mag']} | "
+              f"{f(np.degrees(half))} | {tr.diagnostics['updates']['mag']} ({tr.diagnostics.get('mag_joins', 0)}/"
+              f"{tr.diagnostics.get('mag_recaptures', 0)}) | "
               f"{nis.get('accel', math.nan):.2f}/{nis.get('mag', math.nan):.2f} | "
               f"{'; '.join(n for n in tr.diagnostics['notes'] if 'time offsets' in n)} |", flush=True)
     a = np.array(errs)

@@ -179,6 +179,12 @@ class GyroCalibrationEKF:
         self._il = 3 + 3 * hs if ls else -1  # index of dτ within e
         self._clone = False
         self._clone_t = -math.inf
+        # one field across falsely split QSMF periods (mag_join_periods): time of the last in-period magnetometer
+        # sample, a pending comparison of the next capture with the held reference, the running mean |ν|² (µT²)
+        self._mag_last_t = -math.inf
+        self._join_pending = False
+        self._join_sc2 = 0.0
+        self._join_n = 0
         self._Pxe = np.zeros((self.ne, self._k))
         self._Pee = np.zeros((self._k, self._k))
         if hs:
@@ -188,11 +194,12 @@ class GyroCalibrationEKF:
         self._lag = 0.0  # residual magnetometer lag estimate, s
         self._hard = np.zeros(3)  # residual hard-iron estimate, µT, b
         self._mag_csum = np.zeros((3, 3))  # Σ C̃ over the capture samples
-        self.counts = dict.fromkeys((*KINDS, "gate_rejected", "nis_rejected", "mag_recaptures"), 0)
+        self.counts = dict.fromkeys((*KINDS, "gate_rejected", "nis_rejected", "mag_recaptures", "mag_joins"), 0)
         #: Σ NIS of the accepted updates per kind (their mean is a consistency check: ≈ dimension when honest)
         self.nis_sum = dict.fromkeys(KINDS, 0.0)
-        # innovation statistics for the NIS-adaptive R: per kind, rows (νᵀν, tr(H P Hᵀ), tr(R0))
-        self._adapt: dict[str, list[tuple[float, float, float]]] = {"accel": [], "mag": []}
+        # innovation statistics for the NIS-adaptive R: per kind, rows (νᵀν, tr(H P Hᵀ), tr(R0), u (3,)) with u
+        # the standardised innovation ν / √diag S (zero-padded to 3)
+        self._adapt: dict[str, list[tuple[float, float, float, np.ndarray]]] = {"accel": [], "mag": []}
         self.last_update: UpdateResult | None = None
 
     # --- public API -----------------------------------------------------------------------------------------
@@ -341,16 +348,23 @@ class GyroCalibrationEKF:
         p = self.params
         if not p.use_mag:
             return
+        relative = p.mag_mode == "relative"
+        join = p.mag_join_periods and relative
         if period_id < 0:
             self._mag_pid = -1
-            self._drop_clone()
+            if not join:
+                self._drop_clone()  # with the join the clone is held over the gap (no update uses it there)
             return
-        relative = p.mag_mode == "relative"
         if period_id != self._mag_pid:
             self._mag_pid = int(period_id)
             self._mag_sum = np.zeros(3)
             self._mag_n = 0
-            self._drop_clone()
+            self._join_pending = False
+            if self._clone and join and t - self._mag_last_t <= p.mag_join_gap_s:
+                self._join_pending = True  # keep the clone until this period's capture is compared with it
+            else:
+                self._drop_clone()
+        self._mag_last_t = t
         if relative and self._clone and t - self._clone_t >= p.mag_clone_interval_s:
             # scheduled recapture (mag_clone_interval_s): a new clone, a shorter relative interval
             self._drop_clone()
@@ -364,7 +378,16 @@ class GyroCalibrationEKF:
             self._mag_csum = self._mag_csum + C
             self._mag_n += 1
             if self._mag_n == p.mag_capture_samples:
-                self._mag_ref = self._mag_sum / self._mag_n
+                m_new = self._mag_sum / self._mag_n
+                if self._join_pending:
+                    self._join_pending = False
+                    if model.join_field(m_new, self._mag_ref, p.mag_join_tol_uT, p.mag_join_scatter_k,
+                                        self._join_sc2, p.mag_join_tol_max_uT):
+                        # one field across the split: keep the held clone and its reference
+                        self.counts["mag_joins"] += 1
+                        return
+                    self._drop_clone()
+                self._mag_ref = m_new
                 if relative:
                     self._flush()
                     self._capture_clone(t)
@@ -385,7 +408,11 @@ class GyroCalibrationEKF:
                 He[:, 3:6] = -np.eye(3)  # y = … + h: the residual hard iron does not rotate
             if self._il >= 0:
                 He[:, self._il] = Hl
-            ok = self._apply(m - y_pred, H, np.eye(3) * var, "mag", FLAG_MAG, nis_max=p.mag_rel_gate_nis, He=He)
+            nu = m - y_pred
+            ok = self._apply(nu, H, np.eye(3) * var, "mag", FLAG_MAG, nis_max=p.mag_rel_gate_nis, He=He)
+            if ok:
+                self._join_n += 1
+                self._join_sc2 += (float(nu @ nu) - self._join_sc2) / min(self._join_n, model.JOIN_N)
         elif p.mag_mode == "heading":
             D = model.mag_heading_direction(self.x, self._mag_ref)
             y_pred, H = model.h_mag_heading(self.x, self._mag_ref, D)
@@ -403,6 +430,7 @@ class GyroCalibrationEKF:
             self._mag_rej = 0
             self._mag_n = 0
             self._mag_sum = np.zeros(3)
+            self._join_pending = False
             self._drop_clone()
             self.counts["mag_recaptures"] += 1
 
@@ -427,6 +455,7 @@ class GyroCalibrationEKF:
     def _drop_clone(self) -> None:
         """Forget the reference-field clone (its rows of the extra covariance become zero)."""
         self._clone = False
+        self._join_pending = False
         if self._k:
             self._Pxe[:, :3] = 0.0
             self._Pee[:3, :] = 0.0
@@ -494,13 +523,24 @@ class GyroCalibrationEKF:
         return int(p.mag_nis_window if kind == "mag" else p.accel_nis_window if kind == "accel" else 0)
 
     def adapt_factor(self, kind: str) -> float:
-        """The NIS-adaptive R factor α (>= 1) the next ``kind`` update ('accel' | 'mag') would use."""
+        """The NIS-adaptive R factor α the next ``kind`` update ('accel' | 'mag') would use: covariance matching
+        over the last N accepted updates of the kind, times (``nis_corr_block`` > 1) their innovations'
+        correlation factor (:func:`filter.model.innovation_correlation_factor`), clipped to
+        [``nis_adapt_min``, ``nis_adapt_max``]; 1 until N updates have been seen."""
         n = self._adapt_window(kind)
         rows = self._adapt.get(kind, [])
         if n == 0 or len(rows) < n:
             return 1.0
-        e, h, r = (sum(v) for v in zip(*rows))
-        return min(max((e - h) / r, self.params.nis_adapt_min), self.params.nis_adapt_max)
+        e = h = r = 0.0
+        for row in rows:
+            e += row[0]
+            h += row[1]
+            r += row[2]
+        a = (e - h) / r
+        blk = self.params.nis_corr_block
+        if blk > 1 and n >= blk:
+            a *= model.innovation_correlation_factor(np.array([row[3] for row in rows]), blk)
+        return min(max(a, self.params.nis_adapt_min), self.params.nis_adapt_max)
 
     def _apply(self, innovation: np.ndarray, H: np.ndarray, R: np.ndarray, kind: str, flag: int,
                nis_max: float = math.inf, step_gate: bool = True, He: np.ndarray | None = None) -> bool:
@@ -539,7 +579,9 @@ class GyroCalibrationEKF:
             self.nis_sum[kind] += res.nis
             if n_adapt:
                 rows = self._adapt[kind]
-                rows.append((float(innovation @ innovation), hph, float(np.trace(R))))
+                u = np.zeros(3)
+                u[:len(res.standardised)] = res.standardised
+                rows.append((float(innovation @ innovation), hph, float(np.trace(R)), u))
                 if len(rows) > n_adapt:
                     rows.pop(0)
             self._flags |= flag

@@ -21,7 +21,7 @@ import numpy as np
 
 from filter.ekf import INIT_S
 from filter.errors import FilterError
-from filter.model import sustained_clipping
+from filter.model import JOIN_N, sustained_clipping
 from filter.params import FilterParams
 from filter.run import FilterInputs, KernelOutput
 
@@ -29,11 +29,11 @@ from filter.run import FilterInputs, KernelOutput
 (F_GN, F_AN, F_MN, F_BGD, F_BAD, F_SGD, F_SAD, F_TBG, F_TBA, F_TSG, F_TSA, F_PP, F_PPF, F_PPMIN, F_PPMAX,
  F_PV, F_AHZ, F_AS0, F_ASL, F_AK, F_MHZ, F_MFL, F_MGATE, F_ZRF, F_GBMAX, F_GSTEP, F_OUT, F_G, F_GRATE,
  F_INIT, F_AMR, F_AWIN, F_AWS, F_MSYNC, F_MGD, F_TMG, F_NISMAX, F_NISMIN, F_CONS, F_MCLI, F_MRG, F_LAG0,
- F_LAGD, F_HI0, F_HID, F_SATV) = range(46)
+ F_LAGD, F_HI0, F_HID, F_SATV, F_MJG, F_MJT, F_MJK, F_MJX) = range(50)
 # int parameter slots
 (I_PP, I_ACC, I_MAG, I_ZR, I_PPN, I_MCAP, I_ZRN, I_COV, I_MHEAD, I_MREC, I_AWIN, I_AWDYN, I_MIS, I_ANW,
- I_MNW, I_MREL, I_MLAG, I_MHS) = range(18)
-NF, NI = 46, 18
+ I_MNW, I_MREL, I_MLAG, I_MHS, I_NCB, I_MJOIN) = range(20)
+NF, NI = 50, 20
 
 
 def pack(params: FilterParams, gravity: float, gyro_rate_hz: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -56,7 +56,8 @@ def pack(params: FilterParams, gravity: float, gyro_rate_hz: float) -> tuple[np.
             F_NISMAX: p.nis_adapt_max, F_NISMIN: p.nis_adapt_min,
             F_CONS: p.gyro_scale_gain, F_MCLI: p.mag_clone_interval_s, F_MRG: p.mag_rel_gate_nis,
             F_LAG0: p.mag_lag_sigma0_s, F_LAGD: p.mag_lag_drive, F_HI0: p.mag_hard_iron_sigma0_uT,
-            F_HID: p.mag_hard_iron_drive, F_SATV: p.sat_vel_noise}
+            F_HID: p.mag_hard_iron_drive, F_SATV: p.sat_vel_noise, F_MJG: p.mag_join_gap_s,
+            F_MJT: p.mag_join_tol_uT, F_MJK: p.mag_join_scatter_k, F_MJX: p.mag_join_tol_max_uT}
     for k, v in vals.items():
         pf[k] = v
     pi = np.zeros(NI, np.int64)
@@ -66,7 +67,8 @@ def pack(params: FilterParams, gravity: float, gyro_rate_hz: float) -> tuple[np.
              I_AWIN: p.accel_mode == "window", I_AWDYN: p.accel_window_dynamics, I_MIS: p.use_gyro_misalignment,
              I_ANW: p.accel_nis_window, I_MNW: p.mag_nis_window, I_MREL: p.mag_mode == "relative" and p.use_mag,
              I_MLAG: p.mag_mode == "relative" and p.use_mag and p.mag_lag_state,
-             I_MHS: p.mag_mode == "relative" and p.use_mag and p.mag_hard_iron_state}
+             I_MHS: p.mag_mode == "relative" and p.use_mag and p.mag_hard_iron_state,
+             I_NCB: p.nis_corr_block, I_MJOIN: p.mag_join_periods and p.mag_mode == "relative" and p.use_mag}
     for k, v in ivals.items():
         pi[k] = int(v)
     return pf, pi, np.diag(initial_covariance(p)).copy()
@@ -290,8 +292,10 @@ def _tally(rc, counts, flags, kind, flag, nis_sum, st):  # pragma: no cover - nu
 
 
 @numba.njit(cache=True, nogil=True)
-def _alpha(ad, ad_n, k, n, amin, amax):  # pragma: no cover - numba
-    """The NIS-adaptive R factor of kind k from its last n rows (νᵀν, tr(H P Hᵀ), tr(R0)) in the ring ``ad``."""
+def _alpha(ad, ad_n, k, n, amin, amax, blk):  # pragma: no cover - numba
+    """The NIS-adaptive R factor of kind k from its last n rows (νᵀν, tr(H P Hᵀ), tr(R0), u) in the ring ``ad``:
+    covariance matching times, with ``blk`` > 1, the correlation factor of the standardised innovations u
+    (:func:`filter.model.innovation_correlation_factor`), clipped to [amin, amax]."""
     if n == 0 or ad_n[k] < n:
         return 1.0
     e = 0.0
@@ -301,7 +305,40 @@ def _alpha(ad, ad_n, k, n, amin, amax):  # pragma: no cover - numba
         e += ad[k, j, 0]
         h += ad[k, j, 1]
         r += ad[k, j, 2]
-    return min(max((e - h) / r, amin), amax)
+    a = (e - h) / r
+    if blk > 1 and n >= blk:
+        a *= _corr_factor(ad, ad_n, k, n, blk)
+    return min(max(a, amin), amax)
+
+
+@numba.njit(cache=True, nogil=True)
+def _corr_factor(ad, ad_n, k, n, blk):  # pragma: no cover - numba
+    """Batch-means factor of the ring's standardised innovations (chronological order, overlapping blocks of
+    ``blk``): mean |Σ_block u|² / (blk · mean |u|²), at least 1."""
+    j0 = ad_n[k] % n  # the oldest row
+    den = 0.0
+    for j in range(n):
+        den += ad[k, j, 3] ** 2 + ad[k, j, 4] ** 2 + ad[k, j, 5] ** 2
+    if not den > 0:
+        return 1.0
+    s0 = 0.0
+    s1 = 0.0
+    s2 = 0.0
+    num = 0.0
+    for i in range(n):
+        j = (j0 + i) % n
+        s0 += ad[k, j, 3]
+        s1 += ad[k, j, 4]
+        s2 += ad[k, j, 5]
+        if i >= blk:
+            jo = (j0 + i - blk) % n
+            s0 -= ad[k, jo, 3]
+            s1 -= ad[k, jo, 4]
+            s2 -= ad[k, jo, 5]
+        if i >= blk - 1:
+            num += s0 * s0 + s1 * s1 + s2 * s2
+    f = (num / (n - blk + 1)) / (blk * den / n)
+    return max(f, 1.0)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -313,19 +350,21 @@ def _adapt_push(ad, ad_n, k, n, st, r0):  # pragma: no cover - numba
     ad[k, j, 0] = st[1]
     ad[k, j, 1] = st[2]
     ad[k, j, 2] = r0
+    for a in range(3):
+        ad[k, j, 3 + a] = st[3 + a]
     ad_n[k] += 1
 
 
 @numba.njit(cache=True, nogil=True)
 def _adaptive_update(
-    x, P, nu, H, R, m, nis_max, k, ad, ad_n, n_k, pf, counts, flags, kind, flag, nis_sum, st
+    x, P, nu, H, R, m, nis_max, k, ad, ad_n, n_k, pf, pi, counts, flags, kind, flag, nis_sum, st
 ):  # pragma: no cover - numba
     """One update of kind k with its R (m, m) scaled in place by the NIS-adaptive factor (:func:`_alpha`), its
     tally, and (when accepted) its row in the adaptation ring. Returns (update code, flags)."""
     r0 = 0.0
     for a in range(m):
         r0 += R[a, a]
-    alpha = _alpha(ad, ad_n, k, n_k, pf[F_NISMIN], pf[F_NISMAX])
+    alpha = _alpha(ad, ad_n, k, n_k, pf[F_NISMIN], pf[F_NISMAX], pi[I_NCB])
     if alpha != 1.0:
         for a in range(m):
             for b in range(m):
@@ -368,9 +407,12 @@ def _update(x, P, nu, H, R, m, nis_max, bias_max, step_sigma, st, cons):  # prag
     st[0] = np.inf
     st[1] = 0.0
     st[2] = 0.0
+    for a in range(3):
+        st[3 + a] = 0.0
     for a in range(m):
         st[1] += nu[a] * nu[a]
         st[2] += S[a, a] - R[a, a]
+        st[3 + a] = nu[a] / math.sqrt(S[a, a]) if S[a, a] > 0 else 0.0
     if not _inv_small(S, m, Si):
         return 1
     nis = 0.0
@@ -481,6 +523,17 @@ def _clone_reference(P, ne, m, cap_var, Mx, ih, Cbar, T):  # pragma: no cover - 
 
 
 @numba.njit(cache=True, nogil=True)
+def _join_field(m_new, m_ref, tol_uT, k, sc2, tol_max):  # pragma: no cover - numba
+    """Whether a new period's captured field ``m_new`` (µT, n) is the held reference ``m_ref``'s field
+    (:func:`filter.model.join_field`)."""
+    tol = min(max(tol_uT, k * math.sqrt(sc2)), max(tol_max, tol_uT))
+    d = math.sqrt((m_new[0] - m_ref[0]) ** 2 + (m_new[1] - m_ref[1]) ** 2 + (m_new[2] - m_ref[2]) ** 2)
+    na = math.sqrt(m_new[0] ** 2 + m_new[1] ** 2 + m_new[2] ** 2)
+    nb = math.sqrt(m_ref[0] ** 2 + m_ref[1] ** 2 + m_ref[2] ** 2)
+    return d < tol and abs(na - nb) < tol
+
+
+@numba.njit(cache=True, nogil=True)
 def _drop_clone(P, ne):  # pragma: no cover - numba
     """Zero the clone rows/columns ne..ne+2 of P (no clone held: they then take part in nothing)."""
     for a in range(ne, ne + 3):
@@ -539,9 +592,9 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
     P = np.zeros((nea, nea))
     acc = np.zeros((6, 3, 3))  # 0: dt sum, 1: Σ f_n dt (row 0), 2: Σ Ca dt, 3: Σ Caf dt, 4: Σ Cg dt, 5: Σ Cgw dt
     accm = np.zeros((3, 6 if mis else 0))  # Σ C_g W(ω̂) dt (misalignment columns of ψ̇)
-    st = np.zeros(3)  # NIS, νᵀν, tr(H P Hᵀ) of the last update
+    st = np.zeros(6)  # NIS, νᵀν, tr(H P Hᵀ), standardised innovation (3, zero-padded) of the last update
     n_ad = (pi[I_ANW], pi[I_MNW])  # NIS-adaptive R windows (0 off): window accelerometer / per-sample, mag
-    ad = np.zeros((2, max(1, max(pi[I_ANW], pi[I_MNW])), 3))
+    ad = np.zeros((2, max(1, max(pi[I_ANW], pi[I_MNW])), 6))
     ad_n = np.zeros(2, np.int64)
     mis_r = np.array([0, 0, 1, 1, 2, 2])  # filter.state.MIS_PAIRS
     mis_c = np.array([1, 2, 0, 2, 0, 1])
@@ -613,6 +666,10 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
     mag_rej = 0
     clone = False
     clone_t = -np.inf
+    mag_last_t = -np.inf  # time of the last magnetometer sample inside a QSMF period
+    join_pending = False  # a new period started close to the held clone's: compare its capture with the reference
+    join_sc2 = 0.0  # running mean |ν|² of the accepted relative magnetometer updates (µT², forgetting JOIN_N)
+    join_n = 0
     cap_var = (pf[F_MN] ** 2 + pf[F_MFL] ** 2) / pi[I_MCAP]
     Mx = np.zeros((3, 3))
     L = np.zeros((3, 3))
@@ -862,7 +919,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                                     H[1, 21 + kk] = (cx1 - aw_sgm[1, kk]) / aw_t
                                     H[2, 21 + kk] = (cx2 - aw_sgm[2, kk]) / aw_t
                         rc, flags = _adaptive_update(
-                            x, P, nu, H, R, 3, math.inf, 0, ad, ad_n, n_ad[0], pf, counts, flags, 2, 2, nis_sum, st
+                            x, P, nu, H, R, 3, math.inf, 0, ad, ad_n, n_ad[0], pf, pi, counts, flags, 2, 2, nis_sum, st
                         )
                     aw_fn[:] = 0.0
                     aw_w2 = 0.0
@@ -1004,7 +1061,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                         R[a, b] = pf[F_AK] * s
                     R[a, a] += pf[F_ASL] ** 2
             rc, flags = _adaptive_update(
-                x, P, nu, H, R, 3, math.inf, 0, ad, ad_n, n_ad[0], pf, counts, flags, 2, 2, nis_sum, st
+                x, P, nu, H, R, 3, math.inf, 0, ad, ad_n, n_ad[0], pf, pi, counts, flags, 2, 2, nis_sum, st
             )
         else:
             # ---------------------------------------------------------------- magnetometer
@@ -1020,7 +1077,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
             p_id = pid[i]
             if p_id < 0:
                 mag_pid = -1
-                if clone:
+                if clone and pi[I_MJOIN] == 0:
                     clone = False
                     _drop_clone(P, ne)
                 continue
@@ -1028,11 +1085,17 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                 mag_pid = p_id
                 mag_sum[:] = 0.0
                 mag_n = 0
+                join_pending = False
                 if clone:
-                    clone = False
-                    _drop_clone(P, ne)
+                    if pi[I_MJOIN] != 0 and t - mag_last_t <= pf[F_MJG]:
+                        join_pending = True  # keep the clone until this period's capture is compared with it
+                    else:
+                        clone = False
+                        _drop_clone(P, ne)
+            mag_last_t = t
             if rel and clone and t - clone_t >= pf[F_MCLI]:
                 clone = False
+                join_pending = False
                 _drop_clone(P, ne)
                 mag_n = 0
                 mag_sum[:] = 0.0
@@ -1054,6 +1117,13 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                 if mag_n == pi[I_MCAP]:
                     for r in range(3):
                         mag_ref[r] = mag_sum[r] / mag_n
+                    if join_pending:
+                        join_pending = False
+                        if _join_field(mag_ref, x[ne + 1:ne + 4], pf[F_MJT], pf[F_MJK], join_sc2, pf[F_MJX]):
+                            counts[8] += 1  # one field across the split: keep the held clone and its reference
+                            continue
+                        clone = False
+                        _drop_clone(P, ne)
                     if rel:
                         if n_acc > 0:
                             _propagate(P, acc, accm, tau_inv, qd, T1, T2)
@@ -1094,6 +1164,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
             cy = w[2] * tmp3[0] - w[0] * tmp3[2]
             cz = w[0] * tmp3[1] - w[1] * tmp3[0]
             var += (cx * cx + cy * cy + cz * cz) * pf[F_MSYNC] ** 2
+            nu2 = 0.0
             if rel:
                 # relative-attitude model (filter.model.h_mag_relative): y = L C̃ᵀ (m_ref − δm), L = I + τ̂ [ω̂×];
                 # H on ψ = L C̃ᵀ [m×], on δm = −L C̃ᵀ, on dτ = −(ω̂ × y_pred)
@@ -1127,6 +1198,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                     for r in range(3):
                         nu[r] -= x[ih + 1 + r]
                         H[r, ih + r] = -1.0
+                nu2 = nu[0] * nu[0] + nu[1] * nu[1] + nu[2] * nu[2]
                 m_dim = 3
             elif pi[I_MHEAD] != 0:
                 dvec = np.zeros(3)
@@ -1152,9 +1224,12 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                     R[r, r] = var
                 m_dim = 3
             rc, flags = _adaptive_update(
-                x, P, nu, H, R, m_dim, pf[F_MRG] if rel else pf[F_MGATE], 1, ad, ad_n, n_ad[1], pf, counts, flags,
+                x, P, nu, H, R, m_dim, pf[F_MRG] if rel else pf[F_MGATE], 1, ad, ad_n, n_ad[1], pf, pi, counts, flags,
                 3, 4, nis_sum, st
             )
+            if rel and rc == 0:
+                join_n += 1
+                join_sc2 += (nu2 - join_sc2) / min(join_n, JOIN_N)
             if rc != 1:
                 mag_rej = 0
             else:
@@ -1163,6 +1238,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                     mag_rej = 0
                     mag_n = 0
                     mag_sum[:] = 0.0
+                    join_pending = False
                     if clone:
                         clone = False
                         _drop_clone(P, ne)
@@ -1170,7 +1246,8 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
     return n_out
 
 
-COUNT_NAMES = ("pos", "vel", "accel", "mag", "zero_rate", "gate_rejected", "nis_rejected", "mag_recaptures")
+COUNT_NAMES = ("pos", "vel", "accel", "mag", "zero_rate", "gate_rejected", "nis_rejected", "mag_recaptures",
+               "mag_joins")
 
 
 def run_numba(inp: FilterInputs, params: FilterParams) -> KernelOutput:

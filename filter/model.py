@@ -353,6 +353,24 @@ def clone_reference(Pa: np.ndarray, m_ref_n: np.ndarray, capture_var: float,
     return rows, 0.5 * (block + block.T)
 
 
+#: forgetting length (accepted updates) of the running mean |ν|² that scales the period-join tolerance
+JOIN_N = 100
+
+
+def join_field(m_new_n: np.ndarray, m_ref_n: np.ndarray, tol_uT: float, scatter_k: float,
+               mean_nu2: float, tol_max_uT: float = math.inf) -> bool:
+    """Whether a new QSMF period's captured field ``m_new_n`` (3,) (µT, n, hard iron removed, the filter's attitude)
+    is the same field as the held reference ``m_ref_n`` (3,) — a false split of one uniform field
+    (``FilterParams.mag_join_periods``): vector and magnitude agree within max(``tol_uT``, ``scatter_k`` ·
+    √``mean_nu2``), with ``mean_nu2`` the running mean |ν|² (µT²) of the accepted relative-update innovations (the
+    readings' scatter about the reference: the log's own dynamic errors plus the filter's attitude error), capped
+    at ``tol_max_uT`` (never below ``tol_uT``)."""
+    tol = min(max(tol_uT, scatter_k * math.sqrt(mean_nu2)), max(tol_max_uT, tol_uT))
+    d = float(np.linalg.norm(np.asarray(m_new_n) - np.asarray(m_ref_n)))
+    dn = abs(float(np.linalg.norm(m_new_n)) - float(np.linalg.norm(m_ref_n)))
+    return d < tol and dn < tol
+
+
 def mag_heading_direction(x: np.ndarray, m_ref_n: np.ndarray) -> np.ndarray:
     """Unit direction D (3,) in b along which a heading error moves the field: ``C̃ᵀ (m_ref_n × e_up)``."""
     C = quat_to_dcm(x[Q])
@@ -398,3 +416,23 @@ def sustained_clipping(t_ns: np.ndarray, saturated: np.ndarray, window_s: float,
     n_all = idx + 1 - first
     n_sat = csum[idx + 1] - csum[first]
     return sat & (n_sat >= min_fraction * n_all)
+
+
+def innovation_correlation_factor(u: np.ndarray, block: int) -> float:
+    """Batch-means factor of a sequence of standardised innovations ``u`` (n, m) in time order (m ≤ 3; each row
+    ν / √diag S of one update): mean over the n − block + 1 overlapping blocks of |Σ_block u|², divided by
+    block · mean |u|², at least 1 (1 = white innovations; an AR(1) sequence with lag-1 correlation ρ gives
+    ≈ (1 + ρ)/(1 − ρ) for a long block). The effective number of independent updates in a block is block /
+    factor, so scaling R by it stops time-correlated errors from being averaged down as if they were white.
+    1 when ``block`` ≤ 1, the sequence is shorter than the block, or all zero."""
+    u = np.asarray(u, dtype=np.float64)
+    n = len(u)
+    if block <= 1 or n < block:
+        return 1.0
+    den = float(np.sum(u * u))
+    if not den > 0:
+        return 1.0
+    c = np.cumsum(np.vstack([np.zeros((1, u.shape[1])), u]), axis=0)
+    sums = c[block:] - c[:-block]
+    num = float(np.sum(sums * sums))
+    return max((num / (n - block + 1)) / (block * den / n), 1.0)

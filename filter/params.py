@@ -93,6 +93,24 @@ class FilterParams:
       current tilt error, and the full 3-D model (eq. 10, ``'full'``) would make that error fight the accelerometer
       update and leak into the x/y bias. After ``mag_recapture_after`` consecutive NIS rejections the reference
       is captured again (the field moved within the detected period, or the heading drifted).
+    - ``mag_join_periods`` (default **off**; bench/RESULTS.md "Session 4b: one field across split QSMF periods";
+      ``mag_mode='relative'`` only): the causal QSMF detector splits one uniform field into many periods on real
+      walks (the reading's dynamic errors move |m − h| by a few µT; 25–125 joined splits in ~2 min on the tyrex walks),
+      and each split recaptures the reference, so the relative update only sees the rotation within a piece.
+      With the switch the clone is held over a gap (no update uses it there), and when a new period starts within
+      ``mag_join_gap_s`` (2.5 s, the offline detector's close_gap + window + step window) of the last in-period
+      sample, its captured field (n, the filter's attitude) is compared with the held reference
+      (:func:`filter.model.join_field`): vector and magnitude within max(``mag_join_tol_uT`` (3 µT, the detector's
+      join tolerance), ``mag_join_scatter_k`` (3) × the running RMS of the accepted relative-update innovations
+      |ν| (forgetting 100 updates)), capped at ``mag_join_tol_max_uT`` (8 µT) → the old clone and reference are
+      kept (diagnostics ``mag_joins``); otherwise (a real change of field) the new capture becomes the clone as
+      before. The NIS recapture (``mag_recapture_after``) and the gate are unchanged. The cap matters: the
+      innovation RMS on a swinging or disturbed walk is 4–6 µT, so without it the tolerance reaches 10–35 µT and
+      joins real field changes (Dist_Swinging, dangling-indoor 1). Measured with the switch on (k 3 / cap 8 are
+      the best of a sweep on the same walks): tyrex non-running all-axis RMS 0.28 → 0.16 deg/s, 6 → 7 of 8 within
+      0.3, all 10 walks 0.32 → 0.18; sims 18 → 17 of 24 (phoning-indoor 1 crosses 0.1 deg/s by 0.009 at 140 s),
+      held-out seed 2 unchanged. Off by default because of that sim and because the real-walk result is
+      sensitive to the setting (neighbouring settings 0.19–0.23).
     - ``mag_mode='relative'`` (**default**; bench/RESULTS.md "Session 3: relative-attitude magnetometer update"):
       stochastic cloning. At each capture the reference field's error δm = [m̂_ref×] ψ(t0) (+ the capture noise, variance
       (``mag_noise_uT``² + ``mag_sigma_floor_uT``²) / ``mag_capture_samples``) joins the state with its
@@ -134,8 +152,22 @@ class FilterParams:
     previous N accepted updates of that kind (covariance matching, causal; α = 1 until N updates have been seen;
     ``nis_adapt_min`` 1 = R is only ever inflated):
     innovations larger than the model predicts (disturbed field indoors, time-correlated errors) weaken the
-    update and widen σ. On the real walks the mean NIS is already at or below its dimension, so it is idle
-    there; it does not address the slowly varying errors behind their overconfident σ.
+    update and widen σ. On the real walks the mean NIS is already at or below its dimension, so covariance
+    matching alone is idle there.
+    ``nis_corr_block`` (default **5** updates, 0/1 = off; bench/RESULTS.md "Session 4"): α is also multiplied by
+    the correlation factor of the window's standardised innovations ν/√diag S
+    (:func:`filter.model.innovation_correlation_factor`: mean |Σ over a block of B consecutive updates|² /
+    (B · mean |ν/√S|²), ≥ 1; white = 1, AR(1) with lag-1 ρ → (1 + ρ)/(1 − ρ)) — B updates then count as
+    B / factor independent ones, so time-correlated field errors are not averaged down as if white. Measured on
+    the default-run magnetometer innovations (10 Hz): factor 1.1–1.3 on the outdoor sims, 1.8–2.9 on the real
+    Nexus 5 walks (a body moving through the field's gradients), 3.5 on a disturbed indoor sim; the Nexus 5's
+    white magnetometer noise equals the sims' (0.4 µT from second differences of |m|), so the white part
+    cannot tell them apart, the correlation can. With only 20 updates in the window the factor is a noisy
+    estimate (4 independent blocks of 5).
+    ``nis_adapt_min`` < 1 lets covariance matching also *shrink* R (the sims' 3-D magnetometer NIS is ~0.3 for
+    3 dimensions: R ≈ 10× too large there): measured with 0.1 and a 300-update window, sims 18 → 20 of 24 meet
+    the targets and 9 → 16 honest (worst axis after 50 s 0.090 → 0.052 deg/s mean), but the real walks lose
+    (all-axis 0.28 → 0.31 deg/s, 6 → 4 of 8 within 0.3), so it stays 1 (an option for a clean field).
 
     Hard iron (``mag_hard_iron``): ``'auto'`` subtracts the device's own hard-iron estimate when the recording
     carries it in ``meta.extra`` (``hard_iron_uT`` / ``mag_hard_iron_uT``; the tyrex reader puts the Android
@@ -225,6 +257,11 @@ class FilterParams:
     mag_lag_sigma0_s: float = 0.02
     mag_lag_drive: float = 1e-4
     mag_recapture_after: int = 10
+    mag_join_periods: bool = False
+    mag_join_gap_s: float = 2.5
+    mag_join_tol_uT: float = 3.0
+    mag_join_scatter_k: float = 3.0
+    mag_join_tol_max_uT: float = 8.0
     mag_hard_iron: Literal["auto", "none"] = "auto"
     time_offsets: Literal["estimate", "none"] = "estimate"
 
@@ -232,6 +269,7 @@ class FilterParams:
     accel_nis_window: int = 0
     nis_adapt_max: float = 100.0
     nis_adapt_min: float = 1.0
+    nis_corr_block: int = 5
     use_zero_rate: bool = True
     zero_rate_samples: int = 20
     zero_rate_floor: float = 0.05 * DEG
@@ -258,7 +296,7 @@ class FilterParams:
                      "pseudo_tune_periods"):
             if int(getattr(self, name)) < 1:
                 raise FilterError(f"FilterParams.{name} = {getattr(self, name)}: must be an integer >= 1")
-        for name in ("mag_nis_window", "accel_nis_window"):
+        for name in ("mag_nis_window", "accel_nis_window", "nis_corr_block"):
             if int(getattr(self, name)) < 0:
                 raise FilterError(f"FilterParams.{name} = {getattr(self, name)}: must be an integer >= 0 (0 = off)")
         if not self.gyro_scale_gain <= 1.0:

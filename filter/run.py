@@ -259,8 +259,9 @@ def run(rec: Recording, params: FilterParams = DEFAULT_PARAMS, detections: Detec
                      "off by ~1 deg/s")
     diag = {
         "updates": {k: v for k, v in out.counts.items()
-                    if k not in ("gate_rejected", "nis_rejected", "mag_recaptures")},
+                    if k not in ("gate_rejected", "nis_rejected", "mag_recaptures", "mag_joins")},
         "mag_recaptures": out.counts.get("mag_recaptures", 0),
+        "mag_joins": out.counts.get("mag_joins", 0),
         "gate_rejected": out.counts.get("gate_rejected", 0),
         "nis_rejected": out.counts.get("nis_rejected", 0),
         "gate_rejected_epochs": int(((out.flags & FLAG_GATE) != 0).sum()),

@@ -50,6 +50,8 @@ def synthetic_detections(rec) -> Detections:
      "mag_nis_window": 10, "mag_capture_samples": 2, "gyro_scale_gain": 0.5, "mag_hard_iron_state": False},
     {"mag_mode": "relative", "mag_clone_interval_s": float("inf"), "accel_mode": "sample", "mag_rel_gate_nis": 6.0,
      "mag_lag_state": False},
+    {"mag_mode": "relative", "mag_nis_window": 12, "nis_corr_block": 4, "nis_adapt_min": 0.1, "accel_nis_window": 4},
+    {"mag_mode": "heading", "mag_nis_window": 8, "nis_corr_block": 3, "nis_adapt_min": 0.05, "cov_every": 3},
 ])
 def test_numba_matches_reference_synthetic(overrides: dict) -> None:
     rec = rotating_log(20.0, seed=1)
@@ -291,3 +293,63 @@ def test_initial_attitude_is_level_from_gravity(bias: float) -> None:
     assert tilt < np.hypot(bias, 0.05) * INIT_S / 2 * 1.5 + np.radians(0.4)
     assert tilt < 3 * params.att_sigma0_rad
     assert make_state(q)[6] > 0
+
+
+def split_detections(rec, period_s: float = 3.0, gap_s: float = 0.3) -> Detections:
+    """QSMF periods of ``period_s`` separated by ``gap_s`` gaps in one uniform field (a forced false split, as
+    the causal detector makes on the real walks); no quasi-static or accelerometer flags."""
+    t = (rec.mag.t_ns - rec.mag.t_ns[0]) * 1e-9
+    k = np.floor(t / period_s).astype(np.int64)
+    pid = np.where(t - k * period_s < period_s - gap_s, k, -1)
+    return Detections(np.zeros(len(rec.gyro), bool), np.zeros(len(rec.accel), np.int8), pid)
+
+
+def test_join_of_falsely_split_periods_keeps_one_clone() -> None:
+    """FilterParams.mag_join_periods on a 60 s walk in one uniform field split every 3 s: every split after the
+    first capture is joined (one clone for the whole walk), the bias information grows with the longer relative
+    span (σ_z −25 % or more) and the bias error over three seeds drops; a real change of the field (the reading
+    ×1.4 from 30 s on: ~19 µT in magnitude) is not joined; numba and numpy agree to 1e-9 with joins."""
+    truth = np.array([0.01, -0.01, 0.01])
+    err: dict[bool, list[np.ndarray]] = {False: [], True: []}
+    for seed in (0, 1, 2):
+        rec = rotating_log(60.0, seed=seed, bias_g=tuple(truth))
+        det = split_detections(rec)
+        n_splits = len(np.unique(det.qsmf_id[det.qsmf_id >= 0])) - 1
+        out = {}
+        for join in (False, True):
+            p = FilterParams(mag_join_periods=join)
+            out[join] = run_numba(prepare(rec, p, det), p)
+            err[join].append(np.abs(out[join].x[-1, 10:13] - truth))
+        assert out[False].counts["mag_joins"] == 0
+        assert out[True].counts["mag_joins"] == n_splits
+        assert out[True].sig[-1, 11] < 0.75 * out[False].sig[-1, 11]
+    e_off, e_on = np.degrees(np.mean(err[False])), np.degrees(np.mean(err[True]))
+    assert e_on < 0.7 * e_off, (e_on, e_off)
+    rec = rotating_log(60.0, seed=0, bias_g=tuple(truth))
+    assert rec.mag is not None
+    t = (rec.mag.t_ns - rec.mag.t_ns[0]) * 1e-9
+    mag = rec.mag.values.copy()
+    mag[t >= 29.9] *= 1.4
+    rec2 = dataclasses.replace(rec, mag=dataclasses.replace(rec.mag, values=mag))
+    p = FilterParams(mag_join_periods=True, mag_hard_iron="none")
+    det = split_detections(rec2)
+    n_splits = len(np.unique(det.qsmf_id[det.qsmf_id >= 0])) - 1
+    assert run_numba(prepare(rec2, p, det), p).counts["mag_joins"] == n_splits - 1
+    short = rotating_log(16.0, seed=1, bias_g=tuple(truth))
+    inp = prepare(short, p, split_detections(short))
+    fast, ref = run_numba(inp, p), run_python(inp, p)
+    assert fast.counts == ref.counts and ref.counts["mag_joins"] >= 3
+    np.testing.assert_allclose(fast.x, ref.x, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(fast.sig, ref.sig, rtol=0, atol=1e-9)
+
+
+def test_join_field() -> None:
+    """The join test (filter.model.join_field): vector and magnitude within max(tol, k √mean ν²)."""
+    m = np.array([0.0, 22.0, -42.0])
+    dx = np.array([1.0, 0.0, 0.0])
+    assert model.join_field(m + 2 * dx, m, 3.0, 2.0, 0.0)
+    assert not model.join_field(m + 4 * dx, m, 3.0, 2.0, 0.0)
+    assert model.join_field(m + 4 * dx, m, 3.0, 2.0, 2.5**2)  # tolerance 5 µT from the scatter
+    assert not model.join_field(m + 4 * dx, m, 3.0, 2.0, 2.5**2, tol_max_uT=3.5)  # capped
+    assert model.join_field(m + 2 * dx, m, 3.0, 2.0, 0.0, tol_max_uT=1.0)  # the cap never goes below tol_uT
+    assert not model.join_field(m * 1.2, m, 3.0, 2.0, 2.5**2)  # magnitude 9.5 µT apart

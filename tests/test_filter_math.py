@@ -471,3 +471,26 @@ def test_clone_reference_with_hard_iron() -> None:
     np.testing.assert_allclose(J[:, ne + 3:ne + 6], -Cbar, atol=1e-6)
     np.testing.assert_allclose(rows, J @ Pa, atol=1e-6 * np.abs(J @ Pa).max())
     np.testing.assert_allclose(block, J @ Pa @ J.T + 0.25 * np.eye(3), rtol=1e-6, atol=1e-6)
+
+
+def test_innovation_correlation_factor() -> None:
+    """The batch-means factor: brute force on a short sequence; ≈ 1 for white innovations; for an AR(1) sequence
+    with lag-1 correlation ρ = 0.6 and a block of 50 ≈ the long-block limit (1 + ρ)/(1 − ρ) = 4 less the
+    block's edge effect (2ρ(1 − ρ^B)/(B(1 − ρ)²) ≈ 0.15), within 10 %; 1 when the block is 1 or too long."""
+    rng = np.random.default_rng(7)
+    u = rng.normal(size=(9, 3))
+    blocks = [u[j:j + 4].sum(0) for j in range(6)]
+    brute = np.mean([b @ b for b in blocks]) / (4 * np.mean(np.sum(u * u, 1)))
+    assert model.innovation_correlation_factor(u, 4) == pytest.approx(max(brute, 1.0), rel=1e-12)
+    white = rng.normal(size=(20000, 3))
+    assert model.innovation_correlation_factor(white, 10) == pytest.approx(1.0, abs=0.06)
+    rho, n = 0.6, 40000
+    e = rng.normal(size=(n, 2)) * np.sqrt(1 - rho**2)
+    ar = np.zeros((n, 2))
+    for k in range(1, n):
+        ar[k] = rho * ar[k - 1] + e[k]
+    B = 50
+    expect = (1 + rho) / (1 - rho) - 2 * rho * (1 - rho**B) / (B * (1 - rho) ** 2)
+    assert model.innovation_correlation_factor(ar, B) == pytest.approx(expect, rel=0.1)
+    assert model.innovation_correlation_factor(ar[:10], 1) == 1.0
+    assert model.innovation_correlation_factor(ar[:10], 11) == 1.0

@@ -259,20 +259,26 @@ def test_nis_adaptive_mag_r() -> None:
 def test_relative_mag_update_estimates_a_residual_hard_iron(seed: int) -> None:
     """A constant 3–4 µT field offset in b the hard-iron removal left behind (none removed here): it does not
     rotate with the device, so the relative magnetometer update without the residual hard-iron state reads it as
-    attitude and the bias goes 0.1–0.3 deg/s wrong (measured 0.28 deg/s on x, σ 0.04); with the state (default)
-    the bias is recovered as on the clean log (measured ≤ 0.013 deg/s)."""
+    attitude and the bias goes 0.1–0.3 deg/s wrong (measured 0.29 deg/s on x, σ 0.04, |err|/σ 7.6, with the
+    innovation-correlation factor off); with the state (default) the bias is recovered as on the clean log
+    (measured ≤ 0.013 deg/s). The unmodelled offset makes the innovations time-correlated, so the default
+    correlation factor (``nis_corr_block``) inflates R and halves the damage without the state (measured
+    0.12 deg/s, |err|/σ 3.7)."""
     rec = rotating_log(40.0, seed=seed)
     assert rec.mag is not None
     rec = dataclasses.replace(rec, mag=dataclasses.replace(rec.mag, values=rec.mag.values + np.array([3.0, -2.0, 2.5])))
     truth = np.array([0.05, -0.05, 0.05])
-    err = {}
-    for hs in (True, False):
-        tr = run(rec, FilterParams(mag_hard_iron="none", mag_hard_iron_state=hs), no_detections(rec))
-        err[hs] = np.degrees(tr.final_bias - truth)
-        if hs:
-            assert np.all(np.abs(err[hs]) < 4 * np.degrees(tr.final_sigma)), (err[hs], tr.final_sigma)
-    assert np.all(np.abs(err[True]) < 0.03), err
-    assert np.abs(err[False]).max() > 0.15, err
+    err, ratio = {}, {}
+    for hs, blk in ((True, 5), (False, 0), (False, 5)):
+        tr = run(rec, FilterParams(mag_hard_iron="none", mag_hard_iron_state=hs, nis_corr_block=blk),
+                 no_detections(rec))
+        err[hs, blk] = np.degrees(tr.final_bias - truth)
+        ratio[hs, blk] = float(np.max(np.abs(tr.final_bias - truth) / tr.final_sigma))
+    assert np.all(ratio[True, 5] < 4), ratio
+    assert np.all(np.abs(err[True, 5]) < 0.03), err
+    assert np.abs(err[False, 0]).max() > 0.15, err
+    assert np.abs(err[False, 5]).max() < 0.7 * np.abs(err[False, 0]).max(), err
+    assert ratio[False, 5] < 0.7 * ratio[False, 0], ratio
 
 
 @pytest.mark.slow
