@@ -95,6 +95,21 @@ def _unit(m: int) -> Any:
     return _UNIT[m]
 
 
+_ZERO_BIASES: list[gtsam.Values] = []  # B(0..n−1) = ConstantBias(), grown on demand
+
+
+def zero_biases(n: int) -> gtsam.Values:
+    """A cached Values holding at least B(0..n−1) = ConstantBias() (do not modify; ``extract`` a copy): an insert
+    of a ConstantBias costs ~80 µs of pybind11 overload resolution, so the zeros are built once per process."""
+    if not _ZERO_BIASES or _ZERO_BIASES[0].size() < n:
+        c = gtsam.Values()
+        zero = gtsam.imuBias.ConstantBias()
+        for i in range(max(n, 2 * _ZERO_BIASES[0].size() if _ZERO_BIASES else n)):
+            c.insert(B(i), zero)
+        _ZERO_BIASES[:] = [c]
+    return _ZERO_BIASES[0]
+
+
 @dataclass
 class CustomBatch:
     """The custom (Python-arithmetic) factors of one graph as arrays.
@@ -143,6 +158,7 @@ class CustomBatch:
         self._plan = self._group_plan()
         self._bias_of: gtsam.Values | None = None
         self._bias_cache = np.zeros((0, 6))
+        self._bias_zero: tuple[list[int], gtsam.Values] | None = None  # (keys, zero biases), see _bias
 
     def _group_plan(self) -> list[dict[str, Any]]:
         """The linearisation's factor layout (fixed for the batch): one JacobianFactor per keyframe holding its
@@ -248,7 +264,12 @@ class CustomBatch:
         need = self.grav_kf if self.mag_JS is None else np.union1d(self.grav_kf, self.mag_kf)
         out = np.zeros((self._n_kf(), 6))
         if len(need):
-            out[need] = np.array([values.atConstantBias(B(k)).vector() for k in need.tolist()]).reshape(-1, 6)
+            # in bulk: ConstantBias's local coordinates about zero are its vector, exactly (x − 0)
+            if self._bias_zero is None:
+                keys = [int(B(k)) for k in need.tolist()]
+                self._bias_zero = (keys, zero_biases(int(need.max()) + 1).extract(keys))
+            keys, zero = self._bias_zero
+            out[need] = np.asarray(zero.localCoordinates(values.extract(keys)).vector(keys)).reshape(-1, 6)
         self._bias_of, self._bias_cache = values, out
         return out
 
@@ -451,7 +472,9 @@ def linear_scale_bias_links(
     dA = np.asarray(dA, dtype=np.float64)
     n = len(dA)
     w = 1.0 / np.asarray(sigmas, dtype=np.float64)
-    bias = np.array([values.atConstantBias(B(i)).vector() for i in range(n + 1)]).reshape(n + 1, 6)
+    keys = [int(B(i)) for i in range(n + 1)]
+    bias = np.asarray(zero_biases(n + 1).extract(keys).localCoordinates(values.extract(keys)).vector(keys))
+    bias = bias.reshape(n + 1, 6)
     s = values.atVector(S(0))
     if dA.shape[1] == 3:
         dA = np.concatenate([np.zeros_like(dA), dA], axis=1)

@@ -116,15 +116,18 @@ def preintegrate(
         prep.accel, prep.gyro, prep.dt_s, kf[:-1], kf[1:], bias_hat[: max(K - 1, 0)], n_block
     )
     out: list[Any] = []
+    rows = list(zip(list(a_eq), list(w_eq), t_eq.tolist()))  # the per-call indexing, once
+    fl = first.tolist()
+    okl = ok.tolist()
     for i in range(K - 1):
-        if not ok[i]:
+        if not okl[i]:
             out.append(None)
             continue
         b = bias_hat[i]
         pim = gtsam.PreintegratedImuMeasurements(pp, gtsam.imuBias.ConstantBias(b[:3], b[3:]))
         integ = pim.integrateMeasurement
-        for r in range(int(first[i]), int(first[i + 1])):
-            integ(a_eq[r], w_eq[r], t_eq[r])
+        for a, w, dt in rows[fl[i] : fl[i + 1]]:
+            integ(a, w, dt)
         out.append(pim)
         if tick is not None and i % 200 == 0:
             tick(min(200, K - 1 - i))

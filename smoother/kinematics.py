@@ -9,6 +9,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from imu.detect.field import rotate as _imu_rotate
 from imu.rotations import quat_to_dcm
 
 
@@ -37,31 +38,34 @@ def _qexp(phi: np.ndarray) -> np.ndarray:  # pragma: no cover - numba
 
 
 @numba.njit(cache=True)
+def _step_into(a: np.ndarray, p0: float, p1: float, p2: float, out: np.ndarray) -> None:  # pragma: no cover - numba
+    # out <- normalised _qmul(a, _qexp(p)), the arithmetic in scalars (no allocation); out may be a
+    th = np.sqrt(p0**2 + p1**2 + p2**2)
+    if th < 1e-12:
+        e0, e1, e2, e3 = 1.0, 0.5 * p0, 0.5 * p1, 0.5 * p2
+    else:
+        s = np.sin(0.5 * th) / th
+        e0, e1, e2, e3 = np.cos(0.5 * th), s * p0, s * p1, s * p2
+    a0, a1, a2, a3 = a[0], a[1], a[2], a[3]
+    r0 = a0 * e0 - a1 * e1 - a2 * e2 - a3 * e3
+    r1 = a0 * e1 + a1 * e0 + a2 * e3 - a3 * e2
+    r2 = a0 * e2 - a1 * e3 + a2 * e0 + a3 * e1
+    r3 = a0 * e3 + a1 * e2 - a2 * e1 + a3 * e0
+    nrm = np.sqrt(r0 * r0 + r1 * r1 + r2 * r2 + r3 * r3)
+    out[0] = r0 / nrm
+    out[1] = r1 / nrm
+    out[2] = r2 / nrm
+    out[3] = r3 / nrm
+
+
+@numba.njit(cache=True)
 def _integrate(omega: np.ndarray, dt: np.ndarray, q0: np.ndarray) -> np.ndarray:  # pragma: no cover - numba
     # the arithmetic of _qmul(q, _qexp(ω dt)) and the normalisation, in scalars (no per-sample allocation)
     n = omega.shape[0]
     q = np.empty((n, 4))
     q[0] = q0
     for k in range(n - 1):
-        p0 = omega[k, 0] * dt[k]
-        p1 = omega[k, 1] * dt[k]
-        p2 = omega[k, 2] * dt[k]
-        th = np.sqrt(p0**2 + p1**2 + p2**2)
-        if th < 1e-12:
-            e0, e1, e2, e3 = 1.0, 0.5 * p0, 0.5 * p1, 0.5 * p2
-        else:
-            s = np.sin(0.5 * th) / th
-            e0, e1, e2, e3 = np.cos(0.5 * th), s * p0, s * p1, s * p2
-        a0, a1, a2, a3 = q[k, 0], q[k, 1], q[k, 2], q[k, 3]
-        r0 = a0 * e0 - a1 * e1 - a2 * e2 - a3 * e3
-        r1 = a0 * e1 + a1 * e0 + a2 * e3 - a3 * e2
-        r2 = a0 * e2 - a1 * e3 + a2 * e0 + a3 * e1
-        r3 = a0 * e3 + a1 * e2 - a2 * e1 + a3 * e0
-        nrm = np.sqrt(r0 * r0 + r1 * r1 + r2 * r2 + r3 * r3)
-        q[k + 1, 0] = r0 / nrm
-        q[k + 1, 1] = r1 / nrm
-        q[k + 1, 2] = r2 / nrm
-        q[k + 1, 3] = r3 / nrm
+        _step_into(q[k], omega[k, 0] * dt[k], omega[k, 1] * dt[k], omega[k, 2] * dt[k], q[k + 1])
     return q
 
 
@@ -73,11 +77,9 @@ def integrate_gyro(omega_b: np.ndarray, dt_s: np.ndarray, q0: np.ndarray | None 
 
 
 def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """R(q) v for q (N, 4) and v (N, 3) -> (N, 3) (vectorised, no (N,3,3) temporaries)."""
-    w = q[:, :1]
-    u = q[:, 1:]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
+    """R(q) v for q (N, 4) and v (N, 3) -> (N, 3): :func:`imu.detect.field.rotate` (compiled, no (N,3,3)
+    temporaries; other shapes broadcast as numpy does)."""
+    return _imu_rotate(np.asarray(q, dtype=np.float64), np.asarray(v, dtype=np.float64))
 
 
 def rotate_inv(q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -271,8 +273,8 @@ def _complementary(
             na = 0
             nma = 0
             tacc = 0.0
-        qn = _qmul(qc, _qexp(omega[k] * dt[k]))
-        qc = qn / np.sqrt(np.sum(qn * qn))
+        # qc <- normalised _qmul(qc, _qexp(omega[k] dt[k])), the same arithmetic in scalars (no allocation)
+        _step_into(qc, omega[k, 0] * dt[k], omega[k, 1] * dt[k], omega[k, 2] * dt[k], qc)
     return q
 
 

@@ -75,6 +75,38 @@ def _jr(t0: float, t1: float, t2: float) -> np.ndarray:  # pragma: no cover - nu
 
 
 @numba.njit(cache=True)
+def _mm3(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover - numba
+    """out ← A B for 3 × 3 (scalar loops: no BLAS call, no allocation)."""
+    for r in range(3):
+        a0, a1, a2 = A[r, 0], A[r, 1], A[r, 2]
+        for c in range(3):
+            out[r, c] = a0 * B[0, c] + a1 * B[1, c] + a2 * B[2, c]
+
+
+@numba.njit(cache=True)
+def _jr_mul(t0: float, t1: float, t2: float, v: np.ndarray) -> np.ndarray:  # pragma: no cover - numba
+    """J_r(θ) v for θ = (t0, t1, t2) (:func:`_jr`, applied as I v − a θ × v + b θ × (θ × v), no matrices)."""
+    th2 = t0 * t0 + t1 * t1 + t2 * t2
+    if th2 < 1e-12:
+        a, b = 0.5, 1.0 / 6.0
+    else:
+        th = np.sqrt(th2)
+        a = (1.0 - np.cos(th)) / th2
+        b = (th - np.sin(th)) / (th2 * th)
+    x0 = t1 * v[2] - t2 * v[1]
+    x1 = t2 * v[0] - t0 * v[2]
+    x2 = t0 * v[1] - t1 * v[0]
+    y0 = t1 * x2 - t2 * x1
+    y1 = t2 * x0 - t0 * x2
+    y2 = t0 * x1 - t1 * x0
+    out = np.empty(3)
+    out[0] = v[0] - a * x0 + b * y0
+    out[1] = v[1] - a * x1 + b * y1
+    out[2] = v[2] - a * x2 + b * y2
+    return out
+
+
+@numba.njit(cache=True)
 def _collapse(
     acc: np.ndarray,
     gyr: np.ndarray,
@@ -94,6 +126,7 @@ def _collapse(
     first = np.zeros(n_int + 1, np.int64)
     Racc = np.eye(3)
     R = np.eye(3)
+    tmp = np.empty((3, 3))
     o = 0
     for i in range(n_int):
         first[i] = o
@@ -133,8 +166,10 @@ def _collapse(
             phi = _log(R)
             E1 = _expm(0.5 * phi)
             tau = 0.5 * T
-            th_mid = _log(Racc @ E1)
-            Racc = Racc @ R
+            _mm3(Racc, E1, tmp)
+            th_mid = _log(tmp)
+            _mm3(Racc, R, tmp)
+            Racc[:, :] = tmp
             th_end = _log(Racc)
             if np.sqrt(th_end @ th_end) > 2.5 or np.sqrt(th_mid @ th_mid) > 2.5:
                 fallback = True
@@ -144,8 +179,8 @@ def _collapse(
             a1 = D / (tau * tau) - 0.5 * dv / tau
             c = 1.5 * dv / tau - D / (tau * tau)
             a2 = E1.T @ c
-            w1 = _jr(theta[0], theta[1], theta[2]) @ (th_mid - theta) / tau
-            w2 = _jr(th_mid[0], th_mid[1], th_mid[2]) @ (th_end - th_mid) / tau
+            w1 = _jr_mul(theta[0], theta[1], theta[2], th_mid - theta) / tau
+            w2 = _jr_mul(th_mid[0], th_mid[1], th_mid[2], th_end - th_mid) / tau
             a_eq[o] = a1 + ba
             w_eq[o] = w1 + bg
             t_eq[o] = tau

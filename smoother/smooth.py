@@ -7,7 +7,10 @@ Stages
    at gaps), detectors (quasi-static, QSMF, acceleration level), hard-iron sphere fit, complementary-filter
    initial attitude, stride cadence.
 2. Stage 1: preintegrate at bias 0, Gauss–Newton with Huber losses.
-3. Stage 2: re-preintegrate at the stage-1 bias, tune the pedestrian pseudo-observations from the stage-1
+3. Between the stages (``mag_join_periods``): time-adjacent QSMF periods whose stage-1 fields agree share one
+   field variable from stage 2 on (:mod:`smoother.fields`; the detector splits a uniform field where the
+   reading's dynamic errors move its magnitude).
+4. Stage 2: re-preintegrate at the stage-1 bias, tune the pedestrian pseudo-observations from the stage-1
    trajectory (RMS speed), warm start, mag loss ``params.mag_loss`` (REAL-DATA-NOTES pitfall 5). With
    ``estimate_gyro_scale``: an outer loop of stage-2 solves with a gyro-matrix correction S(0) (the scale,
    plus the off-diagonals selected by ``gyro_misalignment``; linearised like the bias,
@@ -18,7 +21,7 @@ Stages
    ``gyro_scale_prior``, ``gyro_misalignment_prior``. ``gyro_misalignment='auto'`` (default): then a
    warm-started symmetric loop, kept only if its Wald statistic passes χ²₃ after deflation by the split-half
    over-confidence factor (:func:`_misalignment_test`).
-4. Marginal covariance of every keyframe bias from the time-ordered Bayes net (Cholesky, QR fallback) by the
+5. Marginal covariance of every keyframe bias from the time-ordered Bayes net (Cholesky, QR fallback) by the
    compiled sparse-inverse recursion (:mod:`smoother.covariance`; with the scale: of B(i) − A_i S, so the
    scale's uncertainty is in the bias sigma).
 
@@ -45,6 +48,7 @@ from imu.align import imu_samples
 from imu.columns import ACCEL_BIAS, ACCEL_SIGMA, BIAS, END_NS, SIGMA, START_NS, T_NS
 from imu.errors import ImuError
 from imu.recording import Recording
+from smoother.batch import zero_biases
 from smoother.errors import SmootherError
 from smoother.fields import join_periods
 from smoother.graph import Prepared, build_graph, preintegrate
@@ -466,23 +470,11 @@ def _qdcm(q: np.ndarray) -> np.ndarray:
     return quat_to_dcm(q)
 
 
-_ZERO_BIASES: list[gtsam.Values] = []  # B(0..n−1) = 0, grown on demand (see _zero_biases)
-
-
 def _zero_biases(K: int) -> gtsam.Values:
     """A Values with B(0..K−1) = ConstantBias() (pybind11's overload resolution makes ``Values.insert`` of a
-    ConstantBias ~70–100 µs a call; merging a cached Values and erasing its surplus ~1 µs a key)."""
-    if not _ZERO_BIASES or _ZERO_BIASES[0].size() < K:
-        c = gtsam.Values()
-        zero = gtsam.imuBias.ConstantBias()
-        for i in range(max(K, 2 * _ZERO_BIASES[0].size() if _ZERO_BIASES else K)):
-            c.insert(B(i), zero)
-        _ZERO_BIASES[:] = [c]
-    v = gtsam.Values()
-    v.insert(_ZERO_BIASES[0])
-    for i in range(K, _ZERO_BIASES[0].size()):
-        v.erase(B(i))
-    return v
+    ConstantBias ~70–100 µs a call; extracting from a cached Values (:func:`smoother.batch.zero_biases`) is
+    ~0.5 µs a key)."""
+    return zero_biases(K).extract([int(B(i)) for i in range(K)])
 
 
 def _initial_values(prep: Prepared, q_init: np.ndarray) -> gtsam.Values:
@@ -529,10 +521,11 @@ def _add_mag_values(values: gtsam.Values, prep: Prepared, p: SmootherParams) -> 
 
 
 def _biases(values: gtsam.Values, K: int) -> np.ndarray:
-    out = np.empty((K, 6))
-    for i in range(K):
-        out[i] = values.atConstantBias(B(i)).vector()
-    return out
+    """B(0..K−1) (K, 6) [accel, gyro] in bulk (ConstantBias's local coordinates about zero are its vector)."""
+    if K == 0:
+        return np.empty((0, 6))
+    keys = [int(B(i)) for i in range(K)]
+    return np.asarray(_zero_biases(K).localCoordinates(values.extract(keys)).vector(keys)).reshape(K, 6)
 
 
 def _rms_speed(values: gtsam.Values, K: int) -> float:

@@ -206,20 +206,21 @@ def bias_marginals(
     linearising and eliminating at ``values``."""
     bn = bayes_net if bayes_net is not None else _eliminate(graph.linearize(values), ordering)[0]
     blocks = bayes_net_covariances(bn)
-    out = np.array([np.diag(blocks[(int(B(i)), int(B(i)))]) for i in range(n_kf)])
+    kbs = [int(B(i)) for i in range(n_kf)]
+    Cbb = np.array([blocks[(kb, kb)] for kb in kbs]).reshape(n_kf, 6, 6)
+    out = np.diagonal(Cbb, axis1=1, axis2=2).copy()
     if scale_A is None:
         return out, None
     ks = int(S(0))
     Css = blocks[(ks, ks)]
     n_s = Css.shape[0]
-    for i in range(n_kf):
-        kb = int(B(i))
-        Cbs = blocks[(kb, ks)] if (kb, ks) in blocks else np.zeros((6, n_s))
-        Cbb = blocks[(kb, kb)]
-        for rows, T in ((slice(3, 6), scale_A[i]), (slice(0, 3), None if scale_C is None else scale_C[i])):
-            if T is None:
-                continue
-            Cxs = Cbs[rows]
-            Cxx = Cbb[rows, rows] - Cxs @ T.T - T @ Cxs.T + T @ Css @ T.T
-            out[i, rows] = np.diag(Cxx)
+    zero = np.zeros((6, n_s))
+    Cbs = np.array([blocks[(kb, ks)] if (kb, ks) in blocks else zero for kb in kbs]).reshape(n_kf, 6, n_s)
+    # diag(Cxx − Cxs Tᵀ − T Cxsᵀ + T Css Tᵀ) per keyframe, for the gyro rows (T = A) and the accelerometer rows
+    for rows, T in ((slice(3, 6), scale_A), (slice(0, 3), scale_C)):
+        if T is None:
+            continue
+        T = np.asarray(T, dtype=np.float64)
+        Cxs = Cbs[:, rows]
+        out[:, rows] += -2.0 * np.sum(Cxs * T, axis=2) + np.sum((T @ Css) * T, axis=2)
     return out, Css

@@ -192,8 +192,29 @@ def interp_quat(t_src: np.ndarray, q: np.ndarray, t_query: np.ndarray) -> np.nda
     return qq / np.linalg.norm(qq, axis=1, keepdims=True)
 
 
+@numba.njit(cache=True)
+def _rotate(q, v):  # pragma: no cover - numba
+    # the numpy path's arithmetic (cross products as numpy computes them), in scalars: bit-identical
+    n = q.shape[0]
+    out = np.empty((n, 3))
+    for k in range(n):
+        w, u0, u1, u2 = q[k, 0], q[k, 1], q[k, 2], q[k, 3]
+        v0, v1, v2 = v[k, 0], v[k, 1], v[k, 2]
+        t0 = 2.0 * (u1 * v2 - u2 * v1)
+        t1 = 2.0 * (u2 * v0 - u0 * v2)
+        t2 = 2.0 * (u0 * v1 - u1 * v0)
+        out[k, 0] = v0 + w * t0 + (u1 * t2 - u2 * t1)
+        out[k, 1] = v1 + w * t1 + (u2 * t0 - u0 * t2)
+        out[k, 2] = v2 + w * t2 + (u0 * t1 - u1 * t0)
+    return out
+
+
 def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """R(q) @ v for quaternions (K, 4) [w,x,y,z] and vectors (K, 3)."""
+    q = np.asarray(q)
+    v = np.asarray(v)
+    if q.ndim == 2 and v.ndim == 2 and q.shape[0] == v.shape[0] and q.shape[1] == 4 and v.shape[1] == 3:
+        return _rotate(np.ascontiguousarray(q, dtype=np.float64), np.ascontiguousarray(v, dtype=np.float64))
     qv = q[:, 1:]
     t = 2.0 * np.cross(qv, v)
     return v + q[:, :1] * t + np.cross(qv, t)

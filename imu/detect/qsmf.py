@@ -320,17 +320,32 @@ def _join_and_split(sig: QsmfSignals, mask: np.ndarray, params: QsmfParams, rate
         den = np.convolve(ok, np.ones(w), mode="same")
         sm = num / np.maximum(den, 1.0)
         start = a
-        ssum, cnt = 0.0, 0
-        for i in range(nrm.size):
-            if not good[i]:
-                continue
-            if cnt >= w and abs(sm[i] - ssum / cnt) > params.period_norm_tol_uT:
-                out.append((start, a + i))
-                start, ssum, cnt = a + i, 0.0, 0
-            ssum += sm[i]
-            cnt += 1
+        for i in _norm_drift_splits(np.ascontiguousarray(good), sm, w, float(params.period_norm_tol_uT)).tolist():
+            out.append((start, a + i))
+            start = a + i
         out.append((start, b))
     return out
+
+
+@numba.njit(cache=True)
+def _norm_drift_splits(good: np.ndarray, sm: np.ndarray, w: int, tol: float) -> np.ndarray:  # pragma: no cover
+    """Offsets where the smoothed magnitude ``sm`` of the passing samples (``good``) leaves the running mean
+    of the current piece by more than ``tol`` (after at least ``w`` samples in it); compiled."""
+    out = np.empty(sm.size, np.int64)
+    n = 0
+    ssum = 0.0
+    cnt = 0
+    for i in range(sm.size):
+        if not good[i]:
+            continue
+        if cnt >= w and abs(sm[i] - ssum / cnt) > tol:
+            out[n] = i
+            n += 1
+            ssum = 0.0
+            cnt = 0
+        ssum += sm[i]
+        cnt += 1
+    return out[:n]
 
 
 def qsmf(rec: Recording, params: QsmfParams = QsmfParams()) -> pd.DataFrame:

@@ -1,0 +1,125 @@
+"""Compiled speed-only kernels against the numpy / Python arithmetic they replace (session 4c).
+
+The rotation and quaternion kernels must be bit-identical to the numpy formulas (the smoother's and the QSMF
+detector's results are compared bit for bit before/after); the 3 × 3 products that replaced BLAS calls agree
+to rounding.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+
+def _numpy_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    u = q[:, 1:]
+    t = 2.0 * np.cross(u, v)
+    return v + q[:, :1] * t + np.cross(u, t)
+
+
+@pytest.mark.parametrize("module", ["smoother.kinematics", "imu.detect.field"])
+def test_rotate_kernel_is_bit_identical_to_numpy(module: str) -> None:
+    import importlib
+
+    rotate = importlib.import_module(module).rotate
+    rng = np.random.default_rng(11)
+    q = rng.normal(size=(5000, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    v = rng.normal(size=(5000, 3)) * 30.0
+    assert np.array_equal(rotate(q, v), _numpy_rotate(q, v))
+    # non-contiguous inputs take the same path
+    assert np.array_equal(rotate(q[::2], v[::2]), _numpy_rotate(q[::2], v[::2]))
+
+
+@pytest.mark.parametrize("module", ["smoother.kinematics", "imu.detect.field"])
+def test_rotate_broadcasts_one_vector(module: str) -> None:
+    import importlib
+
+    rotate = importlib.import_module(module).rotate
+    rng = np.random.default_rng(12)
+    q = rng.normal(size=(7, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    v = np.array([20.0, 0.0, -40.0])
+    assert np.array_equal(rotate(q, v), _numpy_rotate(q, v))
+
+
+def test_complementary_attitude_matches_a_python_step() -> None:
+    """Without any accelerometer pull (τ huge) the complementary filter is gyro integration from its TRIAD
+    start: compare with the quaternion product written out in numpy."""
+    from smoother.kinematics import complementary_attitude
+
+    rng = np.random.default_rng(13)
+    n = 400
+    w = rng.normal(size=(n, 3)) * 0.7
+    dt = np.full(n, 0.005)
+    f = np.tile([0.0, 0.0, 9.81], (n, 1))
+    q = complementary_attitude(w, dt, f, None, tau_s=1e12, update_hz=1e-6)
+    ref = np.empty_like(q)
+    ref[0] = q[0]
+    for k in range(n - 1):
+        p = w[k] * dt[k]
+        th = np.sqrt(p[0] ** 2 + p[1] ** 2 + p[2] ** 2)
+        e = np.r_[np.cos(0.5 * th), np.sin(0.5 * th) / th * p]
+        a = ref[k]
+        r = np.array(
+            [
+                a[0] * e[0] - a[1] * e[1] - a[2] * e[2] - a[3] * e[3],
+                a[0] * e[1] + a[1] * e[0] + a[2] * e[3] - a[3] * e[2],
+                a[0] * e[2] - a[1] * e[3] + a[2] * e[0] + a[3] * e[1],
+                a[0] * e[3] + a[1] * e[2] - a[2] * e[1] + a[3] * e[0],
+            ]
+        )
+        ref[k + 1] = r / np.sqrt(np.sum(r * r))
+    np.testing.assert_allclose(q, ref, rtol=0, atol=1e-14)
+
+
+@pytest.mark.parametrize("theta", [[0.3, -1.2, 0.7], [1e-8, 2e-8, -1e-8], [2.0, 0.1, -0.4]])
+def test_jr_mul_and_mm3_match_the_matrix_forms(theta: list[float]) -> None:
+    from smoother.preintegrate import _jr, _jr_mul, _mm3
+
+    rng = np.random.default_rng(14)
+    v = rng.normal(size=3)
+    np.testing.assert_allclose(_jr_mul(*theta, v), _jr(*theta) @ v, rtol=0, atol=1e-15)
+    A, B = rng.normal(size=(3, 3)), rng.normal(size=(3, 3))
+    out = np.empty((3, 3))
+    _mm3(A, B, out)
+    np.testing.assert_allclose(out, A @ B, rtol=0, atol=1e-14)
+
+
+def test_norm_drift_splits_match_the_python_loop() -> None:
+    from imu.detect.qsmf import _norm_drift_splits
+
+    rng = np.random.default_rng(15)
+    n = 3000
+    sm = np.cumsum(rng.normal(size=n)) * 0.3 + 45.0
+    good = rng.uniform(size=n) > 0.2
+    w, tol = 25, 1.5
+    ref = []
+    ssum, cnt = 0.0, 0
+    for i in range(n):
+        if not good[i]:
+            continue
+        if cnt >= w and abs(sm[i] - ssum / cnt) > tol:
+            ref.append(i)
+            ssum, cnt = 0.0, 0
+        ssum += sm[i]
+        cnt += 1
+    got = _norm_drift_splits(good, sm, w, tol).tolist()
+    assert len(ref) > 5  # the walk drifts: the test sees splits
+    assert got == ref
+
+
+def test_bias_readout_in_bulk_matches_per_key() -> None:
+    import gtsam
+    from gtsam.symbol_shorthand import B, X
+
+    from smoother.smooth import _biases
+
+    rng = np.random.default_rng(16)
+    v = gtsam.Values()
+    b = rng.normal(size=(30, 6))
+    for i in range(30):
+        v.insert(B(i), gtsam.imuBias.ConstantBias(b[i, :3], b[i, 3:]))
+        v.insert(X(i), gtsam.Pose3())
+    assert np.array_equal(_biases(v, 30), b)
+    assert np.array_equal(_biases(v, 12), b[:12])
