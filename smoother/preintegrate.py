@@ -239,6 +239,46 @@ def collapse_blocks(
 
 
 @numba.njit(cache=True)
+def _rate_sums(
+    q: np.ndarray,
+    w: np.ndarray,
+    g: np.ndarray,
+    dts: np.ndarray,
+    a: int,
+    b: int,
+    g_row: np.ndarray,
+    g_col: np.ndarray,
+    g_src: np.ndarray,
+    SP: np.ndarray,
+    SQ: np.ndarray,
+    P: np.ndarray,
+) -> None:  # pragma: no cover - numba
+    # over samples a..b-1: SP += Σ P_k and SQ += Σ P_k G_k, P_k = R_k J_r dt_k with J_r = I − ½ [φ×] (R_k the
+    # attitude after sample k), G_k the rate-Jacobian entries (g_row, g_col) <- g[k, g_src]; P is scratch
+    n = len(dts)
+    for k in range(a, b):
+        kn = k + 1 if k + 1 < n else n - 1
+        qk = q[kn]
+        R = _quat_to_dcm1(qk / np.sqrt(qk @ qk))
+        dt = dts[k]
+        h0 = 0.5 * w[k, 0] * dt
+        h1 = 0.5 * w[k, 1] * dt
+        h2 = 0.5 * w[k, 2] * dt
+        for r in range(3):
+            a0, a1, a2 = R[r, 0], R[r, 1], R[r, 2]
+            P[r, 0] = (a0 - a1 * h2 + a2 * h1) * dt
+            P[r, 1] = (a0 * h2 + a1 - a2 * h0) * dt
+            P[r, 2] = (-a0 * h1 + a1 * h0 + a2) * dt
+        for r in range(3):
+            for c in range(3):
+                SP[r, c] += P[r, c]
+        for e in range(len(g_row)):
+            gr, gc, gv = g_row[e], g_col[e], g[k, g_src[e]]
+            for r in range(3):
+                SQ[r, gc] += P[r, gr] * gv
+
+
+@numba.njit(cache=True)
 def _scale_to_bias(
     q: np.ndarray,
     w: np.ndarray,
@@ -251,7 +291,6 @@ def _scale_to_bias(
     g_src: np.ndarray,
     n_params: int,
 ) -> np.ndarray:  # pragma: no cover - numba
-    n = len(dts)
     K = len(kf)
     A = np.zeros((K, 3, n_params))
     P = np.empty((3, 3))
@@ -260,27 +299,7 @@ def _scale_to_bias(
             continue
         SP = np.zeros((3, 3))
         SQ = np.zeros((3, n_params))
-        for k in range(kf[i], kf[i + 1]):
-            kn = k + 1 if k + 1 < n else n - 1
-            qk = q[kn]
-            R = _quat_to_dcm1(qk / np.sqrt(qk @ qk))
-            dt = dts[k]
-            h0 = 0.5 * w[k, 0] * dt
-            h1 = 0.5 * w[k, 1] * dt
-            h2 = 0.5 * w[k, 2] * dt
-            # P = R J_r dt with J_r = I − ½ [φ×]
-            for r in range(3):
-                a0, a1, a2 = R[r, 0], R[r, 1], R[r, 2]
-                P[r, 0] = (a0 - a1 * h2 + a2 * h1) * dt
-                P[r, 1] = (a0 * h2 + a1 - a2 * h0) * dt
-                P[r, 2] = (-a0 * h1 + a1 * h0 + a2) * dt
-            for r in range(3):
-                for c in range(3):
-                    SP[r, c] += P[r, c]
-            for e in range(len(g_row)):
-                gr, gc, gv = g_row[e], g_col[e], g[k, g_src[e]]
-                for r in range(3):
-                    SQ[r, gc] += P[r, gr] * gv
+        _rate_sums(q, w, g, dts, kf[i], kf[i + 1], g_row, g_col, g_src, SP, SQ, P)
         if abs(np.linalg.det(SP)) > 1e-12:
             A[i] = np.linalg.solve(SP, SQ)
     return A
@@ -491,7 +510,6 @@ def _reading_jacobians(
     g_src: np.ndarray,
     n_params: int,
 ) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover - numba
-    n = len(dts)
     L = len(start)
     JB = np.zeros((L, 3, 3))
     JS = np.zeros((L, 3, n_params))
@@ -499,26 +517,7 @@ def _reading_jacobians(
     for m in range(L):
         SP = np.zeros((3, 3))
         SQ = np.zeros((3, n_params))
-        for k in range(start[m], stop[m]):
-            kn = k + 1 if k + 1 < n else n - 1
-            qk = q[kn]
-            R = _quat_to_dcm1(qk / np.sqrt(qk @ qk))
-            dt = dts[k]
-            h0 = 0.5 * w[k, 0] * dt
-            h1 = 0.5 * w[k, 1] * dt
-            h2 = 0.5 * w[k, 2] * dt
-            for r in range(3):
-                a0, a1, a2 = R[r, 0], R[r, 1], R[r, 2]
-                P[r, 0] = (a0 - a1 * h2 + a2 * h1) * dt
-                P[r, 1] = (a0 * h2 + a1 - a2 * h0) * dt
-                P[r, 2] = (-a0 * h1 + a1 * h0 + a2) * dt
-            for r in range(3):
-                for c in range(3):
-                    SP[r, c] += P[r, c]
-            for e in range(len(g_row)):
-                gr, gc, gv = g_row[e], g_col[e], g[k, g_src[e]]
-                for r in range(3):
-                    SQ[r, gc] += P[r, gr] * gv
+        _rate_sums(q, w, g, dts, start[m], stop[m], g_row, g_col, g_src, SP, SQ, P)
         qs = q[stop[m]]
         Rs = _quat_to_dcm1(qs / np.sqrt(qs @ qs))
         for r in range(3):
