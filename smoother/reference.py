@@ -134,6 +134,12 @@ class Reference:
                 + (f"; {mt['reason']}" if mt.get("reason") else "")
                 + ")"
             )
+        mj = d.get("mag_period_join")
+        if mj and mj.get("n_before", 0) > 1:
+            lines.append(
+                f"  magnetic field: {mj['n_before']} QSMF periods -> {mj['n_after']} field(s) (adjacent periods that "
+                f"agree within {mj['tol_uT']:.1f} µT joined)"
+            )
         it = d.get("iterations")
         tt = d.get("timings_s", {}).get("total")
         if it is not None or tt is not None:

@@ -78,6 +78,7 @@ def test_tyrex_back_pocket_walk_is_one_field(tyrex_dir: Path) -> None:
     assert ref.status == "ok", ref.message
     join = ref.diagnostics["mag_period_join"]
     assert join["n_before"] >= 15 and join["n_after"] <= 6, join
+    assert f"{join['n_before']} QSMF periods -> {join['n_after']} field(s)" in ref.describe()
     err = np.degrees(ref.bias.mean(axis=0) - b_ref)
     assert np.abs(err).max() <= 0.3, f"bias error {err} deg/s vs mocap"
     # without the join the same walk misses on y (measured −0.59)
