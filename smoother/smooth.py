@@ -486,15 +486,20 @@ def _initial_values(prep: Prepared, q_init: np.ndarray) -> gtsam.Values:
     return v
 
 
+def _readings_n(values: gtsam.Values, prep: Prepared, h: np.ndarray) -> np.ndarray:
+    """The graph's magnetometer readings (L, 3) µT rotated into n with the current attitudes, hard iron ``h``
+    (3,) removed: R_nb(keyframe) ΔR (z − h)."""
+    K = int(prep.mag_kf.max()) + 1
+    R = gtsam.utilities.extractPose3(values)[:K, :9].reshape(K, 3, 3)  # X(0..K-1): the only Pose3 values
+    return (R[prep.mag_kf] @ (prep.mag_dR @ (prep.mag_z - h)[:, :, None]))[:, :, 0]
+
+
 def _join_fields(prep: Prepared, values: gtsam.Values, p: SmootherParams, diag: dict[str, Any]) -> None:
     """Join adjacent QSMF periods whose stage-1 fields agree (:mod:`smoother.fields`): from stage 2 on they share
     one field variable (``prep.info['_period_group']``, read by :func:`_refresh`); the old field variables
     leave ``values`` (stage 2 inserts the joined ones)."""
     with_h = p.hard_iron == "estimate" and values.exists(H(0))
-    h = values.atPoint3(H(0)) if with_h else np.zeros(3)
-    K = int(prep.mag_kf.max()) + 1
-    R = gtsam.utilities.extractPose3(values)[:K, :9].reshape(K, 3, 3)  # X(0..K-1): the only Pose3 values
-    m_n = np.einsum("nij,njk,nk->ni", R[prep.mag_kf], prep.mag_dR, prep.mag_z - h)
+    m_n = _readings_n(values, prep, values.atPoint3(H(0)) if with_h else np.zeros(3))
     res = join_periods(prep.info["_periods"], prep.mag_period, m_n, p.mag_join_tol_uT)
     for k in np.unique(prep.mag_period).tolist():
         if values.exists(M(int(k))):
@@ -508,10 +513,7 @@ def _add_mag_values(values: gtsam.Values, prep: Prepared, p: SmootherParams) -> 
     with_h = p.hard_iron == "estimate"
     if with_h and not values.exists(H(0)):
         values.insert(H(0), prep.hard_iron0.copy())
-    h = values.atPoint3(H(0)) if with_h else np.zeros(3)
-    K = int(prep.mag_kf.max()) + 1
-    R = gtsam.utilities.extractPose3(values)[:K, :9].reshape(K, 3, 3)  # X(0..K-1): the only Pose3 values
-    m_n = (R[prep.mag_kf] @ (prep.mag_dR @ (prep.mag_z - h)[:, :, None]))[:, :, 0]
+    m_n = _readings_n(values, prep, values.atPoint3(H(0)) if with_h else np.zeros(3))
     for k in np.unique(prep.mag_period).tolist():
         mk = m_n[prep.mag_period == k].mean(axis=0)
         if values.exists(M(int(k))):

@@ -36,10 +36,8 @@ def _check(factor: gtsam.NonlinearFactor, values: gtsam.Values) -> None:
         np.testing.assert_allclose(Ja, Jn, atol=1e-6, rtol=1e-5)
 
 
-@pytest.mark.parametrize("with_h", [False, True])
-@pytest.mark.parametrize("with_dR", [False, True])
-def test_mag_factor_jacobians(with_h: bool, with_dR: bool) -> None:
-    rng = np.random.default_rng(1)
+def _mag_values(rng: np.random.Generator, with_h: bool) -> tuple[gtsam.Values, list[int]]:
+    """A random pose X(0), field M(3) and (with_h) hard iron H(0), with the magnetometer factor's keys."""
     v = gtsam.Values()
     v.insert(X(0), _random_pose(rng))
     v.insert(M(3), rng.normal(size=3) * 30)
@@ -47,6 +45,14 @@ def test_mag_factor_jacobians(with_h: bool, with_dR: bool) -> None:
     if with_h:
         v.insert(H(0), rng.normal(size=3) * 10)
         keys.append(H(0))
+    return v, keys
+
+
+@pytest.mark.parametrize("with_h", [False, True])
+@pytest.mark.parametrize("with_dR", [False, True])
+def test_mag_factor_jacobians(with_h: bool, with_dR: bool) -> None:
+    rng = np.random.default_rng(1)
+    v, keys = _mag_values(rng, with_h)
     dR = gtsam.Rot3.Expmap(rng.normal(size=3) * 0.3).matrix() if with_dR else None
     f = mag_factor(keys, rng.normal(size=3) * 30, gtsam.noiseModel.Isotropic.Sigma(3, 0.7), dR)
     _check(f, v)
@@ -64,13 +70,7 @@ def test_mag_scale_factor_jacobians(with_h: bool, n_s: int) -> None:
     S): analytic vs numerical Jacobians away from the linearisation point (φ ≠ 0), and at b = b0, S = 0 it is
     :func:`mag_factor` exactly."""
     rng = np.random.default_rng(4)
-    v = gtsam.Values()
-    v.insert(X(0), _random_pose(rng))
-    v.insert(M(3), rng.normal(size=3) * 30)
-    keys = [X(0), M(3)]
-    if with_h:
-        v.insert(H(0), rng.normal(size=3) * 10)
-        keys.append(H(0))
+    v, keys = _mag_values(rng, with_h)
     b0 = rng.normal(size=3) * 0.02
     v.insert(B(0), gtsam.imuBias.ConstantBias(rng.normal(size=3) * 0.1, b0 + rng.normal(size=3) * 0.05))
     v.insert(S(0), rng.normal(size=n_s) * 0.05)
