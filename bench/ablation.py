@@ -429,8 +429,11 @@ def samples(changes: dict[str, object]) -> None:
     from smoother import SmootherParams, smooth
 
     p = dataclasses.replace(SmootherParams(), **changes)  # type: ignore[arg-type]
-    print("| sample | RMS x, y, z (deg/s) | 2σ cover x, y, z | status | travel-direction time (s), horizontal factor |")
-    print("|---|---|---|---|---|")
+    print(
+        "| sample | RMS x, y, z (deg/s) | 2σ cover x, y, z | median σ x, y, z (deg/s) | rms(err/σ) x, y, z | status "
+        "| travel-direction time (s), horizontal factor |"
+    )
+    print("|---|---|---|---|---|---|---|")
     for f in sorted((Path(__file__).resolve().parents[1] / "data").glob("*.mcap")):
         rec = read(f)
         ref = smooth(rec, p)
@@ -438,8 +441,11 @@ def samples(changes: dict[str, object]) -> None:
         err = ref.bias - rec.truth.gyro_bias.interp(ref.t_ns)
         rms = np.degrees(np.sqrt(np.mean(err**2, axis=0)))
         cov = np.mean(np.abs(err) <= 2 * ref.sigma, axis=0)
+        med = np.degrees(np.median(ref.sigma, axis=0))
+        zr = np.sqrt(np.mean((err / ref.sigma) ** 2, axis=0))
         print(
             f"| {f.name} | {', '.join(f'{v:.4f}' for v in rms)} | {', '.join(f'{v:.2f}' for v in cov)} | "
+            f"{', '.join(f'{v:.4f}' for v in med)} | {', '.join(f'{v:.2f}' for v in zr)} | "
             f"{ref.status} | {_travel_txt(ref)} |",
             flush=True,
         )

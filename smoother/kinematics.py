@@ -374,6 +374,15 @@ def rate_jacobian(g_b: np.ndarray, n_params: int) -> np.ndarray:
     return G
 
 
+def measured_bias_map(A: np.ndarray, bias: np.ndarray, n_params: int) -> np.ndarray:
+    """The map T (K, 3, n_params) from a gyro-matrix correction δ to the error of the bias in the measured gyro's
+    units, b = M0 (I + D(δ)) b', whose sigma the reference reports: δb ≈ M0 (δB − (A − G(b')) δ), with A the
+    scale-to-bias map (K, 3, n_params) (:func:`scale_to_bias`), b' the keyframe biases (K, 3) rad/s in the
+    corrected units and G(b') = ∂(D(δ) b')/∂δ (:func:`rate_jacobian`). A carries the measured rate g = ω + b',
+    so A − G(b') carries the true rate only: at rest a gyro-matrix error does not move the measured bias."""
+    return np.asarray(A, dtype=np.float64) - rate_jacobian(bias, n_params)
+
+
 def scale_to_bias(
     w_b: np.ndarray,
     g_b: np.ndarray,

@@ -192,19 +192,27 @@ class SmootherParams:
         sigma_residual_correlation: scale every gyro-bias sigma by √c, c ≥ 1 the batch-means factor of the solution's
             residuals in time order (:mod:`smoother.residual_correlation`; readings whose errors are correlated
             over ``residual_correlation_block_s`` carry fewer independent readings than the factors count; the
-            estimate is not changed): 'mag' (default: the magnetometer residuals' c, pooled over the QSMF fields),
-            'max' (the larger of the magnetometer's and the gravity factors' c) or 'off' (c is still reported in
-            ``diagnostics['residual_correlation']``). Applied per window with ``sigma_unit_weight``. Measured
-            (bench/RESULTS.md, smoother "Session 5b"): c_mag 1.00–1.07 on the simulated walks (seed 0),
-            1.5–6.8 on the tyrex walks; tyrex axes within 2σ of the mocap bias 22 → 26 of 30, rms(err/σ) 2.50 →
-            1.17; simulated seeds 0–2 unchanged (pooled 2σ coverage 0.980). The gravity factors' c is 2.1–3.6 on
-            the simulated walks too, whose sigma is already honest (the factors' 0.1 rad sigma covers their slow
-            errors): 'max' would inflate them.
+            estimate is not changed): 'max' (default: the larger of the magnetometer residuals' c, pooled over
+            the QSMF fields, and the gravity factors' c), 'mag' (the magnetometer's only) or 'off' (c is still
+            reported in ``diagnostics['residual_correlation']``). Applied per window with ``sigma_unit_weight``.
+            Measured (bench/RESULTS.md, smoother "Session 5b"): c_mag 1.00–1.07 on the simulated walks (seed 0),
+            1.5–6.8 on the tyrex walks; 'mag' took the tyrex axes within 2σ of the mocap bias 22 → 26 of 30.
+            The gravity factors' c (1.0–1.95 on the simulated walks at 1 Hz keyframes; above c_mag on one tyrex
+            walk, RunningPocket) was not needed while the sigma carried σ_s × |b| (``sigma_measured_bias``);
+            without that, 'mag' leaves the sims over-confident (seeds 0–2 pooled 2σ coverage 0.943, seeds 3–4
+            0.896) and 'max' gives 0.976 / 0.949, the hour 0.95 / 0.94 / 0.89, tyrex unchanged 29 of 30
+            (bench/RESULTS.md, smoother "Session 6").
         residual_correlation_block_s: block length of that factor (s; the tyrex walks' 2σ count is 26 / 26 / 27
             of 30 with 2.5 / 5 / 10 s blocks; the simulated walks' c is ≤ 1.09 for every block up to 10 s).
         residual_correlation_in_halves: the split check's halves apply the factor too (True: the split factor
             then measures what √c leaves unexplained, and the sigma grows by ≈ max(√c, f): tyrex 23 of 30 within
             2σ); False (default): the halves solve in the factors' own sigma and the sigma grows by √c · f.
+        sigma_measured_bias: with the gyro matrix, the gyro-bias sigma is that of the reported bias b = M b' (the
+            measured gyro's units): its share of the matrix's uncertainty goes with the true rate ω, δb ≈ δB −
+            (A − G(b')) δ (:func:`smoother.kinematics.measured_bias_map`). ``False``: the sigma of b' = B − A δ
+            scaled by diag(M), whose matrix share goes with the measured rate ω + b', i.e. adds σ_s × |b| even
+            at rest (a 1 % scale sigma on a 4 deg/s bias: 0.04 deg/s, though at rest the gyro measures b itself).
+            Measured: bench/RESULTS.md smoother "Session 6".
 
     Solver
         max_iterations: Gauss–Newton iterations per stage.
@@ -283,9 +291,10 @@ class SmootherParams:
     sigma_split_check: bool = True
     sigma_split_min_s: float = 30.0
     sigma_unit_weight: bool = True
-    sigma_residual_correlation: str = "mag"
+    sigma_residual_correlation: str = "max"
     residual_correlation_block_s: float = 5.0
     residual_correlation_in_halves: bool = False
+    sigma_measured_bias: bool = True
 
     max_iterations: int = 30
     early_bias_tol_factor: float = 1.0

@@ -60,6 +60,7 @@ from smoother.kinematics import (
     gyro_matrix,
     gyro_matrix_params,
     integrate_gyro,
+    measured_bias_map,
     rate_jacobian,
     rotate,
     rotate_inv,
@@ -1162,13 +1163,18 @@ def _smooth_window(
     bar.set_description("smoother: marginals")
     status = "ok" if converged else "not_converged"
     message = "" if converged else sol.message
+    scale_T = scale_A
+    if scale_A is not None and p.sigma_measured_bias:
+        # the sigma of the reported bias (measured units): its gyro-matrix share is the rate's, not the bias's
+        b_true = _biases(values, K)[:, 3:] - np.einsum("kij,j->ki", scale_A, values.atVector(S(0)))
+        scale_T = measured_bias_map(scale_A, b_true, scale_A.shape[2])
     try:
         cov, cov_s = bias_marginals(
             built,
             values,
             built.ordering,
             K,
-            scale_A,
+            scale_T,
             None if scale_A is None else prep.info.get("_scale_C"),
             bayes_net=sol.bayes_net if sol.converged else None,  # the last elimination: one fewer
         )

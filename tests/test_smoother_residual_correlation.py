@@ -102,7 +102,7 @@ def test_phoning_walk_sigma_covers_the_mocap_bias(tyrex_dir: Path) -> None:
     assert ref.status == "ok", ref.message
     rc = ref.diagnostics["residual_correlation"]
     assert rc["mag"] > 2.0, rc
-    np.testing.assert_allclose(rc["applied_factor"], np.sqrt(rc["mag"]), rtol=1e-12)
+    np.testing.assert_allclose(rc["applied_factor"], np.sqrt(max(rc["mag"], rc["gravity"])), rtol=1e-12)
     err = np.abs(ref.bias.mean(axis=0) - b_ref)
     sig = ref.sigma.mean(axis=0)
     assert (err <= 2 * sig).all(), (np.degrees(err), np.degrees(sig))
