@@ -91,6 +91,37 @@ def score(rec, tr) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
     return float(t[i0]), np.degrees(np.sqrt((e**2).mean(0))), np.sqrt(((e / sig[i0:]) ** 2).mean(0)), rms50
 
 
+def tau_int(z: np.ndarray) -> float:
+    """Integrated autocorrelation time (samples) of a series: 1 + 2 Σ ρ(k) up to the first ρ(k) ≤ 0."""
+    n = len(z)
+    f = np.fft.rfft(z, 2 * n)
+    ac = np.fft.irfft(f * np.conj(f))[:n]
+    if not ac[0] > 0:
+        return 1.0
+    ac = ac / ac[0]
+    nonpos = np.flatnonzero(ac[1:] <= 0)
+    k = n - 1 if nonpos.size == 0 else int(nonpos[0])
+    return float(1.0 + 2.0 * ac[1:k + 1].sum())
+
+
+def honesty_stats(rec, tr, t_conv: float) -> tuple[np.ndarray, np.ndarray, int, float]:
+    """z = err/σ per axis after convergence -> (Σ z² (3,), count of |z| < 2 (3,), epochs, probability that a
+    calibrated filter with the same error correlation lands all three axes' rms(err/σ) in 0.5–1.5). The last
+    uses N_eff = epochs / integrated autocorrelation time of z and rms² ~ χ²(N_eff) / N_eff per axis."""
+    from scipy import stats
+
+    tb = tr.table
+    t = (tb[T_NS].to_numpy() - rec.t0_ns) * 1e-9
+    err = tb[list(BIAS)].to_numpy() - rec.truth.gyro_bias.interp(tb[T_NS].to_numpy())
+    z = (err / tb[list(SIGMA)].to_numpy())[t >= t_conv]
+    p = 1.0
+    for a in range(3):
+        za = z[:, a]
+        n_eff = len(za) / tau_int(za / np.sqrt(np.mean(za**2)))
+        p *= float(stats.chi2.cdf(2.25 * n_eff, n_eff) - stats.chi2.cdf(0.25 * n_eff, n_eff))
+    return (z**2).sum(0), (np.abs(z) < 2).sum(0), len(z), p
+
+
 def params() -> FilterParams:
     return FilterParams(**PARAMS)  # type: ignore[arg-type]
 
@@ -102,7 +133,11 @@ def parse_set(items: list[str]) -> dict[str, object]:
     for item in items:
         name, _, val = item.partition("=")
         cur = getattr(defaults, name)
-        if isinstance(cur, bool):
+        if val.lower() == "none":  # an optional setting switched off / left to another setting
+            out[name] = None
+        elif cur is None:  # an optional number
+            out[name] = float(val)
+        elif isinstance(cur, bool):
             out[name] = val.lower() in ("1", "true", "yes", "on")
         elif isinstance(cur, int):
             out[name] = int(val)
@@ -120,6 +155,7 @@ def sim_table(seeds: list[int]) -> None:
     print("|---|---|---|---|---|---|")
     met = honest = 0
     hons, worst50 = [], []
+    z2, in2, n_z, p_cal = np.zeros(3), np.zeros(3), 0, 0.0
     nis: dict[str, list[float]] = {"accel": [], "mag": []}
     for env in ("outdoor", "indoor"):
         for mode in MODES:
@@ -135,6 +171,9 @@ def sim_table(seeds: list[int]) -> None:
                 ok = conv <= lim_t and bool(np.all(rms <= lim_r))
                 met += ok
                 honest += ok and bool(np.all((hon >= 0.5) & (hon <= 1.5)))
+                if ok:
+                    a2, a_in, a_n, a_p = honesty_stats(rec, tr, conv)
+                    z2, in2, n_z, p_cal = z2 + a2, in2 + a_in, n_z + a_n, p_cal + a_p
                 if np.all(np.isfinite(hon)):
                     hons.extend(hon.tolist())
                 worst50.append(float(np.max(rms50)))
@@ -147,6 +186,10 @@ def sim_table(seeds: list[int]) -> None:
           f"worst-axis RMS after 50 s: mean {np.mean(worst50):.3f}, max {np.max(worst50):.3f} deg/s; "
           f"median mean-NIS accel {np.median(nis['accel']):.2f} (3-D), mag {np.median(nis['mag']):.2f} "
           f"({'1-D' if params().mag_mode == 'heading' else '3-D'})")
+    print(f"σ honesty pooled over the {met} meeting runs' epochs after convergence: rms(err/σ) "
+          f"{'/'.join(f'{x:.2f}' for x in np.sqrt(z2 / max(n_z, 1)))}, within 2σ "
+          f"{'/'.join(f'{x:.3f}' for x in in2 / max(n_z, 1))} (calibrated: 1, 0.954); a calibrated filter with the "
+          f"same error correlation would have {p_cal:.1f} of the {met} in 0.5–1.5 on every axis")
 
 
 def tyrex_table() -> None:

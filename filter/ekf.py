@@ -207,6 +207,12 @@ class GyroCalibrationEKF:
         # ("mag_long": the same rows over FilterParams.mag_shrink_window updates)
         self._adapt: dict[str, list[tuple[float, float, float, np.ndarray]]] = {"accel": [], "mag": [],
                                                                                  "mag_long": []}
+        #: the gyro-bias drive in force (rad/s/√s): ``gyro_bias_drive``, or with ``gyro_bias_drive_white`` set by
+        #: the long magnetometer window's whiteness once it is full (:func:`filter.model.white_drive`)
+        self.bias_drive = float(params.gyro_bias_drive)
+        #: the long magnetometer window's last whiteness weight (:func:`filter.model.whiteness_weight`; nan until
+        #: the window is full; tracked only with ``gyro_bias_drive_white``)
+        self.whiteness = math.nan
         self.last_update: UpdateResult | None = None
 
     # --- public API -----------------------------------------------------------------------------------------
@@ -526,7 +532,7 @@ class GyroCalibrationEKF:
         """Propagate the covariance over the steps accumulated since the last propagation."""
         if self._n_acc == 0:
             return
-        self.P = model.propagate_covariance(self.P, self._Fdt, self._dt_acc, self.params)
+        self.P = model.propagate_covariance(self.P, self._Fdt, self._dt_acc, self.params, self.bias_drive)
         if self._sat_q:
             self.P[3:6, 3:6] += np.eye(3) * self._sat_q
             self._sat_q = 0.0
@@ -571,10 +577,19 @@ class GyroCalibrationEKF:
         L have been seen)."""
         p = self.params
         lo = p.nis_adapt_min
-        n_l = p.mag_shrink_window if kind == "mag" and p.mag_nis_window > 0 else 0
+        stats = self._long_stats() if kind == "mag" else None
+        if stats is None:
+            return lo
+        return min(lo, model.white_shrink_floor(stats[0], stats[1], p.mag_shrink_min, p.mag_shrink_white_max))
+
+    def _long_stats(self) -> tuple[float, float] | None:
+        """(covariance-matching α, correlation factor c) over the long magnetometer window
+        (``mag_shrink_window`` accepted updates; with ``mag_nis_window`` > 0); None until it is full."""
+        p = self.params
+        n_l = p.mag_shrink_window if p.mag_nis_window > 0 else 0
         rows = self._adapt["mag_long"]
         if n_l == 0 or len(rows) < n_l:
-            return lo
+            return None
         e = h = r = 0.0
         for row in rows:
             e += row[0]
@@ -582,7 +597,7 @@ class GyroCalibrationEKF:
             r += row[2]
         blk = p.nis_corr_block
         c = model.innovation_correlation_factor(np.array([row[3] for row in rows]), blk) if blk > 1 else 1.0
-        return min(lo, model.white_shrink_floor((e - h) / r, c, p.mag_shrink_min, p.mag_shrink_white_max))
+        return (e - h) / r, c
 
     def _apply(self, innovation: np.ndarray, H: np.ndarray, R: np.ndarray, kind: str, flag: int,
                nis_max: float = math.inf, step_gate: bool = True, He: np.ndarray | None = None) -> bool:
@@ -632,6 +647,13 @@ class GyroCalibrationEKF:
                     rows.append((float(innovation @ innovation), hph, float(np.trace(R)), u))
                     if len(rows) > n_l:
                         rows.pop(0)
+                    if p.gyro_bias_drive_white is not None:
+                        stats = self._long_stats()
+                        if stats is not None:
+                            # the gyro-bias drive by the long window's whiteness (gyro_bias_drive_white)
+                            self.whiteness = model.whiteness_weight(stats[1], p.mag_shrink_white_max)
+                            self.bias_drive = model.white_drive(p.gyro_bias_drive, p.gyro_bias_drive_white,
+                                                                self.whiteness)
             self._flags |= flag
             return True
         if res.reason == "nis":

@@ -29,11 +29,11 @@ from filter.run import FilterInputs, KernelOutput
 (F_GN, F_AN, F_MN, F_BGD, F_BAD, F_SGD, F_SAD, F_TBG, F_TBA, F_TSG, F_TSA, F_PP, F_PPF, F_PPMIN, F_PPMAX,
  F_PV, F_AHZ, F_AS0, F_ASL, F_AK, F_MHZ, F_MFL, F_MGATE, F_ZRF, F_GBMAX, F_GSTEP, F_OUT, F_G, F_GRATE,
  F_INIT, F_AMR, F_AWIN, F_AWS, F_MSYNC, F_MGD, F_TMG, F_NISMAX, F_NISMIN, F_CONS, F_MCLI, F_MRG, F_LAG0,
- F_LAGD, F_HI0, F_HID, F_SATV, F_MJG, F_MJT, F_MJK, F_MJX, F_MSMIN, F_MSWC, F_MJS, F_MJST) = range(54)
+ F_LAGD, F_HI0, F_HID, F_SATV, F_MJG, F_MJT, F_MJK, F_MJX, F_MSMIN, F_MSWC, F_MJS, F_MJST, F_BGDW) = range(55)
 # int parameter slots
 (I_PP, I_ACC, I_MAG, I_ZR, I_PPN, I_MCAP, I_ZRN, I_COV, I_MHEAD, I_MREC, I_AWIN, I_AWDYN, I_MIS, I_ANW,
  I_MNW, I_MREL, I_MLAG, I_MHS, I_NCB, I_MJOIN, I_MSW) = range(21)
-NF, NI = 54, 21
+NF, NI = 55, 21
 
 
 def pack(params: FilterParams, gravity: float, gyro_rate_hz: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -59,7 +59,8 @@ def pack(params: FilterParams, gravity: float, gyro_rate_hz: float) -> tuple[np.
             F_HID: p.mag_hard_iron_drive, F_SATV: p.sat_vel_noise, F_MJG: p.mag_join_gap_s,
             F_MJT: p.mag_join_tol_uT, F_MJK: p.mag_join_scatter_k, F_MJX: p.mag_join_tol_max_uT,
             F_MSMIN: p.mag_shrink_min, F_MSWC: p.mag_shrink_white_max,
-            F_MJS: p.mag_join_spread_max_uT, F_MJST: p.mag_join_spread_tau_s}
+            F_MJS: p.mag_join_spread_max_uT, F_MJST: p.mag_join_spread_tau_s,
+            F_BGDW: -1.0 if p.gyro_bias_drive_white is None else p.gyro_bias_drive_white}
     for k, v in vals.items():
         pf[k] = v
     pi = np.zeros(NI, np.int64)
@@ -442,6 +443,28 @@ def _shrink_floor(ad_n, ls, n_l, blk, smin, cmax):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True, nogil=True)
+def _white_weight(ad_n, ls, n_l, blk, cmax):  # pragma: no cover - numba
+    """The whiteness weight w(c) of the long magnetometer window (:func:`filter.model.whiteness_weight`; sums in
+    ``ls``, see :func:`_long_push`); −1 until n_l updates have been seen."""
+    if ad_n[2] < n_l:
+        return -1.0
+    c = 1.0
+    if blk > 1 and n_l >= blk and ls[3] > 0:
+        c = max((ls[4] / (n_l - blk + 1)) / (blk * ls[3] / n_l), 1.0)
+    if math.isinf(cmax):
+        return 1.0
+    return min(max((cmax - c) / (cmax - 1.0), 0.0), 1.0)
+
+
+@numba.njit(cache=True, nogil=True)
+def _white_drive(drive, drive_white, w):  # pragma: no cover - numba
+    """:func:`filter.model.white_drive`."""
+    if drive <= 0.0 or drive_white <= 0.0:
+        return drive if w <= 0.0 else (drive_white if w >= 1.0 else drive * (1.0 - w) + drive_white * w)
+    return drive * (drive_white / drive) ** w
+
+
+@numba.njit(cache=True, nogil=True)
 def _update(x, P, nu, H, R, m, nis_max, bias_max, step_sigma, st, cons):  # pragma: no cover - numba
     """Update with the leading m rows of H; returns 0 accepted, 1 NIS rejected, 2 bias gate rejected.
     ``st`` (3,) receives the NIS, νᵀν and tr(H P Hᵀ). ``cons`` != 1: the gain rows of the gyro scale states
@@ -649,8 +672,9 @@ def _triad(f, m, use_m, R_nb):  # pragma: no cover - numba
 
 @numba.njit(cache=True, nogil=True)
 def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus, level, t_mag, mag, pid, pf,
-            pi, p0diag, out_t, out_x, out_sig, out_flags, counts, nis_sum):  # pragma: no cover - numba
-    """The event loop; fills the out_* arrays and returns the number of output epochs (−1: time not increasing)."""
+            pi, p0diag, out_t, out_x, out_sig, out_flags, counts, nis_sum, drive_out):  # pragma: no cover - numba
+    """The event loop; fills the out_* arrays and returns the number of output epochs (−1: time not increasing).
+    ``drive_out`` (2,): the gyro-bias drive in force at the end and the last whiteness weight (nan: none)."""
     g = pf[F_G]
     mis = pi[I_MIS] != 0
     ne = 27 if mis else 21
@@ -1322,6 +1346,15 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                 x, P, nu, H, R, m_dim, pf[F_MRG] if rel else pf[F_MGATE], 1, ad, ad_n, ls, n_ad[1], pf, pi, counts,
                 flags, 3, 4, nis_sum, st
             )
+            if rc == 0 and pf[F_BGDW] >= 0.0 and pi[I_MSW] > 0:
+                # the gyro-bias drive by the whiteness of the long window (FilterParams.gyro_bias_drive_white)
+                ww = _white_weight(ad_n, ls, pi[I_MSW], pi[I_NCB], pf[F_MSWC])
+                if ww >= 0.0:
+                    dq = _white_drive(pf[F_BGD], pf[F_BGDW], ww)
+                    drive_out[0] = dq
+                    drive_out[1] = ww
+                    for j in range(3):
+                        qd[9 + j] = dq * dq
             if rel and rc == 0:
                 join_n += 1
                 join_sc2 += (nu2 - join_sc2) / min(join_n, JOIN_N)
@@ -1357,13 +1390,15 @@ def run_numba(inp: FilterInputs, params: FilterParams) -> KernelOutput:
     out_flags = np.zeros(n_max, np.int64)
     counts = np.zeros(len(COUNT_NAMES), np.int64)
     nis_sum = np.zeros(5)
+    drive_out = np.array([params.gyro_bias_drive, math.nan])
     asus = sustained_clipping(inp.t_accel_ns, inp.accel_saturated, params.accel_sat_window_s,
                               params.accel_sat_min_fraction)
     n = _kernel(inp.kind, inp.index, inp.t_gyro, inp.t_gyro_ns, inp.gyro, inp.quasi_static, inp.t_accel,
                 inp.accel, inp.accel_saturated, asus, inp.accel_level.astype(np.int64), inp.t_mag, inp.mag,
-                inp.qsmf_id, pf, pi, p0, out_t, out_x, out_sig, out_flags, counts, nis_sum)
+                inp.qsmf_id, pf, pi, p0, out_t, out_x, out_sig, out_flags, counts, nis_sum, drive_out)
     if n < 0:
         raise FilterError("gyro timestamps are not strictly increasing; read the log with repair=True")
     return KernelOutput(out_t[:n].copy(), out_x[:n].copy(), out_sig[:n].copy(), out_flags[:n].copy(),
                         {name: int(c) for name, c in zip(COUNT_NAMES, counts)},
-                        {name: float(v) for name, v in zip(COUNT_NAMES[:5], nis_sum)})
+                        {name: float(v) for name, v in zip(COUNT_NAMES[:5], nis_sum)},
+                        float(drive_out[0]), float(drive_out[1]))

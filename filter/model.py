@@ -139,25 +139,28 @@ def error_dynamics(x: np.ndarray, gyro_prev: np.ndarray, gyro: np.ndarray, accel
     return F
 
 
-def process_noise(dt: float, params: FilterParams, ne: int = NE) -> np.ndarray:
-    """Discrete process noise Qd (ne, ne) for a propagation interval of ``dt`` seconds (diagonal)."""
+def process_noise(dt: float, params: FilterParams, ne: int = NE, bias_drive: float | None = None) -> np.ndarray:
+    """Discrete process noise Qd (ne, ne) for a propagation interval of ``dt`` seconds (diagonal);
+    ``bias_drive`` (rad/s/√s) replaces ``params.gyro_bias_drive`` when given (``gyro_bias_drive_white``)."""
     q = np.zeros(ne)
     if ne == st.NE_MIS:
         q[st.DMG] = params.gyro_mis_drive**2
     q[DV] = params.accel_noise**2
     q[PSI] = params.gyro_noise**2
-    q[DBG] = params.gyro_bias_drive**2
+    q[DBG] = (params.gyro_bias_drive if bias_drive is None else bias_drive) ** 2
     q[DBA] = params.accel_bias_drive**2
     q[DSG] = params.gyro_scale_drive**2
     q[DSA] = params.accel_scale_drive**2
     return np.diag(q * dt)
 
 
-def propagate_covariance(Pm: np.ndarray, F_dt: np.ndarray, dt: float, params: FilterParams) -> np.ndarray:
-    """P ← Φ P Φᵀ + Qd with Φ = I + Σ F_k dt_k (``F_dt``, accumulated over the decimated steps); new (ne, ne)."""
+def propagate_covariance(Pm: np.ndarray, F_dt: np.ndarray, dt: float, params: FilterParams,
+                         bias_drive: float | None = None) -> np.ndarray:
+    """P ← Φ P Φᵀ + Qd with Φ = I + Σ F_k dt_k (``F_dt``, accumulated over the decimated steps); new (ne, ne).
+    ``bias_drive``: the gyro-bias drive in force (:func:`process_noise`)."""
     ne = Pm.shape[0]
     Phi = np.eye(ne) + F_dt
-    out = Phi @ Pm @ Phi.T + process_noise(dt, params, ne)
+    out = Phi @ Pm @ Phi.T + process_noise(dt, params, ne, bias_drive)
     return 0.5 * (out + out.T)
 
 
@@ -455,5 +458,22 @@ def white_shrink_floor(alpha_cm: float, corr: float, shrink_min: float, white_ma
     a = min(max(alpha_cm * corr, shrink_min), 1.0)
     if math.isinf(white_max):
         return a
-    w = min(max((white_max - corr) / (white_max - 1.0), 0.0), 1.0)
-    return float(a**w)
+    return float(a ** whiteness_weight(corr, white_max))
+
+
+def whiteness_weight(corr: float, white_max: float) -> float:
+    """w = clip((``white_max`` − corr) / (``white_max`` − 1), 0, 1) of an innovation correlation factor ``corr``
+    (≥ 1): 1 for white innovations, 0 at or above ``white_max``; ``white_max`` inf → 1."""
+    if math.isinf(white_max):
+        return 1.0
+    return min(max((white_max - corr) / (white_max - 1.0), 0.0), 1.0)
+
+
+def white_drive(drive: float, drive_white: float, w: float) -> float:
+    """The gyro-bias drive (rad/s/√s) at whiteness weight ``w`` (:func:`whiteness_weight`, 0..1) of the long
+    magnetometer window (``FilterParams.gyro_bias_drive_white``): geometric between ``drive`` (w = 0, correlated
+    innovations: walking-motion errors the updates do not model) and ``drive_white`` (w = 1, white: the models
+    hold), drive · (drive_white / drive)^w; linear when either is 0."""
+    if drive <= 0.0 or drive_white <= 0.0:
+        return drive if w <= 0.0 else (drive_white if w >= 1.0 else drive * (1.0 - w) + drive_white * w)
+    return float(drive * (drive_white / drive) ** w)

@@ -26,6 +26,20 @@ class FilterParams:
 
     - gyro bias b_g (rad/s): sigma0 5 deg/s (paper Table 1), drive 1e-4 rad/s/√s (the simulated phones drift
       ~2e-5; the rest stands for walking-acceleration errors the accelerometer update does not model).
+    - ``gyro_bias_drive_white`` (default **5e-5** rad/s/√s; None = off, the drive is always ``gyro_bias_drive``;
+      bench/RESULTS.md Filter "Session 6"): the bias drive where the magnetometer innovations are white. The
+      1e-4 stands for walking-motion errors the updates do not model; their fingerprint is time-correlated
+      innovations (the correlation factor c of the long window, ``mag_shrink_window``: 1.1–1.3 on the clean sims,
+      1.8–2.9 on the real Nexus 5 walks). Once that window is full, after each accepted magnetometer update the
+      drive is ``gyro_bias_drive`` · (``gyro_bias_drive_white`` / ``gyro_bias_drive``)^w with the whiteness weight
+      w = clip((``mag_shrink_white_max`` − c) / (``mag_shrink_white_max`` − 1), 0, 1)
+      (:func:`filter.model.white_drive`): white → 5e-5 (a datasheet-class thermal drift, 0.02 deg/s/°C × 1–2 °C
+      over a 2-minute walk ≈ 0.3–0.6e-4), correlated (c ≥ 2) → 1e-4 unchanged. Measured: sims (seeds 0/1) 15 →
+      18 of 20 meeting runs honest, pooled rms(err/σ) 0.78/0.79/0.76 → 0.89/0.95/0.87, worst axis after 50 s
+      0.058 → 0.054 deg/s mean; held-out seed 2 honest 1 → 4 of 11 (but backpack-indoor 2, already
+      over-confident with white innovations, x 1.80 → 2.26); the tyrex walks 9 of 10 bit-identical (w = 0),
+      NoDist_AR within 0.004 deg/s. Needs ``mag_shrink_window`` > 0 (and ``mag_nis_window`` > 0); diagnostics
+      ``gyro_bias_drive`` / ``mag_whiteness`` give the drive and w at the end.
     - accel bias b_a (m/s²): sigma0 60 mg, drive 1e-4 m/s²/√s.
     - gyro / accel scale factors s_g, s_a (dimensionless): sigma0 3 % / 2 %, drive 1e-6/√s (phone gyros have
       scale-factor errors of 1–3 %; with 1 % the filter was overconfident and a swinging device's rate leaked
@@ -227,6 +241,7 @@ class FilterParams:
     gyro_bias_sigma0: float = 5.0 * DEG
     gyro_bias_drive: float = 1e-4
     gyro_bias_tau_s: float = math.inf
+    gyro_bias_drive_white: float | None = 5e-5
     accel_bias_sigma0: float = 0.06 * 9.80665
     accel_bias_drive: float = 1e-4
     accel_bias_tau_s: float = math.inf
@@ -363,6 +378,10 @@ class FilterParams:
         if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 <= v < math.inf):
             raise FilterError(f"FilterParams.accel_sat_vel_noise = {v!r}: must be None (by mag_mode) or a "
                               "non-negative number (m/s/√s)")
+        v = self.gyro_bias_drive_white
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 <= v < math.inf):
+            raise FilterError(f"FilterParams.gyro_bias_drive_white = {v!r}: must be None (off) or a non-negative "
+                              "finite drive in rad/s/√s")
         if not self.accel_sat_min_fraction <= 1.0:
             raise FilterError(f"FilterParams.accel_sat_min_fraction = {self.accel_sat_min_fraction}: must be in "
                               "[0, 1] (a fraction of the accelerometer samples)")

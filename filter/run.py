@@ -180,7 +180,8 @@ def prepare(rec: Recording, params: FilterParams = DEFAULT_PARAMS, detections: D
 class KernelOutput:
     """Output epochs of a kernel: ``t_ns`` (K,), ``x`` (K, 22), ``sig`` (K, 21) ((K, 28) / (K, 27) with the
     misalignment states), ``flags`` (K,), update ``counts`` by kind, ``nis_sum``: Σ NIS of the accepted updates
-    by kind."""
+    by kind; ``bias_drive``: the gyro-bias drive in force at the end (rad/s/√s; ``FilterParams.gyro_bias_drive_white``)
+    and ``whiteness``: the long magnetometer window's last whiteness weight (0..1; nan: the window never filled)."""
 
     t_ns: np.ndarray
     x: np.ndarray
@@ -188,6 +189,8 @@ class KernelOutput:
     flags: np.ndarray
     counts: dict[str, int]
     nis_sum: dict[str, float]
+    bias_drive: float = math.nan
+    whiteness: float = math.nan
 
 
 def run_python(inp: FilterInputs, params: FilterParams) -> KernelOutput:
@@ -219,9 +222,9 @@ def run_python(inp: FilterInputs, params: FilterParams) -> KernelOutput:
     if not ts:
         return KernelOutput(np.zeros(0, np.int64), np.zeros((0, ekf.ne + 1)), np.zeros((0, ekf.ne)),
                             np.zeros(0, np.int64),
-                            dict(ekf.counts), dict(ekf.nis_sum))
+                            dict(ekf.counts), dict(ekf.nis_sum), ekf.bias_drive, ekf.whiteness)
     return KernelOutput(np.array(ts, np.int64), np.array(xs), np.array(ss), np.array(fs, np.int64),
-                        dict(ekf.counts), dict(ekf.nis_sum))
+                        dict(ekf.counts), dict(ekf.nis_sum), ekf.bias_drive, ekf.whiteness)
 
 
 def run(rec: Recording, params: FilterParams = DEFAULT_PARAMS, detections: Detections | None = None) -> Track:
@@ -272,6 +275,8 @@ def run(rec: Recording, params: FilterParams = DEFAULT_PARAMS, detections: Detec
         "prepare_s": t_prep,
         "us_per_sample": 1e6 * (elapsed - t_prep) / max(n_samples, 1),
         "gravity_m_s2": inp.gravity,
+        "gyro_bias_drive": out.bias_drive,
+        "mag_whiteness": out.whiteness,
         "notes": notes,
         "accel_clipped_fraction": float(inp.accel_saturated.mean()) if len(inp.accel_saturated) else 0.0,
         "accel_sustained_clipping_fraction": sus_frac,

@@ -56,6 +56,12 @@ def synthetic_detections(rec) -> Detections:
      "mag_shrink_white_max": 3.0, "nis_corr_block": 4},
     {"mag_mode": "relative", "mag_nis_window": 8, "mag_shrink_window": 25, "mag_shrink_white_max": float("inf"),
      "nis_corr_block": 0, "cov_every": 3},
+    {"mag_mode": "relative", "mag_nis_window": 8, "mag_shrink_window": 30, "mag_shrink_white_max": 3.0,
+     "gyro_bias_drive_white": 2e-5, "gyro_bias_drive": 3e-4, "nis_corr_block": 4},
+    {"mag_mode": "heading", "mag_nis_window": 6, "mag_shrink_window": 20, "mag_shrink_white_max": float("inf"),
+     "gyro_bias_drive_white": 0.0, "nis_corr_block": 3, "cov_every": 3},
+    {"mag_shrink_window": 30, "gyro_bias_drive_white": None},
+    {"mag_nis_window": 8, "mag_shrink_window": 30, "mag_shrink_white_max": float("inf"), "gyro_bias_drive_white": 2e-5},
 ])
 def test_numba_matches_reference_synthetic(overrides: dict) -> None:
     rec = rotating_log(20.0, seed=1)
@@ -73,6 +79,14 @@ def test_numba_matches_reference_synthetic(overrides: dict) -> None:
     assert fast.nis_sum.keys() == ref.nis_sum.keys()
     for k, v in ref.nis_sum.items():
         assert fast.nis_sum[k] == pytest.approx(v, rel=1e-9, abs=1e-12), k
+    assert fast.bias_drive == pytest.approx(ref.bias_drive, rel=1e-9)
+    assert np.isnan(fast.whiteness) == np.isnan(ref.whiteness)
+    if not np.isnan(ref.whiteness):
+        assert fast.whiteness == pytest.approx(ref.whiteness, rel=1e-9, abs=1e-12)
+    if params.gyro_bias_drive_white is not None and ref.whiteness > 0:
+        assert ref.bias_drive != params.gyro_bias_drive  # the drive moved with the whiteness
+    if params.gyro_bias_drive_white is not None and params.mag_shrink_white_max == float("inf"):
+        assert ref.bias_drive == pytest.approx(params.gyro_bias_drive_white)  # no gate: w = 1 → drive_white
     ne = 27 if params.use_gyro_misalignment else 21
     assert fast.x.shape[1] == ne + 1 and fast.sig.shape[1] == ne
     if params.use_gyro_misalignment:

@@ -498,6 +498,21 @@ def test_innovation_correlation_factor() -> None:
     assert model.innovation_correlation_factor(ar[:10], 11) == 1.0
 
 
+def test_white_drive() -> None:
+    """The gyro-bias drive by the long window's whiteness (``FilterParams.gyro_bias_drive_white``): the whiteness
+    weight is 1 for white innovations (c = 1), 0 at or above ``white_max``, linear between (inf → 1); the drive
+    goes geometrically from ``drive`` (w = 0) to ``drive_white`` (w = 1), linearly when either is 0."""
+    ww = model.whiteness_weight
+    assert ww(1.0, 2.0) == 1.0 and ww(2.0, 2.0) == 0.0 and ww(3.5, 2.0) == 0.0
+    assert ww(1.25, 2.0) == pytest.approx(0.75) and ww(2.0, 3.0) == pytest.approx(0.5) and ww(9.0, math.inf) == 1.0
+    d = model.white_drive
+    assert d(1e-4, 5e-5, 0.0) == 1e-4 and d(1e-4, 5e-5, 1.0) == pytest.approx(5e-5)
+    assert d(1e-4, 5e-5, 0.5) == pytest.approx(math.sqrt(1e-4 * 5e-5))
+    assert d(1e-4, 2e-4, 0.5) == pytest.approx(math.sqrt(2) * 1e-4)  # a larger drive_white raises it
+    assert d(1e-4, 0.0, 0.25) == pytest.approx(0.75e-4) and d(1e-4, 0.0, 1.0) == 0.0
+    assert d(0.0, 5e-5, 0.5) == pytest.approx(2.5e-5) and d(0.0, 5e-5, 0.0) == 0.0
+
+
 def test_white_shrink_floor() -> None:
     """The long-window floor of the magnetometer's R factor: the whole covariance-matched shrink (clipped to
     [shrink_min, 1]) for white innovations, none (1) at or above ``white_max``, a^w in between (log-linear in the

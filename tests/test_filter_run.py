@@ -291,6 +291,44 @@ def test_white_gated_shrink_of_the_mag_r() -> None:
     assert open_.diagnostics["nis_mean"]["mag"] > 1.3 * base.diagnostics["nis_mean"]["mag"]
 
 
+def test_white_drive_of_the_gyro_bias() -> None:
+    """``gyro_bias_drive_white`` (default 5e-5; None = off) with the long window of 100 updates: on the clean log
+    (white magnetometer noise, correlation factor ≈ 1) the bias drive falls toward 5e-5 once the window is full
+    (diagnostics: whiteness weight 0.86, drive 5.5e-5 at the end),
+    so every final bias σ is at least 20 % smaller than with the option off (measured 30–40 %), the error still
+    within 3σ; 2e-5 gives a smaller σ still. With the time-correlated field error (AR(1), 0.5 µT, τ 2 s;
+    correlation factor > 2) the drive stays 1e-4: the run equals the one without the option exactly; with the
+    whiteness gate removed (``mag_shrink_white_max`` inf) it acts there too."""
+    rec = rotating_log(60.0, seed=0)
+    assert rec.mag is not None
+    truth = np.array([0.05, -0.05, 0.05])
+    det = no_detections(rec)
+    off = run(rec, FilterParams(mag_shrink_window=100, gyro_bias_drive_white=None), det)
+    on = run(rec, FilterParams(mag_shrink_window=100), det)
+    low = run(rec, FilterParams(mag_shrink_window=100, gyro_bias_drive_white=2e-5), det)
+    assert np.all(on.final_sigma < 0.8 * off.final_sigma), (on.final_sigma, off.final_sigma)
+    assert np.all(low.final_sigma < 0.8 * on.final_sigma), (low.final_sigma, on.final_sigma)
+    assert np.all(np.abs(on.final_bias - truth) < 3 * on.final_sigma)
+    assert on.diagnostics["mag_whiteness"] > 0.7 and on.diagnostics["gyro_bias_drive"] < 6e-5  # 0.86, 5.5e-5
+    assert off.diagnostics["gyro_bias_drive"] == 1e-4 and math.isnan(off.diagnostics["mag_whiteness"])
+    rng = np.random.default_rng(10)
+    a = math.exp(-1.0 / (50 * 2.0))  # 50 Hz magnetometer, τ = 2 s
+    w = rng.normal(0.0, 0.5 * math.sqrt(1 - a * a), (len(rec.mag), 3))
+    e = np.zeros_like(w)
+    for k in range(1, len(e)):
+        e[k] = a * e[k - 1] + w[k]
+    rc = dataclasses.replace(rec, mag=dataclasses.replace(rec.mag, values=rec.mag.values + e))
+    det = no_detections(rc)
+    off = run(rc, FilterParams(mag_shrink_window=100, gyro_bias_drive_white=None), det)
+    on = run(rc, FilterParams(mag_shrink_window=100), det)
+    pd.testing.assert_frame_equal(on.table, off.table)
+    assert on.diagnostics["mag_whiteness"] == 0.0 and on.diagnostics["gyro_bias_drive"] == 1e-4
+    open_off = run(rc, FilterParams(mag_shrink_window=100, mag_shrink_white_max=math.inf,
+                                    gyro_bias_drive_white=None), det)
+    open_on = run(rc, FilterParams(mag_shrink_window=100, mag_shrink_white_max=math.inf), det)
+    assert np.all(open_on.final_sigma < 0.9 * open_off.final_sigma), (open_on.final_sigma, open_off.final_sigma)
+
+
 @pytest.mark.parametrize("seed", [0, 1])
 def test_relative_mag_update_estimates_a_residual_hard_iron(seed: int) -> None:
     """A constant 3–4 µT field offset in b the hard-iron removal left behind (none removed here): it does not
