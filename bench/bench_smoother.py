@@ -2,8 +2,9 @@
 
 Each length is simulated in one subprocess and read + smoothed in another (clean peak RSS). The MCAP holds what
 a user's log holds (IMU + magnetometer, no truth streams; the true bias goes to a side file for the error
-column). Prints a markdown table: wall time including reading, peak RSS, keyframes, iterations, and where the
-time goes (diagnostics; "preintegration" is each solve's preparation).
+column). Prints a markdown table: wall time including reading, peak RSS, keyframes, iterations, where the
+time goes (diagnostics; "preintegration" is each solve's preparation), the RMS error and the fraction of keyframes
+whose error is within 2σ per axis (the sigma's honesty on a long log).
 
     .venv/bin/python bench/bench_smoother.py [--minutes 1 10 60] [--scenario handheld-outdoor] [--params JSON]
 
@@ -73,6 +74,7 @@ print(json.dumps({
     "iterations_s": tot("iterations"), "marginals_s": tot("marginals"),
     "linearize_s": tot("gn_linearize"), "eliminate_s": tot("gn_eliminate"), "line_search_s": tot("gn_line_search"),
     "rms_err_deg_s": np.degrees(np.sqrt(np.mean(err ** 2, axis=0))).round(4).tolist(),
+    "cover_2s": np.mean(np.abs(err) <= 2 * ref.sigma, axis=0).round(3).tolist(),
 }))
 """
 
@@ -100,9 +102,9 @@ def main() -> None:
         "| minutes | wall incl. read (s) | CPU incl. read (s) | read | time offsets | prepare | preintegration | "
         "graph build | "
         "GN iterations (linearize / eliminate / line search) | marginals | peak RSS (MB) | keyframes | iterations | "
-        "status | RMS err (deg/s) |"
+        "status | RMS err (deg/s) | 2σ coverage x, y, z |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(
             f"| {r['minutes']:g} | {r['wall_s']:.1f} | {r['cpu_s']:.1f} | {r['read_s']:.1f} | "
@@ -110,7 +112,7 @@ def main() -> None:
             f"{r['prepare_s']:.1f} | {r['preintegration_s']:.1f} | {r['graph_build_s']:.1f} | "
             f"{r['iterations_s']:.1f} ({r['linearize_s']:.1f} / {r['eliminate_s']:.1f} / {r['line_search_s']:.1f}) | "
             f"{r['marginals_s']:.1f} | {r['peak_rss_mb']:.0f} | {r['keyframes']} | "
-            f"{r['iterations']} | {r['status']} | {r['rms_err_deg_s']} |"
+            f"{r['iterations']} | {r['status']} | {r['rms_err_deg_s']} | {r['cover_2s']} |"
         )
 
 

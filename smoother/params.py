@@ -179,9 +179,10 @@ class SmootherParams:
             gyro-bias sigma by f = max(1, rms over axes of (b̄₁ − b̄₂) / √(σ̄₁² + σ̄₂²)) (the halves' disagreement in
             units of their own sigmas; a model error the residuals do not show — e.g. the real walks, where
             χ²/dof < 1 yet the error is 2–10 σ — makes the halves disagree). ≈ ×1.7 the time; logs longer
-            than ``window_s`` are not checked; with ``gyro_misalignment='auto'`` the halves solve the model
-            chosen on the whole log. On by default since session 3 (with ``sigma_unit_weight``: simulated
-            seeds 0–2 pooled 2σ coverage 0.977, the tyrex walks 19 of 30 axes within 2σ of the mocap bias, was
+            than ``window_s`` are not checked (their windows' halves differ by the true bias drift, the overlaps
+            share their data; they get ``sigma_unit_weight_rw``); with ``gyro_misalignment='auto'`` the halves
+            solve the model chosen on the whole log. On by default since session 3 (with ``sigma_unit_weight``:
+            simulated seeds 0–2 pooled 2σ coverage 0.977, the tyrex walks 19 of 30 axes within 2σ of the mocap bias, was
             11; bench/RESULTS.md, "Session 3"); ``False`` for speed.
         sigma_split_min_s: logs shorter than twice this (s) are not split.
         sigma_unit_weight: scale every bias sigma by √(χ²/dof) of the solution (the a-posteriori variance of
@@ -189,6 +190,18 @@ class SmootherParams:
             per window, before ``sigma_split_check``). On by default: the simulated walks have χ²/dof ≈ 0.1 (the
             model's noise is ~3× the simulator's) and their pooled 2σ coverage was 1.000; with it 0.947 (0.977 with
             the split check). On the real walks χ²/dof is 0.34–1.34 and the split check carries the honesty.
+        sigma_unit_weight_rw: whether that rescaling reaches the gyro-bias random walk ``gyro_bias_rw``: 'scaled'
+            (as every other noise model), 'all' (never below the model's walk: where √(χ²/dof) < 1 the marginals
+            are taken with the walk's links loosened by it, :mod:`smoother.unit_weight`; the estimate is not
+            changed) or 'windows' (default: 'all' on logs longer than ``window_s``, which get no split check;
+            'scaled' on the others, bit-identical). χ²/dof measures the readings, not the walk; scaled by
+            √0.11 ≈ 0.33 the model's 5e-5 rad/s/√s is an effective 1.6e-5, below the simulator's 2e-5 plus its
+            warm-up drift, and where the sigma is set by the walk (long logs) it was over-confident: the
+            simulated hour's 2σ coverage 0.98 / 0.95 / 0.82 → 1.00 / 1.00 / 1.00 (rms(err/σ) z 1.49 → 0.67), four
+            other 25–40-min walks' worst axis 0.40 / 0.90 / 0.96 / 0.99 → 0.49 / 0.99 / 1.00 / 1.00, the bias
+            unchanged, the hour's CPU +0.35 s (bench/RESULTS.md, smoother "Session 6"). 'all' on the 3-minute
+            logs: the tyrex walks 29 → 30 of 30 axes within 2σ and 13 → 1 simulated axes with rms(err/σ) > 1.2,
+            but the simulated pooled coverage 0.981 → 0.999 (the model's walk is 2.5× the simulator's).
         sigma_residual_correlation: scale every gyro-bias sigma by √c, c ≥ 1 the batch-means factor of the solution's
             residuals in time order (:mod:`smoother.residual_correlation`; readings whose errors are correlated
             over ``residual_correlation_block_s`` carry fewer independent readings than the factors count; the
@@ -293,6 +306,7 @@ class SmootherParams:
     sigma_unit_weight: bool = True
     sigma_residual_correlation: str = "max"
     residual_correlation_block_s: float = 5.0
+    sigma_unit_weight_rw: str = "windows"
     residual_correlation_in_halves: bool = False
     sigma_measured_bias: bool = True
 
@@ -389,6 +403,11 @@ class SmootherParams:
             raise SmootherError(
                 "SmootherParams.gyro_misalignment must be 'off', 'symmetric', 'full' or 'auto', got "
                 f"{self.gyro_misalignment!r}"
+            )
+        if self.sigma_unit_weight_rw not in ("scaled", "windows", "all"):
+            raise SmootherError(
+                "SmootherParams.sigma_unit_weight_rw must be 'scaled', 'windows' or 'all', got "
+                f"{self.sigma_unit_weight_rw!r}"
             )
         if self.sigma_residual_correlation not in ("off", "mag", "max"):
             raise SmootherError(

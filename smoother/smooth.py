@@ -24,7 +24,8 @@ Stages
    again with stage 2's attitude; when the grouping changes, stage 2's solves run again from their solution.
 5. Marginal covariance of every keyframe bias from the time-ordered Bayes net (Cholesky, QR fallback) by the
    compiled sparse-inverse recursion (:mod:`smoother.covariance`; with the scale: of B(i) − A_i S, so the
-   scale's uncertainty is in the bias sigma).
+   scale's uncertainty is in the bias sigma). On windowed logs (no split check) the marginals keep the model's
+   gyro-bias random walk where √(χ²/dof) < 1 shrinks the rest (``sigma_unit_weight_rw``, :mod:`smoother.unit_weight`).
 
 Where the time goes and why it is laid out so (``bench/RESULTS.md``): the custom factors are linearised in
 bulk (:mod:`smoother.batch`), the samples reach gtsam's preintegration in exact blocks
@@ -74,6 +75,7 @@ from smoother.preintegrate import accel_scale_map, reading_rotation_jacobians
 from smoother.reference import Reference, empty_constraints, empty_table
 from smoother.residual_correlation import residual_correlation
 from smoother.solve import bias_marginals, gauss_newton
+from smoother.unit_weight import rw_unscaled_bayes_net
 from smoother.velocity import DirectionCorrelation, auto_horizontal_factor, travel_direction_correlation
 
 #: Shortest log the smoother accepts (s): a few keyframes are not a reference.
@@ -125,6 +127,8 @@ def smooth(rec: Recording, params: SmootherParams = DEFAULT_PARAMS, progress: bo
         if params.sigma_split_check:
             ref = _split_check(rec, params, ref)
     else:
+        if params.sigma_unit_weight_rw == "windows":  # no split check on windows: the walk keeps its sigma
+            params = dataclasses.replace(params, sigma_unit_weight_rw="all")
         ref = _smooth_windows(rec, params, progress, diag)
         if params.sigma_split_check:
             ref.diagnostics["sigma_split"] = {"applied": False, "reason": "windowed log (longer than window_s)"}
@@ -1168,7 +1172,13 @@ def _smooth_window(
         # the sigma of the reported bias (measured units): its gyro-matrix share is the rate's, not the bias's
         b_true = _biases(values, K)[:, 3:] - np.einsum("kij,j->ki", scale_A, values.atVector(S(0)))
         scale_T = measured_bias_map(scale_A, b_true, scale_A.shape[2])
+    c2 = float(diag["chi2_per_dof"])
+    v_rw = float(np.sqrt(c2)) if p.sigma_unit_weight and p.sigma_unit_weight_rw == "all" and 0 < c2 < 1 else 1.0
     try:
+        bn = sol.bayes_net if sol.converged else None  # the last elimination: one fewer
+        if v_rw < 1.0:  # the unit weight rescales the readings, not the bias random walk (smoother.unit_weight)
+            bn = rw_unscaled_bayes_net(built, values, K, v_rw, built.ordering, sol.linear if sol.converged else None)
+        diag["sigma_unit_weight_rw_links"] = v_rw
         cov, cov_s = bias_marginals(
             built,
             values,
@@ -1176,7 +1186,7 @@ def _smooth_window(
             K,
             scale_T,
             None if scale_A is None else prep.info.get("_scale_C"),
-            bayes_net=sol.bayes_net if sol.converged else None,  # the last elimination: one fewer
+            bayes_net=bn,
         )
     except RuntimeError as e:
         cov, cov_s = np.full((K, 6), np.nan), None

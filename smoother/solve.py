@@ -42,6 +42,7 @@ class Solution:
     # the Bayes net of the last elimination (at the values before the last step; for the marginals at
     # convergence, where that step is below the tolerance): saves one linearisation and elimination
     bayes_net: gtsam.GaussianBayesNet | None = None
+    linear: gtsam.GaussianFactorGraph | None = None  # the linear system ``bayes_net`` eliminated
 
 
 def _eliminate(lin: gtsam.GaussianFactorGraph, ordering: gtsam.Ordering) -> tuple[gtsam.GaussianBayesNet, bool]:
@@ -178,7 +179,7 @@ def gauss_newton(
             f"bias_tol_rad_s={bias_tol:.1e}); raise SmootherParams.max_iterations"
         )
     return Solution(
-        values, converged, it, float(err0), float(err), float(step_b), used_qr, times, msg, line_steps, split, bn
+        values, converged, it, float(err0), float(err), float(step_b), used_qr, times, msg, line_steps, split, bn, lin
     )
 
 
