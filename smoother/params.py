@@ -42,6 +42,23 @@ class SmootherParams:
     Pedestrian pseudo-observations (the paper's limited-range constraint, following the motion's extent)
         velocity_prior: on/off: zero-mean prior on every keyframe velocity (a walker's speed is bounded).
         velocity_sigma_m_s: its sigma (m/s); ``0`` = tuned from the log (stage-1 RMS speed, floored at 0.5).
+        velocity_speed_axes: which stage-1 speed tunes ``velocity_sigma_m_s`` / ``pseudo_position_speed_m_s``
+            when they are 0: '3d' (the RMS keyframe speed), 'horizontal' (its east/north part only) or 'auto'
+            (default): 'horizontal' where at least ``velocity_clip_fraction`` of the window's samples are clipped
+            (accelerometer or gyro at its range), else '3d'. Why: a clipped sample records the range, not the
+            specific force, and a runner's impacts (3–4 g against the Nexus 5's ±2 g) lose the same one-sided part
+            every stride, so stage 1's integrated vertical velocity is mostly that error (tyrex RunningPocket /
+            RunningHand: 2.0 / 2.7 m/s RMS against 0.4 / 0.9 from the mocap; the 3-D RMS speed 2.95 / 4.32 m/s
+            against the mocap's 1.91 / 2.25 loosens the velocity prior and the tilt it holds). Without clipping
+            stage 1's vertical velocity is the walker's (0.08–0.37 m/s on the 8 walking logs, mocap 0.04–0.42) and
+            the 3-D speed is the right scale of the isotropic prior. Measured (bench/RESULTS.md smoother "Session 6:
+            RunningPocket z"): RunningPocket z 0.633 → 0.561 deg/s (limit 0.6), RunningHand within; every log
+            below the threshold (the 36 simulated walks, which never clip, the 8 walking tyrex walks, the hour)
+            bit-identical; 'horizontal' everywhere moves the sims by ≤ 0.0005 deg/s (worst 0.0345 → 0.0346).
+        velocity_clip_fraction: 'auto': the clipped-sample fraction (0–1) from which the horizontal speed is used
+            of the gyro-timed samples: tyrex RunningPocket / RunningHand 0.140 / 0.249, BackPocket / FrontPocket
+            0.0066 / 0.0032, the other tyrex walks and the 36 simulated walks 0: any value in 0.007–0.14 gives the
+            same choice; 0.03 sits a factor ~5 from both ends).
         velocity_horizontal_factor: in stage 2 the horizontal (n-frame east/north) sigma of the velocity prior
             is this × the vertical one (stage 1, cold, stays isotropic: with a loose prior there two dangling
             walks did not converge), or 'auto' (default): chosen from the log. The zero-mean prior treats the
@@ -265,6 +282,8 @@ class SmootherParams:
 
     velocity_prior: bool = True
     velocity_sigma_m_s: float = 0.0
+    velocity_speed_axes: str = "auto"
+    velocity_clip_fraction: float = 0.03
     velocity_horizontal_factor: float | str = "auto"
     velocity_auto_threshold_s: float = 4.5
     velocity_auto_factor: float = 0.0
@@ -395,6 +414,15 @@ class SmootherParams:
             raise SmootherError(f"SmootherParams.mag_loss must be 'cauchy', 'huber' or 'none', got {self.mag_loss!r}")
         if self.hard_iron not in ("estimate", "off"):
             raise SmootherError(f"SmootherParams.hard_iron must be 'estimate' or 'off', got {self.hard_iron!r}")
+        if self.velocity_speed_axes not in ("3d", "horizontal", "auto"):
+            raise SmootherError(
+                "SmootherParams.velocity_speed_axes must be '3d', 'horizontal' or 'auto', got "
+                f"{self.velocity_speed_axes!r}"
+            )
+        if not 0 < self.velocity_clip_fraction <= 1:
+            raise SmootherError(
+                f"SmootherParams.velocity_clip_fraction must be in (0, 1], got {self.velocity_clip_fraction!r}"
+            )
         if self.velocity_model not in ("prior", "gauss_markov"):
             raise SmootherError(
                 f"SmootherParams.velocity_model must be 'prior' or 'gauss_markov', got {self.velocity_model!r}"

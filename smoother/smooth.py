@@ -563,8 +563,11 @@ def _biases(values: gtsam.Values, K: int) -> np.ndarray:
     return np.asarray(_zero_biases(K).localCoordinates(values.extract(keys)).vector(keys)).reshape(K, 6)
 
 
-def _rms_speed(values: gtsam.Values, K: int) -> float:
+def _rms_speed(values: gtsam.Values, K: int, horizontal: bool = False) -> float:
+    """RMS keyframe speed (m/s) of a solution; ``horizontal``: of the n-frame east/north components only."""
     v = np.array([values.atVector(V(i)) for i in range(K)])
+    if horizontal:
+        v = v[:, :2]
     return float(np.sqrt(np.mean(np.sum(v**2, axis=1))))
 
 
@@ -1084,10 +1087,15 @@ def _smooth_window(
         _join_fields(prep, values, p, diag)
     timings["travel_direction"] = time.perf_counter() - ts
     # stage 2: tune the pedestrian pseudo-observations from the stage-1 trajectory, warm start, mag loss
+    clip_frac = float(prep.info["_sat_cs"][-1]) / max(len(prep.t_s), 1)
+    hz_speed = p.velocity_speed_axes == "horizontal" or (
+        p.velocity_speed_axes == "auto" and clip_frac >= p.velocity_clip_fraction
+    )
+    diag["velocity_speed_axes"] = {"horizontal": hz_speed, "clipped_fraction": clip_frac}
     st = _Stage(
         2,
-        p.velocity_sigma_m_s if p.velocity_sigma_m_s > 0 else max(0.5, _rms_speed(values, K)),
-        p.pseudo_position_speed_m_s if p.pseudo_position_speed_m_s > 0 else max(0.5, _rms_speed(values, K)),
+        p.velocity_sigma_m_s if p.velocity_sigma_m_s > 0 else max(0.5, _rms_speed(values, K, hz_speed)),
+        p.pseudo_position_speed_m_s if p.pseudo_position_speed_m_s > 0 else max(0.5, _rms_speed(values, K, hz_speed)),
         max(p.pseudo_position_min_extent_m, p.pseudo_position_extent_factor * _rms_extent(values, K))
         if p.pseudo_position_extent_factor > 0
         else float("inf"),
