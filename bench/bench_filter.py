@@ -2,6 +2,7 @@
 walks. Prints markdown tables (recorded in bench/RESULTS.md, section "Filter (filter/)").
 
     .venv/bin/python bench/bench_filter.py [speed|sim|tyrex|all] [--seeds 0,1] [--set name=value ...]
+    .venv/bin/python bench/bench_filter.py windows [--walk Dist_Swinging] [--windows 0.9,1,1.1,1.2,1.3]
 
 ``--set`` overrides a FilterParams field for every run (e.g. ``--set use_gyro_misalignment=true``); the sim and
 tyrex tables end with a summary line (runs meeting the brief's convergence/RMS targets, σ honesty).
@@ -226,11 +227,48 @@ def tyrex_table() -> None:
           f"rms(err/σ) {'/'.join(f'{x:.1f}' for x in np.sqrt((np.array(hons)**2).mean(0)))}")
 
 
+def window_table(walk: str, windows: list[float]) -> None:
+    """How much one tyrex walk's result hinges on ``accel_window_s`` (bench/RESULTS.md Filter "Session 6b"): the
+    bias error against the mocap reference at 40 / 60 / 90 s and at the end for each window (on top of ``--set``),
+    then the range of the final error per axis over the windows."""
+    from imu.io import read_tyrex
+    from imu.io.tyrex import mocap_bias
+
+    seq = next((s for s in sorted(TYREX.glob("Thibaud_*")) if s.name.endswith(walk)), None)
+    if seq is None:
+        raise SystemExit(f"--walk {walk!r}: no tyrex walk {TYREX}/Thibaud_*{walk}")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rec = read_tyrex(seq)
+    ref, _ = mocap_bias(seq)
+    print(f"{seq.name}: error vs the mocap reference, deg/s\n")
+    print("| accel_window_s | x at 40 / 60 / 90 s | final x/y/z | final σ x/y/z | accel updates |")
+    print("|---|---|---|---|---|")
+    finals = []
+    for w in windows:
+        tr = run(rec, FilterParams(**{**PARAMS, "accel_window_s": w}))  # type: ignore[arg-type]
+        tb = tr.table
+        t = (tb[T_NS].to_numpy() - rec.t0_ns) * 1e-9
+        err = np.degrees(tb[list(BIAS)].to_numpy() - ref)
+        at = [min(int(np.searchsorted(t, k)), len(t) - 1) for k in (40.0, 60.0, 90.0)]
+        e = np.degrees(tr.final_bias - ref)
+        finals.append(e)
+        f = lambda v: "/".join(f"{x:+.2f}" for x in v)  # noqa: E731
+        print(f"| {w:g} | {' / '.join(f'{err[i, 0]:+.2f}' for i in at)} | {f(e)} | "
+              f"{f(np.degrees(tr.final_sigma))} | {tr.diagnostics['updates']['accel']} |", flush=True)
+    a = np.array(finals)
+    print(f"\nfinal error range over the {len(a)} windows x/y/z: "
+          f"{'/'.join(f'{lo:+.2f}…{hi:+.2f}' for lo, hi in zip(a.min(0), a.max(0)))} deg/s; "
+          f"within 0.3 on every axis: {int((np.abs(a) <= 0.3).all(axis=1).sum())} of {len(a)}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("what", nargs="?", default="all", choices=["speed", "sim", "tyrex", "all"])
+    ap.add_argument("what", nargs="?", default="all", choices=["speed", "sim", "tyrex", "windows", "all"])
     ap.add_argument("--seeds", default="0")
     ap.add_argument("--set", action="append", default=[], help="FilterParams override name=value")
+    ap.add_argument("--walk", default="Dist_Swinging", help="windows: the tyrex walk (name suffix)")
+    ap.add_argument("--windows", default="0.9,1,1.1,1.2,1.3", help="windows: accel_window_s values, s")
     a = ap.parse_args()
     PARAMS.update(parse_set(a.set))
     print(f"machine: {machine()}; overrides: {PARAMS or 'none'}\n")
@@ -242,6 +280,8 @@ def main() -> None:
         print()
     if a.what in ("tyrex", "all"):
         tyrex_table()
+    if a.what == "windows":
+        window_table(a.walk, [float(w) for w in a.windows.split(",")])
 
 
 if __name__ == "__main__":
