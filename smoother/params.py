@@ -210,8 +210,11 @@ class SmootherParams:
         sigma_unit_weight_rw: whether that rescaling reaches the gyro-bias random walk ``gyro_bias_rw``: 'scaled'
             (as every other noise model), 'all' (never below the model's walk: where √(χ²/dof) < 1 the marginals
             are taken with the walk's links loosened by it, :mod:`smoother.unit_weight`; the estimate is not
-            changed) or 'windows' (default: 'all' on logs longer than ``window_s``, which get no split check;
-            'scaled' on the others, bit-identical). χ²/dof measures the readings, not the walk; scaled by
+            changed) or 'unchecked' (default: 'all' where the log's sigma gets no split check — logs longer than
+            ``window_s``, shorter than 2 × ``sigma_split_min_s``, or ``sigma_split_check`` off —, 'scaled' where it
+            does, bit-identical). On 60-s simulated logs (12 scenarios, seeds 0 and 1; too short for the split
+            check) 'scaled' gave a pooled 2σ coverage of 0.906 / 0.908, 'all' 0.995 (bench/RESULTS.md, smoother
+            "Session 6", lead). χ²/dof measures the readings, not the walk; scaled by
             √0.11 ≈ 0.33 the model's 5e-5 rad/s/√s is an effective 1.6e-5, below the simulator's 2e-5 plus its
             warm-up drift, and where the sigma is set by the walk (long logs) it was over-confident: the
             simulated hour's 2σ coverage 0.98 / 0.95 / 0.82 → 1.00 / 1.00 / 1.00 (rms(err/σ) z 1.49 → 0.67), four
@@ -325,7 +328,7 @@ class SmootherParams:
     sigma_unit_weight: bool = True
     sigma_residual_correlation: str = "max"
     residual_correlation_block_s: float = 5.0
-    sigma_unit_weight_rw: str = "windows"
+    sigma_unit_weight_rw: str = "unchecked"
     residual_correlation_in_halves: bool = False
     sigma_measured_bias: bool = True
 
@@ -432,9 +435,9 @@ class SmootherParams:
                 "SmootherParams.gyro_misalignment must be 'off', 'symmetric', 'full' or 'auto', got "
                 f"{self.gyro_misalignment!r}"
             )
-        if self.sigma_unit_weight_rw not in ("scaled", "windows", "all"):
+        if self.sigma_unit_weight_rw not in ("scaled", "unchecked", "all"):
             raise SmootherError(
-                "SmootherParams.sigma_unit_weight_rw must be 'scaled', 'windows' or 'all', got "
+                "SmootherParams.sigma_unit_weight_rw must be 'scaled', 'unchecked' or 'all', got "
                 f"{self.sigma_unit_weight_rw!r}"
             )
         if self.sigma_residual_correlation not in ("off", "mag", "max"):

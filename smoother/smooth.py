@@ -24,8 +24,9 @@ Stages
    again with stage 2's attitude; when the grouping changes, stage 2's solves run again from their solution.
 5. Marginal covariance of every keyframe bias from the time-ordered Bayes net (Cholesky, QR fallback) by the
    compiled sparse-inverse recursion (:mod:`smoother.covariance`; with the scale: of B(i) − A_i S, so the
-   scale's uncertainty is in the bias sigma). On windowed logs (no split check) the marginals keep the model's
-   gyro-bias random walk where √(χ²/dof) < 1 shrinks the rest (``sigma_unit_weight_rw``, :mod:`smoother.unit_weight`).
+   scale's uncertainty is in the bias sigma). On logs without a split check (windowed or short) the marginals
+   keep the model's gyro-bias random walk where √(χ²/dof) < 1 shrinks the rest (``sigma_unit_weight_rw``,
+   :mod:`smoother.unit_weight`).
 
 Where the time goes and why it is laid out so (``bench/RESULTS.md``): the custom factors are linearised in
 bulk (:mod:`smoother.batch`), the samples reach gtsam's preintegration in exact blocks
@@ -122,13 +123,14 @@ def smooth(rec: Recording, params: SmootherParams = DEFAULT_PARAMS, progress: bo
         diag["time_offsets_s"] = time.perf_counter() - t0
     diag["time_offsets_applied_ns"] = offsets
 
+    split = params.sigma_split_check and 2 * params.sigma_split_min_s <= rec.duration_s <= params.window_s
+    if params.sigma_unit_weight_rw == "unchecked" and not split:  # no split check: the walk keeps its sigma
+        params = dataclasses.replace(params, sigma_unit_weight_rw="all")
     if rec.duration_s <= params.window_s:
         ref = _smooth_window(rec, params, progress, diag)
         if params.sigma_split_check:
             ref = _split_check(rec, params, ref)
     else:
-        if params.sigma_unit_weight_rw == "windows":  # no split check on windows: the walk keeps its sigma
-            params = dataclasses.replace(params, sigma_unit_weight_rw="all")
         ref = _smooth_windows(rec, params, progress, diag)
         if params.sigma_split_check:
             ref.diagnostics["sigma_split"] = {"applied": False, "reason": "windowed log (longer than window_s)"}

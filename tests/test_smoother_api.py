@@ -265,8 +265,9 @@ def test_windowed_auto_misalignment_is_decided_on_the_first_window(short_rec: Re
 def test_sigma_unit_weight_rescales_sigma_by_the_residuals(short_rec: Recording) -> None:
     """``sigma_unit_weight``: every bias sigma × √(χ²/dof) of the same solution, the bias untouched; on the
     simulator the model's noise is ~3× the simulated one, so the factor is well below 1 (measured χ²/dof ≈ 0.1)."""
-    plain = smooth(short_rec, dataclasses.replace(FAST, sigma_unit_weight=False))
-    scaled = smooth(short_rec, dataclasses.replace(FAST, sigma_unit_weight=True))
+    fast = dataclasses.replace(FAST, sigma_unit_weight_rw="scaled")  # every sigma, the walk's too (no split check)
+    plain = smooth(short_rec, dataclasses.replace(fast, sigma_unit_weight=False))
+    scaled = smooth(short_rec, dataclasses.replace(fast, sigma_unit_weight=True))
     np.testing.assert_array_equal(scaled.bias, plain.bias)
     c2 = plain.diagnostics["chi2_per_dof"]
     f = scaled.diagnostics["sigma_unit_weight_factor"]

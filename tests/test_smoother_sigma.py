@@ -44,7 +44,7 @@ def test_bias_sigma_does_not_grow_with_the_bias() -> None:
     g = rec.gyro
     shift = np.radians([4.0, -4.0, 4.0])
     moved = rec.replace(gyro=Stream(g.name, g.t_ns, g.values + shift, g.source, g.saturated))
-    p = SmootherParams(sigma_split_check=False)
+    p = SmootherParams(sigma_split_check=False, sigma_unit_weight_rw="scaled")  # the model's sigma alone
     a, b = smooth(rec, p), smooth(moved, p)
     assert a.status == "ok" and b.status == "ok"
     np.testing.assert_allclose(np.degrees((b.bias - a.bias).mean(axis=0)), np.degrees(shift), atol=0.01)

@@ -78,14 +78,15 @@ def test_links_are_found_and_loosened_exactly() -> None:
 def test_parameter_is_validated() -> None:
     with pytest.raises(SmootherError, match="sigma_unit_weight_rw"):
         SmootherParams(sigma_unit_weight_rw="on")
-    assert SmootherParams().sigma_unit_weight_rw == "windows"
+    assert SmootherParams().sigma_unit_weight_rw == "unchecked"
 
 
-def test_windowed_log_keeps_the_walk_and_short_log_is_unchanged() -> None:
-    """A simulated walk longer than ``window_s``: with the default ('windows') each window's marginals keep the
+def test_unchecked_logs_keep_the_walk_and_checked_log_is_unchanged() -> None:
+    """A simulated walk longer than ``window_s``: with the default ('unchecked') each window's marginals keep the
     model's walk (its χ²/dof ≈ 0.1, so √ ≈ 0.33 loosens the links): the bias is the same as with 'scaled', the gyro
-    sigma larger everywhere (measured median × 1.4–1.9 on this walk). A log within one window is bit-identical to
-    'scaled'; with 'all' its sigma grows too and its bias is the same."""
+    sigma larger everywhere (measured median × 1.4–1.9 on this walk). A 45-s log (too short for the split check)
+    gets the same; a 70-s log with the split check is bit-identical to 'scaled', and with 'all' its sigma grows too
+    and its bias is the same."""
     from imu.sim import simulate_scenario
 
     rec = simulate_scenario("handheld-outdoor", seed=0, duration_s=90.0)
@@ -102,11 +103,21 @@ def test_windowed_log_keeps_the_walk_and_short_log_is_unchanged() -> None:
     assert (np.median(ratio, axis=0) > 1.15).all(), np.median(ratio, axis=0)
 
     short = rec.slice(rec.t0_ns, rec.t0_ns + int(45e9))
-    a = smooth(short, p)
-    b = smooth(short, dataclasses.replace(p, sigma_unit_weight_rw="scaled"))
+    ps = SmootherParams(estimate_gyro_scale=False)  # split check on, but 45 s < 2 × sigma_split_min_s
+    a = smooth(short, ps)
+    b = smooth(short, dataclasses.replace(ps, sigma_unit_weight_rw="scaled"))
+    assert not a.diagnostics["sigma_split"]["applied"]
+    np.testing.assert_array_equal(a.bias, b.bias)
+    assert a.diagnostics["sigma_unit_weight_rw_links"] < 0.6
+    assert (np.median(a.sigma / b.sigma, axis=0) > 1.05).all(), np.median(a.sigma / b.sigma, axis=0)
+
+    checked = rec.slice(rec.t0_ns, rec.t0_ns + int(70e9))
+    a = smooth(checked, ps)
+    b = smooth(checked, dataclasses.replace(ps, sigma_unit_weight_rw="scaled"))
+    assert a.diagnostics["sigma_split"]["applied"]
     pd.testing.assert_frame_equal(a.table, b.table)
     assert a.diagnostics["sigma_unit_weight_rw_links"] == 1.0
-    c = smooth(short, dataclasses.replace(p, sigma_unit_weight_rw="all"))
+    c = smooth(checked, dataclasses.replace(ps, sigma_unit_weight_rw="all"))
     np.testing.assert_array_equal(c.bias, a.bias)
     assert (np.median(c.sigma / a.sigma, axis=0) > 1.05).all(), np.median(c.sigma / a.sigma, axis=0)
 
