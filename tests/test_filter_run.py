@@ -259,6 +259,18 @@ def test_nis_adaptive_mag_r() -> None:
     assert ratio[20] < 0.5 * ratio[0], ratio
 
 
+def with_correlated_mag_error(rec):
+    """``rec`` with an AR(1) field error on its magnetometer (0.5 µT, τ 2 s at 50 Hz; seeded): time-correlated
+    innovations (correlation factor > 2)."""
+    rng = np.random.default_rng(10)
+    a = math.exp(-1.0 / (50 * 2.0))
+    w = rng.normal(0.0, 0.5 * math.sqrt(1 - a * a), (len(rec.mag), 3))
+    e = np.zeros_like(w)
+    for k in range(1, len(e)):
+        e[k] = a * e[k - 1] + w[k]
+    return dataclasses.replace(rec, mag=dataclasses.replace(rec.mag, values=rec.mag.values + e))
+
+
 def test_white_gated_shrink_of_the_mag_r() -> None:
     """``mag_shrink_window`` (100 here; 0 = off): on a clean log (white 0.3 µT magnetometer noise against the
     filter's R of ≥ 1.1 µT) the long-window floor lets R shrink: mean 3-D NIS 0.19 → ≥ 1 (measured 1.36), every
@@ -275,13 +287,7 @@ def test_white_gated_shrink_of_the_mag_r() -> None:
     assert base.diagnostics["nis_mean"]["mag"] < 0.3 and shr.diagnostics["nis_mean"]["mag"] > 1.0
     assert np.all(shr.final_sigma < 0.9 * base.final_sigma), (shr.final_sigma, base.final_sigma)
     assert np.all(np.abs(shr.final_bias - truth) < 3 * shr.final_sigma)
-    rng = np.random.default_rng(10)
-    a = math.exp(-1.0 / (50 * 2.0))  # 50 Hz magnetometer, τ = 2 s
-    w = rng.normal(0.0, 0.5 * math.sqrt(1 - a * a), (len(rec.mag), 3))
-    e = np.zeros_like(w)
-    for k in range(1, len(e)):
-        e[k] = a * e[k - 1] + w[k]
-    rc = dataclasses.replace(rec, mag=dataclasses.replace(rec.mag, values=rec.mag.values + e))
+    rc = with_correlated_mag_error(rec)
     det = no_detections(rc)
     base = run(rc, FilterParams(mag_shrink_window=0), det)
     gated = run(rc, FilterParams(mag_shrink_window=100), det)
@@ -311,13 +317,7 @@ def test_white_drive_of_the_gyro_bias() -> None:
     assert np.all(np.abs(on.final_bias - truth) < 3 * on.final_sigma)
     assert on.diagnostics["mag_whiteness"] > 0.7 and on.diagnostics["gyro_bias_drive"] < 6e-5  # 0.86, 5.5e-5
     assert off.diagnostics["gyro_bias_drive"] == 1e-4 and math.isnan(off.diagnostics["mag_whiteness"])
-    rng = np.random.default_rng(10)
-    a = math.exp(-1.0 / (50 * 2.0))  # 50 Hz magnetometer, τ = 2 s
-    w = rng.normal(0.0, 0.5 * math.sqrt(1 - a * a), (len(rec.mag), 3))
-    e = np.zeros_like(w)
-    for k in range(1, len(e)):
-        e[k] = a * e[k - 1] + w[k]
-    rc = dataclasses.replace(rec, mag=dataclasses.replace(rec.mag, values=rec.mag.values + e))
+    rc = with_correlated_mag_error(rec)
     det = no_detections(rc)
     off = run(rc, FilterParams(mag_shrink_window=100, gyro_bias_drive_white=None), det)
     on = run(rc, FilterParams(mag_shrink_window=100), det)
