@@ -213,6 +213,9 @@ class GyroCalibrationEKF:
         #: the long magnetometer window's last whiteness weight (:func:`filter.model.whiteness_weight`; nan until
         #: the window is full; tracked only with ``gyro_bias_drive_white``)
         self.whiteness = math.nan
+        #: the magnetometer sync term's σ_t in force (s): ``mag_sync_sigma_s``, or with ``mag_sync_sigma_white_s``
+        #: set by the long window's whiteness like the drive (:func:`filter.model.white_drive`)
+        self.mag_sync = float(params.mag_sync_sigma_s)
         self.last_update: UpdateResult | None = None
 
     # --- public API -----------------------------------------------------------------------------------------
@@ -416,7 +419,7 @@ class GyroCalibrationEKF:
         var = p.mag_noise_uT**2 + p.mag_sigma_floor_uT**2
         # rotation × residual mag/gyro time-sync error (the kernel's R)
         m_b = quat_to_dcm(self.x[Q]).T @ self._mag_ref
-        var += float(np.sum(np.cross(self._w_hat, m_b) ** 2)) * p.mag_sync_sigma_s**2
+        var += float(np.sum(np.cross(self._w_hat, m_b) ** 2)) * self.mag_sync**2
         if relative:
             y_pred, H, Hm, Hl = model.h_mag_relative(self.x, self._mag_ref, self._w_hat, self._lag, self._hard)
             He = np.zeros((3, self._k))
@@ -647,13 +650,18 @@ class GyroCalibrationEKF:
                     rows.append((float(innovation @ innovation), hph, float(np.trace(R)), u))
                     if len(rows) > n_l:
                         rows.pop(0)
-                    if p.gyro_bias_drive_white is not None:
+                    if p.gyro_bias_drive_white is not None or p.mag_sync_sigma_white_s is not None:
                         stats = self._long_stats()
                         if stats is not None:
-                            # the gyro-bias drive by the long window's whiteness (gyro_bias_drive_white)
+                            # the gyro-bias drive (gyro_bias_drive_white) and the sync σ_t
+                            # (mag_sync_sigma_white_s) by the long window's whiteness
                             self.whiteness = model.whiteness_weight(stats[1], p.mag_shrink_white_max)
-                            self.bias_drive = model.white_drive(p.gyro_bias_drive, p.gyro_bias_drive_white,
-                                                                self.whiteness)
+                            if p.gyro_bias_drive_white is not None:
+                                self.bias_drive = model.white_drive(p.gyro_bias_drive, p.gyro_bias_drive_white,
+                                                                    self.whiteness)
+                            if p.mag_sync_sigma_white_s is not None:
+                                self.mag_sync = model.white_drive(p.mag_sync_sigma_s, p.mag_sync_sigma_white_s,
+                                                                  self.whiteness)
             self._flags |= flag
             return True
         if res.reason == "nis":

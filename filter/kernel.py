@@ -29,11 +29,11 @@ from filter.run import FilterInputs, KernelOutput
 (F_GN, F_AN, F_MN, F_BGD, F_BAD, F_SGD, F_SAD, F_TBG, F_TBA, F_TSG, F_TSA, F_PP, F_PPF, F_PPMIN, F_PPMAX,
  F_PV, F_AHZ, F_AS0, F_ASL, F_AK, F_MHZ, F_MFL, F_MGATE, F_ZRF, F_GBMAX, F_GSTEP, F_OUT, F_G, F_GRATE,
  F_INIT, F_AMR, F_AWIN, F_AWS, F_MSYNC, F_MGD, F_TMG, F_NISMAX, F_NISMIN, F_CONS, F_MCLI, F_MRG, F_LAG0,
- F_LAGD, F_HI0, F_HID, F_SATV, F_MJG, F_MJT, F_MJK, F_MJX, F_MSMIN, F_MSWC, F_MJS, F_MJST, F_BGDW) = range(55)
+ F_LAGD, F_HI0, F_HID, F_SATV, F_MJG, F_MJT, F_MJK, F_MJX, F_MSMIN, F_MSWC, F_MJS, F_MJST, F_BGDW, F_MSYW) = range(56)
 # int parameter slots
 (I_PP, I_ACC, I_MAG, I_ZR, I_PPN, I_MCAP, I_ZRN, I_COV, I_MHEAD, I_MREC, I_AWIN, I_AWDYN, I_MIS, I_ANW,
  I_MNW, I_MREL, I_MLAG, I_MHS, I_NCB, I_MJOIN, I_MSW) = range(21)
-NF, NI = 55, 21
+NF, NI = 56, 21
 
 
 def pack(params: FilterParams, gravity: float, gyro_rate_hz: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -60,7 +60,8 @@ def pack(params: FilterParams, gravity: float, gyro_rate_hz: float) -> tuple[np.
             F_MJT: p.mag_join_tol_uT, F_MJK: p.mag_join_scatter_k, F_MJX: p.mag_join_tol_max_uT,
             F_MSMIN: p.mag_shrink_min, F_MSWC: p.mag_shrink_white_max,
             F_MJS: p.mag_join_spread_max_uT, F_MJST: p.mag_join_spread_tau_s,
-            F_BGDW: -1.0 if p.gyro_bias_drive_white is None else p.gyro_bias_drive_white}
+            F_BGDW: -1.0 if p.gyro_bias_drive_white is None else p.gyro_bias_drive_white,
+            F_MSYW: -1.0 if p.mag_sync_sigma_white_s is None else p.mag_sync_sigma_white_s}
     for k, v in vals.items():
         pf[k] = v
     pi = np.zeros(NI, np.int64)
@@ -676,6 +677,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
     """The event loop; fills the out_* arrays and returns the number of output epochs (−1: time not increasing).
     ``drive_out`` (2,): the gyro-bias drive in force at the end and the last whiteness weight (nan: none)."""
     g = pf[F_G]
+    msync = pf[F_MSYNC]  # the sync term's σ_t in force (mag_sync_sigma_white_s: set by the whiteness)
     mis = pi[I_MIS] != 0
     ne = 27 if mis else 21
     rel = pi[I_MREL] != 0
@@ -1282,7 +1284,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
             cx = w[1] * tmp3[2] - w[2] * tmp3[1]
             cy = w[2] * tmp3[0] - w[0] * tmp3[2]
             cz = w[0] * tmp3[1] - w[1] * tmp3[0]
-            var += (cx * cx + cy * cy + cz * cz) * pf[F_MSYNC] ** 2
+            var += (cx * cx + cy * cy + cz * cz) * msync**2
             nu2 = 0.0
             if rel:
                 # relative-attitude model (filter.model.h_mag_relative): y = L C̃ᵀ (m_ref − δm), L = I + τ̂ [ω̂×];
@@ -1346,15 +1348,19 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                 x, P, nu, H, R, m_dim, pf[F_MRG] if rel else pf[F_MGATE], 1, ad, ad_n, ls, n_ad[1], pf, pi, counts,
                 flags, 3, 4, nis_sum, st
             )
-            if rc == 0 and pf[F_BGDW] >= 0.0 and pi[I_MSW] > 0:
-                # the gyro-bias drive by the whiteness of the long window (FilterParams.gyro_bias_drive_white)
+            if rc == 0 and (pf[F_BGDW] >= 0.0 or pf[F_MSYW] >= 0.0) and pi[I_MSW] > 0:
+                # the gyro-bias drive (gyro_bias_drive_white) and the sync σ_t (mag_sync_sigma_white_s) by the
+                # whiteness of the long window
                 ww = _white_weight(ad_n, ls, pi[I_MSW], pi[I_NCB], pf[F_MSWC])
                 if ww >= 0.0:
-                    dq = _white_drive(pf[F_BGD], pf[F_BGDW], ww)
-                    drive_out[0] = dq
                     drive_out[1] = ww
-                    for j in range(3):
-                        qd[9 + j] = dq * dq
+                    if pf[F_BGDW] >= 0.0:
+                        dq = _white_drive(pf[F_BGD], pf[F_BGDW], ww)
+                        drive_out[0] = dq
+                        for j in range(3):
+                            qd[9 + j] = dq * dq
+                    if pf[F_MSYW] >= 0.0:
+                        msync = _white_drive(pf[F_MSYNC], pf[F_MSYW], ww)
             if rel and rc == 0:
                 join_n += 1
                 join_sc2 += (nu2 - join_sc2) / min(join_n, JOIN_N)

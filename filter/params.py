@@ -100,7 +100,13 @@ class FilterParams:
       from the first ``mag_capture_samples`` samples of each period; R = (``mag_noise_uT``² + ``mag_sigma_floor_uT``² +
       (``mag_sync_sigma_s`` |ω̂ × C̃ᵀ m_ref|)²) — the last term is the residual magnetometer/gyro time-sync
       error (after the latency estimate) and the magnetometer's own lag, which a rotating (swinging) device
-      turns into a field error;
+      turns into a field error; with ``mag_sync_sigma_white_s`` (s; default **0.0075**; None = off) that σ_t
+      follows the long magnetometer window's whiteness weight w like the gyro-bias drive: ``mag_sync_sigma_s`` ·
+      (``mag_sync_sigma_white_s`` / ``mag_sync_sigma_s``)^w (a sync error on a rotating device makes the
+      innovations time-correlated; white ones say it is smaller than 0.03 s, which at 2.5 rad/s is 3–4 µT of
+      R). Measured (bench/RESULTS.md Filter "Session 6c"): sims seeds 0/1 still 20 meet (18 honest), worst axis
+      after 50 s 0.054 → 0.047 deg/s mean, 0.285 → 0.257 max (dangling-indoor 1 0.193 → 0.084), pooled σ
+      honesty unchanged; held-out seed 2 11 (4) → 12 (6) of 12; the tyrex walks unchanged (w = 0);
       an innovation whose NIS exceeds ``mag_gate_nis`` is rejected (disturbance; 10.83 = χ²₁ 99.9 %, use
       16.27 with ``mag_mode='full'``). ``mag_mode='heading'`` (the default before session 3) uses only the field
       component a heading change moves (:func:`filter.model.h_mag_heading`): the reference is captured with the
@@ -291,6 +297,7 @@ class FilterParams:
     mag_capture_samples: int = 5
     mag_sigma_floor_uT: float = 1.0
     mag_sync_sigma_s: float = 0.03
+    mag_sync_sigma_white_s: float | None = 0.0075
     mag_gate_nis: float = 10.83
     mag_mode: Literal["heading", "full", "relative"] = "relative"
     mag_clone_interval_s: float = math.inf
@@ -382,6 +389,10 @@ class FilterParams:
         if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 <= v < math.inf):
             raise FilterError(f"FilterParams.gyro_bias_drive_white = {v!r}: must be None (off) or a non-negative "
                               "finite drive in rad/s/√s")
+        v = self.mag_sync_sigma_white_s
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 <= v < math.inf):
+            raise FilterError(f"FilterParams.mag_sync_sigma_white_s = {v!r}: must be None (off) or a non-negative "
+                              "finite time in s")
         if not self.accel_sat_min_fraction <= 1.0:
             raise FilterError(f"FilterParams.accel_sat_min_fraction = {self.accel_sat_min_fraction}: must be in "
                               "[0, 1] (a fraction of the accelerometer samples)")

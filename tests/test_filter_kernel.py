@@ -62,6 +62,9 @@ def synthetic_detections(rec) -> Detections:
      "gyro_bias_drive_white": 0.0, "nis_corr_block": 3, "cov_every": 3},
     {"mag_shrink_window": 30, "gyro_bias_drive_white": None},
     {"mag_nis_window": 8, "mag_shrink_window": 30, "mag_shrink_white_max": float("inf"), "gyro_bias_drive_white": 2e-5},
+    {"mag_nis_window": 8, "mag_shrink_window": 30, "mag_shrink_white_max": float("inf"), "gyro_bias_drive_white": None,
+     "mag_sync_sigma_white_s": 0.0, "mag_sync_sigma_s": 0.1},
+    {"mag_shrink_window": 30, "mag_sync_sigma_white_s": None, "mag_sync_sigma_s": 0.1},
 ])
 def test_numba_matches_reference_synthetic(overrides: dict) -> None:
     rec = rotating_log(20.0, seed=1)

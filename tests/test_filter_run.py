@@ -304,14 +304,15 @@ def test_white_drive_of_the_gyro_bias() -> None:
     so every final bias σ is at least 20 % smaller than with the option off (measured 30–40 %), the error still
     within 3σ; 2e-5 gives a smaller σ still. With the time-correlated field error (AR(1), 0.5 µT, τ 2 s;
     correlation factor > 2) the drive stays 1e-4: the run equals the one without the option exactly; with the
-    whiteness gate removed (``mag_shrink_white_max`` inf) it acts there too."""
+    whiteness gate removed (``mag_shrink_white_max`` inf) it acts there too. (``mag_sync_sigma_white_s`` off
+    throughout: the drive alone.)"""
     rec = rotating_log(60.0, seed=0)
     assert rec.mag is not None
     truth = np.array([0.05, -0.05, 0.05])
     det = no_detections(rec)
-    off = run(rec, FilterParams(mag_shrink_window=100, gyro_bias_drive_white=None), det)
-    on = run(rec, FilterParams(mag_shrink_window=100), det)
-    low = run(rec, FilterParams(mag_shrink_window=100, gyro_bias_drive_white=2e-5), det)
+    off = run(rec, FilterParams(mag_shrink_window=100, mag_sync_sigma_white_s=None, gyro_bias_drive_white=None), det)
+    on = run(rec, FilterParams(mag_shrink_window=100, mag_sync_sigma_white_s=None), det)
+    low = run(rec, FilterParams(mag_shrink_window=100, mag_sync_sigma_white_s=None, gyro_bias_drive_white=2e-5), det)
     assert np.all(on.final_sigma < 0.8 * off.final_sigma), (on.final_sigma, off.final_sigma)
     assert np.all(low.final_sigma < 0.8 * on.final_sigma), (low.final_sigma, on.final_sigma)
     assert np.all(np.abs(on.final_bias - truth) < 3 * on.final_sigma)
@@ -319,14 +320,41 @@ def test_white_drive_of_the_gyro_bias() -> None:
     assert off.diagnostics["gyro_bias_drive"] == 1e-4 and math.isnan(off.diagnostics["mag_whiteness"])
     rc = with_correlated_mag_error(rec)
     det = no_detections(rc)
-    off = run(rc, FilterParams(mag_shrink_window=100, gyro_bias_drive_white=None), det)
-    on = run(rc, FilterParams(mag_shrink_window=100), det)
+    off = run(rc, FilterParams(mag_shrink_window=100, mag_sync_sigma_white_s=None, gyro_bias_drive_white=None), det)
+    on = run(rc, FilterParams(mag_shrink_window=100, mag_sync_sigma_white_s=None), det)
     pd.testing.assert_frame_equal(on.table, off.table)
     assert on.diagnostics["mag_whiteness"] == 0.0 and on.diagnostics["gyro_bias_drive"] == 1e-4
-    open_off = run(rc, FilterParams(mag_shrink_window=100, mag_shrink_white_max=math.inf,
+    open_off = run(rc, FilterParams(mag_shrink_window=100, mag_sync_sigma_white_s=None, mag_shrink_white_max=math.inf,
                                     gyro_bias_drive_white=None), det)
-    open_on = run(rc, FilterParams(mag_shrink_window=100, mag_shrink_white_max=math.inf), det)
+    open_on = run(rc, FilterParams(mag_shrink_window=100, mag_sync_sigma_white_s=None,
+                                   mag_shrink_white_max=math.inf), det)
     assert np.all(open_on.final_sigma < 0.9 * open_off.final_sigma), (open_on.final_sigma, open_off.final_sigma)
+
+
+def test_white_sync_sigma_of_the_magnetometer() -> None:
+    """``mag_sync_sigma_white_s`` (default 0.0075 s; None = off) on a fast-rotating log (1–2 rad/s, where the
+    0.03-s sync term |ω̂ × m̂| σ_t is 1–3 µT of R against 0.3 µT noise): with white magnetometer noise the
+    whiteness weight is 1 and the sync σ_t falls to 0.0075 s: R is no longer inflated (mean magnetometer NIS
+    0.55 → 1.30, asserted ≥ 2×), every final bias σ is smaller than with the option off (measured 2–10 %), the
+    error within 3σ. With the time-correlated field error (AR(1), correlation factor > 2) w = 0 and the run
+    equals the one without the option exactly."""
+    rec = rotating_log(40.0, seed=2, amp_rad=(0.6, 0.5, 0.4), freq_hz=(0.45, 0.35, 0.5))
+    assert rec.mag is not None
+    truth = np.array([0.05, -0.05, 0.05])
+    det = no_detections(rec)
+    base = dict(mag_shrink_window=100, gyro_bias_drive_white=None)
+    off = run(rec, FilterParams(**base, mag_sync_sigma_white_s=None), det)  # type: ignore[arg-type]
+    on = run(rec, FilterParams(**base), det)  # type: ignore[arg-type]
+    assert on.diagnostics["mag_whiteness"] > 0.5, on.diagnostics["mag_whiteness"]
+    assert on.diagnostics["nis_mean"]["mag"] > 2 * off.diagnostics["nis_mean"]["mag"]
+    assert np.all(on.final_sigma < off.final_sigma), (on.final_sigma, off.final_sigma)
+    assert np.all(np.abs(on.final_bias - truth) < 3 * on.final_sigma), (on.final_bias - truth, on.final_sigma)
+    rc = with_correlated_mag_error(rec)
+    det = no_detections(rc)
+    off = run(rc, FilterParams(**base, mag_sync_sigma_white_s=None), det)  # type: ignore[arg-type]
+    on = run(rc, FilterParams(**base), det)  # type: ignore[arg-type]
+    assert on.diagnostics["mag_whiteness"] == 0.0
+    pd.testing.assert_frame_equal(on.table, off.table)
 
 
 @pytest.mark.parametrize("seed", [0, 1])
