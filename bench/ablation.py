@@ -287,8 +287,11 @@ def oracle(cases: list[str], changes: dict[str, object], only: list[str] | None 
     from smoother import SmootherParams
 
     p = dataclasses.replace(SmootherParams(), **changes)  # type: ignore[arg-type]
-    print("| case | sim change | RMS x, y, z (deg/s) | 2σ cover x, y, z | est. scale − truth (%) | status | time (s) |")
-    print("|---|---|---|---|---|---|---|")
+    print(
+        "| case | sim change | RMS x, y, z (deg/s) | 2σ cover x, y, z | rms(err/σ) x, y, z | est. scale − truth (%) "
+        "| status | time (s) |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
     for case in cases:
         name, seed = case.rsplit(":", 1)
         for label, ch in ORACLES.items():
@@ -302,7 +305,8 @@ def oracle(cases: list[str], changes: dict[str, object], only: list[str] | None 
             rms, cov = np.asarray(r["rms"]), np.asarray(r["cov"])
             print(
                 f"| {name} {seed} | {label} | {', '.join(f'{v:.4f}' for v in rms)} | "
-                f"{', '.join(f'{v:.2f}' for v in cov)} | {r['dS']} | {r['status']} | {r['time']:.1f} |",
+                f"{', '.join(f'{v:.2f}' for v in cov)} | {', '.join(f'{v:.2f}' for v in np.asarray(r['z']))} | "
+                f"{r['dS']} | {r['status']} | {r['time']:.1f} |",
                 flush=True,
             )
 

@@ -147,6 +147,7 @@ def build_graph(
     scale: tuple[np.ndarray, np.ndarray, np.ndarray | float, np.ndarray | None] | None = None,
     velocity_h_factor: float | None = None,
     velocity_gm: tuple[float, float, float] | None = None,
+    velocity_prior: bool = True,
     mag_rotation: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> Built:
     """The whole factor graph of a window (stage 1: Huber on mag; stage 2: ``p.mag_loss``).
@@ -160,6 +161,7 @@ def build_graph(
     the horizontal zero-mean prior, a Gauss–Markov walking velocity W(i) (2, east/north; inserted in ``values``
     when missing) with W(i+1) − φ W(i) ~ N(0, σ_w² (1 − φ²)), φ = exp(−Δt/τ), W(0) ~ N(0, σ_w²), and
     V(i) − [W(i); 0] ~ N(0, diag(σ_osc, σ_osc, sigma_v)) (the stride oscillation around it, white).
+    ``velocity_prior`` False: no velocity prior in this graph (whatever ``p.velocity_prior``).
     ``mag_rotation`` = (J_b (L, 3, 3), J_S (L, 3, n_s), b_g0 (L, 3)), with ``scale``: each magnetometer reading's
     rotation from its keyframe follows that keyframe's gyro bias and S(0) to first order
     (:func:`smoother.factors.mag_scale_error_func`; keys B(i), S(0) added to the magnetometer factors)."""
@@ -217,7 +219,7 @@ def build_graph(
         counts["prior"] += 1
 
     use_gm = False
-    if p.velocity_prior and velocity_gm is not None and stage >= 2:
+    if p.velocity_prior and velocity_prior and velocity_gm is not None and stage >= 2:
         use_gm = True
         tau, s_w, s_osc = velocity_gm
         counts["velocity_gm"] = 0
@@ -244,7 +246,7 @@ def build_graph(
             counts["velocity_gm"] += 1
         graph.add(gtsam.PriorFactorVector(W(0), np.zeros(2), gtsam.noiseModel.Isotropic.Sigma(2, s_w)))
         counts["velocity_gm"] += 1
-    elif p.velocity_prior:
+    elif p.velocity_prior and velocity_prior:
         # stage 1 (cold start) keeps the isotropic prior: its basin; stage 2 (warm) the horizontal factor
         if velocity_h_factor is None:
             vh = p.velocity_horizontal_factor

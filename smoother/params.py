@@ -88,6 +88,17 @@ class SmootherParams:
             V(i) = W(i) + white stride oscillation (sigma: the stage-1 RMS speed). The room walks are unchanged.
             Off by default: on the 36 simulated walks the same as the loose prior (31 of 36, mean RMS 0.0079 vs
             0.0080 deg/s), with one more variable per keyframe (bench/RESULTS.md, "Session 3").
+        velocity_straight: where 'auto' loosens the horizontal prior (a straight-leg walk, travel-direction time
+            above ``velocity_auto_threshold_s``): 'loosen' (default: the horizontal factor above) or 'off' (stage 2
+            has no velocity prior there, vertical included; the displacement bounds stay; not with
+            'gauss_markov'). 'off' is not the default: why the prior pulls at any sigma is not understood, and it
+            doubles some runs' errors (pocket-indoor 0 y 0.0092 → 0.0187, pocket-indoor 4 x 0.0069 → 0.0182).
+            Measured (bench/RESULTS.md, smoother "Session 6c"): on the simulated walks the
+            prior, even vertical-only at any sigma 0.3–3 m/s, pulls the bias of a horizontal axis with a small
+            sigma (handheld-indoor 2 x 0.0149 deg/s at rms(err/σ) 2.68; 'off' 0.0074 at 1.25); seeds 0–2 worst
+            0.0345 → 0.0323 deg/s, run-axes with rms(err/σ) > 1.5 6 → 4; seeds 3–4 22 → 24 of 24 within 0.02,
+            pooled 2σ 0.949 → 0.977. Of the tyrex walks only the slow AR walk (travel-direction time 6.4 s; the
+            room walks <= 2.7 s) takes it.
         velocity_gm_sigma_factor: 'gauss_markov': W's stationary sigma over the stage-1 RMS speed (the stage-1
             speed understates a straight walk's: 0.75–0.97 vs 1.34–1.47 m/s measured; 1 gave mean RMS 0.0087).
         pseudo_position: on/off: displacement over each baseline bounded by min(speed × baseline, extent).
@@ -292,6 +303,7 @@ class SmootherParams:
     velocity_auto_factor: float = 0.0
     velocity_auto_displacement: bool = True
     velocity_model: str = "prior"
+    velocity_straight: str = "loosen"
     velocity_gm_sigma_factor: float = 2.0
     pseudo_position: bool = True
     pseudo_position_baselines_s: tuple[float, ...] = (10.0, 30.0, 90.0)
@@ -417,6 +429,10 @@ class SmootherParams:
             raise SmootherError(f"SmootherParams.mag_loss must be 'cauchy', 'huber' or 'none', got {self.mag_loss!r}")
         if self.hard_iron not in ("estimate", "off"):
             raise SmootherError(f"SmootherParams.hard_iron must be 'estimate' or 'off', got {self.hard_iron!r}")
+        if self.velocity_straight not in ("loosen", "off"):
+            raise SmootherError(
+                f"SmootherParams.velocity_straight must be 'loosen' or 'off', got {self.velocity_straight!r}"
+            )
         if self.velocity_speed_axes not in ("3d", "horizontal", "auto"):
             raise SmootherError(
                 "SmootherParams.velocity_speed_axes must be '3d', 'horizontal' or 'auto', got "

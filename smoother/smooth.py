@@ -641,6 +641,7 @@ class _Stage:
     extent: float
     h_factor: float = 1.0  # horizontal factor of the velocity prior (stage 2; resolved from 'auto')
     gm: tuple[float, float, float] | None = None  # Gauss–Markov walking velocity (τ, σ_w, σ_osc) or None
+    velocity_prior: bool = True  # False: no velocity prior in this stage (``velocity_straight='off'``)
 
 
 def _solve_stage(
@@ -721,6 +722,7 @@ def _solve_stage(
         scale=scale_arg,
         velocity_h_factor=st.h_factor,
         velocity_gm=st.gm,
+        velocity_prior=st.velocity_prior,
         mag_rotation=mag_rot,
     )
     timings[f"preintegration_{label}"] = t_pre
@@ -1108,6 +1110,14 @@ def _smooth_window(
         # a straight walk: stage 1's trajectory (under the tight prior) understates the speed and the extent
         # that size the displacement bounds; loosen them by the same factor
         st = dataclasses.replace(st, speed_pp=st.speed_pp * st.h_factor, extent=st.extent * st.h_factor)
+    if (
+        p.velocity_straight == "off"
+        and p.velocity_model == "prior"
+        and isinstance(p.velocity_horizontal_factor, str)
+        and st.h_factor > 1.0
+    ):
+        st = dataclasses.replace(st, velocity_prior=False)
+    diag["velocity_prior_stage2"] = st.velocity_prior
     if p.velocity_model == "gauss_markov" and st.h_factor > 1.0 and np.isfinite(travel.integral_s):
         st = dataclasses.replace(st, gm=(travel.integral_s, p.velocity_gm_sigma_factor * st.sigma_v, st.sigma_v))
     gyro_scale = None
