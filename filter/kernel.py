@@ -427,20 +427,34 @@ def _long_push(ad, ad_n, ls, n_l, blk, st, r0):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True, nogil=True)
+def _long_corr(ls, n_l, blk):  # pragma: no cover - numba
+    """The correlation factor c ≥ 1 of the long magnetometer window's innovations (block ``blk``; sums in ``ls``,
+    see :func:`_long_push`)."""
+    if blk > 1 and n_l >= blk and ls[3] > 0:
+        return max((ls[4] / (n_l - blk + 1)) / (blk * ls[3] / n_l), 1.0)
+    return 1.0
+
+
+@numba.njit(cache=True, nogil=True)
+def _whiteness(c, cmax):  # pragma: no cover - numba
+    """:func:`filter.model.whiteness_weight`."""
+    if math.isinf(cmax):
+        return 1.0
+    return min(max((cmax - c) / (cmax - 1.0), 0.0), 1.0)
+
+
+@numba.njit(cache=True, nogil=True)
 def _shrink_floor(ad_n, ls, n_l, blk, smin, cmax):  # pragma: no cover - numba
     """The lower bound of the magnetometer's R factor from the long window (n_l updates; sums in ``ls``, see
     :func:`_long_push`): covariance matching times the correlation factor c, clipped to [smin, 1], raised to the
     whiteness weight w(c) (:func:`filter.model.white_shrink_floor`); 1 until n_l updates have been seen."""
     if ad_n[2] < n_l:
         return 1.0
-    c = 1.0
-    if blk > 1 and n_l >= blk and ls[3] > 0:
-        c = max((ls[4] / (n_l - blk + 1)) / (blk * ls[3] / n_l), 1.0)
+    c = _long_corr(ls, n_l, blk)
     a = min(max((ls[0] - ls[1]) / ls[2] * c, smin), 1.0)
     if math.isinf(cmax):
         return a
-    w = min(max((cmax - c) / (cmax - 1.0), 0.0), 1.0)
-    return a**w
+    return a ** _whiteness(c, cmax)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -449,12 +463,7 @@ def _white_weight(ad_n, ls, n_l, blk, cmax):  # pragma: no cover - numba
     ``ls``, see :func:`_long_push`); −1 until n_l updates have been seen."""
     if ad_n[2] < n_l:
         return -1.0
-    c = 1.0
-    if blk > 1 and n_l >= blk and ls[3] > 0:
-        c = max((ls[4] / (n_l - blk + 1)) / (blk * ls[3] / n_l), 1.0)
-    if math.isinf(cmax):
-        return 1.0
-    return min(max((cmax - c) / (cmax - 1.0), 0.0), 1.0)
+    return _whiteness(_long_corr(ls, n_l, blk), cmax)
 
 
 @numba.njit(cache=True, nogil=True)
