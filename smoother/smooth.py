@@ -1096,10 +1096,11 @@ def _smooth_window(
         p.velocity_speed_axes == "auto" and clip_frac >= p.velocity_clip_fraction
     )
     diag["velocity_speed_axes"] = {"horizontal": hz_speed, "clipped_fraction": clip_frac}
+    speed1 = max(0.5, _rms_speed(values, K, hz_speed))  # stage 1's RMS speed (m/s)
     st = _Stage(
         2,
-        p.velocity_sigma_m_s if p.velocity_sigma_m_s > 0 else max(0.5, _rms_speed(values, K, hz_speed)),
-        p.pseudo_position_speed_m_s if p.pseudo_position_speed_m_s > 0 else max(0.5, _rms_speed(values, K, hz_speed)),
+        p.velocity_sigma_m_s if p.velocity_sigma_m_s > 0 else speed1,
+        p.pseudo_position_speed_m_s if p.pseudo_position_speed_m_s > 0 else speed1,
         max(p.pseudo_position_min_extent_m, p.pseudo_position_extent_factor * _rms_extent(values, K))
         if p.pseudo_position_extent_factor > 0
         else float("inf"),
