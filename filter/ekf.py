@@ -78,13 +78,15 @@ class Sample:
 class Snapshot:
     """The filter at one instant: ``t_ns``, nominal ``x`` (22,), covariance ``P`` (21, 21) ((28,) / (27, 27)
     with ``FilterParams.use_gyro_misalignment``), ``flags`` (bits
-    FLAG_* OR-ed since the previous snapshot), ``initialised``."""
+    FLAG_* OR-ed since the previous snapshot), ``initialised``; ``sigma_factor``: the factor on the reported
+    gyro-bias σ (``FilterParams.sigma_corr_block``; ``P`` is the filter's own covariance without it)."""
 
     t_ns: int
     x: np.ndarray
     P: np.ndarray
     flags: int
     initialised: bool
+    sigma_factor: float = 1.0
 
     @property
     def bias_g(self) -> np.ndarray:
@@ -93,8 +95,8 @@ class Snapshot:
 
     @property
     def sigma_g(self) -> np.ndarray:
-        """Its 1-sigma (3,), rad/s."""
-        return np.sqrt(np.diag(self.P)[DBG])
+        """Its reported 1-sigma (3,), rad/s: √diag P × ``sigma_factor``."""
+        return np.sqrt(np.diag(self.P)[DBG]) * self.sigma_factor
 
 
 class GyroCalibrationEKF:
@@ -216,6 +218,9 @@ class GyroCalibrationEKF:
         #: the magnetometer sync term's σ_t in force (s): ``mag_sync_sigma_s``, or with ``mag_sync_sigma_white_s``
         #: set by the long window's whiteness like the drive (:func:`filter.model.white_drive`)
         self.mag_sync = float(params.mag_sync_sigma_s)
+        #: the factor on the reported gyro-bias σ (``FilterParams.sigma_corr_block``,
+        #: :func:`filter.model.correlation_sigma_factor`; 1 until the long magnetometer window is full)
+        self.sigma_factor = 1.0
         self.last_update: UpdateResult | None = None
 
     # --- public API -----------------------------------------------------------------------------------------
@@ -237,13 +242,13 @@ class GyroCalibrationEKF:
 
     @property
     def sigma_g(self) -> np.ndarray:
-        """Its 1-sigma (3,), rad/s."""
-        return np.sqrt(np.diag(self.P)[DBG])
+        """Its reported 1-sigma (3,), rad/s: √diag P × :attr:`sigma_factor` (``FilterParams.sigma_corr_block``)."""
+        return np.sqrt(np.diag(self.P)[DBG]) * self.sigma_factor
 
     def snapshot(self, reset_flags: bool = True) -> Snapshot:
         """The current state, covariance and the update flags since the previous snapshot."""
         s = Snapshot(self.t0_ns + round(self.t_s * 1e9) if self.initialised else self.t0_ns,
-                     self.x.copy(), self.P.copy(), self._flags, self.initialised)
+                     self.x.copy(), self.P.copy(), self._flags, self.initialised, self.sigma_factor)
         if reset_flags:
             self._flags = 0
         return s
@@ -602,6 +607,20 @@ class GyroCalibrationEKF:
         c = model.innovation_correlation_factor(np.array([row[3] for row in rows]), blk) if blk > 1 else 1.0
         return (e - h) / r, c
 
+    def _sigma_factor(self) -> float:
+        """The factor on the reported gyro-bias σ from the long magnetometer window (``FilterParams.sigma_corr_block``
+        = B > 1 and ``mag_shrink_window`` > B): :func:`filter.model.correlation_sigma_factor` of its block NIS
+        (:func:`filter.model.block_nis`, blocks of B) and its whiteness weight; 1 until the window is full."""
+        p = self.params
+        b = p.sigma_corr_block
+        stats = self._long_stats() if b > 1 and p.mag_shrink_window > b else None
+        if stats is None:
+            return 1.0
+        u = np.array([row[3] for row in self._adapt["mag_long"]])
+        dim = 1 if p.mag_mode == "heading" else 3
+        return model.correlation_sigma_factor(model.block_nis(u, b, dim),
+                                              model.whiteness_weight(stats[1], p.mag_shrink_white_max))
+
     def _apply(self, innovation: np.ndarray, H: np.ndarray, R: np.ndarray, kind: str, flag: int,
                nis_max: float = math.inf, step_gate: bool = True, He: np.ndarray | None = None) -> bool:
         """One Kalman update with R = α R0 (``R`` is R0; α from :meth:`adapt_factor`, 1 when not adaptive).
@@ -650,6 +669,7 @@ class GyroCalibrationEKF:
                     rows.append((float(innovation @ innovation), hph, float(np.trace(R)), u))
                     if len(rows) > n_l:
                         rows.pop(0)
+                    self.sigma_factor = self._sigma_factor()
                     if p.gyro_bias_drive_white is not None or p.mag_sync_sigma_white_s is not None:
                         stats = self._long_stats()
                         if stats is not None:

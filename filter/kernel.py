@@ -32,8 +32,8 @@ from filter.run import FilterInputs, KernelOutput
  F_LAGD, F_HI0, F_HID, F_SATV, F_MJG, F_MJT, F_MJK, F_MJX, F_MSMIN, F_MSWC, F_MJS, F_MJST, F_BGDW, F_MSYW) = range(56)
 # int parameter slots
 (I_PP, I_ACC, I_MAG, I_ZR, I_PPN, I_MCAP, I_ZRN, I_COV, I_MHEAD, I_MREC, I_AWIN, I_AWDYN, I_MIS, I_ANW,
- I_MNW, I_MREL, I_MLAG, I_MHS, I_NCB, I_MJOIN, I_MSW) = range(21)
-NF, NI = 56, 21
+ I_MNW, I_MREL, I_MLAG, I_MHS, I_NCB, I_MJOIN, I_MSW, I_SCB) = range(22)
+NF, NI = 56, 22
 
 
 def pack(params: FilterParams, gravity: float, gyro_rate_hz: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -73,7 +73,9 @@ def pack(params: FilterParams, gravity: float, gyro_rate_hz: float) -> tuple[np.
              I_MLAG: p.mag_mode == "relative" and p.use_mag and p.mag_lag_state,
              I_MHS: p.mag_mode == "relative" and p.use_mag and p.mag_hard_iron_state,
              I_NCB: p.nis_corr_block, I_MJOIN: p.mag_join_periods and p.mag_mode == "relative" and p.use_mag,
-             I_MSW: p.mag_shrink_window if p.mag_nis_window > 0 else 0}
+             I_MSW: p.mag_shrink_window if p.mag_nis_window > 0 else 0,
+             I_SCB: p.sigma_corr_block if 1 < p.sigma_corr_block < p.mag_shrink_window and p.mag_nis_window > 0
+             else 0}
     for k, v in ivals.items():
         pi[k] = int(v)
     return pf, pi, np.diag(initial_covariance(p)).copy()
@@ -467,6 +469,34 @@ def _white_weight(ad_n, ls, n_l, blk, cmax):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True, nogil=True)
+def _sigma_push(ad, ad_n, ls, ls2, n_l, blk2, blk, cmax, dim):  # pragma: no cover - numba
+    """After :func:`_long_push` of an accepted magnetometer update: keep the long window's block sums over blocks
+    of ``blk2`` (< n_l) rows in ``ls2`` up to date in O(1) (ls2[0:3] the running sum of the last ``blk2`` u,
+    ls2[3] Σ over the window's overlapping blocks of |Σ_block u|², ls2[4 + j] the norm of the block ending at row
+    j) and return the factor on the reported gyro-bias σ (:func:`filter.model.correlation_sigma_factor` of the
+    window's :func:`filter.model.block_nis`, ``dim`` the update's dimension; 1 until the window is full;
+    ``FilterParams.sigma_corr_block``)."""
+    n = ad_n[2] - 1  # the index of the update just pushed (row n % n_l)
+    j = n % n_l
+    for a in range(3):
+        ls2[a] += ad[2, j, 3 + a]
+    if n >= blk2:  # the row leaving the running block (still in the ring: blk2 < n_l)
+        jo = (n - blk2) % n_l
+        for a in range(3):
+            ls2[a] -= ad[2, jo, 3 + a]
+    if n >= n_l:  # the block ending at row n - n_l + blk2 - 1 leaves the window
+        ls2[3] -= ls2[4 + (n - n_l + blk2 - 1) % n_l]
+    if n >= blk2 - 1:
+        q = ls2[0] ** 2 + ls2[1] ** 2 + ls2[2] ** 2
+        ls2[4 + j] = q
+        ls2[3] += q
+    if n + 1 < n_l:
+        return 1.0
+    k = max(ls2[3] / ((n_l - blk2 + 1) * blk2 * dim), 1.0)
+    return math.sqrt(k ** (1.0 - _whiteness(_long_corr(ls, n_l, blk), cmax)))
+
+
+@numba.njit(cache=True, nogil=True)
 def _white_drive(drive, drive_white, w):  # pragma: no cover - numba
     """:func:`filter.model.white_drive`."""
     if drive <= 0.0 or drive_white <= 0.0:
@@ -684,7 +714,8 @@ def _triad(f, m, use_m, R_nb):  # pragma: no cover - numba
 def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus, level, t_mag, mag, pid, pf,
             pi, p0diag, out_t, out_x, out_sig, out_flags, counts, nis_sum, drive_out):  # pragma: no cover - numba
     """The event loop; fills the out_* arrays and returns the number of output epochs (−1: time not increasing).
-    ``drive_out`` (2,): the gyro-bias drive in force at the end and the last whiteness weight (nan: none)."""
+    ``drive_out`` (3,): the gyro-bias drive in force at the end, the last whiteness weight (nan: none) and the
+    factor on the reported gyro-bias σ (``FilterParams.sigma_corr_block``)."""
     g = pf[F_G]
     msync = pf[F_MSYNC]  # the sync term's σ_t in force (mag_sync_sigma_white_s: set by the whiteness)
     mis = pi[I_MIS] != 0
@@ -709,6 +740,8 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
     ad = np.zeros((3, max(1, max(pi[I_ANW], pi[I_MNW], pi[I_MSW])), 6))  # kind 2: the long mag ring
     ad_n = np.zeros(3, np.int64)
     ls = np.zeros(8 + max(1, pi[I_MSW]))  # the long ring's running sums (_long_push)
+    ls2 = np.zeros(4 + max(1, pi[I_MSW]))  # its block sums over sigma_corr_block (_sigma_push)
+    sfac = 1.0  # the factor on the reported gyro-bias σ (sigma_corr_block)
     mis_r = np.array([0, 0, 1, 1, 2, 2])  # filter.state.MIS_PAIRS
     mis_c = np.array([1, 2, 0, 2, 0, 1])
     tau_inv = np.zeros(nea)
@@ -1123,6 +1156,8 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                     out_x[n_out, :] = x[:ne + 1]
                     for j in range(ne):
                         out_sig[n_out, j] = math.sqrt(P[j, j])
+                    for j in range(9, 12):
+                        out_sig[n_out, j] *= sfac
                     out_flags[n_out] = flags
                     flags = 0
                     n_out += 1
@@ -1370,6 +1405,9 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                             qd[9 + j] = dq * dq
                     if pf[F_MSYW] >= 0.0:
                         msync = _white_drive(pf[F_MSYNC], pf[F_MSYW], ww)
+            if rc == 0 and pi[I_SCB] > 0:
+                sfac = _sigma_push(ad, ad_n, ls, ls2, pi[I_MSW], pi[I_SCB], pi[I_NCB], pf[F_MSWC], m_dim)
+                drive_out[2] = sfac
             if rel and rc == 0:
                 join_n += 1
                 join_sc2 += (nu2 - join_sc2) / min(join_n, JOIN_N)
@@ -1405,7 +1443,7 @@ def run_numba(inp: FilterInputs, params: FilterParams) -> KernelOutput:
     out_flags = np.zeros(n_max, np.int64)
     counts = np.zeros(len(COUNT_NAMES), np.int64)
     nis_sum = np.zeros(5)
-    drive_out = np.array([params.gyro_bias_drive, math.nan])
+    drive_out = np.array([params.gyro_bias_drive, math.nan, 1.0])
     asus = sustained_clipping(inp.t_accel_ns, inp.accel_saturated, params.accel_sat_window_s,
                               params.accel_sat_min_fraction)
     n = _kernel(inp.kind, inp.index, inp.t_gyro, inp.t_gyro_ns, inp.gyro, inp.quasi_static, inp.t_accel,
@@ -1416,4 +1454,4 @@ def run_numba(inp: FilterInputs, params: FilterParams) -> KernelOutput:
     return KernelOutput(out_t[:n].copy(), out_x[:n].copy(), out_sig[:n].copy(), out_flags[:n].copy(),
                         {name: int(c) for name, c in zip(COUNT_NAMES, counts)},
                         {name: float(v) for name, v in zip(COUNT_NAMES[:5], nis_sum)},
-                        float(drive_out[0]), float(drive_out[1]))
+                        float(drive_out[0]), float(drive_out[1]), float(drive_out[2]))

@@ -477,3 +477,27 @@ def white_drive(drive: float, drive_white: float, w: float) -> float:
     if drive <= 0.0 or drive_white <= 0.0:
         return drive if w <= 0.0 else (drive_white if w >= 1.0 else drive * (1.0 - w) + drive_white * w)
     return float(drive * (drive_white / drive) ** w)
+
+
+def block_nis(u: np.ndarray, block: int, dim: int) -> float:
+    """The NIS of block sums of standardised innovations ``u`` (n, 3; rows ν/√diag S, zero-padded to 3) in time
+    order: mean over the n − block + 1 overlapping blocks of |Σ_block u|² / (block · ``dim``) (``dim`` the
+    update's dimension). 1 for innovations that are white with the covariance S the filter assumes; above 1
+    when their low-frequency power exceeds it (errors correlated over the block that the filter averages down
+    as if white); 1 when the sequence is shorter than the block. Unlike :func:`innovation_correlation_factor`
+    it is normalised by the filter's S, not by the innovations' own scatter, so an R already inflated by the
+    adaptation (``mag_nis_window``) counts."""
+    u = np.asarray(u, dtype=np.float64)
+    if block < 1 or len(u) < block:
+        return 1.0
+    c = np.cumsum(np.vstack([np.zeros((1, u.shape[1])), u]), axis=0)
+    s = c[block:] - c[:-block]
+    return float(np.sum(s * s) / (len(s) * block * dim))
+
+
+def correlation_sigma_factor(k_block: float, w: float) -> float:
+    """The factor on the reported gyro-bias σ (``FilterParams.sigma_corr_block``): √(max(k_B, 1)^(1 − w)) with
+    ``k_block`` k_B the long magnetometer window's :func:`block_nis` over blocks of ``sigma_corr_block`` updates
+    and ``w`` (0..1) its whiteness weight (:func:`whiteness_weight`): 1 for white innovations (w = 1), √k_B for
+    correlated ones (w = 0)."""
+    return float(math.sqrt(max(k_block, 1.0) ** (1.0 - min(max(w, 0.0), 1.0))))

@@ -12,6 +12,7 @@ import numpy as np
 from filter.ekf import FLAG_GATE, GyroCalibrationEKF
 from filter.errors import FilterError
 from filter.params import DEFAULT_PARAMS, FilterParams
+from filter.state import DBG
 from filter.track import STATUS_NO_OUTPUT, STATUS_OK, Track, table_from_arrays
 from imu.recording import Recording
 
@@ -181,7 +182,9 @@ class KernelOutput:
     """Output epochs of a kernel: ``t_ns`` (K,), ``x`` (K, 22), ``sig`` (K, 21) ((K, 28) / (K, 27) with the
     misalignment states), ``flags`` (K,), update ``counts`` by kind, ``nis_sum``: Σ NIS of the accepted updates
     by kind; ``bias_drive``: the gyro-bias drive in force at the end (rad/s/√s; ``FilterParams.gyro_bias_drive_white``)
-    and ``whiteness``: the long magnetometer window's last whiteness weight (0..1; nan: the window never filled)."""
+    and ``whiteness``: the long magnetometer window's last whiteness weight (0..1; nan: the window never filled);
+    ``sigma_factor``: the factor on the reported gyro-bias σ at the end (``FilterParams.sigma_corr_block``; already
+    applied to the gyro-bias columns of ``sig``)."""
 
     t_ns: np.ndarray
     x: np.ndarray
@@ -191,6 +194,7 @@ class KernelOutput:
     nis_sum: dict[str, float]
     bias_drive: float = math.nan
     whiteness: float = math.nan
+    sigma_factor: float = 1.0
 
 
 def run_python(inp: FilterInputs, params: FilterParams) -> KernelOutput:
@@ -210,7 +214,9 @@ def run_python(inp: FilterInputs, params: FilterParams) -> KernelOutput:
                     snap = ekf.snapshot()
                     ts.append(int(inp.t_gyro_ns[i]))
                     xs.append(snap.x)
-                    ss.append(np.sqrt(np.diag(snap.P)))
+                    sig = np.sqrt(np.diag(snap.P))
+                    sig[DBG] *= snap.sigma_factor  # the reported gyro-bias σ (FilterParams.sigma_corr_block)
+                    ss.append(sig)
                     fs.append(snap.flags)
                     while next_out <= t:
                         next_out += period
@@ -222,9 +228,9 @@ def run_python(inp: FilterInputs, params: FilterParams) -> KernelOutput:
     if not ts:
         return KernelOutput(np.zeros(0, np.int64), np.zeros((0, ekf.ne + 1)), np.zeros((0, ekf.ne)),
                             np.zeros(0, np.int64),
-                            dict(ekf.counts), dict(ekf.nis_sum), ekf.bias_drive, ekf.whiteness)
+                            dict(ekf.counts), dict(ekf.nis_sum), ekf.bias_drive, ekf.whiteness, ekf.sigma_factor)
     return KernelOutput(np.array(ts, np.int64), np.array(xs), np.array(ss), np.array(fs, np.int64),
-                        dict(ekf.counts), dict(ekf.nis_sum), ekf.bias_drive, ekf.whiteness)
+                        dict(ekf.counts), dict(ekf.nis_sum), ekf.bias_drive, ekf.whiteness, ekf.sigma_factor)
 
 
 def run(rec: Recording, params: FilterParams = DEFAULT_PARAMS, detections: Detections | None = None) -> Track:
@@ -277,6 +283,7 @@ def run(rec: Recording, params: FilterParams = DEFAULT_PARAMS, detections: Detec
         "gravity_m_s2": inp.gravity,
         "gyro_bias_drive": out.bias_drive,
         "mag_whiteness": out.whiteness,
+        "sigma_correlation_factor": out.sigma_factor,
         "notes": notes,
         "accel_clipped_fraction": float(inp.accel_saturated.mean()) if len(inp.accel_saturated) else 0.0,
         "accel_sustained_clipping_fraction": sus_frac,

@@ -290,7 +290,7 @@ def test_white_gated_shrink_of_the_mag_r() -> None:
     rc = with_correlated_mag_error(rec)
     det = no_detections(rc)
     base = run(rc, FilterParams(mag_shrink_window=0), det)
-    gated = run(rc, FilterParams(mag_shrink_window=100), det)
+    gated = run(rc, FilterParams(mag_shrink_window=100, sigma_corr_block=0), det)  # the R only, not the σ factor
     open_ = run(rc, FilterParams(mag_shrink_window=100, mag_shrink_white_max=math.inf), det)
     assert base.diagnostics["nis_mean"]["mag"] < 0.7
     pd.testing.assert_frame_equal(gated.table, base.table)
