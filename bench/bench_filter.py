@@ -136,8 +136,8 @@ def parse_set(items: list[str]) -> dict[str, object]:
         cur = getattr(defaults, name)
         if val.lower() == "none":  # an optional setting switched off / left to another setting
             out[name] = None
-        elif cur is None:  # an optional number
-            out[name] = float(val)
+        elif cur is None:  # an optional number (a whole one stays an int: mag_shrink_min_fill)
+            out[name] = int(val) if val.isdigit() else float(val)
         elif isinstance(cur, bool):
             out[name] = val.lower() in ("1", "true", "yes", "on")
         elif isinstance(cur, int):

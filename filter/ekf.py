@@ -164,6 +164,13 @@ class GyroCalibrationEKF:
         self._sat_hist: deque[tuple[int, bool]] = deque()  # (t_ns, clipped) over the last accel_sat_window_s
         self._sat_n = 0
         self._mag_t = -math.inf
+        # mag_average_white: Σ C̃ (m − ĥ) and Σ C̃ ω̂ (n) of the samples since the last update, their count, and the
+        # other updates' count at the first of them
+        self._av_z = np.zeros(3)
+        self._av_w = np.zeros(3)
+        self._av_n = 0
+        self._av_c = 0
+        self._av_white = math.nan  # the whiteness the averaging uses: the full long window's only
         self._mag_pid = -1
         self._mag_ref = np.zeros(3)
         self._mag_sum = np.zeros(3)
@@ -375,6 +382,7 @@ class GyroCalibrationEKF:
             self._spread_step(t, float(np.sqrt(m @ m)))
         if period_id < 0:
             self._mag_pid = -1
+            self._av_n = 0
             if not join:
                 self._drop_clone()  # with the join the clone is held over the gap (no update uses it there)
             return
@@ -396,6 +404,7 @@ class GyroCalibrationEKF:
             self._mag_n = 0
             self._mag_sum = np.zeros(3)
         if self._mag_n < p.mag_capture_samples:
+            self._av_n = 0
             if self._mag_n == 0:
                 self._mag_csum = np.zeros((3, 3))
             C = quat_to_dcm(self.x[Q])
@@ -417,16 +426,27 @@ class GyroCalibrationEKF:
                     self._flush()
                     self._capture_clone(t)
             return
+        if p.mag_average_white and self._av_white > 0.0:
+            self._mag_accumulate(m)
         if t - self._mag_t < 1.0 / p.mag_update_hz:
             return
         self._mag_t = t
         self._flush()
         var = p.mag_noise_uT**2 + p.mag_sigma_floor_uT**2
+        C = quat_to_dcm(self.x[Q])
+        w_hat = self._w_hat
+        if self._av_n > 1:
+            # mag_average_white: the mean of the samples since the last update in this epoch's body frame (each
+            # rotated by the attitude increment), the white part of R / n^w
+            m = C.T @ self._av_z / self._av_n + self._hard
+            w_hat = C.T @ self._av_w / self._av_n
+            var *= self._av_n ** (-self._av_white)
+        self._av_n = 0
         # rotation × residual mag/gyro time-sync error (the kernel's R)
-        m_b = quat_to_dcm(self.x[Q]).T @ self._mag_ref
-        var += float(np.sum(np.cross(self._w_hat, m_b) ** 2)) * self.mag_sync**2
+        m_b = C.T @ self._mag_ref
+        var += float(np.sum(np.cross(w_hat, m_b) ** 2)) * self.mag_sync**2
         if relative:
-            y_pred, H, Hm, Hl = model.h_mag_relative(self.x, self._mag_ref, self._w_hat, self._lag, self._hard)
+            y_pred, H, Hm, Hl = model.h_mag_relative(self.x, self._mag_ref, w_hat, self._lag, self._hard)
             He = np.zeros((3, self._k))
             He[:, :3] = Hm
             if self._ih >= 0:
@@ -458,6 +478,23 @@ class GyroCalibrationEKF:
             self._join_pending = False
             self._drop_clone()
             self.counts["mag_recaptures"] += 1
+
+    def _mag_accumulate(self, m: np.ndarray) -> None:
+        """Add a magnetometer sample (µT, b) and the rate ω̂ to the sums Σ C̃ (m − ĥ), Σ C̃ ω̂ (n) of
+        ``mag_average_white``; they restart when another update (pos, vel, accel, zero rate) moved the state since
+        the first of them (so each sample is rotated by the gyro's attitude increment only)."""
+        c = self.counts
+        n_other = c["pos"] + c["vel"] + c["accel"] + c["zero_rate"]
+        if self._av_n > 0 and n_other != self._av_c:
+            self._av_n = 0
+        if self._av_n == 0:
+            self._av_z = np.zeros(3)
+            self._av_w = np.zeros(3)
+            self._av_c = n_other
+        C = quat_to_dcm(self.x[Q])
+        self._av_z = self._av_z + C @ (m - self._hard)
+        self._av_w = self._av_w + C @ self._w_hat
+        self._av_n += 1
 
     def _spread_step(self, t: float, nm: float) -> None:
         """Exponentially weighted mean and variance of |m| (µT; time constant ``mag_join_spread_tau_s``)."""
@@ -596,7 +633,8 @@ class GyroCalibrationEKF:
         p = self.params
         n_l = p.mag_shrink_window if p.mag_nis_window > 0 else 0
         rows = self._adapt["mag_long"]
-        if n_l == 0 or len(rows) < n_l:
+        n_min = n_l if p.mag_shrink_min_fill is None else min(p.mag_shrink_min_fill, n_l)
+        if n_l == 0 or len(rows) < n_min:
             return None
         e = h = r = 0.0
         for row in rows:
@@ -670,12 +708,15 @@ class GyroCalibrationEKF:
                     if len(rows) > n_l:
                         rows.pop(0)
                     self.sigma_factor = self._sigma_factor()
-                    if p.gyro_bias_drive_white is not None or p.mag_sync_sigma_white_s is not None:
+                    if (p.gyro_bias_drive_white is not None or p.mag_sync_sigma_white_s is not None
+                            or p.mag_average_white):
                         stats = self._long_stats()
                         if stats is not None:
                             # the gyro-bias drive (gyro_bias_drive_white) and the sync σ_t
                             # (mag_sync_sigma_white_s) by the long window's whiteness
                             self.whiteness = model.whiteness_weight(stats[1], p.mag_shrink_white_max)
+                            if p.mag_average_white and len(rows) >= n_l:
+                                self._av_white = self.whiteness  # the averaging waits for the full window
                             if p.gyro_bias_drive_white is not None:
                                 self.bias_drive = model.white_drive(p.gyro_bias_drive, p.gyro_bias_drive_white,
                                                                     self.whiteness)

@@ -29,11 +29,12 @@ from filter.run import FilterInputs, KernelOutput
 (F_GN, F_AN, F_MN, F_BGD, F_BAD, F_SGD, F_SAD, F_TBG, F_TBA, F_TSG, F_TSA, F_PP, F_PPF, F_PPMIN, F_PPMAX,
  F_PV, F_AHZ, F_AS0, F_ASL, F_AK, F_MHZ, F_MFL, F_MGATE, F_ZRF, F_GBMAX, F_GSTEP, F_OUT, F_G, F_GRATE,
  F_INIT, F_AMR, F_AWIN, F_AWS, F_MSYNC, F_MGD, F_TMG, F_NISMAX, F_NISMIN, F_CONS, F_MCLI, F_MRG, F_LAG0,
- F_LAGD, F_HI0, F_HID, F_SATV, F_MJG, F_MJT, F_MJK, F_MJX, F_MSMIN, F_MSWC, F_MJS, F_MJST, F_BGDW, F_MSYW) = range(56)
+ F_LAGD, F_HI0, F_HID, F_SATV, F_MJG, F_MJT, F_MJK, F_MJX, F_MSMIN, F_MSWC, F_MJS, F_MJST, F_BGDW, F_MSYW,
+ F_MAVG) = range(57)
 # int parameter slots
 (I_PP, I_ACC, I_MAG, I_ZR, I_PPN, I_MCAP, I_ZRN, I_COV, I_MHEAD, I_MREC, I_AWIN, I_AWDYN, I_MIS, I_ANW,
- I_MNW, I_MREL, I_MLAG, I_MHS, I_NCB, I_MJOIN, I_MSW, I_SCB) = range(22)
-NF, NI = 56, 22
+ I_MNW, I_MREL, I_MLAG, I_MHS, I_NCB, I_MJOIN, I_MSW, I_SCB, I_MSWN) = range(23)
+NF, NI = 57, 23
 
 
 def pack(params: FilterParams, gravity: float, gyro_rate_hz: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -61,7 +62,8 @@ def pack(params: FilterParams, gravity: float, gyro_rate_hz: float) -> tuple[np.
             F_MSMIN: p.mag_shrink_min, F_MSWC: p.mag_shrink_white_max,
             F_MJS: p.mag_join_spread_max_uT, F_MJST: p.mag_join_spread_tau_s,
             F_BGDW: -1.0 if p.gyro_bias_drive_white is None else p.gyro_bias_drive_white,
-            F_MSYW: -1.0 if p.mag_sync_sigma_white_s is None else p.mag_sync_sigma_white_s}
+            F_MSYW: -1.0 if p.mag_sync_sigma_white_s is None else p.mag_sync_sigma_white_s,
+            F_MAVG: float(p.mag_average_white)}
     for k, v in vals.items():
         pf[k] = v
     pi = np.zeros(NI, np.int64)
@@ -75,7 +77,9 @@ def pack(params: FilterParams, gravity: float, gyro_rate_hz: float) -> tuple[np.
              I_NCB: p.nis_corr_block, I_MJOIN: p.mag_join_periods and p.mag_mode == "relative" and p.use_mag,
              I_MSW: p.mag_shrink_window if p.mag_nis_window > 0 else 0,
              I_SCB: p.sigma_corr_block if 1 < p.sigma_corr_block < p.mag_shrink_window and p.mag_nis_window > 0
-             else 0}
+             else 0,
+             I_MSWN: p.mag_shrink_window if p.mag_shrink_min_fill is None else min(p.mag_shrink_min_fill,
+                                                                                   p.mag_shrink_window)}
     for k, v in ivals.items():
         pi[k] = int(v)
     return pf, pi, np.diag(initial_covariance(p)).copy()
@@ -374,7 +378,7 @@ def _adaptive_update(
     amin = pf[F_NISMIN]
     n_l = pi[I_MSW] if k == 1 else 0
     if n_l > 0:
-        amin = min(amin, _shrink_floor(ad_n, ls, n_l, pi[I_NCB], pf[F_MSMIN], pf[F_MSWC]))
+        amin = min(amin, _shrink_floor(ad_n, ls, n_l, pi[I_MSWN], pi[I_NCB], pf[F_MSMIN], pf[F_MSWC]))
     alpha = _alpha(ad, ad_n, k, n_k, amin, pf[F_NISMAX], pi[I_NCB])
     if alpha != 1.0:
         for a in range(m):
@@ -446,13 +450,14 @@ def _whiteness(c, cmax):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True, nogil=True)
-def _shrink_floor(ad_n, ls, n_l, blk, smin, cmax):  # pragma: no cover - numba
+def _shrink_floor(ad_n, ls, n_l, n_min, blk, smin, cmax):  # pragma: no cover - numba
     """The lower bound of the magnetometer's R factor from the long window (n_l updates; sums in ``ls``, see
     :func:`_long_push`): covariance matching times the correlation factor c, clipped to [smin, 1], raised to the
-    whiteness weight w(c) (:func:`filter.model.white_shrink_floor`); 1 until n_l updates have been seen."""
-    if ad_n[2] < n_l:
+    whiteness weight w(c) (:func:`filter.model.white_shrink_floor`); 1 until n_min (≤ n_l) updates have been seen
+    (``mag_shrink_min_fill``; the window so far until it is full)."""
+    if ad_n[2] < n_min:
         return 1.0
-    c = _long_corr(ls, n_l, blk)
+    c = _long_corr(ls, min(ad_n[2], n_l), blk)
     a = min(max((ls[0] - ls[1]) / ls[2] * c, smin), 1.0)
     if math.isinf(cmax):
         return a
@@ -460,12 +465,12 @@ def _shrink_floor(ad_n, ls, n_l, blk, smin, cmax):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True, nogil=True)
-def _white_weight(ad_n, ls, n_l, blk, cmax):  # pragma: no cover - numba
+def _white_weight(ad_n, ls, n_l, n_min, blk, cmax):  # pragma: no cover - numba
     """The whiteness weight w(c) of the long magnetometer window (:func:`filter.model.whiteness_weight`; sums in
-    ``ls``, see :func:`_long_push`); −1 until n_l updates have been seen."""
-    if ad_n[2] < n_l:
+    ``ls``, see :func:`_long_push`); −1 until n_min (≤ n_l) updates have been seen (the window so far until full)."""
+    if ad_n[2] < n_min:
         return -1.0
-    return _whiteness(_long_corr(ls, n_l, blk), cmax)
+    return _whiteness(_long_corr(ls, min(ad_n[2], n_l), blk), cmax)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -711,6 +716,39 @@ def _triad(f, m, use_m, R_nb):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True, nogil=True)
+def _mag_accumulate(x, m, w, ih, counts, av_z, av_w, av_n, av_c, C):  # pragma: no cover - numba
+    """Add one magnetometer sample (µT, b) and the rate ω̂ (rad/s, b) to the sums Σ C̃ (m − ĥ), Σ C̃ ω̂ (n)
+    (``mag_average_white``; C̃ from the state's attitude, ĥ the hard-iron state when ih ≥ 0). The sums restart when
+    another update (pos, vel, accel, zero rate: their counts changed since av_c) moved the state in between, so
+    each sample is rotated by the gyro's attitude increment only. Returns the new count; C (3, 3) is scratch."""
+    if av_n > 0 and counts[0] + counts[1] + counts[2] + counts[4] != av_c:
+        av_n = 0
+    if av_n == 0:
+        for r in range(3):
+            av_z[r] = 0.0
+            av_w[r] = 0.0
+    _quat2dcm(x[6:10], C)
+    for r in range(3):
+        s = 0.0
+        for c in range(3):
+            s += C[r, c] * (m[c] - (x[ih + 1 + c] if ih >= 0 else 0.0))
+        av_z[r] += s
+        av_w[r] += C[r, 0] * w[0] + C[r, 1] * w[1] + C[r, 2] * w[2]
+    return av_n + 1
+
+
+@numba.njit(cache=True, nogil=True)
+def _mag_mean(av_z, av_w, av_n, C, x, ih, ym, wm):  # pragma: no cover - numba
+    """The mean sample in the body frame of the attitude C (3, 3): ym = Cᵀ Σ C̃ (m − ĥ) / n + ĥ (µT) and the mean
+    rate wm = Cᵀ Σ C̃ ω̂ / n (rad/s) — what the lag and sync terms of the mean see."""
+    for r in range(3):
+        ym[r] = (C[0, r] * av_z[0] + C[1, r] * av_z[1] + C[2, r] * av_z[2]) / av_n
+        wm[r] = (C[0, r] * av_w[0] + C[1, r] * av_w[1] + C[2, r] * av_w[2]) / av_n
+        if ih >= 0:
+            ym[r] += x[ih + 1 + r]
+
+
+@numba.njit(cache=True, nogil=True)
 def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus, level, t_mag, mag, pid, pf,
             pi, p0diag, out_t, out_x, out_sig, out_flags, counts, nis_sum, drive_out):  # pragma: no cover - numba
     """The event loop; fills the out_* arrays and returns the number of output epochs (−1: time not increasing).
@@ -718,6 +756,15 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
     factor on the reported gyro-bias σ (``FilterParams.sigma_corr_block``)."""
     g = pf[F_G]
     msync = pf[F_MSYNC]  # the sync term's σ_t in force (mag_sync_sigma_white_s: set by the whiteness)
+    # mag_average_white: Σ C̃ (m − ĥ) and Σ C̃ ω̂ (n) of the samples since the last update, their count, the
+    # whiteness in force (< 0: not known yet) and the other updates' count at the first sample
+    av_z = np.zeros(3)
+    av_w = np.zeros(3)
+    av_n = 0
+    av_ww = -1.0
+    av_c = 0
+    ym = np.zeros(3)
+    wm = np.zeros(3)
     mis = pi[I_MIS] != 0
     ne = 27 if mis else 21
     rel = pi[I_MREL] != 0
@@ -1241,6 +1288,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
             p_id = pid[i]
             if p_id < 0:
                 mag_pid = -1
+                av_n = 0
                 if clone and pi[I_MJOIN] == 0:
                     clone = False
                     _drop_clone(P, ne)
@@ -1265,6 +1313,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                 mag_n = 0
                 mag_sum[:] = 0.0
             if mag_n < pi[I_MCAP]:
+                av_n = 0
                 _quat2dcm(x[6:10], C0)
                 if hs:
                     if mag_n == 0:
@@ -1303,6 +1352,10 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                         clone = True
                         clone_t = t
                 continue
+            if av_ww > 0.0:
+                av_n = _mag_accumulate(x, mag[i], w, ih if hs else -1, counts, av_z, av_w, av_n, av_c, C0)
+                if av_n == 1:
+                    av_c = counts[0] + counts[1] + counts[2] + counts[4]
             if t - mag_t < 1.0 / pf[F_MHZ]:
                 continue
             mag_t = t
@@ -1314,6 +1367,15 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                     mag_ref[r] = x[ne + 1 + r]
             _quat2dcm(x[6:10], C0)
             var = pf[F_MN] ** 2 + pf[F_MFL] ** 2
+            for r in range(3):
+                ym[r] = mag[i, r]
+                wm[r] = w[r]
+            if av_n > 1:
+                # mag_average_white: the mean of the samples since the last update in this epoch's body frame
+                # (rotated by the attitude increments), its white R part / n^w
+                _mag_mean(av_z, av_w, av_n, C0, x, ih if hs else -1, ym, wm)
+                var *= av_n ** (-av_ww)
+            av_n = 0
             # full model rows: y_r = (C^T m)_r, H_r(psi) = (C^T [m x])_r
             mx_, my_, mz_ = mag_ref[0], mag_ref[1], mag_ref[2]
             H[:] = 0.0
@@ -1325,9 +1387,9 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                 H[r, 7] = -C0[0, r] * mz_ + C0[2, r] * mx_
                 H[r, 8] = C0[0, r] * my_ - C0[1, r] * mx_
             # rotation × residual mag/gyro time-sync error: |ω̂ × m̂_b| σ_t per axis
-            cx = w[1] * tmp3[2] - w[2] * tmp3[1]
-            cy = w[2] * tmp3[0] - w[0] * tmp3[2]
-            cz = w[0] * tmp3[1] - w[1] * tmp3[0]
+            cx = wm[1] * tmp3[2] - wm[2] * tmp3[1]
+            cy = wm[2] * tmp3[0] - wm[0] * tmp3[2]
+            cz = wm[0] * tmp3[1] - wm[1] * tmp3[0]
             var += (cx * cx + cy * cy + cz * cz) * msync**2
             nu2 = 0.0
             if rel:
@@ -1335,13 +1397,13 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                 # H on ψ = L C̃ᵀ [m×], on δm = −L C̃ᵀ, on dτ = −(ω̂ × y_pred)
                 lag = x[il + 1] if lagst else 0.0
                 L[0, 0] = 1.0
-                L[0, 1] = -lag * w[2]
-                L[0, 2] = lag * w[1]
-                L[1, 0] = lag * w[2]
+                L[0, 1] = -lag * wm[2]
+                L[0, 2] = lag * wm[1]
+                L[1, 0] = lag * wm[2]
                 L[1, 1] = 1.0
-                L[1, 2] = -lag * w[0]
-                L[2, 0] = -lag * w[1]
-                L[2, 1] = lag * w[0]
+                L[1, 2] = -lag * wm[0]
+                L[2, 0] = -lag * wm[1]
+                L[2, 1] = lag * wm[0]
                 L[2, 2] = 1.0
                 for r in range(3):
                     for c in range(3):
@@ -1349,15 +1411,15 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                         E[r, c] = -(L[r, 0] * C0[c, 0] + L[r, 1] * C0[c, 1] + L[r, 2] * C0[c, 2])
                 for r in range(3):
                     ug[r] = L[r, 0] * tmp3[0] + L[r, 1] * tmp3[1] + L[r, 2] * tmp3[2]  # y_pred
-                    nu[r] = mag[i, r] - ug[r]
+                    nu[r] = ym[r] - ug[r]
                     R[r, r] = var
                     for c in range(3):
                         H[r, 6 + c] = Mx[r, c]
                         H[r, ne + c] = E[r, c]
                 if lagst:
-                    H[0, il] = -(w[1] * ug[2] - w[2] * ug[1])
-                    H[1, il] = -(w[2] * ug[0] - w[0] * ug[2])
-                    H[2, il] = -(w[0] * ug[1] - w[1] * ug[0])
+                    H[0, il] = -(wm[1] * ug[2] - wm[2] * ug[1])
+                    H[1, il] = -(wm[2] * ug[0] - wm[0] * ug[2])
+                    H[2, il] = -(wm[0] * ug[1] - wm[1] * ug[0])
                 if hs:
                     # y = … + h (the residual hard iron does not rotate): y_pred + ĥ, H on δh = −I
                     for r in range(3):
@@ -1373,7 +1435,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                 if nd > 0:
                     dvec = dvec / nd
                 yv = dvec[0] * tmp3[0] + dvec[1] * tmp3[1] + dvec[2] * tmp3[2]
-                nu[0] = dvec[0] * mag[i, 0] + dvec[1] * mag[i, 1] + dvec[2] * mag[i, 2] - yv
+                nu[0] = dvec[0] * ym[0] + dvec[1] * ym[1] + dvec[2] * ym[2] - yv
                 h6 = dvec[0] * H[0, 6] + dvec[1] * H[1, 6] + dvec[2] * H[2, 6]
                 h7 = dvec[0] * H[0, 7] + dvec[1] * H[1, 7] + dvec[2] * H[2, 7]
                 h8 = dvec[0] * H[0, 8] + dvec[1] * H[1, 8] + dvec[2] * H[2, 8]
@@ -1385,19 +1447,21 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                 m_dim = 1
             else:
                 for r in range(3):
-                    nu[r] = mag[i, r] - tmp3[r]
+                    nu[r] = ym[r] - tmp3[r]
                     R[r, r] = var
                 m_dim = 3
             rc, flags = _adaptive_update(
                 x, P, nu, H, R, m_dim, pf[F_MRG] if rel else pf[F_MGATE], 1, ad, ad_n, ls, n_ad[1], pf, pi, counts,
                 flags, 3, 4, nis_sum, st
             )
-            if rc == 0 and (pf[F_BGDW] >= 0.0 or pf[F_MSYW] >= 0.0) and pi[I_MSW] > 0:
+            if rc == 0 and (pf[F_BGDW] >= 0.0 or pf[F_MSYW] >= 0.0 or pf[F_MAVG] > 0.0) and pi[I_MSW] > 0:
                 # the gyro-bias drive (gyro_bias_drive_white) and the sync σ_t (mag_sync_sigma_white_s) by the
                 # whiteness of the long window
-                ww = _white_weight(ad_n, ls, pi[I_MSW], pi[I_NCB], pf[F_MSWC])
+                ww = _white_weight(ad_n, ls, pi[I_MSW], pi[I_MSWN], pi[I_NCB], pf[F_MSWC])
                 if ww >= 0.0:
                     drive_out[1] = ww
+                    if pf[F_MAVG] > 0.0 and ad_n[2] >= pi[I_MSW]:
+                        av_ww = ww  # the averaging waits for the full window (mag_shrink_min_fill or not)
                     if pf[F_BGDW] >= 0.0:
                         dq = _white_drive(pf[F_BGD], pf[F_BGDW], ww)
                         drive_out[0] = dq

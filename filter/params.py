@@ -107,6 +107,19 @@ class FilterParams:
       R). Measured (bench/RESULTS.md Filter "Session 6c"): sims seeds 0/1 still 20 meet (18 honest), worst axis
       after 50 s 0.054 → 0.047 deg/s mean, 0.285 → 0.257 max (dangling-indoor 1 0.193 → 0.084), pooled σ
       honesty unchanged; held-out seed 2 11 (4) → 12 (6) of 12; the tyrex walks unchanged (w = 0);
+      ``mag_average_white`` (default **off**; bench/RESULTS.md Filter "Session 7"): where the full long window's
+      whiteness weight w is > 0, every magnetometer sample between two updates enters the update: each
+      sample j is rotated into the update epoch's body frame by the attitude increment, C̃_kᵀ C̃_j (m_j − ĥ) + ĥ,
+      and the mean of the n samples replaces the single one, with the white part of R divided by n^w
+      ((``mag_noise_uT``² + ``mag_sigma_floor_uT``²) / n^w; the sync term is not: a time-sync error is common to
+      the samples) and the mean body rate C̃_kᵀ mean(C̃_j ω̂_j) in the sync term and the lag model. The sums
+      restart when another update (pseudo position/velocity, accelerometer, zero rate) moved the state between
+      two samples, so each sample moves by the gyro's increment only; a few flops per sample, the update rate
+      stays ``mag_update_hz``. At w = 0 (the real walks, a disturbed field) and until the window is full (also
+      with ``mag_shrink_min_fill``) the update is the single sample as before. Measured: sims seeds 0/1 20 → 22
+      of 24 meet, 18 → 17 honest, worst axis after 50 s 0.047 → 0.041 deg/s mean; held-out seed 2 12 of 12,
+      6 → 2 honest (smaller errors, σ not as much: under-confident); tyrex 8 of 8 (9 of 10 bit-identical);
+      +0.03–0.05 µs per gyro sample on the hour;
       an innovation whose NIS exceeds ``mag_gate_nis`` is rejected (disturbance; 10.83 = χ²₁ 99.9 %, use
       16.27 with ``mag_mode='full'``). ``mag_mode='heading'`` (the default before session 3) uses only the field
       component a heading change moves (:func:`filter.model.h_mag_heading`): the reference is captured with the
@@ -233,9 +246,16 @@ class FilterParams:
     w = clip((``mag_shrink_white_max`` (2) − c) / (``mag_shrink_white_max`` − 1), 0, 1) of its correlation factor c
     (block ``nis_corr_block``; ``mag_shrink_white_max`` inf = no gate). The short window still inflates R as
     above (α = clip(α_cm · c over ``mag_nis_window``, that floor, ``nis_adapt_max``)), the floor is 1 until the
-    long window is full. White innovations (the sims' c 1.1–1.3) earn the small R, correlated ones (the real
-    walks' c 1.8–2.9) keep R0 as the floor: measured sims 18 → 20 of 24 meet, 9 → 15 honest (worst axis after
-    50 s 0.090 → 0.057 deg/s mean), the 8 non-running real walks unchanged (6 of 8 within 0.3, all-axis 0.28).
+    long window is full — or with ``mag_shrink_min_fill`` = k (default None = the window; off) once k accepted
+    updates are in it (the window so far until it is full), which also starts the whiteness rules
+    (``gyro_bias_drive_white``, ``mag_sync_sigma_white_s``, ``mag_average_white``) k updates in: at 10 Hz the
+    300-update window needs 30 s, a third of the 100-s indoor convergence target (bench/RESULTS.md Filter
+    "Session 7": k = 60 with ``mag_average_white`` takes sims seeds 0/1 to 22 of 24 meet, worst axis after 50 s
+    0.047 → 0.029 deg/s mean, seed 2 0.030 → 0.018, but 18 → 15 honest, under-confident; tyrex 8 of 8 with the
+    same summary, 4 of 10 bit-identical: a 60-update whiteness is noisy). White innovations (the sims' c
+    1.1–1.3) earn the small R, correlated ones (the real walks' c 1.8–2.9) keep R0 as the floor: measured sims
+    18 → 20 of 24 meet, 9 → 15 honest (worst axis after 50 s 0.090 → 0.057 deg/s mean), the 8 non-running real
+    walks unchanged (6 of 8 within 0.3, all-axis 0.28).
 
     Hard iron (``mag_hard_iron``): ``'auto'`` subtracts the device's own hard-iron estimate when the recording
     carries it in ``meta.extra`` (``hard_iron_uT`` / ``mag_hard_iron_uT``; the tyrex reader puts the Android
@@ -316,6 +336,7 @@ class FilterParams:
     mag_sigma_floor_uT: float = 1.0
     mag_sync_sigma_s: float = 0.03
     mag_sync_sigma_white_s: float | None = 0.0075
+    mag_average_white: bool = False
     mag_gate_nis: float = 10.83
     mag_mode: Literal["heading", "full", "relative"] = "relative"
     mag_clone_interval_s: float = math.inf
@@ -346,6 +367,7 @@ class FilterParams:
     mag_shrink_min: float = 0.1
     mag_shrink_white_max: float = 2.0
     sigma_corr_block: int = 20
+    mag_shrink_min_fill: int | None = None
     use_zero_rate: bool = True
     zero_rate_samples: int = 20
     zero_rate_floor: float = 0.05 * DEG
@@ -409,6 +431,10 @@ class FilterParams:
         if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 <= v < math.inf):
             raise FilterError(f"FilterParams.gyro_bias_drive_white = {v!r}: must be None (off) or a non-negative "
                               "finite drive in rad/s/√s")
+        v = self.mag_shrink_min_fill
+        if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 1):
+            raise FilterError(f"FilterParams.mag_shrink_min_fill = {v!r}: must be None (the whole "
+                              "mag_shrink_window) or a positive whole number of magnetometer updates")
         v = self.mag_sync_sigma_white_s
         if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 <= v < math.inf):
             raise FilterError(f"FilterParams.mag_sync_sigma_white_s = {v!r}: must be None (off) or a non-negative "

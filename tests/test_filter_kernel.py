@@ -65,6 +65,10 @@ def synthetic_detections(rec) -> Detections:
     {"mag_nis_window": 8, "mag_shrink_window": 30, "mag_shrink_white_max": float("inf"), "gyro_bias_drive_white": None,
      "mag_sync_sigma_white_s": 0.0, "mag_sync_sigma_s": 0.1},
     {"mag_shrink_window": 30, "mag_sync_sigma_white_s": None, "mag_sync_sigma_s": 0.1},
+    {"mag_shrink_window": 30, "mag_average_white": True, "mag_shrink_min_fill": 12,
+     "mag_shrink_white_max": float("inf")},
+    {"mag_mode": "full", "mag_gate_nis": 16.27, "mag_nis_window": 8, "mag_shrink_window": 20,
+     "mag_shrink_white_max": float("inf"), "mag_average_white": True, "mag_update_hz": 4.0, "cov_every": 3},
 ])
 def test_numba_matches_reference_synthetic(overrides: dict) -> None:
     rec = rotating_log(20.0, seed=1)

@@ -357,6 +357,50 @@ def test_white_sync_sigma_of_the_magnetometer() -> None:
     pd.testing.assert_frame_equal(on.table, off.table)
 
 
+def test_white_average_of_the_magnetometer_samples() -> None:
+    """``mag_average_white`` (off by default): on the clean 50-Hz log (white 0.3 µT noise) the four samples the
+    10-Hz update skips enter it, rotated into the update epoch's body frame, with the white R / n^w once the long
+    window (100 updates here) says w > 0 (measured 0.86): the same number of updates, every final bias σ
+    smaller (measured 0.80 / 0.91 / 0.88 of the single-sample run), the error within 3σ (measured ≤ 0.2σ). With
+    the time-correlated field error (AR(1); w = 0) the run equals the single-sample one exactly."""
+    rec = rotating_log(40.0, seed=0)
+    assert rec.mag is not None
+    truth = np.array([0.05, -0.05, 0.05])
+    det = no_detections(rec)
+    off = run(rec, FilterParams(mag_shrink_window=100), det)
+    on = run(rec, FilterParams(mag_shrink_window=100, mag_average_white=True), det)
+    assert on.diagnostics["mag_whiteness"] > 0.7, on.diagnostics["mag_whiteness"]
+    assert on.diagnostics["updates"]["mag"] == off.diagnostics["updates"]["mag"]
+    assert np.all(on.final_sigma < 0.95 * off.final_sigma), (on.final_sigma, off.final_sigma)
+    assert np.all(np.abs(on.final_bias - truth) < 3 * on.final_sigma), (on.final_bias - truth, on.final_sigma)
+    rc = with_correlated_mag_error(rec)
+    det = no_detections(rc)
+    off = run(rc, FilterParams(mag_shrink_window=100), det)
+    on = run(rc, FilterParams(mag_shrink_window=100, mag_average_white=True), det)
+    assert on.diagnostics["mag_whiteness"] == 0.0
+    pd.testing.assert_frame_equal(on.table, off.table)
+
+
+def test_shrink_min_fill_starts_the_whiteness_rules_early() -> None:
+    """``mag_shrink_min_fill`` (None = the whole ``mag_shrink_window``): a 15-s log has 123 magnetometer updates,
+    fewer than the default window of 300, so by default the whiteness is never known (nan, drive 1e-4). With 40
+    the window so far decides from the 40th update on: w 1, the white drive 5e-5, every final σ ≥ 5 % smaller
+    (measured 22 / 10 / 24 %). A fill equal to the window is the default exactly; 0 or a fraction is refused."""
+    rec = rotating_log(15.0, seed=0)
+    det = no_detections(rec)
+    base = run(rec, FilterParams(), det)
+    early = run(rec, FilterParams(mag_shrink_min_fill=40), det)
+    full = run(rec, FilterParams(mag_shrink_min_fill=300), det)
+    assert base.diagnostics["updates"]["mag"] < 300
+    assert math.isnan(base.diagnostics["mag_whiteness"]) and base.diagnostics["gyro_bias_drive"] == 1e-4
+    assert early.diagnostics["mag_whiteness"] > 0.7 and early.diagnostics["gyro_bias_drive"] < 6e-5
+    assert np.all(early.final_sigma < 0.95 * base.final_sigma), (early.final_sigma, base.final_sigma)
+    pd.testing.assert_frame_equal(full.table, base.table)
+    for bad in (0, 2.5, True):
+        with pytest.raises(FilterError, match="mag_shrink_min_fill"):
+            FilterParams(mag_shrink_min_fill=bad)  # type: ignore[arg-type]
+
+
 @pytest.mark.parametrize("seed", [0, 1])
 def test_relative_mag_update_estimates_a_residual_hard_iron(seed: int) -> None:
     """A constant 3–4 µT field offset in b the hard-iron removal left behind (none removed here): it does not
