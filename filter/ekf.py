@@ -652,7 +652,7 @@ class GyroCalibrationEKF:
         p = self.params
         b = p.sigma_corr_block
         stats = self._long_stats() if b > 1 and p.mag_shrink_window > b else None
-        if stats is None:
+        if stats is None or len(self._adapt["mag_long"]) < p.mag_shrink_window:  # the full window only
             return 1.0
         u = np.array([row[3] for row in self._adapt["mag_long"]])
         dim = 1 if p.mag_mode == "heading" else 3

@@ -107,7 +107,8 @@ class FilterParams:
       R). Measured (bench/RESULTS.md Filter "Session 6c"): sims seeds 0/1 still 20 meet (18 honest), worst axis
       after 50 s 0.054 → 0.047 deg/s mean, 0.285 → 0.257 max (dangling-indoor 1 0.193 → 0.084), pooled σ
       honesty unchanged; held-out seed 2 11 (4) → 12 (6) of 12; the tyrex walks unchanged (w = 0);
-      ``mag_average_white`` (default **off**; bench/RESULTS.md Filter "Session 7"): where the full long window's
+      ``mag_average_white`` (default **on**, with ``mag_shrink_min_fill`` 60; bench/RESULTS.md Filter "Session 7" and
+      the lead's "Session 7: the averaging on by default"): where the full long window's
       whiteness weight w is > 0, every magnetometer sample between two updates enters the update: each
       sample j is rotated into the update epoch's body frame by the attitude increment, C̃_kᵀ C̃_j (m_j − ĥ) + ĥ,
       and the mean of the n samples replaces the single one, with the white part of R divided by n^w
@@ -119,7 +120,10 @@ class FilterParams:
       with ``mag_shrink_min_fill``) the update is the single sample as before. Measured: sims seeds 0/1 20 → 22
       of 24 meet, 18 → 17 honest, worst axis after 50 s 0.047 → 0.041 deg/s mean; held-out seed 2 12 of 12,
       6 → 2 honest (smaller errors, σ not as much: under-confident); tyrex 8 of 8 (9 of 10 bit-identical);
-      +0.03–0.05 µs per gyro sample on the hour;
+      +0.03–0.05 µs per gyro sample on the hour; with ``mag_shrink_min_fill`` 60 (the default pair, main with
+      F15's σ factor): sims seeds 0/1 22 of 24 meet (14 honest: 18 before; the misses under-confident), worst
+      axis after 50 s 0.047 → 0.029 mean, 0.257 → 0.114 max, pooled within 2σ 0.978/0.957/0.980; seed 2 12 of
+      12 (6 honest, as before), 0.030 → 0.018 mean; tyrex 8 of 8, same summary; ``False`` = the single sample;
       an innovation whose NIS exceeds ``mag_gate_nis`` is rejected (disturbance; 10.83 = χ²₁ 99.9 %, use
       16.27 with ``mag_mode='full'``). ``mag_mode='heading'`` (the default before session 3) uses only the field
       component a heading change moves (:func:`filter.model.h_mag_heading`): the reference is captured with the
@@ -246,7 +250,7 @@ class FilterParams:
     w = clip((``mag_shrink_white_max`` (2) − c) / (``mag_shrink_white_max`` − 1), 0, 1) of its correlation factor c
     (block ``nis_corr_block``; ``mag_shrink_white_max`` inf = no gate). The short window still inflates R as
     above (α = clip(α_cm · c over ``mag_nis_window``, that floor, ``nis_adapt_max``)), the floor is 1 until the
-    long window is full — or with ``mag_shrink_min_fill`` = k (default None = the window; off) once k accepted
+    long window is full — or with ``mag_shrink_min_fill`` = k (default **60**; None = the window) once k accepted
     updates are in it (the window so far until it is full), which also starts the whiteness rules
     (``gyro_bias_drive_white``, ``mag_sync_sigma_white_s``, ``mag_average_white``) k updates in: at 10 Hz the
     300-update window needs 30 s, a third of the 100-s indoor convergence target (bench/RESULTS.md Filter
@@ -336,7 +340,7 @@ class FilterParams:
     mag_sigma_floor_uT: float = 1.0
     mag_sync_sigma_s: float = 0.03
     mag_sync_sigma_white_s: float | None = 0.0075
-    mag_average_white: bool = False
+    mag_average_white: bool = True
     mag_gate_nis: float = 10.83
     mag_mode: Literal["heading", "full", "relative"] = "relative"
     mag_clone_interval_s: float = math.inf
@@ -367,7 +371,7 @@ class FilterParams:
     mag_shrink_min: float = 0.1
     mag_shrink_white_max: float = 2.0
     sigma_corr_block: int = 20
-    mag_shrink_min_fill: int | None = None
+    mag_shrink_min_fill: int | None = 60
     use_zero_rate: bool = True
     zero_rate_samples: int = 20
     zero_rate_floor: float = 0.05 * DEG

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import warnings
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -15,6 +16,9 @@ from filter.synthetic import rotating_log
 from filter.track import COLUMNS, FLAGS
 from imu.columns import BIAS, SIGMA, T_NS
 
+#: the magnetometer as before session 7 (one sample per update, whiteness from the full window): for tests of
+#: the older whiteness rules in isolation
+SINGLE: dict[str, Any] = dict(mag_average_white=False, mag_shrink_min_fill=None)
 
 def no_detections(rec) -> Detections:
     return Detections(np.zeros(len(rec.gyro), bool), np.zeros(len(rec.accel), np.int8),
@@ -282,16 +286,16 @@ def test_white_gated_shrink_of_the_mag_r() -> None:
     assert rec.mag is not None
     truth = np.array([0.05, -0.05, 0.05])
     det = no_detections(rec)
-    base = run(rec, FilterParams(mag_shrink_window=0), det)
-    shr = run(rec, FilterParams(mag_shrink_window=100), det)
+    base = run(rec, FilterParams(mag_shrink_window=0, **SINGLE), det)
+    shr = run(rec, FilterParams(mag_shrink_window=100, **SINGLE), det)
     assert base.diagnostics["nis_mean"]["mag"] < 0.3 and shr.diagnostics["nis_mean"]["mag"] > 1.0
     assert np.all(shr.final_sigma < 0.9 * base.final_sigma), (shr.final_sigma, base.final_sigma)
     assert np.all(np.abs(shr.final_bias - truth) < 3 * shr.final_sigma)
     rc = with_correlated_mag_error(rec)
     det = no_detections(rc)
-    base = run(rc, FilterParams(mag_shrink_window=0), det)
-    gated = run(rc, FilterParams(mag_shrink_window=100, sigma_corr_block=0), det)  # the R only, not the σ factor
-    open_ = run(rc, FilterParams(mag_shrink_window=100, mag_shrink_white_max=math.inf), det)
+    base = run(rc, FilterParams(mag_shrink_window=0, **SINGLE), det)
+    gated = run(rc, FilterParams(mag_shrink_window=100, sigma_corr_block=0, **SINGLE), det)  # the R, not the σ factor
+    open_ = run(rc, FilterParams(mag_shrink_window=100, mag_shrink_white_max=math.inf, **SINGLE), det)
     assert base.diagnostics["nis_mean"]["mag"] < 0.7
     pd.testing.assert_frame_equal(gated.table, base.table)
     assert open_.diagnostics["nis_mean"]["mag"] > 1.3 * base.diagnostics["nis_mean"]["mag"]
@@ -306,13 +310,14 @@ def test_white_drive_of_the_gyro_bias() -> None:
     correlation factor > 2) the drive stays 1e-4: the run equals the one without the option exactly; with the
     whiteness gate removed (``mag_shrink_white_max`` inf) it acts there too. (``mag_sync_sigma_white_s`` off
     throughout: the drive alone.)"""
+    drv: dict[str, Any] = dict(mag_shrink_window=100, mag_sync_sigma_white_s=None, **SINGLE)
     rec = rotating_log(60.0, seed=0)
     assert rec.mag is not None
     truth = np.array([0.05, -0.05, 0.05])
     det = no_detections(rec)
-    off = run(rec, FilterParams(mag_shrink_window=100, mag_sync_sigma_white_s=None, gyro_bias_drive_white=None), det)
-    on = run(rec, FilterParams(mag_shrink_window=100, mag_sync_sigma_white_s=None), det)
-    low = run(rec, FilterParams(mag_shrink_window=100, mag_sync_sigma_white_s=None, gyro_bias_drive_white=2e-5), det)
+    off = run(rec, FilterParams(**drv, gyro_bias_drive_white=None), det)
+    on = run(rec, FilterParams(**drv), det)
+    low = run(rec, FilterParams(**drv, gyro_bias_drive_white=2e-5), det)
     assert np.all(on.final_sigma < 0.8 * off.final_sigma), (on.final_sigma, off.final_sigma)
     assert np.all(low.final_sigma < 0.8 * on.final_sigma), (low.final_sigma, on.final_sigma)
     assert np.all(np.abs(on.final_bias - truth) < 3 * on.final_sigma)
@@ -320,13 +325,13 @@ def test_white_drive_of_the_gyro_bias() -> None:
     assert off.diagnostics["gyro_bias_drive"] == 1e-4 and math.isnan(off.diagnostics["mag_whiteness"])
     rc = with_correlated_mag_error(rec)
     det = no_detections(rc)
-    off = run(rc, FilterParams(mag_shrink_window=100, mag_sync_sigma_white_s=None, gyro_bias_drive_white=None), det)
-    on = run(rc, FilterParams(mag_shrink_window=100, mag_sync_sigma_white_s=None), det)
+    off = run(rc, FilterParams(**drv, gyro_bias_drive_white=None), det)
+    on = run(rc, FilterParams(**drv), det)
     pd.testing.assert_frame_equal(on.table, off.table)
     assert on.diagnostics["mag_whiteness"] == 0.0 and on.diagnostics["gyro_bias_drive"] == 1e-4
-    open_off = run(rc, FilterParams(mag_shrink_window=100, mag_sync_sigma_white_s=None, mag_shrink_white_max=math.inf,
+    open_off = run(rc, FilterParams(**drv, mag_shrink_white_max=math.inf,
                                     gyro_bias_drive_white=None), det)
-    open_on = run(rc, FilterParams(mag_shrink_window=100, mag_sync_sigma_white_s=None,
+    open_on = run(rc, FilterParams(**drv,
                                    mag_shrink_white_max=math.inf), det)
     assert np.all(open_on.final_sigma < 0.9 * open_off.final_sigma), (open_on.final_sigma, open_off.final_sigma)
 
@@ -358,39 +363,41 @@ def test_white_sync_sigma_of_the_magnetometer() -> None:
 
 
 def test_white_average_of_the_magnetometer_samples() -> None:
-    """``mag_average_white`` (off by default): on the clean 50-Hz log (white 0.3 µT noise) the four samples the
-    10-Hz update skips enter it, rotated into the update epoch's body frame, with the white R / n^w once the long
-    window (100 updates here) says w > 0 (measured 0.86): the same number of updates, every final bias σ
-    smaller (measured 0.80 / 0.91 / 0.88 of the single-sample run), the error within 3σ (measured ≤ 0.2σ). With
-    the time-correlated field error (AR(1); w = 0) the run equals the single-sample one exactly."""
+    """``mag_average_white`` (on by default; here with the full window, ``mag_shrink_min_fill`` None): on the
+    clean 50-Hz log (white 0.3 µT noise) the four samples the 10-Hz update skips enter it, rotated into the
+    update epoch's body frame, with the white R / n^w once the long window (100 updates here) says w > 0
+    (measured 0.86): the same number of updates, every final bias σ smaller (measured 0.80 / 0.91 / 0.88 of the
+    single-sample run), the error within 3σ (measured ≤ 0.2σ). With the time-correlated field error (AR(1);
+    w = 0) the run equals the single-sample one exactly."""
     rec = rotating_log(40.0, seed=0)
     assert rec.mag is not None
     truth = np.array([0.05, -0.05, 0.05])
     det = no_detections(rec)
-    off = run(rec, FilterParams(mag_shrink_window=100), det)
-    on = run(rec, FilterParams(mag_shrink_window=100, mag_average_white=True), det)
+    off = run(rec, FilterParams(mag_shrink_window=100, **SINGLE), det)
+    on = run(rec, FilterParams(mag_shrink_window=100, mag_average_white=True, mag_shrink_min_fill=None), det)
     assert on.diagnostics["mag_whiteness"] > 0.7, on.diagnostics["mag_whiteness"]
     assert on.diagnostics["updates"]["mag"] == off.diagnostics["updates"]["mag"]
     assert np.all(on.final_sigma < 0.95 * off.final_sigma), (on.final_sigma, off.final_sigma)
     assert np.all(np.abs(on.final_bias - truth) < 3 * on.final_sigma), (on.final_bias - truth, on.final_sigma)
     rc = with_correlated_mag_error(rec)
     det = no_detections(rc)
-    off = run(rc, FilterParams(mag_shrink_window=100), det)
-    on = run(rc, FilterParams(mag_shrink_window=100, mag_average_white=True), det)
+    off = run(rc, FilterParams(mag_shrink_window=100, **SINGLE), det)
+    on = run(rc, FilterParams(mag_shrink_window=100, mag_average_white=True, mag_shrink_min_fill=None), det)
     assert on.diagnostics["mag_whiteness"] == 0.0
     pd.testing.assert_frame_equal(on.table, off.table)
 
 
 def test_shrink_min_fill_starts_the_whiteness_rules_early() -> None:
-    """``mag_shrink_min_fill`` (None = the whole ``mag_shrink_window``): a 15-s log has 123 magnetometer updates,
-    fewer than the default window of 300, so by default the whiteness is never known (nan, drive 1e-4). With 40
+    """``mag_shrink_min_fill`` (default 60; None = the whole ``mag_shrink_window``): a 15-s log has 123
+    magnetometer updates, fewer than the default window of 300, so with None the whiteness is never known (nan,
+    drive 1e-4). With 40
     the window so far decides from the 40th update on: w 1, the white drive 5e-5, every final σ ≥ 5 % smaller
-    (measured 22 / 10 / 24 %). A fill equal to the window is the default exactly; 0 or a fraction is refused."""
+    (measured 22 / 10 / 24 %). A fill equal to the window is None exactly; 0 or a fraction is refused."""
     rec = rotating_log(15.0, seed=0)
     det = no_detections(rec)
-    base = run(rec, FilterParams(), det)
-    early = run(rec, FilterParams(mag_shrink_min_fill=40), det)
-    full = run(rec, FilterParams(mag_shrink_min_fill=300), det)
+    base = run(rec, FilterParams(**SINGLE), det)
+    early = run(rec, FilterParams(mag_shrink_min_fill=40, mag_average_white=False), det)
+    full = run(rec, FilterParams(mag_shrink_min_fill=300, mag_average_white=False), det)
     assert base.diagnostics["updates"]["mag"] < 300
     assert math.isnan(base.diagnostics["mag_whiteness"]) and base.diagnostics["gyro_bias_drive"] == 1e-4
     assert early.diagnostics["mag_whiteness"] > 0.7 and early.diagnostics["gyro_bias_drive"] < 6e-5
@@ -416,7 +423,7 @@ def test_relative_mag_update_estimates_a_residual_hard_iron(seed: int) -> None:
     truth = np.array([0.05, -0.05, 0.05])
     err, ratio = {}, {}
     for hs, blk in ((True, 5), (False, 0), (False, 5)):
-        tr = run(rec, FilterParams(mag_hard_iron="none", mag_hard_iron_state=hs, nis_corr_block=blk),
+        tr = run(rec, FilterParams(mag_hard_iron="none", mag_hard_iron_state=hs, nis_corr_block=blk, **SINGLE),
                  no_detections(rec))
         err[hs, blk] = np.degrees(tr.final_bias - truth)
         ratio[hs, blk] = float(np.max(np.abs(tr.final_bias - truth) / tr.final_sigma))
@@ -425,6 +432,9 @@ def test_relative_mag_update_estimates_a_residual_hard_iron(seed: int) -> None:
     assert np.abs(err[False, 0]).max() > 0.15, err
     assert np.abs(err[False, 5]).max() < 0.7 * np.abs(err[False, 0]).max(), err
     assert ratio[False, 5] < 0.7 * ratio[False, 0], ratio
+    tr = run(rec, FilterParams(mag_hard_iron="none"), no_detections(rec))  # every default (averaging, fill 60)
+    assert np.all(np.abs(tr.final_bias - truth) < np.radians(0.03)), np.degrees(tr.final_bias - truth)
+    assert np.all(np.abs(tr.final_bias - truth) < 4 * tr.final_sigma)
 
 
 @pytest.mark.slow
