@@ -6,6 +6,7 @@ import math
 import time
 import warnings
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -15,6 +16,9 @@ from filter.params import DEFAULT_PARAMS, FilterParams
 from filter.state import DBG
 from filter.track import STATUS_NO_OUTPUT, STATUS_OK, Track, table_from_arrays
 from imu.recording import Recording
+
+if TYPE_CHECKING:
+    from imu.detect.field import FieldFit
 
 KIND_GYRO, KIND_ACCEL, KIND_MAG = 0, 1, 2
 
@@ -82,12 +86,22 @@ def fitted_hard_iron(rec: Recording) -> np.ndarray | None:
     A calibration step over the whole log (like the device's own hard-iron calibration), not look-ahead
     estimation of the bias.
     """
+    return _fit_hard_iron(_field_fit(rec))
+
+
+def _field_fit(rec: Recording) -> FieldFit | None:
+    """:func:`imu.detect.fit_field_model` of the log at offset 0 (None when it fails)."""
     from imu import detect
     from imu.errors import ImuError
 
     try:
-        fit = detect.fit_field_model(rec)
+        return detect.fit_field_model(rec)
     except ImuError:
+        return None
+
+
+def _fit_hard_iron(fit: FieldFit | None) -> np.ndarray | None:
+    if fit is None:
         return None
     h = np.asarray(fit.hard_iron_uT, dtype=np.float64)
     return h if h.shape == (3,) and np.all(np.isfinite(h)) else None
@@ -122,19 +136,21 @@ def prepare(rec: Recording, params: FilterParams = DEFAULT_PARAMS, detections: D
     notes: list[str] = []
     g = 9.80665 if math.isnan(params.gravity) else params.gravity
     h = None
+    fit0 = None  # the offset-0 field fit, made once: the hard iron and the time-offset search's start
     if rec.mag is not None and params.use_mag and params.mag_hard_iron == "auto":
         h = hard_iron(rec)
         if h is not None:
             notes.append(f"magnetometer hard iron {np.round(h, 2).tolist()} uT removed (from meta.extra)")
         else:
-            h = fitted_hard_iron(rec)
+            fit0 = _field_fit(rec)
+            h = _fit_hard_iron(fit0)
             if h is not None:
                 notes.append(f"magnetometer hard iron {np.round(h, 2).tolist()} uT removed (fitted: "
                              "imu.detect.fit_field_model)")
     if params.time_offsets == "estimate" and rec.mag is not None and params.use_mag and detections is None:
         from imu import detect
 
-        off = detect.estimate_time_offsets(rec)
+        off = detect.estimate_time_offsets(rec, fit=fit0)
         if off.mag_ns or off.accel_ns:
             rec = detect.apply_time_offsets(rec, off)
             notes.append(f"time offsets applied: mag {off.mag_ns * 1e-6:+.1f} ms, accel {off.accel_ns * 1e-6:+.1f} ms "

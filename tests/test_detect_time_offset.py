@@ -187,3 +187,45 @@ def test_field_fit_blas_sums_match_the_einsum_form():
     assert np.linalg.norm(x[3:6] - x_ref[3:6]) <= 1e-10 * np.linalg.norm(x_ref[3:6])  # gyro bias
     np.testing.assert_allclose(r, r_ref, rtol=1e-8, atol=1e-9 * float(np.median(r_ref)))
     assert cond == pytest.approx(float(np.linalg.cond(N)), rel=1e-8)
+
+
+# --- the one-pass angle integral, the subset field pairs, the reused start fit (F14: bit-identical) ----------
+def test_angle_integral_is_the_numpy_cumsum():
+    from imu.detect.field import gyro_angle_integral
+
+    pytest.importorskip("imu.sim")
+    rec = sim("handheld-indoor", 0)
+    t, th = gyro_angle_integral(rec)
+    ts = (rec.gyro.t_ns - rec.gyro.t_ns[0]) * 1e-9
+    w = rec.gyro.values
+    want = np.cumsum(np.vstack([np.zeros((1, 3)), 0.5 * (w[1:] + w[:-1]) * np.diff(ts)[:, None]]), axis=0)
+    assert np.array_equal(t, rec.gyro.t_ns) and np.array_equal(th, want)
+
+
+@pytest.mark.parametrize("max_samples", [None, 20_000, 3_000, 700])
+def test_subset_field_pairs_are_the_selected_full_pairs(max_samples):
+    """_mag_pairs with max_samples computes only the selected intervals: the same numbers as selecting after."""
+    from imu.detect.field import _mag_pairs, block_indices
+
+    pytest.importorskip("imu.sim")
+    rec = sim("tyrex-pocket", 0)
+    full = _mag_pairs(rec, -28_000_000)
+    sel = None if max_samples is None else block_indices(full[0].shape[0], max_samples)
+    want = full if sel is None else tuple(a[sel] for a in full)
+    got = _mag_pairs(rec, -28_000_000, max_samples=max_samples)
+    assert sel is None or got[0].shape[0] < full[0].shape[0]
+    for a, b in zip(got, want):
+        assert np.array_equal(a, b)
+    with pytest.raises(ImuError, match="usable magnetometer intervals"):
+        _mag_pairs(rec, -28_000_000, min_pairs=full[0].shape[0] + 1)
+
+
+def test_given_start_fit_gives_the_same_offsets(tyrex_dir):
+    from imu.detect import fit_field_model
+
+    rec = tyrex(tyrex_seq(tyrex_dir, False, "Swinging"))
+    a = estimate_time_offsets(rec)
+    b = estimate_time_offsets(rec, fit=fit_field_model(rec))
+    assert a.mag_ns == b.mag_ns != 0
+    assert a.diagnostics["mag_cost_uT"] == b.diagnostics["mag_cost_uT"]
+    assert a.diagnostics["hard_iron_uT"] == b.diagnostics["hard_iron_uT"]

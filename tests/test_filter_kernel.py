@@ -430,3 +430,53 @@ def test_join_field() -> None:
     assert not model.join_field(m + 4 * dx, m, 3.0, 2.0, 2.5**2, tol_max_uT=3.5)  # capped
     assert model.join_field(m + 2 * dx, m, 3.0, 2.0, 0.0, tol_max_uT=1.0)  # the cap never goes below tol_uT
     assert not model.join_field(m * 1.2, m, 3.0, 2.0, 2.5**2)  # magnitude 9.5 µT apart
+
+
+# --- the structured propagation and the sparse update sums (F14: bit-identical speed-ups) -------------------
+@pytest.mark.parametrize("ne, ntot, decays, clipped", [
+    (27, 34, False, False), (27, 34, True, True), (27, 27, False, True), (27, 30, True, False),
+    (21, 21, False, False), (21, 28, True, True), (21, 24, False, True),
+])
+def test_propagate_is_the_plain_two_pass_form_bit_for_bit(ne: int, ntot: int, decays: bool, clipped: bool) -> None:
+    """kernel._propagate (rows 0..8 formed, the diagonal rows' block done in place, no full transpose) gives
+    exactly the numbers of the plain Φ P Φᵀ form kernel._propagate_rows, over repeated steps."""
+    from filter.kernel import _propagate, _propagate_rows
+
+    rng = np.random.default_rng(ne * 100 + ntot + 7 * decays + clipped)
+    L = rng.normal(size=(ntot, ntot))
+    P0 = 1e-3 * (L @ L.T)
+    P0 = 0.5 * (P0 + P0.T)  # exactly symmetric, as every write of the kernel's P is
+    tau_inv = np.zeros(ntot)
+    if decays:
+        tau_inv[9:ne] = rng.uniform(0.0, 0.05, ne - 9) * (rng.uniform(size=ne - 9) < 0.6)
+    qd = rng.uniform(0.0, 1e-6, ntot)
+    Pa, Pb = P0.copy(), P0.copy()
+    for _ in range(5):
+        acc = 1e-2 * rng.normal(size=(6, 3, 3))
+        acc[0, 0, 0] = 0.04
+        acc[0, 0, 2] = 1e-4 if clipped else 0.0
+        accm = 1e-3 * rng.normal(size=(3, 6 if ne == 27 else 0))
+        acc_a, accm_a, acc_b, accm_b = acc.copy(), accm.copy(), acc.copy(), accm.copy()
+        _propagate_rows(Pa, acc_a, accm_a, tau_inv, qd, np.zeros((ne, ne)), np.zeros((ne, ne)))
+        _propagate(Pb, acc_b, accm_b, tau_inv, qd, np.zeros((ne, ne)), np.zeros((ne, ne)))
+        assert np.array_equal(Pa, Pb)
+        assert not acc_b.any() and not accm_b.any()  # the accumulators are reset
+    assert np.array_equal(Pb, Pb.T)
+    assert not np.array_equal(Pb, P0)
+
+
+def test_nonzero_runs_cover_exactly_the_nonzero_columns() -> None:
+    from filter.kernel import _nonzero_runs
+
+    rng = np.random.default_rng(5)
+    for ne in (21, 34):
+        for density in (0.0, 0.2, 0.6, 1.0):
+            H = rng.normal(size=(3, ne)) * (rng.uniform(size=(3, ne)) < density)
+            H[0, -1] = 1.0  # a run that reaches the last column
+            for m in (1, 2, 3):
+                run = np.full((3, ne + 1), -1, np.int64)
+                nrun = _nonzero_runs(H, m, ne, run)
+                for k in range(m):
+                    assert nrun[k] % 2 == 0
+                    cols = [j for r in range(0, nrun[k], 2) for j in range(run[k, r], run[k, r + 1])]
+                    assert cols == np.flatnonzero(H[k]).tolist()

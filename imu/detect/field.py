@@ -55,15 +55,37 @@ def block_indices(k: int, max_samples: int, block: int = 500) -> np.ndarray | No
 def gyro_angle_integral(rec: Recording) -> tuple[np.ndarray, np.ndarray]:
     """Cumulative integral of the gyro (trapezoid) at gyro times: (t_ns (N,), theta (N, 3) rad)."""
     t = rec.gyro.t_ns
-    w = rec.gyro.values
+    w = np.ascontiguousarray(rec.gyro.values, dtype=np.float64)
     ts = (t - t[0]) * 1e-9
-    dth = 0.5 * (w[1:] + w[:-1]) * np.diff(ts)[:, None]
-    return t, np.vstack([np.zeros((1, 3)), np.cumsum(dth, axis=0)])
+    return t, _angle_cumsum(np.ascontiguousarray(ts, dtype=np.float64), w)
+
+
+@numba.njit(cache=True)
+def _angle_cumsum(ts, w):  # pragma: no cover - numba
+    """theta (N, 3): 0, then the running sum of 0.5 (w_k + w_{k-1}) (ts_k − ts_{k-1}) — numpy's
+    ``cumsum(vstack([0, 0.5 * (w[1:] + w[:-1]) * diff(ts)]))`` in one pass (the same operations in the same
+    order: bit-identical, ``tests/test_detect_time_offset.py``)."""
+    n = w.shape[0]
+    th = np.empty((n, 3))
+    if n == 0:
+        return th
+    th[0, 0] = 0.0
+    th[0, 1] = 0.0
+    th[0, 2] = 0.0
+    for k in range(1, n):
+        dt = ts[k] - ts[k - 1]
+        for j in range(3):
+            th[k, j] = th[k - 1, j] + 0.5 * (w[k, j] + w[k - 1, j]) * dt
+    return th
 
 
 def _mag_pairs(rec: Recording, mag_offset_ns: int, theta: tuple[np.ndarray, np.ndarray] | None = None,
-               max_dt_s: float = 0.2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Central differences of the field and the mean gyro over the same interval: (m (K,3), dm/dt, ω)."""
+               max_dt_s: float = 0.2, max_samples: int | None = None, min_pairs: int = 0,
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Central differences of the field and the mean gyro over the same interval: (m (K,3), dm/dt, ω).
+
+    ``max_samples``: at most this many of the usable intervals (:func:`block_indices`; only those are
+    computed); fewer than ``min_pairs`` usable intervals raise :class:`ImuError`."""
     if rec.mag is None:
         raise ImuError(f"{rec.meta.source or 'recording'}: no magnetometer stream")
     tg, th = theta if theta is not None else gyro_angle_integral(rec)
@@ -73,13 +95,21 @@ def _mag_pairs(rec: Recording, mag_offset_ns: int, theta: tuple[np.ndarray, np.n
         raise ImuError(f"{rec.mag.source or 'mag'}: fewer than 3 magnetometer samples")
     t_lo, t_hi = tm[:-2], tm[2:]
     dt = (t_hi - t_lo) * 1e-9
-    ok = (t_lo >= tg[0]) & (t_hi <= tg[-1]) & (dt > 0) & (dt < max_dt_s)
+    ok = np.flatnonzero((t_lo >= tg[0]) & (t_hi <= tg[-1]) & (dt > 0) & (dt < max_dt_s))
+    if ok.size < min_pairs:
+        raise ImuError(f"{rec.meta.source or 'recording'}: only {ok.size} usable magnetometer intervals "
+                       "overlap the gyro; cannot fit the field model")
+    sel = None if max_samples is None else block_indices(ok.size, max_samples)
+    if sel is not None:
+        ok = ok[sel]
+    # every quantity below is elementwise per interval: computing the used ones only changes nothing
+    t_lo, t_hi, dt = t_lo[ok], t_hi[ok], dt[ok]
     rel = (tg - tg[0]).astype(np.float64)
     a = np.column_stack([np.interp((t_lo - tg[0]).astype(np.float64), rel, th[:, j]) for j in range(3)])
     b = np.column_stack([np.interp((t_hi - tg[0]).astype(np.float64), rel, th[:, j]) for j in range(3)])
     w = (b - a) / dt[:, None]
-    dm = (m[2:] - m[:-2]) / dt[:, None]
-    return m[1:-1][ok], dm[ok], w[ok]
+    dm = (m[2:][ok] - m[:-2][ok]) / dt[:, None]
+    return m[1:-1][ok], dm, w
 
 
 def _design(m: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -117,17 +147,13 @@ def _solve_irls(m: np.ndarray, dm: np.ndarray, w: np.ndarray, iters: int = 6,
     return x, r, cond
 
 
-def fit_field_model(rec: Recording, mag_offset_ns: int = 0, max_samples: int = 30_000) -> FieldFit:
+def fit_field_model(rec: Recording, mag_offset_ns: int = 0, max_samples: int = 30_000,
+                    theta: tuple[np.ndarray, np.ndarray] | None = None) -> FieldFit:
     """Fit hard-iron and gyro bias to the field-rotation model (module docstring) with the magnetometer shifted
     by ``mag_offset_ns`` (added to its timestamps); at most ``max_samples`` magnetometer intervals are used
-    (evenly spaced blocks). Raises :class:`ImuError` without a magnetometer."""
-    m, dm, w = _mag_pairs(rec, mag_offset_ns)
-    if m.shape[0] < 20:
-        raise ImuError(f"{rec.meta.source or 'recording'}: only {m.shape[0]} usable magnetometer intervals "
-                       "overlap the gyro; cannot fit the field model")
-    sel = block_indices(m.shape[0], max_samples)
-    if sel is not None:
-        m, dm, w = m[sel], dm[sel], w[sel]
+    (evenly spaced blocks). ``theta``: :func:`gyro_angle_integral` of ``rec`` when the caller has it. Raises
+    :class:`ImuError` without a magnetometer."""
+    m, dm, w = _mag_pairs(rec, mag_offset_ns, theta, max_samples=max_samples, min_pairs=20)
     x, r, cond = _solve_irls(m, dm, w)
     return FieldFit(hard_iron_uT=x[0:3].copy(), gyro_bias_rad_s=x[3:6].copy(),
                     residual_uT_s=float(1.4826 * np.median(r)), n_used=int(m.shape[0]), cond=cond,

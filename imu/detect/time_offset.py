@@ -31,7 +31,15 @@ import numpy as np
 import pandas as pd
 
 from imu.columns import END_NS, START_NS
-from imu.detect.field import FieldFit, block_indices, fit_field_model, integrate_gyro, interp_quat, rotate
+from imu.detect.field import (
+    FieldFit,
+    block_indices,
+    fit_field_model,
+    gyro_angle_integral,
+    integrate_gyro,
+    interp_quat,
+    rotate,
+)
 from imu.detect.intervals import close_gaps
 from imu.errors import ImuError
 from imu.recording import Recording, Stream
@@ -187,13 +195,14 @@ def _usable_bias(fit: FieldFit) -> np.ndarray:
 
 def estimate_time_offsets(rec: Recording, max_offset_s: float = 0.1, step_s: float = 0.01,
                           lag_s: float = 0.04, min_contrast: float = 0.015,
-                          max_samples: int = 10_000) -> TimeOffsets:
+                          max_samples: int = 10_000, fit: FieldFit | None = None) -> TimeOffsets:
     """Estimate the magnetometer time offset vs the gyro over ±``max_offset_s``; ``accel_ns`` = 0.
 
     ``step_s``: coarse grid step (the fine grid is 8× finer); ``lag_s``: horizon of the field-change cost;
     ``min_contrast``: the cost at both grid edges must exceed the minimum by this fraction, else the estimate is
     unreliable and 0 is returned (``diagnostics['mag_reliable'] = False``); ``max_samples``: magnetometer
-    samples used at most (evenly spaced blocks of a long log). No magnetometer -> 0.
+    samples used at most (evenly spaced blocks of a long log); ``fit``: ``fit_field_model(rec)`` when the caller
+    has made it already (it is the search's starting fit; not refitted then). No magnetometer -> 0.
     """
     if not (np.isfinite(max_offset_s) and max_offset_s > 0):
         raise ImuError(f"estimate_time_offsets: max_offset_s must be positive, got {max_offset_s}")
@@ -214,7 +223,9 @@ def estimate_time_offsets(rec: Recording, max_offset_s: float = 0.1, step_s: flo
     k = int(np.floor(max_offset_s / step_s + 1e-9))
     grid = np.arange(-k, k + 1) * step_s
     try:
-        fit = fit_field_model(rec)
+        theta = gyro_angle_integral(rec)
+        if fit is None or fit.mag_offset_ns != 0:
+            fit = fit_field_model(rec, theta=theta)
         q = integrate_gyro(tg, rec.gyro.values, _usable_bias(fit))
         u = rec.mag.values - fit.hard_iron_uT
 
@@ -226,7 +237,7 @@ def estimate_time_offsets(rec: Recording, max_offset_s: float = 0.1, step_s: flo
         cost = np.array([cost_at(o) for o in grid])
         o = _refine(cost_at, float(grid[int(np.argmin(cost))]), step_s / 8.0)
         # refit hard iron and bias at the estimate, then refine once more
-        fit = fit_field_model(rec, round(o * 1e9))
+        fit = fit_field_model(rec, round(o * 1e9), theta=theta)
         q = integrate_gyro(tg, rec.gyro.values, _usable_bias(fit))
         u = rec.mag.values - fit.hard_iron_uT
         cost_ns = _CostAt(tg, q, tm, u, lag, sel)
