@@ -34,7 +34,7 @@ def machine() -> str:
         cpu = platform.processor()
     load = os.getloadavg()
     return (f"{cpu}, nproc {os.cpu_count()}, {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, "
-            f"load avg {load[0]:.1f}/{load[1]:.1f}/{load[2]:.1f} (machine shared by six engineers)")
+            f"load avg {load[0]:.1f}/{load[1]:.1f}/{load[2]:.1f}")
 
 
 def tables_md(table: pd.DataFrame, late: bool) -> str:
