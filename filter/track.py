@@ -54,7 +54,9 @@ class Track:
     """The EKF's estimates over a log, decimated to ``output_hz``.
 
     ``table`` columns (:data:`COLUMNS`): ``t_ns`` int64; ``bias_x/y/z`` gyro bias (rad/s, b) and ``sigma_x/y/z``
-    its 1-sigma (rad/s); ``accel_bias_*`` (m/s²) and ``accel_sigma_*``; ``gyro_scale_*``, ``accel_scale_*``
+    its reported 1-sigma (rad/s: √P times the factor for correlated magnetometer innovations,
+    ``FilterParams.sigma_corr_block``; ``diagnostics['sigma_correlation_factor']`` gives it at the end);
+    ``accel_bias_*`` (m/s²) and ``accel_sigma_*``; ``gyro_scale_*``, ``accel_scale_*``
     (dimensionless); ``q_w..q_z`` attitude q_nb; ``p_*`` (m, n), ``v_*`` (m/s, n); ``gyro_mis_*`` the gyro
     misalignment terms N[r, c] (dimensionless, :data:`GYRO_MIS`; nan unless
     ``FilterParams.use_gyro_misalignment``); flags (bool, OR-ed over the
