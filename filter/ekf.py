@@ -226,7 +226,7 @@ class GyroCalibrationEKF:
         #: set by the long window's whiteness like the drive (:func:`filter.model.white_drive`)
         self.mag_sync = float(params.mag_sync_sigma_s)
         #: the factor on the reported gyro-bias σ (``FilterParams.sigma_corr_block``,
-        #: :func:`filter.model.correlation_sigma_factor`; 1 until the long magnetometer window is full)
+        #: :func:`filter.model.correlation_sigma_factor`; 1 until ``mag_shrink_min_fill`` updates are in)
         self.sigma_factor = 1.0
         self.last_update: UpdateResult | None = None
 
@@ -648,11 +648,12 @@ class GyroCalibrationEKF:
     def _sigma_factor(self) -> float:
         """The factor on the reported gyro-bias σ from the long magnetometer window (``FilterParams.sigma_corr_block``
         = B > 1 and ``mag_shrink_window`` > B): :func:`filter.model.correlation_sigma_factor` of its block NIS
-        (:func:`filter.model.block_nis`, blocks of B) and its whiteness weight; 1 until the window is full."""
+        (:func:`filter.model.block_nis`, blocks of B) and its whiteness weight; 1 until ``mag_shrink_min_fill`` updates
+        are in (the window so far until it is full)."""
         p = self.params
         b = p.sigma_corr_block
         stats = self._long_stats() if b > 1 and p.mag_shrink_window > b else None
-        if stats is None or len(self._adapt["mag_long"]) < p.mag_shrink_window:  # the full window only
+        if stats is None or len(self._adapt["mag_long"]) < b:
             return 1.0
         u = np.array([row[3] for row in self._adapt["mag_long"]])
         dim = 1 if p.mag_mode == "heading" else 3

@@ -601,13 +601,13 @@ def _white_weight(ad_n, ls, n_l, n_min, blk, cmax):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True, nogil=True)
-def _sigma_push(ad, ad_n, ls, ls2, n_l, blk2, blk, cmax, dim):  # pragma: no cover - numba
+def _sigma_push(ad, ad_n, ls, ls2, n_l, n_min, blk2, blk, cmax, dim):  # pragma: no cover - numba
     """After :func:`_long_push` of an accepted magnetometer update: keep the long window's block sums over blocks
     of ``blk2`` (< n_l) rows in ``ls2`` up to date in O(1) (ls2[0:3] the running sum of the last ``blk2`` u,
     ls2[3] Σ over the window's overlapping blocks of |Σ_block u|², ls2[4 + j] the norm of the block ending at row
     j) and return the factor on the reported gyro-bias σ (:func:`filter.model.correlation_sigma_factor` of the
-    window's :func:`filter.model.block_nis`, ``dim`` the update's dimension; 1 until the window is full;
-    ``FilterParams.sigma_corr_block``)."""
+    window's :func:`filter.model.block_nis`, ``dim`` the update's dimension; 1 until ``n_min`` updates are in
+    (``mag_shrink_min_fill``; the window so far until it is full); ``FilterParams.sigma_corr_block``)."""
     n = ad_n[2] - 1  # the index of the update just pushed (row n % n_l)
     j = n % n_l
     for a in range(3):
@@ -622,10 +622,11 @@ def _sigma_push(ad, ad_n, ls, ls2, n_l, blk2, blk, cmax, dim):  # pragma: no cov
         q = ls2[0] ** 2 + ls2[1] ** 2 + ls2[2] ** 2
         ls2[4 + j] = q
         ls2[3] += q
-    if n + 1 < n_l:
+    nf = min(n + 1, n_l)  # the window's rows so far
+    if n + 1 < n_min or nf < blk2:
         return 1.0
-    k = max(ls2[3] / ((n_l - blk2 + 1) * blk2 * dim), 1.0)
-    return math.sqrt(k ** (1.0 - _whiteness(_long_corr(ls, n_l, blk), cmax)))
+    k = max(ls2[3] / ((nf - blk2 + 1) * blk2 * dim), 1.0)
+    return math.sqrt(k ** (1.0 - _whiteness(_long_corr(ls, nf, blk), cmax)))
 
 
 @numba.njit(cache=True, nogil=True)
@@ -1645,7 +1646,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                     if pf[F_MSYW] >= 0.0:
                         msync = _white_drive(pf[F_MSYNC], pf[F_MSYW], ww)
             if rc == 0 and pi[I_SCB] > 0:
-                sfac = _sigma_push(ad, ad_n, ls, ls2, pi[I_MSW], pi[I_SCB], pi[I_NCB], pf[F_MSWC], m_dim)
+                sfac = _sigma_push(ad, ad_n, ls, ls2, pi[I_MSW], pi[I_MSWN], pi[I_SCB], pi[I_NCB], pf[F_MSWC], m_dim)
                 drive_out[2] = sfac
             if rel and rc == 0:
                 join_n += 1

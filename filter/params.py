@@ -221,23 +221,24 @@ class FilterParams:
     white magnetometer noise equals the sims' (0.4 µT from second differences of |m|), so the white part
     cannot tell them apart, the correlation can. With only 20 updates in the window the factor is a noisy
     estimate (4 independent blocks of 5).
-    ``sigma_corr_block`` (default **20** accepted magnetometer updates, 0/1 = off; bench/RESULTS.md Filter
-    "Session 7: the reported σ from the innovations' block NIS"): the *reported* gyro-bias σ (``Track``
-    ``sigma_*``, ``Snapshot.sigma_g``) is the filter's √P times √(k_B^(1 − w))
-    (:func:`filter.model.correlation_sigma_factor`), with k_B ≥ 1 the NIS of block sums of the long magnetometer
-    window's standardised innovations (``mag_shrink_window`` updates, blocks of B = ``sigma_corr_block``, 2 s at
-    10 Hz; :func:`filter.model.block_nis`: mean |Σ_B u|² / (B · dim), 1 for innovations white with the S the
-    filter assumes) and w that window's whiteness weight (block ``nis_corr_block``, as for
-    ``gyro_bias_drive_white``); 1 until the window is full. The estimate and P are untouched (as the smoother's
-    ``sigma_residual_correlation``): errors correlated over seconds are averaged down as if white, so P is too
-    small about as much as the block sums exceed their predicted variance; an R already inflated by the
-    adaptation counts (k_B is normalised by S, not by the innovations' own scatter — that variant, the
-    correlation factor over B, measured tyrex 0.8/0.6/1.0 but made three indoor sims over-conservative).
-    Measured: tyrex non-running rms(err/σ) 2.3/1.6/2.9 → 1.4/0.9/1.6 (final errors bit-identical; k_B 1.3–3.7 at
-    w = 0); sims (seeds 0/1) 20 meet, 18 honest unchanged, pooled rms(err/σ) 0.92/0.96/0.87 → 0.89/0.94/0.86,
-    five indoor runs' rms(err/σ) 1–30 % lower (phoning-indoor 1 0.97/0.79/0.65 → 0.68/0.50/0.60), the other
-    printed columns identical; seed 2 unchanged (12 of 12, 6 honest). Needs
-    ``mag_shrink_window`` > ``sigma_corr_block`` (and ``mag_nis_window`` > 0); diagnostics
+    ``sigma_corr_block`` (default **20** accepted magnetometer updates, 0/1 = off; bench/RESULTS.md Filter "Session
+    7: the reported σ from the innovations' block NIS"): the *reported* gyro-bias σ (``Track`` ``sigma_*``,
+    ``Snapshot.sigma_g``) is the filter's √P times √(k_B^(1 − w)) (:func:`filter.model.correlation_sigma_factor`),
+    with k_B ≥ 1 the NIS of block sums of the long magnetometer window's standardised innovations
+    (``mag_shrink_window`` updates, blocks of B = ``sigma_corr_block``, 2 s at 10 Hz;
+    :func:`filter.model.block_nis`: mean |Σ_B u|² / (B · dim), 1 for innovations white with the S the filter
+    assumes) and w that window's whiteness weight (block ``nis_corr_block``, as for ``gyro_bias_drive_white``); 1
+    until ``mag_shrink_min_fill`` updates are in (the window so far until it is full: measured on the headline's
+    real recordings, the EKF's share of epochs within 2σ of the truth indoor 0.948/0.761/0.793 → 0.988/0.814/0.840
+    against the full window only, every sim bit-identical). The estimate and P are untouched (as the smoother's
+    ``sigma_residual_correlation``): errors correlated over seconds are averaged down as if white, so P is too small
+    about as much as the block sums exceed their predicted variance; an R already inflated by the adaptation counts
+    (k_B is normalised by S, not by the innovations' own scatter — that variant, the correlation factor over B,
+    measured tyrex 0.8/0.6/1.0 but made three indoor sims over-conservative). Measured: tyrex non-running rms(err/σ)
+    2.3/1.6/2.9 → 1.4/0.9/1.6 (final errors bit-identical; k_B 1.3–3.7 at w = 0); sims (seeds 0/1) 20 meet, 18
+    honest unchanged, pooled rms(err/σ) 0.92/0.96/0.87 → 0.89/0.94/0.86, five indoor runs' rms(err/σ) 1–30 % lower
+    (phoning-indoor 1 0.97/0.79/0.65 → 0.68/0.50/0.60), the other printed columns identical; seed 2 unchanged (12 of
+    12, 6 honest). Needs ``mag_shrink_window`` > ``sigma_corr_block`` (and ``mag_nis_window`` > 0); diagnostics
     ``sigma_correlation_factor`` gives the factor at the end.
     ``nis_adapt_min`` < 1 lets covariance matching also *shrink* R (the sims' 3-D magnetometer NIS is ~0.3 for
     3 dimensions: R ≈ 10× too large there): measured with 0.1 and a 300-update window, sims 18 → 20 of 24 meet

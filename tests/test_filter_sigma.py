@@ -111,3 +111,22 @@ def test_sigma_factor_covers_a_real_nexus5_walk(tyrex_dir) -> None:
     assert on.diagnostics["mag_whiteness"] == 0.0 and on.diagnostics["sigma_correlation_factor"] > 1.5
     assert np.all(np.abs(on.final_bias - ref) < 2 * on.final_sigma), (on.final_bias - ref, on.final_sigma)
     assert np.abs(off.final_bias - ref)[0] > 2 * off.final_sigma[0]
+
+
+def test_sigma_factor_from_the_partial_window() -> None:
+    """With the default 300-update window, a 20-s log (~190 magnetometer updates) never fills it: the factor starts
+    once ``mag_shrink_min_fill`` (60) updates are in, from the window so far (measured 2.0 at the end on the
+    correlated field error), as in the numpy reference (1e-9); with the fill off (None) it stays 1 there. On the
+    clean log it stays ≈ 1."""
+    short = with_correlated_mag_error(rotating_log(20.0, seed=0))
+    det = no_detections(short)
+    nb = run(short, FilterParams(), det)
+    assert nb.diagnostics["updates"]["mag"] < 300
+    f = nb.diagnostics["sigma_correlation_factor"]
+    assert f > 1.2, f
+    full = run(short, FilterParams(mag_shrink_min_fill=None), det)
+    assert full.diagnostics["sigma_correlation_factor"] == 1.0
+    py = run(short, FilterParams(kernel="python"), det)
+    pd.testing.assert_frame_equal(py.table, nb.table, check_exact=False, atol=1e-9, rtol=0)
+    clean = rotating_log(20.0, seed=0)
+    assert 1.0 <= run(clean, FilterParams(), no_detections(clean)).diagnostics["sigma_correlation_factor"] < 1.05
