@@ -123,7 +123,12 @@ def test_builtin_studies(real_dir) -> None:
     assert {(s.mode, s.environment) for s in sim} == {(m, e) for m in examples.MODES for e in examples.ENVIRONMENTS}
     real = examples.real(real_dir)
     tyrex = [s for s in real if s.device == "nexus5"]
-    assert len(tyrex) == 10 and all(s.mode for s in tyrex)  # the walks with mocap truth, not calib_* folders
+    android = real_dir / "tyrex-smartphone-attitude" / "android"
+    qualisys = android.parent / "qualisys"
+    walks = {p.name for p in android.iterdir() if (qualisys / f"{p.name}.mat.gz").exists()}
+    assert walks and not any(w.startswith("calib_") for w in walks)
+    # every Android walk with mocap truth, and nothing else (not the static calib_* recordings)
+    assert {s.source.rsplit("/", 1)[-1] for s in tyrex} == walks and all(s.mode for s in tyrex)
     assert len({s.label for s in real}) == len(real)
     with pytest.raises(CompareError, match="--real-dir"):
         examples.real(real_dir / "nope")
