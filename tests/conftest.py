@@ -1,4 +1,11 @@
-"""Shared fixtures: where the real recordings are (``../shared/data/real`` beside the repo)."""
+"""Shared fixtures: where the real recordings are (``../shared/data/real`` beside the repo), and the CI rule that
+no test may skip.
+
+Without the recordings the tests that need them skip politely (``python -m pytest -n 2 -q`` on a plain checkout).
+With ``GYROREF_REQUIRE_ALL=1`` (set by ``.ci/run``) every skip — a missing recording, a missing Chromium, a
+``skipif`` — is reported as a failure, so CI cannot pass by not running a test. An ``xfail(strict=True)`` is not a
+skip: it is a documented, measured miss and stays as it is.
+"""
 
 from __future__ import annotations
 
@@ -12,6 +19,26 @@ SHARED = Path(os.environ.get("GYROREF_SHARED", ROOT.parent / "shared"))
 REAL = SHARED / "data" / "real"
 TYREX = REAL / "tyrex-smartphone-attitude"
 DATA = ROOT / "data"
+REQUIRE_ALL = os.environ.get("GYROREF_REQUIRE_ALL", "") not in ("", "0")
+
+
+def _no_skip(report: pytest.TestReport | pytest.CollectReport) -> None:
+    if REQUIRE_ALL and report.skipped and not hasattr(report, "wasxfail"):
+        reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else str(report.longrepr)
+        report.outcome = "failed"
+        report.longrepr = f"skipped, but GYROREF_REQUIRE_ALL=1 forbids skips: {reason}"
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    _no_skip(outcome.get_result())
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_make_collect_report(collector):
+    outcome = yield
+    _no_skip(outcome.get_result())
 
 
 @pytest.fixture(scope="session")

@@ -71,7 +71,6 @@ def test_walk_levels_are_mixed(tyrex_dir):
 
 
 def test_simulated_rest_is_none():
-    pytest.importorskip("imu.sim")
     rec = sim("pocket-outdoor", 0)
     t, lv = accel_level_rec(rec)
     still = intervals_to_mask(t, truth_of(rec).intervals["quasi_static"])

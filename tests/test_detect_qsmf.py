@@ -162,7 +162,6 @@ def test_causal_texting_coverage(tyrex_dir):
 
 @pytest.mark.parametrize("name, seed", [("handheld-indoor", 0), ("dangling-indoor", 1), ("pocket-indoor", 2)])
 def test_simulated_indoor_periods(name, seed):
-    pytest.importorskip("imu.sim")
     rec = sim(name, seed)
     truth = truth_of(rec).intervals["qsmf"]
     periods = qsmf(rec)
@@ -185,7 +184,6 @@ def test_simulated_indoor_periods(name, seed):
 
 
 def test_simulated_outdoor_is_one_period():
-    pytest.importorskip("imu.sim")
     rec = sim("pocket-outdoor", 0)
     periods = qsmf(rec)
     assert coverage(rec, periods) >= 0.95
@@ -195,7 +193,6 @@ def test_simulated_outdoor_is_one_period():
 
 
 def test_robust_to_gyro_bias_and_hard_iron():
-    pytest.importorskip("imu.sim")
     rec = sim("handheld-indoor", 0)
     base = qsmf(rec)
     assert rec.mag is not None

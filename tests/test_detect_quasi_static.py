@@ -141,7 +141,6 @@ def test_causal_flags_lie_in_offline_periods(tyrex_dir):
 
 
 def test_causal_flags_mean_no_rotation_in_simulation():
-    pytest.importorskip("imu.sim")
     rec = sim("mixed-indoor", 1)
     c = quasi_static_causal(rec)
     tr = truth_of(rec)
@@ -169,7 +168,6 @@ def test_thresholds_follow_the_sensor_noise(tyrex_dir, real_dir):
 
 @pytest.mark.parametrize("name", ["mixed-indoor", "pocket-outdoor", "dangling-indoor"])
 def test_simulated_quasi_static_overlap(name):
-    pytest.importorskip("imu.sim")
     rec = sim(name, 1)
     truth = truth_of(rec).intervals["quasi_static"]
     q = quasi_static(rec)

@@ -28,7 +28,6 @@ def test_nexus5_mag_lags_about_28_ms(tyrex_dir):
 
 @pytest.mark.parametrize("name, lag_ms", [("tyrex-pocket", 28.0), ("handheld-indoor", 0.0)])
 def test_simulated_lag_recovered(name, lag_ms):
-    pytest.importorskip("imu.sim")
     rec = sim(name, 0)
     true_lag = 1e3 * float(rec.meta.extra.get("mag_lag_s", lag_ms * 1e-3))
     off = estimate_time_offsets(rec)
@@ -37,7 +36,6 @@ def test_simulated_lag_recovered(name, lag_ms):
 
 
 def test_known_shift_is_recovered():
-    pytest.importorskip("imu.sim")
     rec = sim("handheld-indoor", 0)
     base = estimate_time_offsets(rec)
     shifted = apply_time_offsets(rec, TimeOffsets(mag_ns=45_000_000))  # mag stamped 45 ms late
@@ -136,7 +134,6 @@ def test_compiled_cost_is_the_numpy_cost(which, tyrex_dir):
     from imu.detect.time_offset import _CostAt, _pseudo_nav_cost
 
     if which == "sim":
-        pytest.importorskip("imu.sim")
         rec = sim("tyrex-pocket", 0)
     else:
         rec = tyrex(tyrex_seq(tyrex_dir, False, "Swinging"))
@@ -168,7 +165,6 @@ def test_field_fit_blas_sums_match_the_einsum_form():
     """_solve_irls forms its normal equations with BLAS products: the einsum form to rounding (1e-10)."""
     from imu.detect.field import _design, _mag_pairs, _solve_irls
 
-    pytest.importorskip("imu.sim")
     m, dm, w = _mag_pairs(sim("handheld-indoor", 0), 0)
     A = _design(m, w)
     y = dm + np.cross(w, m)
@@ -193,7 +189,6 @@ def test_field_fit_blas_sums_match_the_einsum_form():
 def test_angle_integral_is_the_numpy_cumsum():
     from imu.detect.field import gyro_angle_integral
 
-    pytest.importorskip("imu.sim")
     rec = sim("handheld-indoor", 0)
     t, th = gyro_angle_integral(rec)
     ts = (rec.gyro.t_ns - rec.gyro.t_ns[0]) * 1e-9
@@ -207,7 +202,6 @@ def test_subset_field_pairs_are_the_selected_full_pairs(max_samples):
     """_mag_pairs with max_samples computes only the selected intervals: the same numbers as selecting after."""
     from imu.detect.field import _mag_pairs, block_indices
 
-    pytest.importorskip("imu.sim")
     rec = sim("tyrex-pocket", 0)
     full = _mag_pairs(rec, -28_000_000)
     sel = None if max_samples is None else block_indices(full[0].shape[0], max_samples)

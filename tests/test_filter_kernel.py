@@ -158,7 +158,7 @@ def test_sustained_clipping_rule_against_brute_force() -> None:
 
 @pytest.mark.parametrize(("mis", "mag_mode"), [(False, "heading"), (True, "heading"), (True, "relative")])
 def test_numba_matches_reference_on_simulated_walk(mis: bool, mag_mode: str) -> None:
-    sim = pytest.importorskip("imu.sim")
+    from imu import sim
     rec = sim.simulate_scenario("pocket-indoor", seed=2)
     rec = rec.slice(rec.t0_ns, rec.t0_ns + (25_000_000_000 if not mis else 15_000_000_000))
     params = FilterParams(use_gyro_misalignment=mis, mag_mode=mag_mode)  # type: ignore[arg-type]
@@ -277,7 +277,6 @@ def test_streaming_class_window_update_matches_pure_functions(mis: bool) -> None
 
 
 def test_streaming_class_with_its_own_detectors_runs() -> None:
-    pytest.importorskip("imu.detect")
     rec = rotating_log(6.0, seed=5)
     ekf = GyroCalibrationEKF(FilterParams(), rec.t0_ns)
     assert rec.mag is not None

@@ -156,7 +156,7 @@ def _score(rec, tr) -> tuple[float, np.ndarray, np.ndarray]:
 ])
 def test_accuracy_on_simulated_walks(name: str, seed: int, conv_max: float, rms_max: float,
                                      honesty_lo: float) -> None:
-    sim = pytest.importorskip("imu.sim")
+    from imu import sim
     rec = sim.simulate_scenario(name, seed=seed)
     tr = run(rec)
     conv, rms, honesty = _score(rec, tr)
@@ -192,7 +192,7 @@ def test_accuracy_on_simulated_walks(name: str, seed: int, conv_max: float, rms_
     ("Thibaud_Nexus5_NoDist_RunningPocket", 0.6),
 ])
 def test_final_bias_on_real_nexus5_walks(tyrex_dir, seq: str, tol_deg_s: float) -> None:
-    io = pytest.importorskip("imu.io")
+    from imu import io
     from imu.io.tyrex import mocap_bias
 
     path = tyrex_dir / "android" / seq
@@ -443,7 +443,7 @@ def test_relative_mag_update_converges_a_pocket_walk_while_walking() -> None:
     (|error| < 0.1 deg/s from then on) within the indoor target of 100 s and RMS after it <= 0.15 deg/s
     (measured 33 s, 0.04/0.05/0.02). With the heading-only update (the default before) it converged only in the
     final still period (measured 141 s; x 0.28 deg/s RMS after 50 s)."""
-    sim = pytest.importorskip("imu.sim")
+    from imu import sim
     rec = sim.simulate_scenario("pocket-indoor", seed=0)
     conv, rms, _ = _score(rec, run(rec))
     assert conv <= 100.0 and np.all(rms <= 0.15), (conv, rms)

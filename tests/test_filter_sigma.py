@@ -97,7 +97,7 @@ def test_sigma_factor_covers_a_real_nexus5_walk(tyrex_dir) -> None:
     """tyrex NoDist_AR (innovations correlated over seconds, w = 0): with the default factor every axis of the final
     bias is within 2σ of the mocap-derived bias (measured x 1.4σ), without it x is not (2.7σ); the bias is the
     same either way."""
-    io = pytest.importorskip("imu.io")
+    from imu import io
     from imu.io.tyrex import mocap_bias
 
     path = tyrex_dir / "android" / "Thibaud_Nexus5_NoDist_AR"
