@@ -1,7 +1,9 @@
-"""Test helpers for the io tests: a small synthetic Recording with every part filled (seeded)."""
+"""Test helpers for the io tests: a small synthetic Recording with every part filled (seeded), and a short simulated
+walk for the reader round trips (runs anywhere, no real recordings needed)."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -55,6 +57,17 @@ def synthetic_recording(seed: int = 0, duration_s: float = 20.0, rate_hz: float 
         device_bias=Stream("device_bias", tg[::200], np.tile([0.011, -0.019, 0.069], (len(tg[::200]), 1))),
         truth=truth, meta=meta, repairs=("an earlier repair",),
     )
+
+
+def simulated_walk(scenario: str = "pocket-indoor", seed: int = 4, duration_s: float = 12.0) -> Recording:
+    """A short simulated walk with full truth (``imu.sim.simulate_scenario``) plus a slowly drifting device bias on
+    the gyro clock (the simulator has none; the Sensor Logger writer needs one): the input of the reader round trips."""
+    from imu.sim import simulate_scenario
+
+    rec = simulate_scenario(scenario, seed=seed, duration_s=duration_s)
+    t = rec.gyro.t_ns
+    bias = np.tile([0.011, -0.019, 0.069], (len(t), 1)) + np.arange(len(t))[:, None] * 1e-7
+    return dataclasses.replace(rec, device_bias=Stream("device_bias", t, bias))
 
 
 def assert_streams_identical(a: Stream | None, b: Stream | None) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from io_helpers import synthetic_recording
+from io_helpers import simulated_walk, synthetic_recording
 
 from compare.cli import main
 from imu.io import write_mcap
@@ -25,14 +25,17 @@ def test_info_on_mcap_text_and_json(tmp_path, capsys):
     assert "[mcap]" in out and "recorded as: sim" in out
     assert "gyro" in out and "4000 samples" in out and "mag" in out and "temperature" in out
     assert "10 saturated" in out  # the accelerometer plateau of the synthetic log
-    assert "quasi-static:" in out and "QSMF:" in out
+    # the detectors ran (no "error" entry) and found nothing: the synthetic gyro is white noise of 1 rad/s and its
+    # field is noise of 3 µT, so no sample is quasi-static and no field period is quasi-static
+    assert "quasi-static: 0 periods, 0.0 s" in out and "QSMF: 0 periods, 0.0 s" in out
     rc, out, _ = _info(capsys, p, "--json")
     d = json.loads(out)
     assert rc == 0 and d["format"] == "mcap" and d["streams"]["gyro"]["samples"] == 4000
     assert abs(d["streams"]["gyro"]["rate_hz"] - 200.0) < 1.0
     assert d["streams"]["accel"]["saturated"] == 10
     assert d["repairs"] == ["an earlier repair"]
-    assert {"count", "total_s", "periods"} <= set(d["quasi_static"]) or "error" in d["quasi_static"]
+    for detector in ("quasi_static", "qsmf"):
+        assert d[detector] == {"count": 0, "total_s": 0.0, "fraction": 0.0, "periods": []}
 
 
 def test_info_on_tyrex_reports_device_bias_truth_and_qsmf(tyrex_dir, capsys):
@@ -42,8 +45,8 @@ def test_info_on_tyrex_reports_device_bias_truth_and_qsmf(tyrex_dir, capsys):
     assert d["gaps"]["count"] == 0
     assert abs(d["device_bias_mean_deg_s"][2] - 3.94) < 0.02  # Android's estimate, 0.0688 rad/s
     assert d["truth"]["attitude"] > 7000
-    if "error" not in d["qsmf"]:
-        assert d["qsmf"]["fraction"] > 0.5  # NoDist texting: the field is quasi-static most of the time
+    assert "error" not in d["qsmf"]
+    assert d["qsmf"]["fraction"] > 0.5  # NoDist texting: the field is quasi-static most of the time
 
 
 def test_info_reports_gaps_and_repairs(tmp_path, capsys):
@@ -75,11 +78,9 @@ def test_info_errors_are_one_line(tmp_path, capsys, content):
 
 
 @pytest.fixture(scope="module")
-def walk(tyrex_dir):
-    from imu.io import read_tyrex
-
-    rec = read_tyrex(tyrex_dir / "android/Thibaud_Nexus5_NoDist_Phoning")
-    return rec.slice(rec.t0_ns + 30_000_000_000, rec.t0_ns + 45_000_000_000)
+def walk():
+    """15 s of a simulated phoning walk (runs anywhere)."""
+    return simulated_walk("phoning-indoor", seed=5, duration_s=15.0)
 
 
 @pytest.mark.parametrize("fmt", ["rosbag2", "euroc", "sensor_logger"])

@@ -277,6 +277,10 @@ def test_streaming_class_window_update_matches_pure_functions(mis: bool) -> None
 
 
 def test_streaming_class_with_its_own_detectors_runs() -> None:
+    """Sample by sample with its own causal detectors, 6 s of the rotating log (true bias ±0.05 rad/s): it
+    initialises, applies accelerometer and magnetometer updates, and its bias sigma falls from the 5 deg/s prior
+    to below 1 deg/s on every axis (measured 0.67 / 0.43 / 0.83) with the bias within 2 sigma of the truth
+    (measured errors -0.19 / -0.05 / +0.05 deg/s, at most 0.3 sigma)."""
     rec = rotating_log(6.0, seed=5)
     ekf = GyroCalibrationEKF(FilterParams(), rec.t0_ns)
     assert rec.mag is not None
@@ -290,8 +294,11 @@ def test_streaming_class_with_its_own_detectors_runs() -> None:
             ekf.step(Sample("accel", t, rec.accel.values[k]))
         else:
             ekf.step(Sample("mag", t, rec.mag.values[k]))
-    assert ekf.initialised and ekf.counts["accel"] > 0
-    assert np.all(np.isfinite(ekf.bias_g)) and np.all(ekf.sigma_g < np.radians(5.0))
+    assert ekf.initialised and ekf.counts["accel"] >= 3 and ekf.counts["mag"] >= 20  # measured 4 and 29
+    sigma_deg_s = np.degrees(ekf.sigma_g)
+    err_deg_s = np.degrees(ekf.bias_g - np.array([0.05, -0.05, 0.05]))
+    assert np.all(sigma_deg_s < 1.0), sigma_deg_s
+    assert np.all(np.abs(err_deg_s) < 2.0 * sigma_deg_s), (err_deg_s, sigma_deg_s)
 
 
 def test_time_order_is_enforced() -> None:

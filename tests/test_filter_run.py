@@ -216,16 +216,24 @@ def test_run_python_kernel_equals_numba_kernel() -> None:
 
 
 def test_track_misalignment_columns() -> None:
-    """The gyro_mis_* columns: nan with the paper's 21 states, the estimated terms with the 27-state model."""
+    """The gyro_mis_* columns: nan with the paper's 21 states, the estimated terms with the 27-state model, named
+    after the state's (row, column) pairs. On 6 s of a log without misalignment they start at the prior (0) and
+    move, but stay well inside the prior: |N_rc| < 3 * gyro_mis_sigma0 = 1.5 % (measured at most 5.6e-5)."""
+    from filter.state import MIS_PAIRS
     from filter.track import GYRO_MIS
 
+    assert GYRO_MIS == tuple(f"gyro_mis_{'xyz'[r]}{'xyz'[c]}" for r, c in MIS_PAIRS)
     rec = rotating_log(6.0, seed=1)
     off = run(rec, FilterParams(use_gyro_misalignment=False), no_detections(rec))
-    on = run(rec, FilterParams(use_gyro_misalignment=True), no_detections(rec))
+    params = FilterParams(use_gyro_misalignment=True)
+    on = run(rec, params, no_detections(rec))
     assert list(on.table.columns) == list(off.table.columns) == list(COLUMNS)
     assert off.table[list(GYRO_MIS)].isna().all().all()
     m = on.table[list(GYRO_MIS)].to_numpy()
-    assert np.all(np.isfinite(m)) and np.abs(m[-1]).max() > 0
+    assert np.all(np.isfinite(m))
+    np.testing.assert_allclose(m[0], 0.0, atol=1e-12)  # the prior mean
+    assert np.abs(m[-1]).min() > 1e-7, m[-1]  # every term was estimated (measured 2e-6 .. 5.6e-5)
+    assert np.abs(m).max() < 3 * params.gyro_mis_sigma0, np.abs(m).max()
 
 
 def test_misalignment_states_recover_a_misaligned_gyro() -> None:

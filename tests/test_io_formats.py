@@ -1,5 +1,6 @@
-"""Other formats, each built from real recordings in tmp_path: rosbag2, ROS 1 bag, EuRoC, Sensor Logger
-(folder and zip), x-io CSV, generic CSV, BROAD; the values must come back as written."""
+"""Other formats, each written to tmp_path and read back: rosbag2, ROS 1 bag, EuRoC, Sensor Logger (folder and zip)
+from a short simulated walk (runs anywhere); x-io CSV, generic CSV and BROAD from the real recordings. The values
+must come back as written."""
 
 from __future__ import annotations
 
@@ -8,19 +9,16 @@ import zipfile
 import numpy as np
 import pandas as pd
 import pytest
-from io_helpers import START_UNIX_NS, write_euroc, write_rosbag2, write_sensor_logger
+from io_helpers import START_UNIX_NS, simulated_walk, write_euroc, write_rosbag2, write_sensor_logger
 
 import imu
-from imu.io import detect_format, read_tyrex
-
-SEQ = "android/Thibaud_Nexus5_NoDist_FrontPocket"
+from imu.io import detect_format
 
 
 @pytest.fixture(scope="module")
-def walk(tyrex_dir):
-    """12 s of a real Nexus 5 walk (truth included)."""
-    rec = read_tyrex(tyrex_dir / SEQ)
-    return rec.slice(rec.t0_ns + 20_000_000_000, rec.t0_ns + 32_000_000_000)
+def walk():
+    """12 s of a simulated pocket walk (truth and a device bias included)."""
+    return simulated_walk("pocket-indoor", seed=4, duration_s=12.0)
 
 
 def test_rosbag2_folder(walk, tmp_path):
