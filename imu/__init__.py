@@ -41,6 +41,7 @@ Everything in :mod:`imu` raises :class:`imu.ImuError` (or a subclass) for bad in
 the topic/stream and the time or sample index, and the setting that changes the behaviour.
 """
 
+from imu import _jit  # noqa: F401  (points numba's cache at a user folder before numba is imported)
 from imu.errors import ImuError
 from imu.recording import Metadata, Recording, Stream, Truth
 

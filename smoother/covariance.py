@@ -14,8 +14,9 @@ from __future__ import annotations
 from collections.abc import Iterator
 
 import gtsam
-import numba
 import numpy as np
+
+from imu._jit import numba
 
 _UNIT_TOL = 1e-08 + 1e-05 * 1.0  # np.allclose(x, 1.0)
 

@@ -6,9 +6,9 @@ Quaternions are Hamilton [w, x, y, z], q_nb maps b to n (ENU); see :mod:`imu`.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
+from imu._jit import numba
 from imu.detect.field import rotate as _imu_rotate
 from imu.rotations import quat_to_dcm
 

@@ -19,9 +19,9 @@ smoothed bias; ``tests/test_smoother_batch.py`` checks the increments against sa
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
+from imu._jit import numba
 from smoother.kinematics import quat_dcm_into
 
 

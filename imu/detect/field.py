@@ -16,9 +16,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
+from imu._jit import numba
 from imu.errors import ImuError
 from imu.recording import Recording
 from imu.rotations import skew

@@ -38,10 +38,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 import pandas as pd
 
+from imu._jit import numba
 from imu.columns import END_NS, START_NS
 from imu.detect.field import fit_field_model, gyro_angle_integral, integrate_gyro, interp_quat, rotate
 from imu.detect.intervals import drop_short, gap_after, runs, runs_split_at_gaps, sample_ends

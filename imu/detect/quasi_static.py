@@ -26,10 +26,10 @@ from __future__ import annotations
 import itertools
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 import pandas as pd
 
+from imu._jit import numba
 from imu.align import imu_samples
 from imu.columns import END_NS, START_NS
 from imu.detect.intervals import close_gaps, drop_short, intervals_to_mask, mask_to_intervals

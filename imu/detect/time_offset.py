@@ -26,10 +26,10 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
 
-import numba
 import numpy as np
 import pandas as pd
 
+from imu._jit import numba
 from imu.columns import END_NS, START_NS
 from imu.detect.field import (
     FieldFit,

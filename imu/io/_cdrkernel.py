@@ -9,8 +9,9 @@ numba's import (~0.5 s) only pays off on large files (see :data:`imu.io._mcapsca
 
 from __future__ import annotations
 
-import numba
 import numpy as np
+
+from imu._jit import numba
 
 
 @numba.njit(cache=True, inline="always")
