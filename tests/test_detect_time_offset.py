@@ -194,7 +194,8 @@ def test_angle_integral_is_the_numpy_cumsum():
     ts = (rec.gyro.t_ns - rec.gyro.t_ns[0]) * 1e-9
     w = rec.gyro.values
     want = np.cumsum(np.vstack([np.zeros((1, 3)), 0.5 * (w[1:] + w[:-1]) * np.diff(ts)[:, None]]), axis=0)
-    assert np.array_equal(t, rec.gyro.t_ns) and np.array_equal(th, want)
+    np.testing.assert_array_equal(t, rec.gyro.t_ns)  # int64 timestamps: exact
+    np.testing.assert_allclose(th, want, rtol=0, atol=1e-12)  # rad; the same running sum, a few ulps of ~10 rad
 
 
 @pytest.mark.parametrize("max_samples", [None, 20_000, 3_000, 700])

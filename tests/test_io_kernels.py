@@ -197,5 +197,7 @@ def test_sum_of_squares_is_numpys():
     rng = np.random.default_rng(24)
     for k in (1, 3, 4):
         v = rng.normal(0, 1, (20_000, k)) * rng.lognormal(0, 30, (20_000, k))
-        np.testing.assert_array_equal(np.sqrt(_sum_sq(v)), np.linalg.norm(v, axis=1))
-        np.testing.assert_array_equal(np.sqrt(_sum_sq(v[::3])), np.linalg.norm(v[::3], axis=1))  # strided
+        # relative 1e-15 (a few ulps: the summation order is the compiler's)
+        np.testing.assert_allclose(np.sqrt(_sum_sq(v)), np.linalg.norm(v, axis=1), rtol=1e-15, atol=0)
+        np.testing.assert_allclose(np.sqrt(_sum_sq(v[::3])), np.linalg.norm(v[::3], axis=1), rtol=1e-15,
+                                   atol=0)  # strided

@@ -18,7 +18,9 @@ def _numpy_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 @pytest.mark.parametrize("module", ["smoother.kinematics", "imu.detect.field"])
-def test_rotate_kernel_is_bit_identical_to_numpy(module: str) -> None:
+def test_rotate_kernel_matches_numpy(module: str) -> None:
+    """The compiled rotation against numpy's, to rounding: 1e-12 absolute on vectors of |v| up to ~150 (a few
+    ulps; the compiled order of operations may differ by numba/LLVM version)."""
     import importlib
 
     rotate = importlib.import_module(module).rotate
@@ -26,9 +28,9 @@ def test_rotate_kernel_is_bit_identical_to_numpy(module: str) -> None:
     q = rng.normal(size=(5000, 4))
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     v = rng.normal(size=(5000, 3)) * 30.0
-    assert np.array_equal(rotate(q, v), _numpy_rotate(q, v))
+    np.testing.assert_allclose(rotate(q, v), _numpy_rotate(q, v), rtol=0, atol=1e-12)
     # non-contiguous inputs take the same path
-    assert np.array_equal(rotate(q[::2], v[::2]), _numpy_rotate(q[::2], v[::2]))
+    np.testing.assert_allclose(rotate(q[::2], v[::2]), _numpy_rotate(q[::2], v[::2]), rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("module", ["smoother.kinematics", "imu.detect.field"])
@@ -40,7 +42,7 @@ def test_rotate_broadcasts_one_vector(module: str) -> None:
     q = rng.normal(size=(7, 4))
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     v = np.array([20.0, 0.0, -40.0])
-    assert np.array_equal(rotate(q, v), _numpy_rotate(q, v))
+    np.testing.assert_allclose(rotate(q, v), _numpy_rotate(q, v), rtol=0, atol=1e-12)  # |v| = 45: a few ulps
 
 
 def test_complementary_attitude_matches_a_python_step() -> None:
@@ -126,9 +128,10 @@ def test_bias_readout_in_bulk_matches_per_key() -> None:
 
 
 @pytest.mark.parametrize("scale", [0.0, 3e-9, 4e-7, 1e-3, 0.3, 2.0])
-def test_jr_exp_is_bit_identical_to_jr_and_step(scale: float) -> None:
+def test_jr_exp_matches_jr_and_step(scale: float) -> None:
     """The accelerometer share's fused J_r / Exp (one sin, one cos) against the two kernels it replaced, across
-    both small-angle branches (|φ|² < 1e-16, < 1e-12) and large angles."""
+    both small-angle branches (|φ|² < 1e-16, < 1e-12) and large angles: to 1e-14 absolute (entries of order 1;
+    a few ulps)."""
     from smoother.preintegrate import _jr_exp_into, _jr_into, _step
 
     rng = np.random.default_rng(21)
@@ -138,12 +141,14 @@ def test_jr_exp_is_bit_identical_to_jr_and_step(scale: float) -> None:
         _step(E0, *phi)
         J1, E1 = np.empty((3, 3)), np.empty((3, 3))
         _jr_exp_into(J1, E1, *phi)
-        assert np.array_equal(J0, J1) and np.array_equal(E0, E1)
+        np.testing.assert_allclose(J1, J0, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(E1, E0, rtol=0, atol=1e-14)
 
 
 def test_unit_quat_dcm_matches_the_normalised_quaternion_dcm() -> None:
     """The rate sums' allocation-free DCM of q / |q| against ``_quat_to_dcm1(q / sqrt(q @ q))`` (compiled, as the
-    kernel computed it before)."""
+    kernel computed it before): to 1e-15 absolute (DCM entries are at most 1; a few ulps — the two forms round
+    differently on some numba/LLVM versions, e.g. numba 0.68.1 / llvmlite 0.50 / numpy 2.4.6)."""
     import numba
 
     from smoother.kinematics import _quat_to_dcm1
@@ -157,4 +162,4 @@ def test_unit_quat_dcm_matches_the_normalised_quaternion_dcm() -> None:
     R = np.empty((3, 3))
     for q in rng.normal(size=(2000, 4)) * rng.uniform(0.5, 2.0, size=(2000, 1)):
         _unit_quat_dcm_into(R, *q)
-        assert np.array_equal(R, old(np.ascontiguousarray(q)))
+        np.testing.assert_allclose(R, old(np.ascontiguousarray(q)), rtol=0, atol=1e-15)
