@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from imu.sim.profiles import DeviceProfile
+
 MODES = ("handheld", "phoning", "dangling", "pocket", "belt", "backpack")
 ENVS = ("outdoor", "indoor")
 ABLATION_SCENARIOS = (
@@ -254,8 +256,8 @@ def mocap(tyrex: Path) -> None:
         )
 
 
-# Simulator error sources removed one at a time (DeviceProfile fields set to "none"; every random draw of the
-# simulator is kept, so only that error changes). "perfect gyro" removes scale + misalignment together.
+# Simulator error sources removed one at a time (DeviceProfile or its SensorModel fields set to "none"; every random
+# draw of the simulator is kept, so only that error changes). "perfect gyro" removes scale + misalignment together.
 ORACLES: dict[str, dict[str, object]] = {
     "as simulated": {},
     "no gyro scale": {"gyro_scale_range": (0.0, 0.0)},
@@ -271,10 +273,18 @@ ORACLES: dict[str, dict[str, object]] = {
         "accel_noise_density": 0.0,
         "accel_lsb": 0.0,
     },
-    "no mag noise": {"mag_noise": 0.0, "mag_lsb": 0.0},
+    "no mag noise": {"mag_noise_uT": 0.0, "mag_lsb": 0.0},
     "no jitter": {"jitter_s": 1e-15},
 }
 ORACLES["no sensor errors"] = {k: v for ch in list(ORACLES.values())[1:] for k, v in ch.items()} | {"gyro_bias_rw": 0.0}
+
+
+def _changed(profile: DeviceProfile, changes: dict[str, object]) -> DeviceProfile:
+    """``profile`` with ``changes`` applied to its own fields or to its physical sensor's (``profile.sensor``)."""
+    sensor_keys = {f.name for f in dataclasses.fields(profile.sensor)}
+    sensor = dataclasses.replace(profile.sensor, **{k: v for k, v in changes.items() if k in sensor_keys})  # type: ignore[arg-type]
+    rest = {k: v for k, v in changes.items() if k not in sensor_keys}
+    return dataclasses.replace(profile, sensor=sensor, **rest)  # type: ignore[arg-type]
 
 
 def oracle(cases: list[str], changes: dict[str, object], only: list[str] | None = None) -> None:
@@ -297,7 +307,7 @@ def oracle(cases: list[str], changes: dict[str, object], only: list[str] | None 
         for label, ch in ORACLES.items():
             if only and label not in only and label != "as simulated":
                 continue
-            setattr(simmod, "get_profile", lambda n, ch=ch: dataclasses.replace(get_profile(n), **ch))  # noqa: B010
+            setattr(simmod, "get_profile", lambda n, ch=ch: _changed(get_profile(n), ch))  # noqa: B010
             try:
                 r = _sim_run(name, int(seed), p)
             finally:

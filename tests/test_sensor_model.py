@@ -8,11 +8,12 @@ import math
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from imu.errors import ImuError
 from imu.sensor import DEFAULT_SENSOR, DEG, G0, UNIT_KEYS, SensorModel
-from imu.sim.profiles import DeviceProfile
+from imu.sim.profiles import NEXUS5, DeviceProfile, sensor_model
 
 
 def _custom() -> SensorModel:
@@ -105,16 +106,34 @@ def test_constructor_validates_and_model_is_frozen() -> None:
         DEFAULT_SENSOR.gyro_bias_rw = 1.0  # type: ignore[misc]
 
 
-def test_default_agrees_with_the_simulator_phone_profile() -> None:
-    phone = DeviceProfile()
-    pairs = {"gyro_noise_density": phone.gyro_noise_density, "gyro_bias_rw": phone.gyro_bias_rw,
-             "gyro_bias_max_rad_s": phone.gyro_bias_max, "gyro_range_rad_s": phone.gyro_range,
-             "accel_noise_density": phone.accel_noise_density, "accel_bias_rw": phone.accel_bias_rw,
-             "accel_bias_max_m_s2": phone.accel_bias_max, "accel_range_m_s2": phone.accel_range,
-             "mag_noise_uT": phone.mag_noise, "imu_rate_hz": phone.imu_rate_hz, "mag_rate_hz": phone.mag_rate_hz}
-    for key, value in pairs.items():
-        assert getattr(DEFAULT_SENSOR, key) == value, key  # one value per quantity: equal floats
+def test_default_is_the_simulator_phone_profile_sensor() -> None:
+    # one value per quantity: the simulator's phone profile holds no copy, it simulates DEFAULT_SENSOR itself
+    assert sensor_model("phone") is DEFAULT_SENSOR and DeviceProfile().sensor is DEFAULT_SENSOR
+    profile_fields = {f.name for f in dataclasses.fields(DeviceProfile)}
+    assert not profile_fields & (set(DEFAULT_SENSOR.to_dict()) - {"name", "description"})
+    assert not profile_fields & {"gyro_noise_density", "gyro_bias_max", "gyro_range", "mag_noise", "imu_rate_hz"}
+    assert sensor_model(NEXUS5).mag_noise_uT == 0.65 and sensor_model("ideal").gyro_noise_density == 0.0
     # the datasheet figures the docstring names, in their own units
     assert DEFAULT_SENSOR.gyro_noise_density / DEG == pytest.approx(0.007, rel=1e-12)
     assert DEFAULT_SENSOR.accel_noise_density / G0 * 1e6 == pytest.approx(150.0, rel=1e-12)
     assert DEFAULT_SENSOR.gyro_range_rad_s / DEG == pytest.approx(2000.0, rel=1e-12)
+
+
+def test_simulate_with_a_sensor_file_changes_only_the_sensor(tmp_path: Path) -> None:
+    from imu.sim import simulate_scenario
+
+    quiet = dataclasses.replace(DEFAULT_SENSOR, name="quiet", gyro_noise_density=DEFAULT_SENSOR.gyro_noise_density / 4)
+    base = simulate_scenario("handheld-outdoor", seed=3, duration_s=20.0)
+    same = simulate_scenario("handheld-outdoor", seed=3, duration_s=20.0, sensor=DEFAULT_SENSOR)
+    low = simulate_scenario("handheld-outdoor", seed=3, duration_s=20.0, sensor=SensorModel.load(quiet.save(
+        tmp_path / "quiet.toml")))
+    assert np.array_equal(base.gyro.values, same.gyro.values)
+    assert np.array_equal(base.accel.values, low.accel.values)  # the accelerometer is untouched
+    resid = (base.gyro.values - base.truth.rate.values, low.gyro.values - low.truth.rate.values)
+    # the gyro's white part (first differences) shrinks 4x; scale/misalignment are the same draws in both
+    ratio = np.std(np.diff(resid[0], axis=0)) / np.std(np.diff(resid[1], axis=0))
+    assert 2.5 < ratio < 4.5, ratio
+    assert low.meta.extra["gyro_noise_density"] == quiet.gyro_noise_density
+    with pytest.raises(ImuError, match="needs the sensor's rates"):
+        simulate_scenario("handheld-outdoor", seed=3, duration_s=5.0,
+                          sensor=dataclasses.replace(DEFAULT_SENSOR, imu_rate_hz=math.nan))

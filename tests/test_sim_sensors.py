@@ -29,7 +29,7 @@ def _gyro_residual(rec):
 
 def test_gyro_residual_has_the_configured_noise_density(handheld) -> None:
     rec = handheld
-    nd = get_profile("phone").gyro_noise_density
+    nd = get_profile("phone").sensor.gyro_noise_density
     res = _gyro_residual(rec)
     adev = allan_deviation(res, rec.gyro.rate_hz, 1.0)
     np.testing.assert_allclose(adev, nd, rtol=0.10)
@@ -43,7 +43,7 @@ def test_gyro_bias_truth_and_protocol_extra_bias(handheld) -> None:
     extra = np.array([3.0, -3.0, 3.0]) * DEG
     b = rec.truth.gyro_bias.values
     b0 = b[0] - extra
-    assert np.all(np.abs(b0) <= prof.gyro_bias_max + 1e-12)
+    assert np.all(np.abs(b0) <= prof.sensor.gyro_bias_max_rad_s + 1e-12)
     drift = np.abs(b - b[0]).max(axis=0)
     assert np.all(drift > 0) and np.all(drift < 0.1 * DEG)  # random walk + temperature: small, nonzero
     s = rec.truth.gyro_scale
@@ -54,7 +54,7 @@ def test_gyro_bias_truth_and_protocol_extra_bias(handheld) -> None:
     still = rec.gyro.slice(int(qs[START_NS][0]), int(qs[END_NS][0]))
     assert np.all(rec.truth.rate.slice(int(qs[START_NS][0]), int(qs[END_NS][0])).values == 0.0)
     mean_b = rec.truth.gyro_bias.slice(int(qs[START_NS][0]), int(qs[END_NS][0])).values.mean(axis=0)
-    np.testing.assert_allclose(still.values.mean(axis=0), mean_b, atol=5 * prof.gyro_noise_density / np.sqrt(10))
+    np.testing.assert_allclose(still.values.mean(axis=0), mean_b, atol=5 * prof.sensor.gyro_noise_density / np.sqrt(10))
     # quantised to the LSB
     q = rec.gyro.values / prof.gyro_lsb
     np.testing.assert_allclose(q, np.round(q), atol=1e-6)
@@ -162,7 +162,7 @@ def test_nexus5_noise_matches_the_real_static_recordings(tyrex_dir) -> None:
     sim_adev = allan_deviation(res, rec.gyro.rate_hz, 1.0).mean()
     assert abs(sim_std / real_std - 1) < 0.25, (sim_std, real_std)
     assert abs(sim_adev / real_adev - 1) < 0.25, (sim_adev, real_adev)
-    assert abs(sim_adev / get_profile("nexus5").gyro_noise_density - 1) < 0.10
+    assert abs(sim_adev / get_profile("nexus5").sensor.gyro_noise_density - 1) < 0.10
 
 
 def test_residual_hard_iron_is_constant_in_the_body_frame() -> None:

@@ -12,6 +12,10 @@ attitude and position. Standing = the walking envelope is 0: the device is exact
 
 Measurement model (constants drawn per seed from the device profile, :mod:`imu.sim.profiles`)
 ------------------------------------------------------------------------------------------------
+A profile is a physical sensor (:class:`imu.sensor.SensorModel`: noise densities, bias random walks and turn-on
+bounds, ranges, rates — what the estimators are given) plus the errors only the simulator draws (scale,
+misalignment, temperature drift, quantisation, timing); ``simulate(..., sensor=...)`` swaps the former.
+
 - gyro (rad/s, at gyro stamps t):  ``ω̃ = Q_g[(1 + s_g) ⊙ (M_g ω_b(t)) + b_g(t) + n_g]``, clipped at the gyro
   range (flagged in ``saturated``), with ``b_g(t) = b_g0 + rw_g(t) + k_g ⊙ (T(t) − T(0))``: initial bias
   (uniform within the profile's ±max, plus the scenario's extra bias, e.g. +3, −3, +3 deg/s), a random walk and
@@ -50,11 +54,11 @@ stamps).
 
 from imu.sim.carry import CARRY_MODES, MODES, CarryMode
 from imu.sim.catalogue import SCENARIOS, get_scenario, list_scenarios
-from imu.sim.profiles import PROFILES, DeviceProfile, get_profile
+from imu.sim.profiles import PROFILES, DeviceProfile, get_profile, sensor_model
 from imu.sim.scenario import Scenario
 from imu.sim.simulate import T0_NS, simulate, simulate_scenario
 
 __all__ = [
     "CARRY_MODES", "MODES", "PROFILES", "SCENARIOS", "T0_NS", "CarryMode", "DeviceProfile", "Scenario",
-    "get_profile", "get_scenario", "list_scenarios", "simulate", "simulate_scenario",
+    "get_profile", "get_scenario", "list_scenarios", "sensor_model", "simulate", "simulate_scenario",
 ]

@@ -53,11 +53,11 @@ def draw_errors(profile: DeviceProfile, rng: np.random.Generator, extra_gyro_bia
     """Draw the device's constants; ``extra_gyro_bias`` (3,) rad/s is added to the drawn initial bias."""
     hi = profile.mag_hard_iron if hard_iron_uT is None else hard_iron_uT
     return SensorErrors(
-        gyro_bias0=rng.uniform(-1, 1, 3) * profile.gyro_bias_max + extra_gyro_bias,
+        gyro_bias0=rng.uniform(-1, 1, 3) * profile.sensor.gyro_bias_max_rad_s + extra_gyro_bias,
         gyro_scale=_scale(profile.gyro_scale_range, rng),
         gyro_M=_misalignment(profile.gyro_misalignment, rng),
         gyro_temp_coeff=rng.uniform(-1, 1, 3) * profile.gyro_temp_coeff_max,
-        accel_bias0=rng.uniform(-1, 1, 3) * profile.accel_bias_max,
+        accel_bias0=rng.uniform(-1, 1, 3) * profile.sensor.accel_bias_max_m_s2,
         accel_scale=_scale(profile.accel_scale_range, rng),
         accel_M=_misalignment(profile.accel_misalignment, rng),
         accel_temp_coeff=rng.uniform(-1, 1, 3) * profile.accel_temp_coeff_max,

@@ -13,6 +13,7 @@ from imu.columns import END_NS, START_NS
 from imu.errors import ImuError
 from imu.recording import Metadata, Recording, Stream, Truth
 from imu.rotations import dcm_to_quat
+from imu.sensor import SensorModel
 from imu.sim.catalogue import get_scenario
 from imu.sim.magnetic import MagneticField, draw_field
 from imu.sim.motion import Plan, make_plan
@@ -89,7 +90,8 @@ def plan_for(scenario: Scenario, seed: int, duration_s: float) -> tuple[Plan, np
 
 
 def simulate(scenario: Scenario, seed: int = 0, duration_s: float | None = None,
-             rate_hz: float | None = None, *, truth_rate_hz: float | None = None) -> Recording:
+             rate_hz: float | None = None, *, truth_rate_hz: float | None = None,
+             sensor: SensorModel | None = None) -> Recording:
     """Simulate ``scenario`` (see :mod:`imu.sim` for the measurement model); ``duration_s`` / ``rate_hz``
     override the scenario's duration and IMU rate. Deterministic in (scenario, seed, duration, rate).
 
@@ -101,12 +103,15 @@ def simulate(scenario: Scenario, seed: int = 0, duration_s: float | None = None,
     if not (dur > 0 and math.isfinite(dur)):
         raise ImuError(f"scenario '{scenario.name}': duration {dur} s must be positive (--duration)")
     profile = get_profile(scenario.device)
-    rate = float(rate_hz or scenario.rate_hz or profile.imu_rate_hz)
+    if sensor is not None:
+        profile = dataclasses.replace(profile, sensor=sensor)
+    sensor = profile.sensor
+    rate = float(rate_hz or scenario.rate_hz or sensor.imu_rate_hz)
     if not (rate > 0 and math.isfinite(rate)):
         raise ImuError(f"scenario '{scenario.name}': rate {rate} Hz must be positive (--rate)")
-    mag_rate = min(profile.mag_rate_hz, rate)
+    mag_rate = min(sensor.mag_rate_hz, rate)
     lag = profile.mag_lag_s if scenario.mag_lag_s is None else scenario.mag_lag_s
-    acc_range = profile.accel_range if scenario.accel_range_m_s2 is None else scenario.accel_range_m_s2
+    acc_range = sensor.accel_range_m_s2 if scenario.accel_range_m_s2 is None else scenario.accel_range_m_s2
     g = scenario.gravity_m_s2
 
     plan, rest = plan_for(scenario, seed, dur)
@@ -123,18 +128,18 @@ def simulate(scenario: Scenario, seed: int = 0, duration_s: float | None = None,
 
     kin = _evaluate(traj, tg, g, "gyro")
     temp_g = temperature_c(tg, profile, err.temp_start_c)
-    bias_g = (err.gyro_bias0 + random_walk(tg, profile.gyro_bias_rw, dur, r_gyro)
+    bias_g = (err.gyro_bias0 + random_walk(tg, sensor.gyro_bias_rw, dur, r_gyro)
               + err.gyro_temp_coeff * (temp_g - err.temp_start_c)[:, None])
-    noise_g = lowpass(white(len(tg), profile.gyro_noise_density, rate, r_gyro), profile.gyro_noise_lowpass)
+    noise_g = lowpass(white(len(tg), sensor.gyro_noise_density, rate, r_gyro), profile.gyro_noise_lowpass)
     gyro, gsat = apply_sensor(kin["rate"], err.gyro_scale, err.gyro_M, bias_g, noise_g, profile.gyro_lsb,
-                              profile.gyro_range)
+                              sensor.gyro_range_rad_s)
 
     f_b = _evaluate(traj, ta, g, "accel")["f"]
     temp_a = temperature_c(ta, profile, err.temp_start_c)
-    bias_a = (err.accel_bias0 + random_walk(ta, profile.accel_bias_rw, dur, r_acc)
+    bias_a = (err.accel_bias0 + random_walk(ta, sensor.accel_bias_rw, dur, r_acc)
               + err.accel_temp_coeff * (temp_a - err.temp_start_c)[:, None])
     accel, asat = apply_sensor(f_b, err.accel_scale, err.accel_M, bias_a,
-                               white(len(ta), profile.accel_noise_density, rate, r_acc), profile.accel_lsb,
+                               white(len(ta), sensor.accel_noise_density, rate, r_acc), profile.accel_lsb,
                                acc_range)
 
     src = f"sim:{scenario.name}:seed={seed}"
@@ -142,7 +147,7 @@ def simulate(scenario: Scenario, seed: int = 0, duration_s: float | None = None,
     if scenario.with_mag:
         tm_ns = _grid(dur, mag_rate, 0.5 / mag_rate, profile.jitter_s, r_time)
         m_b = _evaluate(traj, _secs(tm_ns) - lag, g, "mag", field)["m"]
-        noise = white(len(tm_ns), 1.0, 1.0, r_mag) * profile.mag_noise
+        noise = white(len(tm_ns), 1.0, 1.0, r_mag) * sensor.mag_noise_uT
         mag = quantise(m_b + err.hard_iron_uT + noise, profile.mag_lsb)
         mag_stream = Stream("mag", tm_ns, mag, f"{src}:mag")
     temp_stream = None
@@ -173,15 +178,15 @@ def simulate(scenario: Scenario, seed: int = 0, duration_s: float | None = None,
         truth = dataclasses.replace(truth, intervals={**truth.intervals, "dropout": drops})
     meta = Metadata(
         device=profile.name, carry_mode=scenario.mode_label, environment=scenario.environment, source=src,
-        format="sim", gyro_range_rad_s=profile.gyro_range, accel_range_m_s2=acc_range,
+        format="sim", gyro_range_rad_s=sensor.gyro_range_rad_s, accel_range_m_s2=acc_range,
         extra={
             "scenario": scenario.name, "seed": int(seed), "duration_s": dur, "rate_hz": rate,
             "mag_rate_hz": mag_rate, "modes": list(scenario.modes), "mag_lag_s": lag,
             "gyro_misalignment": err.gyro_M.ravel().tolist(), "accel_scale": err.accel_scale.tolist(),
             "accel_misalignment": err.accel_M.ravel().tolist(), "true_hard_iron_uT": err.hard_iron_uT.tolist(),
             "extra_gyro_bias_rad_s": extra.tolist(), "gravity_m_s2": g, "step_hz": plan.step_hz,
-            "speed_m_s": plan.speed_m_s, "gyro_noise_density": profile.gyro_noise_density,
-            "accel_noise_density": profile.accel_noise_density, "mag_noise_uT": profile.mag_noise,
+            "speed_m_s": plan.speed_m_s, "gyro_noise_density": sensor.gyro_noise_density,
+            "accel_noise_density": sensor.accel_noise_density, "mag_noise_uT": sensor.mag_noise_uT,
             "field_n_uT": field.fields_uT[0].tolist() if field.environment == "outdoor" else [],
         },
     )
@@ -233,7 +238,8 @@ def _intervals(plan: Plan, scenario: Scenario, field: MagneticField, tg_ns: np.n
 
 
 def simulate_scenario(name: str, seed: int = 0, duration_s: float | None = None,
-                      rate_hz: float | None = None, *, truth_rate_hz: float | None = None) -> Recording:
+                      rate_hz: float | None = None, *, truth_rate_hz: float | None = None,
+                      sensor: SensorModel | None = None) -> Recording:
     """Simulate the catalogued scenario ``name`` (see :func:`imu.sim.list_scenarios`) with full truth."""
     return simulate(get_scenario(name), seed=seed, duration_s=duration_s, rate_hz=rate_hz,
-                    truth_rate_hz=truth_rate_hz)
+                    truth_rate_hz=truth_rate_hz, sensor=sensor)
