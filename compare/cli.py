@@ -9,14 +9,25 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
+
+if TYPE_CHECKING:
+    from imu.sensor import SensorModel
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="gyroref: offline reference gyro biases, the real-time EKF, and scoring studies.")
 
 _FORCE = typer.Option("--force", help="Replace existing outputs.")
+_SENSOR = typer.Option("--sensor", help="Device file (.toml/.json) of the physical sensor: noise densities, bias "
+                       "random walks, ranges (imu.sensor.SensorModel; see data/sensors/phone-default.toml).")
+
+
+def _sensor(path: Path | None) -> SensorModel | None:
+    from imu.sensor import SensorModel
+
+    return None if path is None else SensorModel.load(path)
 
 
 @app.command()
@@ -46,6 +57,7 @@ def simulate(
     truth_rate: Annotated[float | None, typer.Option("--truth-rate", help="Keep truth only at this rate, Hz "
                                                       "(smaller files; default: every gyro sample).")] = None,
     list_: Annotated[bool, typer.Option("--list", help="List the scenarios and exit.")] = False,
+    sensor: Annotated[Path | None, _SENSOR] = None,
     force: Annotated[bool, _FORCE] = False,
 ) -> None:
     """Simulate a pedestrian log with ground truth and write it as ROS 2 MCAP.
@@ -66,7 +78,8 @@ def simulate(
     from imu.io import write_mcap
 
     _check_out(out, force, (".mcap",))
-    rec = simulate_scenario(scenario, seed=seed, duration_s=duration, rate_hz=rate, truth_rate_hz=truth_rate)
+    rec = simulate_scenario(scenario, seed=seed, duration_s=duration, rate_hz=rate, truth_rate_hz=truth_rate,
+                            sensor=_sensor(sensor))
     write_mcap(rec, out, overwrite=force)
     typer.echo(f"wrote {out}: {scenario}, seed {seed}, {rec.duration_s:.1f} s, {len(rec.gyro)} gyro samples")
 
@@ -88,21 +101,24 @@ def smooth(
     log: Annotated[Path, typer.Argument(help="Input log.")],
     out: Annotated[Path, typer.Option("-o", "--out", help="Output: .parquet, .csv or .mcap (sidecar).")],
     keyframe_hz: Annotated[float | None, typer.Option(help="Keyframe rate (default: SmootherParams).")] = None,
+    sensor: Annotated[Path | None, _SENSOR] = None,
     force: Annotated[bool, _FORCE] = False,
 ) -> None:
     """The offline reference: smoothed gyro bias with marginal sigma at every keyframe."""
     import dataclasses
 
     import imu
+    from compare.reference import sensor_kwargs
     from smoother import SmootherParams
     from smoother import smooth as run_smooth
 
     _check_out(out, force)
+    extra = sensor_kwargs(run_smooth, _sensor(sensor))
     rec = imu.read(str(log))
     params = SmootherParams()
     if keyframe_hz is not None:
         params = dataclasses.replace(params, keyframe_hz=keyframe_hz)
-    ref = run_smooth(rec, params, progress=True)
+    ref = run_smooth(rec, params, progress=True, **extra)
     ref.write(out, overwrite=force)
     typer.echo(ref.describe())
 
@@ -111,15 +127,18 @@ def smooth(
 def filter_(
     log: Annotated[Path, typer.Argument(help="Input log.")],
     out: Annotated[Path, typer.Option("-o", "--out", help="Output: .parquet, .csv or .mcap (sidecar).")],
+    sensor: Annotated[Path | None, _SENSOR] = None,
     force: Annotated[bool, _FORCE] = False,
 ) -> None:
     """Run the real-time EKF over a log and write its bias track."""
     import imu
+    from compare.reference import sensor_kwargs
     from filter import FilterParams, run
 
     _check_out(out, force)
+    extra = sensor_kwargs(run, _sensor(sensor))
     rec = imu.read(str(log))
-    track = run(rec, FilterParams())
+    track = run(rec, FilterParams(), **extra)
     track.write(out, overwrite=force)
     typer.echo(track.describe())
 
@@ -135,13 +154,14 @@ def compare_(
         "--estimate", help="Score a bias series from a file: .csv/.parquet/.mcap (repeatable).")] = None,
     reference: Annotated[str, typer.Option(help="'smoother' or 'none' (score against truth only).")] = "smoother",
     threshold: Annotated[float, typer.Option(help="Convergence threshold, deg/s.")] = 0.1,
+    sensor: Annotated[Path | None, _SENSOR] = None,
     force: Annotated[bool, _FORCE] = False,
 ) -> None:
     """Smooth, filter (and peers), score against the reference and truth; write metrics JSON/CSV and a plot."""
     from compare.commands import run_compare
 
     typer.echo(run_compare(log, out, peers=peers, estimators=estimator or [], files=estimate or [],
-                           reference=reference, threshold_deg_s=threshold, force=force))
+                           reference=reference, threshold_deg_s=threshold, force=force, sensor=_sensor(sensor)))
 
 
 @app.command()
@@ -162,13 +182,14 @@ def study(
     duration: Annotated[float | None, typer.Option("--duration", help="Simulated log length, s (paper-sim).")] = None,
     retry_errors: Annotated[bool, typer.Option("--retry-errors", help="Rerun logs that failed before.")] = False,
     report: Annotated[bool, typer.Option("--report/--no-report", help="Write tables, figures, report.html.")] = True,
+    sensor: Annotated[Path | None, _SENSOR] = None,
 ) -> None:
     """Every log x every estimator on Dask into one tidy parquet table, aggregated tables, figures, HTML."""
     from compare.commands import run_study
 
     typer.echo(run_study(source, example=example, out=out, scheduler=scheduler, workers=workers,
                          estimators=estimator or [], reference=reference, real_dir=real_dir, duration_s=duration,
-                         retry_errors=retry_errors, report=report))
+                         retry_errors=retry_errors, report=report, sensor=_sensor(sensor)))
 
 
 _KNOWN_ERRORS: tuple[type[BaseException], ...] = ()

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from compare.errors import CompareError
 from compare.metrics import DEG, MetricParams
+from imu.sensor import SensorModel
 
 COMPARE_OUTPUTS = ("metrics.json", "metrics.csv", "tracks.parquet", "bias.png")
 PEERS = ("vqf", "offline_vqf", "fusion")
@@ -15,7 +16,7 @@ PEERS = ("vqf", "offline_vqf", "fusion")
 
 def run_compare(log: Path, out: Path | None = None, *, peers: bool = False, estimators: Sequence[str] = (),
                 files: Sequence[Path] = (), reference: str = "smoother", threshold_deg_s: float = 0.1,
-                force: bool = False) -> str:
+                force: bool = False, sensor: SensorModel | None = None) -> str:
     """Smooth, filter (and peers) on ``log``, score, write outputs into ``out``; return the printed text."""
     import imu
     from compare.comparison import CompareParams, compare_log
@@ -30,7 +31,8 @@ def run_compare(log: Path, out: Path | None = None, *, peers: bool = False, esti
     ests = [get_estimator(n) for n in names]
     for f in files:
         ests.append(FileEstimator(str(f), name=Path(f).stem))
-    params = CompareParams(metrics=MetricParams(threshold_rad_s=threshold_deg_s * DEG), reference=reference)
+    params = CompareParams(metrics=MetricParams(threshold_rad_s=threshold_deg_s * DEG), reference=reference,
+                           sensor=sensor)
     rec = imu.read(str(log))
     cmp = compare_log(rec, ests, params, log=Path(log).name, progress=True)
     paths = cmp.write(outdir, overwrite=force)
@@ -40,7 +42,7 @@ def run_compare(log: Path, out: Path | None = None, *, peers: bool = False, esti
 def run_study(source: Path | None, *, example: str | None = None, out: Path | None = None,
               scheduler: str | None = None, workers: int = 2, estimators: Sequence[str] = (),
               reference: str = "smoother", real_dir: Path | None = None, duration_s: float | None = None,
-              retry_errors: bool = False, report: bool = True) -> str:
+              retry_errors: bool = False, report: bool = True, sensor: SensorModel | None = None) -> str:
     """Build the log list (folder, manifest or built-in example), run the study, write the report."""
     from compare import examples
     from compare.comparison import CompareParams
@@ -64,7 +66,7 @@ def run_study(source: Path | None, *, example: str | None = None, out: Path | No
         specs = scan_folder(source) if Path(source).is_dir() else read_manifest(source)
         name = Path(source).stem
     params = StudyParams(estimators=tuple(estimators) or DEFAULT_ESTIMATORS,
-                         compare=CompareParams(reference=reference))
+                         compare=CompareParams(reference=reference, sensor=sensor))
     outdir = out if out is not None else Path(f"study-{name}")
     res = _run(specs, outdir, params, scheduler=scheduler, workers=workers, retry_errors=retry_errors)
     text = res.describe()

@@ -22,12 +22,13 @@ import numpy as np
 import pandas as pd
 
 from compare.errors import CompareError
-from compare.estimators import Estimator, EstimatorNotApplicable
+from compare.estimators import Estimator, EstimatorNotApplicable, SensorAware
 from compare.metrics import DEG, SCORE_COLUMNS, MetricParams, Score, check_bias_table, score, scores_frame
 from compare.reference import RefTrack, smoothed_reference, truth_bias_table
 from imu.atomic import atomic_write, check_writable
 from imu.columns import AXES, T_NS
 from imu.recording import Recording
+from imu.sensor import SensorModel
 
 #: Columns of :attr:`Comparison.table`.
 TABLE_COLUMNS = ("log", "estimator", "target", "status", "message", *SCORE_COLUMNS, "run_time_s")
@@ -41,12 +42,15 @@ class CompareParams:
     - ``reference``: 'smoother' (run :func:`smoother.smooth`) or 'none' (score against truth only).
     - ``smoother``: ``smoother.SmootherParams`` or None for its defaults.
     - ``truth_hz``: truth bias thinned to this rate (Hz) for scoring.
+    - ``sensor``: the physical sensor of the log (:class:`imu.sensor.SensorModel`, e.g. from a device file),
+      given to the smoother and to every estimator that takes one (:class:`SensorAware`); None = their defaults.
     """
 
     metrics: MetricParams = field(default_factory=MetricParams)
     reference: str = "smoother"
     smoother: Any = None
     truth_hz: float = 10.0
+    sensor: SensorModel | None = None
 
     def __post_init__(self) -> None:
         if self.reference not in ("smoother", "none"):
@@ -269,7 +273,7 @@ def compare_log(rec: Recording, estimators: Sequence[Estimator], params: Compare
     if reference is None and params.reference == "smoother":
         t = time.perf_counter()
         try:
-            reference = smoothed_reference(rec, params.smoother, progress=progress)
+            reference = smoothed_reference(rec, params.smoother, progress=progress, sensor=params.sensor)
         except CompareError as err:
             ref_msg = str(err)
         except Exception as err:  # a crash in the smoother must not hide the other scores
@@ -283,6 +287,8 @@ def compare_log(rec: Recording, estimators: Sequence[Estimator], params: Compare
     elif reference is not None and reference.status != "ok":
         ref_msg = f"reference status '{reference.status}': {reference.message}"
     truth = truth_bias_table(rec, params.truth_hz)
+    if params.sensor is not None:
+        estimators = [e.with_sensor(params.sensor) if isinstance(e, SensorAware) else e for e in estimators]
     results = tuple(run_estimator(e, rec) for e in estimators)
     use_ref = reference is not None and reference.status != "failed"
     scores: list[Score] = []

@@ -11,6 +11,7 @@ arguments and returning an Estimator).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,8 +21,10 @@ import numpy as np
 import pandas as pd
 
 from compare.errors import CompareError
+from compare.reference import sensor_kwargs
 from imu.columns import BIAS, SIGMA, T_NS
 from imu.recording import Recording
+from imu.sensor import SensorModel
 
 
 class EstimatorNotApplicable(CompareError):
@@ -36,6 +39,14 @@ class Estimator(Protocol):
     def name(self) -> str: ...
 
     def estimate(self, rec: Recording) -> pd.DataFrame: ...
+
+
+@runtime_checkable
+class SensorAware(Protocol):
+    """An estimator that uses the physical sensor model: :func:`compare.comparison.compare_log` gives it the
+    comparison's ``sensor`` (``CompareParams.sensor``) through ``with_sensor`` (returns a new estimator)."""
+
+    def with_sensor(self, sensor: SensorModel) -> Estimator: ...
 
 
 def bias_frame(t_ns: np.ndarray, bias: np.ndarray, sigma: np.ndarray | None = None) -> pd.DataFrame:
@@ -76,15 +87,21 @@ def bias_columns(df: pd.DataFrame) -> pd.DataFrame:
 
 @dataclass(frozen=True)
 class EkfEstimator:
-    """gyroref's real-time EKF (:func:`filter.run`); ``params`` None -> ``filter.FilterParams()``."""
+    """gyroref's real-time EKF (:func:`filter.run`); ``params`` None -> ``filter.FilterParams()``; ``sensor``
+    None -> the filter's default physical sensor."""
 
     params: Any = None
     name: str = "ekf"
+    sensor: SensorModel | None = None
+
+    def with_sensor(self, sensor: SensorModel) -> EkfEstimator:
+        return dataclasses.replace(self, sensor=sensor)
 
     def estimate(self, rec: Recording) -> pd.DataFrame:
         import filter as ekf
 
-        track = ekf.run(rec, self.params if self.params is not None else ekf.FilterParams())
+        track = ekf.run(rec, self.params if self.params is not None else ekf.FilterParams(),
+                        **sensor_kwargs(ekf.run, self.sensor))
         if getattr(track, "status", "ok") == "failed":
             raise CompareError(f"estimator '{self.name}': the EKF failed on {rec.meta.source or 'the log'}: "
                                f"{getattr(track, 'message', '')}")

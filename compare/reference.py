@@ -3,7 +3,8 @@ log carries it, truth (:func:`truth_bias_table`)."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import inspect
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -14,6 +15,7 @@ from compare.errors import CompareError
 from compare.metrics import truth_table
 from imu.columns import END_NS, SIGMA, START_NS
 from imu.recording import Recording
+from imu.sensor import SensorModel
 
 
 @dataclass(frozen=True, eq=False)
@@ -43,16 +45,35 @@ def from_smoother(ref: Any) -> RefTrack:
                     str(getattr(ref, "message", "")), dict(getattr(ref, "diagnostics", {}) or {}))
 
 
-def smoothed_reference(rec: Recording, params: Any = None, progress: bool = False) -> RefTrack:
-    """Run :func:`smoother.smooth` (``params`` None -> ``SmootherParams()``) and wrap its Reference.
+def sensor_kwargs(entry: Callable[..., Any], sensor: SensorModel | None) -> dict[str, Any]:
+    """The ``sensor=`` keyword for an estimator's entry point (:func:`smoother.smooth`, :func:`filter.run`):
+    empty for None (the estimator's defaults), else ``{"sensor": sensor}``.
+
+    Raises :class:`CompareError` naming the function if it does not take ``sensor=`` yet. (Transitional: once
+    both estimators take the keyword, callers can pass ``sensor=sensor`` directly and this goes.)
+    """
+    if sensor is None:
+        return {}
+    if "sensor" not in inspect.signature(entry).parameters:
+        raise CompareError(f"{entry.__module__}.{entry.__qualname__} does not take a sensor model (sensor=) in "
+                           f"this version; run without --sensor (sensor '{sensor.name}')")
+    return {"sensor": sensor}
+
+
+def smoothed_reference(rec: Recording, params: Any = None, progress: bool = False,
+                       sensor: SensorModel | None = None) -> RefTrack:
+    """Run :func:`smoother.smooth` (``params`` None -> ``SmootherParams()``; ``sensor`` None -> its default
+    physical sensor) and wrap its Reference.
 
     A smoother error is re-raised as :class:`CompareError` naming the log.
     """
     import smoother
     from smoother.errors import SmootherError
 
+    extra = sensor_kwargs(smoother.smooth, sensor)
     try:
-        ref = smoother.smooth(rec, params if params is not None else smoother.SmootherParams(), progress=progress)
+        ref = smoother.smooth(rec, params if params is not None else smoother.SmootherParams(), progress=progress,
+                              **extra)
     except SmootherError as err:
         raise CompareError(f"{rec.meta.source or 'log'}: the reference smoother failed: {err}") from err
     return from_smoother(ref)

@@ -35,14 +35,15 @@ from imu.errors import ImuError
 DEG = math.pi / 180.0
 G0 = 9.80665  # standard gravity, m/s² (datasheets quote accelerometer figures in g)
 
-#: Device-file keys that carry a datasheet unit: key → (field, factor to the field's SI unit).
-UNIT_KEYS: Mapping[str, tuple[str, float]] = MappingProxyType({
-    "gyro_noise_density_deg_s_rthz": ("gyro_noise_density", DEG),
-    "accel_noise_density_ug_rthz": ("accel_noise_density", 1e-6 * G0),
-    "gyro_bias_max_deg_s": ("gyro_bias_max_rad_s", DEG),
-    "accel_bias_max_mg": ("accel_bias_max_m_s2", 1e-3 * G0),
-    "gyro_range_deg_s": ("gyro_range_rad_s", DEG),
-    "accel_range_g": ("accel_range_m_s2", G0),
+#: Device-file keys that carry a datasheet unit: key → (field, divisor, unit); the field gets
+#: value / divisor × unit (so ``accel_noise_density_ug_rthz = 150`` is exactly ``150e-6 * G0``).
+UNIT_KEYS: Mapping[str, tuple[str, float, float]] = MappingProxyType({
+    "gyro_noise_density_deg_s_rthz": ("gyro_noise_density", 1.0, DEG),
+    "accel_noise_density_ug_rthz": ("accel_noise_density", 1e6, G0),
+    "gyro_bias_max_deg_s": ("gyro_bias_max_rad_s", 1.0, DEG),
+    "accel_bias_max_mg": ("accel_bias_max_m_s2", 1e3, G0),
+    "gyro_range_deg_s": ("gyro_range_rad_s", 1.0, DEG),
+    "accel_range_g": ("accel_range_m_s2", 1.0, G0),
 })
 
 _NONNEGATIVE = ("gyro_noise_density", "gyro_bias_rw", "gyro_bias_max_rad_s", "accel_noise_density",
@@ -143,17 +144,17 @@ class SensorModel:
         kwargs: dict[str, object] = {}
         for key, value in values.items():
             if key in known:
-                field, factor = key, None
+                field, divisor, unit = key, 1.0, None
             elif key in UNIT_KEYS:
-                field, factor = UNIT_KEYS[key]
+                field, divisor, unit = UNIT_KEYS[key]
             else:
                 raise ImuError(f"{source}: unknown key '{key}'; known: {', '.join(sorted(known | set(UNIT_KEYS)))}")
             if field in kwargs:
                 raise ImuError(f"{source}: '{key}' sets {field} a second time; give one of {field} or its unit key")
-            if factor is not None:
+            if unit is not None:
                 if isinstance(value, bool) or not isinstance(value, (int, float)):
                     raise ImuError(f"{source}: {key}={value!r} must be a number")
-                value = float(value) * factor
+                value = float(value) / divisor * unit
             kwargs[field] = value
         try:
             return cls(**kwargs)  # type: ignore[arg-type]

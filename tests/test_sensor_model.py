@@ -13,7 +13,7 @@ import pytest
 
 from imu.errors import ImuError
 from imu.sensor import DEFAULT_SENSOR, DEG, G0, UNIT_KEYS, SensorModel
-from imu.sim.profiles import NEXUS5, DeviceProfile, sensor_model
+from imu.sim.profiles import NEXUS5, DeviceProfile, get_profile, sensor_model
 
 
 def _custom() -> SensorModel:
@@ -57,7 +57,7 @@ def test_partial_file_keeps_defaults_and_converts_unit_keys(tmp_path: Path) -> N
     assert model.imu_rate_hz == 400.0 and isinstance(model.imu_rate_hz, float)
     assert model.mag_noise_uT == 0.3
     assert model.gyro_bias_rw == DEFAULT_SENSOR.gyro_bias_rw  # not in the file: the default
-    assert {field for field, _ in UNIT_KEYS.values()} <= set(DEFAULT_SENSOR.to_dict())
+    assert {field for field, _, _ in UNIT_KEYS.values()} <= set(DEFAULT_SENSOR.to_dict())
 
 
 @pytest.mark.parametrize("text, words", [
@@ -129,10 +129,15 @@ def test_simulate_with_a_sensor_file_changes_only_the_sensor(tmp_path: Path) -> 
         tmp_path / "quiet.toml")))
     assert np.array_equal(base.gyro.values, same.gyro.values)
     assert np.array_equal(base.accel.values, low.accel.values)  # the accelerometer is untouched
+    assert base.truth is not None and low.truth is not None
+    assert base.truth.rate is not None and low.truth.rate is not None
     resid = (base.gyro.values - base.truth.rate.values, low.gyro.values - low.truth.rate.values)
-    # the gyro's white part (first differences) shrinks 4x; scale/misalignment are the same draws in both
-    ratio = np.std(np.diff(resid[0], axis=0)) / np.std(np.diff(resid[1], axis=0))
-    assert 2.5 < ratio < 4.5, ratio
+    # first differences of (reading - true rate): white noise density²·rate plus quantisation lsb²/12, twice;
+    # the walking motion's share (scale/misalignment of a changing rate) is below 4 % at 200 Hz
+    lsb = get_profile("phone").gyro_lsb
+    for r, model in zip(resid, (DEFAULT_SENSOR, quiet)):
+        want = np.sqrt(2.0 * (model.gyro_noise_density**2 * 200.0 + lsb**2 / 12.0))
+        assert np.std(np.diff(r, axis=0)) == pytest.approx(want, rel=0.06)
     assert low.meta.extra["gyro_noise_density"] == quiet.gyro_noise_density
     with pytest.raises(ImuError, match="needs the sensor's rates"):
         simulate_scenario("handheld-outdoor", seed=3, duration_s=5.0,
