@@ -1,8 +1,8 @@
 """Built-in studies: ``paper-sim`` (the paper's protocol on the simulator) and ``real`` (the real recordings).
 
 ``real`` looks in ``real_dir`` (default: ``$GYROREF_REAL_DIR`` or ``<repo>/../shared/data/real``) for the tyrex
-Nexus 5 walks that have Qualisys truth (labels from the sequence names) and the other real recordings listed in
-:data:`REAL_LOGS`.
+walks (Android and iOS) that have Qualisys truth (device, walker, carry mode and environment from the tyrex
+reader's :func:`imu.io.tyrex.sequence_info`) and the other real recordings listed in :data:`REAL_LOGS`.
 """
 
 from __future__ import annotations
@@ -12,14 +12,10 @@ from pathlib import Path
 
 from compare.errors import CompareError
 from compare.study import LogSpec
+from imu.io.tyrex import qualisys_file, sequence_info
 
 MODES = ("handheld", "phoning", "dangling", "pocket", "belt", "backpack")
 ENVIRONMENTS = ("outdoor", "indoor")
-
-#: tyrex sequence-name part -> carry mode (running walks keep their own mode names).
-TYREX_MODES = {"Texting": "handheld", "AR": "handheld", "Phoning": "phoning", "Swinging": "dangling",
-               "FrontPocket": "pocket", "BackPocket": "pocket", "RunningHand": "running-hand",
-               "RunningPocket": "running-pocket"}
 
 #: Other real recordings (relative path, name, device, mode, environment).
 REAL_LOGS = (
@@ -43,22 +39,29 @@ def default_real_dir() -> Path:
     return Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real"
 
 
+def tyrex_walks(tyrex_dir: str | Path) -> list[LogSpec]:
+    """The tyrex walks with Qualisys truth in ``tyrex_dir`` (``android/*``, ``ios/*``; not the static
+    ``calib_*`` recordings), sorted by sequence name; labels from the sequence name (the reader's convention):
+    ``device`` = the model name, ``mode`` = the carry mode, ``environment`` = indoor / indoor-disturbed."""
+    d = Path(tyrex_dir)
+    seqs = [p for sub in ("android", "ios") if (d / sub).is_dir() for p in (d / sub).iterdir() if p.is_dir()]
+    out = []
+    for seq in sorted(seqs, key=lambda p: p.name):
+        info = sequence_info(seq)
+        if "walker" not in info or qualisys_file(seq) is None:
+            continue
+        out.append(LogSpec(str(seq), name=f"tyrex-{seq.name}", device=str(info["device"]),
+                           mode=str(info["carry_mode"]), environment=str(info["environment"])))
+    return out
+
+
 def real(real_dir: str | Path | None = None) -> list[LogSpec]:
     """The real recordings found in ``real_dir`` (see the module docstring)."""
     d = Path(real_dir) if real_dir is not None else default_real_dir()
     if not d.is_dir():
         raise CompareError(f"real recordings folder {d} not found; pass --real-dir or set GYROREF_REAL_DIR")
     specs = []
-    tyrex = d / "tyrex-smartphone-attitude" / "android"
-    if tyrex.is_dir():
-        qualisys = tyrex.parent / "qualisys"
-        walks = [p for p in tyrex.iterdir() if p.is_dir() and (qualisys / f"{p.name}.mat.gz").exists()]
-        for seq in sorted(walks):  # the walks (with mocap truth); not the static calib_* recordings
-            parts = seq.name.split("_")  # e.g. Thibaud_Nexus5_NoDist_Phoning
-            kind = parts[-1]
-            env = "indoor-disturbed" if "Dist" in parts and "NoDist" not in parts else "indoor"
-            specs.append(LogSpec(str(seq), name=f"tyrex-{'-'.join(parts[2:])}", device="nexus5",
-                                 mode=TYREX_MODES.get(kind, kind.lower()), environment=env))
+    specs.extend(tyrex_walks(d / "tyrex-smartphone-attitude"))
     for rel, name, device, mode, env in REAL_LOGS:
         if (d / rel).exists():
             specs.append(LogSpec(str(d / rel), name=name, device=device, mode=mode, environment=env))
@@ -68,4 +71,4 @@ def real(real_dir: str | Path | None = None) -> list[LogSpec]:
 
 
 EXAMPLES = {"paper-sim": "the paper's protocol on the simulator: 6 modes x outdoor/indoor",
-            "real": "the real recordings in ../shared/data/real (tyrex Nexus 5 walks, x-io, BROAD)"}
+            "real": "the real recordings in ../shared/data/real (tyrex Nexus 5 and iPhone 4S walks, x-io, BROAD)"}

@@ -122,13 +122,18 @@ def test_builtin_studies(real_dir) -> None:
     assert len({s.label for s in sim}) == 12 and all(s.sim_args()["duration_s"] == 90 for s in sim)
     assert {(s.mode, s.environment) for s in sim} == {(m, e) for m in examples.MODES for e in examples.ENVIRONMENTS}
     real = examples.real(real_dir)
-    tyrex = [s for s in real if s.device == "nexus5"]
-    android = real_dir / "tyrex-smartphone-attitude" / "android"
-    qualisys = android.parent / "qualisys"
-    walks = {p.name for p in android.iterdir() if (qualisys / f"{p.name}.mat.gz").exists()}
+    tyrex = [s for s in real if s.label.startswith("tyrex-")]
+    root = real_dir / "tyrex-smartphone-attitude"
+    qualisys = {f.name.lower() for f in (root / "qualisys").iterdir()}
+    walks = {p.name for sub in ("android", "ios") for p in (root / sub).iterdir()
+             if f"{p.name}.mat.gz".lower() in qualisys}
     assert walks and not any(w.startswith("calib_") for w in walks)
-    # every Android walk with mocap truth, and nothing else (not the static calib_* recordings)
+    # every walk with mocap truth (both layouts), and nothing else (not the static calib_* recordings)
     assert {s.source.rsplit("/", 1)[-1] for s in tyrex} == walks and all(s.mode for s in tyrex)
+    by_device = {d: sum(s.device == d for s in tyrex) for d in {s.device for s in tyrex}}
+    n_android = sum(1 for p in (root / "android").iterdir() if p.name in walks)
+    assert by_device == {"LGE Nexus 5": n_android, "Apple iPhone 4S": len(walks) - n_android}
+    assert {s.mode for s in tyrex} <= {"handheld", "phoning", "pocket", "dangling", "running-hand", "running-pocket"}
     assert len({s.label for s in real}) == len(real)
     with pytest.raises(CompareError, match="--real-dir"):
         examples.real(real_dir / "nope")

@@ -1,18 +1,34 @@
-"""The tyrex "attitude estimation with smartphones" benchmark (Nexus 5 walks with Qualisys ground truth).
+"""The tyrex "attitude estimation with smartphones" benchmark (Nexus 5 and iPhone 4S walks, Qualisys truth).
 
-A sequence folder ``android/<seq>/`` holds space-separated ``*.txt(.gz)`` streams (column 1 = seconds since
-the recording started): ``gyroscope`` = ``TYPE_GYROSCOPE_UNCALIBRATED`` (rad/s; columns 5–7 = Android's own
-drift estimate -> ``Recording.device_bias``), ``accelerometer`` (m/s², gravity included), ``magnetometer``
-= ``TYPE_MAGNETIC_FIELD_UNCALIBRATED`` (µT, kept *uncalibrated*: the Nexus 5 raw z offset is ~400 µT; the OS
-hard-iron estimate, columns 5–7, goes to ``meta.extra['mag_hard_iron_uT']``), ``record.properties``
-(device) and ``timeAlignment.txt`` (``t_mocap = t_phone + offset``, seconds).
+Two layouts of a sequence folder of space-separated ``*.txt(.gz)`` streams (column 1 = time, seconds):
 
-Truth (from ``../../qualisys/<seq>.mat.gz`` when present): the mocap attitude R (body -> lab; the mocap body
-frame is the phone's sensor frame, the lab is ≈ ENU with y toward magnetic north) as ``truth.attitude``
-(q_nb) on the phone clock, the mocap position (m), and the **mocap-derived gyro bias** (method of the
-dataset's PROVENANCE.md, :func:`mocap_bias`) as ``truth.gyro_bias``, a constant stream at the gyro times.
-The file's clock offset is refined against the gyro (grid ±0.3 s, 2 ms steps, robust L1 residual after the
-per-axis median) before anything uses it.
+- **Android** (``android/<seq>/``; time = seconds since the recording started): ``gyroscope`` =
+  ``TYPE_GYROSCOPE_UNCALIBRATED`` (rad/s; columns 5–7 = Android's own drift estimate ->
+  ``Recording.device_bias``), ``accelerometer`` (m/s², gravity included), ``magnetometer`` =
+  ``TYPE_MAGNETIC_FIELD_UNCALIBRATED`` (µT, kept *uncalibrated*: the Nexus 5 raw z offset is ~400 µT; the OS
+  hard-iron estimate, columns 5–7, goes to ``meta.extra['mag_hard_iron_uT']``), ``record.properties`` (device).
+- **iOS** (``ios/<seq>/``, Core Motion; recognised by ``description.txt`` or ``magnetometer-calibrated``; time =
+  seconds since the phone booted, ``description.txt`` ``BootTime = <s>`` is subtracted — without it, the first
+  sample of any stream): ``gyroscope`` raw rate (rad/s; iOS writes no drift estimate), ``accelerometer`` in **g
+  with the opposite sign** (lying face up reads z ≈ −1: specific force ``f = −9.80665 · a`` m/s²),
+  ``magnetometer`` raw field (µT, kept uncalibrated), optional ``magnetometer-calibrated`` (Core Motion's
+  calibrated field + accuracy enum): the median of raw − calibrated (nearest raw sample to each new calibrated
+  value) is the OS hard-iron estimate ``meta.extra['mag_hard_iron_uT']``, the median accuracy
+  ``meta.extra['mag_calibration_accuracy']`` (2 = high). Any Core Motion export with these files reads the same.
+
+Both: ``timeAlignment.txt`` (``t_mocap = t_phone + offset``, seconds). The sequence name follows the layout's
+own convention ``<walker>_<device>_<NoDist|Dist>_<motion>`` (or ``calib_<gyr|acc>_<device>_<day>``):
+:func:`sequence_info` turns it into ``meta.device`` (Android: ``record.properties`` first), ``meta.carry_mode``
+(:data:`CARRY_MODES`), ``meta.environment`` (``indoor`` / ``indoor-disturbed``) and ``meta.extra`` (``walker``,
+``sequence``, ``tyrex_motion``, ``magnetic_disturbance``).
+
+Truth (from ``../../qualisys/<seq>.mat.gz`` when present; the name is matched without regard to case): the mocap
+attitude R (body -> lab; the mocap body frame is the phone's sensor frame, the lab is ≈ ENU with y toward
+magnetic north) as ``truth.attitude`` (q_nb) on the phone clock, the mocap position (m), and the
+**mocap-derived gyro bias** (method of the dataset's PROVENANCE.md, :func:`mocap_bias`) as ``truth.gyro_bias``,
+a constant stream at the gyro times. The file's clock offset is refined against the gyro (grid ±0.3 s, 2 ms
+steps, robust L1 residual after the per-axis median) before anything uses it. A folder without ``qualisys/``
+beside it (a user's own export) has no truth.
 
 Licence: CeCILL 2.1 — the data stays a test fixture (never copied into the package or ``data/``).
 """
@@ -41,11 +57,23 @@ BAD_WINDOWS: dict[str, list[tuple[float, float]]] = {
     "Thibaud_Nexus5_NoDist_Swinging": [(36.8, 37.2)],
     "Thibaud_Nexus5_Dist_Swinging": [(105.45, 105.5)],
 }
+#: tyrex motion name (the sequence name's last part) -> ``meta.carry_mode``; the one table of these labels
+#: (``compare.examples`` uses it too). Running keeps its own labels: its accuracy goal differs.
 CARRY_MODES = {"Texting": "handheld", "AR": "handheld", "Phoning": "phoning", "FrontPocket": "pocket",
-               "BackPocket": "pocket", "Swinging": "dangling", "RunningHand": "handheld",
-               "RunningPocket": "pocket"}
-#: Known full-scale ranges by model: (gyro rad/s, accel m/s²). Nexus 5 (MPU-6515): ±2000 deg/s, ±2 g.
-DEVICE_RANGES = {"Nexus 5": (2000.0 * math.pi / 180.0, 2.0 * 9.80665)}
+               "BackPocket": "pocket", "Swinging": "dangling", "RunningHand": "running-hand",
+               "RunningPocket": "running-pocket"}
+#: The sequence name's device part -> (manufacturer, model) (``record.properties`` wins where present).
+DEVICE_NAMES = {"Nexus5": ("LGE", "Nexus 5"), "iPhone4S": ("Apple", "iPhone 4S"), "iPhone5": ("Apple", "iPhone 5")}
+#: Known full-scale ranges by model: (gyro rad/s, accel m/s²); nan = unknown (the plateau detector of
+#: :mod:`imu.io._clean` finds clipping from the data).
+#: - Nexus 5 (InvenSense MPU-6515): ±2000 deg/s, ±2 g (REAL-DATA-NOTES: clipping at ±19.55 m/s²).
+#: - iPhone 4S: gyro STMicro L3G4200D-class (iFixit teardown: AGD8 2135; datasheet full scales 250/500/2000
+#:   deg/s); the walks reach 10.5 rad/s = 600 deg/s, beyond ±500, so ±2000. Accelerometer LIS331DLH-class
+#:   (±2/4/8 g): the running walks saturate near 2 g, but at per-axis levels 1.95–2.10 g (factory calibration
+#:   after the ADC), so no single range is right: nan, the plateau detector flags it.
+DEVICE_RANGES = {"Nexus 5": (2000.0 * math.pi / 180.0, 2.0 * 9.80665),
+                 "iPhone 4S": (2000.0 * math.pi / 180.0, math.nan)}
+G_M_S2 = 9.80665
 REFINE_HALF_WIDTH_S = 0.3
 REFINE_STEP_S = 0.002
 
@@ -89,12 +117,76 @@ def _properties(seq: Path) -> dict[str, str]:
     return out
 
 
-def _qualisys_file(seq: Path) -> Path | None:
+def qualisys_file(seq: Path) -> Path | None:
+    """``../../qualisys/<seq>.mat(.gz)``, the name matched without regard to case (the source has a folder
+    ``Jakob_iPhone4S_NoDist_Backpocket`` whose truth is ``..._BackPocket.mat.gz``)."""
     q = seq.parent.parent / "qualisys"
     for cand in (q / f"{seq.name}.mat.gz", q / f"{seq.name}.mat"):
         if cand.is_file():
             return cand
+    if not q.is_dir():
+        return None
+    want = {f"{seq.name}.mat.gz".lower(), f"{seq.name}.mat".lower()}
+    hits = sorted(f for f in q.iterdir() if f.name.lower() in want and f.is_file())
+    return hits[0] if hits else None
+
+
+def is_ios(seq: str | Path) -> bool:
+    """True for the iOS (Core Motion) layout: ``description.txt`` or ``magnetometer-calibrated.txt(.gz)``."""
+    d = Path(seq)
+    return (d / "description.txt").is_file() or _stream_file(d, "magnetometer-calibrated") is not None
+
+
+def _boot_time_s(seq: Path) -> float | None:
+    """``BootTime`` of an iOS ``description.txt`` (boot-clock seconds at the recording's start), else None."""
+    f = seq / "description.txt"
+    if not f.is_file():
+        return None
+    for line in f.read_text(errors="replace").splitlines():
+        k, sep, v = line.partition("=")
+        if sep and k.strip().lower() == "boottime":
+            try:
+                return float(v.split()[0])
+            except (IndexError, ValueError) as err:
+                raise ImuError(f"{f}: BootTime {v.strip()!r} is not a number of seconds") from err
     return None
+
+
+def _time_origin_s(seq: Path, gyro: np.ndarray) -> float:
+    """Seconds to subtract from the file times: 0 (Android: already since the start); iOS: ``BootTime``, or
+    the gyro's first sample when ``description.txt`` gives none."""
+    if not is_ios(seq):
+        return 0.0
+    boot = _boot_time_s(seq)
+    return float(gyro[0, 0]) if boot is None else boot
+
+
+def sequence_info(seq: str | Path) -> dict[str, object]:
+    """What the tyrex sequence name says (the layout's own naming convention), without reading any data.
+
+    ``<walker>_<device>_<NoDist|Dist>_<motion>`` -> keys ``sequence``, ``walker``, ``device`` and ``model``
+    (from :data:`DEVICE_NAMES`, else the name's part), ``motion`` (the :data:`CARRY_MODES` key matched without regard
+    to case, else the part as written), ``carry_mode``, ``magnetic_disturbance`` (bool), ``environment``
+    (``indoor`` / ``indoor-disturbed``); ``calib_<kind>_<device>_<day>`` -> ``sequence``, ``device``,
+    ``calibration`` (kind), ``day``. Other names: ``sequence`` only.
+    """
+    name = Path(seq).name
+    parts = name.split("_")
+    out: dict[str, object] = {"sequence": name}
+
+    def dev(token: str) -> dict[str, str]:
+        maker, model = DEVICE_NAMES.get(token, ("", token))
+        return {"device": f"{maker} {model}".strip(), "model": model}
+
+    if len(parts) == 4 and parts[0].lower() == "calib":
+        out.update(dev(parts[2]), calibration=parts[1], day=parts[3])
+    elif len(parts) == 4 and parts[2] in ("NoDist", "Dist"):
+        motion = next((k for k in CARRY_MODES if k.lower() == parts[3].lower()), parts[3])
+        dist = parts[2] == "Dist"
+        out.update(dev(parts[1]), walker=parts[0], motion=motion,
+                   carry_mode=CARRY_MODES.get(motion, motion.lower()), magnetic_disturbance=dist,
+                   environment="indoor-disturbed" if dist else "indoor")
+    return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -125,7 +217,8 @@ def _load_mat(f: Path, seq_name: str) -> tuple[np.ndarray, np.ndarray]:
     except (OSError, ValueError, EOFError) as err:
         raise ImuError(f"{f}: cannot read the Qualisys .mat: {err}") from err
     keys = [k for k in m if not k.startswith("__")]
-    key = seq_name if seq_name in m else (keys[0] if len(keys) == 1 else None)
+    named = [k for k in keys if k.lower() == seq_name.lower()]
+    key = seq_name if seq_name in m else (named[0] if named else (keys[0] if len(keys) == 1 else None))
     if key is None:
         raise ImuError(f"{f}: no variable named {seq_name!r} (found {keys})")
     rb = m[key].RigidBodies
@@ -181,14 +274,11 @@ def _read_offset(seq: Path) -> float:
 
 
 @functools.lru_cache(maxsize=32)
-def _mocap_cached(seq_s: str, mtime: float) -> MocapTruth | None:
-    seq = Path(seq_s)
-    f = _qualisys_file(seq)
-    if f is None:
-        return None
+def _mocap_cached(seq_s: str, mat_s: str, mtimes: tuple[float, float]) -> MocapTruth:
+    seq, f = Path(seq_s), Path(mat_s)
     g = _load(seq, "gyroscope", 4)
     assert g is not None
-    t_g = g[:, 0]
+    t_g = g[:, 0] - _time_origin_s(seq, g)
     gyro = g[:, 1:4]
     R, pos = _load_mat(f, seq.name)
     off_file = _read_offset(seq)
@@ -219,12 +309,15 @@ def _mocap_cached(seq_s: str, mtime: float) -> MocapTruth | None:
 
 
 def mocap_truth(seq_dir: str | Path) -> MocapTruth | None:
-    """The mocap truth of a tyrex sequence (None when it has no Qualisys file); cached per folder."""
+    """The mocap truth of a tyrex sequence (None when it has no Qualisys file); cached per folder and files."""
     seq = Path(seq_dir)
     g = _stream_file(seq, "gyroscope")
     if g is None:
         raise ImuError(f"{seq}: no gyroscope.txt(.gz) — not a tyrex sequence folder")
-    return _mocap_cached(str(seq.resolve()), g.stat().st_mtime)
+    f = qualisys_file(seq)
+    if f is None:
+        return None
+    return _mocap_cached(str(seq.resolve()), str(f), (g.stat().st_mtime, f.stat().st_mtime))
 
 
 def mocap_bias(seq_dir: str | Path) -> tuple[np.ndarray, np.ndarray]:
@@ -242,45 +335,75 @@ def mocap_bias(seq_dir: str | Path) -> tuple[np.ndarray, np.ndarray]:
     return mt.bias_rad_s.copy(), mt.half_spread_rad_s.copy()
 
 
-def read_tyrex(path: str | Path, repair: bool = True, truth: bool = True, check_units: bool = True) -> Recording:
-    """Read a tyrex sequence folder (``android/<seq>``) -> :class:`Recording` (see the module docstring).
+def _os_hard_iron(raw: np.ndarray, cal: np.ndarray) -> tuple[np.ndarray, float] | None:
+    """iOS: (median of raw − calibrated field (3,) µT, median accuracy enum) from ``magnetometer-calibrated``
+    (t, m (3), accuracy) against the raw ``magnetometer`` (t, m (3)); each new calibrated value (they repeat at
+    the device-motion rate between magnetometer updates) is paired with the nearest raw sample."""
+    ok = np.isfinite(cal[:, :4]).all(axis=1)
+    cal = cal[ok]
+    if cal.shape[0] == 0:
+        return None
+    new = np.concatenate([[True], (np.diff(cal[:, 1:4], axis=0) != 0).any(axis=1)])
+    c = cal[new]
+    j = np.clip(np.searchsorted(raw[:, 0], c[:, 0]), 1, max(raw.shape[0] - 1, 1))
+    j = np.where(np.abs(raw[j - 1, 0] - c[:, 0]) < np.abs(raw[np.minimum(j, raw.shape[0] - 1), 0] - c[:, 0]),
+                 j - 1, np.minimum(j, raw.shape[0] - 1))
+    acc = float(np.median(cal[:, 4])) if cal.shape[1] >= 5 else math.nan
+    return np.median(raw[j, 1:4] - c[:, 1:4], axis=0), acc
 
-    ``truth=False`` skips the Qualisys ground truth (faster).
+
+def read_tyrex(path: str | Path, repair: bool = True, truth: bool = True, check_units: bool = True) -> Recording:
+    """Read a tyrex sequence folder (``android/<seq>`` or ``ios/<seq>``, or any Core Motion export of the iOS
+    columns) -> :class:`Recording` (see the module docstring). ``truth=False`` skips the Qualisys ground truth
+    (faster).
     """
     seq = Path(path)
     if not seq.is_dir():
-        raise ImuError(f"{seq}: not a folder (a tyrex sequence is a folder android/<seq>)")
+        raise ImuError(f"{seq}: not a folder (a tyrex sequence is a folder android/<seq> or ios/<seq>)")
+    ios = is_ios(seq)
     g = _load(seq, "gyroscope", 4)
     a = _load(seq, "accelerometer", 4)
     m = _load(seq, "magnetometer", 4, required=False)
     assert g is not None and a is not None
+    info = sequence_info(seq)
     props = _properties(seq)
-    model = props.get("Model", "")
-    device = " ".join(x for x in (props.get("Manufacturer", ""), model) if x)
+    model = props.get("Model", "") or str(info.get("model", ""))
+    device = " ".join(x for x in (props.get("Manufacturer", ""), props.get("Model", "")) if x) or str(
+        info.get("device", ""))
     g_rng, a_rng = DEVICE_RANGES.get(model, (math.nan, math.nan))
     name = seq.name
-    motion = name.split("_")[-1] if name.startswith("Thibaud_") else ""
-    extra: dict[str, object] = {"sequence": name, "licence": "CeCILL-2.1"}
+    motion = str(info.get("motion", ""))
+    extra: dict[str, object] = {"sequence": name, "licence": "CeCILL-2.1",
+                                "tyrex_layout": "ios" if ios else "android"}
+    if "walker" in info:
+        extra["walker"] = info["walker"]
     if motion:
         extra["tyrex_motion"] = motion
-        extra["magnetic_disturbance"] = "_Dist_" in name
+        extra["magnetic_disturbance"] = info["magnetic_disturbance"]
     if "StartTime" in props:
         extra["start_time_unix_s"] = props["StartTime"]
+    t_origin = _time_origin_s(seq, g)
+    if ios:
+        extra["boot_time_s"] = t_origin
+        a = a.copy()
+        a[:, 1:4] *= -G_M_S2  # Core Motion: g, opposite sign -> specific force m/s²
     repairs: list[str] = []
     src = str(seq)
     if check_units:
         _check_units("gyro", g[:, 1:4], f"{src}/gyroscope", "gyro_unit")
         _check_units("accel", a[:, 1:4], f"{src}/accelerometer", "accel_unit")
-    gyro = make_stream("gyro", _t_ns(g[:, 0]), g[:, 1:4], f"{src}/gyroscope", repairs, repair, g_rng)
-    accel = make_stream("accel", _t_ns(a[:, 0]), a[:, 1:4], f"{src}/accelerometer", repairs, repair, a_rng)
+    gyro = make_stream("gyro", _t_ns(g[:, 0] - t_origin), g[:, 1:4], f"{src}/gyroscope", repairs, repair, g_rng)
+    accel = make_stream("accel", _t_ns(a[:, 0] - t_origin), a[:, 1:4], f"{src}/accelerometer", repairs, repair,
+                        a_rng)
     dev_bias = None
     if g.shape[1] >= 7:
-        dev_bias = make_stream("device_bias", _t_ns(g[:, 0]), g[:, 4:7], f"{src}/gyroscope[5:7]", repairs, repair)
+        dev_bias = make_stream("device_bias", _t_ns(g[:, 0] - t_origin), g[:, 4:7], f"{src}/gyroscope[5:7]", repairs,
+                               repair)
     mag = None
     if m is not None:
         if check_units:
             _check_units("mag", m[:, 1:4], f"{src}/magnetometer", "mag_unit")
-        mag = make_stream("mag", _t_ns(m[:, 0]), m[:, 1:4], f"{src}/magnetometer", repairs, repair)
+        mag = make_stream("mag", _t_ns(m[:, 0] - t_origin), m[:, 1:4], f"{src}/magnetometer", repairs, repair)
         if m.shape[1] >= 7:
             h = m[:, 4:7]
             h = h[np.isfinite(h).all(axis=1)]
@@ -288,6 +411,12 @@ def read_tyrex(path: str | Path, repair: bool = True, truth: bool = True, check_
                 extra["mag_hard_iron_uT"] = np.median(h, axis=0).tolist()
                 extra["mag_hard_iron_varies"] = bool((h != h[0]).any())
                 extra["mag_calibrated"] = False
+        cal = _load(seq, "magnetometer-calibrated", 4, required=False) if ios else None
+        hi = None if cal is None else _os_hard_iron(m, cal)
+        if hi is not None:
+            extra["mag_hard_iron_uT"] = hi[0].tolist()
+            extra["mag_calibration_accuracy"] = hi[1]
+            extra["mag_calibrated"] = False
     tr = None
     if truth:
         mt = mocap_truth(seq)
@@ -297,14 +426,15 @@ def read_tyrex(path: str | Path, repair: bool = True, truth: bool = True, check_
                          mocap_bias_half_spread_rad_s=mt.half_spread_rad_s.tolist(),
                          truth_frame="Qualisys lab: z up, y toward magnetic north (≈ ENU)")
             q = dcm_to_quat(mt.R_nb)
-            tsrc = str(_qualisys_file(seq))
+            tsrc = str(qualisys_file(seq))
             tr = Truth(
                 gyro_bias=Stream("gyro_bias", gyro.t_ns, np.tile(mt.bias_rad_s, (len(gyro), 1)),
                                  f"{tsrc} (mocap-derived bias)"),
                 attitude=Stream("attitude", mt.t_ns, q, tsrc),
                 position=Stream("position", mt.t_ns, mt.p_n_m, tsrc),
             )
-    meta = Metadata(device=device, carry_mode=CARRY_MODES.get(motion, ""), environment="indoor" if motion else "",
-                    source=src, format="tyrex", gyro_range_rad_s=g_rng, accel_range_m_s2=a_rng, extra=extra)
+    meta = Metadata(device=device, carry_mode=str(info.get("carry_mode", "")),
+                    environment=str(info.get("environment", "")), source=src, format="tyrex",
+                    gyro_range_rad_s=g_rng, accel_range_m_s2=a_rng, extra=extra)
     return Recording(gyro=gyro, accel=accel, mag=mag, device_bias=dev_bias, truth=tr, meta=meta,
                      repairs=tuple(repairs))
