@@ -114,10 +114,11 @@ def accel_level_rec(rec: Recording, params: AccelLevelParams = AccelLevelParams(
 class AccelLevelDetector:
     """Streaming, causal acceleration level: ``update(accel_m_s2 (3,), saturated=False) -> AccelLevel``.
 
-    g is ``params.gravity_m_s2`` or the running mean of ‖f‖ over the samples seen so far.
+    g is ``params.gravity_m_s2`` or the running mean of ‖f‖ over the samples seen so far. ``rate_hz``: the
+    accelerometer's sample rate (Hz; no default — phones run at 100–200 Hz, the iPhone 4S at 90–107).
     """
 
-    def __init__(self, params: AccelLevelParams = AccelLevelParams(), rate_hz: float = 200.0) -> None:
+    def __init__(self, params: AccelLevelParams, rate_hz: float) -> None:
         self.params = params
         self._n = max(1, round(params.window_s * rate_hz)) if params.window_s > 0 else 1
         self._hist: list[float] = []

@@ -485,7 +485,8 @@ def _causal_kernel(u, w, dt, cfg, fst, ist, out):  # pragma: no cover - numba
 
 
 class QsmfDetector:
-    """Streaming causal QSMF detector at magnetometer rate ``rate_hz``.
+    """Streaming causal QSMF detector at magnetometer rate ``rate_hz`` (Hz; no default — the Nexus 5 runs at
+    49.6 Hz, the iPhone 4S at 38.5).
 
     ``update(mag_uT (3,), gyro_rad_s (3,) | None, dt_s=None) -> int``: the period id (0, 1, ...) the sample
     belongs to, or -1. ``gyro_rad_s`` is the mean (bias-corrected if you can) angular rate over the step since
@@ -496,7 +497,7 @@ class QsmfDetector:
     of bias instead of ``params.ref_allow_rad_s`` (it then only catches faster field changes).
     """
 
-    def __init__(self, params: QsmfParams = QsmfParams(), rate_hz: float = 50.0,
+    def __init__(self, params: QsmfParams, rate_hz: float,
                  hard_iron_uT: np.ndarray | None = None, bias_corrected: bool = True) -> None:
         if not (np.isfinite(rate_hz) and rate_hz > 0):
             raise ImuError(f"QsmfDetector: rate_hz must be positive, got {rate_hz}")

@@ -372,10 +372,11 @@ class QuasiStaticDetector:
     """Streaming causal quasi-static detector (trailing window of ``window_s`` at ``rate_hz``).
 
     ``update(gyro_rad_s (3,), accel_m_s2 (3,)) -> bool`` per gyro sample (accelerometer at the gyro time).
-    The first ``n - 1`` samples return False. Same kernel as :func:`quasi_static_causal`.
+    The first ``n - 1`` samples return False. Same kernel as :func:`quasi_static_causal`. ``rate_hz``: the
+    gyro's sample rate (Hz; no default — phones run at 100–200 Hz, the iPhone 4S at 107.5).
     """
 
-    def __init__(self, params: QuasiStaticParams = QuasiStaticParams(), rate_hz: float = 200.0) -> None:
+    def __init__(self, params: QuasiStaticParams, rate_hz: float) -> None:
         self.params = params
         self.rate_hz = float(rate_hz)
         self.n = params.window_samples(rate_hz)
