@@ -10,7 +10,8 @@ constraint kind removed) on simulated and real (tyrex Nexus 5) walks. Prints mar
     .venv/bin/python bench/ablation.py velstat [--seeds 0] [--tyrex DIR]    # travel-direction correlation vs truth
     .venv/bin/python bench/ablation.py mistest [--seeds 0] [--tyrex DIR] [--params JSON]  # misalignment test stats
 
-``--params`` is a JSON object of SmootherParams changes, e.g. '{"estimate_gyro_scale": false}'.
+``--params`` is a JSON object of SmootherParams changes, e.g. '{"keyframe_hz": 2.0}'; the key "without" takes a
+list of model parts to leave out (``smoother.params.MODEL_PARTS``), e.g. '{"without": ["gyro_scale"]}'.
 """
 
 from __future__ import annotations
@@ -37,14 +38,26 @@ ABLATION_SCENARIOS = (
 )
 CONFIGS: dict[str, dict[str, object]] = {
     "default": {},
-    "no gravity": {"gravity": False},
-    "no mag": {"mag": False},
-    "no pseudo-position": {"pseudo_position": False},
-    "no velocity prior": {"velocity_prior": False},
-    "no zero-rate": {"zero_rate": False},
-    "mag Gaussian (no Cauchy stage)": {"mag_loss": "none"},
+    "no gravity": {"without": ["gravity"]},
+    "no mag": {"without": ["mag"]},
+    "no pseudo-position": {"without": ["pseudo_position"]},
+    "no velocity prior": {"without": ["velocity"]},
+    "no zero-rate": {"without": ["zero_rate"]},
 }
 DEFAULT_TYREX = Path(__file__).resolve().parents[1].parent / "shared/data/real/tyrex-smartphone-attitude"
+
+
+def _params(changes: dict[str, object]) -> object:
+    """SmootherParams with ``changes`` (JSON values; "without": model parts to leave out, "model_parts": a list)."""
+    from smoother import SmootherParams
+    from smoother.params import MODEL_PARTS
+
+    ch = dict(changes)
+    if "without" in ch:
+        ch["model_parts"] = MODEL_PARTS - set(ch.pop("without"))  # type: ignore[call-overload]
+    elif isinstance(ch.get("model_parts"), list):
+        ch["model_parts"] = frozenset(ch["model_parts"])  # type: ignore[arg-type]
+    return dataclasses.replace(SmootherParams(), **ch)  # type: ignore[arg-type]
 
 
 def _sim_run(name: str, seed: int, params: object) -> dict[str, object]:
@@ -107,9 +120,7 @@ def _tyrex_errors(seq: Path, params: object) -> np.ndarray:
 
 
 def sweep(seeds: list[int], changes: dict[str, object]) -> None:
-    from smoother import SmootherParams
-
-    p = dataclasses.replace(SmootherParams(), **changes)  # type: ignore[arg-type]
+    p = _params(changes)
     print(
         "| scenario | seed | RMS x | RMS y | RMS z (deg/s) | abs err <= 2σ: x | y | z | rms(err/σ) x, y, z "
         "| max matrix error diag, off (%) | χ²/dof | 2σ cover with σ·√(χ²/dof) | status | time (s) "
@@ -157,9 +168,9 @@ def real(tyrex: Path, changes: dict[str, object]) -> None:
     """Mean-bias error vs the mocap-derived bias on every tyrex walk."""
     from imu.io import read_tyrex
     from imu.io.tyrex import mocap_bias
-    from smoother import SmootherParams, smooth
+    from smoother import smooth
 
-    p = dataclasses.replace(SmootherParams(), **changes)  # type: ignore[arg-type]
+    p = _params(changes)
     seqs = sorted(d for d in (tyrex / "android").iterdir() if d.name.startswith("Thibaud"))
     print(
         "| walk | status | err x | err y | err z (deg/s) | mean σ x, y, z | gyro scale (%) | off-diagonals "
@@ -284,9 +295,7 @@ def oracle(cases: list[str], changes: dict[str, object], only: list[str] | None 
     from imu.sim.profiles import get_profile
 
     simmod = importlib.import_module("imu.sim.simulate")  # the module (imu.sim re-exports a function of that name)
-    from smoother import SmootherParams
-
-    p = dataclasses.replace(SmootherParams(), **changes)  # type: ignore[arg-type]
+    p = _params(changes)
     print(
         "| case | sim change | RMS x, y, z (deg/s) | 2σ cover x, y, z | rms(err/σ) x, y, z | est. scale − truth (%) "
         "| status | time (s) |"
@@ -369,23 +378,23 @@ def velstat(tyrex: Path, seeds: list[int]) -> None:
         row(seq.name.replace("Thibaud_Nexus5_", ""), rec, mt.t_ns, mt.p_n_m, mt.R_nb)
 
 
-def mistest(tyrex: Path, seeds: list[int], changes: dict[str, object]) -> None:
-    """``gyro_misalignment='auto'``'s test on every simulated and tyrex walk: the Wald statistic W (scaled by the
-    symmetric model's χ²/dof), the split-half factor f (computed only where W passes the threshold; pass
-    ``--params '{"gyro_misalignment_threshold": 1e-9}'`` to get it on every log), W / f², the estimate and its
-    sigma, and the error of both models (sims: RMS vs truth per axis; tyrex: mean-bias error vs the mocap bias,
-    deg/s), so any threshold can be read off (``gyro_misalignment_screen`` is off here unless ``--params`` sets
-    it)."""
+def mistest(tyrex: Path, seeds: list[int], changes: dict[str, object], threshold: float | None = None) -> None:
+    """The misalignment test on every simulated and tyrex walk: the Wald statistic W (scaled by the symmetric
+    model's χ²/dof), the split-half factor f (computed only where W passes the threshold; ``--threshold 1e-9``
+    gets it on every log), W / f², the estimate and its sigma, and the error of both models (sims: RMS vs truth
+    per axis; tyrex: mean-bias error vs the mocap bias, deg/s), so any threshold can be read off (the one-step
+    screen, ``smoother.gyro_model.WALD_SCREEN``, is off here)."""
+    import smoother.gyro_model as gyro_model
     from imu.io import read_tyrex
     from imu.io.tyrex import mocap_bias
     from imu.sim import simulate_scenario
-    from smoother import SmootherParams, smooth
+    from smoother import smooth
 
     # the loop on every log (no one-step screen): both models' errors and W are then always there
-    p = dataclasses.replace(
-        SmootherParams(),
-        **({"gyro_misalignment": "auto", "gyro_misalignment_screen": 0.0} | changes),  # type: ignore[arg-type]
-    )
+    gyro_model.WALD_SCREEN = 0.0  # type: ignore[misc]
+    if threshold is not None:
+        gyro_model.WALD_THRESHOLD = threshold  # type: ignore[misc]
+    p = _params(changes)
     print(
         "| log | Wald W | split f | W / f² | χ²/dof off, sym | m̂ xy, xz, yz (%) | σ (%) | off: err x, y, z (deg/s) "
         "| symmetric: err x, y, z | chosen | time (s) |"
@@ -430,9 +439,9 @@ def mistest(tyrex: Path, seeds: list[int], changes: dict[str, object]) -> None:
 def samples(changes: dict[str, object]) -> None:
     """The bundled sample logs (``data/*.mcap``, simulated with truth): RMS error per axis (deg/s)."""
     from imu.io import read
-    from smoother import SmootherParams, smooth
+    from smoother import smooth
 
-    p = dataclasses.replace(SmootherParams(), **changes)  # type: ignore[arg-type]
+    p = _params(changes)
     print(
         "| sample | RMS x, y, z (deg/s) | 2σ cover x, y, z | median σ x, y, z (deg/s) | rms(err/σ) x, y, z | status "
         "| travel-direction time (s), horizontal factor |"
@@ -456,8 +465,6 @@ def samples(changes: dict[str, object]) -> None:
 
 
 def ablation(tyrex: Path | None) -> None:
-    from smoother import SmootherParams
-
     seqs = []
     if tyrex is not None and (tyrex / "android").exists():
         seqs = sorted(d for d in (tyrex / "android").iterdir() if d.name.startswith("Thibaud"))
@@ -467,7 +474,7 @@ def ablation(tyrex: Path | None) -> None:
     )
     print("|---|---|---|---|---|")
     for label, changes in CONFIGS.items():
-        p = dataclasses.replace(SmootherParams(), **changes)  # type: ignore[arg-type]
+        p = _params(changes)
         sim = np.array([_sim_errors(n, 0, p)[0] for n in ABLATION_SCENARIOS])
         real_txt = run_txt = "—"
         if seqs:
@@ -506,6 +513,7 @@ def main() -> None:
     mt.add_argument("--tyrex", type=Path, default=DEFAULT_TYREX)
     mt.add_argument("--seeds", type=int, nargs="+", default=[0])
     mt.add_argument("--params", type=json.loads, default={})
+    mt.add_argument("--threshold", type=float, default=None, help="Wald threshold (default: the smoother's)")
     vs = sub.add_parser("velstat")
     vs.add_argument("--tyrex", type=Path, default=DEFAULT_TYREX)
     vs.add_argument("--seeds", type=int, nargs="+", default=[0])
@@ -519,7 +527,7 @@ def main() -> None:
     elif args.cmd == "samples":
         samples(args.params)
     elif args.cmd == "mistest":
-        mistest(args.tyrex, args.seeds, args.params)
+        mistest(args.tyrex, args.seeds, args.params, args.threshold)
     elif args.cmd == "velstat":
         velstat(args.tyrex, args.seeds)
     elif args.cmd == "mocap":

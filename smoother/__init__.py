@@ -4,10 +4,14 @@
 and a bias random walk, with gravity-direction, pedestrian pseudo-velocity/position, QSMF magnetometer and
 zero-rate factors; solved by Gauss–Newton driven from Python; marginal sigma of the gyro bias per keyframe.
 
-Modules: ``params`` (settings), ``smooth`` (entry point, stages, windows), ``graph`` (factor graph of a window),
-``factors`` (the custom factors as ``gtsam.CustomFactor``), ``batch`` (the same factors linearised in bulk),
-``preintegrate`` (exact sample blocks for gtsam's preintegration, compiled sums), ``kinematics`` (attitude,
-strides, gyro-matrix maps), ``solve`` (Gauss–Newton), ``covariance`` (marginals), ``reference`` (the result).
+The pipeline: ``prepare`` (samples, keyframes, detectors, initial attitude) → factor families, one module per
+constraint kind: ``imu_factors`` (IMU and bias), ``pedestrian`` (velocity prior, displacement bounds),
+``gravity``, ``magnetometer`` (QSMF fields; ``fields`` joins periods), ``zero_rate`` — assembled by ``graph`` →
+solve: ``stages`` (one solve), ``gyro_model`` (the gyro-matrix loop, the misalignment test), ``solve``
+(Gauss–Newton) → ``sigma`` (marginals, unit weight, residual correlation, split halves; ``covariance``,
+``unit_weight``, ``residual_correlation``) → ``reference`` (the result). ``smooth`` is the entry point (windows
+of long logs); ``params`` the settings. Kernels: ``factors`` (custom factors), ``batch`` (the same linearised in
+bulk), ``preintegrate``, ``kinematics``, ``velocity`` (travel-direction statistic).
 """
 
 from smoother.errors import SmootherError

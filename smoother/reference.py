@@ -42,7 +42,7 @@ class Reference:
     - ``gyro_scale``: (3,) estimated gyro scale-factor error s (measured = (1 + s) ω + b) or None.
     - ``gyro_misalignment``: (3, 3) estimated off-diagonal terms of the gyro matrix (zero diagonal;
       measured = (I + diag(s) + gyro_misalignment) ω + b, dimensionless) when
-      ``SmootherParams.gyro_misalignment`` is not 'off', else None. Their sigmas (and the scale's) are in
+      the misalignment test (:func:`smoother.gyro_model.misalignment_test`) kept the symmetric model, else None. Their sigmas (and the scale's) are in
       ``diagnostics['gyro_misalignment_sigma']`` / ``['gyro_scale_sigma']``, the whole matrix in
       ``diagnostics['gyro_matrix']``.
     - ``constraints``: (start_ns, end_ns, kind) — when each constraint kind was active (plus gaps, clipping).

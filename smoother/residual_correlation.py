@@ -9,8 +9,8 @@ EKF does for its innovations),
 
 pooled over the QSMF fields (each field's readings a sequence of their own: the field variable absorbs their
 mean), is the factor by which the per-reading variance is understated. ``smoother.smooth`` reports it in
-``diagnostics['residual_correlation']`` and, with ``SmootherParams.sigma_residual_correlation``, scales the gyro-bias
-sigma by √c.
+``diagnostics['residual_correlation']`` and scales the gyro-bias sigma by √c of the larger of the magnetometer's
+and the gravity factors' c (:mod:`smoother.sigma`).
 """
 
 from __future__ import annotations

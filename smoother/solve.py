@@ -108,7 +108,7 @@ def gauss_newton(
     max_iterations: int,
     bias_tol: float,
     tick: Callable[[], None] | None = None,
-    predictive_stop: bool = False,
+    predictive_stop: bool = True,
 ) -> Solution:
     """Gauss–Newton with backtracking; stops when no keyframe gyro bias moves by more than ``bias_tol``.
 

@@ -1,6 +1,6 @@
-"""The unit-weight factor on the readings, not on the gyro-bias random walk (``sigma_unit_weight_rw``).
+"""The unit-weight factor on the readings, not on the gyro-bias random walk (:mod:`smoother.sigma`, step 2).
 
-``sigma_unit_weight`` multiplies every bias sigma by v = √(χ²/dof): it treats every noise model as mis-scaled by
+The unit weight multiplies every bias sigma by v = √(χ²/dof): it treats every noise model as mis-scaled by
 the same factor. χ²/dof is set by the readings (magnetometer, gravity, preintegrated IMU: ≈ 0.1 on the simulated
 walks, whose noise the models overstate ~3×); the gyro-bias random walk is a process the residuals hardly measure.
 Scaling it too (v ≈ 0.33) makes the model's walk 5e-5 rad/s/√s an effective 1.6e-5, below the simulator's own

@@ -9,7 +9,7 @@ from gtsam.symbol_shorthand import B, V
 
 from smoother.inputs import GraphParts, Prepared
 
-#: Floor of the zero-rate factor's gyro sigma (rad/s, 0.0006 deg/s): the mean of many samples is not more
+#: Added to the zero-rate factor's gyro sigma (rad/s, 0.0006 deg/s): the mean of many samples is not more
 #: certain than the bias tolerance of the solve (``SmootherParams.bias_tol_rad_s``'s default).
 ZERO_RATE_SIGMA_FLOOR_RAD_S = 1e-5
 #: The accelerometer part of the zero-rate factor is left free (m/s², 1-sigma): a device at rest says nothing

@@ -11,13 +11,15 @@ Tolerances are what the smoother achieves with margin (full tables in bench/RESU
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import numpy as np
 import pytest
+from smoother_helpers import solve as _solve
 
 from smoother import SmootherParams, smooth
+from smoother.gyro_model import SCALE_TOL, WALD_SCREEN, WALD_THRESHOLD
+from smoother.inputs import Mode
 
 pytestmark = pytest.mark.slow
 
@@ -50,8 +52,8 @@ def test_simulated_walk_bias_rms(scenario: str, tol_deg: float) -> None:
     assert cover.mean() >= 0.75, f"{scenario}: fraction within 2 sigma {cover}"
     # the scale loop reports whether its last correction was below the tolerance
     last = np.abs(ref.diagnostics["gyro_scale_steps"][-1]).max()
-    assert ref.diagnostics["gyro_scale_converged"] == bool(last < SmootherParams().gyro_scale_tol)
-    # 'auto' (default): no significant symmetric misalignment on these four (Wald 1–11 < 16.27): scale only
+    assert ref.diagnostics["gyro_scale_converged"] == bool(last < SCALE_TOL)
+    # decided from the log: no significant symmetric misalignment on these four (Wald 1–11 < 16.27): scale only
     assert ref.diagnostics["gyro_misalignment_test"]["chosen"] == "off" and ref.gyro_misalignment is None
     # the extra +3, -3, +3 deg/s of the protocol are found (the sensor's own bias is within ±2 deg/s)
     mean_deg = np.degrees(ref.bias.mean(axis=0))
@@ -84,11 +86,9 @@ def test_tyrex_walk_matches_mocap_bias(tyrex_dir: Path, seq: str) -> None:
 
 def test_gyro_misalignment_recovered_when_large() -> None:
     """A symmetric cross-axis misalignment of 2 % / −1.5 % put on top of a simulated pocket walk (whose own
-    misalignment is ~0.2 %) is recovered by ``gyro_misalignment='symmetric'`` (to 0.5 %; its sigma is ~0.3 %)
+    misalignment is ~0.2 %) is recovered by the symmetric model (to 0.5 %; its sigma is ~0.3 %)
     and the bias stays within the 0.03 deg/s of the walk without it. (Scale-only on the same log: RMS 0.04 /
     0.06 deg/s on x / z at 160 s, RESULTS.md "Session 2".)"""
-    import dataclasses
-
     from imu.recording import Stream
     from imu.sim import simulate_scenario
 
@@ -99,7 +99,7 @@ def test_gyro_misalignment_recovered_when_large() -> None:
     rec2 = rec.replace(gyro=Stream(g.name, g.t_ns, g.values @ m_inj.T, g.source, g.saturated))
     assert rec.truth is not None and rec.truth.gyro_bias is not None and rec.truth.gyro_scale is not None
     m_true = m_inj @ np.diag(1.0 + rec.truth.gyro_scale) @ np.reshape(rec.meta.extra["gyro_misalignment"], (3, 3))
-    ref = smooth(rec2, dataclasses.replace(SmootherParams(), gyro_misalignment="symmetric"))
+    ref = _solve(rec2, Mode(misalignment="symmetric"))
     assert ref.status == "ok", ref.message
     mis = ref.gyro_misalignment
     assert mis is not None and mis.shape == (3, 3)
@@ -118,15 +118,13 @@ def test_gyro_misalignment_recovered_when_large() -> None:
 
 
 def test_sigma_split_check_flags_a_model_error() -> None:
-    """``sigma_split_check``: on a consistent simulated walk the two halves agree within their sigmas (factor
+    """The split-half check: on a consistent simulated walk the two halves agree within their sigmas (factor
     near 1); a 0.5 deg/s gyro-bias step in the middle (which the bias random walk cannot follow) makes them
     disagree by many sigmas and the sigma is inflated by that factor."""
-    import dataclasses
-
     from imu.recording import Stream
     from imu.sim import simulate_scenario
 
-    p = dataclasses.replace(SmootherParams(), sigma_split_check=True)
+    p = SmootherParams()
     rec = simulate_scenario("handheld-outdoor", seed=0, duration_s=80.0)
     ref = smooth(rec, p)
     info = ref.diagnostics["sigma_split"]
@@ -144,19 +142,22 @@ def test_sigma_split_check_flags_a_model_error() -> None:
     assert short.diagnostics["sigma_split"]["applied"] is False
 
 
-def test_auto_horizontal_velocity_prior_follows_the_walk() -> None:
+def test_auto_horizontal_velocity_prior_follows_the_walk(monkeypatch: pytest.MonkeyPatch) -> None:
     """The zero-mean velocity prior pulls the walking velocity of long straight legs toward 0 (the measured cause
-    of the backpack-indoor x miss, bench/RESULTS.md "Session 2, round 2"). ``velocity_horizontal_factor='auto'``
-    (default) measures the travel-direction correlation time T from the stage-1 attitude (9.6 s on this walk;
-    from the truth attitude 9.9 s, the truth velocity's 9.1 s; the tyrex mocap-room walks 1.4–2.7 s) and above
-    4.5 s loosens the horizontal sigma (and the displacement bounds) by √(2 T f_kf) (≈ 6.2 at 2 Hz keyframes): RMS
-    x 0.023 → 0.005 deg/s on seed 0 (bench/RESULTS.md "Session 3")."""
+    of the backpack-indoor x miss, bench/RESULTS.md "Session 2, round 2"). The smoother measures the
+    travel-direction correlation time T from the stage-1 attitude (9.6 s on this walk; from the truth attitude
+    9.9 s, the truth velocity's 9.1 s; the tyrex mocap-room walks 1.4–2.7 s) and above 4.5 s loosens
+    the horizontal sigma (and the displacement bounds) by √(2 T f_kf) (≈ 6.2 at 2 Hz keyframes): RMS x 0.023
+    → 0.005 deg/s on seed 0 (bench/RESULTS.md "Session 3")."""
     from imu.sim import simulate_scenario
 
     rec = simulate_scenario("backpack-indoor", seed=0)
     assert rec.truth is not None and rec.truth.gyro_bias is not None
     rms = {}
-    for label, params in (("auto", SmootherParams()), ("tight", SmootherParams(velocity_horizontal_factor=1.0))):
+    params = SmootherParams()
+    for label in ("auto", "tight"):
+        if label == "tight":  # no walk counts as straight: the horizontal prior stays tight
+            monkeypatch.setattr("smoother.pedestrian.STRAIGHT_WALK_THRESHOLD_S", float("inf"))
         ref = smooth(rec, params)
         assert ref.status == "ok", ref.message
         err = ref.bias - rec.truth.gyro_bias.interp(ref.t_ns)
@@ -169,17 +170,10 @@ def test_auto_horizontal_velocity_prior_follows_the_walk() -> None:
     assert rms["auto"].max() <= 0.015, f"auto: RMS error {rms['auto']} deg/s"
     # the tight prior misses the bar auto meets (x 0.0176 at the default 1 Hz keyframes, 0.023 at 2 Hz)
     assert rms["tight"][0] > 0.015, f"the tight prior no longer pulls here: {rms['tight']} deg/s (test is moot)"
-    # the Gauss–Markov walking velocity (option): one W link per keyframe interval + its prior, as accurate
-    gm = smooth(rec, SmootherParams(velocity_model="gauss_markov"))
-    assert gm.status == "ok", gm.message
-    assert gm.diagnostics["factor_counts"]["velocity_gm"] == gm.diagnostics["n_keyframes"]
-    err = gm.bias - rec.truth.gyro_bias.interp(gm.t_ns)
-    rms_gm = np.degrees(np.sqrt(np.mean(err**2, axis=0)))
-    assert rms_gm.max() <= 0.015, f"gauss_markov: RMS error {rms_gm} deg/s"
 
 
 def test_auto_misalignment_taken_where_it_is_in_the_log() -> None:
-    """``gyro_misalignment='auto'`` on simulated dangling-outdoor 0, whose simulated gyro misalignment (~0.6 %
+    """The misalignment model decided from simulated dangling-outdoor 0, whose simulated gyro misalignment (~0.6 %
     xy at ~3 rad/s swings) is the measured cause of its scale-only miss (bench/RESULTS.md "Session 2, round 2"):
     the Wald statistic of the symmetric terms is far above χ²₃(0.999) and stays so after the split-half
     deflation (~199 → ~34, bench/RESULTS.md "Session 3b"), the symmetric solution is kept and meets 0.01 deg/s
@@ -189,12 +183,11 @@ def test_auto_misalignment_taken_where_it_is_in_the_log() -> None:
 
     rec = simulate_scenario("dangling-outdoor", seed=0)
     assert rec.truth is not None and rec.truth.gyro_bias is not None
-    p = SmootherParams()  # gyro_misalignment='auto' by default
-    ref = smooth(rec, p)
+    ref = smooth(rec, SmootherParams())
     assert ref.status == "ok", ref.message
     t = ref.diagnostics["gyro_misalignment_test"]
     assert t["chosen"] == "symmetric", t
-    assert t["wald"] >= t["statistic"] > p.gyro_misalignment_threshold and t["split_factor"] >= 1.0
+    assert t["wald"] >= t["statistic"] > WALD_THRESHOLD and t["split_factor"] >= 1.0
     assert ref.gyro_misalignment is not None
     tb = rec.truth.gyro_bias.interp(ref.t_ns)
     rms = np.degrees(np.sqrt(np.mean((ref.bias - tb) ** 2, axis=0)))
@@ -206,7 +199,7 @@ def test_auto_misalignment_taken_where_it_is_in_the_log() -> None:
 def test_auto_misalignment_refused_where_it_soaks_up_other_errors(tyrex_dir: Path) -> None:
     """On the magnetically disturbed tyrex Dist_Swinging walk the symmetric terms are significant by the
     model's own sigmas (Wald ~45 > 16.27), but the split halves show the model over-confident by f ~6 (2.6 with
-    the second field join, ``mag_join_passes=2``): the deflated statistic (~1; ~7) keeps the scale-only solution,
+    the second field join): the deflated statistic (~1; ~7) keeps the scale-only solution,
     within 0.3 deg/s of the mocap bias; the symmetric one gives x −0.30 (bench/RESULTS.md "Session 2",
     "Session 3b", "Session 5")."""
     from imu.io import read_tyrex
@@ -215,54 +208,48 @@ def test_auto_misalignment_refused_where_it_soaks_up_other_errors(tyrex_dir: Pat
     d = tyrex_dir / "android" / "Thibaud_Nexus5_Dist_Swinging"
     rec = read_tyrex(d)
     b_ref, _half = mocap_bias(d)
-    p = SmootherParams()  # gyro_misalignment='auto' by default
-    ref = smooth(rec, p)
+    ref = smooth(rec, SmootherParams())
     assert ref.status == "ok", ref.message
     t = ref.diagnostics["gyro_misalignment_test"]
-    assert t["wald"] > p.gyro_misalignment_threshold, t  # the statistic alone would take it
-    assert t["split_factor"] > 2.0 and t["statistic"] < p.gyro_misalignment_threshold and t["chosen"] == "off", t
+    assert t["wald"] > WALD_THRESHOLD, t  # the statistic alone would take it
+    assert t["split_factor"] > 2.0 and t["statistic"] < WALD_THRESHOLD and t["chosen"] == "off", t
     err_deg = np.degrees(ref.bias.mean(axis=0) - b_ref)
     assert np.abs(err_deg).max() <= 0.3, f"bias error {err_deg} deg/s vs mocap"
 
 
 def test_gyro_matrix_outer_loop_converges_in_few_solves() -> None:
-    """With the magnetometer readings' rotations coupled to B(i) and S(0) (``mag_rotation_jacobian``), the
-    linearised model of each outer solve carries δ's whole first-order effect, so the symmetric outer loop on
-    simulated dangling-outdoor 0 converges like Newton's method (each δ step a tiny fraction of the previous one)
-    and stops within three solves. Without the coupling it is a linear fixed-point iteration after the first step
-    (each step ~half the previous one) to a different fixed point (bench/RESULTS.md "Session 4")."""
+    """With the magnetometer readings' rotations coupled to B(i) and S(0), the linearised model of each outer
+    solve carries δ's whole first-order effect, so the symmetric outer loop on simulated dangling-outdoor 0
+    converges like Newton's method (each δ step a tiny fraction of the previous one) and stops within three
+    solves (uncoupled it was a linear fixed-point iteration, each step ~half the previous one: bench/RESULTS.md
+    "Session 4")."""
     from imu.sim import simulate_scenario
 
     rec = simulate_scenario("dangling-outdoor", seed=0)
-    p = SmootherParams(gyro_misalignment="symmetric", sigma_split_check=False)
-    steps = {}
-    for coupled in (True, False):
-        ref = smooth(rec, dataclasses.replace(p, mag_rotation_jacobian=coupled))
-        assert ref.status == "ok", ref.message
-        steps[coupled] = np.abs(np.asarray(ref.diagnostics["gyro_scale_steps"])).max(axis=1)
-    s = steps[True]  # measured: 2.2 %, 0.12 %, 0.0009 %
+    ref = _solve(rec, Mode(misalignment="symmetric"))
+    assert ref.status == "ok", ref.message
+    s = np.abs(np.asarray(ref.diagnostics["gyro_scale_steps"])).max(axis=1)  # measured: 2.2 %, 0.12 %, 0.0009 %
     assert len(s) <= 3 and (len(s) < 3 or s[2] < 0.05 * s[1]), f"coupled steps {s}"
-    s0 = steps[False]  # measured: 2.6 %, 0.26 %, 0.12 %, 0.066 %
-    assert len(s0) > len(s) and s0[2] > 0.3 * s0[1], f"uncoupled steps {s0} (the test's premise is gone)"
+    assert len(s) >= 2 and s[1] < 0.1 * s[0], f"coupled steps {s}"
 
 
-def test_misalignment_screen_keeps_the_decision_and_the_result() -> None:
-    """``gyro_misalignment_screen``: on simulated pocket-outdoor 0 one full Gauss–Newton step of the symmetric
+def test_misalignment_screen_keeps_the_decision_and_the_result(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The one-step screen (``WALD_SCREEN``): on simulated pocket-outdoor 0 one full Gauss–Newton step of the symmetric
     model from the scale-only solution gives a Wald statistic well below the threshold (measured 5.6; the loop's
-    converged W is 5.9), so 'auto' keeps the scale-only model without the symmetric loop — bit for bit the 'off'
-    result — and the loop (screen 0) reaches the same decision."""
+    converged W is 5.9), so the scale-only model is kept without the symmetric loop — bit for bit the scale-only
+    model's result — and the loop (screen 0) reaches the same decision."""
     from imu.sim import simulate_scenario
 
     rec = simulate_scenario("pocket-outdoor", seed=0)
-    p = SmootherParams(sigma_split_check=False)
-    screened = smooth(rec, p)
+    screened = _solve(rec, Mode())
     t = screened.diagnostics["gyro_misalignment_test"]
     assert t["chosen"] == "off" and "one-step" in t["reason"], t
-    assert t["wald_one_step"] < p.gyro_misalignment_screen * p.gyro_misalignment_threshold
-    off = smooth(rec, dataclasses.replace(p, gyro_misalignment="off"))
+    assert t["wald_one_step"] < WALD_SCREEN * WALD_THRESHOLD
+    off = _solve(rec, Mode(misalignment="off"))
     np.testing.assert_array_equal(screened.bias, off.bias)
     np.testing.assert_array_equal(screened.sigma, off.sigma)
-    looped = smooth(rec, dataclasses.replace(p, gyro_misalignment_screen=0.0))
+    monkeypatch.setattr("smoother.gyro_model.WALD_SCREEN", 0.0)
+    looped = _solve(rec, Mode())
     tl = looped.diagnostics["gyro_misalignment_test"]
-    assert tl["chosen"] == "off" and tl["wald"] < p.gyro_misalignment_threshold, tl
+    assert tl["chosen"] == "off" and tl["wald"] < WALD_THRESHOLD, tl
     assert 0.5 * tl["wald"] < t["wald_one_step"] < 2.0 * tl["wald"], (t["wald_one_step"], tl["wald"])

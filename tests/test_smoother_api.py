@@ -13,10 +13,15 @@ import pytest
 from imu.columns import ACCEL_BIAS, ACCEL_SIGMA, BIAS, SIGMA, T_NS
 from imu.recording import Recording, Stream
 from smoother import Reference, SmootherError, SmootherParams, smooth
+from smoother.inputs import Mode
+from smoother.params import MODEL_PARTS
 from smoother.reference import TABLE_COLUMNS, empty_table
+from smoother.smooth import _smooth_window
 
 # a cheap configuration for API tests (accuracy is tested in test_smoother_accuracy.py)
-FAST = SmootherParams(max_iterations=8, estimate_gyro_scale=False)
+FAST = SmootherParams(max_iterations=8, model_parts=MODEL_PARTS - {"gyro_scale"})
+# the same with the gyro matrix (scale, misalignment decided from the log)
+FAST_SCALE = SmootherParams(max_iterations=8)
 
 
 def _true_bias(rec: Recording, t_ns: np.ndarray) -> np.ndarray:
@@ -41,30 +46,46 @@ def short_ref(short_rec: Recording) -> Reference:
     [
         ("keyframe_hz", 0.0),
         ("keyframe_hz", 100.0),
-        ("gyro_noise_density", -1.0),
-        ("mag_loss", "l1"),
-        ("hard_iron", "maybe"),
-        ("mag_per_keyframe", -1),
-        ("mag_per_s", 0.0),
+        ("motion_gyro_noise", -1.0),
+        ("motion_accel_noise", float("nan")),
+        ("gyro_bias_drift", -1e-5),
+        ("mag_disturbance_uT", float("inf")),
+        ("gravity_m_s2", 0.0),
+        ("gyro_scale_prior", 0.0),
         ("max_iterations", 0),
-        ("gyro_scale_inner_iterations", 0),
-        ("gravity_sigma_rad", (0.1,)),
-        ("window_overlap_s", 700.0),
-        ("velocity_horizontal_factor", 0.0),
-        ("velocity_horizontal_factor", "loose"),
-        ("velocity_auto_threshold_s", 0.0),
-        ("velocity_auto_factor", -1.0),
-        ("velocity_model", "kalman"),
-        ("velocity_gm_sigma_factor", 0.0),
-        ("gyro_misalignment", "sometimes"),
-        ("gyro_misalignment_threshold", 0.0),
-        ("gyro_scale_warm_tol", -0.01),
+        ("max_iterations", 2.5),
+        ("window_s", -1.0),
+        ("bias_tol_rad_s", 0.0),
+        ("model_parts", frozenset({"gravity", "kalman"})),
+        ("model_parts", {"gravity"}),
+        ("sensor", "phone"),
     ],
 )
 def test_bad_params_name_the_setting(field: str, value: Any) -> None:
     changes: dict[str, Any] = {field: value}
     with pytest.raises(SmootherError, match=field):
         dataclasses.replace(SmootherParams(), **changes)
+
+
+def test_the_model_noise_is_the_sensor_and_the_estimator_term_in_quadrature() -> None:
+    """One value per physical quantity: the sensor's (imu.sensor) and the smoother's own term on top, combined in
+    quadrature; the defaults add up to the totals the model was validated with (2e-4 rad/s/√Hz, 2e-3 m/s²/√Hz,
+    5e-5 rad/s/√s, 1e-3 m/s²/√s, 1 µT) exactly, and a user's sensor moves only the sensor share."""
+    from imu.sensor import DEFAULT_SENSOR
+
+    p = SmootherParams()
+    assert p.sensor is DEFAULT_SENSOR
+    assert (p.gyro_noise_density, p.accel_noise_density, p.gyro_bias_rw, p.accel_bias_rw, p.mag_sigma_uT) == (
+        2e-4, 2e-3, 5e-5, 1e-3, 1.0
+    )
+    assert 1.5e-4 < p.motion_gyro_noise < 1.7e-4  # the walking-motion share is larger than the sensor's 1.22e-4
+    quiet = dataclasses.replace(p, sensor=dataclasses.replace(DEFAULT_SENSOR, gyro_noise_density=0.0))
+    assert quiet.gyro_noise_density == p.motion_gyro_noise
+    noisy = dataclasses.replace(p, sensor=dataclasses.replace(DEFAULT_SENSOR, mag_noise_uT=3.0))
+    np.testing.assert_allclose(noisy.mag_sigma_uT, np.hypot(3.0, p.mag_disturbance_uT), rtol=1e-15)
+    with pytest.raises(SmootherError, match="gyro_noise_density"):
+        dataclasses.replace(quiet, motion_gyro_noise=0.0)
+    assert len(dataclasses.fields(SmootherParams)) <= 20
 
 
 def test_too_short_recording_is_an_error(short_rec: Recording) -> None:
@@ -188,7 +209,7 @@ def test_without_magnetometer(short_rec: Recording) -> None:
 def test_windows_with_gyro_scale(short_rec: Recording) -> None:
     """A log longer than window_s is solved in overlapping windows; each estimates its own scale, the
     Reference carries their mean; keyframe times stay strictly increasing across the seams."""
-    p = dataclasses.replace(FAST, window_s=25.0, window_overlap_s=8.0, estimate_gyro_scale=True, gyro_scale_outer=2)
+    p = dataclasses.replace(FAST_SCALE, window_s=25.0)
     ref = smooth(short_rec, p)
     assert len(ref.diagnostics["windows"]) == 2
     t = ref.table[T_NS].to_numpy()
@@ -201,59 +222,50 @@ def test_windows_with_gyro_scale(short_rec: Recording) -> None:
 
 
 def test_warm_window_ends_the_outer_loop_at_the_warm_tolerance(short_rec: Recording) -> None:
-    """``gyro_scale_warm_tol``: a later window, whose gyro matrix starts from the previous window's, ends its outer
-    loop after the first solve when that solve's δ is below the warm tolerance (the second solve, which only
-    re-linearises about a δ the first already found, is skipped); the first window is not warm and is unchanged,
-    and the later window's biases stay close to the full loop's."""
-    p = dataclasses.replace(
-        FAST, window_s=25.0, window_overlap_s=8.0, estimate_gyro_scale=True, gyro_scale_outer=3,
-        gyro_scale_warm_tol=0.0,
-    )  # fmt: skip
-    full = smooth(short_rec, p)
-    warm = smooth(short_rec, dataclasses.replace(p, gyro_scale_warm_tol=0.05))
-    wf, ww = full.diagnostics["windows"], warm.diagnostics["windows"]
-    assert len(wf) == len(ww) == 2
-    d0 = np.abs(wf[1]["gyro_scale_steps"][0]).max()
-    assert p.gyro_scale_tol < d0 < 0.05  # the full loop needs a second solve here; the warm one does not
-    assert len(wf[1]["gyro_scale_steps"]) >= 2 and len(ww[1]["gyro_scale_steps"]) == 1
-    assert ww[0]["gyro_scale_steps"] == wf[0]["gyro_scale_steps"]  # window 0 starts from I: not warm
-    seam = (short_rec.t0_ns + short_rec.t1_ns) // 2
-    first = full.table[T_NS].to_numpy() < seam
-    np.testing.assert_array_equal(warm.bias[first], full.bias[first])
-    assert np.abs(np.degrees(warm.bias - full.bias)).max() < 0.01
-    assert warm.diagnostics["iterations"] < full.diagnostics["iterations"]
+    """A later window, whose gyro matrix starts from the previous window's, ends its outer loop at the first solve
+    whose δ is below ``SCALE_WARM_TOL``; the first window (from I) only below ``SCALE_TOL``; the windows' biases
+    agree across the seam's overlap."""
+    from smoother.gyro_model import SCALE_TOL, SCALE_WARM_TOL
+
+    ref = smooth(short_rec, dataclasses.replace(FAST_SCALE, window_s=25.0))
+    w = ref.diagnostics["windows"]
+    assert len(w) == 2
+    for n, tol in ((0, SCALE_TOL), (1, SCALE_WARM_TOL)):
+        steps = np.abs(np.asarray(w[n]["gyro_scale_steps"])).max(axis=1)
+        assert steps[-1] < tol, (n, steps)
+        assert (steps[:-1] >= tol).all(), (n, steps)  # the loop stops at the first step below its tolerance
+    assert np.abs(np.asarray(w[1]["gyro_scale_steps"][0])).max() < 0.05  # warm: the first δ is already small
 
 
 def test_auto_misalignment_on_a_log_too_short_to_split(short_rec: Recording) -> None:
-    """``gyro_misalignment='auto'`` on a 40 s log (shorter than 2 × ``sigma_split_min_s``, so a significant
+    """The misalignment model decided from a 40 s log (shorter than 2 × ``SPLIT_MIN_S``, so a significant
     symmetric term cannot be checked on split halves): the scale-only solution is kept, bit for bit the same as
-    'off', and the test's numbers (Wald statistic, the estimate, the unchosen keyframe biases) are reported."""
-    p = dataclasses.replace(
-        FAST, estimate_gyro_scale=True, gyro_scale_outer=2, gyro_misalignment="auto", gyro_misalignment_screen=0.0
-    )  # the loop, not the one-step screen: the test's numbers are then all there
-    off = smooth(short_rec, dataclasses.replace(p, gyro_misalignment="off"))
-    auto = smooth(short_rec, p)
+    the scale-only model solved directly, and the test's numbers are reported."""
+    from smoother.gyro_model import WALD_SCREEN, WALD_THRESHOLD
+
+    p = FAST_SCALE
+    auto = _smooth_window(short_rec, p, Mode(rw_unscaled=True), False, {})
+    off = _smooth_window(short_rec, p, Mode(misalignment="off", rw_unscaled=True), False, {})
     t = auto.diagnostics["gyro_misalignment_test"]
     assert t["chosen"] == "off" and auto.gyro_misalignment is None
     np.testing.assert_array_equal(auto.bias, off.bias)
     np.testing.assert_array_equal(auto.sigma, off.sigma)
-    assert np.isfinite(t["wald"]) and t["wald"] >= 0 and len(t["misalignment"]) == 3
-    if t["wald"] > p.gyro_misalignment_threshold:
-        assert "too short" in t["reason"]
-    alt = np.asarray(t["unchosen_bias_rad_s"])
-    assert alt.shape == auto.bias.shape and np.isfinite(alt).all()
-    assert np.abs(np.degrees(alt - auto.bias)).max() < 0.5  # the other model, same log: close, not equal
-    assert np.any(alt != auto.bias)
+    assert len(t["misalignment"]) == 3
+    if np.isfinite(t["wald"]):  # the symmetric loop ran
+        assert t["wald"] >= 0
+        if t["wald"] > WALD_THRESHOLD:
+            assert "too short" in t["reason"]
+        alt = np.asarray(t["unchosen_bias_rad_s"])
+        assert alt.shape == auto.bias.shape and np.isfinite(alt).all()
+        assert np.abs(np.degrees(alt - auto.bias)).max() < 0.5  # the other model, same log: close, not equal
+    else:  # screened by the one-step statistic
+        assert 0 <= t["wald_one_step"] < WALD_SCREEN * WALD_THRESHOLD
 
 
 def test_windowed_auto_misalignment_is_decided_on_the_first_window(short_rec: Recording) -> None:
-    """A log longer than window_s with ``gyro_misalignment='auto'``: the first window runs the test, the later
+    """A log longer than window_s: the first window runs the test, the later
     windows solve the model it chose (no second test), and the decision is in the diagnostics."""
-    p = dataclasses.replace(
-        FAST, window_s=25.0, window_overlap_s=8.0, estimate_gyro_scale=True, gyro_scale_outer=2,
-        gyro_misalignment="auto",
-    )  # fmt: skip
-    ref = smooth(short_rec, p)
+    ref = smooth(short_rec, dataclasses.replace(FAST_SCALE, window_s=25.0))
     w = ref.diagnostics["windows"]
     assert len(w) == 2
     chosen = w[0]["gyro_misalignment_test"]["chosen"]
@@ -263,11 +275,11 @@ def test_windowed_auto_misalignment_is_decided_on_the_first_window(short_rec: Re
 
 
 def test_sigma_unit_weight_rescales_sigma_by_the_residuals(short_rec: Recording) -> None:
-    """``sigma_unit_weight``: every bias sigma × √(χ²/dof) of the same solution, the bias untouched; on the
-    simulator the model's noise is ~3× the simulated one, so the factor is well below 1 (measured χ²/dof ≈ 0.1)."""
-    fast = dataclasses.replace(FAST, sigma_unit_weight_rw="scaled")  # every sigma, the walk's too (no split check)
-    plain = smooth(short_rec, dataclasses.replace(fast, sigma_unit_weight=False))
-    scaled = smooth(short_rec, dataclasses.replace(fast, sigma_unit_weight=True))
+    """The unit weight: every bias sigma × √(χ²/dof) of the same solution, the bias untouched; on the simulator
+    the model's noise is ~3× the simulated one, so the factor is well below 1 (measured χ²/dof ≈ 0.1). (Compared
+    with the model's own sigma, and the walk scaled too, so that every sigma moves by the same factor.)"""
+    plain = _smooth_window(short_rec, FAST, Mode(unit_weight=False), False, {})
+    scaled = _smooth_window(short_rec, FAST, Mode(unit_weight=True), False, {})
     np.testing.assert_array_equal(scaled.bias, plain.bias)
     c2 = plain.diagnostics["chi2_per_dof"]
     f = scaled.diagnostics["sigma_unit_weight_factor"]
@@ -340,23 +352,18 @@ def test_autocorrelation_times_of_a_gauss_markov_velocity() -> None:
 
 
 def test_magnetometer_readings_a_second_do_not_follow_the_keyframe_rate(short_rec: Recording) -> None:
-    """``mag_per_keyframe`` 0 (default): ``mag_per_s`` factors a second at any keyframe rate, so halving the
-    rate halves the keyframes but not the magnetometer factors; an explicit per-keyframe count halves them."""
-    assert SmootherParams(keyframe_hz=2.0).mag_readings_per_keyframe == 2
-    assert SmootherParams(keyframe_hz=1.0).mag_readings_per_keyframe == 4
-    assert SmootherParams(keyframe_hz=1.0, mag_per_keyframe=3).mag_readings_per_keyframe == 3
-    assert SmootherParams(keyframe_hz=20.0).mag_readings_per_keyframe == 1
-    cheap = dataclasses.replace(FAST, max_iterations=2, mag_join_passes=1)
+    """``MAG_PER_S`` factors a second at any keyframe rate, so halving the rate halves the keyframes but not the
+    magnetometer factors."""
+    from smoother.magnetometer import readings_per_keyframe
+
+    assert readings_per_keyframe(2.0) == 2
+    assert readings_per_keyframe(1.0) == 4
+    assert readings_per_keyframe(20.0) == 1
+    cheap = dataclasses.replace(FAST, max_iterations=2)
     n: dict[str, tuple[int, int]] = {}
-    runs: dict[str, dict[str, Any]] = {
-        "2 Hz": {"keyframe_hz": 2.0},
-        "1 Hz": {"keyframe_hz": 1.0},
-        "1 Hz, 2 a keyframe": {"keyframe_hz": 1.0, "mag_per_keyframe": 2},
-    }
-    for label, changes in runs.items():
-        ref = smooth(short_rec, dataclasses.replace(cheap, **changes))
-        n[label] = (len(ref.t_ns), ref.diagnostics["factor_counts"]["mag"])
+    for hz in (2.0, 1.0):
+        ref = smooth(short_rec, dataclasses.replace(cheap, keyframe_hz=hz))
+        n[f"{hz:g} Hz"] = (len(ref.t_ns), ref.diagnostics["factor_counts"]["mag"])
     assert n["1 Hz"][0] < 0.55 * n["2 Hz"][0]
     assert n["2 Hz"][1] > 100
     assert abs(n["1 Hz"][1] / n["2 Hz"][1] - 1.0) < 0.1
-    assert abs(n["1 Hz, 2 a keyframe"][1] / n["2 Hz"][1] - 0.5) < 0.1

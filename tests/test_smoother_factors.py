@@ -261,7 +261,7 @@ def test_misalignment_to_bias_matches_the_rotation_to_first_order(n_s: int) -> N
     assert err_eq < 1e-3 * err_none
 
 
-@pytest.mark.parametrize(("field", "value"), [("gyro_misalignment", "diagonal"), ("gyro_misalignment_prior", 0.0)])
+@pytest.mark.parametrize(("field", "value"), [("gyro_misalignment_prior", 0.0), ("gyro_misalignment_prior", -0.01)])
 def test_bad_misalignment_params_name_the_setting(field: str, value: object) -> None:
     from smoother import SmootherParams
     from smoother.errors import SmootherError

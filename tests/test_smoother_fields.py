@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
+import importlib
 from pathlib import Path
 
 import numpy as np
 import pytest
+from smoother_helpers import solve
 
-from smoother import SmootherParams, smooth
-from smoother.errors import SmootherError
 from smoother.fields import join_periods
 
 S = 1_000_000_000
@@ -57,13 +57,7 @@ def test_join_tolerance_follows_the_readings_scatter_and_does_not_chain_a_drift(
     assert res.group.tolist() == [0, 0, 0, 0, 1]
 
 
-def test_join_parameter_is_validated() -> None:
-    for bad in ("x", -1.0, 0.0, True):
-        with pytest.raises(SmootherError, match="mag_join_tol_uT"):
-            SmootherParams(mag_join_tol_uT=bad)  # type: ignore[arg-type]
-
-
-def test_tyrex_back_pocket_walk_is_one_field(tyrex_dir: Path) -> None:
+def test_tyrex_back_pocket_walk_is_one_field(tyrex_dir: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """NoDist_BackPocket: a uniform field split by the detector into 22 periods (the phone's dynamic errors move
     the magnitude); per-period fields leave the heading across them to the gyro: y −0.60 deg/s against the mocap
     bias. Joined (22 → 4 fields) it is within 0.3 on every axis (measured 0.04, −0.09, 0.18)."""
@@ -73,8 +67,7 @@ def test_tyrex_back_pocket_walk_is_one_field(tyrex_dir: Path) -> None:
     d = tyrex_dir / "android" / "Thibaud_Nexus5_NoDist_BackPocket"
     rec = read_tyrex(d)
     b_ref, _ = mocap_bias(d)
-    p = SmootherParams(sigma_split_check=False)
-    ref = smooth(rec, p)
+    ref = solve(rec)
     assert ref.status == "ok", ref.message
     join = ref.diagnostics["mag_period_join"]
     assert join["n_before"] >= 15 and join["n_after"] <= 6, join
@@ -82,6 +75,7 @@ def test_tyrex_back_pocket_walk_is_one_field(tyrex_dir: Path) -> None:
     err = np.degrees(ref.bias.mean(axis=0) - b_ref)
     assert np.abs(err).max() <= 0.3, f"bias error {err} deg/s vs mocap"
     # without the join the same walk misses on y (measured −0.59)
-    off = smooth(rec, SmootherParams(sigma_split_check=False, mag_join_periods=False))
+    monkeypatch.setattr(importlib.import_module("smoother.smooth"), "join_fields", lambda *args: None)
+    off = solve(rec)
     err_off = np.degrees(off.bias.mean(axis=0) - b_ref)
     assert err_off[1] < -0.45, err_off

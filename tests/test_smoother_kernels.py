@@ -113,7 +113,7 @@ def test_bias_readout_in_bulk_matches_per_key() -> None:
     import gtsam
     from gtsam.symbol_shorthand import B, X
 
-    from smoother.smooth import _biases
+    from smoother.prepare import biases as _biases
 
     rng = np.random.default_rng(16)
     v = gtsam.Values()

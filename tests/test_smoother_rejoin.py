@@ -1,30 +1,24 @@
-"""The second QSMF-period join after stage 2 (``SmootherParams.mag_join_passes``)."""
+"""The second QSMF-period join after stage 2 (:func:`smoother.magnetometer.rejoin`)."""
 
 from __future__ import annotations
 
+import importlib
 from pathlib import Path
 
 import numpy as np
 import pytest
-
-from smoother import SmootherParams, smooth
-from smoother.errors import SmootherError
+from smoother_helpers import solve
 
 
-def test_join_passes_parameter_is_validated() -> None:
-    for bad in (0, 6, 1.5, True, "2"):
-        with pytest.raises(SmootherError, match="mag_join_passes"):
-            SmootherParams(mag_join_passes=bad)  # type: ignore[arg-type]
-
-
-def test_second_join_that_changes_nothing_leaves_the_result_bit_identical() -> None:
+def test_second_join_that_changes_nothing_leaves_the_result_bit_identical(monkeypatch: pytest.MonkeyPatch) -> None:
     """A simulated outdoor walk: one QSMF period, so the re-join after stage 2 finds the same grouping and must
     leave the solution exactly as one pass does (it works on a copy of the prepared inputs)."""
     from imu.sim import simulate_scenario
 
     rec = simulate_scenario("handheld-outdoor", seed=0)
-    one = smooth(rec, SmootherParams(sigma_split_check=False))
-    two = smooth(rec, SmootherParams(sigma_split_check=False, mag_join_passes=2))
+    two = solve(rec)
+    monkeypatch.setattr(importlib.import_module("smoother.smooth"), "rejoin", lambda *args: False)  # one pass only
+    one = solve(rec)
     assert two.diagnostics["mag_period_rejoin"], "the second join did not run"
     assert two.diagnostics["mag_period_rejoin"][0]["n_after"] == one.diagnostics["mag_period_join"]["n_after"]
     np.testing.assert_array_equal(two.bias, one.bias)
@@ -41,7 +35,7 @@ def test_second_join_on_the_back_pocket_walk(tyrex_dir: Path) -> None:
     d = tyrex_dir / "android" / "Thibaud_Nexus5_NoDist_BackPocket"
     rec = read_tyrex(d)
     b_ref, _ = mocap_bias(d)
-    ref = smooth(rec, SmootherParams(sigma_split_check=False, mag_join_passes=2))
+    ref = solve(rec)
     assert ref.status == "ok", ref.message
     first = ref.diagnostics["mag_period_join"]["n_after"]
     second = ref.diagnostics["mag_period_rejoin"][0]["n_after"]

@@ -1,4 +1,4 @@
-"""The residuals' time-correlation factor (``smoother.residual_correlation``, ``sigma_residual_correlation``)."""
+"""The residuals' time-correlation factor (``smoother.residual_correlation``, applied by ``smoother.sigma``)."""
 
 from __future__ import annotations
 
@@ -6,10 +6,10 @@ import dataclasses
 from pathlib import Path
 
 import numpy as np
-import pytest
+from smoother_helpers import solve
 
 from smoother import SmootherParams, smooth
-from smoother.errors import SmootherError
+from smoother.inputs import Mode
 from smoother.residual_correlation import block_factor
 
 
@@ -46,13 +46,6 @@ def test_block_factor_white_and_ar1() -> None:
     assert block_factor(x[:5], np.zeros(5, np.int64), B) == (1.0, 0)
 
 
-def test_parameter_is_validated() -> None:
-    with pytest.raises(SmootherError, match="sigma_residual_correlation"):
-        SmootherParams(sigma_residual_correlation="on")
-    with pytest.raises(SmootherError, match="residual_correlation_block_s"):
-        SmootherParams(residual_correlation_block_s=0.0)
-
-
 def _with_mag_noise(rec, std_uT: float, tau_s: float, seed: int):  # type: ignore[no-untyped-def]
     """``rec`` with extra magnetometer noise of ``std_uT`` per reading, AR(1) with correlation time ``tau_s``
     (0 = white)."""
@@ -70,21 +63,23 @@ def _with_mag_noise(rec, std_uT: float, tau_s: float, seed: int):  # type: ignor
 def test_correlated_magnetometer_noise_is_seen_and_white_noise_is_not() -> None:
     """A simulated outdoor walk with 1.5 µT extra magnetometer noise: white, the factor stays ≈ 1 (measured
     1.00); correlated over 1.5 s (the real walks' dynamic error), the factor is large (measured 6.9), the bias is
-    the same with and without applying it (reported sigma only) and the sigma grows by √c."""
+    the same with and without applying it (reported sigma only) and the sigma grows by √c (the larger of the
+    magnetometer's and the gravity factors' c)."""
     from imu.sim import simulate_scenario
 
     rec0 = simulate_scenario("handheld-outdoor", seed=0)
-    p = SmootherParams(sigma_split_check=False, sigma_residual_correlation="off")
-    white = smooth(_with_mag_noise(rec0, 1.5, 0.0, 7), p)
+    off_mode = Mode(residual_correlation=False, rw_unscaled=True)
+    white = solve(_with_mag_noise(rec0, 1.5, 0.0, 7), off_mode)
     c_w = white.diagnostics["residual_correlation"]["mag"]
     assert c_w < 1.3, c_w
+    assert white.diagnostics["residual_correlation"]["applied_factor"] == 1.0
     rec = _with_mag_noise(rec0, 1.5, 1.5, 7)
-    off = smooth(rec, p)
-    on = smooth(rec, dataclasses.replace(p, sigma_residual_correlation="mag"))
-    c = on.diagnostics["residual_correlation"]["mag"]
-    assert c > 2.0, c
+    off = solve(rec, off_mode)
+    on = solve(rec)
+    rc = on.diagnostics["residual_correlation"]
+    assert rc["mag"] > 2.0 and rc["mag"] >= rc["gravity"], rc
     np.testing.assert_array_equal(on.bias, off.bias)
-    np.testing.assert_allclose(on.sigma, off.sigma * np.sqrt(c), rtol=1e-12)
+    np.testing.assert_allclose(on.sigma, off.sigma * np.sqrt(rc["mag"]), rtol=1e-12)
 
 
 def test_phoning_walk_sigma_covers_the_mocap_bias(tyrex_dir: Path) -> None:

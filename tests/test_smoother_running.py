@@ -1,52 +1,42 @@
 """Running walks: the velocity prior's sigma from stage 1's horizontal speed where the log clips
-(``SmootherParams.velocity_speed_axes``, ``velocity_clip_fraction``)."""
+(:data:`smoother.pedestrian.CLIP_FRACTION`)."""
 
 from __future__ import annotations
 
 import dataclasses
-import importlib
 from pathlib import Path
 
 import gtsam
 import numpy as np
 import pytest
 from gtsam.symbol_shorthand import V
+from smoother_helpers import solve
 
-from smoother import SmootherParams, smooth
-from smoother.errors import SmootherError
+from smoother.pedestrian import CLIP_FRACTION, rms_speed
 
-_smooth_mod = importlib.import_module("smoother.smooth")
-
-
-def test_speed_axes_parameter_is_validated() -> None:
-    for bad in ("vertical", "", "3D"):
-        with pytest.raises(SmootherError, match="velocity_speed_axes"):
-            SmootherParams(velocity_speed_axes=bad)
-    for frac in (0.0, -0.1, 1.5):
-        with pytest.raises(SmootherError, match="velocity_clip_fraction"):
-            SmootherParams(velocity_clip_fraction=frac)
+ALWAYS_3D = 2.0  # a clipped fraction no log reaches: the 3-D speed everywhere
+ALWAYS_HORIZONTAL = 0.0  # the horizontal speed everywhere
 
 
-def test_auto_uses_the_horizontal_speed_only_where_the_log_clips() -> None:
-    """'auto' on a log without clipped samples is '3d', bit for bit; with 5 % of the accelerometer samples flagged
-    clipped (values unchanged) it is 'horizontal', bit for bit."""
+def test_horizontal_speed_only_where_the_log_clips(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A log without clipped samples takes the 3-D speed (bit for bit the 3-D run); with 5 % of the
+    accelerometer samples flagged clipped (values unchanged) the horizontal one (bit for bit)."""
     from imu.sim import simulate_scenario
 
     rec = simulate_scenario("belt-outdoor", seed=11, duration_s=40.0)
     assert rec.accel.n_saturated == 0
-    base = SmootherParams(sigma_split_check=False)
-    auto = smooth(rec, base)
-    d3 = smooth(rec, dataclasses.replace(base, velocity_speed_axes="3d"))
-    assert auto.diagnostics["velocity_speed_axes"] == {"horizontal": False, "clipped_fraction": 0.0}
-    assert np.array_equal(auto.bias, d3.bias) and np.array_equal(auto.sigma, d3.sigma)
-
     sat = np.zeros(len(rec.accel.t_ns), bool)
     sat[::20] = True
     clipped = rec.replace(accel=dataclasses.replace(rec.accel, saturated=sat))
-    auto_c = smooth(clipped, base)
-    hz_c = smooth(clipped, dataclasses.replace(base, velocity_speed_axes="horizontal"))
+    auto, auto_c = solve(rec), solve(clipped)
+    monkeypatch.setattr("smoother.pedestrian.CLIP_FRACTION", ALWAYS_3D)
+    d3 = solve(rec)
+    monkeypatch.setattr("smoother.pedestrian.CLIP_FRACTION", ALWAYS_HORIZONTAL)
+    hz_c = solve(clipped)
+    assert auto.diagnostics["velocity_speed_axes"] == {"horizontal": False, "clipped_fraction": 0.0}
+    assert np.array_equal(auto.bias, d3.bias) and np.array_equal(auto.sigma, d3.sigma)
     vs = auto_c.diagnostics["velocity_speed_axes"]
-    assert vs["horizontal"] and vs["clipped_fraction"] >= base.velocity_clip_fraction, vs
+    assert vs["horizontal"] and vs["clipped_fraction"] >= CLIP_FRACTION, vs
     assert np.array_equal(auto_c.bias, hz_c.bias)
 
 
@@ -56,13 +46,15 @@ def test_horizontal_rms_speed_ignores_the_vertical_velocity() -> None:
     values = gtsam.Values()
     for i, vi in enumerate(v):
         values.insert(V(i), vi)
-    got_h = _smooth_mod._rms_speed(values, len(v), True)
-    got_3 = _smooth_mod._rms_speed(values, len(v))
+    got_h = rms_speed(values, len(v), True)
+    got_3 = rms_speed(values, len(v))
     assert got_h == pytest.approx(float(np.sqrt(np.mean(v[:, 0] ** 2 + v[:, 1] ** 2))), rel=1e-12)
     assert got_3 == pytest.approx(float(np.sqrt(np.mean(np.sum(v**2, axis=1)))), rel=1e-12)
 
 
-def test_running_pocket_within_limit_with_the_horizontal_speed_by_default(tyrex_dir: Path) -> None:
+def test_running_pocket_within_limit_with_the_horizontal_speed_by_default(
+    tyrex_dir: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """NoDist_RunningPocket (the Nexus 5 accelerometer clips at ±2 g on 12 % of the samples): stage 1's vertical
     velocity is integration error (2.0 m/s RMS against 0.4 from the mocap), so the 3-D RMS speed (2.95 m/s)
     overstates the runner's (mocap 1.91 m/s) and loosens the velocity prior; the horizontal one (measured 2.2)
@@ -75,7 +67,9 @@ def test_running_pocket_within_limit_with_the_horizontal_speed_by_default(tyrex_
     b_ref, _ = mocap_bias(d)
     out = {}
     for axes in ("auto", "3d"):
-        ref = smooth(rec, SmootherParams(sigma_split_check=False, velocity_speed_axes=axes))
+        if axes == "3d":
+            monkeypatch.setattr("smoother.pedestrian.CLIP_FRACTION", ALWAYS_3D)
+        ref = solve(rec)
         assert ref.status == "ok", ref.message
         sig_v = ref.diagnostics["stages"][1]["sigma_v_m_s"]
         out[axes] = (np.degrees(ref.bias.mean(axis=0) - b_ref), sig_v)

@@ -1,4 +1,4 @@
-"""The gyro-bias sigma of the reference: the gyro matrix's share of it (``sigma_measured_bias``).
+"""The gyro-bias sigma of the reference: the gyro matrix's share of it (the reported bias's map).
 
 The reported bias is in the measured gyro's units, b = M0 (I + D(δ)) (B − A δ); its error's δ-part is −M0 T δ
 with T = A − G(b') (:func:`smoother.kinematics.measured_bias_map`): checked against a numerical derivative, and
@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from smoother_helpers import solve
 
-from smoother import SmootherParams, smooth
+from smoother.inputs import Mode
 from smoother.kinematics import gyro_matrix, measured_bias_map
 
 
@@ -35,8 +36,8 @@ def test_measured_bias_map_is_the_derivative_of_the_reported_bias(n_s: int) -> N
 def test_bias_sigma_does_not_grow_with_the_bias() -> None:
     """A constant +4 / −4 / +4 deg/s added to the gyro is found as bias, and its sigma stays (within 15 %): at
     rest the gyro measures the bias itself, whatever the scale. Measured on this 80-s log: ratio 1.01–1.02; the
-    sigma of b' scaled by diag(M) (``sigma_measured_bias=False``) grows 1.8–2.2× (its matrix share is
-    σ_s × |b|)."""
+    sigma of b' scaled by diag(M) (before the reported bias's map, :func:`smoother.kinematics.measured_bias_map`)
+    grew 1.8–2.2× (its matrix share is σ_s × |b|)."""
     from imu.recording import Stream
     from imu.sim import simulate_scenario
 
@@ -44,8 +45,8 @@ def test_bias_sigma_does_not_grow_with_the_bias() -> None:
     g = rec.gyro
     shift = np.radians([4.0, -4.0, 4.0])
     moved = rec.replace(gyro=Stream(g.name, g.t_ns, g.values + shift, g.source, g.saturated))
-    p = SmootherParams(sigma_split_check=False, sigma_unit_weight_rw="scaled")  # the model's sigma alone
-    a, b = smooth(rec, p), smooth(moved, p)
+    mode = Mode(rw_unscaled=False)  # the model's sigma alone, every noise scaled alike
+    a, b = solve(rec, mode), solve(moved, mode)
     assert a.status == "ok" and b.status == "ok"
     np.testing.assert_allclose(np.degrees((b.bias - a.bias).mean(axis=0)), np.degrees(shift), atol=0.01)
     ratio = np.median(b.sigma, axis=0) / np.median(a.sigma, axis=0)
@@ -57,20 +58,16 @@ def test_bias_sigma_does_not_grow_with_the_bias() -> None:
 
 
 def test_default_sigma_carries_the_gravity_factors_time_correlation() -> None:
-    """``sigma_residual_correlation='max'`` (default): on a simulated walk (white magnetometer noise, c_mag ≈ 1)
-    the stride-mean gravity factors' residuals are correlated over seconds (measured c 1.0–1.95 on the 36 protocol
-    walks; 1.6 here), and the gyro-bias sigma is √max(c_mag, c_grav) × the 'mag' one; the estimate is unchanged."""
-    import dataclasses
-
+    """On a simulated walk (white magnetometer noise, c_mag ≈ 1) the stride-mean gravity factors' residuals are
+    correlated over seconds (measured c 1.0–1.95 on the 36 protocol walks; 1.6 here), and the gyro-bias sigma is
+    √max(c_mag, c_grav) = √c_grav × the sigma without the factor; the estimate is unchanged."""
     from imu.sim import simulate_scenario
 
     rec = simulate_scenario("handheld-indoor", seed=0, duration_s=80.0)
-    p = SmootherParams(sigma_split_check=False)
-    assert p.sigma_residual_correlation == "max"
-    ref = smooth(rec, p)
-    mag = smooth(rec, dataclasses.replace(p, sigma_residual_correlation="mag"))
+    ref = solve(rec)
+    plain = solve(rec, Mode(residual_correlation=False, rw_unscaled=True))
     rc = ref.diagnostics["residual_correlation"]
     assert rc["mag"] < 1.2 < rc["gravity"], rc
     np.testing.assert_allclose(rc["applied_factor"], np.sqrt(rc["gravity"]), rtol=1e-12)
-    np.testing.assert_array_equal(ref.bias, mag.bias)
-    np.testing.assert_allclose(ref.sigma, mag.sigma * np.sqrt(rc["gravity"] / rc["mag"]), rtol=1e-12)
+    np.testing.assert_array_equal(ref.bias, plain.bias)
+    np.testing.assert_allclose(ref.sigma, plain.sigma * np.sqrt(rc["gravity"]), rtol=1e-12)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import gtsam
 import numpy as np
+import pytest
 from gtsam.symbol_shorthand import B, V, X
 
 from smoother.solve import bias_marginals, gauss_newton, retract
@@ -98,19 +99,24 @@ def test_gauss_newton_converges_and_its_bayes_net_gives_the_marginals() -> None:
     np.testing.assert_allclose(fresh[3], np.diag(m.marginalCovariance(B(3))), rtol=1e-6)
 
 
-def test_predictive_stop_saves_the_confirming_iteration_not_accuracy() -> None:
-    """``SmootherParams.predictive_stop`` on a simulated walk: fewer Gauss–Newton iterations, and the biases
-    within the tolerance of the solve that runs until a step is below it (the skipped step is predicted below
-    ``bias_tol_rad_s``)."""
-    import dataclasses
+def test_predictive_stop_saves_the_confirming_iteration_not_accuracy(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The predictive stop of :func:`smoother.solve.gauss_newton` (the smoother's solves use it) on a simulated
+    walk: fewer Gauss–Newton iterations, and the biases within the tolerance of the solve that runs until a step
+    is below it (the skipped step is predicted below ``bias_tol_rad_s``)."""
+    from smoother_helpers import solve
 
     from imu.sim import simulate_scenario
-    from smoother import SmootherParams, smooth
+    from smoother import SmootherParams
+    from smoother.inputs import Mode
 
     rec = simulate_scenario("handheld-outdoor", seed=1)
-    p = SmootherParams(sigma_split_check=False, gyro_misalignment="off", predictive_stop=False)
-    full = smooth(rec, p)
-    early = smooth(rec, dataclasses.replace(p, predictive_stop=True))
+    p = SmootherParams()
+    mode = Mode(misalignment="off", rw_unscaled=True)
+    early = solve(rec, mode)
+    monkeypatch.setattr(
+        "smoother.stages.gauss_newton", lambda *a, **k: gauss_newton(*a, **{**k, "predictive_stop": False})
+    )
+    full = solve(rec, mode)
     assert full.status == early.status == "ok"
     assert early.diagnostics["iterations"] < full.diagnostics["iterations"]
     assert np.abs(early.bias - full.bias).max() < 2 * p.bias_tol_rad_s

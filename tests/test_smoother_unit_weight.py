@@ -1,18 +1,17 @@
-"""The unit-weight factor on the readings, not on the gyro-bias random walk (``smoother.unit_weight``,
-``SmootherParams.sigma_unit_weight_rw``)."""
+"""The unit-weight factor on the readings, not on the gyro-bias random walk (``smoother.unit_weight``, applied
+where the log's sigma gets no split-half check)."""
 
 from __future__ import annotations
 
-import dataclasses
-
 import gtsam
 import numpy as np
-import pandas as pd
-import pytest
 from gtsam.symbol_shorthand import B, S
+from smoother_helpers import solve
 
 from smoother import SmootherParams, smooth
-from smoother.errors import SmootherError
+from smoother.inputs import Mode
+from smoother.params import MODEL_PARTS
+from smoother.smooth import _apply_time_offsets, _smooth_windows
 from smoother.solve import bias_marginals
 from smoother.unit_weight import bias_link_indices, rw_unscaled_bayes_net
 
@@ -75,24 +74,23 @@ def test_links_are_found_and_loosened_exactly() -> None:
     np.testing.assert_allclose(got[:, :3], base[:, :3], rtol=1e-6)  # accelerometer walk: hardly coupled, not loosened
 
 
-def test_parameter_is_validated() -> None:
-    with pytest.raises(SmootherError, match="sigma_unit_weight_rw"):
-        SmootherParams(sigma_unit_weight_rw="on")
-    assert SmootherParams().sigma_unit_weight_rw == "unchecked"
+def _windows(rec, p: SmootherParams, mode: Mode):  # type: ignore[no-untyped-def]
+    """The windowed smoother on ``rec`` in an internal ``mode`` (time offsets applied as ``smooth`` does)."""
+    return _smooth_windows(_apply_time_offsets(rec, p, {}), p, mode, False, {"params": p.as_dict()})
 
 
 def test_unchecked_logs_keep_the_walk_and_checked_log_is_unchanged() -> None:
-    """A simulated walk longer than ``window_s``: with the default ('unchecked') each window's marginals keep the
-    model's walk (its χ²/dof ≈ 0.1, so √ ≈ 0.33 loosens the links): the bias is the same as with 'scaled', the gyro
+    """A simulated walk longer than ``window_s``: each window's marginals keep the model's walk (its χ²/dof ≈ 0.1,
+    so √ ≈ 0.33 loosens the links): the bias is the same as with the walk scaled like every other noise, the gyro
     sigma larger everywhere (measured median × 1.4–1.9 on this walk). A 45-s log (too short for the split check)
-    gets the same; a 70-s log with the split check is bit-identical to 'scaled', and with 'all' its sigma grows too
-    and its bias is the same."""
+    gets the same; a 70-s log with the split check scales the walk with the rest (links factor 1), and keeping
+    the walk there would grow its sigma too with the same bias."""
     from imu.sim import simulate_scenario
 
     rec = simulate_scenario("handheld-outdoor", seed=0, duration_s=90.0)
-    p = SmootherParams(window_s=50.0, window_overlap_s=10.0, estimate_gyro_scale=False, sigma_split_check=False)
+    p = SmootherParams(window_s=50.0, model_parts=MODEL_PARTS - {"gyro_scale"})
     on = smooth(rec, p)
-    off = smooth(rec, dataclasses.replace(p, sigma_unit_weight_rw="scaled"))
+    off = _windows(rec, p, Mode(rw_unscaled=False))
     assert len(on.diagnostics["windows"]) == 2
     for w in on.diagnostics["windows"]:
         np.testing.assert_allclose(w["sigma_unit_weight_rw_links"], w["sigma_unit_weight_factor"], rtol=1e-12)
@@ -103,9 +101,9 @@ def test_unchecked_logs_keep_the_walk_and_checked_log_is_unchanged() -> None:
     assert (np.median(ratio, axis=0) > 1.15).all(), np.median(ratio, axis=0)
 
     short = rec.slice(rec.t0_ns, rec.t0_ns + int(45e9))
-    ps = SmootherParams(estimate_gyro_scale=False)  # split check on, but 45 s < 2 × sigma_split_min_s
+    ps = SmootherParams(model_parts=MODEL_PARTS - {"gyro_scale"})  # 45 s < 2 × SPLIT_MIN_S: no split check
     a = smooth(short, ps)
-    b = smooth(short, dataclasses.replace(ps, sigma_unit_weight_rw="scaled"))
+    b = solve(short, Mode(rw_unscaled=False), ps)
     assert not a.diagnostics["sigma_split"]["applied"]
     np.testing.assert_array_equal(a.bias, b.bias)
     assert a.diagnostics["sigma_unit_weight_rw_links"] < 0.6
@@ -113,26 +111,28 @@ def test_unchecked_logs_keep_the_walk_and_checked_log_is_unchanged() -> None:
 
     checked = rec.slice(rec.t0_ns, rec.t0_ns + int(70e9))
     a = smooth(checked, ps)
-    b = smooth(checked, dataclasses.replace(ps, sigma_unit_weight_rw="scaled"))
+    b = solve(checked, Mode(rw_unscaled=False), ps)
     assert a.diagnostics["sigma_split"]["applied"]
-    pd.testing.assert_frame_equal(a.table, b.table)
+    np.testing.assert_array_equal(a.bias, b.bias)
+    np.testing.assert_allclose(a.sigma, b.sigma * a.diagnostics["sigma_split"]["factor"], rtol=1e-12)
     assert a.diagnostics["sigma_unit_weight_rw_links"] == 1.0
-    c = smooth(checked, dataclasses.replace(ps, sigma_unit_weight_rw="all"))
-    np.testing.assert_array_equal(c.bias, a.bias)
-    assert (np.median(c.sigma / a.sigma, axis=0) > 1.05).all(), np.median(c.sigma / a.sigma, axis=0)
+    c = solve(checked, Mode(rw_unscaled=True), ps)
+    np.testing.assert_array_equal(c.bias, b.bias)
+    assert (np.median(c.sigma / b.sigma, axis=0) > 1.05).all(), np.median(c.sigma / b.sigma, axis=0)
 
 
 def test_long_walk_sigma_covers_the_true_bias() -> None:
     """A simulated 10-min outdoor walk in 300-s windows, against the simulator's true bias: with the walk scaled
     by √(χ²/dof) ≈ 0.33 the z sigma is over-confident (measured 0.90 of keyframes within 2σ, rms(err/σ) 1.26);
-    with the default it covers the error (measured 0.997, 0.67) and x, y stay covered (1.00); same bias."""
+    as the smoother runs it (the walk kept) it covers the error (measured 0.997, 0.67) and x, y stay covered
+    (1.00); same bias."""
     from imu.sim import simulate_scenario
 
     rec = simulate_scenario("handheld-outdoor", seed=0, duration_s=600.0, rate_hz=200.0)
     assert rec.truth is not None and rec.truth.gyro_bias is not None
-    p = SmootherParams(window_s=300.0, window_overlap_s=60.0)
+    p = SmootherParams(window_s=300.0)
     on = smooth(rec, p)
-    off = smooth(rec, dataclasses.replace(p, sigma_unit_weight_rw="scaled"))
+    off = _windows(rec, p, Mode(rw_unscaled=False))
     np.testing.assert_array_equal(on.bias, off.bias)
     err = np.abs(on.bias - rec.truth.gyro_bias.interp(on.t_ns))
     cover_on = np.mean(err <= 2 * on.sigma, axis=0)
