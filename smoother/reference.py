@@ -41,9 +41,9 @@ class Reference:
       frame b); ``sigma_*`` its marginal 1-sigma (rad/s); ``accel_bias_*`` / ``accel_sigma_*`` (m/s², b).
     - ``gyro_scale``: (3,) estimated gyro scale-factor error s (measured = (1 + s) ω + b) or None.
     - ``gyro_misalignment``: (3, 3) estimated off-diagonal terms of the gyro matrix (zero diagonal;
-      measured = (I + diag(s) + gyro_misalignment) ω + b, dimensionless) when
-      the misalignment test (:func:`smoother.gyro_model.misalignment_test`) kept the symmetric model, else None. Their sigmas (and the scale's) are in
-      ``diagnostics['gyro_misalignment_sigma']`` / ``['gyro_scale_sigma']``, the whole matrix in
+      measured = (I + diag(s) + gyro_misalignment) ω + b, dimensionless) when the misalignment test
+      (:func:`smoother.gyro_model.misalignment_test`) kept the symmetric model, else None. Their sigmas (and the
+      scale's) are in ``diagnostics['gyro_misalignment_sigma']`` / ``['gyro_scale_sigma']``, the whole matrix in
       ``diagnostics['gyro_matrix']``.
     - ``constraints``: (start_ns, end_ns, kind) — when each constraint kind was active (plus gaps, clipping).
     - ``status``: 'ok' | 'not_converged' | 'failed'; ``message`` says why; ``diagnostics``: iterations,
