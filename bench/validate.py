@@ -122,8 +122,9 @@ def read_reference(tyrex: Path) -> dict[str, tuple[np.ndarray, float]]:
 
 
 def _init_worker() -> None:
+    """Workers run at niceness 10 (as ``nice`` gives), not more when the command was already niced."""
     try:
-        os.nice(10)
+        os.nice(max(0, 10 - os.nice(0)))
     except OSError:
         pass
 
@@ -326,8 +327,9 @@ def main(argv: list[str] | None = None) -> None:
     if len(groups) >= 2 and not a.walks:
         print(f"\n### {est}: leave one group out (training score: walks within goal, then 2σ coverage, "
               "then all-axis RMS)\n")
-        print("| left-out group | chosen candidate | walks within goal | RMS x/y/z (deg/s) | 2σ coverage | "
-              "max abs(e)/σ_total |" + (" convergence median (s) |" if est == "filter" else "") + " worst walk |")
+        print("| left-out group | chosen candidate (training: within goal, coverage, RMS) | walks within goal | "
+              "RMS x/y/z (deg/s) | 2σ coverage | max abs(e)/σ_total |"
+              + (" convergence median (s) |" if est == "filter" else "") + " worst walk |")
         print("|---|---|---|---|---|---|" + ("---|" if est == "filter" else "") + "---|")
         for g in groups:
             train = {n: summarize([w for w in results[n] if group_of(w) != g]) for n in cands}
@@ -335,7 +337,9 @@ def main(argv: list[str] | None = None) -> None:
             fig = per_group[chosen][g]
             w0 = fig["worst"][0]
             cv = f" {_conv_txt(fig['convergence_median_s'])} |" if est == "filter" else ""
-            print(f"| {g} | {chosen} | {fig['within_goal']} of {fig['n']} | {_fmt3(fig['rms_deg_s'])} | "
+            tr = train[chosen]
+            tr_txt = f"{tr['within_goal']} of {tr['n']}, {tr['coverage_2sigma']:.2f}, {tr['rms_all_deg_s']:.2f}"
+            print(f"| {g} | {chosen} ({tr_txt}) | {fig['within_goal']} of {fig['n']} | {_fmt3(fig['rms_deg_s'])} | "
                   f"{fig['coverage_2sigma']:.2f} | {fig['max_z']:.1f} |{cv} {_short(w0['sequence'])} "
                   f"{_fmt3(w0['error_deg_s'], '+.2f')} |")
             out["rotations"].append({"left_out": g, "chosen": chosen,

@@ -8,8 +8,8 @@ Two layouts of a sequence folder of space-separated ``*.txt(.gz)`` streams (colu
   ``TYPE_MAGNETIC_FIELD_UNCALIBRATED`` (µT, kept *uncalibrated*: the Nexus 5 raw z offset is ~400 µT; the OS
   hard-iron estimate, columns 5–7, goes to ``meta.extra['mag_hard_iron_uT']``), ``record.properties`` (device).
 - **iOS** (``ios/<seq>/``, Core Motion; recognised by ``description.txt`` or ``magnetometer-calibrated``; time =
-  seconds since the phone booted, ``description.txt`` ``BootTime = <s>`` is subtracted — without it, the first
-  sample of any stream): ``gyroscope`` raw rate (rad/s; iOS writes no drift estimate), ``accelerometer`` in **g
+  seconds since the phone booted, ``description.txt`` ``BootTime = <s>`` is subtracted — without it, the gyro's
+  first sample): ``gyroscope`` raw rate (rad/s; iOS writes no drift estimate), ``accelerometer`` in **g
   with the opposite sign** (lying face up reads z ≈ −1: specific force ``f = −9.80665 · a`` m/s²),
   ``magnetometer`` raw field (µT, kept uncalibrated), optional ``magnetometer-calibrated`` (Core Motion's
   calibrated field + accuracy enum): the median of raw − calibrated (nearest raw sample to each new calibrated
@@ -67,10 +67,11 @@ DEVICE_NAMES = {"Nexus5": ("LGE", "Nexus 5"), "iPhone4S": ("Apple", "iPhone 4S")
 #: Known full-scale ranges by model: (gyro rad/s, accel m/s²); nan = unknown (the plateau detector of
 #: :mod:`imu.io._clean` finds clipping from the data).
 #: - Nexus 5 (InvenSense MPU-6515): ±2000 deg/s, ±2 g (REAL-DATA-NOTES: clipping at ±19.55 m/s²).
-#: - iPhone 4S: gyro STMicro L3G4200D-class (iFixit teardown: AGD8 2135; datasheet full scales 250/500/2000
-#:   deg/s); the walks reach 10.5 rad/s = 600 deg/s, beyond ±500, so ±2000. Accelerometer LIS331DLH-class
-#:   (±2/4/8 g): the running walks saturate near 2 g, but at per-axis levels 1.95–2.10 g (factory calibration
-#:   after the ADC), so no single range is right: nan, the plateau detector flags it.
+#: - iPhone 4S: gyro STMicro L3G4200D-class (iFixit/Chipworks 2010: the iPhone 4's gyro is "nearly identical to
+#:   an off-the-shelf L3G4200D"; the 4S keeps an ST part of that family), full scales 250/500/2000 deg/s (ST
+#:   datasheet); the tyrex walks reach 10.5 rad/s = 600 deg/s, beyond ±500, so ±2000. Accelerometer
+#:   LIS331DLH-class (±2/4/8 g): the running walks saturate near 2 g but at per-axis levels 1.95–2.10 g
+#:   (calibration after the ADC), so no single range is right: nan, the plateau detector flags it.
 DEVICE_RANGES = {"Nexus 5": (2000.0 * math.pi / 180.0, 2.0 * 9.80665),
                  "iPhone 4S": (2000.0 * math.pi / 180.0, math.nan)}
 G_M_S2 = 9.80665
