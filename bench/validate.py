@@ -268,7 +268,7 @@ def main(argv: list[str] | None = None) -> None:
     missing = [Path(s.source).name for s in specs if Path(s.source).name not in refs]
     if missing:
         raise SystemExit(f"{a.tyrex}/reference_mocap.csv has no row for {missing}")
-    chash = code_hash(est)
+    chash, commit = code_hash(est), _commit()  # what runs: the code as it is now, not when the runs end
     cache = a.cache / est
     cache.mkdir(parents=True, exist_ok=True)
     tol_of = {Path(s.source).name: TOL_RUNNING_DEG_S if s.mode.startswith("running") else TOL_DEG_S[est]
@@ -309,7 +309,7 @@ def main(argv: list[str] | None = None) -> None:
             results[n].append(score_walk(json.loads(f.read_text()), refs[seq], tol_of[seq]))
     wall = time.perf_counter() - t_start
 
-    out: dict[str, Any] = {"estimator": est, "code_hash": chash, "commit": _commit(), "wall_s": wall,
+    out: dict[str, Any] = {"estimator": est, "code_hash": chash, "commit": commit, "wall_s": wall,
                            "candidates": cands, "groups": {}, "rotations": [], "walks": results}
     per_group: dict[str, dict[str, dict[str, Any]]] = {}
     for n, walks in results.items():
@@ -317,8 +317,10 @@ def main(argv: list[str] | None = None) -> None:
         per_group[n] = {g: summarize([w for w in walks if group_of(w) == g]) for g in names}
         per_group[n]["all"] = summarize(walks)
         out["groups"][n] = per_group[n]
-    print(f"commit {out['commit']}, code {chash}; {len(specs)} walks; wall {wall:.0f} s "
-          f"({len(todo)} runs, {a.workers} workers)")
+    cpu = sum(w["time_s"] for ws in results.values() for w in ws if math.isfinite(w["time_s"]))
+    print(f"commit {commit}, code {chash}; {len(specs)} walks; wall {wall:.0f} s ({len(todo)} runs now, "
+          f"{a.workers} workers); estimator time summed over the cached runs {cpu:.0f} s (a worker's first run "
+          "includes the numba compilation)")
     for n in cands:
         if not a.quiet_walks:
             print_walks(est, n, results[n])
