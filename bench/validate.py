@@ -122,8 +122,9 @@ def read_reference(tyrex: Path) -> dict[str, tuple[np.ndarray, float]]:
 
 
 def _init_worker() -> None:
+    """Workers run at niceness 10 (as ``nice`` gives), not more when the command was already niced."""
     try:
-        os.nice(10)
+        os.nice(max(0, 10 - os.nice(0)))
     except OSError:
         pass
 
@@ -267,7 +268,7 @@ def main(argv: list[str] | None = None) -> None:
     missing = [Path(s.source).name for s in specs if Path(s.source).name not in refs]
     if missing:
         raise SystemExit(f"{a.tyrex}/reference_mocap.csv has no row for {missing}")
-    chash = code_hash(est)
+    chash, commit = code_hash(est), _commit()  # what runs: the code as it is now, not when the runs end
     cache = a.cache / est
     cache.mkdir(parents=True, exist_ok=True)
     tol_of = {Path(s.source).name: TOL_RUNNING_DEG_S if s.mode.startswith("running") else TOL_DEG_S[est]
@@ -308,7 +309,7 @@ def main(argv: list[str] | None = None) -> None:
             results[n].append(score_walk(json.loads(f.read_text()), refs[seq], tol_of[seq]))
     wall = time.perf_counter() - t_start
 
-    out: dict[str, Any] = {"estimator": est, "code_hash": chash, "commit": _commit(), "wall_s": wall,
+    out: dict[str, Any] = {"estimator": est, "code_hash": chash, "commit": commit, "wall_s": wall,
                            "candidates": cands, "groups": {}, "rotations": [], "walks": results}
     per_group: dict[str, dict[str, dict[str, Any]]] = {}
     for n, walks in results.items():
@@ -316,8 +317,10 @@ def main(argv: list[str] | None = None) -> None:
         per_group[n] = {g: summarize([w for w in walks if group_of(w) == g]) for g in names}
         per_group[n]["all"] = summarize(walks)
         out["groups"][n] = per_group[n]
-    print(f"commit {out['commit']}, code {chash}; {len(specs)} walks; wall {wall:.0f} s "
-          f"({len(todo)} runs, {a.workers} workers)")
+    cpu = sum(w["time_s"] for ws in results.values() for w in ws if math.isfinite(w["time_s"]))
+    print(f"commit {commit}, code {chash}; {len(specs)} walks; wall {wall:.0f} s ({len(todo)} runs now, "
+          f"{a.workers} workers); estimator time summed over the cached runs {cpu:.0f} s (a worker's first run "
+          "includes the numba compilation)")
     for n in cands:
         if not a.quiet_walks:
             print_walks(est, n, results[n])
@@ -326,8 +329,9 @@ def main(argv: list[str] | None = None) -> None:
     if len(groups) >= 2 and not a.walks:
         print(f"\n### {est}: leave one group out (training score: walks within goal, then 2σ coverage, "
               "then all-axis RMS)\n")
-        print("| left-out group | chosen candidate | walks within goal | RMS x/y/z (deg/s) | 2σ coverage | "
-              "max abs(e)/σ_total |" + (" convergence median (s) |" if est == "filter" else "") + " worst walk |")
+        print("| left-out group | chosen candidate (training: within goal, coverage, RMS) | walks within goal | "
+              "RMS x/y/z (deg/s) | 2σ coverage | max abs(e)/σ_total |"
+              + (" convergence median (s) |" if est == "filter" else "") + " worst walk |")
         print("|---|---|---|---|---|---|" + ("---|" if est == "filter" else "") + "---|")
         for g in groups:
             train = {n: summarize([w for w in results[n] if group_of(w) != g]) for n in cands}
@@ -335,7 +339,9 @@ def main(argv: list[str] | None = None) -> None:
             fig = per_group[chosen][g]
             w0 = fig["worst"][0]
             cv = f" {_conv_txt(fig['convergence_median_s'])} |" if est == "filter" else ""
-            print(f"| {g} | {chosen} | {fig['within_goal']} of {fig['n']} | {_fmt3(fig['rms_deg_s'])} | "
+            tr = train[chosen]
+            tr_txt = f"{tr['within_goal']} of {tr['n']}, {tr['coverage_2sigma']:.2f}, {tr['rms_all_deg_s']:.2f}"
+            print(f"| {g} | {chosen} ({tr_txt}) | {fig['within_goal']} of {fig['n']} | {_fmt3(fig['rms_deg_s'])} | "
                   f"{fig['coverage_2sigma']:.2f} | {fig['max_z']:.1f} |{cv} {_short(w0['sequence'])} "
                   f"{_fmt3(w0['error_deg_s'], '+.2f')} |")
             out["rotations"].append({"left_out": g, "chosen": chosen,
