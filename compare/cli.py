@@ -1,37 +1,149 @@
 """The ``gyroref`` command line: thin typed commands over the library API.
 
 Heavy imports (gtsam, numba, dask, matplotlib) happen inside the commands so ``gyroref --help`` is instant.
-Known errors (``ImuError``, ``SmootherError``, ``FilterError``, ``CompareError``) print as one line on stderr
-and exit 1 — no traceback.
+Manners (:func:`main`): known errors (``ImuError``, ``SmootherError``, ``FilterError``, ``CompareError``) and
+usage mistakes print as ``gyroref: error: ...`` (+ ``hint: ...``) on stderr — no traceback — and exit 1 (2 for
+usage); library option names in messages are shown as the CLI flags (``gyro_unit='deg/s'`` -> ``--gyro-unit
+deg/s``); warnings print as one ``gyroref: warning: ...`` line; Ctrl-C exits 130 with ``gyroref: interrupted``
+(outputs are written atomically, so nothing partial is left; a study resumes where it stopped).
 """
 
 from __future__ import annotations
 
+import functools
+import inspect
+import re
 import sys
+import warnings
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
-app = typer.Typer(add_completion=False, no_args_is_help=True,
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="gyroref: offline reference gyro biases, the real-time EKF, and scoring studies.")
 
-_FORCE = typer.Option("--force", help="Replace existing outputs.")
+_FORCE = typer.Option("--force", help="Replace existing outputs (never an input).")
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("gyroref")
+    except PackageNotFoundError:  # running from a source tree that is not installed
+        return "unknown (not installed)"
+
+
+def _show_version(value: bool) -> None:
+    if value:
+        typer.echo(f"gyroref {_version()}")
+        raise typer.Exit(0)
+
+
+@app.callback()
+def _root(
+    version: Annotated[bool, typer.Option("--version", callback=_show_version, is_eager=True,
+                                          help="Print the version and exit.")] = False,
+) -> None:
+    """gyroref: offline reference gyro biases, the real-time EKF, and scoring studies."""
+
+
+def _positive(value: float | None) -> float | None:
+    if value is not None and not value > 0:
+        raise typer.BadParameter(f"must be > 0, got {value:g}")
+    return value
+
+
+def _at_least_one(value: int) -> int:
+    if value < 1:
+        raise typer.BadParameter(f"must be >= 1, got {value}")
+    return value
+
+
+# --- options of the commands that read a log (forwarded to imu.read: only those given) ---------------------
+
+def _csv_list(value: str | None) -> list[str] | None:
+    return None if value is None else [c.strip() for c in value.split(",")]
+
+
+#: library reader option -> (CLI flag, type, help, converter)
+_READ_OPTIONS: dict[str, tuple[str, Any, str, Callable[[Any], Any] | None]] = {
+    "gyro_topic": ("--gyro-topic", str, "MCAP/bag: the gyro (sensor_msgs/Imu) topic (default: found by schema).",
+                   None),
+    "accel_topic": ("--accel-topic", str, "MCAP/bag: the accelerometer topic.", None),
+    "mag_topic": ("--mag-topic", str, "MCAP/bag: the magnetometer topic.", None),
+    "gyro_unit": ("--gyro-unit", str, "What the gyro values really hold: rad/s or deg/s.", None),
+    "accel_unit": ("--accel-unit", str, "Accelerometer unit: m/s^2, g or mg.", None),
+    "mag_unit": ("--mag-unit", str, "Magnetometer unit: uT, T, G, mG or nT.", None),
+    "layout": ("--layout", str, "CSV: auto, xio or generic (generic needs --time-column, --gyro-columns, "
+               "--accel-columns).", None),
+    "time_column": ("--time-column", str, "CSV generic: the time column.", None),
+    "time_unit": ("--time-unit", str, "CSV generic: time unit s, ms, us or ns (default s).", None),
+    "gyro_columns": ("--gyro-columns", str, "CSV generic: the 3 gyro columns, comma-separated (x,y,z).",
+                     _csv_list),
+    "accel_columns": ("--accel-columns", str, "CSV generic: the 3 accelerometer columns, comma-separated.",
+                      _csv_list),
+    "mag_columns": ("--mag-columns", str, "CSV generic: the 3 magnetometer columns, comma-separated.", _csv_list),
+    "delimiter": ("--delimiter", str, "CSV: the field delimiter (default ',').", None),
+    "repair": ("--repair/--no-repair", bool, "Repair what can be repaired, with a warning (default); "
+               "--no-repair makes every repair an error.", None),
+    "check_units": ("--check-units/--no-check-units", bool, "Check that the values are plausible in their "
+                    "declared units (default).", None),
+}
+_PANEL = "Reading the log"
+
+
+def _reads_log(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """Add the reader options (:data:`_READ_OPTIONS`) to a command; it gets them as ``read_options`` (a dict
+    of the options the user gave, for :func:`imu.read`)."""
+    sig = inspect.signature(fn)
+    extra = []
+    for name, (flag, typ, help_, _) in _READ_OPTIONS.items():
+        opt = typer.Option(flag, help=help_, rich_help_panel=_PANEL, show_default=False)
+        extra.append(inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, default=None,
+                                       annotation=Annotated[typ | None, opt]))
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kw: Any) -> Any:
+        given = {}
+        for name, (_, _, _, conv) in _READ_OPTIONS.items():
+            v = kw.pop(name, None)
+            if v is not None:
+                given[name] = conv(v) if conv else v
+        return fn(*args, read_options=given, **kw)
+
+    params = [p for p in sig.parameters.values() if p.name != "read_options"]
+    wrapper.__signature__ = sig.replace(parameters=[*params, *extra])  # type: ignore[attr-defined]
+    wrapper.__annotations__ = {k: v for k, v in fn.__annotations__.items() if k != "read_options"}
+    wrapper.__annotations__.update({p.name: p.annotation for p in extra})
+    return wrapper
+
+
+def _read(log: Path, read_options: dict[str, Any]) -> Any:
+    import imu
+
+    return imu.read(str(log), **read_options)
 
 
 @app.command()
+@_reads_log
 def info(
-    path: Annotated[Path, typer.Argument(help="A log: MCAP, ROS 1 bag, rosbag2 dir, EuRoC, Sensor Logger, tyrex.")],
+    path: Annotated[Path, typer.Argument(help="A log: MCAP, ROS 1 bag, rosbag2 dir, EuRoC, Sensor Logger, tyrex, "
+                                              "CSV.")],
     json_out: Annotated[bool, typer.Option("--json", help="Print JSON instead of text.")] = False,
+    read_options: dict[str, Any] | None = None,
 ) -> None:
     """Streams, rates, duration, gaps, repairs, and the detected quasi-static and QSMF periods."""
     from imu.info import describe, format_info
 
-    d = describe(str(path))
+    d = describe(str(path), **(read_options or {}))
     if json_out:
-        import json
+        from imu.jsonio import dumps
 
-        typer.echo(json.dumps(d, indent=2, default=str))
+        typer.echo(dumps(d))
     else:
         typer.echo(format_info(d))
 
@@ -41,10 +153,13 @@ def simulate(
     out: Annotated[Path | None, typer.Option("-o", "--out", help="Output MCAP path.")] = None,
     scenario: Annotated[str, typer.Option(help="Scenario name (see --list).")] = "handheld-outdoor",
     seed: Annotated[int, typer.Option(help="Random seed (the log is a pure function of it).")] = 0,
-    duration: Annotated[float | None, typer.Option("--duration", help="Seconds (overrides the scenario).")] = None,
-    rate: Annotated[float | None, typer.Option("--rate", help="IMU rate in Hz (overrides the scenario).")] = None,
-    truth_rate: Annotated[float | None, typer.Option("--truth-rate", help="Keep truth only at this rate, Hz "
-                                                      "(smaller files; default: every gyro sample).")] = None,
+    duration: Annotated[float | None, typer.Option("--duration", callback=_positive,
+                                                   help="Seconds (overrides the scenario).")] = None,
+    rate: Annotated[float | None, typer.Option("--rate", callback=_positive,
+                                               help="IMU rate in Hz (overrides the scenario).")] = None,
+    truth_rate: Annotated[float | None, typer.Option("--truth-rate", callback=_positive,
+                                                     help="Keep truth only at this rate, Hz (smaller files; "
+                                                          "default: every gyro sample).")] = None,
     list_: Annotated[bool, typer.Option("--list", help="List the scenarios and exit.")] = False,
     force: Annotated[bool, _FORCE] = False,
 ) -> None:
@@ -62,43 +177,48 @@ def simulate(
         typer.echo(MODIFIERS_HELP)
         return
     if out is None:
-        raise typer.BadParameter("give -o OUT.mcap (or --list)")
+        raise typer.BadParameter("give -o OUT.mcap (or --list)", param_hint="'-o' / '--out'")
     from imu.io import write_mcap
 
-    _check_out(out, force, (".mcap",))
+    _check_out(out, force, (), (".mcap",))
     rec = simulate_scenario(scenario, seed=seed, duration_s=duration, rate_hz=rate, truth_rate_hz=truth_rate)
     write_mcap(rec, out, overwrite=force)
     typer.echo(f"wrote {out}: {scenario}, seed {seed}, {rec.duration_s:.1f} s, {len(rec.gyro)} gyro samples")
 
 
-def _check_out(out: Path, force: bool, suffixes: tuple[str, ...] | None = None) -> None:
-    """Fail before the work, not after it: the output must be new (or --force) and of a known type."""
-    from imu.atomic import check_writable
+def _check_out(out: Path, force: bool, inputs: tuple[Path, ...] = (), suffixes: tuple[str, ...] | None = None
+               ) -> None:
+    """Fail before the work, not after it: the output must be of a known type, not an input, new (or
+    --force) and writable."""
+    from imu.atomic import check_not_input, check_writable
     from imu.errors import ImuError
     from imu.tables import TABLE_SUFFIXES
 
     allowed = suffixes or TABLE_SUFFIXES
     if out.suffix.lower() not in allowed:
         raise ImuError(f"{out}: unknown output type '{out.suffix}'; use one of {', '.join(allowed)}")
+    check_not_input(out, inputs)
     check_writable(out, force)
 
 
 @app.command()
+@_reads_log
 def smooth(
     log: Annotated[Path, typer.Argument(help="Input log.")],
     out: Annotated[Path, typer.Option("-o", "--out", help="Output: .parquet, .csv or .mcap (sidecar).")],
-    keyframe_hz: Annotated[float | None, typer.Option(help="Keyframe rate (default: SmootherParams).")] = None,
+    keyframe_hz: Annotated[float | None, typer.Option(callback=_positive,
+                                                      help="Keyframe rate (default: SmootherParams).")] = None,
     force: Annotated[bool, _FORCE] = False,
+    read_options: dict[str, Any] | None = None,
 ) -> None:
     """The offline reference: smoothed gyro bias with marginal sigma at every keyframe."""
     import dataclasses
 
-    import imu
     from smoother import SmootherParams
     from smoother import smooth as run_smooth
 
-    _check_out(out, force)
-    rec = imu.read(str(log))
+    _check_out(out, force, (log,))
+    rec = _read(log, read_options or {})
     params = SmootherParams()
     if keyframe_hz is not None:
         params = dataclasses.replace(params, keyframe_hz=keyframe_hz)
@@ -108,23 +228,25 @@ def smooth(
 
 
 @app.command(name="filter")
+@_reads_log
 def filter_(
     log: Annotated[Path, typer.Argument(help="Input log.")],
     out: Annotated[Path, typer.Option("-o", "--out", help="Output: .parquet, .csv or .mcap (sidecar).")],
     force: Annotated[bool, _FORCE] = False,
+    read_options: dict[str, Any] | None = None,
 ) -> None:
     """Run the real-time EKF over a log and write its bias track."""
-    import imu
     from filter import FilterParams, run
 
-    _check_out(out, force)
-    rec = imu.read(str(log))
+    _check_out(out, force, (log,))
+    rec = _read(log, read_options or {})
     track = run(rec, FilterParams())
     track.write(out, overwrite=force)
     typer.echo(track.describe())
 
 
 @app.command(name="compare")
+@_reads_log
 def compare_(
     log: Annotated[Path, typer.Argument(help="Input log (any format `gyroref info` reads).")],
     out: Annotated[Path | None, typer.Option("-o", "--out", help="Output folder (default: <log>-compare).")] = None,
@@ -134,14 +256,16 @@ def compare_(
     estimate: Annotated[list[Path] | None, typer.Option(
         "--estimate", help="Score a bias series from a file: .csv/.parquet/.mcap (repeatable).")] = None,
     reference: Annotated[str, typer.Option(help="'smoother' or 'none' (score against truth only).")] = "smoother",
-    threshold: Annotated[float, typer.Option(help="Convergence threshold, deg/s.")] = 0.1,
+    threshold: Annotated[float, typer.Option(callback=_positive, help="Convergence threshold, deg/s.")] = 0.1,
     force: Annotated[bool, _FORCE] = False,
+    read_options: dict[str, Any] | None = None,
 ) -> None:
     """Smooth, filter (and peers), score against the reference and truth; write metrics JSON/CSV and a plot."""
     from compare.commands import run_compare
 
     typer.echo(run_compare(log, out, peers=peers, estimators=estimator or [], files=estimate or [],
-                           reference=reference, threshold_deg_s=threshold, force=force))
+                           reference=reference, threshold_deg_s=threshold, force=force,
+                           read_options=read_options or {}))
 
 
 @app.command()
@@ -152,18 +276,22 @@ def study(
     scheduler: Annotated[str | None, typer.Option(
         "--scheduler", help="Address of an existing Dask scheduler.")] = None,
     workers: Annotated[int, typer.Option(
-        "--workers", help="LocalCluster process workers (ignored with --scheduler).")] = 2,
+        "--workers", callback=_at_least_one, help="LocalCluster process workers (ignored with --scheduler).")] = 2,
     estimator: Annotated[list[str] | None, typer.Option(
         "--estimator", help="Estimators to run (repeatable; default: ekf, device, vqf, offline_vqf, fusion).")] = None,
     reference: Annotated[str, typer.Option(help="'smoother' or 'none' (score against truth only).")] = "smoother",
     real_dir: Annotated[Path | None, typer.Option(
         "--real-dir", envvar="GYROREF_REAL_DIR",
         help="Real recordings for --example real (default <repo>/../shared/data/real).")] = None,
-    duration: Annotated[float | None, typer.Option("--duration", help="Simulated log length, s (paper-sim).")] = None,
+    duration: Annotated[float | None, typer.Option("--duration", callback=_positive,
+                                                   help="Simulated log length, s (paper-sim).")] = None,
     retry_errors: Annotated[bool, typer.Option("--retry-errors", help="Rerun logs that failed before.")] = False,
     report: Annotated[bool, typer.Option("--report/--no-report", help="Write tables, figures, report.html.")] = True,
 ) -> None:
-    """Every log x every estimator on Dask into one tidy parquet table, aggregated tables, figures, HTML."""
+    """Every log x every estimator on Dask into one tidy parquet table, aggregated tables, figures, HTML.
+
+    Resumable: rerun the same command after an interruption and finished logs are skipped.
+    """
     from compare.commands import run_study
 
     typer.echo(run_study(source, example=example, out=out, scheduler=scheduler, workers=workers,
@@ -171,7 +299,12 @@ def study(
                          retry_errors=retry_errors, report=report))
 
 
-_KNOWN_ERRORS: tuple[type[BaseException], ...] = ()
+# --- main: one line per problem ---------------------------------------------------------------------------
+
+try:  # typer >= 0.2x vendors click
+    from typer._click.exceptions import ClickException, NoArgsIsHelpError, UsageError
+except ImportError:  # pragma: no cover - older typer uses click itself
+    from click.exceptions import ClickException, NoArgsIsHelpError, UsageError  # type: ignore[assignment]
 
 
 def _known_errors() -> tuple[type[BaseException], ...]:
@@ -183,28 +316,92 @@ def _known_errors() -> tuple[type[BaseException], ...]:
     return (ImuError, SmootherError, FilterError, CompareError)
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Console entry point: run the app; known errors become one line on stderr and exit code 1."""
-    try:
-        app(args=argv, standalone_mode=False)
-    except _known_errors() as err:
-        msg = " ".join(str(err).split())
-        print(f"gyroref: error: {msg}", file=sys.stderr)
-        return 1
-    except typer.Abort:
-        print("gyroref: aborted", file=sys.stderr)
-        return 1
-    except FileNotFoundError as err:
-        print(f"gyroref: error: {err.filename or err}: no such file", file=sys.stderr)
-        return 1
-    except Exception as err:  # click usage errors
-        import click
+_OPT = "|".join(k for k in _READ_OPTIONS if k not in ("repair", "check_units"))
+_LIB_OPTION = re.compile(rf"\b({_OPT})=(?:'([^']*)'|\"([^\"]*)\"|\[([^\]]*)\])?")
 
-        if isinstance(err, click.ClickException):
-            err.show()
-            return 2
-        raise
-    return 0
+
+def cli_words(msg: str) -> str:
+    """A library message as the CLI user reads it: one line, reader options named as the CLI flags."""
+    msg = " ".join(str(msg).split())
+    msg = msg.replace("overwrite=True (CLI: --force)", "--force")
+    msg = msg.replace("repair=True", "--repair").replace("repair=False", "--no-repair")
+    msg = msg.replace("check_units=False", "--no-check-units")
+
+    def flag(m: re.Match[str]) -> str:
+        name, q1, q2, lst = m.groups()
+        value = q1 if q1 is not None else q2 if q2 is not None else None
+        if lst is not None:
+            value = ",".join(x.strip().strip("'\"") for x in lst.split(","))
+        return _READ_OPTIONS[name][0] + (f" {value}" if value else "")
+
+    return _LIB_OPTION.sub(flag, msg)
+
+
+def _show_warning(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+                  file: Any = None, line: str | None = None) -> None:
+    print(f"gyroref: warning: {cli_words(str(message))}", file=sys.stderr)
+
+
+@contextmanager
+def _manners() -> Iterator[None]:
+    """Warnings as one ``gyroref: warning:`` line (restored afterwards; Dask's loggers: see compare.study)."""
+    with warnings.catch_warnings():
+        warnings.showwarning = _show_warning
+        yield
+
+
+def _usage(err: UsageError) -> int:
+    ctx = err.ctx
+    path = ctx.command_path if ctx is not None and ctx.command_path else "gyroref"
+    if not path.startswith("gyroref"):
+        path = "gyroref" + path[path.find(" "):] if " " in path else "gyroref"
+    msg = " ".join(err.format_message().split())
+    print(f"gyroref: error: {msg}", file=sys.stderr)
+    print(f"hint: '{path} --help' lists the {'commands' if path == 'gyroref' else 'options'}", file=sys.stderr)
+    return 2
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console entry point: run the app; return its exit code (0 ok, 1 error, 2 usage, 130 interrupted).
+
+    Known errors and usage mistakes become one line on stderr (plus a hint for usage), never a traceback.
+    """
+    args = sys.argv[1:] if argv is None else list(argv)
+    code = 0
+    with _manners():
+        try:
+            if not args:
+                typer.echo(typer.main.get_command(app).get_help(typer.Context(typer.main.get_command(app),
+                                                                              info_name="gyroref")))
+                return 0
+            rv = app(args=args, standalone_mode=False, prog_name="gyroref")
+            code = rv if isinstance(rv, int) else 0
+        except KeyboardInterrupt:
+            code = 130
+        except NoArgsIsHelpError as err:
+            if err.ctx is not None:
+                typer.echo(err.ctx.get_help())
+            return 0
+        except UsageError as err:
+            return _usage(err)
+        except _known_errors() as err:
+            print(f"gyroref: error: {cli_words(str(err))}", file=sys.stderr)
+            return 1
+        except typer.Abort:
+            print("gyroref: aborted", file=sys.stderr)
+            return 1
+        except ClickException as err:
+            print(f"gyroref: error: {cli_words(err.format_message())}", file=sys.stderr)
+            return 1
+        except FileNotFoundError as err:
+            print(f"gyroref: error: {err.filename or err}: no such file", file=sys.stderr)
+            return 1
+        except PermissionError as err:
+            print(f"gyroref: error: {err.filename or err}: permission denied; choose another path", file=sys.stderr)
+            return 1
+    if code == 130:
+        print("gyroref: interrupted (nothing partial was written; rerun to resume a study)", file=sys.stderr)
+    return code
 
 
 if __name__ == "__main__":

@@ -3,8 +3,9 @@ wrapper): each returns the text to print and raises the packages' errors for bad
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 from compare.errors import CompareError
 from compare.metrics import DEG, MetricParams
@@ -15,15 +16,30 @@ PEERS = ("vqf", "offline_vqf", "fusion")
 
 def run_compare(log: Path, out: Path | None = None, *, peers: bool = False, estimators: Sequence[str] = (),
                 files: Sequence[Path] = (), reference: str = "smoother", threshold_deg_s: float = 0.1,
-                force: bool = False) -> str:
-    """Smooth, filter (and peers) on ``log``, score, write outputs into ``out``; return the printed text."""
+                force: bool = False, read_options: Mapping[str, Any] | None = None) -> str:
+    """Smooth, filter (and peers) on ``log``, score, write outputs into ``out``; return the printed text.
+
+    Checked before any work: ``log`` and every ``files`` entry exist; the output folder is not the log nor
+    inside it (a log folder is never written into), no output is an input (even with ``force``), and every
+    output is new (or ``force``) and writable. An interruption while writing removes the outputs it created.
+    """
     import imu
     from compare.comparison import CompareParams, compare_log
     from compare.estimators import FileEstimator, get_estimator
-    from imu.atomic import check_writable
+    from imu.atomic import check_not_input, check_writable
 
     outdir = out if out is not None else Path(f"{Path(log).name}-compare")
+    if not Path(log).exists():
+        raise CompareError(f"{log}: no such file or folder")
+    for f in files:
+        if not Path(f).is_file():
+            raise CompareError(f"--estimate {f}: no such file")
+    if outdir.exists() and not outdir.is_dir():
+        raise CompareError(f"{outdir}: exists and is a file; -o takes a folder (give a new or existing folder)")
+    inputs = [Path(log), *files]
+    check_not_input(outdir, inputs)
     for n in COMPARE_OUTPUTS:  # fail before the work, not after it
+        check_not_input(outdir / n, inputs)
         check_writable(outdir / n, force)
     names = ["ekf", "device", *(PEERS if peers else ()), *estimators]
     names = list(dict.fromkeys(names))
@@ -31,9 +47,15 @@ def run_compare(log: Path, out: Path | None = None, *, peers: bool = False, esti
     for f in files:
         ests.append(FileEstimator(str(f), name=Path(f).stem))
     params = CompareParams(metrics=MetricParams(threshold_rad_s=threshold_deg_s * DEG), reference=reference)
-    rec = imu.read(str(log))
+    rec = imu.read(str(log), **dict(read_options or {}))
     cmp = compare_log(rec, ests, params, log=Path(log).name, progress=True)
-    paths = cmp.write(outdir, overwrite=force)
+    new = [outdir / n for n in COMPARE_OUTPUTS if not (outdir / n).exists()]
+    try:
+        paths = cmp.write(outdir, overwrite=force)
+    except BaseException:  # (Ctrl-C between two files) no partial set of outputs is left behind
+        for p in new:
+            p.unlink(missing_ok=True)
+        raise
     return cmp.format_table() + "\nwrote " + ", ".join(str(p) for p in paths)
 
 

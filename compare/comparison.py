@@ -10,7 +10,6 @@ scored against truth. An estimator that failed or does not apply gets rows with 
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import time
 from collections.abc import Sequence
@@ -27,6 +26,7 @@ from compare.metrics import DEG, SCORE_COLUMNS, MetricParams, Score, check_bias_
 from compare.reference import RefTrack, smoothed_reference, truth_bias_table
 from imu.atomic import atomic_write, check_writable
 from imu.columns import AXES, T_NS
+from imu.jsonio import dumps
 from imu.recording import Recording
 
 #: Columns of :attr:`Comparison.table`.
@@ -167,7 +167,7 @@ class Comparison:
         for n in names:  # check everything before writing anything
             check_writable(out / n, overwrite)
         out.mkdir(parents=True, exist_ok=True)
-        text = json.dumps(self.to_json(), indent=2)
+        text = dumps(self.to_json())  # strict JSON: NaN/inf -> null
 
         def write_json(p: Path) -> None:
             p.write_text(text, encoding="utf-8")

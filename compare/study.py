@@ -5,24 +5,29 @@ A study is a list of :class:`LogSpec` (files/folders, or simulator specs ``sim:<
 process workers by default, or an existing scheduler by address), and as each task finishes writes its rows
 atomically to ``<outdir>/parts/<key>.parquet`` (and the error curves to ``<key>.curves.parquet``). The key of a
 log is a hash of its content (file bytes; folder: every file's path and bytes; sim spec: the spec and the
-simulator's source) and of the study parameters and gyroref's own source code (every ``.py`` of ``imu``,
-``smoother``, ``filter``, ``compare``: a changed default or a fixed bug is a different result), so a rerun
+simulator's source), of its path and name (two identical copies are two logs, two rows sets), and of the
+study parameters and gyroref's own source code (every ``.py`` of ``imu``, ``smoother``, ``filter``,
+``compare``: a changed default or a fixed bug is a different result), so a rerun — also after Ctrl-C —
 skips finished logs and recomputes only what changed. A failing log becomes one error row (status 'error',
 its message) and the study goes on; rerun with ``retry_errors=True`` to try failed logs again. At the end
 every part is combined into ``<outdir>/results.parquet`` and ``<outdir>/curves.parquet``.
 
 Tidy table columns (:data:`RESULT_COLUMNS`): ``key, log, source, device, mode, environment, duration_s`` +
 the comparison table's columns (``estimator, target, status, message, axis``, metrics in rad/s and s,
-``run_time_s``) + ``log_time_s`` (wall time of the whole log's task).
+``run_time_s``) + ``log_time_s`` (wall time of the whole log's task) + ``repairs`` (what the reader repaired
+in this log, ``"; "``-joined; empty for none).
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
+import logging
 import time
-from collections.abc import Iterable, Sequence
+import warnings
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -32,11 +37,12 @@ import pandas as pd
 from compare.comparison import TABLE_COLUMNS, CompareParams, compare_log, describe_error
 from compare.errors import CompareError
 from compare.estimators import DEFAULT_ESTIMATORS, get_estimator
-from imu.atomic import atomic_write
+from imu.atomic import atomic_write, check_writable
+from imu.jsonio import dumps
 from imu.recording import Recording
 
 LABEL_COLUMNS = ("key", "log", "source", "device", "mode", "environment", "duration_s")
-RESULT_COLUMNS = (*LABEL_COLUMNS, *[c for c in TABLE_COLUMNS if c != "log"], "log_time_s")
+RESULT_COLUMNS = (*LABEL_COLUMNS, *[c for c in TABLE_COLUMNS if c != "log"], "log_time_s", "repairs")
 CURVE_COLUMNS = ("key", "log", "device", "mode", "environment", "estimator", "target", "t_s",
                  "err_x", "err_y", "err_z")
 
@@ -181,9 +187,15 @@ class StudyParams:
         return json.dumps({"gyroref": v, "code": _code_hash(), "params": repr(self)}, sort_keys=True)
 
 
-def job_key(content: str, params: StudyParams) -> str:
-    """The resumability key of one log: hash of its content hash and the parameters' fingerprint."""
-    return hashlib.sha256((content + "\n" + params.fingerprint()).encode()).hexdigest()[:24]
+def job_key(content: str, params: StudyParams, where: str = "") -> str:
+    """The resumability key of one log: hash of its content hash, ``where`` (its path and name: see
+    :func:`log_key`) and the parameters' fingerprint."""
+    return hashlib.sha256((content + "\n" + where + "\n" + params.fingerprint()).encode()).hexdigest()[:24]
+
+
+def log_key(spec: LogSpec, params: StudyParams) -> str:
+    """The key of ``spec`` in a study: per path and name, so identical copies are kept apart."""
+    return job_key(content_hash(spec), params, f"{spec.source}\n{spec.label}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -212,7 +224,7 @@ def normalise(df: pd.DataFrame) -> pd.DataFrame:
     """Fixed columns and dtypes of the tidy table (so parts concatenate and parquet stays typed)."""
     df = df.reindex(columns=list(RESULT_COLUMNS))
     text = ("key", "log", "source", "device", "mode", "environment", "estimator", "target", "status",
-            "message", "axis")
+            "message", "axis", "repairs")
     for c in text:
         df[c] = df[c].fillna("").astype(str)
     df["converged"] = df["converged"].astype("boolean")
@@ -229,9 +241,11 @@ def run_job(spec: LogSpec, params: StudyParams, key: str) -> JobResult:
     becomes an error row."""
     t = time.perf_counter()
     try:
-        rec = load_log(spec)
-        ests = [get_estimator(n) for n in params.estimators]
-        cmp = compare_log(rec, ests, params.compare, log=spec.label)
+        with warnings.catch_warnings():  # (in a worker) repairs go to the 'repairs' column, not the terminal
+            warnings.simplefilter("ignore")
+            rec = load_log(spec)
+            ests = [get_estimator(n) for n in params.estimators]
+            cmp = compare_log(rec, ests, params.compare, log=spec.label)
     except Exception as err:  # a bad log must not stop the study
         msg = describe_error(err)
         return JobResult(key, "error", msg, error_rows(key, spec, msg, time.perf_counter() - t),
@@ -244,6 +258,7 @@ def run_job(spec: LogSpec, params: StudyParams, key: str) -> JobResult:
         rows.insert(i, k, v)
     seconds = time.perf_counter() - t
     rows["log_time_s"] = seconds
+    rows["repairs"] = "; ".join(rec.repairs)
     if cmp.reference_message:  # the reference's trouble is recorded on every row of this log
         rows["message"] = [m if m else f"note: {cmp.reference_message}" for m in rows["message"]]
     curves = [s.curve.assign(estimator=s.estimator, target=s.target) for s in cmp.scores if len(s.curve)]
@@ -268,9 +283,20 @@ class StudyResult:
     wall_s: float
     paths: tuple[Path, ...] = field(default=())
 
+    @property
+    def n_repaired(self) -> int:
+        """Number of logs read with repairs (their rows carry them in the ``repairs`` column)."""
+        if self.table.empty:
+            return 0
+        return int(self.table.groupby("key")["repairs"].agg(lambda s: bool((s != "").any())).sum())
+
     def describe(self) -> str:
-        return (f"study {self.outdir}: {self.n_logs} logs ({self.n_run} run, {self.n_skipped} already done, "
+        text = (f"study {self.outdir}: {self.n_logs} logs ({self.n_run} run, {self.n_skipped} already done, "
                 f"{self.n_errors} failed) in {self.wall_s:.1f} s; table: {self.outdir / 'results.parquet'}")
+        if self.n_repaired:
+            text += (f"\nnote: {self.n_repaired} of {self.n_logs} logs were read with repairs (see the 'repairs' "
+                     "column); their results stand on repaired data")
+        return text
 
 
 def parts_dir(outdir: Path) -> Path:
@@ -326,7 +352,11 @@ STUDY_MARKER = "study.json"
 
 
 def _check_outdir(outdir: Path) -> None:
-    """A study folder is ours (has the marker) or empty/new: never mix a study into someone's folder."""
+    """A study folder is ours (has the marker) or empty/new: never mix a study into someone's folder; and it
+    can be written (checked before any work)."""
+    if outdir.exists() and not outdir.is_dir():
+        raise CompareError(f"study output {outdir} exists and is a file; -o takes a folder")
+    check_writable(outdir / STUDY_MARKER, True)
     if outdir.exists() and any(outdir.iterdir()) and not (outdir / STUDY_MARKER).exists():
         raise CompareError(f"study output folder {outdir} exists, is not empty and is not a gyroref study "
                            f"(no {STUDY_MARKER}); choose another -o folder")
@@ -353,7 +383,7 @@ def run_study(specs: Sequence[LogSpec], outdir: str | Path, params: StudyParams 
         get_estimator(n)  # unknown names fail here, before any work
     out.mkdir(parents=True, exist_ok=True)
     marker = {"params": params.fingerprint(), "logs": [dataclasses.asdict(s) for s in specs]}
-    text = json.dumps(marker, indent=2, default=str)
+    text = dumps(marker)
 
     def write_marker(p: Path) -> None:
         p.write_text(text, encoding="utf-8")
@@ -364,7 +394,7 @@ def run_study(specs: Sequence[LogSpec], outdir: str | Path, params: StudyParams 
     pre_errors: list[JobResult] = []
     for s in specs:
         try:
-            keys[s.label] = job_key(content_hash(s), params)
+            keys[s.label] = log_key(s, params)
         except Exception as err:  # e.g. a missing file: an error row keyed by its name
             k = "missing-" + hashlib.sha256(s.source.encode()).hexdigest()[:16]
             keys[s.label] = k
@@ -376,7 +406,8 @@ def run_study(specs: Sequence[LogSpec], outdir: str | Path, params: StudyParams 
     done = done_keys(out, include_errors=not retry_errors)
     todo = [s for s in specs if keys[s.label] not in done and keys[s.label] not in pre]
     if todo:
-        _run_on_dask(todo, keys, params, out, scheduler, workers, progress, client)
+        with _quiet("distributed", "tornado", "bokeh"):  # Dask's chatter stays out of the terminal
+            _run_on_dask(todo, keys, params, out, scheduler, workers, progress, client)
     table, curves = collect(out, keys.values())
     paths = _write_combined(out, table, curves)
     n_err_total = failed_logs(table)
@@ -403,8 +434,10 @@ def _run_on_dask(todo: Sequence[LogSpec], keys: dict[str, str], params: StudyPar
         else:
             if workers < 1:
                 raise CompareError(f"--workers must be >= 1, got {workers}")
-            own_cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                       dashboard_address=None)
+            with warnings.catch_warnings():  # "port in use" and friends stay out of the terminal
+                warnings.simplefilter("ignore")
+                own_cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                           dashboard_address=None, silence_logs=logging.ERROR)
             client = Client(own_cluster)
         own_client = True
     else:
@@ -428,11 +461,27 @@ def _run_on_dask(todo: Sequence[LogSpec], keys: dict[str, str], params: StudyPar
             bar.update(1)
         bar.close()
     finally:
-        if own_client:
-            client.close()
-        if own_cluster is not None:
-            own_cluster.close()
+        with warnings.catch_warnings():  # no "killing workers" on the way out
+            warnings.simplefilter("ignore")
+            if own_client:
+                client.close()
+            if own_cluster is not None:
+                own_cluster.close()
     return n_err
+
+
+@contextlib.contextmanager
+def _quiet(*names: str) -> Iterator[None]:
+    """Loggers ``names`` at ERROR for the duration (Dask's shutdown chatter), restored afterwards."""
+    loggers = [logging.getLogger(n) for n in names]
+    levels = [lg.level for lg in loggers]
+    for lg in loggers:
+        lg.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        for lg, lv in zip(loggers, levels):
+            lg.setLevel(lv)
 
 
 def _write_combined(out: Path, table: pd.DataFrame, curves: pd.DataFrame) -> tuple[Path, ...]:
@@ -466,12 +515,21 @@ def read_manifest(path: str | Path) -> list[LogSpec]:
     if not p.exists():
         raise CompareError(f"manifest {p}: no such file")
     if p.suffix.lower() == ".json":
-        items = json.loads(p.read_text())
+        try:
+            items = json.loads(p.read_text())
+        except json.JSONDecodeError as err:
+            raise CompareError(f"manifest {p}: invalid JSON at line {err.lineno}, column {err.colno}: {err.msg}"
+                               ) from None
+        except UnicodeDecodeError as err:
+            raise CompareError(f"manifest {p}: not UTF-8 text ({err.reason} at byte {err.start})") from None
         if not isinstance(items, list):
             raise CompareError(f"manifest {p}: expected a JSON list of objects")
         df = pd.DataFrame(items)
     elif p.suffix.lower() in (".csv", ".tsv"):
-        df = pd.read_csv(p, sep="\t" if p.suffix.lower() == ".tsv" else ",", dtype=str, keep_default_na=False)
+        try:
+            df = pd.read_csv(p, sep="\t" if p.suffix.lower() == ".tsv" else ",", dtype=str, keep_default_na=False)
+        except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
+            raise CompareError(f"manifest {p}: cannot parse: {' '.join(str(err).split())}") from None
     else:
         raise CompareError(f"manifest {p}: unknown type '{p.suffix}' (use .csv, .tsv or .json)")
     if "path" not in df.columns and "source" not in df.columns:

@@ -5,18 +5,48 @@ from __future__ import annotations
 import contextlib
 import os
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
 from imu.errors import ImuError
 
 
 def check_writable(path: str | Path, overwrite: bool = False) -> Path:
-    """Raise :class:`ImuError` if ``path`` exists and ``overwrite`` is False (the CLI's ``--force``)."""
+    """Fail before the work, not after it: raise :class:`ImuError` if ``path`` exists and ``overwrite`` is
+    False (the CLI's ``--force``), if it is a folder, or if its folder cannot be written (probed by creating
+    and removing a temporary file in the nearest existing folder — as the atomic write will)."""
     p = Path(path)
+    if p.is_dir():
+        raise ImuError(f"{p}: is a folder; give a file path for this output")
     if p.exists() and not overwrite:
         raise ImuError(f"{p}: output exists; pass overwrite=True (CLI: --force) to replace it")
+    folder = p.parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    if not folder.is_dir():
+        raise ImuError(f"{p}: cannot write here: {folder} is a file, not a folder; choose another output path")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".gyroref-probe.", dir=folder)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as err:
+        raise ImuError(f"{p}: cannot write into {folder} ({err.strerror}); choose another output path") from err
     return p
+
+
+def check_not_input(out: str | Path, inputs: Iterable[str | Path]) -> Path:
+    """Raise :class:`ImuError` if writing ``out`` would replace or alter an input: the same file (also through
+    a link), or a path inside an input folder. ``overwrite`` does not matter: an input is never replaced."""
+    o = Path(out)
+    ro = o.resolve()
+    for inp in inputs:
+        ri = Path(inp).resolve()
+        same = ro == ri or (o.exists() and Path(inp).exists() and os.path.samefile(o, inp))
+        if same or (ri.is_dir() and ri in ro.parents):
+            what = "is" if same else "is inside"
+            raise ImuError(f"{o}: the output {what} the input {inp}; choose another output path (--force never "
+                           "replaces an input)")
+    return o
 
 
 @contextlib.contextmanager

@@ -123,19 +123,19 @@ def detect_format(path: str | Path) -> str:
                    "hdf5, CSV (read_csv with layout=)")
 
 
-_READERS = {"mcap": read_mcap, "rosbag": read_rosbag, "euroc": read_euroc, "sensor_logger": read_sensor_logger,
-            "tyrex": read_tyrex, "broad": read_broad, "csv": read_csv}
-
-
 def read(path: str | Path, **options: Any) -> Recording:
     """Read any supported log: format from :func:`detect_format`, options forwarded to its reader."""
     fmt = detect_format(path)
     p = Path(path)
     if fmt == "rosbag" and p.suffix.lower() == ".db3":
         path = p.parent  # a rosbag2 storage file: read its folder
-    try:
-        return _READERS[fmt](path, **options)  # type: ignore[operator]
-    except TypeError as err:
-        if "unexpected keyword" in str(err):
-            raise ImuError(f"{path}: option not understood by the {fmt} reader: {err}") from err
-        raise
+    import importlib
+    import inspect
+
+    reader = getattr(importlib.import_module(f"imu.io.{fmt}"), f"read_{fmt}")
+    takes = list(inspect.signature(reader).parameters)[1:]
+    unknown = [k for k in options if k not in takes]
+    if unknown:
+        raise ImuError(f"{path}: option not understood by the {fmt} reader: {', '.join(unknown)} (it takes: "
+                       f"{', '.join(t + '=' for t in takes)})")
+    return reader(path, **options)

@@ -4,7 +4,10 @@ Repairs (``repair=True``, the default of every reader) are documented, warned (:
 listed in ``Recording.repairs``; with ``repair=False`` the same findings raise :class:`imu.ImuError`:
 
 - non-finite samples (NaN/inf in any axis) are dropped;
-- timestamps out of order are sorted (stable); duplicate timestamps keep the first sample;
+- timestamps out of order are sorted (stable) when *a few* are: at most :data:`MAX_BACK_FRACTION` (1 %) of
+  the time steps go back (at least one step is always allowed). More — a reversed or mostly non-monotonic
+  time column — is an error even with ``repair=True``: such a clock is broken, and sorting would invent a
+  motion. Duplicate timestamps keep the first sample (any number of them);
 - an empty stream (before or after repairs) is always an error.
 
 Unit plausibility (always on unless ``check_units=False``; an error, never a silent guess) — statistics on
@@ -47,6 +50,8 @@ UNIT_FACTORS: Mapping[str, Mapping[str, float]] = {
 }
 SAT_MIN = {"gyro": 4.0, "accel": 14.7}
 SAT_MIN_COUNT = 3
+#: Largest fraction of backward time steps the sorting repair accepts (module docstring).
+MAX_BACK_FRACTION = 0.01
 RANGE_FRACTION = 0.995
 
 
@@ -173,6 +178,11 @@ def make_stream(
         n_dup = int((dt == 0).sum())
         msg = (f"{where}: timestamps not strictly increasing ({n_back} steps back, {n_dup} repeats; first at sample "
                f"{i}, t={int(t[i])} ns after {int(t[i - 1])} ns)")
+        if n_back > max(1, MAX_BACK_FRACTION * dt.size):
+            j = int(np.argmax(dt < 0)) + 1
+            raise ImuError(f"{where}: time column is not a clock: {n_back} of {dt.size} steps go back (first at "
+                           f"sample {j}, t={int(t[j])} ns after {int(t[j - 1])} ns), beyond the "
+                           f"{MAX_BACK_FRACTION:.0%} a sorting repair accepts; fix the file's timestamps")
         if not repair:
             raise ImuError(msg + "; read with repair=True to sort and drop duplicates (with a warning)")
         order = np.argsort(t, kind="stable")

@@ -7,6 +7,8 @@ chunk, uses the chunk's MessageIndex records (when present) to gather every chan
 Channel records, unindexed messages). A file cut short ends the scan at the last complete record; a chunk
 that fails to decompress or whose CRC does not match is skipped (both reported, see :class:`ScanResult`).
 The CRC is checked where the chunk carries one (MCAP: 0 = not computed), with ISA-L's CRC-32 when installed.
+Decompression is bounded (:mod:`imu.io._limits`): a chunk declaring more than the file's budget is an
+error, and no chunk expands beyond the size it declares.
 
 Files of at least :data:`KERNEL_MIN_BYTES` check each chunk's index in one compiled pass
 (:func:`imu.io._cdrkernel.chunk_layout`) and let a sink with ``on_records`` decode the messages in place
@@ -25,6 +27,7 @@ from typing import Protocol
 import numpy as np
 
 from imu.errors import ImuError
+from imu.io._limits import Budget
 
 try:  # ISA-L's CRC-32 (SIMD, ~3x zlib's): the same checksum, zlib when it is not installed
     from isal.isal_zlib import crc32 as _crc32
@@ -109,16 +112,26 @@ def _map(buf: memoryview, off: int) -> tuple[dict[str, str], int]:
 
 
 def _decompress(compression: str, data: memoryview, size: int) -> bytes:
+    """Decompress a chunk to at most ``size`` bytes (its declared size, already checked against the file's
+    :class:`~imu.io._limits.Budget`): a frame that declares or yields more is a ValueError (a corrupt chunk),
+    never a larger allocation."""
     if compression == "":
         return bytes(data)
     if compression == "zstd":
         import zstandard
 
-        return zstandard.ZstdDecompressor().decompress(bytes(data), max_output_size=size)
+        raw = bytes(data)
+        declared = zstandard.frame_content_size(raw)
+        if declared > size:  # (-1: not declared; max_output_size then bounds the allocation)
+            raise ValueError(f"zstd frame declares {declared} bytes, the chunk header {size}")
+        return zstandard.ZstdDecompressor().decompress(raw, max_output_size=size)
     if compression == "lz4":
         import lz4.frame
 
-        return bytes(lz4.frame.decompress(bytes(data)))
+        out = lz4.frame.LZ4FrameDecompressor().decompress(bytes(data), max_length=size + 1)
+        if len(out) > size:
+            raise ValueError(f"lz4 frame decompresses to more than the chunk header's {size} bytes")
+        return bytes(out)
     raise ValueError(f"unsupported chunk compression '{compression}'")
 
 
@@ -128,6 +141,7 @@ class _Scanner:
         self.sink = sink
         self.wants = wants
         self.res = ScanResult()
+        self.budget = Budget(str(path), 0, 0)  # set by run from the file size
         #: ``sink.on_records(channel, log_time, chunk_bytes, starts, size) -> bool`` (True: consumed), set by run
         self.in_place: Callable[[ChannelRec, np.ndarray, np.ndarray, np.ndarray, int], bool] | None = None
 
@@ -275,6 +289,7 @@ class _Scanner:
         except OSError as err:
             raise ImuError(f"{self.path}: cannot read: {err}") from err
         size = len(data)
+        self.budget = Budget.for_file(self.path)
         if size >= KERNEL_MIN_BYTES:
             self.in_place = getattr(self.sink, "on_records", None)
         if size < len(MAGIC):
@@ -340,11 +355,15 @@ class _Scanner:
             raw = body[p + 8 : p + 8 + nrec]
             if len(raw) != nrec:
                 raise ValueError("chunk records run past the record")
+            if comp:  # a declared size beyond the budget is refused before anything is allocated
+                self.budget.take(usize, f"the {comp} chunk at byte {pos} declares")
             data = _decompress(comp, raw, usize)
             if len(data) != usize:
                 raise ValueError(f"decompressed {len(data)} bytes, header says {usize}")
             if crc and _crc32(data) != crc:
                 raise ValueError("CRC mismatch")
+        except ImuError:
+            raise
         except Exception as err:  # any decompression/parse failure = a corrupt chunk
             t0 = locals().get("t0", 0)
             t1 = locals().get("t1", 0)

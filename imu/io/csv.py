@@ -76,7 +76,7 @@ def read_csv(path: str | Path, layout: str = "auto", repair: bool = True, *, tim
             if kind not in found:
                 continue
             cols, unit = found[kind]
-            v = df[cols].to_numpy(dtype=np.float64)
+            v = columns(df, cols, str(p), f"{kind}_columns")
             tk = t
             if kind == "mag":
                 change = np.concatenate([[True], (np.diff(v, axis=0) != 0).any(axis=1)])

@@ -15,7 +15,7 @@ import numpy as np
 
 from imu.errors import ImuError
 from imu.io._clean import make_stream
-from imu.io._tabular import build, read_frame
+from imu.io._tabular import build, columns, read_frame
 from imu.recording import Recording, Truth
 
 
@@ -38,7 +38,7 @@ def read_euroc(path: str | Path, repair: bool = True, check_units: bool = True) 
     if not np.issubdtype(t.dtype, np.integer):
         raise ImuError(f"{f}: the timestamp column must be integer nanoseconds, got {t.dtype}")
     t = t.astype(np.int64)
-    vals = df.iloc[:, 1:7].to_numpy(dtype=np.float64)
+    vals = columns(df, list(df.columns[1:7]), str(f), "the data.csv columns")
     repairs: list[str] = []
     truth = None
     extra: dict[str, object] = {}
@@ -48,7 +48,7 @@ def read_euroc(path: str | Path, repair: bool = True, check_units: bool = True) 
         if g.shape[1] < 17:
             raise ImuError(f"{gt}: expected 17 columns (timestamp, p, q, v, b_w, b_a), found {g.shape[1]}")
         tg = g.iloc[:, 0].to_numpy().astype(np.int64)
-        a = g.iloc[:, 1:17].to_numpy(dtype=np.float64)
+        a = columns(g, list(g.columns[1:17]), str(gt), "the ground-truth columns")
         src = str(gt)
         q = a[:, 3:7] / np.linalg.norm(a[:, 3:7], axis=1, keepdims=True)
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import io
 import zipfile
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +28,7 @@ import pandas as pd
 
 from imu.errors import ImuError
 from imu.io._clean import note
+from imu.io._limits import Budget
 from imu.io._tabular import build, columns, read_frame, time_ns
 from imu.recording import Recording
 
@@ -36,6 +38,7 @@ class _Source:
         self.path = path
         self.zip: zipfile.ZipFile | None = None
         self.names: dict[str, str] = {}
+        self.budget = Budget.for_file(path)
         if path.is_dir():
             self.names = {f.name.lower(): str(f) for f in path.iterdir() if f.suffix.lower() == ".csv"}
         else:
@@ -54,7 +57,16 @@ class _Source:
         key = self.names[name.lower()]
         where = f"{self.path}/{Path(key).name}" if self.zip else key
         if self.zip is not None:
-            return read_frame(io.BytesIO(self.zip.read(key)), where)
+            info = self.zip.getinfo(key)
+            self.budget.take(info.file_size, f"{Path(key).name} declares")  # before inflating anything
+            try:
+                with self.zip.open(info) as fh:
+                    data = fh.read(info.file_size + 1)
+            except (zipfile.BadZipFile, OSError, EOFError, zlib.error) as err:
+                raise ImuError(f"{where}: corrupt zip member: {err}") from err
+            if len(data) > info.file_size:
+                raise ImuError(f"{where}: zip member inflates beyond its declared {info.file_size} bytes")
+            return read_frame(io.BytesIO(data), where)
         return read_frame(key, where)
 
     def where(self, name: str) -> str:
@@ -98,7 +110,7 @@ def read_sensor_logger(path: str | Path, repair: bool = True, *, gyro_unit: str 
     extra["gyro_file"] = gname
     bc = _bias_cols(df) if gname.startswith("GyroscopeUncal") else None
     if bc:
-        raw["device_bias"] = (t, df[bc].to_numpy(dtype=np.float64), f"{src.where(gname)}:{','.join(bc)}")
+        raw["device_bias"] = (t, columns(df, bc, src.where(gname), "gyro_unit"), f"{src.where(gname)}:{','.join(bc)}")
     aname = next((n for n in ("TotalAcceleration.csv", "AccelerometerUncalibrated.csv") if src.has(n)), None)
     if aname is not None:
         t, v, _ = _xyz(src, aname, "accel_unit")
@@ -123,7 +135,7 @@ def read_sensor_logger(path: str | Path, repair: bool = True, *, gyro_unit: str 
         extra["mag_file"] = mname
         bc = _bias_cols(df) if mname.startswith("MagnetometerUncal") else None
         if bc:
-            extra["mag_hard_iron_uT"] = np.nanmedian(df[bc].to_numpy(dtype=np.float64), axis=0).tolist()
+            extra["mag_hard_iron_uT"] = np.nanmedian(columns(df, bc, src.where(mname), "mag_unit"), axis=0).tolist()
         extra["mag_calibrated"] = not mname.startswith("MagnetometerUncal")
     device = ""
     if src.has("Metadata.csv"):

@@ -20,7 +20,6 @@ Licence: CeCILL 2.1 — the data stays a test fixture (never copied into the pac
 from __future__ import annotations
 
 import functools
-import gzip
 import io
 import math
 from dataclasses import dataclass
@@ -31,6 +30,7 @@ import numpy as np
 from imu.errors import ImuError
 from imu.io._clean import check_units as _check_units
 from imu.io._clean import make_stream
+from imu.io._limits import gunzip_file
 from imu.recording import Metadata, Recording, Stream, Truth
 from imu.rotations import dcm_to_quat, log_so3
 
@@ -64,7 +64,7 @@ def _load(seq: Path, name: str, ncols: int, required: bool = True) -> np.ndarray
             raise ImuError(f"{seq}: no {name}.txt(.gz) — not a tyrex sequence folder")
         return None
     try:
-        a = np.loadtxt(f, ndmin=2)
+        a = np.loadtxt(_text_bytes(f), ndmin=2)
     except (ValueError, OSError, EOFError) as err:
         raise ImuError(f"{f}: cannot parse as space-separated numbers: {err}") from err
     if a.shape[0] == 0:
@@ -72,6 +72,11 @@ def _load(seq: Path, name: str, ncols: int, required: bool = True) -> np.ndarray
     if a.shape[1] < ncols:
         raise ImuError(f"{f}: expected {ncols} columns, found {a.shape[1]}")
     return a
+
+
+def _text_bytes(f: Path) -> io.BytesIO:
+    """The file's bytes (gunzipped within the decompression budget of :mod:`imu.io._limits`)."""
+    return io.BytesIO(gunzip_file(f) if f.suffix == ".gz" else f.read_bytes())
 
 
 def _t_ns(t_s: np.ndarray) -> np.ndarray:
@@ -120,8 +125,7 @@ def _load_mat(f: Path, seq_name: str) -> tuple[np.ndarray, np.ndarray]:
     import scipy.io as sio
 
     try:
-        raw = gzip.open(f).read() if f.suffix == ".gz" else f.read_bytes()
-        m = sio.loadmat(io.BytesIO(raw), squeeze_me=True, struct_as_record=False)
+        m = sio.loadmat(_text_bytes(f), squeeze_me=True, struct_as_record=False)
     except (OSError, ValueError, EOFError) as err:
         raise ImuError(f"{f}: cannot read the Qualisys .mat: {err}") from err
     keys = [k for k in m if not k.startswith("__")]
