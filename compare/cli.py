@@ -316,7 +316,7 @@ def _known_errors() -> tuple[type[BaseException], ...]:
     return (ImuError, SmootherError, FilterError, CompareError)
 
 
-_OPT = "|".join(k for k in _READ_OPTIONS if k not in ("repair", "check_units"))
+_OPT = "|".join(_READ_OPTIONS)
 _LIB_OPTION = re.compile(rf"\b({_OPT})=(?:'([^']*)'|\"([^\"]*)\"|\[([^\]]*)\])?")
 
 
@@ -356,6 +356,7 @@ def _usage(err: UsageError) -> int:
     if not path.startswith("gyroref"):
         path = "gyroref" + path[path.find(" "):] if " " in path else "gyroref"
     msg = " ".join(err.format_message().split())
+    msg = re.sub(r" \(Possible options: (.+)\)$", lambda m: f". Did you mean {' or '.join(m[1].split(', '))}?", msg)
     print(f"gyroref: error: {msg}", file=sys.stderr)
     print(f"hint: '{path} --help' lists the {'commands' if path == 'gyroref' else 'options'}", file=sys.stderr)
     return 2
@@ -400,7 +401,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"gyroref: error: {err.filename or err}: permission denied; choose another path", file=sys.stderr)
             return 1
     if code == 130:
-        print("gyroref: interrupted (nothing partial was written; rerun to resume a study)", file=sys.stderr)
+        resume = "; rerun the same command to resume (finished logs are kept)" if "study" in args else ""
+        print(f"gyroref: interrupted{resume}", file=sys.stderr)
     return code
 
 

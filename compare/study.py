@@ -226,7 +226,7 @@ def normalise(df: pd.DataFrame) -> pd.DataFrame:
     text = ("key", "log", "source", "device", "mode", "environment", "estimator", "target", "status",
             "message", "axis", "repairs")
     for c in text:
-        df[c] = df[c].fillna("").astype(str)
+        df[c] = df[c].astype(object).fillna("").astype(str)
     df["converged"] = df["converged"].astype("boolean")
     df["judgeable"] = df["judgeable"].astype("boolean")
     df["n_epochs"] = pd.to_numeric(df["n_epochs"]).astype("Int64")

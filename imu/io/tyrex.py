@@ -63,8 +63,9 @@ def _load(seq: Path, name: str, ncols: int, required: bool = True) -> np.ndarray
         if required:
             raise ImuError(f"{seq}: no {name}.txt(.gz) — not a tyrex sequence folder")
         return None
+    text = _text_bytes(f)
     try:
-        a = np.loadtxt(_text_bytes(f), ndmin=2)
+        a = np.loadtxt(text, ndmin=2)
     except (ValueError, OSError, EOFError) as err:
         raise ImuError(f"{f}: cannot parse as space-separated numbers: {err}") from err
     if a.shape[0] == 0:
@@ -75,7 +76,7 @@ def _load(seq: Path, name: str, ncols: int, required: bool = True) -> np.ndarray
 
 
 def _text_bytes(f: Path) -> io.BytesIO:
-    """The file's bytes (gunzipped within the decompression budget of :mod:`imu.io._limits`)."""
+    """The file's bytes (text or .mat) (gunzipped within the decompression budget of :mod:`imu.io._limits`)."""
     return io.BytesIO(gunzip_file(f) if f.suffix == ".gz" else f.read_bytes())
 
 
@@ -124,8 +125,9 @@ class MocapTruth:
 def _load_mat(f: Path, seq_name: str) -> tuple[np.ndarray, np.ndarray]:
     import scipy.io as sio
 
+    raw = _text_bytes(f)
     try:
-        m = sio.loadmat(_text_bytes(f), squeeze_me=True, struct_as_record=False)
+        m = sio.loadmat(raw, squeeze_me=True, struct_as_record=False)
     except (OSError, ValueError, EOFError) as err:
         raise ImuError(f"{f}: cannot read the Qualisys .mat: {err}") from err
     keys = [k for k in m if not k.startswith("__")]
