@@ -60,7 +60,8 @@ def test_version_and_bare_help(capsys):
      "'gyroref simulate --help'"),
     (["study", "--example", "paper-sim", "--workers", "0"], "Invalid value for '--workers': must be >= 1, got 0",
      "'gyroref study --help'"),
-    (["compare", "x.mcap", "--threshold", "abc"], "Invalid value for '--threshold': Input should be a valid number, unable to parse string as a number",
+    (["compare", "x.mcap", "--threshold", "abc"],
+     "Invalid value for '--threshold': Input should be a valid number, unable to parse string as a number",
      "'gyroref compare --help'"),
 ])
 def test_usage_mistakes_are_two_lines_with_a_hint(capsys, args, message, hint):
@@ -71,8 +72,10 @@ def test_usage_mistakes_are_two_lines_with_a_hint(capsys, args, message, hint):
 
 
 def test_library_option_names_become_cli_flags():
-    assert cli_words("x: pass gyro_unit='deg/s' (or check_units=False)") == "x: pass --gyro-unit deg/s (or --no-check-units)"
-    assert cli_words("several gyro topics: /a, /b; pass gyro_topic=") == "several gyro topics: /a, /b; pass --gyro-topic"
+    assert cli_words("x: pass gyro_unit='deg/s' (or check_units=False)") == \
+        "x: pass --gyro-unit deg/s (or --no-check-units)"
+    assert cli_words("several gyro topics: /a, /b; pass gyro_topic=") == \
+        "several gyro topics: /a, /b; pass --gyro-topic"
     assert cli_words("output exists; pass overwrite=True (CLI: --force) to replace it") == \
         "output exists; pass --force to replace it"
     assert cli_words("read with repair=True to skip it") == "read with --repair to skip it"
@@ -116,7 +119,7 @@ def test_generic_csv_is_readable_from_the_cli(tmp_path, capsys):
 def test_repair_warning_is_one_line(sim_log, tmp_path, capsys):
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(sim_log.read_bytes()[:400_000])
-    rc, out, err = _run(capsys, "filter", cut, "-o", tmp_path / "ekf.csv")
+    rc, _, err = _run(capsys, "filter", cut, "-o", tmp_path / "ekf.csv")
     assert rc == 0 and (tmp_path / "ekf.csv").is_file()
     lines = err.splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"gyroref: warning: {cut}: truncated MCAP — the record at byte")
@@ -179,7 +182,7 @@ def test_output_equal_to_input_is_refused_even_with_force(sim_log, tmp_path, cap
     before = sim_log.read_bytes()
     other = sim_log.parent / "sub" / ".." / sim_log.name  # the same file by another spelling
     for target in (sim_log, other):
-        rc, out, err = _run(capsys, "filter", sim_log, "-o", target.with_suffix(".mcap"), "--force")
+        rc, _, err = _run(capsys, "filter", sim_log, "-o", target, "--force")
         assert rc == 1 and err.count("\n") == 1
         assert err.startswith(f"gyroref: error: {target}: the output is the input {sim_log}")
         assert "--force never replaces an input" in err

@@ -136,6 +136,7 @@ def read(path: str | Path, **options: Any) -> Recording:
     takes = list(inspect.signature(reader).parameters)[1:]
     unknown = [k for k in options if k not in takes]
     if unknown:
-        raise ImuError(f"{path}: option not understood by the {fmt} reader: {', '.join(k + '=' for k in unknown)} (it takes: "
+        given = ", ".join(k + "=" for k in unknown)
+        raise ImuError(f"{path}: option not understood by the {fmt} reader: {given} (it takes: "
                        f"{', '.join(t + '=' for t in takes)})")
     return reader(path, **options)
