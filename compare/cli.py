@@ -23,7 +23,9 @@ from typing import Annotated, Any
 import typer
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
-                  help="gyroref: offline reference gyro biases, the real-time EKF, and scoring studies.")
+                  help="gyroref: offline reference gyro biases, the real-time EKF, and scoring studies.",
+                  epilog="Decompression of a log is bounded: GYROREF_DECOMPRESS_RATIO (default 64 x the file size, "
+                         "+ 64 MiB) and GYROREF_DECOMPRESS_MAX_MB (default 4096) raise the limit for a genuine file.")
 
 _FORCE = typer.Option("--force", help="Replace existing outputs (never an input).")
 

@@ -18,6 +18,9 @@ Every reader returns a validated :class:`imu.Recording` with ``meta.source``, ``
 naming the file, topic/stream, time and the option to change. Common options: ``repair`` (default True;
 False turns every repair into an error) and the unit declarations ``gyro_unit``, ``accel_unit``,
 ``mag_unit`` where a format's units are not fixed (see :mod:`imu.io._clean` for the plausibility checks).
+An option a reader does not take is an error naming the ones it takes. Every decompression (MCAP chunks,
+gzip'd text, zip members) is bounded by the file's size (:mod:`imu.io._limits`: ``GYROREF_DECOMPRESS_RATIO``,
+``GYROREF_DECOMPRESS_MAX_MB``).
 """
 
 from __future__ import annotations
