@@ -430,7 +430,12 @@ def _run_on_dask(todo: Sequence[LogSpec], keys: dict[str, str], params: StudyPar
     own_cluster = None
     if client is None:
         if scheduler:
-            client = Client(scheduler)
+            try:
+                client = Client(scheduler, timeout="20s")
+            except OSError as err:  # (TimeoutError included) one line, not Dask's traceback
+                raise CompareError(f"--scheduler {scheduler}: cannot connect to a Dask scheduler there "
+                                   f"({' '.join(str(err).split())[:200]}); check the address or omit --scheduler"
+                                   ) from None
         else:
             if workers < 1:
                 raise CompareError(f"--workers must be >= 1, got {workers}")
