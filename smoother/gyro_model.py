@@ -25,7 +25,7 @@ import numpy as np
 from gtsam.symbol_shorthand import S
 
 from smoother.inputs import Prepared
-from smoother.kinematics import gyro_matrix, gyro_matrix_params
+from smoother.kinematics import GYRO_MATRIX_PARAMS, gyro_matrix, gyro_matrix_params
 from smoother.params import SmootherParams
 from smoother.prepare import biases
 from smoother.stages import Stage, chi2_per_dof, corrected, solve_stage, stage_info, with_bias
@@ -48,8 +48,9 @@ WALD_THRESHOLD = 16.27
 #: solution is a full step and its Wald statistic is below this fraction of the threshold, the scale-only model
 #: is kept without the loop (the one-step statistic is close to the loop's where the first step is full).
 WALD_SCREEN = 0.5
-#: Number of gyro-matrix parameters of each model: the scale only, or with the symmetric misalignment.
-N_PARAMS = {"off": 3, "symmetric": 6}
+#: Number of gyro-matrix parameters of each model the smoother solves: the scale only, or with the symmetric
+#: misalignment (:data:`smoother.kinematics.GYRO_MATRIX_PARAMS`).
+N_PARAMS = {k: GYRO_MATRIX_PARAMS[k] for k in ("off", "symmetric")}
 
 
 @dataclass
