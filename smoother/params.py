@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
-from imu.sensor import DEFAULT_SENSOR, SensorModel
+from imu.sensor import DEFAULT_SENSOR, G0, SensorModel
 from smoother.errors import SmootherError
 
 #: The constraint families and estimated states of the model (:attr:`SmootherParams.model_parts`).
@@ -50,9 +50,10 @@ class SmootherParams:
     Physical inputs
         sensor: the physical sensor (:class:`imu.sensor.SensorModel`; default ``DEFAULT_SENSOR``, a current
             phone IMU class, datasheet values): white gyro / accelerometer noise densities, gyro / accelerometer
-            bias random walks, magnetometer white noise. ``gyroref smooth --sensor FILE`` loads a device file.
-        gravity_m_s2: local gravity magnitude (m/s²; default 9.80665, standard gravity) of the IMU factors'
-            navigation frame (ENU, z up).
+            bias random walks, magnetometer white noise, and the full-scale ranges (a sample at the range counts
+            as clipped, as the readers' saturation flags do). A device file: ``SensorModel.load(path)``.
+        gravity_m_s2: local gravity magnitude (m/s²; default ``imu.sensor.G0`` = 9.80665, standard gravity) of
+            the IMU factors' navigation frame (ENU, z up).
         gyro_scale_prior: 1-sigma prior of each gyro scale-factor error around 0 (dimensionless; default 0.03:
             consumer MEMS gyro datasheets give a sensitivity tolerance of ±1–3 %).
         gyro_misalignment_prior: 1-sigma prior of each symmetric off-diagonal gyro-matrix term around 0
@@ -95,7 +96,7 @@ class SmootherParams:
     """
 
     sensor: SensorModel = DEFAULT_SENSOR
-    gravity_m_s2: float = 9.80665
+    gravity_m_s2: float = G0
     gyro_scale_prior: float = 0.03
     gyro_misalignment_prior: float = 0.01
 

@@ -59,6 +59,15 @@ def keyframes(t_s: np.ndarray, seg_start: np.ndarray, hz: float) -> tuple[np.nda
     return np.concatenate(kf).astype(np.int64), np.concatenate(seg).astype(np.int64)
 
 
+def at_full_scale(gyro_rad_s: np.ndarray, accel_m_s2: np.ndarray, p: SmootherParams) -> np.ndarray:
+    """(N,) bool: a sample with an axis at or beyond the sensor's full scale (``p.sensor.gyro_range_rad_s`` /
+    ``accel_range_m_s2``; nan or inf: never), for logs whose reader does not flag clipping."""
+    with np.errstate(invalid="ignore"):
+        g = (np.abs(gyro_rad_s) >= p.sensor.gyro_range_rad_s).any(axis=1)
+        a = (np.abs(accel_m_s2) >= p.sensor.accel_range_m_s2).any(axis=1)
+    return np.asarray(g | a)
+
+
 def prepare(rec: Recording, p: SmootherParams) -> tuple[Prepared, np.ndarray, pd.DataFrame]:
     """Sample-rate inputs, keyframes, detectors; returns (prepared, initial q_nb at samples, constraint rows)."""
     from imu.detect import AccelLevelParams, accel_level, qsmf, quasi_static
@@ -126,8 +135,8 @@ def prepare(rec: Recording, p: SmootherParams) -> tuple[Prepared, np.ndarray, pd
     rate = 1.0 / max(float(np.median(dt[dt > 0])), 1e-9)
     gyro_var = p.gyro_noise_density**2 * rate
 
-    # saturation
-    sat = s.accel_saturated | s.gyro_saturated
+    # saturation: the readers' flags, and any sample at the sensor's full scale (nan = unknown: none)
+    sat = s.accel_saturated | s.gyro_saturated | at_full_scale(gyro, acc, p)
     clip_rows: list[tuple[int, int, str]] = []
     if sat.any():
         d = np.diff(np.r_[0, sat.astype(np.int8), 0])

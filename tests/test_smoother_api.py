@@ -367,3 +367,23 @@ def test_magnetometer_readings_a_second_do_not_follow_the_keyframe_rate(short_re
     assert n["1 Hz"][0] < 0.55 * n["2 Hz"][0]
     assert n["2 Hz"][1] > 100
     assert abs(n["1 Hz"][1] / n["2 Hz"][1] - 1.0) < 0.1
+
+
+def test_samples_at_the_sensors_full_scale_count_as_clipped() -> None:
+    """A log whose reader does not flag clipping: a sample with an axis at the sensor's range is clipped (gyro or
+    accelerometer, either sign); an unknown range (nan) or one that never clips (inf) flags nothing."""
+    from imu.sensor import DEFAULT_SENSOR
+    from smoother.prepare import at_full_scale
+
+    g_max, a_max = DEFAULT_SENSOR.gyro_range_rad_s, DEFAULT_SENSOR.accel_range_m_s2
+    gyro = np.zeros((4, 3))
+    acc = np.tile([0.0, 0.0, 9.8], (4, 1))
+    gyro[1, 2] = -g_max
+    acc[2, 0] = a_max
+    acc[3, 1] = 0.999 * a_max
+    assert at_full_scale(gyro, acc, SmootherParams()).tolist() == [False, True, True, False]
+    for r in (float("nan"), float("inf")):
+        unknown = dataclasses.replace(
+            SmootherParams(), sensor=dataclasses.replace(DEFAULT_SENSOR, gyro_range_rad_s=r, accel_range_m_s2=r)
+        )
+        assert not at_full_scale(gyro, acc, unknown).any()
