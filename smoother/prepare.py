@@ -68,9 +68,34 @@ def at_full_scale(gyro_rad_s: np.ndarray, accel_m_s2: np.ndarray, p: SmootherPar
     return np.asarray(g | a)
 
 
+def _static_intervals(
+    rec: Recording, p: SmootherParams, t_ns: np.ndarray, kf: np.ndarray, seg: np.ndarray, gyro: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[tuple[int, int, str]]]:
+    """The keyframe intervals inside a quasi-static period (:func:`imu.detect.quasi_static`): (K,) bool, their mean
+    gyro (K, 3), their sample counts (K,), and the periods as constraint rows."""
+    from imu.detect import quasi_static
+
+    K = len(kf)
+    static = np.zeros(K, bool)
+    static_gyro = np.zeros((K, 3))
+    static_n = np.zeros(K)
+    qs_rows: list[tuple[int, int, str]] = []
+    if p.uses("zero_rate"):
+        qs = quasi_static(rec)
+        for a, b in zip(qs[START_NS].to_numpy(), qs[END_NS].to_numpy()):
+            i0, i1 = np.searchsorted(t_ns, [a, b])
+            for i in range(K - 1):
+                if kf[i] >= i0 and kf[i + 1] <= i1 and seg[i] == seg[i + 1]:
+                    static[i] = True
+                    static_gyro[i] = gyro[kf[i] : kf[i + 1]].mean(axis=0)
+                    static_n[i] = kf[i + 1] - kf[i]
+            qs_rows.append((int(a), int(b), "zero_rate"))
+    return static, static_gyro, static_n, qs_rows
+
+
 def prepare(rec: Recording, p: SmootherParams) -> tuple[Prepared, np.ndarray, pd.DataFrame]:
     """Sample-rate inputs, keyframes, detectors; returns (prepared, initial q_nb at samples, constraint rows)."""
-    from imu.detect import AccelLevelParams, accel_level, qsmf, quasi_static
+    from imu.detect import AccelLevelParams, accel_level, qsmf
 
     s = imu_samples(rec)
     t_ns = s.t_ns
@@ -117,20 +142,7 @@ def prepare(rec: Recording, p: SmootherParams) -> tuple[Prepared, np.ndarray, pd
     info["gravity_window_s"] = float(win)
 
     # quasi-static periods
-    static = np.zeros(K, bool)
-    static_gyro = np.zeros((K, 3))
-    static_n = np.zeros(K)
-    qs_rows: list[tuple[int, int, str]] = []
-    if p.uses("zero_rate"):
-        qs = quasi_static(rec)
-        for a, b in zip(qs[START_NS].to_numpy(), qs[END_NS].to_numpy()):
-            i0, i1 = np.searchsorted(t_ns, [a, b])
-            for i in range(K - 1):
-                if kf[i] >= i0 and kf[i + 1] <= i1 and seg[i] == seg[i + 1]:
-                    static[i] = True
-                    static_gyro[i] = gyro[kf[i] : kf[i + 1]].mean(axis=0)
-                    static_n[i] = kf[i + 1] - kf[i]
-            qs_rows.append((int(a), int(b), "zero_rate"))
+    static, static_gyro, static_n, qs_rows = _static_intervals(rec, p, t_ns, kf, seg, gyro)
     # per-sample gyro noise variance (for zero-rate sigma): from the density and the rate
     rate = 1.0 / max(float(np.median(dt[dt > 0])), 1e-9)
     gyro_var = p.gyro_noise_density**2 * rate
