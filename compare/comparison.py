@@ -1,10 +1,13 @@
-"""Score several estimators on one log against the reference (and truth): :func:`compare_log`.
+"""Score several estimators on one log against the reference and every independent truth: :func:`compare_log`.
 
 The tidy metrics table (:attr:`Comparison.table`) has one row per (estimator, target, axis):
-``log, estimator, target, status, message, axis`` + :data:`compare.metrics.SCORE_COLUMNS` (rad/s, seconds)
-+ ``run_time_s``. ``target`` is 'reference' or 'truth'; ``estimator`` 'reference' is the smoothed reference
-scored against truth. An estimator that failed or does not apply gets rows with status 'failed' /
-'not_applicable' and its message, and the others go on.
+``log, estimator, target, status, message, axis`` + :data:`compare.metrics.SCORE_COLUMNS` (rad/s, seconds;
+with each axis's ``resolution_rad_s``, ``judged_at_rad_s`` and ``verdict``) + ``run_time_s``. ``target`` is
+'reference' (the smoothed reference), 'truth' (the log's recorded truth: simulated, or measured like the tyrex
+mocap-derived bias with its half-spread) or 'static' (the mean gyro over the log's long still periods,
+:mod:`compare.static`). ``estimator`` 'reference' is the smoothed reference itself scored against each
+independent truth: how the reference fared. An estimator that failed or does not apply gets rows with status
+'failed' / 'not_applicable' and its message, and the others go on.
 """
 
 from __future__ import annotations
@@ -24,9 +27,11 @@ import pandas as pd
 from compare.errors import CompareError
 from compare.estimators import Estimator, EstimatorNotApplicable
 from compare.metrics import DEG, SCORE_COLUMNS, MetricParams, Score, check_bias_table, score, scores_frame
-from compare.reference import RefTrack, smoothed_reference, truth_bias_table
+from compare.reference import RefTrack, Target, smoothed_reference, truth_target
+from compare.static import StaticParams, static_target
 from imu.atomic import atomic_write, check_writable
 from imu.columns import AXES, T_NS
+from imu.errors import ImuError
 from imu.recording import Recording
 
 #: Columns of :attr:`Comparison.table`.
@@ -41,12 +46,15 @@ class CompareParams:
     - ``reference``: 'smoother' (run :func:`smoother.smooth`) or 'none' (score against truth only).
     - ``smoother``: ``smoother.SmootherParams`` or None for its defaults.
     - ``truth_hz``: truth bias thinned to this rate (Hz) for scoring.
+    - ``static``: settings of the still-period truth ('static' target), or None to score against no still
+      period.
     """
 
     metrics: MetricParams = field(default_factory=MetricParams)
     reference: str = "smoother"
     smoother: Any = None
     truth_hz: float = 10.0
+    static: StaticParams | None = field(default_factory=StaticParams)
 
     def __post_init__(self) -> None:
         if self.reference not in ("smoother", "none"):
@@ -67,7 +75,9 @@ class EstimateResult:
 
 @dataclass(frozen=True, eq=False)
 class Comparison:
-    """Everything :func:`compare_log` found for one log (see the module docstring for :attr:`table`)."""
+    """Everything :func:`compare_log` found for one log (see the module docstring for :attr:`table`).
+    ``truth``: the recorded truth's bias table (plots, tracks); ``targets``: every independent truth scored
+    against."""
 
     log: str
     t0_ns: int
@@ -77,6 +87,7 @@ class Comparison:
     estimates: tuple[EstimateResult, ...]
     scores: tuple[Score, ...]
     params: CompareParams
+    targets: tuple[Target, ...] = ()
 
     @property
     def table(self) -> pd.DataFrame:
@@ -94,12 +105,14 @@ class Comparison:
         return df.reindex(columns=list(TABLE_COLUMNS))
 
     def summary_rows(self) -> list[dict[str, Any]]:
-        """One dict per (estimator, target) with per-axis convergence time (s) and errors in deg/s."""
+        """One dict per (estimator, target): status, overall verdict and its reason (``message``), per-axis
+        convergence time (s), errors, resolution and judged-at threshold in deg/s, and per-axis verdicts."""
         out = []
         nan = float("nan")
         for s in self.scores:
             t = s.table.set_index("axis") if not s.table.empty else None
-            row: dict[str, Any] = {"estimator": s.estimator, "target": s.target, "status": s.status}
+            row: dict[str, Any] = {"estimator": s.estimator, "target": s.target, "status": s.status,
+                                   "verdict": s.verdict, "message": s.message}
             for ax in AXES:
                 def get(c: str, ax: str = ax, t: pd.DataFrame | None = t) -> float:
                     return float(t.loc[ax, c]) if t is not None else nan
@@ -110,34 +123,55 @@ class Comparison:
                 row[f"rms_late_{ax}_deg_s"] = get("rms_err_late_rad_s") / DEG
                 row[f"max_abs_{ax}_deg_s"] = get("max_abs_err_all_rad_s") / DEG
                 row[f"share_in_2sigma_{ax}"] = get("share_in_2sigma")
+                row[f"resolution_{ax}_deg_s"] = get("resolution_rad_s") / DEG
+                row[f"judged_at_{ax}_deg_s"] = get("judged_at_rad_s") / DEG
+                row[f"verdict_{ax}"] = str(t.loc[ax, "verdict"]) if t is not None else "undecided"
             out.append(row)
         return out
 
     def format_table(self) -> str:
-        """The metrics as a fixed-width text table (deg/s and s), plus failed estimators and notes."""
-        head = (f"{'estimator':<12} {'target':<9} {'conv x/y/z (s)':>20} {'RMS after x/y/z (deg/s)':>24} "
-                f"{'RMS all x/y/z (deg/s)':>22} {'2nd half x/y/z':>18} {'in 2σ':>6}  status")
+        """The metrics as a fixed-width text table (deg/s and s) with each score's verdict, then one line per
+        score judged at a coarser threshold than the user's (why), failed estimators and notes."""
+        head = (f"{'estimator':<12} {'target':<9} {'conv x/y/z (s)':>15} {'RMS after x/y/z':>18} "
+                f"{'RMS all x/y/z':>18} {'2nd half x/y/z':>18} {'judged at x/y/z':>16} {'in 2σ':>6}  verdict")
         lines = [f"log: {self.log}", head, "-" * len(head)]
 
         def f3(v: list[float], fmt: str) -> str:
             return "/".join("-" if not math.isfinite(x) else format(x, fmt) for x in v)
 
+        reasons: list[str] = []
         for r in self.summary_rows():
             conv = f3([r[f"conv_time_{a}_s"] for a in AXES], ".0f")
             rms = f3([r[f"rms_after_{a}_deg_s"] for a in AXES], ".3f")
             rall = f3([r[f"rms_all_{a}_deg_s"] for a in AXES], ".3f")
             rlate = f3([r[f"rms_late_{a}_deg_s"] for a in AXES], ".3f")
+            at = f3([r[f"judged_at_{a}_deg_s"] for a in AXES], ".2f")
             sh = [r[f"share_in_2sigma_{a}"] for a in AXES]
             share = "-" if not all(math.isfinite(x) for x in sh) else f"{100 * float(np.mean(sh)):.0f}%"
-            lines.append(f"{r['estimator']:<12} {r['target']:<9} {conv:>20} {rms:>24} {rall:>22} {rlate:>18} "
-                         f"{share:>6}  {r['status']}")
+            if r["status"] != "ok":
+                verdict = r["status"]
+            else:
+                worst = [a for a in AXES if r[f"verdict_{a}"] == r["verdict"]]
+                verdict = r["verdict"] + ("" if len(worst) == 3 else " " + ",".join(worst))
+            lines.append(f"{r['estimator']:<12} {r['target']:<9} {conv:>15} {rms:>18} {rall:>18} {rlate:>18} "
+                         f"{at:>16} {share:>6}  {verdict}")
+            why = f"vs {r['target']}: {r['message']}" if r["message"] else ""
+            if why and why not in reasons:
+                reasons.append(why)
         for e in self.estimates:
             if e.status != "ok":
                 lines.append(f"{e.name:<12} {'':<9} {e.status}: {e.message}")
+        lines += [f"judged coarser {w}" for w in reasons]
+        for tg in self.targets:
+            lines.append(f"target {tg.description}")
         if self.reference_message:
             lines.append(f"note: {self.reference_message}")
-        thr = self.params.metrics.threshold_rad_s / DEG
-        lines.append(f"(convergence: |error| stays below {thr:.3f} deg/s; time since log start)")
+        m = self.params.metrics
+        thr = m.threshold_rad_s / DEG
+        lines.append(f"(errors in deg/s; convergence: |error| stays below {thr:.3f} deg/s, time since log start; "
+                     f"verdict: the 2nd-half RMS against max({thr:.2f}, resolution = {m.resolution_k:g} σ of the "
+                     f"target): pass/fail when more than {m.undecided_k:g} target σ below/above it, else undecided; "
+                     "the axes named carry the verdict)")
         return "\n".join(lines)
 
     def to_json(self) -> dict[str, Any]:
@@ -149,6 +183,9 @@ class Comparison:
         return {
             "log": self.log,
             "threshold_deg_s": self.params.metrics.threshold_rad_s / DEG,
+            "verdict_rule": {"statistic": "rms_err_late_rad_s", "resolution_k": self.params.metrics.resolution_k,
+                             "undecided_k": self.params.metrics.undecided_k},
+            "targets": [{"name": t.name, "description": t.description} for t in self.targets],
             "reference": ref,
             "reference_message": self.reference_message,
             "estimators": [{"name": e.name, "status": e.status, "message": e.message,
@@ -231,13 +268,14 @@ def describe_error(err: BaseException) -> str:
 
 
 def distrust(s: Score, reference: RefTrack) -> Score:
-    """A score against a reference whose solve did not converge: not judgeable, whatever its sigma says."""
+    """A score against a reference whose solve did not converge: undecided on every axis, whatever its sigma
+    says (the sigma of an unconverged solve is not a measure of its error)."""
     if s.status == "no_overlap":
         return s
-    table = s.table.assign(judgeable=False)
+    table = s.table.assign(verdict="undecided")
     msg = (f"the reference did not converge (status '{reference.status}': {reference.message}); "
-           "scores against it are not judgeable")
-    return dataclasses.replace(s, status="not_judgeable", message=msg, table=table)
+           "every verdict against it is undecided")
+    return dataclasses.replace(s, message=msg, table=table)
 
 
 def run_estimator(est: Estimator, rec: Recording) -> EstimateResult:
@@ -255,7 +293,8 @@ def run_estimator(est: Estimator, rec: Recording) -> EstimateResult:
 def compare_log(rec: Recording, estimators: Sequence[Estimator], params: CompareParams = CompareParams(),
                 log: str | None = None, reference: RefTrack | None = None,
                 progress: bool = False) -> Comparison:
-    """Run ``estimators`` on ``rec`` and score each against the reference and (if present) truth.
+    """Run ``estimators`` on ``rec`` and score each against the reference and every independent truth the log
+    has (:func:`independent_targets`); score the reference against those truths too.
 
     ``reference``: a precomputed reference; otherwise one is computed per ``params.reference``. A failed
     reference is reported in ``reference_message`` (scores against truth still run). Nothing raises for one
@@ -282,7 +321,7 @@ def compare_log(rec: Recording, estimators: Sequence[Estimator], params: Compare
         ref_msg = f"reference failed: {reference.message}; scores against the reference skipped"
     elif reference is not None and reference.status != "ok":
         ref_msg = f"reference status '{reference.status}': {reference.message}"
-    truth = truth_bias_table(rec, params.truth_hz)
+    targets = independent_targets(rec, params)
     results = tuple(run_estimator(e, rec) for e in estimators)
     use_ref = reference is not None and reference.status != "failed"
     scores: list[Score] = []
@@ -293,10 +332,26 @@ def compare_log(rec: Recording, estimators: Sequence[Estimator], params: Compare
             s = score(r.table, reference.table, estimator=r.name, target_kind="reference", t0_ns=rec.t0_ns,
                       params=params.metrics)
             scores.append(distrust(s, reference) if reference.status != "ok" else s)
-        if truth is not None:
-            scores.append(score(r.table, truth, estimator=r.name, target_kind="truth", t0_ns=rec.t0_ns,
-                                params=params.metrics))
-    if use_ref and reference is not None and truth is not None:
-        scores.append(score(reference.table, truth, estimator="reference", target_kind="truth", t0_ns=rec.t0_ns,
-                            params=params.metrics))
-    return Comparison(name, rec.t0_ns, reference, ref_msg, truth, results, tuple(scores), params)
+        scores += [score_against(r.table, r.name, tg, rec.t0_ns, params.metrics) for tg in targets]
+    if use_ref and reference is not None:
+        scores += [score_against(reference.table, "reference", tg, rec.t0_ns, params.metrics) for tg in targets]
+    truth = next((tg.table for tg in targets if tg.name == "truth"), None)
+    return Comparison(name, rec.t0_ns, reference, ref_msg, truth, results, tuple(scores), params, targets)
+
+
+def independent_targets(rec: Recording, params: CompareParams) -> tuple[Target, ...]:
+    """The log's independent truths: its recorded truth ('truth') and its long still periods ('static'; none
+    where the still detector cannot run on the log)."""
+    out = [truth_target(rec, params.truth_hz)]
+    if params.static is not None:
+        try:
+            out.append(static_target(rec, params.static))
+        except ImuError:  # e.g. too few samples for one detector window: no still-period truth
+            pass
+    return tuple(t for t in out if t is not None)
+
+
+def score_against(table: pd.DataFrame, name: str, target: Target, t0_ns: int, params: MetricParams) -> Score:
+    """Score the bias table of ``name`` against an independent truth."""
+    return score(table, target.table, estimator=name, target_kind=target.name, t0_ns=t0_ns, params=params,
+                 target_halfwidth_rad_s=target.halfwidth_rad_s, within=target.within)

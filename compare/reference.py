@@ -1,5 +1,6 @@
-"""The targets estimates are scored against: the smoothed reference (:func:`smoothed_reference`) and, where a
-log carries it, truth (:func:`truth_bias_table`)."""
+"""The targets estimates are scored against: the smoothed reference (:func:`smoothed_reference`) and the
+independent truths a log has (:class:`Target`): its recorded truth (:func:`truth_target`: simulated, or measured
+like the tyrex mocap-derived bias) and its long still periods (:func:`compare.static.static_target`)."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ import pandas as pd
 
 from compare.errors import CompareError
 from compare.metrics import truth_table
-from imu.columns import END_NS, SIGMA, START_NS
+from imu.columns import END_NS, START_NS
 from imu.recording import Recording
 
 
@@ -58,9 +59,26 @@ def smoothed_reference(rec: Recording, params: Any = None, progress: bool = Fals
     return from_smoother(ref)
 
 
-#: ``meta.extra`` keys a reader may use for the uncertainty (3,) rad/s of a measured truth bias (e.g. the
+#: ``meta.extra`` keys a reader may use for the 1-sigma uncertainty (3,) rad/s of a measured truth bias (e.g. the
 #: half-spread of the tyrex mocap-derived bias). Simulated truth has none: it is exact.
 TRUTH_SIGMA_KEYS = ("truth_gyro_bias_sigma_rad_s", "mocap_bias_half_spread_rad_s")
+
+
+@dataclass(frozen=True, eq=False)
+class Target:
+    """An independent truth of the gyro bias that estimates (and the reference) are scored against.
+
+    ``name``: the score's target ('truth': the log's recorded truth; 'static': its still periods). ``table``: a
+    bias table (sigma columns where the truth has a per-epoch 1-sigma, rad/s). ``halfwidth_rad_s``: (3,) stated
+    1-sigma uncertainty of a measured truth (rad/s) or None. ``within``: intervals (``start_ns, end_ns``) the
+    truth holds in, or None (the whole table span). ``description``: one line for the terminal.
+    """
+
+    name: str
+    table: pd.DataFrame
+    halfwidth_rad_s: np.ndarray | None = None
+    within: pd.DataFrame | None = None
+    description: str = ""
 
 
 def truth_sigma(rec: Recording) -> np.ndarray | None:
@@ -69,17 +87,25 @@ def truth_sigma(rec: Recording) -> np.ndarray | None:
 
 
 def truth_bias_table(rec: Recording, hz: float = 10.0) -> pd.DataFrame | None:
-    """Truth gyro bias of ``rec`` as a bias table thinned to ~``hz``, or None. Without sigma columns (exact)
-    unless the reader recorded the truth's uncertainty (:data:`TRUTH_SIGMA_KEYS`): then it is judged like a
-    reference (its sigma must be well below the threshold)."""
+    """Truth gyro bias of ``rec`` as a bias table (no sigma columns) thinned to ~``hz``, or None."""
     if rec.truth is None or rec.truth.gyro_bias is None:
         return None
     s = rec.truth.gyro_bias
     if len(s) == 1:  # a constant (e.g. mocap-derived) bias: valid over the whole log
-        df = truth_table(np.array([rec.t0_ns, rec.t1_ns], np.int64), np.repeat(s.values, 2, axis=0))
-    else:
-        df = truth_table(s.t_ns, s.values, hz=hz)
+        return truth_table(np.array([rec.t0_ns, rec.t1_ns], np.int64), np.repeat(s.values, 2, axis=0))
+    return truth_table(s.t_ns, s.values, hz=hz)
+
+
+def truth_target(rec: Recording, hz: float = 10.0) -> Target | None:
+    """The log's recorded truth bias as a :class:`Target` named 'truth' (None without one): exact unless the
+    reader recorded its uncertainty (:data:`TRUTH_SIGMA_KEYS`), which then sets the resolution of scores
+    against it."""
+    df = truth_bias_table(rec, hz)
+    if df is None:
+        return None
     sig = truth_sigma(rec)
-    if sig is not None:
-        df = df.assign(**{c: sig[j] for j, c in enumerate(SIGMA)})
-    return df
+    if sig is None:
+        return Target("truth", df, None, None, "truth: the log's own (simulated) truth, exact")
+    return Target("truth", df, sig, None,
+                  f"truth: measured, 1-sigma {'/'.join(f'{v:.2f}' for v in np.degrees(sig))} deg/s as recorded "
+                  "by the reader")

@@ -12,7 +12,8 @@ its message) and the study goes on; rerun with ``retry_errors=True`` to try fail
 every part is combined into ``<outdir>/results.parquet`` and ``<outdir>/curves.parquet``.
 
 Tidy table columns (:data:`RESULT_COLUMNS`): ``key, log, source, device, mode, environment, duration_s`` +
-the comparison table's columns (``estimator, target, status, message, axis``, metrics in rad/s and s,
+the comparison table's columns (``estimator, target, status, message, axis``, metrics in rad/s and s, each
+axis's ``resolution_rad_s``, ``judged_at_rad_s`` and ``verdict`` — '' on rows that are no score — and
 ``run_time_s``) + ``log_time_s`` (wall time of the whole log's task).
 """
 
@@ -212,14 +213,13 @@ def normalise(df: pd.DataFrame) -> pd.DataFrame:
     """Fixed columns and dtypes of the tidy table (so parts concatenate and parquet stays typed)."""
     df = df.reindex(columns=list(RESULT_COLUMNS))
     text = ("key", "log", "source", "device", "mode", "environment", "estimator", "target", "status",
-            "message", "axis")
+            "message", "axis", "verdict")
     for c in text:
         df[c] = df[c].fillna("").astype(str)
     df["converged"] = df["converged"].astype("boolean")
-    df["judgeable"] = df["judgeable"].astype("boolean")
     df["n_epochs"] = pd.to_numeric(df["n_epochs"]).astype("Int64")
     for c in RESULT_COLUMNS:
-        if c not in text and c not in ("converged", "judgeable", "n_epochs"):
+        if c not in text and c not in ("converged", "n_epochs"):
             df[c] = pd.to_numeric(df[c]).astype(float)
     return df
 

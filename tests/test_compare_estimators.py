@@ -168,23 +168,58 @@ def test_measured_truth_with_uncertainty_is_judged_like_a_reference() -> None:
     meta = rec.meta.__class__(**{**{f: getattr(rec.meta, f) for f in ("device", "source")},
                                  "extra": {"mocap_bias_half_spread_rad_s": spread.tolist()}})
     cmp = compare_log(rec.replace(meta=meta), [DeviceEstimator()], CompareParams(reference="none"))
-    t = cmp.table.set_index("axis")
-    assert list(t["judgeable"]) == [False, True, True] and set(t["status"]) == {"not_judgeable"}
+    t = cmp.table[cmp.table["target"] == "truth"].set_index("axis")
     np.testing.assert_allclose(t["target_sigma_median_rad_s"], spread)
+    # x is judged at its resolution 2 × 0.2 deg/s instead of the 0.1 threshold; y and z at the threshold
+    np.testing.assert_allclose(t["judged_at_rad_s"], np.radians([0.4, 0.1, 0.1]), rtol=1e-9)
+    assert set(t["status"]) == {"ok"} and "judged at 0.40/0.10/0.10 deg/s" in t["message"].iloc[0]
     exact = compare_log(rec, [DeviceEstimator()], CompareParams(reference="none")).table
-    assert set(exact["status"]) == {"ok"}
+    ex = exact[exact["target"] == "truth"]
+    assert set(ex["status"]) == {"ok"} and (ex["judged_at_rad_s"] == 0.1 * DEG).all() and set(ex["message"]) == {""}
 
 
-def test_scores_against_an_unconverged_reference_are_not_judgeable() -> None:
+def test_scores_against_an_unconverged_reference_are_undecided() -> None:
     rec = still_log((1.0, 2.0, 3.0), seconds=20.0, device_bias=True)
     t = rec.gyro.t_ns[::50]
     table = bias_frame(t, np.tile(np.radians([1.0, 2.0, 3.0]), (t.size, 1)), np.full((t.size, 3), 1e-5))
-    for status, want in (("ok", "ok"), ("not_converged", "not_judgeable")):
+    for status, want in (("ok", "pass"), ("not_converged", "undecided")):
         ref = RefTrack(table, pd.DataFrame(), status=status, message="max_iterations reached")
         cmp = compare_log(rec, [DeviceEstimator()], reference=ref)
         got = cmp.table.set_index(["estimator", "target"]).sort_index()
-        assert set(got.loc[("device", "reference"), "status"]) == {want}
-        assert set(got.loc[("device", "truth"), "status"]) == {"ok"}  # truth is unaffected
+        assert set(got.loc[("device", "reference"), "verdict"]) == {want}
+        assert set(got.loc[("device", "truth"), "verdict"]) == {"pass"}  # truth is unaffected
     assert "max_iterations reached" in cmp.reference_message
     failed = compare_log(rec, [DeviceEstimator()], reference=RefTrack(table, pd.DataFrame(), status="failed"))
-    assert set(failed.table["target"]) == {"truth"} and "skipped" in failed.reference_message
+    assert "reference" not in set(failed.table["target"]) and "skipped" in failed.reference_message
+
+
+def test_still_periods_are_an_independent_truth() -> None:
+    from compare.static import StaticParams, mean_sigma, static_periods
+
+    bias = (1.0, 2.0, 3.0)
+    rec = still_log(bias, seconds=20.0, device_bias=True)
+    p = static_periods(rec)
+    assert len(p) == 1 and 19.0 <= (p["end_ns"].iloc[0] - p["start_ns"].iloc[0]) * 1e-9 <= 20.0
+    sig = p[["sigma_x", "sigma_y", "sigma_z"]].to_numpy()[0]
+    np.testing.assert_allclose(sig, 0.003 / np.sqrt(p["n"].iloc[0]), rtol=0.1)  # white noise 0.003 rad/s
+    err = p[["bias_x", "bias_y", "bias_z"]].to_numpy()[0] - np.radians(bias)
+    assert np.all(np.abs(err) < 3.0 * sig)
+    assert static_periods(rec, StaticParams(min_duration_s=30.0)).empty  # shorter than asked: no truth
+    # compare scores the device estimate (0.05 deg/s off) and the reference against it
+    t = rec.gyro.t_ns[::50]
+    ref = RefTrack(bias_frame(t, np.tile(np.radians(bias), (t.size, 1)), np.full((t.size, 3), 1e-5)), pd.DataFrame())
+    cmp = compare_log(rec, [DeviceEstimator()], reference=ref)
+    st = cmp.table[cmp.table["target"] == "static"].set_index(["estimator", "axis"])
+    np.testing.assert_allclose(st.loc["device", "rms_err_late_rad_s"], np.radians(0.05), atol=3.0 * sig.max())
+    assert set(st.loc["device", "verdict"]) == {"pass"} and set(st.loc["reference", "verdict"]) == {"pass"}
+    np.testing.assert_allclose(st.loc["device", "resolution_rad_s"], 2.0 * sig, rtol=1e-6)
+    assert "static" in cmp.format_table() and any(tg.name == "static" for tg in cmp.targets)
+    assert not any(tg.name == "static" for tg in compare_log(rec, [], CompareParams(static=None)).targets)
+    # correlated readings: the AR(1) effective sample size widens the sigma of the mean by sqrt((1+ρ)/(1-ρ))
+    rng = np.random.default_rng(3)
+    x = np.zeros(20000)
+    e = rng.normal(0.0, 1.0, x.size)
+    for i in range(1, x.size):
+        x[i] = 0.9 * x[i - 1] + e[i]
+    white = float(np.std(x)) / np.sqrt(x.size)
+    assert mean_sigma(x) == pytest.approx(white * np.sqrt(19.0), rel=0.15)

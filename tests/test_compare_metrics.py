@@ -1,5 +1,5 @@
-"""Metrics over bias tables: convergence, error statistics, 2-sigma share, judgeability (synthetic tables with
-analytically known answers)."""
+"""Metrics over bias tables: convergence, error statistics, 2-sigma share, resolution and verdict (synthetic tables
+with analytically known answers)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,16 @@ import pandas as pd
 import pytest
 
 from compare.errors import CompareError
-from compare.metrics import DEG, MetricParams, check_bias_table, convergence_index, score, scores_frame, truth_table
+from compare.metrics import (
+    DEG,
+    MetricParams,
+    check_bias_table,
+    convergence_index,
+    judge,
+    score,
+    scores_frame,
+    truth_table,
+)
 
 T0 = 1_700_000_000_000_000_000
 
@@ -47,7 +56,8 @@ def test_exponential_convergence_matches_analytic() -> None:
         late = amp**2 * tau / 2 * (math.exp(-2 * (T / 2) / tau) - math.exp(-2 * T / tau)) / (T / 2)
         assert row["rms_err_late_rad_s"] == pytest.approx(math.sqrt(late), rel=0.01)
         assert row["max_abs_err_all_rad_s"] == pytest.approx(amp, rel=1e-9)
-        assert row["target_sigma_median_rad_s"] == 0.0 and row["judgeable"]
+        assert row["target_sigma_median_rad_s"] == 0.0 and row["resolution_rad_s"] == 0.0
+        assert row["judged_at_rad_s"] == thr and row["verdict"] == "pass"  # exact truth, settled error << 0.1
         assert np.isnan(row["share_in_2sigma"])  # no sigma in the estimate
 
 
@@ -89,20 +99,74 @@ def test_two_sigma_share_is_gaussian_with_honest_sigma() -> None:
     assert np.all(s2.table["share_in_2sigma"].to_numpy() < 0.45)
 
 
-def test_reference_sigma_decides_judgeability() -> None:
-    t = np.arange(0.0, 60.0, 0.5)
-    b = np.zeros((t.size, 3))
-    sig = np.column_stack([np.full(t.size, 0.01 * DEG), np.full(t.size, 0.05 * DEG), np.full(t.size, 0.02 * DEG)])
-    s = score(table(t, b), table(t, b, sig), estimator="e", target_kind="reference")
-    assert s.status == "not_judgeable"
-    assert list(s.table["judgeable"]) == [True, False, True]
-    assert "axis y" in s.message and "precise_fraction" in s.message
-    # a looser threshold makes the same reference adequate
-    s2 = score(table(t, b), table(t, b, sig), target_kind="reference", params=MetricParams(threshold_rad_s=0.2 * DEG))
-    assert s2.status == "ok"
-    # a reference without sigma cannot be judged; truth without sigma is exact
-    assert score(table(t, b), table(t, b), target_kind="reference").status == "not_judgeable"
-    assert score(table(t, b), table(t, b), target_kind="truth").status == "ok"
+def const_case(err_deg: tuple[float, float, float], sigma_deg: tuple[float, float, float] | None,
+               kind: str = "reference", **kw: object):
+    """Score a constant error (deg/s per axis) over 60 s against a zero target with constant sigma (deg/s)."""
+    t = np.arange(0.0, 60.01, 0.5)
+    zero = np.zeros((t.size, 3))
+    sig = None if sigma_deg is None else np.tile(np.radians(sigma_deg), (t.size, 1))
+    return score(table(t, np.tile(np.radians(err_deg), (t.size, 1))), table(t, zero, sig), estimator="e",
+                 target_kind=kind, **kw)
+
+
+def test_verdict_pass_fail_undecided_at_the_users_threshold() -> None:
+    # a precise reference (sigma 0.01 deg/s): resolution 0.02 < threshold 0.1, undecided band 0.1 ± 0.01
+    s = const_case((0.05, 0.2, 0.095), (0.01, 0.01, 0.01))
+    t = s.table.set_index("axis")
+    assert list(t["verdict"]) == ["pass", "fail", "undecided"] and s.verdict == "fail"
+    np.testing.assert_allclose(t["resolution_rad_s"], 0.02 * DEG, rtol=1e-9)
+    np.testing.assert_allclose(t["judged_at_rad_s"], 0.1 * DEG, rtol=1e-9)
+    assert s.status == "ok" and s.message == ""  # judged at the user's threshold: nothing to explain
+    assert const_case((0.05, 0.05, 0.05), (0.01, 0.01, 0.01)).verdict == "pass"
+    assert const_case((0.05, 0.05, 0.095), (0.01, 0.01, 0.01)).verdict == "undecided"
+
+
+def test_verdict_at_a_coarse_resolution_says_why() -> None:
+    # reference sigma 0.16 deg/s: resolution 0.32 deg/s > threshold 0.1 -> judged at 0.32, band ± 0.16
+    s = const_case((0.1, 0.6, 0.3), (0.16, 0.16, 0.16))
+    t = s.table.set_index("axis")
+    assert list(t["verdict"]) == ["pass", "fail", "undecided"]
+    np.testing.assert_allclose(t["resolution_rad_s"], 0.32 * DEG, rtol=1e-9)
+    np.testing.assert_allclose(t["judged_at_rad_s"], 0.32 * DEG, rtol=1e-9)
+    assert s.message == ("reference σ 0.16/0.16/0.16 deg/s over this 1.0-min log: judged at 0.32/0.32/0.32 deg/s, "
+                         "not 0.10")
+    # coarse on one axis only: the others are judged at the threshold
+    s1 = const_case((0.0, 0.0, 0.0), (0.01, 0.08, 0.02))
+    np.testing.assert_allclose(s1.table["judged_at_rad_s"], np.radians([0.1, 0.16, 0.1]), rtol=1e-9)
+    assert s1.verdict == "pass" and "judged at 0.10/0.16/0.10" in s1.message
+    # a looser threshold than the resolution: judged at the threshold, no reason line
+    s2 = const_case((0.1, 0.6, 0.3), (0.16, 0.16, 0.16), params=MetricParams(threshold_rad_s=0.5 * DEG))
+    assert list(s2.table["verdict"]) == ["pass", "undecided", "pass"] and s2.message == ""
+
+
+def test_measured_truth_halfwidth_and_unknown_sigma() -> None:
+    # a measured truth with a stated 1-sigma (the mocap half-spread) of 0.2/0.02/0.02 deg/s
+    h = np.radians([0.2, 0.02, 0.02])
+    s = const_case((0.15, 0.15, 0.05), None, kind="truth", target_halfwidth_rad_s=h)
+    t = s.table.set_index("axis")
+    np.testing.assert_allclose(t["target_sigma_median_rad_s"], h, rtol=1e-9)
+    np.testing.assert_allclose(t["judged_at_rad_s"], np.radians([0.4, 0.1, 0.1]), rtol=1e-9)
+    assert list(t["verdict"]) == ["pass", "fail", "pass"] and "truth σ 0.20/0.02/0.02" in s.message
+    # sigma columns and a halfwidth combine in quadrature
+    q = const_case((0.0, 0.0, 0.0), (0.03, 0.03, 0.03), kind="truth", target_halfwidth_rad_s=np.radians([0.04] * 3))
+    np.testing.assert_allclose(q.table["resolution_rad_s"], 0.1 * DEG, rtol=1e-9)
+    # a reference without sigma resolves nothing: undecided, and the message says so; truth without is exact
+    n = const_case((0.0, 0.0, 0.0), None)
+    assert set(n.table["verdict"]) == {"undecided"} and "has no sigma" in n.message
+    assert n.table["resolution_rad_s"].isna().all()
+    assert const_case((0.0, 0.0, 0.0), None, kind="truth").verdict == "pass"
+
+
+def test_judge_edges() -> None:
+    p = MetricParams()
+    thr = p.threshold_rad_s
+    assert judge(0.0, 0.0, p) == (0.0, thr, "pass")
+    assert judge(thr, 0.0, p)[2] == "pass" and judge(thr * 1.001, 0.0, p)[2] == "fail"  # exact truth: no band
+    assert judge(float("nan"), 0.01 * DEG, p)[2] == "undecided"
+    res, at, v = judge(0.0, float("nan"), p)
+    assert math.isnan(res) and math.isnan(at) and v == "undecided"
+    with pytest.raises(CompareError, match="resolution_k"):
+        MetricParams(resolution_k=0.0)
 
 
 def test_target_interpolated_and_not_extrapolated() -> None:
