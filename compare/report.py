@@ -1,10 +1,15 @@
 """Aggregated tables, figures and the self-contained HTML report of a study.
 
-Aggregation pools the per-log scores (rows of the tidy study table whose status is 'ok' or
-'not_judgeable'): ``rms_after_deg_s`` = sqrt(mean over logs of the per-log RMS²) after convergence (logs that
-converged), ``rms_all_deg_s`` likewise over all epochs, ``conv_time_median_s`` over converged logs,
-``converged_share`` = share of logs that converged, ``max_abs_deg_s`` the largest error seen. Errors are shown
-in deg/s (the tidy table keeps rad/s).
+Aggregation pools the per-log scores (rows of the tidy study table whose status is 'ok'), whatever their verdict:
+``rms_after_deg_s`` = sqrt(mean over logs of the per-log RMS²) after convergence (logs that converged),
+``rms_all_deg_s`` likewise over all epochs, ``conv_time_median_s`` over converged logs, ``converged_share`` =
+share of logs that converged, ``max_abs_deg_s`` the largest error seen; ``n_pass``, ``n_fail``,
+``n_undecided`` count the log-axes of each verdict and ``judged_at_median_deg_s`` is the median threshold they
+were judged at (see :mod:`compare.metrics`). Errors are shown in deg/s (the tidy table keeps rad/s).
+
+Verdicts are counted per log (a log's verdict against a target is its worst axis) by device, carry mode and
+environment (:func:`verdict_counts`). Every headline that pools RMS figures says how many of the pooled logs are
+undecided, in a ``verdicts`` column beside the figures: an undecided score is never averaged in silently.
 
 The report (``report.html``) inlines its images as base64 PNG and its CSS; it loads nothing from the network.
 A tiny inline script checks that every image decoded and records the count in ``<body data-images-ok>``
@@ -24,7 +29,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pandas as pd
 
-from compare.metrics import DEG
+from compare.metrics import DEG, worst_verdict
 from compare.plots import new_figure
 from imu.atomic import atomic_write
 from imu.columns import AXES
@@ -33,9 +38,13 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-SCORED = ("ok", "not_judgeable")
+SCORED = ("ok",)
 AGG_COLUMNS = ("n_logs", "converged_share", "conv_time_median_s", "rms_after_deg_s", "rms_all_deg_s",
-               "rms_late_deg_s", "max_abs_deg_s", "share_in_2sigma")
+               "rms_late_deg_s", "max_abs_deg_s", "share_in_2sigma", "n_pass", "n_fail", "n_undecided",
+               "judged_at_median_deg_s")
+#: Targets in the order tables show them (others follow, sorted).
+TARGET_ORDER = ("reference", "truth", "static")
+VERDICT_COLUMNS = ("logs", "pass", "fail", "undecided", "judged_at_median_deg_s")
 GROUPINGS = {"device": ["device"], "mode": ["environment", "mode"], "environment": ["environment"],
              "estimator": []}
 
@@ -51,6 +60,8 @@ def _pool(g: pd.DataFrame) -> pd.Series:
     allr = g["rms_err_all_rad_s"].to_numpy(float)
     late = g["rms_err_late_rad_s"].to_numpy(float)
     s2 = g["share_in_2sigma"].to_numpy(float)
+    v = g["verdict"].astype(str)
+    at = g["judged_at_rad_s"].to_numpy(float)
     return pd.Series({
         "n_logs": int(g["key"].nunique()),
         "converged_share": float(conv.mean()) if len(g) else math.nan,
@@ -60,7 +71,57 @@ def _pool(g: pd.DataFrame) -> pd.Series:
         "rms_late_deg_s": float(np.sqrt(np.mean(late**2))) / DEG if late.size else math.nan,
         "max_abs_deg_s": float(np.nanmax(g["max_abs_err_all_rad_s"])) / DEG if len(g) else math.nan,
         "share_in_2sigma": float(np.nanmean(s2)) if np.isfinite(s2).any() else math.nan,
+        "n_pass": int((v == "pass").sum()),
+        "n_fail": int((v == "fail").sum()),
+        "n_undecided": int((~v.isin(("pass", "fail"))).sum()),
+        "judged_at_median_deg_s": float(np.nanmedian(at)) / DEG if np.isfinite(at).any() else math.nan,
     })
+
+
+def targets_of(table: pd.DataFrame) -> list[str]:
+    """The targets scored in ``table``, in :data:`TARGET_ORDER` (others after, sorted)."""
+    got = set(scored_rows(table)["target"])
+    return [t for t in TARGET_ORDER if t in got] + sorted(got - set(TARGET_ORDER))
+
+
+def log_verdicts(table: pd.DataFrame) -> pd.DataFrame:
+    """One row per scored (log, estimator, target): labels and ``verdict`` (the worst axis) and
+    ``judged_at_deg_s`` (the largest judged-at threshold of its axes)."""
+    rows = scored_rows(table)
+    keys = ["key", "log", "device", "mode", "environment", "estimator", "target"]
+    if rows.empty:
+        return pd.DataFrame(columns=[*keys, "verdict", "judged_at_deg_s"])
+    g = rows.groupby(keys, sort=True, dropna=False)
+    out = g["verdict"].agg(worst_verdict).to_frame("verdict")
+    out["judged_at_deg_s"] = g["judged_at_rad_s"].max() / DEG
+    return out.reset_index()
+
+
+def verdict_counts(table: pd.DataFrame, by: Sequence[str]) -> pd.DataFrame:
+    """Verdicts per log counted by ``by`` + estimator + target: columns :data:`VERDICT_COLUMNS` (logs, how many
+    pass / fail / undecided, the median of each log's coarsest judged-at threshold in deg/s)."""
+    lv = log_verdicts(table)
+    keys = [*by, "estimator", "target"]
+    if lv.empty:
+        return pd.DataFrame(columns=[*keys, *VERDICT_COLUMNS])
+
+    def count(g: pd.DataFrame) -> pd.Series:
+        v = g["verdict"]
+        return pd.Series({"logs": len(g), "pass": int((v == "pass").sum()), "fail": int((v == "fail").sum()),
+                          "undecided": int((v == "undecided").sum()),
+                          "judged_at_median_deg_s": float(np.nanmedian(g["judged_at_deg_s"]))
+                          if np.isfinite(g["judged_at_deg_s"]).any() else math.nan})
+
+    out = lv.groupby(keys, sort=True, dropna=False)[list(lv.columns)].apply(count).reset_index()
+    out = out.astype({c: int for c in ("logs", "pass", "fail", "undecided")})
+    return out[[*keys, *VERDICT_COLUMNS]]
+
+
+def verdict_text(lv: pd.DataFrame) -> str:
+    """'3 pass, 1 fail, 2 undecided' of the per-log verdicts ``lv`` (zero counts left out); '' when empty."""
+    parts = [f"{int((lv['verdict'] == v).sum())} {v}" for v in ("pass", "fail", "undecided")
+             if (lv["verdict"] == v).any()]
+    return ", ".join(parts)
 
 
 def aggregate(table: pd.DataFrame, by: Sequence[str]) -> pd.DataFrame:
@@ -178,13 +239,15 @@ def markdown_table(df: pd.DataFrame) -> str:
 
 
 def headline(table: pd.DataFrame) -> pd.DataFrame:
-    """Per estimator × mode × environment: RMS after convergence x/y/z (deg/s) against the reference and
-    against truth, logs converged / scored, median convergence time (s)."""
+    """Per estimator × mode × environment: RMS after convergence x/y/z (deg/s) against each target, logs
+    converged / scored, median convergence time (s), and the per-log verdicts the RMS pools ('<target>
+    verdicts')."""
     agg = aggregate(table, ["mode", "environment"])
     if agg.empty:
         return pd.DataFrame()
+    lv = log_verdicts(table)
     parts = []
-    for tgt in ("reference", "truth"):
+    for tgt in targets_of(table):
         a = agg[agg["target"] == tgt]
         if a.empty:
             continue
@@ -195,6 +258,8 @@ def headline(table: pd.DataFrame) -> pd.DataFrame:
         conv["n"] = conv["n"].astype(int)
         w = w.merge(conv.rename(columns={"conv": f"{tgt} conv share", "t": f"{tgt} conv s", "n": "logs"}),
                     left_on=["mode", "environment", "estimator"], right_index=True)
+        vt = lv[lv["target"] == tgt].groupby(["mode", "environment", "estimator"])[["verdict"]].apply(verdict_text)
+        w[f"{tgt} verdicts"] = [vt.get(k, "") for k in zip(w["mode"], w["environment"], w["estimator"])]
         parts.append(w.set_index(["estimator", "mode", "environment"]))
     out = pd.concat(parts, axis=1)
     out = out.loc[:, ~out.columns.duplicated()]
@@ -223,20 +288,26 @@ def _xyz(g: pd.DataFrame, metric: str) -> str:
 def compact_headline(table: pd.DataFrame, by: Sequence[str] = ("environment", "mode"),
                      metric: str = "after") -> pd.DataFrame:
     """One row per ``by`` × estimator: pooled RMS error x/y/z (deg/s) against the reference and against truth
-    in one cell each (see :func:`_xyz` for ``metric``), the median convergence time (s, slowest axis) and the
-    share of log-axes converged."""
+    in one cell each (see :func:`_xyz` for ``metric``), the median convergence time (s, slowest axis), the
+    share of log-axes converged, and the verdicts of the logs pooled ('verdicts vs <target>': undecided ones
+    are pooled too, and counted there)."""
     agg = aggregate(table, list(by))
     if agg.empty:
         return pd.DataFrame()
+    lv = log_verdicts(table)
     label = "RMS after conv." if metric == "after" else "RMS 2nd half"
     rows = []
     for key, g in agg.groupby([*by, "estimator"], sort=True):
         key = key if isinstance(key, tuple) else (key,)
         row: dict[str, object] = dict(zip([*by, "estimator"], key))
         row["logs"] = int(g["n_logs"].max())
-        for tgt in ("reference", "truth"):
+        sel = np.ones(len(lv), bool)
+        for c, v in zip([*by, "estimator"], key):
+            sel &= (lv[c] == v).to_numpy()
+        for tgt in targets_of(table):
             gt = g[g["target"] == tgt]
             row[f"{label} vs {tgt} x/y/z"] = _xyz(gt, metric) if len(gt) else ""
+            row[f"verdicts vs {tgt}"] = verdict_text(lv[sel & (lv["target"] == tgt).to_numpy()])
             conv = gt["conv_time_median_s"].to_numpy(float)
             row[f"conv {tgt} (s)"] = float(np.nanmax(conv)) if np.isfinite(conv).any() else math.nan
             row[f"converged {tgt}"] = f"{gt['converged_share'].mean():.0%}" if len(gt) else ""
@@ -252,15 +323,18 @@ def write_report(outdir: str | Path, table: pd.DataFrame, curves: pd.DataFrame, 
     out.mkdir(parents=True, exist_ok=True)
     paths: list[Path] = []
     aggs = {}
+    verdicts = {}
     for name, by in GROUPINGS.items():
         agg = aggregate(table, by)
         aggs[name] = agg
         paths.append(_write_csv(out / f"by_{name}.csv", agg))
+        verdicts[name] = verdict_counts(table, by)
+        paths.append(_write_csv(out / f"verdicts_by_{name}.csv", verdicts[name]))
     head = headline(table)
     paths.append(_write_csv(out / "headline.csv", head))
     figs: list[tuple[str, bytes]] = []
     envs = sorted(set(scored_rows(table)["environment"]))
-    for tgt in ("reference", "truth"):
+    for tgt in targets_of(table):
         for env in envs:
             png = bar_figure(table, env, tgt)
             if png:
@@ -270,7 +344,7 @@ def write_report(outdir: str | Path, table: pd.DataFrame, curves: pd.DataFrame, 
             figs.append((f"fig_convergence_{tgt}", png))
     for name, png in figs:
         paths.append(_write_bytes(out / f"{name}.png", png))
-    doc = render_html(title, table, head, aggs, figs)
+    doc = render_html(title, table, head, aggs, figs, verdicts)
     paths.append(_write_bytes(out / "report.html", doc.encode("utf-8")))
     return paths
 
@@ -314,7 +388,7 @@ def _html_table(df: pd.DataFrame) -> str:
 
 
 def render_html(title: str, table: pd.DataFrame, head: pd.DataFrame, aggs: dict[str, pd.DataFrame],
-                figs: list[tuple[str, bytes]]) -> str:
+                figs: list[tuple[str, bytes]], verdicts: dict[str, pd.DataFrame] | None = None) -> str:
     """The report document (self-contained)."""
     logs = table.drop_duplicates("key")
     n_err = int(table.groupby("key")["status"].agg(lambda s: (s == "error").all()).sum()) if len(table) else 0
@@ -325,10 +399,17 @@ def render_html(title: str, table: pd.DataFrame, head: pd.DataFrame, aggs: dict[
              "convergence time in s since log start; RMS after convergence pooled over logs.</p>",
              "<h2>Headline: estimator × carry mode × environment</h2>",
              "<p>RMS after convergence x/y/z (deg/s); (v): never converged, RMS over all epochs; "
-             "v*: only some logs converged.</p>", _html_table(compact_headline(table)),
+             "v*: only some logs converged. The RMS pools every scored log, <b>undecided ones included</b>: the "
+             "verdicts column beside it counts the logs that pass, fail and are undecided (a verdict is judged "
+             "on the 2nd-half RMS at the larger of the threshold and the target's resolution, 2σ of the target; "
+             "undecided: the target cannot tell which side of that threshold the estimate is).</p>",
+             _html_table(compact_headline(table)),
              "<h2>RMS over the second half of each log (deg/s)</h2>",
              _html_table(compact_headline(table, metric="late")),
              "<h2>Headline (all columns)</h2>", _html_table(head)]
+    for name, vc in (verdicts or {}).items():
+        parts += [f"<h2>Verdicts by {html.escape(name)} (logs; judged-at threshold median, deg/s)</h2>",
+                  _html_table(vc)]
     for name, agg in aggs.items():
         parts += [f"<h2>By {html.escape(name)} (RMS after convergence, deg/s)</h2>",
                   _html_table(wide(agg, "rms_after_deg_s"))]

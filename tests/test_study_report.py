@@ -16,7 +16,16 @@ from compare.estimators import DeviceEstimator, bias_frame
 from compare.metrics import DEG
 from compare.peers import FusionEstimator, VqfEstimator
 from compare.reference import RefTrack, empty_constraints
-from compare.report import aggregate, headline, markdown_table, wide, write_report
+from compare.report import (
+    aggregate,
+    compact_headline,
+    headline,
+    log_verdicts,
+    markdown_table,
+    verdict_counts,
+    wide,
+    write_report,
+)
 from compare.study import LogSpec, error_rows, normalise
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
@@ -76,6 +85,26 @@ def test_aggregates_pool_rms_over_logs(study_table) -> None:
     assert md.count("\n") == 3 and md.startswith("| estimator")
 
 
+def test_verdicts_are_counted_per_log_and_the_headline_says_how_many_are_undecided(study_table) -> None:
+    table, _ = study_table
+    vc = verdict_counts(table, ["environment"]).set_index(["environment", "estimator", "target"])
+    # the device estimate is 0.05 deg/s off: a pass against the exact truth on each of the 2 logs per environment
+    assert tuple(vc.loc[("indoor", "device", "truth"), ["logs", "pass", "fail", "undecided"]]) == (2, 2, 0, 0)
+    assert vc.loc[("indoor", "device", "truth"), "judged_at_median_deg_s"] == pytest.approx(0.1)
+    # one axis of one log undecided -> that log is undecided, and the headline beside its pooled RMS says so
+    t2 = table.copy()
+    one = (t2["log"] == "pocket-indoor") & (t2["estimator"] == "vqf") & (t2["target"] == "reference")
+    t2.loc[one & (t2["axis"] == "y"), "verdict"] = "undecided"
+    lv = log_verdicts(t2).set_index(["log", "estimator", "target"])
+    assert lv.loc[("pocket-indoor", "vqf", "reference"), "verdict"] == "undecided"
+    assert lv.loc[("handheld-indoor", "vqf", "reference"), "verdict"] == "pass"
+    ch = compact_headline(t2, ("environment",)).set_index(["environment", "estimator"])
+    assert ch.loc[("indoor", "vqf"), "verdicts vs reference"] == "1 pass, 1 undecided"
+    assert ch.loc[("outdoor", "vqf"), "verdicts vs reference"] == "2 pass"
+    assert tuple(verdict_counts(t2, ["mode"]).set_index(["mode", "estimator", "target"]).loc[
+        ("pocket", "vqf", "reference"), ["pass", "undecided"]]) == (1, 1)
+
+
 def test_report_is_self_contained_and_lists_failures(report_dir) -> None:
     d, paths = report_dir
     names = {p.name for p in paths}
@@ -85,6 +114,8 @@ def test_report_is_self_contained_and_lists_failures(report_dir) -> None:
     doc = (d / "report.html").read_text()
     assert "synthetic study" in doc
     assert "not an MCAP file" in doc
+    assert "undecided ones included" in doc and "Verdicts by mode" in doc
+    assert {"verdicts_by_mode.csv", "verdicts_by_device.csv", "verdicts_by_environment.csv"} <= names
     srcs = re.findall(r"src='([^']*)'", doc)
     assert len(srcs) >= 4 and all(s.startswith("data:image/png;base64,") for s in srcs)
     assert "http://" not in doc and "https://" not in doc  # nothing to fetch
