@@ -133,7 +133,7 @@ class Comparison:
         """The metrics as a fixed-width text table (deg/s and s) with each score's verdict, then one line per
         score judged at a coarser threshold than the user's (why), failed estimators and notes."""
         head = (f"{'estimator':<12} {'target':<9} {'conv x/y/z (s)':>15} {'RMS after x/y/z':>18} "
-                f"{'RMS all x/y/z':>18} {'2nd half x/y/z':>18} {'judged at x/y/z':>16} {'in 2σ':>6}  verdict")
+                f"{'RMS all x/y/z':>18} {'2nd half x/y/z':>18} {'resolution x/y/z':>18} {'in 2σ':>6}  verdict")
         lines = [f"log: {self.log}", head, "-" * len(head)]
 
         def f3(v: list[float], fmt: str) -> str:
@@ -145,7 +145,7 @@ class Comparison:
             rms = f3([r[f"rms_after_{a}_deg_s"] for a in AXES], ".3f")
             rall = f3([r[f"rms_all_{a}_deg_s"] for a in AXES], ".3f")
             rlate = f3([r[f"rms_late_{a}_deg_s"] for a in AXES], ".3f")
-            at = f3([r[f"judged_at_{a}_deg_s"] for a in AXES], ".2f")
+            res = f3([r[f"resolution_{a}_deg_s"] for a in AXES], ".3f")
             sh = [r[f"share_in_2sigma_{a}"] for a in AXES]
             share = "-" if not all(math.isfinite(x) for x in sh) else f"{100 * float(np.mean(sh)):.0f}%"
             if r["status"] != "ok":
@@ -154,7 +154,7 @@ class Comparison:
                 worst = [a for a in AXES if r[f"verdict_{a}"] == r["verdict"]]
                 verdict = r["verdict"] + ("" if len(worst) == 3 else " " + ",".join(worst))
             lines.append(f"{r['estimator']:<12} {r['target']:<9} {conv:>15} {rms:>18} {rall:>18} {rlate:>18} "
-                         f"{at:>16} {share:>6}  {verdict}")
+                         f"{res:>18} {share:>6}  {verdict}")
             why = f"vs {r['target']}: {r['message']}" if r["message"] else ""
             if why and why not in reasons:
                 reasons.append(why)
@@ -162,6 +162,7 @@ class Comparison:
             if e.status != "ok":
                 lines.append(f"{e.name:<12} {'':<9} {e.status}: {e.message}")
         lines += [f"judged coarser {w}" for w in reasons]
+        lines += self.disagreements()
         for tg in self.targets:
             lines.append(f"target {tg.description}")
         if self.reference_message:
@@ -169,10 +170,35 @@ class Comparison:
         m = self.params.metrics
         thr = m.threshold_rad_s / DEG
         lines.append(f"(errors in deg/s; convergence: |error| stays below {thr:.3f} deg/s, time since log start; "
-                     f"verdict: the 2nd-half RMS against max({thr:.2f}, resolution = {m.resolution_k:g} σ of the "
-                     f"target): pass/fail when more than {m.undecided_k:g} target σ below/above it, else undecided; "
-                     "the axes named carry the verdict)")
+                     f"resolution: {m.resolution_k:g} σ of the target)")
+        lines.append(f"(verdict: the 2nd-half RMS judged at max({thr:.2f}, resolution): pass / fail when more than "
+                     f"{m.undecided_k:g} target σ below / above it, else undecided; named axes carry the verdict)")
         return "\n".join(lines)
+
+    def disagreements(self) -> list[str]:
+        """One line per (estimator, independent truth) whose verdict on some axis is pass against one and fail
+        against the other of the reference and that truth, with how far the reference itself is from the truth
+        there (the reference is an estimator too: where they disagree, its own score says which to believe)."""
+        by = {(s.estimator, s.target): s.table.set_index("axis") for s in self.scores
+              if s.status == "ok" and not s.table.empty}
+        out = []
+        for (est, tgt), tt in by.items():
+            if tgt == "reference" or est == "reference" or (est, "reference") not in by:
+                continue
+            tr = by[(est, "reference")]
+            axes = [a for a in AXES if {str(tr.loc[a, "verdict"]), str(tt.loc[a, "verdict"])} == {"pass", "fail"}]
+            if not axes:
+                continue
+            rt = by.get(("reference", tgt))
+            parts = []
+            for a in axes:
+                p = f"{a}: {tr.loc[a, 'verdict']} vs reference, {tt.loc[a, 'verdict']} vs {tgt}"
+                if rt is not None:
+                    p += (f" (the reference is {float(rt.loc[a, 'rms_err_late_rad_s']) / DEG:.3f} deg/s from "
+                          f"{tgt}: {rt.loc[a, 'verdict']})")
+                parts.append(p)
+            out.append(f"note: {est} {'; '.join(parts)}")
+        return out
 
     def to_json(self) -> dict[str, Any]:
         """Plain-data result: settings, reference status, per-(estimator, target) summary, tidy rows."""
@@ -186,6 +212,7 @@ class Comparison:
             "verdict_rule": {"statistic": "rms_err_late_rad_s", "resolution_k": self.params.metrics.resolution_k,
                              "undecided_k": self.params.metrics.undecided_k},
             "targets": [{"name": t.name, "description": t.description} for t in self.targets],
+            "notes": self.disagreements(),
             "reference": ref,
             "reference_message": self.reference_message,
             "estimators": [{"name": e.name, "status": e.status, "message": e.message,

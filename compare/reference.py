@@ -106,6 +106,7 @@ def truth_target(rec: Recording, hz: float = 10.0) -> Target | None:
     sig = truth_sigma(rec)
     if sig is None:
         return Target("truth", df, None, None, "truth: the log's own (simulated) truth, exact")
+    key = next(k for k in TRUTH_SIGMA_KEYS if rec.meta.vector(k) is not None)
     return Target("truth", df, sig, None,
-                  f"truth: measured, 1-sigma {'/'.join(f'{v:.2f}' for v in np.degrees(sig))} deg/s as recorded "
-                  "by the reader")
+                  f"truth: measured, its 1-sigma {'/'.join(f'{v:.2f}' for v in np.degrees(sig))} deg/s from the "
+                  f"reader ({key})")
