@@ -45,7 +45,7 @@ def run_study(source: Path | None, *, example: str | None = None, out: Path | No
     from compare import examples
     from compare.comparison import CompareParams
     from compare.estimators import DEFAULT_ESTIMATORS
-    from compare.report import write_report
+    from compare.report import verdict_summary, write_report
     from compare.study import StudyParams, read_manifest, scan_folder
     from compare.study import run_study as _run
 
@@ -68,6 +68,8 @@ def run_study(source: Path | None, *, example: str | None = None, out: Path | No
     outdir = out if out is not None else Path(f"study-{name}")
     res = _run(specs, outdir, params, scheduler=scheduler, workers=workers, retry_errors=retry_errors)
     text = res.describe()
+    summary = verdict_summary(res.table)
+    text += f"\n{summary}" if summary else ""
     if report:
         paths = write_report(outdir, res.table, res.curves, title=f"gyroref study: {name}")
         text += f"\nreport: {paths[-1]}"

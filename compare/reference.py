@@ -105,7 +105,8 @@ def truth_target(rec: Recording, hz: float = 10.0) -> Target | None:
         return None
     sig = truth_sigma(rec)
     if sig is None:
-        return Target("truth", df, None, None, "truth: the log's own (simulated) truth, exact")
+        return Target("truth", df, None, None, "truth: the log's recorded truth, taken as exact (the reader states no "
+                                                  "uncertainty)")
     key = next(k for k in TRUTH_SIGMA_KEYS if rec.meta.vector(k) is not None)
     return Target("truth", df, sig, None,
                   f"truth: measured, its 1-sigma {'/'.join(f'{v:.2f}' for v in np.degrees(sig))} deg/s from the "

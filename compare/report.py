@@ -117,6 +117,22 @@ def verdict_counts(table: pd.DataFrame, by: Sequence[str]) -> pd.DataFrame:
     return out[[*keys, *VERDICT_COLUMNS]]
 
 
+def verdict_summary(table: pd.DataFrame) -> str:
+    """Two lines for the terminal: the per-log verdicts of the estimators against each target, and of the
+    reference against each independent truth ('' when nothing was scored)."""
+    lv = log_verdicts(table)
+    if lv.empty:
+        return ""
+    est = lv[lv["estimator"] != "reference"]
+    ref = lv[lv["estimator"] == "reference"]
+    lines = ["verdicts (logs × estimators): " + "; ".join(
+        f"vs {t} {verdict_text(est[est['target'] == t])}" for t in targets_of(table) if (est["target"] == t).any())]
+    if len(ref):
+        lines.append("the reference itself: " + "; ".join(
+            f"vs {t} {verdict_text(ref[ref['target'] == t])}" for t in targets_of(table) if (ref["target"] == t).any()))
+    return "\n".join(lines)
+
+
 def verdict_text(lv: pd.DataFrame) -> str:
     """'3 pass, 1 fail, 2 undecided' of the per-log verdicts ``lv`` (zero counts left out); '' when empty."""
     parts = [f"{int((lv['verdict'] == v).sum())} {v}" for v in ("pass", "fail", "undecided")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -38,6 +39,21 @@ def test_compare_command_writes_table_plot_and_metrics(sim_log, tmp_path, capsys
     assert js["reference"]["status"] in ("ok", "not_converged")
     assert abs(js["threshold_deg_s"] - 0.1) < 1e-12
 
+    # every score has a resolution and a verdict; against exact (simulated) truth the resolution is 0 and the
+    # verdict is the 2nd-half RMS against the threshold itself
+    assert set(m["verdict"].dropna()) <= {"pass", "fail", "undecided"}
+    tr = m[m["target"] == "truth"]
+    assert (tr["resolution_rad_s"] == 0.0).all() and np.allclose(tr["judged_at_rad_s"], 0.1 * DEG)
+    assert list(tr["verdict"] == "pass") == list(tr["rms_err_late_rad_s"] <= 0.1 * DEG)
+    er = m[(m["estimator"] == "ekf") & (m["target"] == "reference")]
+    np.testing.assert_allclose(er["resolution_rad_s"], 2.0 * er["target_sigma_median_rad_s"], rtol=1e-9)
+    rows = {(r["estimator"], r["target"]): r for r in js["summary"]}
+    assert rows[("reference", "truth")]["verdict"] == "pass"  # the reference fared well against the truth
+    assert rows[("ekf", "reference")]["resolution_x_deg_s"] < 0.1  # a simulated log: a precise reference
+    lines = {tuple(ln.split()[:2]): ln for ln in text.splitlines() if ln.startswith(("ekf", "reference"))}
+    assert lines[("reference", "truth")].rstrip().endswith("pass")
+    assert rows[("ekf", "truth")]["verdict"] in lines[("ekf", "truth")] and "resolution x/y/z" in text
+
     # never overwrite without --force: one line, exit 1, before any work
     assert main(["compare", str(sim_log), "-o", str(out), "--reference", "none"]) == 1
     err = capsys.readouterr().err
@@ -52,3 +68,27 @@ def test_compare_command_errors_are_one_line(sim_log, tmp_path, capsys) -> None:
     assert "unknown estimator 'nope'" in capsys.readouterr().err
     assert main(["compare", str(tmp_path / "missing.mcap"), "-o", str(tmp_path / "o2")]) == 1
     assert "missing.mcap" in capsys.readouterr().err
+
+
+def test_compare_on_a_real_walk_judges_against_the_mocap_truth_at_its_resolution(tyrex_dir, tmp_path,
+                                                                                   capsys) -> None:
+    import imu
+
+    walk = tyrex_dir / "android" / "Thibaud_Nexus5_NoDist_Texting"
+    out = tmp_path / "real"
+    assert main(["compare", str(walk), "-o", str(out), "--reference", "none"]) == 0
+    text = capsys.readouterr().out
+    m = pd.read_csv(out / "metrics.csv")
+    half = np.asarray(imu.read(str(walk)).meta.extra["mocap_bias_half_spread_rad_s"])
+    assert half.max() > 0.05 * DEG  # the mocap truth is coarser than the 0.1 deg/s threshold allows
+    for est in ("ekf", "device"):
+        t = m[(m["estimator"] == est) & (m["target"] == "truth")].set_index("axis")
+        np.testing.assert_allclose(t["resolution_rad_s"], 2.0 * half, rtol=1e-9)
+        np.testing.assert_allclose(t["judged_at_rad_s"], np.maximum(0.1 * DEG, 2.0 * half), rtol=1e-9)
+        assert set(t["verdict"]) <= {"pass", "fail", "undecided"}
+    # the phone's own constant estimate is within 0.11 deg/s of the mocap bias on every axis: a pass at 2σ
+    dev = m[(m["estimator"] == "device") & (m["target"] == "truth")].set_index("axis")
+    assert set(dev["verdict"]) == {"pass"} and (dev["rms_err_late_rad_s"] < 0.12 * DEG).all()
+    at = "/".join(f"{v:.2f}" for v in np.maximum(0.1, 2.0 * np.degrees(half)))
+    assert "judged coarser vs truth: truth σ" in text and f"judged at {at} deg/s, not 0.10" in text
+    assert "mocap_bias_half_spread_rad_s" in text

@@ -97,6 +97,12 @@ def test_study_on_local_cluster_with_error_row_and_resume(study_inputs, tmp_path
 
     out_text = capsys.readouterr().out
     assert "7 logs (4 run, 3 already done, 1 failed)" in out_text
+    # every score row carries a verdict with its resolution; the terminal counts the verdicts per log
+    scored = table[table["status"] == "ok"]
+    assert set(scored["verdict"]) <= {"pass", "fail", "undecided"} and (scored["resolution_rad_s"] >= 0).all()
+    assert (table.loc[table["status"] != "ok", "verdict"] == "").all()
+    assert "verdicts (logs × estimators): vs reference" in out_text and "the reference itself: vs truth" in out_text
+    assert (out / "verdicts_by_mode.csv").exists()
 
     # 3) nothing changed: everything skipped (no cluster needed)
     again = run_study(read_manifest(study_inputs / "all.csv"), out, params, workers=2, progress=False)

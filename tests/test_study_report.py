@@ -23,6 +23,7 @@ from compare.report import (
     log_verdicts,
     markdown_table,
     verdict_counts,
+    verdict_summary,
     wide,
     write_report,
 )
@@ -101,6 +102,9 @@ def test_verdicts_are_counted_per_log_and_the_headline_says_how_many_are_undecid
     ch = compact_headline(t2, ("environment",)).set_index(["environment", "estimator"])
     assert ch.loc[("indoor", "vqf"), "verdicts vs reference"] == "1 pass, 1 undecided"
     assert ch.loc[("outdoor", "vqf"), "verdicts vs reference"] == "2 pass"
+    assert verdict_summary(t2).splitlines() == [
+        "verdicts (logs × estimators): vs reference 7 pass, 4 fail, 1 undecided; vs truth 8 pass, 4 fail; "
+        "vs static 8 pass, 4 fail", "the reference itself: vs truth 4 pass; vs static 4 pass"]
     assert tuple(verdict_counts(t2, ["mode"]).set_index(["mode", "estimator", "target"]).loc[
         ("pocket", "vqf", "reference"), ["pass", "undecided"]]) == (1, 1)
 
