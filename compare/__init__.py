@@ -2,7 +2,9 @@
 
 Public API (imported lazily so ``gyroref --help`` stays instant):
 
-- metrics: :class:`MetricParams`, :func:`score` -> :class:`Score` (pure functions over bias tables).
+- metrics: :class:`MetricParams`, :func:`score` -> :class:`Score` (pure functions over bias tables; each score
+  states its resolution and a verdict pass / fail / undecided, :func:`judge`).
+- targets: :class:`Target` (an independent truth), :func:`static_target` (still periods, :class:`StaticParams`).
 - estimators: the :class:`Estimator` protocol, :class:`EkfEstimator`, :class:`DeviceEstimator`,
   :class:`FileEstimator`, peers :class:`VqfEstimator`, :class:`OfflineVqfEstimator`, :class:`FusionEstimator`;
   :func:`get_estimator`, :func:`register_estimator`.
@@ -18,6 +20,8 @@ from typing import Any
 
 _EXPORTS = {
     "MetricParams": "compare.metrics", "Score": "compare.metrics", "score": "compare.metrics",
+    "judge": "compare.metrics", "Target": "compare.reference", "StaticParams": "compare.static",
+    "static_target": "compare.static",
     "Estimator": "compare.estimators", "EkfEstimator": "compare.estimators",
     "DeviceEstimator": "compare.estimators", "FileEstimator": "compare.estimators",
     "get_estimator": "compare.estimators", "register_estimator": "compare.estimators",

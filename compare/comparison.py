@@ -381,4 +381,4 @@ def independent_targets(rec: Recording, params: CompareParams) -> tuple[Target, 
 def score_against(table: pd.DataFrame, name: str, target: Target, t0_ns: int, params: MetricParams) -> Score:
     """Score the bias table of ``name`` against an independent truth."""
     return score(table, target.table, estimator=name, target_kind=target.name, t0_ns=t0_ns, params=params,
-                 target_halfwidth_rad_s=target.halfwidth_rad_s, within=target.within)
+                 target_sigma_rad_s=target.sigma_rad_s, within=target.within)

@@ -21,7 +21,7 @@ target's time span — the target is linearly interpolated, never extrapolated):
 **Resolution and verdict** (per axis; :func:`judge`). The target's 1-sigma uncertainty ``sigma_target`` is the
 median of its sigma column over the scored epochs (the smoothed reference's marginal sigma; a still period's
 noise over its length, :mod:`compare.static`), combined in quadrature with a stated uncertainty of a measured
-truth (``target_halfwidth_rad_s``: the tyrex mocap half-spread, half the difference of the medians of the two
+truth (``target_sigma_rad_s``: the tyrex mocap half-spread, half the difference of the medians of the two
 halves of the walk, which is one draw of the 1-sigma error of the whole-walk median, so it counts as 1 sigma);
 simulated truth has 0. Then
 
@@ -273,12 +273,12 @@ def error_curve(t_s: np.ndarray, err: np.ndarray, hz: float) -> pd.DataFrame:
 
 def score(estimate: pd.DataFrame, target: pd.DataFrame, *, estimator: str = "estimate",
           target_kind: str = "reference", t0_ns: int | None = None, params: MetricParams = MetricParams(),
-          target_halfwidth_rad_s: np.ndarray | None = None, within: pd.DataFrame | None = None) -> Score:
+          target_sigma_rad_s: np.ndarray | None = None, within: pd.DataFrame | None = None) -> Score:
     """Score ``estimate`` against ``target`` (both bias tables; see the module docstring for definitions).
 
     ``t0_ns``: origin of the convergence times (the log's start; default the estimate's first epoch).
     ``target_kind``: the target's name ('reference', 'truth', 'static', ...); a target without sigma columns is
-    exact when it is 'truth' (simulated), of unknown uncertainty otherwise. ``target_halfwidth_rad_s``: (3,)
+    exact when it is 'truth' (simulated), of unknown uncertainty otherwise. ``target_sigma_rad_s``: (3,)
     stated 1-sigma uncertainty of a measured truth (e.g. the mocap half-spread), combined with its sigma.
     ``within``: intervals the scored epochs must lie in. A score with no overlapping epochs has status
     'no_overlap' and an empty table — not an exception.
@@ -300,12 +300,12 @@ def score(estimate: pd.DataFrame, target: pd.DataFrame, *, estimator: str = "est
     e_b = est.loc[inside, list(BIAS)].to_numpy(np.float64)
     e_s = est.loc[inside, list(SIGMA)].to_numpy(np.float64) if has_sigma(est) else None
     g_b, g_s = interp_table(tgt, t)
-    h = np.zeros(3) if target_halfwidth_rad_s is None else np.asarray(target_halfwidth_rad_s, np.float64)
+    h = np.zeros(3) if target_sigma_rad_s is None else np.asarray(target_sigma_rad_s, np.float64)
     if g_s is not None:
         g_s = np.sqrt(g_s**2 + h**2)
         sig_t = np.median(g_s, axis=0)
-    elif target_kind == "truth" or target_halfwidth_rad_s is not None:
-        g_s = np.tile(h, (t.size, 1)) if target_halfwidth_rad_s is not None else None
+    elif target_kind == "truth" or target_sigma_rad_s is not None:
+        g_s = np.tile(h, (t.size, 1)) if target_sigma_rad_s is not None else None
         sig_t = h
     else:
         sig_t = np.full(3, np.nan)

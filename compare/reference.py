@@ -69,14 +69,14 @@ class Target:
     """An independent truth of the gyro bias that estimates (and the reference) are scored against.
 
     ``name``: the score's target ('truth': the log's recorded truth; 'static': its still periods). ``table``: a
-    bias table (sigma columns where the truth has a per-epoch 1-sigma, rad/s). ``halfwidth_rad_s``: (3,) stated
+    bias table (sigma columns where the truth has a per-epoch 1-sigma, rad/s). ``sigma_rad_s``: (3,) stated
     1-sigma uncertainty of a measured truth (rad/s) or None. ``within``: intervals (``start_ns, end_ns``) the
     truth holds in, or None (the whole table span). ``description``: one line for the terminal.
     """
 
     name: str
     table: pd.DataFrame
-    halfwidth_rad_s: np.ndarray | None = None
+    sigma_rad_s: np.ndarray | None = None
     within: pd.DataFrame | None = None
     description: str = ""
 

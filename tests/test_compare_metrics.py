@@ -139,16 +139,16 @@ def test_verdict_at_a_coarse_resolution_says_why() -> None:
     assert list(s2.table["verdict"]) == ["pass", "undecided", "pass"] and s2.message == ""
 
 
-def test_measured_truth_halfwidth_and_unknown_sigma() -> None:
+def test_measured_truth_sigma_and_unknown_sigma() -> None:
     # a measured truth with a stated 1-sigma (the mocap half-spread) of 0.2/0.02/0.02 deg/s
     h = np.radians([0.2, 0.02, 0.02])
-    s = const_case((0.15, 0.15, 0.05), None, kind="truth", target_halfwidth_rad_s=h)
+    s = const_case((0.15, 0.15, 0.05), None, kind="truth", target_sigma_rad_s=h)
     t = s.table.set_index("axis")
     np.testing.assert_allclose(t["target_sigma_median_rad_s"], h, rtol=1e-9)
     np.testing.assert_allclose(t["judged_at_rad_s"], np.radians([0.4, 0.1, 0.1]), rtol=1e-9)
     assert list(t["verdict"]) == ["pass", "fail", "pass"] and "truth σ 0.20/0.02/0.02" in s.message
-    # sigma columns and a halfwidth combine in quadrature
-    q = const_case((0.0, 0.0, 0.0), (0.03, 0.03, 0.03), kind="truth", target_halfwidth_rad_s=np.radians([0.04] * 3))
+    # sigma columns and a stated sigma combine in quadrature
+    q = const_case((0.0, 0.0, 0.0), (0.03, 0.03, 0.03), kind="truth", target_sigma_rad_s=np.radians([0.04] * 3))
     np.testing.assert_allclose(q.table["resolution_rad_s"], 0.1 * DEG, rtol=1e-9)
     # a reference without sigma resolves nothing: undecided, and the message says so; truth without is exact
     n = const_case((0.0, 0.0, 0.0), None)
