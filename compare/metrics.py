@@ -21,9 +21,9 @@ target's time span — the target is linearly interpolated, never extrapolated):
 **Resolution and verdict** (per axis; :func:`judge`). The target's 1-sigma uncertainty ``sigma_target`` is the
 median of its sigma column over the scored epochs (the smoothed reference's marginal sigma; a still period's
 noise over its length, :mod:`compare.static`), combined in quadrature with a stated uncertainty of a measured
-truth (``target_sigma_rad_s``: the tyrex mocap half-spread, half the difference of the medians of the two
-halves of the walk, which is one draw of the 1-sigma error of the whole-walk median, so it counts as 1 sigma);
-simulated truth has 0. Then
+truth (``target_sigma_rad_s``: e.g. the tyrex mocap half-spread, half the difference of the medians of the two
+halves of the walk, which is one draw of the 1-sigma error of the whole-walk median, so it counts as 1 sigma;
+see :data:`compare.reference.SPREAD_KEYS`); simulated truth has 0. Then
 
 - ``resolution_rad_s`` = ``MetricParams.resolution_k`` (2) × sigma_target: the smallest error the target can
   tell from zero on this log (an error below it is within the target's own 2-sigma).

@@ -63,6 +63,12 @@ def smoothed_reference(rec: Recording, params: Any = None, progress: bool = Fals
 #: half-spread of the tyrex mocap-derived bias). Simulated truth has none: it is exact.
 TRUTH_SIGMA_KEYS = ("truth_gyro_bias_sigma_rad_s", "mocap_bias_half_spread_rad_s")
 
+#: Of those, the keys whose value is a *spread*: half the difference between the estimates from the two halves of
+#: the log, per axis. Each is one draw of the 1-sigma error of the whole-log estimate, so one axis can come out
+#: near zero by chance (the tyrex Nexus 5 walks have per-axis half-spreads from 0.005 to 0.23 deg/s); the
+#: largest of the three is used on every axis (as the dataset's own ``half_spread_deg_s`` column).
+SPREAD_KEYS = ("mocap_bias_half_spread_rad_s",)
+
 
 @dataclass(frozen=True, eq=False)
 class Target:
@@ -83,7 +89,11 @@ class Target:
 
 def truth_sigma(rec: Recording) -> np.ndarray | None:
     """The uncertainty (3,) rad/s of ``rec``'s truth bias recorded by its reader, or None (exact)."""
-    return rec.meta.vector(*TRUTH_SIGMA_KEYS)
+    for k in TRUTH_SIGMA_KEYS:
+        v = rec.meta.vector(k)
+        if v is not None:
+            return np.full(3, float(v.max())) if k in SPREAD_KEYS else v
+    return None
 
 
 def truth_bias_table(rec: Recording, hz: float = 10.0) -> pd.DataFrame | None:
@@ -110,4 +120,4 @@ def truth_target(rec: Recording, hz: float = 10.0) -> Target | None:
     key = next(k for k in TRUTH_SIGMA_KEYS if rec.meta.vector(k) is not None)
     return Target("truth", df, sig, None,
                   f"truth: measured, its 1-sigma {'/'.join(f'{v:.2f}' for v in np.degrees(sig))} deg/s from the "
-                  f"reader ({key})")
+                  f"reader ({key}{', largest axis' if key in SPREAD_KEYS else ''})")

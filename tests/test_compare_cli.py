@@ -81,6 +81,7 @@ def test_compare_on_a_real_walk_judges_against_the_mocap_truth_at_its_resolution
     m = pd.read_csv(out / "metrics.csv")
     half = np.asarray(imu.read(str(walk)).meta.extra["mocap_bias_half_spread_rad_s"])
     assert half.max() > 0.05 * DEG  # the mocap truth is coarser than the 0.1 deg/s threshold allows
+    half = np.full(3, half.max())  # one draw per axis: the largest is the truth's 1-sigma on every axis
     for est in ("ekf", "device"):
         t = m[(m["estimator"] == est) & (m["target"] == "truth")].set_index("axis")
         np.testing.assert_allclose(t["resolution_rad_s"], 2.0 * half, rtol=1e-9)

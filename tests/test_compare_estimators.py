@@ -169,10 +169,18 @@ def test_measured_truth_with_uncertainty_is_judged_like_a_reference() -> None:
                                  "extra": {"mocap_bias_half_spread_rad_s": spread.tolist()}})
     cmp = compare_log(rec.replace(meta=meta), [DeviceEstimator()], CompareParams(reference="none"))
     t = cmp.table[cmp.table["target"] == "truth"].set_index("axis")
-    np.testing.assert_allclose(t["target_sigma_median_rad_s"], spread)
-    # x is judged at its resolution 2 × 0.2 deg/s instead of the 0.1 threshold; y and z at the threshold
-    np.testing.assert_allclose(t["judged_at_rad_s"], np.radians([0.4, 0.1, 0.1]), rtol=1e-9)
-    assert set(t["status"]) == {"ok"} and "judged at 0.40/0.10/0.10 deg/s" in t["message"].iloc[0]
+    # a half-spread is one draw per axis: the largest (0.2 deg/s) is the truth's 1-sigma on every axis, so every
+    # axis is judged at the resolution 2 × 0.2 deg/s instead of the 0.1 threshold
+    np.testing.assert_allclose(t["target_sigma_median_rad_s"], spread.max())
+    np.testing.assert_allclose(t["judged_at_rad_s"], np.radians([0.4, 0.4, 0.4]), rtol=1e-9)
+    assert set(t["status"]) == {"ok"} and "judged at 0.40/0.40/0.40 deg/s" in t["message"].iloc[0]
+    assert "largest axis" in cmp.format_table()
+    # a stated per-axis sigma is taken per axis: x judged at 0.4, y and z at the threshold
+    meta2 = rec.meta.__class__(device=rec.meta.device, source=rec.meta.source,
+                               extra={"truth_gyro_bias_sigma_rad_s": spread.tolist()})
+    t2 = compare_log(rec.replace(meta=meta2), [DeviceEstimator()], CompareParams(reference="none")).table
+    t2 = t2[t2["target"] == "truth"].set_index("axis")
+    np.testing.assert_allclose(t2["judged_at_rad_s"], np.radians([0.4, 0.1, 0.1]), rtol=1e-9)
     exact = compare_log(rec, [DeviceEstimator()], CompareParams(reference="none")).table
     ex = exact[exact["target"] == "truth"]
     assert set(ex["status"]) == {"ok"} and (ex["judged_at_rad_s"] == 0.1 * DEG).all() and set(ex["message"]) == {""}
