@@ -35,6 +35,12 @@ Tables (fixed columns; the constants live in :mod:`imu.columns`)
 - Bias tracks (smoother Reference, filter Track, any scored estimate): ``t_ns`` and
   ``bias_x, bias_y, bias_z`` (rad/s, frame b), optional ``sigma_x, sigma_y, sigma_z`` (rad/s, 1-sigma).
 
+Sensor physics and geometry (once)
+----------------------------------
+The physical sensor (noise densities, bias random walks, ranges, rates) is :class:`imu.sensor.SensorModel`
+(device files: :meth:`~imu.sensor.SensorModel.load`); the simulator, smoother and filter take it from there.
+SO(3)/quaternion helpers (numpy and numba) are :mod:`imu.rotations`.
+
 Errors
 ------
 Everything in :mod:`imu` raises :class:`imu.ImuError` (or a subclass) for bad input: the message names the file,

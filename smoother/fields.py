@@ -25,10 +25,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from imu.detect.period_join import join_tolerance_uT, same_field
 from imu.detect.qsmf import QsmfParams
 
 #: The detector's settings the smoother runs it with (its join tolerance and the longest gap it closes).
 DETECTOR = QsmfParams()
+#: A difference of period fields below this many times the readings' median RMS scatter is no evidence of a
+#: different field (``scatter_k`` of :func:`imu.detect.period_join.join_tolerance_uT`).
+SCATTER_K = 2.0
 
 
 @dataclass(frozen=True)
@@ -63,7 +67,7 @@ def join_periods(
     tol_uT: float | str = "auto",
     qsmf_params: QsmfParams = DETECTOR,
 ) -> PeriodJoin:
-    """Join time-adjacent QSMF periods whose fields agree.
+    """Join time-adjacent QSMF periods whose fields agree (the rule of :mod:`imu.detect.period_join`).
 
     ``periods`` (P,) detector periods as (start_ns, end_ns) in time order; ``mag_period`` (L,) the period index
     of each magnetometer reading the graph uses; ``m_n_uT`` (L, 3) those readings rotated into n with the
@@ -77,8 +81,8 @@ def join_periods(
     counts = {int(k): int(np.sum(mag_period == k)) for k in ids}
     scatter = [float(np.sqrt(np.mean(np.sum((m_n_uT[mag_period == k] - fields[int(k)]) ** 2, axis=1)))) for k in ids]
     sc = float(np.median(scatter)) if scatter else 0.0
-    tol = max(qsmf_params.join_tol_uT, 2.0 * sc) if tol_uT == "auto" else float(tol_uT)
-    max_gap_ns = (qsmf_params.close_gap_s + qsmf_params.window_s + qsmf_params.step_window_s) * 1e9
+    tol = join_tolerance_uT(qsmf_params.join_tol_uT, sc, SCATTER_K) if tol_uT == "auto" else float(tol_uT)
+    max_gap_ns = qsmf_params.join_gap_s * 1e9
     start = {int(k): periods[int(k)][0] for k in ids}
     end = {int(k): periods[int(k)][1] for k in ids}
     order = sorted(fields, key=lambda k: start[k])
@@ -96,11 +100,7 @@ def join_periods(
         prev = k
         if gid >= 0:
             gm = g_sum / g_n
-            if (
-                start[k] - g_end <= max_gap_ns
-                and np.linalg.norm(f - gm) < tol
-                and abs(np.linalg.norm(f) - np.linalg.norm(gm)) < tol
-            ):
+            if start[k] - g_end <= max_gap_ns and same_field(f, gm, tol):
                 new_of[k] = gid
                 g_sum = g_sum + f * counts[k]
                 g_n += counts[k]

@@ -1,5 +1,6 @@
 """Sample-rate kinematics the graph is built from: gyro attitude integration, stride cadence, windowed means
-rotated into a keyframe's body frame, a hard-iron sphere fit and the complementary-filter initial attitude.
+rotated into a keyframe's body frame and the complementary-filter initial attitude (the hard-iron sphere fit
+is :func:`imu.detect.field.sphere_fit`).
 
 Quaternions are Hamilton [w, x, y, z], q_nb maps b to n (ENU); see :mod:`imu`.
 """
@@ -10,62 +11,18 @@ import numba
 import numpy as np
 
 from imu.detect.field import rotate as _imu_rotate
-from imu.rotations import quat_to_dcm
-
-
-@numba.njit(cache=True)
-def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:  # pragma: no cover - numba
-    out = np.empty(4)
-    out[0] = a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3]
-    out[1] = a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2]
-    out[2] = a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1]
-    out[3] = a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0]
-    return out
-
-
-@numba.njit(cache=True)
-def _qexp(phi: np.ndarray) -> np.ndarray:  # pragma: no cover - numba
-    th = np.sqrt(phi[0] ** 2 + phi[1] ** 2 + phi[2] ** 2)
-    out = np.empty(4)
-    if th < 1e-12:
-        out[0] = 1.0
-        out[1:] = 0.5 * phi
-    else:
-        s = np.sin(0.5 * th) / th
-        out[0] = np.cos(0.5 * th)
-        out[1:] = s * phi
-    return out
-
-
-@numba.njit(cache=True)
-def _step_into(a: np.ndarray, p0: float, p1: float, p2: float, out: np.ndarray) -> None:  # pragma: no cover - numba
-    # out <- normalised _qmul(a, _qexp(p)), the arithmetic in scalars (no allocation); out may be a
-    th = np.sqrt(p0**2 + p1**2 + p2**2)
-    if th < 1e-12:
-        e0, e1, e2, e3 = 1.0, 0.5 * p0, 0.5 * p1, 0.5 * p2
-    else:
-        s = np.sin(0.5 * th) / th
-        e0, e1, e2, e3 = np.cos(0.5 * th), s * p0, s * p1, s * p2
-    a0, a1, a2, a3 = a[0], a[1], a[2], a[3]
-    r0 = a0 * e0 - a1 * e1 - a2 * e2 - a3 * e3
-    r1 = a0 * e1 + a1 * e0 + a2 * e3 - a3 * e2
-    r2 = a0 * e2 - a1 * e3 + a2 * e0 + a3 * e1
-    r3 = a0 * e3 + a1 * e2 - a2 * e1 + a3 * e0
-    nrm = np.sqrt(r0 * r0 + r1 * r1 + r2 * r2 + r3 * r3)
-    out[0] = r0 / nrm
-    out[1] = r1 / nrm
-    out[2] = r2 / nrm
-    out[3] = r3 / nrm
+from imu.detect.field import sphere_fit  # noqa: F401 - smoother.smooth imports it from here
+from imu.rotations import log_so3_1, quat_exp1, quat_mul1, quat_step_into, quat_to_dcm, quat_to_dcm1
 
 
 @numba.njit(cache=True)
 def _integrate(omega: np.ndarray, dt: np.ndarray, q0: np.ndarray) -> np.ndarray:  # pragma: no cover - numba
-    # the arithmetic of _qmul(q, _qexp(ω dt)) and the normalisation, in scalars (no per-sample allocation)
+    # the arithmetic of quat_mul1(q, quat_exp1(ω dt)) and the normalisation, in scalars (no per-sample allocation)
     n = omega.shape[0]
     q = np.empty((n, 4))
     q[0] = q0
     for k in range(n - 1):
-        _step_into(q[k], omega[k, 0] * dt[k], omega[k, 1] * dt[k], omega[k, 2] * dt[k], q[k + 1])
+        quat_step_into(q[k], omega[k, 0] * dt[k], omega[k, 1] * dt[k], omega[k, 2] * dt[k], q[k + 1])
     return q
 
 
@@ -140,25 +97,6 @@ def stride_period(
     return float(lags[k]), peak
 
 
-def sphere_fit(mag_uT: np.ndarray) -> tuple[np.ndarray, float, float]:
-    """Least-squares sphere through the magnetometer readings (N, 3) µT: (centre = hard iron (3,), radius,
-    conditioning 0..1 = smallest / largest spread of the readings' directions; low = poorly determined)."""
-    m = np.asarray(mag_uT, dtype=np.float64)
-    if len(m) < 10:
-        return np.zeros(3), float("nan"), 0.0
-    A = np.column_stack([2.0 * m, np.ones(len(m))])
-    y = np.sum(m * m, axis=1)
-    sol, *_ = np.linalg.lstsq(A, y, rcond=None)
-    h = sol[:3]
-    r2 = sol[3] + h @ h
-    r = float(np.sqrt(r2)) if r2 > 0 else float("nan")
-    d = m - h
-    d = d / np.linalg.norm(d, axis=1, keepdims=True)
-    ev = np.linalg.eigvalsh(np.cov(d.T))
-    cond = float(np.sqrt(max(ev[0], 0.0) / max(ev[-1], 1e-12)))
-    return h, r, cond
-
-
 @numba.njit(cache=True)
 def _triad(f: np.ndarray, m: np.ndarray, use_mag: bool) -> np.ndarray:  # pragma: no cover - numba
     up = f / np.sqrt(np.sum(f * f))
@@ -182,42 +120,8 @@ def _triad(f: np.ndarray, m: np.ndarray, use_mag: bool) -> np.ndarray:  # pragma
     return R_nb
 
 
-@numba.njit(cache=True)
-def _dcm_to_rotvec(R: np.ndarray) -> np.ndarray:  # pragma: no cover - numba
-    c = (R[0, 0] + R[1, 1] + R[2, 2] - 1.0) / 2.0
-    c = min(1.0, max(-1.0, c))
-    th = np.arccos(c)
-    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    if th < 1e-6:
-        return 0.5 * w
-    s = np.sin(th)
-    if s < 1e-6:  # near pi: a small fraction of it is all we apply, any consistent axis will do
-        k = np.argmax(np.array([R[0, 0], R[1, 1], R[2, 2]]))
-        col = R[:, k].copy()
-        col[k] += 1.0
-        return col / np.sqrt(np.sum(col * col)) * th
-    return th / (2.0 * s) * w
-
-
-@numba.njit(cache=True)
-def quat_dcm_into(R: np.ndarray, w: float, x: float, y: float, z: float) -> None:  # pragma: no cover - numba
-    """R (3, 3) ← the DCM R_nb of the unit quaternion (w, x, y, z), in place (no allocation)."""
-    R[0, 0] = 1 - 2 * (y * y + z * z)
-    R[0, 1] = 2 * (x * y - w * z)
-    R[0, 2] = 2 * (x * z + w * y)
-    R[1, 0] = 2 * (x * y + w * z)
-    R[1, 1] = 1 - 2 * (x * x + z * z)
-    R[1, 2] = 2 * (y * z - w * x)
-    R[2, 0] = 2 * (x * z - w * y)
-    R[2, 1] = 2 * (y * z + w * x)
-    R[2, 2] = 1 - 2 * (x * x + y * y)
-
-
-@numba.njit(cache=True)
-def _quat_to_dcm1(q: np.ndarray) -> np.ndarray:  # pragma: no cover - numba
-    R = np.empty((3, 3))
-    quat_dcm_into(R, q[0], q[1], q[2], q[3])
-    return R
+#: R (3, 3) of a unit quaternion (4,), compiled (the name tests/test_smoother_kernels.py imports).
+_quat_to_dcm1 = quat_to_dcm1
 
 
 @numba.njit(cache=True)
@@ -247,8 +151,8 @@ def _complementary(
         qc[2] = (R0[0, 2] - R0[2, 0]) / s
         qc[3] = (R0[1, 0] - R0[0, 1]) / s
     else:
-        phi = _dcm_to_rotvec(R0)
-        qc = _qexp(phi)
+        phi = log_so3_1(R0)
+        qc = quat_exp1(phi)
     qc = qc / np.sqrt(np.sum(qc * qc))
     fa = np.zeros(3)
     ma = np.zeros(3)
@@ -264,22 +168,22 @@ def _complementary(
             nma += 1
         tacc += dt[k]
         if na >= every:
-            R = _quat_to_dcm1(qc)
+            R = quat_to_dcm1(qc)
             Rt = _triad(fa / na, ma / max(nma, 1), nma > 0)
             if nma == 0:
                 # tilt only: keep the current heading by building TRIAD with the current north axis
                 Rt = _triad(fa / na, R[1], True)
             E = Rt @ R.T  # rotation from current to target, in n
-            phi = _dcm_to_rotvec(E) * min(1.0, tacc / tau)
-            dq = _qexp(phi)
-            qc = _qmul(dq, qc)
+            phi = log_so3_1(E) * min(1.0, tacc / tau)
+            dq = quat_exp1(phi)
+            qc = quat_mul1(dq, qc)
             fa[:] = 0.0
             ma[:] = 0.0
             na = 0
             nma = 0
             tacc = 0.0
-        # qc <- normalised _qmul(qc, _qexp(omega[k] dt[k])), the same arithmetic in scalars (no allocation)
-        _step_into(qc, omega[k, 0] * dt[k], omega[k, 1] * dt[k], omega[k, 2] * dt[k], qc)
+        # qc <- normalised quat_mul1(qc, quat_exp1(omega[k] dt[k])), the same arithmetic in scalars (no allocation)
+        quat_step_into(qc, omega[k, 0] * dt[k], omega[k, 1] * dt[k], omega[k, 2] * dt[k], qc)
     return q
 
 

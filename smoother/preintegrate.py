@@ -22,18 +22,9 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from smoother.kinematics import quat_dcm_into
+from imu.rotations import log_so3_1, unit_quat_dcm_into
 
-
-@numba.njit(cache=True)
-def _log(R: np.ndarray) -> np.ndarray:  # pragma: no cover - numba
-    c = (R[0, 0] + R[1, 1] + R[2, 2] - 1.0) * 0.5
-    c = min(1.0, max(-1.0, c))
-    th = np.arccos(c)
-    v = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    if th < 1e-6:
-        return 0.5 * v
-    return (th / (2.0 * np.sin(th))) * v
+_unit_quat_dcm_into = unit_quat_dcm_into  # the name tests/test_smoother_kernels.py imports
 
 
 @numba.njit(cache=True)
@@ -163,14 +154,14 @@ def _collapse(
                 k = stop
                 continue
             # D = Δp − (v at block start)·T: dp above starts from zero velocity, so it is D already
-            phi = _log(R)
+            phi = log_so3_1(R)
             E1 = _expm(0.5 * phi)
             tau = 0.5 * T
             _mm3(Racc, E1, tmp)
-            th_mid = _log(tmp)
+            th_mid = log_so3_1(tmp)
             _mm3(Racc, R, tmp)
             Racc[:, :] = tmp
-            th_end = _log(Racc)
+            th_end = log_so3_1(Racc)
             if np.sqrt(th_end @ th_end) > 2.5 or np.sqrt(th_mid @ th_mid) > 2.5:
                 fallback = True
                 break
@@ -239,13 +230,6 @@ def collapse_blocks(
 
 
 @numba.njit(cache=True)
-def _unit_quat_dcm_into(R: np.ndarray, w: float, x: float, y: float, z: float) -> None:  # pragma: no cover - numba
-    """R ← the DCM of the normalised quaternion (w, x, y, z) (as ``_quat_to_dcm1(q / |q|)``, without allocating)."""
-    nq = np.sqrt(w * w + x * x + y * y + z * z)
-    quat_dcm_into(R, w / nq, x / nq, y / nq, z / nq)
-
-
-@numba.njit(cache=True)
 def _rate_sums(
     q: np.ndarray,
     w: np.ndarray,
@@ -266,7 +250,7 @@ def _rate_sums(
     R = np.empty((3, 3))
     for k in range(a, b):
         kn = k + 1 if k + 1 < n else n - 1
-        _unit_quat_dcm_into(R, q[kn, 0], q[kn, 1], q[kn, 2], q[kn, 3])
+        unit_quat_dcm_into(R, q[kn, 0], q[kn, 1], q[kn, 2], q[kn, 3])
         dt = dts[k]
         h0 = 0.5 * w[k, 0] * dt
         h1 = 0.5 * w[k, 1] * dt
@@ -573,7 +557,7 @@ def _reading_jacobians(
         SQ = np.zeros((3, n_params))
         _rate_sums(q, w, g, dts, start[m], stop[m], g_row, g_col, g_src, SP, SQ, P)
         qs = q[stop[m]]
-        _unit_quat_dcm_into(Rs, qs[0], qs[1], qs[2], qs[3])
+        unit_quat_dcm_into(Rs, qs[0], qs[1], qs[2], qs[3])
         for r in range(3):
             for c in range(3):
                 acc = 0.0

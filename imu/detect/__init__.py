@@ -23,6 +23,7 @@ from imu.detect.accel_level import (
     accel_level_rec,
 )
 from imu.detect.field import FieldFit, fit_field_model
+from imu.detect.period_join import join_tolerance_uT, same_field
 from imu.detect.qsmf import QsmfDetector, QsmfParams, coverage, hard_iron_and_bias, mag_step_gyro, qsmf, qsmf_causal
 from imu.detect.quasi_static import QuasiStaticDetector, QuasiStaticParams, quasi_static, quasi_static_causal
 from imu.detect.time_offset import TimeOffsets, apply_time_offsets, estimate_time_offsets, saturated_intervals
@@ -44,10 +45,12 @@ __all__ = [
     "estimate_time_offsets",
     "fit_field_model",
     "hard_iron_and_bias",
+    "join_tolerance_uT",
     "mag_step_gyro",
     "qsmf",
     "qsmf_causal",
     "quasi_static",
     "quasi_static_causal",
+    "same_field",
     "saturated_intervals",
 ]

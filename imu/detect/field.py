@@ -21,7 +21,7 @@ import numpy as np
 
 from imu.errors import ImuError
 from imu.recording import Recording
-from imu.rotations import skew
+from imu.rotations import quat_step_into, skew
 
 
 @dataclass(frozen=True)
@@ -40,6 +40,37 @@ class FieldFit:
     n_used: int
     cond: float
     mag_offset_ns: int = 0
+
+
+#: The ``meta.extra`` key under which a reader records the device's own hard-iron estimate (3,) µT, frame b
+#: (e.g. Sensor Logger's uncalibrated-magnetometer bias columns).
+DEVICE_HARD_IRON_KEY = "mag_hard_iron_uT"
+
+
+def device_hard_iron_uT(rec: Recording) -> np.ndarray | None:
+    """The device's own hard-iron estimate (3,) µT that the reader recorded (:data:`DEVICE_HARD_IRON_KEY`), or
+    None. The three hard-iron sources of gyroref: this one (the OS's calibration), :func:`fit_field_model` (the
+    field's rotation over the log: detectors and filter) and :func:`sphere_fit` (the smoother's starting value)."""
+    return rec.meta.vector(DEVICE_HARD_IRON_KEY)
+
+
+def sphere_fit(mag_uT: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """Least-squares sphere through the magnetometer readings (N, 3) µT: (centre = hard iron (3,), radius,
+    conditioning 0..1 = smallest / largest spread of the readings' directions; low = poorly determined)."""
+    m = np.asarray(mag_uT, dtype=np.float64)
+    if len(m) < 10:
+        return np.zeros(3), float("nan"), 0.0
+    A = np.column_stack([2.0 * m, np.ones(len(m))])
+    y = np.sum(m * m, axis=1)
+    sol, *_ = np.linalg.lstsq(A, y, rcond=None)
+    h = sol[:3]
+    r2 = sol[3] + h @ h
+    r = float(np.sqrt(r2)) if r2 > 0 else float("nan")
+    d = m - h
+    d = d / np.linalg.norm(d, axis=1, keepdims=True)
+    ev = np.linalg.eigvalsh(np.cov(d.T))
+    cond = float(np.sqrt(max(ev[0], 0.0) / max(ev[-1], 1e-12)))
+    return h, r, cond
 
 
 def block_indices(k: int, max_samples: int, block: int = 500) -> np.ndarray | None:
@@ -176,24 +207,7 @@ def _integrate_quat(w, dt):  # pragma: no cover - numba
         wx = 0.5 * (w[k, 0] + w[k - 1, 0]) * dt[k - 1]
         wy = 0.5 * (w[k, 1] + w[k - 1, 1]) * dt[k - 1]
         wz = 0.5 * (w[k, 2] + w[k - 1, 2]) * dt[k - 1]
-        th = np.sqrt(wx * wx + wy * wy + wz * wz)
-        if th > 1e-12:
-            s = np.sin(0.5 * th) / th
-            c = np.cos(0.5 * th)
-        else:
-            s = 0.5
-            c = 1.0
-        dw, dx, dy, dz = c, wx * s, wy * s, wz * s
-        aw, ax, ay, az = q[k - 1, 0], q[k - 1, 1], q[k - 1, 2], q[k - 1, 3]
-        rw = aw * dw - ax * dx - ay * dy - az * dz
-        rx = aw * dx + ax * dw + ay * dz - az * dy
-        ry = aw * dy - ax * dz + ay * dw + az * dx
-        rz = aw * dz + ax * dy - ay * dx + az * dw
-        nn = np.sqrt(rw * rw + rx * rx + ry * ry + rz * rz)
-        q[k, 0] = rw / nn
-        q[k, 1] = rx / nn
-        q[k, 2] = ry / nn
-        q[k, 3] = rz / nn
+        quat_step_into(q[k - 1], wx, wy, wz, q[k])
     return q
 
 

@@ -45,6 +45,7 @@ import pandas as pd
 from imu.columns import END_NS, START_NS
 from imu.detect.field import fit_field_model, gyro_angle_integral, integrate_gyro, interp_quat, rotate
 from imu.detect.intervals import drop_short, gap_after, runs, runs_split_at_gaps, sample_ends
+from imu.detect.period_join import same_field
 from imu.errors import ImuError
 from imu.recording import Recording
 
@@ -134,6 +135,12 @@ class QsmfParams:
         for name in ("close_gap_s", "min_duration_s", "confirm_s", "max_gap_s"):
             if getattr(self, name) < 0:
                 raise ImuError(f"QsmfParams.{name} must be >= 0, got {getattr(self, name)}")
+
+    @property
+    def join_gap_s(self) -> float:
+        """The longest gap (s) between two periods that may still be one field (gap closing here, period joins
+        in the estimators; :mod:`imu.detect.period_join`): ``close_gap_s + window_s + step_window_s``."""
+        return self.close_gap_s + self.window_s + self.step_window_s
 
 
 def _need_mag(rec: Recording) -> None:
@@ -293,7 +300,7 @@ def _join_and_split(sig: QsmfSignals, mask: np.ndarray, params: QsmfParams, rate
     t = sig.t_ns
     gcum = np.concatenate([[0], np.cumsum(gap_after(t))])
     m_edge = max(2, round(0.25 * rate_hz))
-    max_gap = round((params.close_gap_s + params.window_s + params.step_window_s) * 1e9)
+    max_gap = round(params.join_gap_s * 1e9)
     merged = [segs[0]]
     for a, b in segs[1:]:
         pa, pb = merged[-1]
@@ -305,7 +312,7 @@ def _join_and_split(sig: QsmfSignals, mask: np.ndarray, params: QsmfParams, rate
             after = sig.un_uT[a:min(b, a + m_edge)].mean(axis=0)
             nb = sig.norm_uT[max(pa, pb - m_edge):pb].mean()
             na = sig.norm_uT[a:min(b, a + m_edge)].mean()
-            if np.linalg.norm(after - before) < params.join_tol_uT and abs(na - nb) < params.join_tol_uT:
+            if same_field(after, before, params.join_tol_uT, na, nb):
                 merged[-1] = (pa, b)
                 continue
         merged.append((a, b))
