@@ -108,16 +108,16 @@ def smooth(
     import dataclasses
 
     import imu
-    from compare.reference import sensor_kwargs
+    from compare.reference import with_sensor
     from smoother import SmootherParams
     from smoother import smooth as run_smooth
 
     _check_out(out, force)
-    extra = sensor_kwargs(run_smooth, _sensor(sensor))
-    rec = imu.read(str(log))
     params = SmootherParams()
     if keyframe_hz is not None:
         params = dataclasses.replace(params, keyframe_hz=keyframe_hz)
+    params, extra = with_sensor(run_smooth, params, _sensor(sensor))
+    rec = imu.read(str(log))
     ref = run_smooth(rec, params, progress=True, **extra)
     ref.write(out, overwrite=force)
     typer.echo(ref.describe())
@@ -132,13 +132,13 @@ def filter_(
 ) -> None:
     """Run the real-time EKF over a log and write its bias track."""
     import imu
-    from compare.reference import sensor_kwargs
+    from compare.reference import with_sensor
     from filter import FilterParams, run
 
     _check_out(out, force)
-    extra = sensor_kwargs(run, _sensor(sensor))
+    params, extra = with_sensor(run, FilterParams(), _sensor(sensor))
     rec = imu.read(str(log))
-    track = run(rec, FilterParams(), **extra)
+    track = run(rec, params, **extra)
     track.write(out, overwrite=force)
     typer.echo(track.describe())
 

@@ -6,7 +6,8 @@ An :class:`Estimator` has a ``name`` and ``estimate(rec) -> DataFrame``: a bias 
 topic of ``geometry_msgs/Vector3Stamped``), the device's own logged estimate (:class:`DeviceEstimator`). The
 peers (VQF, offlineVQF, x-io Fusion) live in :mod:`compare.peers`. Other packages add estimators with
 :func:`register_estimator` or through the ``gyroref.estimators`` entry-point group (a factory taking no
-arguments and returning an Estimator).
+arguments and returning an Estimator). The bias-table helpers (:func:`bias_frame`, :func:`bias_columns`,
+:func:`decimate_index`) live in :mod:`compare.bias_table` (re-exported here).
 """
 
 from __future__ import annotations
@@ -17,14 +18,20 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
-import numpy as np
 import pandas as pd
 
+from compare import peers
+from compare.bias_table import bias_columns, bias_frame, decimate_index
 from compare.errors import CompareError
-from compare.reference import sensor_kwargs
-from imu.columns import BIAS, SIGMA, T_NS
+from compare.reference import with_sensor
 from imu.recording import Recording
 from imu.sensor import SensorModel
+
+__all__ = [
+    "DEFAULT_ESTIMATORS", "DeviceEstimator", "EkfEstimator", "Estimator", "EstimatorNotApplicable", "FileEstimator",
+    "SensorAware", "bias_columns", "bias_frame", "decimate_index", "estimator_names", "get_estimator",
+    "register_estimator",
+]
 
 
 class EstimatorNotApplicable(CompareError):
@@ -49,42 +56,6 @@ class SensorAware(Protocol):
     def with_sensor(self, sensor: SensorModel) -> Estimator: ...
 
 
-def bias_frame(t_ns: np.ndarray, bias: np.ndarray, sigma: np.ndarray | None = None) -> pd.DataFrame:
-    """A bias table from arrays: ``t_ns`` (N,) int64, ``bias`` (N, 3) rad/s, ``sigma`` (N, 3) or (N,) or None."""
-    d: dict[str, Any] = {T_NS: np.asarray(t_ns, np.int64)}
-    b = np.asarray(bias, np.float64)
-    for j, c in enumerate(BIAS):
-        d[c] = b[:, j]
-    if sigma is not None:
-        s = np.asarray(sigma, np.float64)
-        if s.ndim == 1:
-            s = np.repeat(s[:, None], 3, axis=1)
-        for j, c in enumerate(SIGMA):
-            d[c] = s[:, j]
-    return pd.DataFrame(d)
-
-
-def decimate_index(t_ns: np.ndarray, hz: float) -> np.ndarray:
-    """Indices of about ``hz`` samples per second of ``t_ns`` (the first sample at/after each grid time; the
-    last sample always kept)."""
-    t = np.asarray(t_ns, np.int64)
-    if t.size == 0:
-        return np.zeros(0, np.int64)
-    step = round(1e9 / hz)
-    grid = np.arange(t[0], t[-1] + 1, step, dtype=np.int64)
-    idx = np.clip(np.searchsorted(t, grid), 0, t.size - 1)
-    return np.unique(np.r_[idx, t.size - 1])
-
-
-def bias_columns(df: pd.DataFrame) -> pd.DataFrame:
-    """The bias-table columns of ``df`` (t_ns, bias_*, sigma_* when present), as a new frame."""
-    cols = [T_NS, *BIAS] + ([*SIGMA] if all(c in df.columns for c in SIGMA) else [])
-    missing = [c for c in (T_NS, *BIAS) if c not in df.columns]
-    if missing:
-        raise CompareError(f"bias table lacks columns {missing}; it has {list(df.columns)}")
-    return df[cols].copy()
-
-
 @dataclass(frozen=True)
 class EkfEstimator:
     """gyroref's real-time EKF (:func:`filter.run`); ``params`` None -> ``filter.FilterParams()``; ``sensor``
@@ -100,8 +71,9 @@ class EkfEstimator:
     def estimate(self, rec: Recording) -> pd.DataFrame:
         import filter as ekf
 
-        track = ekf.run(rec, self.params if self.params is not None else ekf.FilterParams(),
-                        **sensor_kwargs(ekf.run, self.sensor))
+        params, extra = with_sensor(ekf.run, self.params if self.params is not None else ekf.FilterParams(),
+                                    self.sensor)
+        track = ekf.run(rec, params, **extra)
         if getattr(track, "status", "ok") == "failed":
             raise CompareError(f"estimator '{self.name}': the EKF failed on {rec.meta.source or 'the log'}: "
                                f"{getattr(track, 'message', '')}")
@@ -168,8 +140,6 @@ def register_estimator(name: str, factory: EstimatorFactory, replace: bool = Fal
 def _builtin() -> None:
     if _REGISTRY:
         return
-    from compare import peers
-
     _REGISTRY.update({
         "ekf": EkfEstimator,
         "device": DeviceEstimator,

@@ -9,7 +9,8 @@ constant sample time, taken as the median gyro interval. Outputs are thinned to 
   ±5 deg/s (+3 deg/s protocol offsets) phones show; :class:`VqfParams` sets it to 8 deg/s. Other VQF
   parameters stay at the package defaults unless given in ``VqfParams.extra``. ``biasSigma`` (one value for all
   axes, rad/s) becomes ``sigma_x/y/z``. The magnetometer is used when present (``use_mag``); when the reader
-  recorded a hard-iron estimate in ``meta.extra`` (see :func:`hard_iron_uT`) it is subtracted first.
+  recorded a hard-iron estimate in ``meta.extra`` (:func:`imu.detect.field.device_hard_iron_uT`) it is
+  subtracted first.
 - Fusion (``imufusion.Bias``, formerly ``Offset``): updates its offset only while the corrected gyro stays
   below ``stationary_threshold`` deg/s for ``stationary_period`` s — with biases of several deg/s and no still
   period it may never move from zero; that is the algorithm, scored as it is. No sigma.
@@ -25,18 +26,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from compare.bias_table import bias_frame, decimate_index
 from compare.errors import CompareError
-from compare.estimators import bias_frame, decimate_index
 from imu.align import imu_samples
+from imu.detect.field import device_hard_iron_uT
 from imu.recording import Recording
-
-#: ``meta.extra`` keys under which a reader may record the magnetometer hard-iron offset (µT, frame b).
-HARD_IRON_KEYS = ("mag_hard_iron_uT",)
-
-
-def hard_iron_uT(rec: Recording) -> np.ndarray | None:
-    """The hard-iron offset (3,) µT a reader recorded in ``meta.extra``, or None."""
-    return rec.meta.vector(*HARD_IRON_KEYS)
 
 
 @dataclass(frozen=True, eq=False)
@@ -60,7 +54,7 @@ def synced(rec: Recording, use_mag: bool = True) -> Synced:
     mag = None
     if use_mag and rec.mag is not None:
         mag = rec.mag.interp(s.t_ns)
-        hi = hard_iron_uT(rec)
+        hi = device_hard_iron_uT(rec)
         if hi is not None:
             mag = mag - hi
         mag = np.ascontiguousarray(mag, np.float64)

@@ -3,6 +3,7 @@ log carries it, truth (:func:`truth_bias_table`)."""
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -45,19 +46,23 @@ def from_smoother(ref: Any) -> RefTrack:
                     str(getattr(ref, "message", "")), dict(getattr(ref, "diagnostics", {}) or {}))
 
 
-def sensor_kwargs(entry: Callable[..., Any], sensor: SensorModel | None) -> dict[str, Any]:
-    """The ``sensor=`` keyword for an estimator's entry point (:func:`smoother.smooth`, :func:`filter.run`):
-    empty for None (the estimator's defaults), else ``{"sensor": sensor}``.
+def with_sensor(entry: Callable[..., Any], params: Any, sensor: SensorModel | None) -> tuple[Any, dict[str, Any]]:
+    """How to give ``sensor`` to an estimator's entry point (:func:`smoother.smooth`, :func:`filter.run`):
+    ``(params, keywords)`` for the call ``entry(rec, params, **keywords)``.
 
-    Raises :class:`CompareError` naming the function if it does not take ``sensor=`` yet. (Transitional: once
-    both estimators take the keyword, callers can pass ``sensor=sensor`` directly and this goes.)
+    None → unchanged (the estimator's default sensor). Else the entry point's ``sensor=`` keyword when it has one,
+    or the ``sensor`` field of its params dataclass. Raises :class:`CompareError` naming the function when it
+    takes neither. (Transitional: when both estimators settle on one way, call it directly and drop this.)
     """
     if sensor is None:
-        return {}
-    if "sensor" not in inspect.signature(entry).parameters:
-        raise CompareError(f"{entry.__module__}.{entry.__qualname__} does not take a sensor model (sensor=) in "
-                           f"this version; run without --sensor (sensor '{sensor.name}')")
-    return {"sensor": sensor}
+        return params, {}
+    if "sensor" in inspect.signature(entry).parameters:
+        return params, {"sensor": sensor}
+    if dataclasses.is_dataclass(params) and not isinstance(params, type) and "sensor" in {
+            f.name for f in dataclasses.fields(params)}:
+        return dataclasses.replace(params, sensor=sensor), {}
+    raise CompareError(f"{entry.__module__}.{entry.__qualname__} takes no sensor model (neither sensor= nor "
+                       f"params.sensor) in this version; run without --sensor (sensor '{sensor.name}')")
 
 
 def smoothed_reference(rec: Recording, params: Any = None, progress: bool = False,
@@ -70,10 +75,9 @@ def smoothed_reference(rec: Recording, params: Any = None, progress: bool = Fals
     import smoother
     from smoother.errors import SmootherError
 
-    extra = sensor_kwargs(smoother.smooth, sensor)
+    params, extra = with_sensor(smoother.smooth, params if params is not None else smoother.SmootherParams(), sensor)
     try:
-        ref = smoother.smooth(rec, params if params is not None else smoother.SmootherParams(), progress=progress,
-                              **extra)
+        ref = smoother.smooth(rec, params, progress=progress, **extra)
     except SmootherError as err:
         raise CompareError(f"{rec.meta.source or 'log'}: the reference smoother failed: {err}") from err
     return from_smoother(ref)

@@ -19,7 +19,7 @@ from compare.cli import main
 from compare.comparison import CompareParams, compare_log
 from compare.errors import CompareError
 from compare.estimators import EkfEstimator, SensorAware, bias_frame
-from compare.reference import sensor_kwargs
+from compare.reference import with_sensor
 from compare.study import StudyParams
 from imu.recording import Recording
 from imu.sensor import DEFAULT_SENSOR, SensorModel
@@ -130,12 +130,20 @@ def test_compare_log_gives_the_sensor_to_sensor_aware_estimators() -> None:
         np.testing.assert_array_equal(est.table["bias_x"].to_numpy(), [want, want])
 
 
-def test_sensor_kwargs() -> None:
-    def takes(rec: Recording, *, sensor: SensorModel | None = None) -> None: ...
+@dataclasses.dataclass(frozen=True)
+class _Params:
+    gain: float = 1.0
+    sensor: SensorModel = DEFAULT_SENSOR
 
-    def old(rec: Recording) -> None: ...
 
-    assert sensor_kwargs(takes, None) == {} and sensor_kwargs(old, None) == {}
-    assert sensor_kwargs(takes, QUIET) == {"sensor": QUIET}
-    with pytest.raises(CompareError, match="does not take a sensor model"):
-        sensor_kwargs(old, QUIET)
+def test_with_sensor_uses_the_keyword_or_the_params_field() -> None:
+    def takes(rec: Recording, params: Any = None, *, sensor: SensorModel | None = None) -> None: ...
+
+    def old(rec: Recording, params: Any = None) -> None: ...
+
+    p = _Params(gain=2.0)
+    assert with_sensor(takes, p, None) == (p, {}) and with_sensor(old, p, None) == (p, {})
+    assert with_sensor(takes, p, QUIET) == (p, {"sensor": QUIET})  # the keyword first
+    assert with_sensor(old, p, QUIET) == (_Params(gain=2.0, sensor=QUIET), {})  # else the params' field
+    with pytest.raises(CompareError, match="takes no sensor model"):
+        with_sensor(old, object(), QUIET)
