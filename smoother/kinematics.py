@@ -11,7 +11,7 @@ import numba
 import numpy as np
 
 from imu.detect.field import rotate as _imu_rotate
-from imu.detect.field import sphere_fit  # noqa: F401 - smoother.smooth imports it from here
+from imu.detect.field import sphere_fit  # noqa: F401 - re-exported: the smoother pipeline imports it from here
 from imu.rotations import log_so3_1, quat_exp1, quat_mul1, quat_step_into, quat_to_dcm, quat_to_dcm1
 
 
