@@ -230,16 +230,16 @@ def smooth(
     """The offline reference: smoothed gyro bias with marginal sigma at every keyframe."""
     import dataclasses
 
-    from compare.reference import sensor_kwargs
+    from compare.reference import with_sensor
     from smoother import SmootherParams
     from smoother import smooth as run_smooth
 
     _check_out(out, force, (log,))
-    extra = sensor_kwargs(run_smooth, _sensor(sensor))
-    rec = _read(log, read_options or {})
     params = SmootherParams()
     if keyframe_hz is not None:
         params = dataclasses.replace(params, keyframe_hz=keyframe_hz)
+    params, extra = with_sensor(run_smooth, params, _sensor(sensor))
+    rec = _read(log, read_options or {})
     ref = run_smooth(rec, params, progress=True, **extra)
     ref.write(out, overwrite=force)
     typer.echo(ref.describe())
@@ -255,13 +255,13 @@ def filter_(
     read_options: dict[str, Any] | None = None,
 ) -> None:
     """Run the real-time EKF over a log and write its bias track."""
-    from compare.reference import sensor_kwargs
+    from compare.reference import with_sensor
     from filter import FilterParams, run
 
     _check_out(out, force, (log,))
-    extra = sensor_kwargs(run, _sensor(sensor))
+    params, extra = with_sensor(run, FilterParams(), _sensor(sensor))
     rec = _read(log, read_options or {})
-    track = run(rec, FilterParams(), **extra)
+    track = run(rec, params, **extra)
     track.write(out, overwrite=force)
     typer.echo(track.describe())
 
