@@ -10,6 +10,7 @@ skip: it is a documented, measured miss and stays as it is.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -53,3 +54,18 @@ def tyrex_dir() -> Path:
     if not TYREX.exists():
         pytest.skip(f"tyrex recordings not found at {TYREX} (set GYROREF_SHARED)")
     return TYREX
+
+
+@pytest.fixture(scope="session")
+def protocol_tolerance_deg_s(tyrex_dir: Path) -> Callable[[str], float]:
+    """The protocol's goal for a real tyrex walk's bias against the mocap-derived bias, per axis, one rule for every
+    walk: 0.25 deg/s plus the walk's half-spread (the reference's own accuracy, ``reference_mocap.csv``); 0.6 deg/s
+    on running walks (the Nexus 5's ±2 g clips 12–23 % of their accelerometer samples)."""
+    import pandas as pd
+
+    half = pd.read_csv(tyrex_dir / "reference_mocap.csv").set_index("sequence")["half_spread_deg_s"]
+
+    def tolerance(seq: str) -> float:
+        return 0.6 if "Running" in seq else 0.25 + float(half[seq])
+
+    return tolerance

@@ -32,8 +32,10 @@ def test_compare_command_writes_table_plot_and_metrics(sim_log, tmp_path, capsys
     m = pd.read_csv(out / "metrics.csv")
     assert set(m["target"].dropna()) >= {"reference", "truth"}
     ref = m[(m["estimator"] == "reference") & (m["target"] == "truth")]
-    # the reference is near truth (biases are several deg/s: a time/sign/unit slip would be > 1 deg/s)
-    assert len(ref) == 3 and (ref["rms_err_all_rad_s"] < 1.0 * DEG).all()
+    # the reference meets the README's claim on simulated walks, 0.02 deg/s per-axis RMS against the truth
+    # (measured 0.0034 / 0.0051 / 0.0054 deg/s on this 60 s log; the biases are several deg/s, so a time, sign or
+    # unit slip would be far above it)
+    assert len(ref) == 3 and (ref["rms_err_all_rad_s"] < 0.02 * DEG).all(), ref["rms_err_all_rad_s"] / DEG
     js = json.loads((out / "metrics.json").read_text())
     assert js["reference"]["status"] in ("ok", "not_converged")
     assert abs(js["threshold_deg_s"] - 0.1) < 1e-12

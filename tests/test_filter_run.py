@@ -168,30 +168,35 @@ def test_accuracy_on_simulated_walks(name: str, seed: int, conv_max: float, rms_
 
 # --- real Nexus 5 walks (tyrex, mocap-derived bias) --------------------------------------------------------------
 
+def _known_miss(seq: str, measured: str):
+    return pytest.param(seq, marks=pytest.mark.xfail(strict=True, reason=f"known miss, measured {measured}"))
+
+
+# every Android walk of the tyrex set with mocap truth (reference_mocap.csv), one tolerance rule for all; the
+# filter's defaults were tuned on the eight walks of bench/RESULTS.md "Session 5" (Dist_Texting, Dist_Swinging,
+# NoDist_{AR,FrontPocket,Texting,BackPocket,Phoning,Swinging}) and the two running walks, not on Dist_AR,
+# Dist_BackPocket, Dist_FrontPocket, Dist_Phoning
 @pytest.mark.slow
-@pytest.mark.parametrize(("seq", "tol_deg_s"), [
-    # the brief's goal is 0.3 deg/s on every non-running walk; these are the current bounds (measured max |error|
-    # per axis + a margin) with the session-5 defaults: relative magnetometer update, one field across split QSMF
-    # periods (mag_join_periods) except where |m| spreads (mag_join_spread_max_uT, "Session 5b"), white-gated R
-    # shrink, accelerometer NIS adaptation (bench/RESULTS.md "Session 5"; measured max |error|: Dist_Texting 0.05
-    # (0.41 with the join everywhere), Dist_Swinging 0.26 (0.10 with the join everywhere, sensitive to the spread
-    # setting: 0.18–0.50), AR 0.10, FrontPocket 0.25 (0.72 off), Texting 0.19, BackPocket 0.12, Phoning 0.27,
-    # NoDist_Swinging 0.18 (0.80 off) deg/s)
-    ("Thibaud_Nexus5_Dist_Texting", 0.2),
-    ("Thibaud_Nexus5_Dist_Swinging", 0.3),
-    ("Thibaud_Nexus5_NoDist_AR", 0.2),
-    ("Thibaud_Nexus5_NoDist_FrontPocket", 0.35),
-    ("Thibaud_Nexus5_NoDist_Texting", 0.3),
-    ("Thibaud_Nexus5_NoDist_BackPocket", 0.3),
-    ("Thibaud_Nexus5_NoDist_Phoning", 0.35),
-    ("Thibaud_Nexus5_NoDist_Swinging", 0.3),
-    # running (the Nexus 5's ±2 g clips 12–23 % of the samples): the sustained-clipping velocity noise
-    # (bench/RESULTS.md "Session 3c"; measured max |error| RunningHand 0.38, RunningPocket 0.39 deg/s with the
-    # join; 0.77 / 0.41 without it, 1.12 / 1.83 without the clipping noise)
-    ("Thibaud_Nexus5_NoDist_RunningHand", 0.6),
-    ("Thibaud_Nexus5_NoDist_RunningPocket", 0.6),
+@pytest.mark.parametrize("seq", [
+    "Thibaud_Nexus5_Dist_AR",  # measured max |error| 0.07 deg/s (tolerance 0.30)
+    _known_miss("Thibaud_Nexus5_Dist_BackPocket", "0.75 / 2.42 / -0.22 deg/s against a tolerance of 0.32"),
+    _known_miss("Thibaud_Nexus5_Dist_FrontPocket", "1.03 / 1.58 / 0.51 deg/s against a tolerance of 0.31"),
+    _known_miss("Thibaud_Nexus5_Dist_Phoning", "-1.71 / 1.65 / 0.28 deg/s against a tolerance of 0.40"),
+    "Thibaud_Nexus5_Dist_Swinging",  # 0.26 (0.31)
+    "Thibaud_Nexus5_Dist_Texting",  # 0.04 (0.42)
+    "Thibaud_Nexus5_NoDist_AR",  # 0.12 (0.27)
+    "Thibaud_Nexus5_NoDist_BackPocket",  # 0.14 (0.33)
+    "Thibaud_Nexus5_NoDist_FrontPocket",  # 0.24 (0.33)
+    "Thibaud_Nexus5_NoDist_Phoning",  # 0.27 (0.34)
+    "Thibaud_Nexus5_NoDist_RunningHand",  # 0.40 (0.6)
+    "Thibaud_Nexus5_NoDist_RunningPocket",  # 0.35 (0.6)
+    "Thibaud_Nexus5_NoDist_Swinging",  # 0.18 (0.38)
+    "Thibaud_Nexus5_NoDist_Texting",  # 0.19 (0.42)
 ])
-def test_final_bias_on_real_nexus5_walks(tyrex_dir, seq: str, tol_deg_s: float) -> None:
+def test_final_bias_on_real_nexus5_walks(tyrex_dir, protocol_tolerance_deg_s, seq: str) -> None:
+    """The final bias of every real Nexus 5 walk within the protocol's tolerance of the mocap-derived bias on
+    every axis (the ``protocol_tolerance_deg_s`` fixture); a walk that misses is an explicit strict xfail naming the
+    measured miss (never a wider tolerance)."""
     from imu import io
     from imu.io.tyrex import mocap_bias
 
@@ -203,8 +208,8 @@ def test_final_bias_on_real_nexus5_walks(tyrex_dir, seq: str, tol_deg_s: float) 
     tr = run(rec)
     assert tr.status == "ok" and tr.diagnostics["updates"]["mag"] > 0
     err = np.degrees(tr.final_bias - ref)
-    # against the mocap-derived bias per axis (the reference itself is good to ~0.2 deg/s)
-    assert np.all(np.abs(err) <= tol_deg_s), (seq, err, np.degrees(half))
+    tol = protocol_tolerance_deg_s(seq)
+    assert np.all(np.abs(err) <= tol), (seq, err, tol, np.degrees(half))
 
 
 def test_run_python_kernel_equals_numba_kernel() -> None:

@@ -115,12 +115,18 @@ def test_study_refuses_foreign_folder_and_unknown_estimator(tmp_path) -> None:
                   progress=False)
 
 
-def test_builtin_studies(real_dir) -> None:
+def test_builtin_paper_sim_study() -> None:
+    """The simulated protocol study: 12 logs, every carry mode indoors and outdoors (no real recordings needed)."""
     from compare import examples
 
     sim = examples.paper_sim(duration_s=90)
     assert len({s.label for s in sim}) == 12 and all(s.sim_args()["duration_s"] == 90 for s in sim)
     assert {(s.mode, s.environment) for s in sim} == {(m, e) for m in examples.MODES for e in examples.ENVIRONMENTS}
+
+
+def test_builtin_real_study(real_dir) -> None:
+    from compare import examples
+
     real = examples.real(real_dir)
     tyrex = [s for s in real if s.device == "nexus5"]
     android = real_dir / "tyrex-smartphone-attitude" / "android"
