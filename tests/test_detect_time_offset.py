@@ -48,8 +48,7 @@ def test_known_shift_is_recovered():
 
 def test_static_log_is_unreliable_and_zero(tyrex_dir):
     rec = tyrex(str(tyrex_dir / "android" / "calib_gyr_Nexus5_d1"))
-    if rec.mag is None:
-        pytest.skip("calibration recording without magnetometer")
+    assert rec.mag is not None  # the calibration recording logs the magnetometer too
     off = estimate_time_offsets(rec)
     assert off.mag_ns == 0
     assert off.diagnostics["mag_reliable"] is False

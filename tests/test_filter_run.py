@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import pytest
+from walk_helpers import known_miss
 
 from filter import Detections, FilterError, FilterParams, Track, run
 from filter.synthetic import rotating_log
@@ -168,10 +169,6 @@ def test_accuracy_on_simulated_walks(name: str, seed: int, conv_max: float, rms_
 
 # --- real Nexus 5 walks (tyrex, mocap-derived bias) --------------------------------------------------------------
 
-def _known_miss(seq: str, measured: str):
-    return pytest.param(seq, marks=pytest.mark.xfail(strict=True, reason=f"known miss, measured {measured}"))
-
-
 # every Android walk of the tyrex set with mocap truth (reference_mocap.csv), one tolerance rule for all; the
 # filter's defaults were tuned on the eight walks of bench/RESULTS.md "Session 5" (Dist_Texting, Dist_Swinging,
 # NoDist_{AR,FrontPocket,Texting,BackPocket,Phoning,Swinging}) and the two running walks, not on Dist_AR,
@@ -179,9 +176,9 @@ def _known_miss(seq: str, measured: str):
 @pytest.mark.slow
 @pytest.mark.parametrize("seq", [
     "Thibaud_Nexus5_Dist_AR",  # measured max |error| 0.07 deg/s (tolerance 0.30)
-    _known_miss("Thibaud_Nexus5_Dist_BackPocket", "0.75 / 2.42 / -0.22 deg/s against a tolerance of 0.32"),
-    _known_miss("Thibaud_Nexus5_Dist_FrontPocket", "1.03 / 1.58 / 0.51 deg/s against a tolerance of 0.31"),
-    _known_miss("Thibaud_Nexus5_Dist_Phoning", "-1.71 / 1.65 / 0.28 deg/s against a tolerance of 0.40"),
+    known_miss("Thibaud_Nexus5_Dist_BackPocket", "0.75 / 2.42 / -0.22 deg/s against a tolerance of 0.32"),
+    known_miss("Thibaud_Nexus5_Dist_FrontPocket", "1.03 / 1.58 / 0.51 deg/s against a tolerance of 0.31"),
+    known_miss("Thibaud_Nexus5_Dist_Phoning", "-1.71 / 1.65 / 0.28 deg/s against a tolerance of 0.40"),
     "Thibaud_Nexus5_Dist_Swinging",  # 0.26 (0.31)
     "Thibaud_Nexus5_Dist_Texting",  # 0.04 (0.42)
     "Thibaud_Nexus5_NoDist_AR",  # 0.12 (0.27)

@@ -6,7 +6,9 @@ Tolerances are what the smoother achieves with margin (full tables in bench/RESU
   the joint scale estimate) and backpack indoors (QSMF periods) within 0.03; the estimated scale within 0.6 % of
   the truth on every axis of the pocket walk; sigma of the right order (rms(err/σ) < 2.5 per axis, at least 75 %
   of the keyframes within 2 sigma over the axes; the pooled protocol figures are in RESULTS.md);
-- real Nexus 5 walks (tyrex; mocap-derived bias good to about ±0.2 deg/s): mean bias within 0.3 deg/s per axis.
+- real Nexus 5 walks (tyrex): mean bias within the protocol's tolerance of the mocap-derived bias per axis
+  (0.25 deg/s + the walk's half-spread; ``protocol_tolerance_deg_s`` in tests/conftest.py), known misses as
+  strict xfails.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from walk_helpers import known_miss
 
 from smoother import SmootherParams, smooth
 
@@ -58,10 +61,21 @@ def test_simulated_walk_bias_rms(scenario: str, tol_deg: float) -> None:
     assert mean_deg[0] > 0.5 and mean_deg[1] < -0.5 and mean_deg[2] > 0.5
 
 
-@pytest.mark.parametrize(
-    "seq", ["Thibaud_Nexus5_NoDist_AR", "Thibaud_Nexus5_NoDist_Phoning", "Thibaud_Nexus5_NoDist_Texting"]
-)
-def test_tyrex_walk_matches_mocap_bias(tyrex_dir: Path, seq: str) -> None:
+TUNED = ("Thibaud_Nexus5_NoDist_AR", "Thibaud_Nexus5_NoDist_Phoning", "Thibaud_Nexus5_NoDist_Texting")
+
+
+# three walks the defaults were tuned on (with their diagnostics) and the four Android walks they were not tuned on
+# (bench/RESULTS.md tunes on the other ten), one tolerance rule for all (the protocol_tolerance_deg_s fixture)
+@pytest.mark.parametrize("seq", [
+    *TUNED,  # measured max |error| 0.05 / 0.17 / 0.17 deg/s (tolerances 0.27 / 0.34 / 0.42)
+    "Thibaud_Nexus5_Dist_AR",  # 0.11 (0.30)
+    known_miss("Thibaud_Nexus5_Dist_BackPocket", "0.21 / 0.40 / 0.01 deg/s against a tolerance of 0.32"),
+    "Thibaud_Nexus5_Dist_FrontPocket",  # 0.11 (0.31)
+    known_miss("Thibaud_Nexus5_Dist_Phoning", "-0.42 / -0.14 / -0.17 deg/s against a tolerance of 0.40"),
+])
+def test_tyrex_walk_matches_mocap_bias(tyrex_dir: Path, protocol_tolerance_deg_s, seq: str) -> None:
+    """The mean bias of a real walk within the protocol's tolerance of the mocap-derived bias on every axis; a
+    walk that misses is an explicit strict xfail naming the measured miss (never a wider tolerance)."""
     from imu.io import read_tyrex
     from imu.io.tyrex import mocap_bias
 
@@ -71,7 +85,10 @@ def test_tyrex_walk_matches_mocap_bias(tyrex_dir: Path, seq: str) -> None:
     ref = smooth(rec, SmootherParams())
     assert ref.status == "ok", ref.message
     err_deg = np.degrees(ref.bias.mean(axis=0) - b_ref)
-    assert np.abs(err_deg).max() <= 0.3, f"{seq}: bias error {err_deg} deg/s vs mocap"
+    tol = protocol_tolerance_deg_s(seq)
+    assert np.abs(err_deg).max() <= tol, f"{seq}: bias error {err_deg} deg/s vs mocap (tolerance {tol:.2f})"
+    if seq not in TUNED:
+        return
     # 'auto' velocity prior: walking loops in the mocap room decorrelate the direction within ~3 s (mocap
     # attitude: Phoning 1.6 s, Texting 2.0 s) -> the tight prior; the slow AR walk (0.15 m/s) measures 6.4 s
     travel = ref.diagnostics["travel_direction"]["integral_s"]
