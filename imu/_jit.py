@@ -20,13 +20,13 @@ import threading
 from pathlib import Path
 from typing import Any
 
-#: the kernel groups that announce their compilation: module prefix -> (what, expected seconds on a cold cache).
-#: Measured with ``bench/bench_first_run.py`` (2 busy cores, numba 0.68): the sum over each group's modules.
+#: the kernel groups that announce their compilation: module prefix -> (what, expected seconds on a cold cache on
+#: 2 free cores, numba 0.68; issue 15 and ``bench/bench_first_run.py``, which gives 1.5–3× these on a loaded machine).
 GROUPS: dict[str, tuple[str, float]] = {
     "imu.io": ("the log reader's kernels", 3.0),
     "imu.detect": ("the detectors' kernels", 15.0),
     "smoother": ("the smoother's kernels", 60.0),
-    "filter": ("the EKF's kernels", 230.0),
+    "filter": ("the EKF's kernels", 100.0),
 }
 
 

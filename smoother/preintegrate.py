@@ -227,11 +227,11 @@ def collapse_blocks(
     """
     if n_block < 1:
         raise ValueError(f"n_block={n_block} must be >= 1")
-    # writable C arrays ("CW"): a read-only input (a Recording's arrays are) would compile a second
+    # writable C arrays: a read-only input (a Recording's arrays are) would compile a second
     # specialisation of the kernel (numba types read-only arrays apart; ~5 s on a cold cache)
     return _collapse(
-        np.require(accel_m_s2, np.float64, "CW"),
-        np.require(gyro_rad_s, np.float64, "CW"),
+        np.require(accel_m_s2, np.float64, ("C", "W")),
+        np.require(gyro_rad_s, np.float64, ("C", "W")),
         np.ascontiguousarray(dt_s, dtype=np.float64),
         np.ascontiguousarray(starts, dtype=np.int64),
         np.ascontiguousarray(ends, dtype=np.int64),
