@@ -18,8 +18,9 @@ Jacobians by central differences.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
+
+from imu._jit import numba
 
 
 def skew(v: np.ndarray) -> np.ndarray:

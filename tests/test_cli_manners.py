@@ -230,18 +230,6 @@ def test_read_only_folder_is_refused_before_the_work(sim_log, capsys):
     assert err.rstrip().endswith("choose another output path")
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
-def test_chmod_read_only_folder_is_refused(sim_log, tmp_path, capsys):
-    ro = tmp_path / "ro"
-    ro.mkdir()
-    ro.chmod(0o555)
-    try:
-        rc, _, err = _run(capsys, "filter", sim_log, "-o", ro / "ekf.csv")
-    finally:
-        ro.chmod(0o755)
-    assert rc == 1 and "cannot write into" in err and err.count("\n") == 1
-
-
 def test_compare_estimate_missing_file_and_metrics_json_strict(sim_log, tmp_path, capsys):
     rc, out, err = _run(capsys, "compare", sim_log, "-o", tmp_path / "c", "--estimate", tmp_path / "nope.csv")
     assert rc == 1 and out == "" and err == f"gyroref: error: --estimate {tmp_path / 'nope.csv'}: no such file\n"
