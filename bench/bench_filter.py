@@ -4,7 +4,8 @@ walks. Prints markdown tables (recorded in bench/RESULTS.md, section "Filter (fi
     .venv/bin/python bench/bench_filter.py [speed|sim|tyrex|all] [--seeds 0,1] [--set name=value ...]
     .venv/bin/python bench/bench_filter.py windows [--walk Dist_Swinging] [--windows 0.9,1,1.1,1.2,1.3]
 
-``--set`` overrides a FilterParams field for every run (e.g. ``--set use_gyro_misalignment=true``); the sim and
+``--set`` overrides a FilterParams field, or a value of the coefficient record (:mod:`filter.coeffs`, e.g.
+``--set mag_shrink_min_fill=300``), for every run; the sim and
 tyrex tables end with a summary line (runs meeting the brief's convergence/RMS targets, σ honesty).
 """
 
@@ -22,11 +23,14 @@ from pathlib import Path
 import numpy as np
 
 from filter import FilterParams, run
+from filter.coeffs import Coefficients, coefficients
 from filter.run import prepare, run_python
 from imu.columns import BIAS, SIGMA, T_NS
 
 #: FilterParams overrides from ``--set`` (the bench's settings for every run)
 PARAMS: dict[str, object] = {}
+#: coefficient-record overrides from ``--set`` (names of :class:`filter.coeffs.Coefficients` only)
+COEFFS: dict[str, object] = {}
 
 MODES = ("handheld", "phoning", "dangling", "pocket", "belt", "backpack")
 TYREX = Path(__file__).resolve().parents[2] / "shared" / "data" / "real" / "tyrex-smartphone-attitude" / "android"
@@ -57,9 +61,9 @@ def speed() -> None:
         t_prep = time.perf_counter() - t0
         from filter.kernel import run_numba
 
-        run_numba(inp, p)  # warm (compiled/cached)
+        run_numba(inp, p, coeffs())  # warm (compiled/cached)
         t0, c0 = time.perf_counter(), time.process_time()
-        out = run_numba(inp, p)
+        out = run_numba(inp, p, coeffs())
         t_k, c_k = time.perf_counter() - t0, time.process_time() - c0  # CPU time: robust to a shared core
         n_g = len(rec.gyro)
         rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
@@ -69,7 +73,7 @@ def speed() -> None:
     rec = simulate_scenario("handheld-outdoor", seed=0, duration_s=20.0)
     inp = prepare(rec, params())
     t0, c0 = time.perf_counter(), time.process_time()
-    run_python(inp, FilterParams(**{**PARAMS, "kernel": "python"}))  # type: ignore[arg-type]
+    run_python(inp, FilterParams(**{**PARAMS, "kernel": "python"}), coeffs())  # type: ignore[arg-type]
     t_py, c_py = time.perf_counter() - t0, time.process_time() - c0
     print(f"| numpy reference, 20 s | {len(rec.gyro)} | {len(inp.kind)} | – | {t_py:.2f} | {c_py:.2f} | "
           f"{1e6 * c_py / len(rec.gyro):.0f} | {1e6 * c_py / len(inp.kind):.0f} | – |")
@@ -127,26 +131,36 @@ def params() -> FilterParams:
     return FilterParams(**PARAMS)  # type: ignore[arg-type]
 
 
-def parse_set(items: list[str]) -> dict[str, object]:
-    """``name=value`` strings -> FilterParams overrides (bool/int/float/str by the field's default)."""
+def coeffs(**extra: object) -> Coefficients | None:
+    """The coefficient record with the ``--set`` overrides (and ``extra``); None when there are none."""
+    over = {**COEFFS, **extra}
+    return coefficients(params())._replace(**over) if over else None  # type: ignore[arg-type]
+
+
+def parse_set(items: list[str]) -> tuple[dict[str, object], dict[str, object]]:
+    """``name=value`` strings -> (FilterParams overrides, coefficient-record overrides), each value typed by the
+    default (bool/int/float/str)."""
     defaults = FilterParams()
+    record = coefficients(defaults)
     out: dict[str, object] = {}
+    rec_out: dict[str, object] = {}
     for item in items:
         name, _, val = item.partition("=")
-        cur = getattr(defaults, name)
-        if val.lower() == "none":  # an optional setting switched off / left to another setting
-            out[name] = None
-        elif cur is None:  # an optional number (a whole one stays an int: mag_shrink_min_fill)
-            out[name] = int(val) if val.isdigit() else float(val)
-        elif isinstance(cur, bool):
-            out[name] = val.lower() in ("1", "true", "yes", "on")
-        elif isinstance(cur, int):
-            out[name] = int(val)
-        elif isinstance(cur, float):
-            out[name] = float(val)
+        if hasattr(defaults, name):
+            cur, dest = getattr(defaults, name), out
+        elif name in record._fields:
+            cur, dest = getattr(record, name), rec_out
         else:
-            out[name] = val
-    return out
+            raise SystemExit(f"--set {item!r}: {name!r} is neither a FilterParams field nor a filter.coeffs value")
+        if isinstance(cur, bool):
+            dest[name] = val.lower() in ("1", "true", "yes", "on")
+        elif isinstance(cur, int):
+            dest[name] = int(val)
+        elif isinstance(cur, float):
+            dest[name] = float(val)
+        else:
+            dest[name] = val
+    return out, rec_out
 
 
 def sim_table(seeds: list[int]) -> None:
@@ -163,7 +177,7 @@ def sim_table(seeds: list[int]) -> None:
             for seed in seeds:
                 name = f"{mode}-{env}"
                 rec = simulate_scenario(name, seed=seed)
-                tr = run(rec, params())
+                tr = run(rec, params(), coeffs=coeffs())
                 conv, rms, hon, rms50 = score(rec, tr)
                 f = lambda v: "/".join(f"{x:.3f}" for x in v)  # noqa: E731
                 g = lambda v: "/".join(f"{x:.2f}" for x in v)  # noqa: E731
@@ -186,7 +200,7 @@ def sim_table(seeds: list[int]) -> None:
           f"on every axis; rms(err/σ) range {min(hons):.2f}–{max(hons):.2f}, median {np.median(hons):.2f}; "
           f"worst-axis RMS after 50 s: mean {np.mean(worst50):.3f}, max {np.max(worst50):.3f} deg/s; "
           f"median mean-NIS accel {np.median(nis['accel']):.2f} (3-D), mag {np.median(nis['mag']):.2f} "
-          f"({'1-D' if params().mag_mode == 'heading' else '3-D'})")
+          "(3-D)")
     print(f"σ honesty pooled over the {met} meeting runs' epochs after convergence: rms(err/σ) "
           f"{'/'.join(f'{x:.2f}' for x in np.sqrt(z2 / max(n_z, 1)))}, within 2σ "
           f"{'/'.join(f'{x:.3f}' for x in in2 / max(n_z, 1))} (calibrated: 1, 0.954); a calibrated filter with the "
@@ -207,7 +221,7 @@ def tyrex_table() -> None:
             warnings.simplefilter("ignore")
             rec = read_tyrex(seq)
         ref, half = mocap_bias(seq)
-        tr = run(rec, params())
+        tr = run(rec, params(), coeffs=coeffs())
         e = np.degrees(tr.final_bias - ref)
         if "Running" not in seq.name:
             errs.append(e)
@@ -246,7 +260,7 @@ def window_table(walk: str, windows: list[float]) -> None:
     print("|---|---|---|---|---|")
     finals = []
     for w in windows:
-        tr = run(rec, FilterParams(**{**PARAMS, "accel_window_s": w}))  # type: ignore[arg-type]
+        tr = run(rec, params(), coeffs=coeffs(accel_window_s=w))
         tb = tr.table
         t = (tb[T_NS].to_numpy() - rec.t0_ns) * 1e-9
         err = np.degrees(tb[list(BIAS)].to_numpy() - ref)
@@ -270,8 +284,10 @@ def main() -> None:
     ap.add_argument("--walk", default="Dist_Swinging", help="windows: the tyrex walk (name suffix)")
     ap.add_argument("--windows", default="0.9,1,1.1,1.2,1.3", help="windows: accel_window_s values, s")
     a = ap.parse_args()
-    PARAMS.update(parse_set(a.set))
-    print(f"machine: {machine()}; overrides: {PARAMS or 'none'}\n")
+    over, rec_over = parse_set(a.set)
+    PARAMS.update(over)
+    COEFFS.update(rec_over)
+    print(f"machine: {machine()}; overrides: {({**PARAMS, **COEFFS}) or 'none'}\n")
     if a.what in ("speed", "all"):
         speed()
         print()

@@ -1,11 +1,11 @@
-"""gyroref filter: the real-time 21-state EKF of the paper (METHOD.md sections 1-4), with an optional extension
-to 27 states (six gyro misalignment terms, ``FilterParams.use_gyro_misalignment``) and an optional
-innovation-based (NIS covariance-matching) R for the magnetometer/accelerometer updates.
+"""gyroref filter: the real-time EKF of the paper (METHOD.md sections 1-4), its 21 states extended to 27 (six gyro
+misalignment terms), with an innovation-based (NIS covariance-matching) R for the magnetometer/accelerometer
+updates and a relative-attitude magnetometer update (stochastic cloning).
 
 Public API: :class:`FilterParams`, :class:`GyroCalibrationEKF` (streaming, with :class:`Sample` and
 :class:`Snapshot`), :func:`run` (a whole Recording -> :class:`Track`), :class:`Detections` (optional precomputed
 causal detector outputs), :class:`FilterError`. Conventions (frames ENU/b, units) are those of :mod:`imu`; the
-state layout is in :mod:`filter.state`, the math in :mod:`filter.model`.
+state layout is in :mod:`filter.state`, the math in :mod:`filter.model`, every number in :mod:`filter.coeffs`.
 """
 
 from filter.ekf import GyroCalibrationEKF, Sample, Snapshot

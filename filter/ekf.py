@@ -11,20 +11,18 @@ Sequence per sample (the contract both paths follow):
   current sample. x0 = 0 error, v0 = 0, P0 from the parameters.
 - gyro sample: mechanisation over the interval since the previous gyro sample with the latest accelerometer
   sample (zero-order hold); F·dt accumulated, covariance propagated every ``cov_every`` samples and before any
-  update; with ``accel_mode='window'`` the step's share of the window sums is added (before the mechanisation,
+  update; the step's share of the accelerometer window sums is added (before the mechanisation,
   :func:`filter.model.accel_window_terms`) and a full window triggers the window accelerometer update; then the
   zero-rate update (quasi-static samples, mean of ``zero_rate_samples``), then the pseudo-position/velocity
   update when a pseudo period has elapsed.
-- accelerometer sample: stored (zero-order hold for the mechanisation); with ``accel_mode='sample'`` an update
-  at most every 1/``accel_update_hz`` s unless its level is HIGH, it is saturated, or the bias-corrected rate
-  exceeds ``accel_max_rate`` (swinging device).
+- accelerometer sample: stored (zero-order hold for the mechanisation and the window sums).
 - magnetometer sample (hard iron removed): inside a QSMF period, the first samples capture the reference field in
-  n, later ones update at most every 1/``mag_update_hz`` s (NIS-gated). With ``mag_mode='relative'`` the
+  n, later ones update at most every 1/``mag_update_hz`` s (NIS-gated, relative-attitude model). The
   capture also clones the reference field's error (and its cross-covariance) into extra states held beside P
   (``_Pxe``, ``_Pee``: [δm, δh, dτ]; δm rows zero while no clone is held); every update then runs on the
   augmented covariance and feeds the extra corrections back into the reference field, the residual hard iron
   and the residual lag (the numba kernel holds the same extra rows inside its P).
-- with ``mag_nis_window`` / ``accel_nis_window`` > 0 the R of those updates is scaled by
+- the R of the accelerometer and magnetometer updates is scaled by
   :meth:`GyroCalibrationEKF.adapt_factor` (covariance matching over the previous accepted updates of the kind).
 """
 
@@ -38,12 +36,13 @@ from typing import Any, Literal
 import numpy as np
 
 from filter import model
+from filter.coeffs import Coefficients, check, coefficients
 from filter.errors import FilterError
 from filter.params import DEFAULT_PARAMS, FilterParams
 from filter.so3 import dcm2quat as dcm_to_quat
 from filter.so3 import exp3 as exp_so3
 from filter.so3 import quat2dcm as quat_to_dcm
-from filter.state import BG, DBG, DSG, MG, NE, NE_MIS, P, Q, V, make_state
+from filter.state import BG, DBG, MG, NE_MIS, P, Q, V, make_state
 from filter.update import UpdateResult, kalman_update
 from imu.rotations import triad
 
@@ -63,8 +62,8 @@ KINDS = ("pos", "vel", "accel", "mag", "zero_rate")
 @dataclass(frozen=True, eq=False)
 class Sample:
     """One sensor sample: ``kind`` 'gyro' (rad/s) | 'accel' (m/s²) | 'mag' (µT, hard iron removed), ``t_ns``,
-    ``values`` (3,), frame b. ``flag``: a detector output computed elsewhere (gyro: quasi-static bool; accel:
-    AccelLevel int; mag: QSMF period id, −1 outside) or None to use the filter's own streaming detector.
+    ``values`` (3,), frame b. ``flag``: a detector output computed elsewhere (gyro: quasi-static bool; mag: QSMF
+    period id, −1 outside; unused for accel) or None to use the filter's own streaming detector.
     ``saturated``: accelerometer sample clipped."""
 
     kind: Literal["gyro", "accel", "mag"]
@@ -105,7 +104,9 @@ class GyroCalibrationEKF:
 
     ``t0_ns``: time origin (float seconds inside are relative to it). ``gravity``: |g| m/s² (default from
     ``params.gravity``, nan → 9.80665). ``gyro_rate_hz``/``mag_rate_hz``: nominal rates for the streaming
-    detectors (used only for samples given without a ``flag``).
+    detectors (used only for samples given without a ``flag``); ``gyro_rate_hz`` also sets the zero-rate
+    update's noise. ``coeffs``: the record of every number the filter uses (default
+    :func:`filter.coeffs.coefficients` of ``params``; tests pass others).
     """
 
     # the accelerometer window's running sums (set by _reset_accel_window)
@@ -123,16 +124,17 @@ class GyroCalibrationEKF:
     _aw_sgm: np.ndarray
 
     def __init__(self, params: FilterParams = DEFAULT_PARAMS, t0_ns: int = 0, gravity: float | None = None,
-                 gyro_rate_hz: float = 200.0, mag_rate_hz: float = 50.0) -> None:
+                 gyro_rate_hz: float = 200.0, mag_rate_hz: float = 50.0, coeffs: Coefficients | None = None) -> None:
         self.params = params
+        self.c = check(coefficients(params) if coeffs is None else coeffs)
         self.t0_ns = int(t0_ns)
         g = params.gravity if gravity is None else gravity
         self.g = 9.80665 if math.isnan(g) else float(g)
         self._rates = (gyro_rate_hz, mag_rate_hz)
         self._detectors: dict[str, Any] = {}
-        self.ne = NE_MIS if params.use_gyro_misalignment else NE
+        self.ne = NE_MIS
         self.x = self._initial_state(np.array([1.0, 0, 0, 0]))
-        self.P = model.initial_covariance(params)
+        self.P = model.initial_covariance(self.c)
         self.initialised = False
         self.t_s = -math.inf  # time of the state (last gyro sample), s since t0
         self._gyro_prev: np.ndarray | None = None
@@ -156,7 +158,6 @@ class GyroCalibrationEKF:
         self._pp_t = 0.0
         self._pp_anchor = np.zeros(3)
         self._pp_hist: list[float] = []
-        self._acc_t = -math.inf
         self._w_hat = np.zeros(3)
         self._reset_accel_window()
         self._accel_sat = False
@@ -181,13 +182,11 @@ class GyroCalibrationEKF:
         # reference field's error; δh (3, µT, b): the residual hard iron, with mag_hard_iron_state; dτ (s): the
         # residual magnetometer lag, with mag_lag_state], held beside P as cov(dx, e) and cov(e); the δm rows are
         # zero while no clone is held (they then take part in nothing)
-        relative = params.mag_mode == "relative" and params.use_mag
-        hs, ls = relative and params.mag_hard_iron_state, relative and params.mag_lag_state
-        self._k = (3 + 3 * hs + ls) if relative else 0
-        self._ih = 3 if hs else -1  # index of δh within e
-        self._il = 3 + 3 * hs if ls else -1  # index of dτ within e
+        c = self.c
+        self._k = 7 if c.use_mag else 0
+        self._ih = 3  # index of δh within e
+        self._il = 6  # index of dτ within e
         self._clone = False
-        self._clone_t = -math.inf
         # one field across falsely split QSMF periods (mag_join_periods): time of the last in-period magnetometer
         # sample, a pending comparison of the next capture with the held reference, the running mean |ν|² (µT²)
         self._mag_last_t = -math.inf
@@ -201,10 +200,9 @@ class GyroCalibrationEKF:
         self._sp_var = 0.0
         self._Pxe = np.zeros((self.ne, self._k))
         self._Pee = np.zeros((self._k, self._k))
-        if hs:
-            self._Pee[3:6, 3:6] = np.eye(3) * params.mag_hard_iron_sigma0_uT**2
-        if ls:
-            self._Pee[self._il, self._il] = params.mag_lag_sigma0_s**2
+        if self._k:
+            self._Pee[3:6, 3:6] = np.eye(3) * c.mag_hard_iron_sigma0_uT**2
+            self._Pee[self._il, self._il] = c.mag_lag_sigma0_s**2
         self._lag = 0.0  # residual magnetometer lag estimate, s
         self._hard = np.zeros(3)  # residual hard-iron estimate, µT, b
         self._mag_csum = np.zeros((3, 3))  # Σ C̃ over the capture samples
@@ -218,13 +216,13 @@ class GyroCalibrationEKF:
                                                                                  "mag_long": []}
         #: the gyro-bias drive in force (rad/s/√s): ``gyro_bias_drive``, or with ``gyro_bias_drive_white`` set by
         #: the long magnetometer window's whiteness once it is full (:func:`filter.model.white_drive`)
-        self.bias_drive = float(params.gyro_bias_drive)
+        self.bias_drive = float(c.gyro_bias_drive)
         #: the long magnetometer window's last whiteness weight (:func:`filter.model.whiteness_weight`; nan until
         #: the window is full; tracked only with ``gyro_bias_drive_white``)
         self.whiteness = math.nan
         #: the magnetometer sync term's σ_t in force (s): ``mag_sync_sigma_s``, or with ``mag_sync_sigma_white_s``
         #: set by the long window's whiteness like the drive (:func:`filter.model.white_drive`)
-        self.mag_sync = float(params.mag_sync_sigma_s)
+        self.mag_sync = float(c.mag_sync_sigma_s)
         #: the factor on the reported gyro-bias σ (``FilterParams.sigma_corr_block``,
         #: :func:`filter.model.correlation_sigma_factor`; 1 until ``mag_shrink_min_fill`` updates are in)
         self.sigma_factor = 1.0
@@ -236,7 +234,7 @@ class GyroCalibrationEKF:
         if sample.kind == "gyro":
             self.step_gyro(sample.t_ns, sample.values, None if sample.flag is None else bool(sample.flag))
         elif sample.kind == "accel":
-            self.step_accel(sample.t_ns, sample.values, sample.flag, sample.saturated)
+            self.step_accel(sample.t_ns, sample.values, sample.saturated)
         elif sample.kind == "mag":
             self.step_mag(sample.t_ns, sample.values, sample.flag)
         else:
@@ -282,84 +280,57 @@ class GyroCalibrationEKF:
         if not self.initialised:
             self._init_gyro(prev, w, dt, t)
             return
-        p = self.params
+        p = self.c
         self._w_hat = model.corrected_rate(self.x, prev, w)
-        self._Fdt = self._Fdt + model.error_dynamics(self.x, prev, w, self._accel, dt, p) * dt
+        self._Fdt = self._Fdt + model.error_dynamics(self.x, prev, w, self._accel, dt) * dt
         self._dt_acc += dt
         self._n_acc += 1
         if self._accel_sat_sustained:
             # clipped specific force: its unknown excess goes into the velocity, not the tilt (accel_sat_vel_noise)
             self._sat_q += p.sat_vel_noise**2 * dt
-        window = p.accel_mode == "window"
-        if window:
-            fn, ca, caf, w2 = model.accel_window_terms(self.x, prev, w, self._accel, dt)
-            self._aw_fn = self._aw_fn + fn
-            self._aw_ca = self._aw_ca + ca
-            self._aw_caf = self._aw_caf + caf
-            self._aw_t += dt
-            self._aw_w2 += w2
-            self._aw_bad = self._aw_bad or self._accel_sat
-            if p.accel_window_dynamics:
-                dg, dgs, dsg, dsgs = model.accel_window_gyro_terms(self.x, prev, w, self._accel, dt, self._aw_g,
-                                                                   self._aw_gs)
-                self._aw_g = self._aw_g + dg
-                self._aw_gs = self._aw_gs + dgs
-                self._aw_sg = self._aw_sg + dsg
-                self._aw_sgs = self._aw_sgs + dsgs
-                if self.ne == NE_MIS:
-                    dgm, dsgm = model.accel_window_mis_terms(self.x, prev, w, self._accel, dt, self._aw_gm)
-                    self._aw_gm = self._aw_gm + dgm
-                    self._aw_sgm = self._aw_sgm + dsgm
-        self.x = model.mechanise(self.x, prev, w, self._accel, dt, self.g, p)
+        fn, ca, caf, w2 = model.accel_window_terms(self.x, prev, w, self._accel, dt)
+        self._aw_fn = self._aw_fn + fn
+        self._aw_ca = self._aw_ca + ca
+        self._aw_caf = self._aw_caf + caf
+        self._aw_t += dt
+        self._aw_w2 += w2
+        self._aw_bad = self._aw_bad or self._accel_sat
+        dg, dgs, dsg, dsgs = model.accel_window_gyro_terms(self.x, prev, w, self._accel, dt, self._aw_g, self._aw_gs)
+        self._aw_g = self._aw_g + dg
+        self._aw_gs = self._aw_gs + dgs
+        self._aw_sg = self._aw_sg + dsg
+        self._aw_sgs = self._aw_sgs + dsgs
+        dgm, dsgm = model.accel_window_mis_terms(self.x, prev, w, self._accel, dt, self._aw_gm)
+        self._aw_gm = self._aw_gm + dgm
+        self._aw_sgm = self._aw_sgm + dsgm
+        self.x = model.mechanise(self.x, prev, w, self._accel, dt, self.g)
         self.t_s = t
         if self._n_acc >= p.cov_every:
             self._flush()
-        if window and self._aw_t >= p.accel_window_s:
+        if self._aw_t >= p.accel_window_s:
             self._accel_window_update()
-        if p.use_zero_rate:
-            if quasi_static:
-                self._zr_sum = self._zr_sum + w
-                self._zr_n += 1
-                if self._zr_n >= p.zero_rate_samples:
-                    self._zero_rate_update()
-            else:
-                self._zr_sum = np.zeros(3)
-                self._zr_n = 0
-        if p.use_pseudo_position and t - self._pp_t >= p.pseudo_period_s:
+        if quasi_static:
+            self._zr_sum = self._zr_sum + w
+            self._zr_n += 1
+            if self._zr_n >= p.zero_rate_samples:
+                self._zero_rate_update()
+        else:
+            self._zr_sum = np.zeros(3)
+            self._zr_n = 0
+        if t - self._pp_t >= p.pseudo_period_s:
             self._pseudo_update()
 
-    def step_accel(self, t_ns: int, accel_m_s2: np.ndarray, level: int | None = None,
-                   saturated: bool = False) -> None:
-        """An accelerometer sample (m/s², b). ``level``: AccelLevel (None → own detector)."""
+    def step_accel(self, t_ns: int, accel_m_s2: np.ndarray, saturated: bool = False) -> None:
+        """An accelerometer sample (m/s², b; ``saturated``: clipped). It is held for the mechanisation and the
+        accelerometer window (the update runs from the gyro steps)."""
         f = np.asarray(accel_m_s2, dtype=np.float64).reshape(3)
-        if level is None:
-            level = int(self._detect_level(f, saturated))
         self._accel = f
         self._accel_sat = bool(saturated)
         self._accel_sat_sustained = self._sustained_clipping(int(t_ns), bool(saturated))
         self._have_accel = True
-        t = self._time(t_ns)
-        if not self.initialised:
-            if not math.isnan(self._init_t0):
-                self._init_f = self._init_f + self._init_R @ f
-                self._init_nf += 1
-            return
-        p = self.params
-        if p.accel_mode == "window" or not p.use_accel:
-            return
-        if level >= 2 or saturated or t - self._acc_t < 1.0 / p.accel_update_hz:
-            return
-        if self._gyro_prev is not None and np.linalg.norm(self._gyro_prev - self.x[BG]) > p.accel_max_rate:
-            return  # fast rotation: centripetal/tangential acceleration of a swinging device
-        self._acc_t = t
-        self._flush()
-        y_pred, H = model.h_accel(self.x, self.g)
-        if level == 0:
-            R = np.eye(3) * p.accel_sigma_static**2
-        else:
-            Hp = H[:, 6:9]
-            R = p.accel_k * (Hp @ self.P[6:9, 6:9] @ Hp.T) + np.eye(3) * p.accel_sigma_low**2
-        self._apply(f - y_pred, H, R, "accel", FLAG_ACCEL)
+        if not self.initialised and not math.isnan(self._init_t0):
+            self._init_f = self._init_f + self._init_R @ f
+            self._init_nf += 1
 
     def step_mag(self, t_ns: int, mag_uT: np.ndarray, period_id: int | None = None) -> None:
         """A magnetometer sample (µT, b, hard iron removed). ``period_id``: causal QSMF period (−1 outside;
@@ -373,36 +344,26 @@ class GyroCalibrationEKF:
                 self._init_m = self._init_m + self._init_R @ m
                 self._init_nm += 1
             return
-        p = self.params
+        p = self.c
         if not p.use_mag:
             return
-        relative = p.mag_mode == "relative"
-        join = p.mag_join_periods and relative
-        if join and not math.isinf(p.mag_join_spread_max_uT):
-            self._spread_step(t, float(np.sqrt(m @ m)))
+        self._spread_step(t, float(np.sqrt(m @ m)))
         if period_id < 0:
             self._mag_pid = -1
             self._av_n = 0
-            if not join:
-                self._drop_clone()  # with the join the clone is held over the gap (no update uses it there)
-            return
+            return  # the clone is held over the gap (no update uses it there) for a join
         if period_id != self._mag_pid:
             self._mag_pid = int(period_id)
             self._mag_sum = np.zeros(3)
             self._mag_n = 0
             self._join_pending = False
-            if (self._clone and join and t - self._mag_last_t <= p.mag_join_gap_s
+            if (self._clone and t - self._mag_last_t <= p.mag_join_gap_s
                     and model.spread_ok(self._sp_var, t - self._sp_t0, p.mag_join_spread_tau_s,
                                         p.mag_join_spread_max_uT)):
                 self._join_pending = True  # keep the clone until this period's capture is compared with it
             else:
                 self._drop_clone()
         self._mag_last_t = t
-        if relative and self._clone and t - self._clone_t >= p.mag_clone_interval_s:
-            # scheduled recapture (mag_clone_interval_s): a new clone, a shorter relative interval
-            self._drop_clone()
-            self._mag_n = 0
-            self._mag_sum = np.zeros(3)
         if self._mag_n < p.mag_capture_samples:
             self._av_n = 0
             if self._mag_n == 0:
@@ -422,11 +383,10 @@ class GyroCalibrationEKF:
                         return
                     self._drop_clone()
                 self._mag_ref = m_new
-                if relative:
-                    self._flush()
-                    self._capture_clone(t)
+                self._flush()
+                self._capture_clone()
             return
-        if p.mag_average_white and self._av_white > 0.0:
+        if self._av_white > 0.0:
             self._mag_accumulate(m)
         if t - self._mag_t < 1.0 / p.mag_update_hz:
             return
@@ -445,27 +405,16 @@ class GyroCalibrationEKF:
         # rotation × residual mag/gyro time-sync error (the kernel's R)
         m_b = C.T @ self._mag_ref
         var += float(np.sum(np.cross(w_hat, m_b) ** 2)) * self.mag_sync**2
-        if relative:
-            y_pred, H, Hm, Hl = model.h_mag_relative(self.x, self._mag_ref, w_hat, self._lag, self._hard)
-            He = np.zeros((3, self._k))
-            He[:, :3] = Hm
-            if self._ih >= 0:
-                He[:, 3:6] = -np.eye(3)  # y = … + h: the residual hard iron does not rotate
-            if self._il >= 0:
-                He[:, self._il] = Hl
-            nu = m - y_pred
-            ok = self._apply(nu, H, np.eye(3) * var, "mag", FLAG_MAG, nis_max=p.mag_rel_gate_nis, He=He)
-            if ok:
-                self._join_n += 1
-                self._join_sc2 += (float(nu @ nu) - self._join_sc2) / min(self._join_n, model.JOIN_N)
-        elif p.mag_mode == "heading":
-            D = model.mag_heading_direction(self.x, self._mag_ref)
-            y_pred, H = model.h_mag_heading(self.x, self._mag_ref, D)
-            ok = self._apply(np.array([D @ m]) - y_pred, H, np.eye(1) * var, "mag", FLAG_MAG,
-                             nis_max=p.mag_gate_nis)
-        else:
-            y_pred, H = model.h_mag(self.x, self._mag_ref)
-            ok = self._apply(m - y_pred, H, np.eye(3) * var, "mag", FLAG_MAG, nis_max=p.mag_gate_nis)
+        y_pred, H, Hm, Hl = model.h_mag_relative(self.x, self._mag_ref, w_hat, self._lag, self._hard)
+        He = np.zeros((3, self._k))
+        He[:, :3] = Hm
+        He[:, 3:6] = -np.eye(3)  # y = … + h: the residual hard iron does not rotate
+        He[:, self._il] = Hl
+        nu = m - y_pred
+        ok = self._apply(nu, H, np.eye(3) * var, "mag", FLAG_MAG, nis_max=p.mag_rel_gate_nis, He=He)
+        if ok:
+            self._join_n += 1
+            self._join_sc2 += (float(nu @ nu) - self._join_sc2) / min(self._join_n, model.JOIN_N)
         if ok or self.last_update is None or self.last_update.reason != "nis":
             self._mag_rej = 0
             return
@@ -502,29 +451,26 @@ class GyroCalibrationEKF:
             self._sp_mean = nm
             self._sp_t0 = t
         else:
-            al = 1.0 - math.exp(-(t - self._sp_t) / self.params.mag_join_spread_tau_s)
+            al = 1.0 - math.exp(-(t - self._sp_t) / self.c.mag_join_spread_tau_s)
             dm = nm - self._sp_mean
             self._sp_mean += al * dm
             self._sp_var = (1.0 - al) * (self._sp_var + al * dm * dm)
         self._sp_t = t
 
-    def _capture_clone(self, t: float) -> None:
+    def _capture_clone(self) -> None:
         """Stochastic clone of the just-captured reference field (``mag_mode='relative'``): its error
         δm = m̂_ref − m_n = [m̂_ref×] ψ(t0) + mean capture noise (µT, n) joins the state with its covariance and
         cross-covariances (:func:`filter.model.clone_reference`; with the lag state, cov(δm, dτ) = [m×] cov(ψ, dτ))."""
         ne = self.ne
         Pa = self._augmented()
-        h_cols = None
-        if self._ih >= 0:
-            # the reference was captured with the hard-iron estimate removed: δm gains −C̄ δh
-            h_cols = (slice(ne + 3, ne + 6), self._mag_csum / self.params.mag_capture_samples)
+        # the reference was captured with the hard-iron estimate removed: δm gains −C̄ δh
+        h_cols = (slice(ne + 3, ne + 6), self._mag_csum / self.c.mag_capture_samples)
         rows, block = model.clone_reference(Pa, self._mag_ref, self._capture_var(), h_cols)
         self._Pxe[:, :3] = rows[:, :ne].T
         self._Pee[:3, :] = rows[:, ne:]
         self._Pee[:, :3] = rows[:, ne:].T
         self._Pee[:3, :3] = block
         self._clone = True
-        self._clone_t = t
 
     def _drop_clone(self) -> None:
         """Forget the reference-field clone (its rows of the extra covariance become zero)."""
@@ -543,7 +489,7 @@ class GyroCalibrationEKF:
 
     def _capture_var(self) -> float:
         """Variance (µT² per axis) of the mean of the capture samples: (noise² + floor²) / n."""
-        p = self.params
+        p = self.c
         return (p.mag_noise_uT**2 + p.mag_sigma_floor_uT**2) / p.mag_capture_samples
 
     # --- internals -----------------------------------------------------------------------------------------
@@ -565,42 +511,40 @@ class GyroCalibrationEKF:
             C0 = triad(f0, m0)  # R_nb at the first sample of the window
             q = dcm_to_quat(C0 @ self._init_R)
             self.x = self._initial_state(q)
-            self.P = model.initial_covariance(self.params)
+            self.P = model.initial_covariance(self.c)
             self.initialised = True
             self._pp_t = t
             self._pp_anchor = self.x[P].copy()
 
     def _initial_state(self, q: np.ndarray) -> np.ndarray:
-        return make_state(q, mis_g=np.zeros(6) if self.ne == NE_MIS else None)
+        return make_state(q, mis_g=np.zeros(6))
 
     def _flush(self) -> None:
         """Propagate the covariance over the steps accumulated since the last propagation."""
         if self._n_acc == 0:
             return
-        self.P = model.propagate_covariance(self.P, self._Fdt, self._dt_acc, self.params, self.bias_drive)
+        self.P = model.propagate_covariance(self.P, self._Fdt, self._dt_acc, self.c, self.bias_drive)
         if self._sat_q:
             self.P[3:6, 3:6] += np.eye(3) * self._sat_q
             self._sat_q = 0.0
         if self._k:
             # the extra states are static: their cross-covariance follows the transition; the lag's drive
             self._Pxe = self._Pxe + self._Fdt @ self._Pxe
-            if self._ih >= 0:
-                self._Pee[3:6, 3:6] += np.eye(3) * self.params.mag_hard_iron_drive**2 * self._dt_acc
-            if self._il >= 0:
-                self._Pee[self._il, self._il] += self.params.mag_lag_drive**2 * self._dt_acc
+            self._Pee[3:6, 3:6] += np.eye(3) * self.c.mag_hard_iron_drive**2 * self._dt_acc
+            self._Pee[self._il, self._il] += self.c.mag_lag_drive**2 * self._dt_acc
         self._Fdt = np.zeros((self.ne, self.ne))
         self._dt_acc = 0.0
         self._n_acc = 0
 
     def _adapt_window(self, kind: str) -> int:
-        p = self.params
+        p = self.c
         return int(p.mag_nis_window if kind == "mag" else p.accel_nis_window if kind == "accel" else 0)
 
     def adapt_factor(self, kind: str) -> float:
         """The NIS-adaptive R factor α the next ``kind`` update ('accel' | 'mag') would use: covariance matching
         over the last N accepted updates of the kind, times (``nis_corr_block`` > 1) their innovations'
         correlation factor (:func:`filter.model.innovation_correlation_factor`), clipped to
-        [``nis_adapt_min``, ``nis_adapt_max``]; 1 until N updates have been seen."""
+        [:meth:`shrink_floor`, ``nis_adapt_max``]; 1 until N updates have been seen."""
         n = self._adapt_window(kind)
         rows = self._adapt.get(kind, [])
         if n == 0 or len(rows) < n:
@@ -611,30 +555,27 @@ class GyroCalibrationEKF:
             h += row[1]
             r += row[2]
         a = (e - h) / r
-        blk = self.params.nis_corr_block
-        if blk > 1 and n >= blk:
+        blk = self.c.nis_corr_block
+        if n >= blk:
             a *= model.innovation_correlation_factor(np.array([row[3] for row in rows]), blk)
-        return min(max(a, self.shrink_floor(kind)), self.params.nis_adapt_max)
+        return min(max(a, self.shrink_floor(kind)), self.c.nis_adapt_max)
 
     def shrink_floor(self, kind: str) -> float:
-        """The lower clip of α: ``nis_adapt_min``, or for 'mag' with ``mag_shrink_window`` = L > 0 the smaller
-        of it and :func:`filter.model.white_shrink_floor` over the last L accepted magnetometer updates (1 until
-        L have been seen)."""
-        p = self.params
-        lo = p.nis_adapt_min
+        """The lower clip of α: 1 (R is only ever inflated), or for 'mag' :func:`filter.model.white_shrink_floor`
+        over the long magnetometer window (``mag_shrink_window`` accepted updates; 1 until
+        ``mag_shrink_min_fill`` have been seen)."""
+        p = self.c
         stats = self._long_stats() if kind == "mag" else None
         if stats is None:
-            return lo
-        return min(lo, model.white_shrink_floor(stats[0], stats[1], p.mag_shrink_min, p.mag_shrink_white_max))
+            return 1.0
+        return min(1.0, model.white_shrink_floor(stats[0], stats[1], p.mag_shrink_min, p.mag_shrink_white_max))
 
     def _long_stats(self) -> tuple[float, float] | None:
         """(covariance-matching α, correlation factor c) over the long magnetometer window
-        (``mag_shrink_window`` accepted updates; with ``mag_nis_window`` > 0); None until it is full."""
-        p = self.params
-        n_l = p.mag_shrink_window if p.mag_nis_window > 0 else 0
+        (``mag_shrink_window`` accepted updates); None until ``mag_shrink_min_fill`` are in."""
+        p = self.c
         rows = self._adapt["mag_long"]
-        n_min = n_l if p.mag_shrink_min_fill is None else min(p.mag_shrink_min_fill, n_l)
-        if n_l == 0 or len(rows) < n_min:
+        if len(rows) < p.mag_shrink_min_fill:
             return None
         e = h = r = 0.0
         for row in rows:
@@ -642,32 +583,31 @@ class GyroCalibrationEKF:
             h += row[1]
             r += row[2]
         blk = p.nis_corr_block
-        c = model.innovation_correlation_factor(np.array([row[3] for row in rows]), blk) if blk > 1 else 1.0
+        c = model.innovation_correlation_factor(np.array([row[3] for row in rows]), blk)
         return (e - h) / r, c
 
     def _sigma_factor(self) -> float:
-        """The factor on the reported gyro-bias σ from the long magnetometer window (``FilterParams.sigma_corr_block``
-        = B > 1 and ``mag_shrink_window`` > B): :func:`filter.model.correlation_sigma_factor` of its block NIS
+        """The factor on the reported gyro-bias σ from the long magnetometer window (blocks of B =
+        ``sigma_corr_block`` updates): :func:`filter.model.correlation_sigma_factor` of its block NIS
         (:func:`filter.model.block_nis`, blocks of B) and its whiteness weight; 1 until ``mag_shrink_min_fill`` updates
         are in (the window so far until it is full)."""
-        p = self.params
+        p = self.c
         b = p.sigma_corr_block
-        stats = self._long_stats() if b > 1 and p.mag_shrink_window > b else None
-        if stats is None or len(self._adapt["mag_long"]) < b:
+        stats = self._long_stats()
+        if b == 0 or stats is None or len(self._adapt["mag_long"]) < b:
             return 1.0
         u = np.array([row[3] for row in self._adapt["mag_long"]])
-        dim = 1 if p.mag_mode == "heading" else 3
-        return model.correlation_sigma_factor(model.block_nis(u, b, dim),
+        return model.correlation_sigma_factor(model.block_nis(u, b, 3),
                                               model.whiteness_weight(stats[1], p.mag_shrink_white_max))
 
     def _apply(self, innovation: np.ndarray, H: np.ndarray, R: np.ndarray, kind: str, flag: int,
                nis_max: float = math.inf, step_gate: bool = True, He: np.ndarray | None = None) -> bool:
         """One Kalman update with R = α R0 (``R`` is R0; α from :meth:`adapt_factor`, 1 when not adaptive).
 
-        With ``mag_mode='relative'`` the update runs on the augmented state [dx; e] (``He`` (m, k): the
-        measurement's columns on the extra states e = [δm, dτ], zero when None) and the corrections of e are fed
-        back into the reference field and the lag estimate."""
-        p = self.params
+        With the magnetometer the update runs on the augmented state [dx; e] (``He`` (m, k): the measurement's
+        columns on the extra states e = [δm, δh, dτ], zero when None) and the corrections of e are fed back into
+        the reference field, the residual hard iron and the lag estimate."""
+        p = self.c
         n_adapt = self._adapt_window(kind)
         alpha = self.adapt_factor(kind)
         ne = self.ne
@@ -676,9 +616,7 @@ class GyroCalibrationEKF:
             H = np.hstack([H, np.zeros((H.shape[0], self._k)) if He is None else He])
         hph = float(np.trace(H @ Pm @ H.T)) if n_adapt else 0.0
         res = kalman_update(self.x, Pm, innovation, H, R * alpha if alpha != 1.0 else R, nis_max=nis_max,
-                            bias_max=p.gate_bias_max, step_sigma=p.gate_step_sigma if step_gate else math.inf,
-                            consider=DSG if p.gyro_scale_gain != 1.0 and kind != "accel" else None,
-                            consider_gain=p.gyro_scale_gain)
+                            bias_max=p.gate_bias_max, step_sigma=p.gate_step_sigma if step_gate else math.inf)
         self.last_update = res
         if res.accepted:
             self.x = res.x
@@ -687,10 +625,8 @@ class GyroCalibrationEKF:
                 self._Pxe = res.P[:ne, ne:].copy()
                 self._Pee = res.P[ne:, ne:].copy()
                 self._mag_ref = self._mag_ref - res.dx[ne:ne + 3]
-                if self._ih >= 0:
-                    self._hard = self._hard - res.dx[ne + 3:ne + 6]
-                if self._il >= 0:
-                    self._lag -= float(res.dx[ne + self._il])
+                self._hard = self._hard - res.dx[ne + 3:ne + 6]
+                self._lag -= float(res.dx[ne + self._il])
             else:
                 self.P = res.P
             self.counts[kind] += 1
@@ -709,21 +645,16 @@ class GyroCalibrationEKF:
                     if len(rows) > n_l:
                         rows.pop(0)
                     self.sigma_factor = self._sigma_factor()
-                    if (p.gyro_bias_drive_white is not None or p.mag_sync_sigma_white_s is not None
-                            or p.mag_average_white):
-                        stats = self._long_stats()
-                        if stats is not None:
-                            # the gyro-bias drive (gyro_bias_drive_white) and the sync σ_t
-                            # (mag_sync_sigma_white_s) by the long window's whiteness
-                            self.whiteness = model.whiteness_weight(stats[1], p.mag_shrink_white_max)
-                            if p.mag_average_white and len(rows) >= n_l:
-                                self._av_white = self.whiteness  # the averaging waits for the full window
-                            if p.gyro_bias_drive_white is not None:
-                                self.bias_drive = model.white_drive(p.gyro_bias_drive, p.gyro_bias_drive_white,
-                                                                    self.whiteness)
-                            if p.mag_sync_sigma_white_s is not None:
-                                self.mag_sync = model.white_drive(p.mag_sync_sigma_s, p.mag_sync_sigma_white_s,
-                                                                  self.whiteness)
+                    stats = self._long_stats()
+                    if stats is not None:
+                        # the gyro-bias drive and the sync σ_t by the long window's whiteness
+                        self.whiteness = model.whiteness_weight(stats[1], p.mag_shrink_white_max)
+                        if len(rows) >= n_l:
+                            self._av_white = self.whiteness  # the averaging waits for the full window
+                        self.bias_drive = model.white_drive(p.gyro_bias_drive, p.gyro_bias_drive_white,
+                                                            self.whiteness)
+                        self.mag_sync = model.white_drive(p.mag_sync_sigma_s, p.mag_sync_sigma_white_s,
+                                                          self.whiteness)
             self._flags |= flag
             return True
         if res.reason == "nis":
@@ -736,11 +667,11 @@ class GyroCalibrationEKF:
     def _accel_window_update(self) -> None:
         """The window accelerometer update (:func:`filter.model.h_accel_window`); windows holding a saturated
         sample, or whose rms corrected rate exceeds ``accel_max_rate``, are skipped."""
-        p = self.params
-        if p.use_accel and not self._aw_bad and self._aw_w2 <= p.accel_max_rate**2 * self._aw_t:
+        p = self.c
+        if not self._aw_bad and self._aw_w2 <= p.accel_max_rate**2 * self._aw_t:
             self._flush()
-            terms = (self._aw_g, self._aw_gs, self._aw_sg, self._aw_sgs) if p.accel_window_dynamics else None
-            mis = (self._aw_gm, self._aw_sgm) if p.accel_window_dynamics and self.ne == NE_MIS else None
+            terms = (self._aw_g, self._aw_gs, self._aw_sg, self._aw_sgs)
+            mis = (self._aw_gm, self._aw_sgm)
             y_pred, H = model.h_accel_window(self._aw_fn, self._aw_ca, self._aw_caf, self._aw_t, terms, mis,
                                              ne=self.ne)
             R = np.eye(3) * p.accel_window_sigma**2
@@ -764,7 +695,7 @@ class GyroCalibrationEKF:
         self._aw_sgm = np.zeros((3, 6))
 
     def _zero_rate_update(self) -> None:
-        p = self.params
+        p = self.c
         n = self._zr_n
         mean = self._zr_sum / n
         self._zr_sum = np.zeros(3)
@@ -778,7 +709,7 @@ class GyroCalibrationEKF:
         self._apply(mean - y_pred, H, np.eye(3) * var, "zero_rate", FLAG_ZERO_RATE, step_gate=False)
 
     def _pseudo_update(self) -> None:
-        p = self.params
+        p = self.c
         self._flush()
         d = float(np.linalg.norm(self.x[P] - self._pp_anchor))
         hist = self._pp_hist
@@ -802,18 +733,9 @@ class GyroCalibrationEKF:
 
             if name == "qs":
                 self._detectors[name] = detect.QuasiStaticDetector(detect.QuasiStaticParams(), self._rates[0])
-            elif name == "level":
-                self._detectors[name] = detect.AccelLevelDetector(self.accel_level_params(), self._rates[0])
             else:
                 self._detectors[name] = detect.QsmfDetector(detect.QsmfParams(), self._rates[1], np.zeros(3))
         return self._detectors[name]
-
-    def accel_level_params(self) -> Any:
-        """The :class:`imu.detect.AccelLevelParams` built from ``accel_t1`` / ``accel_t2`` and g."""
-        from imu import detect
-
-        return detect.AccelLevelParams(t1_m_s2=self.params.accel_t1, t2_m_s2=self.params.accel_t2,
-                                       gravity_m_s2=self.g)
 
     def _detect_qs(self, w: np.ndarray) -> bool:
         return bool(self._detector("qs").update(w, self._accel))
@@ -821,7 +743,7 @@ class GyroCalibrationEKF:
     def _sustained_clipping(self, t_ns: int, saturated: bool) -> bool:
         """Whether this sample is clipped within sustained clipping (same rule as
         :func:`filter.model.sustained_clipping`, streaming)."""
-        p = self.params
+        p = self.c
         hist = self._sat_hist
         hist.append((t_ns, saturated))
         self._sat_n += saturated
@@ -829,9 +751,6 @@ class GyroCalibrationEKF:
         while hist[0][0] <= t_ns - w_ns:
             self._sat_n -= hist.popleft()[1]
         return saturated and self._sat_n >= p.accel_sat_min_fraction * len(hist)
-
-    def _detect_level(self, f: np.ndarray, saturated: bool) -> int:
-        return int(self._detector("level").update(f, saturated))
 
     def _detect_qsmf(self, m: np.ndarray) -> int:
         return int(self._detector("qsmf").update(m, self._gyro_prev))

@@ -3,13 +3,13 @@
 Same sequence of operations as :class:`filter.ekf.GyroCalibrationEKF` (the reference; a test runs both on the
 same log and requires agreement to 1e-9). What differs is how: the transition is hand-written sparse — the
 non-identity blocks of Φ = I + Σ F_k dt_k (``Σ f_n dt``, ``Σ C D⁻¹ dt``, …) are accumulated per gyro sample and
-Φ P Φᵀ is applied as row operations on those blocks only — and the small matrices are plain loops. The state
-size is 21 (22 nominal) or, with ``FilterParams.use_gyro_misalignment``, 27 (28): the extra ψ-row block
-``Σ C_g W(ω̂) dt`` (3, 6) and the window sums ``G_m``, ``∫[f_n×]G_m dt`` are accumulated only then. With
-``mag_mode='relative'`` P (and the nominal x) gain the extra rows of the relative magnetometer update after the
-error state: the reference-field clone δm (3; zero rows while no clone is held), the residual hard iron δh (3,
-``mag_hard_iron_state``) and the residual lag dτ (1, ``mag_lag_state``) — static states (Φ = I on them), so
-their cross-covariance follows Φ; the outputs are the leading 21/27 states.
+Φ P Φᵀ is applied as row operations on those blocks only — and the small matrices are plain loops. The error state
+is 27 (28 nominal, with the gyro misalignment states: the ψ-row block ``Σ C_g W(ω̂) dt`` (3, 6) and the window
+sums ``G_m``, ``∫[f_n×]G_m dt``). With the magnetometer, P (and the nominal x) gain the extra rows of the
+relative magnetometer update after the error state: the reference-field clone δm (3; zero rows while no clone
+is held), the residual hard iron δh (3) and the residual lag dτ (1) — static states (Φ = I on them), so their
+cross-covariance follows Φ; the outputs are the leading 27 states. All numbers come in one typed record
+(:class:`filter.coeffs.Coefficients`).
 """
 
 from __future__ import annotations
@@ -19,71 +19,12 @@ import math
 import numba
 import numpy as np
 
+from filter.coeffs import Coefficients, check, coefficients
 from filter.ekf import INIT_S
 from filter.errors import FilterError
-from filter.model import JOIN_N, sustained_clipping
+from filter.model import JOIN_N, initial_covariance, sustained_clipping
 from filter.params import FilterParams
 from filter.run import FilterInputs, KernelOutput
-
-# float parameter slots
-(F_GN, F_AN, F_MN, F_BGD, F_BAD, F_SGD, F_SAD, F_TBG, F_TBA, F_TSG, F_TSA, F_PP, F_PPF, F_PPMIN, F_PPMAX,
- F_PV, F_AHZ, F_AS0, F_ASL, F_AK, F_MHZ, F_MFL, F_MGATE, F_ZRF, F_GBMAX, F_GSTEP, F_OUT, F_G, F_GRATE,
- F_INIT, F_AMR, F_AWIN, F_AWS, F_MSYNC, F_MGD, F_TMG, F_NISMAX, F_NISMIN, F_CONS, F_MCLI, F_MRG, F_LAG0,
- F_LAGD, F_HI0, F_HID, F_SATV, F_MJG, F_MJT, F_MJK, F_MJX, F_MSMIN, F_MSWC, F_MJS, F_MJST, F_BGDW, F_MSYW,
- F_MAVG) = range(57)
-# int parameter slots
-(I_PP, I_ACC, I_MAG, I_ZR, I_PPN, I_MCAP, I_ZRN, I_COV, I_MHEAD, I_MREC, I_AWIN, I_AWDYN, I_MIS, I_ANW,
- I_MNW, I_MREL, I_MLAG, I_MHS, I_NCB, I_MJOIN, I_MSW, I_SCB, I_MSWN) = range(23)
-NF, NI = 57, 23
-
-
-def pack(params: FilterParams, gravity: float, gyro_rate_hz: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Parameters as (float array, int array, P0 diagonal) for the kernel."""
-    from filter.model import initial_covariance
-
-    p = params
-    pf = np.zeros(NF)
-    vals = {F_GN: p.gyro_noise, F_AN: p.accel_noise, F_MN: p.mag_noise_uT, F_BGD: p.gyro_bias_drive,
-            F_BAD: p.accel_bias_drive, F_SGD: p.gyro_scale_drive, F_SAD: p.accel_scale_drive,
-            F_TBG: p.gyro_bias_tau_s, F_TBA: p.accel_bias_tau_s, F_TSG: p.gyro_scale_tau_s,
-            F_TSA: p.accel_scale_tau_s, F_PP: p.pseudo_period_s, F_PPF: p.pseudo_sigma_factor,
-            F_PPMIN: p.pseudo_sigma_min_m, F_PPMAX: p.pseudo_sigma_max_m, F_PV: p.pseudo_vel_sigma_m_s,
-            F_AHZ: p.accel_update_hz, F_AS0: p.accel_sigma_static, F_ASL: p.accel_sigma_low, F_AK: p.accel_k,
-            F_MHZ: p.mag_update_hz, F_MFL: p.mag_sigma_floor_uT, F_MGATE: p.mag_gate_nis,
-            F_ZRF: p.zero_rate_floor, F_GBMAX: p.gate_bias_max, F_GSTEP: p.gate_step_sigma,
-            F_OUT: p.output_hz, F_G: gravity, F_GRATE: gyro_rate_hz, F_INIT: INIT_S,
-            F_AMR: p.accel_max_rate, F_AWIN: p.accel_window_s, F_AWS: p.accel_window_sigma,
-            F_MSYNC: p.mag_sync_sigma_s, F_MGD: p.gyro_mis_drive, F_TMG: p.gyro_mis_tau_s,
-            F_NISMAX: p.nis_adapt_max, F_NISMIN: p.nis_adapt_min,
-            F_CONS: p.gyro_scale_gain, F_MCLI: p.mag_clone_interval_s, F_MRG: p.mag_rel_gate_nis,
-            F_LAG0: p.mag_lag_sigma0_s, F_LAGD: p.mag_lag_drive, F_HI0: p.mag_hard_iron_sigma0_uT,
-            F_HID: p.mag_hard_iron_drive, F_SATV: p.sat_vel_noise, F_MJG: p.mag_join_gap_s,
-            F_MJT: p.mag_join_tol_uT, F_MJK: p.mag_join_scatter_k, F_MJX: p.mag_join_tol_max_uT,
-            F_MSMIN: p.mag_shrink_min, F_MSWC: p.mag_shrink_white_max,
-            F_MJS: p.mag_join_spread_max_uT, F_MJST: p.mag_join_spread_tau_s,
-            F_BGDW: -1.0 if p.gyro_bias_drive_white is None else p.gyro_bias_drive_white,
-            F_MSYW: -1.0 if p.mag_sync_sigma_white_s is None else p.mag_sync_sigma_white_s,
-            F_MAVG: float(p.mag_average_white)}
-    for k, v in vals.items():
-        pf[k] = v
-    pi = np.zeros(NI, np.int64)
-    ivals = {I_PP: p.use_pseudo_position, I_ACC: p.use_accel, I_MAG: p.use_mag, I_ZR: p.use_zero_rate,
-             I_PPN: p.pseudo_tune_periods, I_MCAP: p.mag_capture_samples, I_ZRN: p.zero_rate_samples,
-             I_COV: p.cov_every, I_MHEAD: p.mag_mode == "heading", I_MREC: p.mag_recapture_after,
-             I_AWIN: p.accel_mode == "window", I_AWDYN: p.accel_window_dynamics, I_MIS: p.use_gyro_misalignment,
-             I_ANW: p.accel_nis_window, I_MNW: p.mag_nis_window, I_MREL: p.mag_mode == "relative" and p.use_mag,
-             I_MLAG: p.mag_mode == "relative" and p.use_mag and p.mag_lag_state,
-             I_MHS: p.mag_mode == "relative" and p.use_mag and p.mag_hard_iron_state,
-             I_NCB: p.nis_corr_block, I_MJOIN: p.mag_join_periods and p.mag_mode == "relative" and p.use_mag,
-             I_MSW: p.mag_shrink_window if p.mag_nis_window > 0 else 0,
-             I_SCB: p.sigma_corr_block if 1 < p.sigma_corr_block < p.mag_shrink_window and p.mag_nis_window > 0
-             else 0,
-             I_MSWN: p.mag_shrink_window if p.mag_shrink_min_fill is None else min(p.mag_shrink_min_fill,
-                                                                                   p.mag_shrink_window)}
-    for k, v in ivals.items():
-        pi[k] = int(v)
-    return pf, pi, np.diag(initial_covariance(p)).copy()
-
 
 # --- small helpers (3-vectors, 3x3) --------------------------------------------------------------------------
 
@@ -495,28 +436,29 @@ def _adapt_push(ad, ad_n, k, n, st, r0):  # pragma: no cover - numba
 
 @numba.njit(cache=True, nogil=True)
 def _adaptive_update(
-    x, P, nu, H, R, m, nis_max, k, ad, ad_n, ls, n_k, pf, pi, counts, flags, kind, flag, nis_sum, st
+    x, P, nu, H, R, m, nis_max, k, ad, ad_n, ls, n_k, cf, counts, flags, kind, flag, nis_sum, st
 ):  # pragma: no cover - numba
     """One update of kind k with its R (m, m) scaled in place by the NIS-adaptive factor (:func:`_alpha`), its
     tally, and (when accepted) its row in the adaptation ring. Returns (update code, flags)."""
     r0 = 0.0
     for a in range(m):
         r0 += R[a, a]
-    amin = pf[F_NISMIN]
-    n_l = pi[I_MSW] if k == 1 else 0
+    amin = 1.0  # R is only ever inflated, except by the white-gated floor of the magnetometer's long window
+    n_l = cf.mag_shrink_window if k == 1 else 0
     if n_l > 0:
-        amin = min(amin, _shrink_floor(ad_n, ls, n_l, pi[I_MSWN], pi[I_NCB], pf[F_MSMIN], pf[F_MSWC]))
-    alpha = _alpha(ad, ad_n, k, n_k, amin, pf[F_NISMAX], pi[I_NCB])
+        amin = min(amin, _shrink_floor(ad_n, ls, n_l, cf.mag_shrink_min_fill, cf.nis_corr_block, cf.mag_shrink_min,
+                                       cf.mag_shrink_white_max))
+    alpha = _alpha(ad, ad_n, k, n_k, amin, cf.nis_adapt_max, cf.nis_corr_block)
     if alpha != 1.0:
         for a in range(m):
             for b in range(m):
                 R[a, b] *= alpha
-    rc = _update(x, P, nu, H, R, m, nis_max, pf[F_GBMAX], pf[F_GSTEP], st, pf[F_CONS] if kind != 2 else 1.0)
+    rc = _update(x, P, nu, H, R, m, nis_max, cf.gate_bias_max, cf.gate_step_sigma, st)
     flags = _tally(rc, counts, flags, kind, flag, nis_sum, st)
     if rc == 0:
         _adapt_push(ad, ad_n, k, n_k, st, r0)
         if n_l > 0:
-            _long_push(ad, ad_n, ls, n_l, pi[I_NCB], st, r0)
+            _long_push(ad, ad_n, ls, n_l, cf.nis_corr_block, st, r0)
     return rc, flags
 
 
@@ -658,12 +600,9 @@ def _nonzero_runs(H, m, ne, run):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True, nogil=True)
-def _update(x, P, nu, H, R, m, nis_max, bias_max, step_sigma, st, cons):  # pragma: no cover - numba
+def _update(x, P, nu, H, R, m, nis_max, bias_max, step_sigma, st):  # pragma: no cover - numba
     """Update with the leading m rows of H; returns 0 accepted, 1 NIS rejected, 2 bias gate rejected.
-    ``st`` (3,) receives the NIS, νᵀν and tr(H P Hᵀ). ``cons`` != 1: the gain rows of the gyro scale states
-    (15:18) are multiplied by it (0 = Schmidt consider states), Joseph-form P update
-    (:func:`filter.update.kalman_update`); the callers pass ``FilterParams.gyro_scale_gain`` for every update
-    but the accelerometer's (1.0)."""
+    ``st`` (3,) receives the NIS, νᵀν and tr(H P Hᵀ) (:func:`filter.update.kalman_update`)."""
     ne = P.shape[0]
     PHt = np.empty((ne, 3))
     S = np.zeros((3, 3))
@@ -717,9 +656,6 @@ def _update(x, P, nu, H, R, m, nis_max, bias_max, step_sigma, st, cons):  # prag
             for a in range(m):
                 s += PHt[i, a] * Si[a, b]
             K[i, b] = s
-        if cons != 1.0 and 15 <= i < 18:
-            for b in range(m):
-                K[i, b] *= cons
         s = 0.0
         for b in range(m):
             s += K[i, b] * nu[b]
@@ -729,27 +665,6 @@ def _update(x, P, nu, H, R, m, nis_max, bias_max, step_sigma, st, cons):  # prag
             return 2
         if abs(dx[9 + i]) > step_sigma * math.sqrt(P[9 + i, 9 + i]):
             return 2
-    if cons != 1.0:
-        # Joseph form for the consider gain: P <- P - K H P - (K H P)ᵀ + K S Kᵀ, S = H P Hᵀ + R (symmetric)
-        KS = np.zeros((ne, 3))
-        for i in range(ne):
-            for b in range(m):
-                s = 0.0
-                for a in range(m):
-                    s += K[i, a] * S[a, b]
-                KS[i, b] = s
-        for i in range(ne):
-            for j in range(i, ne):
-                u = P[i, j]
-                v = P[j, i]
-                for a in range(m):
-                    u += -K[i, a] * PHt[j, a] - K[j, a] * PHt[i, a] + KS[i, a] * K[j, a]
-                    v += -K[j, a] * PHt[i, a] - K[i, a] * PHt[j, a] + KS[j, a] * K[i, a]
-                w = 0.5 * (u + v)
-                P[i, j] = w
-                P[j, i] = w
-        _retract(x, dx, np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)))
-        return 0
     # P <- P - K (H P), symmetrised (P Hᵀ = PHt, so H P = PHtᵀ)
     if m == 3:
         # the same numbers row by row over the whole square: P is exactly symmetric, so the (j, i) entry's two
@@ -925,13 +840,13 @@ def _mag_mean(av_z, av_w, av_n, C, x, ih, ym, wm):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True, nogil=True)
-def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus, level, t_mag, mag, pid, pf,
-            pi, p0diag, out_t, out_x, out_sig, out_flags, counts, nis_sum, drive_out):  # pragma: no cover - numba
+def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus, t_mag, mag, pid, cf, g,
+            grate, p0diag, out_t, out_x, out_sig, out_flags, counts, nis_sum, drive_out):  # pragma: no cover - numba
     """The event loop; fills the out_* arrays and returns the number of output epochs (−1: time not increasing).
-    ``drive_out`` (3,): the gyro-bias drive in force at the end, the last whiteness weight (nan: none) and the
-    factor on the reported gyro-bias σ (``FilterParams.sigma_corr_block``)."""
-    g = pf[F_G]
-    msync = pf[F_MSYNC]  # the sync term's σ_t in force (mag_sync_sigma_white_s: set by the whiteness)
+    ``cf``: the coefficient record (:class:`filter.coeffs.Coefficients`), ``g`` gravity (m/s²), ``grate`` the
+    nominal gyro rate (Hz). ``drive_out`` (3,): the gyro-bias drive in force at the end, the last whiteness
+    weight (nan: none) and the factor on the reported gyro-bias σ."""
+    msync = cf.mag_sync_sigma_s  # the sync term's σ_t in force (mag_sync_sigma_white_s: set by the whiteness)
     # mag_average_white: Σ C̃ (m − ĥ) and Σ C̃ ω̂ (n) of the samples since the last update, their count, the
     # whiteness in force (< 0: not known yet) and the other updates' count at the first sample
     av_z = np.zeros(3)
@@ -941,11 +856,10 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
     av_c = 0
     ym = np.zeros(3)
     wm = np.zeros(3)
-    mis = pi[I_MIS] != 0
-    ne = 27 if mis else 21
-    rel = pi[I_MREL] != 0
-    lagst = pi[I_MLAG] != 0
-    hs = pi[I_MHS] != 0
+    ne = 27  # the error state with the gyro misalignment states
+    rel = cf.use_mag  # the relative magnetometer update's extra states (clone, hard iron, lag)
+    lagst = rel
+    hs = rel
     # with the relative magnetometer update the state is augmented by the reference-field clone δm (3, µT, n):
     # error rows/columns ne..ne+2 (zero while no clone is held), its nominal (the reference field) in
     # x[ne+1:ne+4]; with the hard-iron state δh (3, µT, b) at ih..ih+2 (nominal x[ih+1:ih+4]); with the lag
@@ -957,38 +871,33 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
     x[6] = 1.0
     P = np.zeros((nea, nea))
     acc = np.zeros((6, 3, 3))  # 0: dt sum, 1: Σ f_n dt (row 0), 2: Σ Ca dt, 3: Σ Caf dt, 4: Σ Cg dt, 5: Σ Cgw dt
-    accm = np.zeros((3, 6 if mis else 0))  # Σ C_g W(ω̂) dt (misalignment columns of ψ̇)
+    accm = np.zeros((3, 6))  # Σ C_g W(ω̂) dt (misalignment columns of ψ̇)
     st = np.zeros(6)  # NIS, νᵀν, tr(H P Hᵀ), standardised innovation (3, zero-padded) of the last update
-    n_ad = (pi[I_ANW], pi[I_MNW])  # NIS-adaptive R windows (0 off): window accelerometer / per-sample, mag
-    ad = np.zeros((3, max(1, max(pi[I_ANW], pi[I_MNW], pi[I_MSW])), 6))  # kind 2: the long mag ring
+    n_ad = (cf.accel_nis_window, cf.mag_nis_window)  # NIS-adaptive R windows: accelerometer window, magnetometer
+    # rings of the adaptation rows: accelerometer, magnetometer, and (kind 2) the long magnetometer window
+    ad = np.zeros((3, max(1, max(cf.accel_nis_window, cf.mag_nis_window, cf.mag_shrink_window)), 6))
     ad_n = np.zeros(3, np.int64)
-    ls = np.zeros(8 + max(1, pi[I_MSW]))  # the long ring's running sums (_long_push)
-    ls2 = np.zeros(4 + max(1, pi[I_MSW]))  # its block sums over sigma_corr_block (_sigma_push)
+    ls = np.zeros(8 + max(1, cf.mag_shrink_window))  # the long ring's running sums (_long_push)
+    ls2 = np.zeros(4 + max(1, cf.mag_shrink_window))  # its block sums over sigma_corr_block (_sigma_push)
     sfac = 1.0  # the factor on the reported gyro-bias σ (sigma_corr_block)
     mis_r = np.array([0, 0, 1, 1, 2, 2])  # filter.state.MIS_PAIRS
     mis_c = np.array([1, 2, 0, 2, 0, 1])
     tau_inv = np.zeros(nea)
     qd = np.zeros(nea)
     if lagst:
-        qd[il] = pf[F_LAGD] ** 2
+        qd[il] = cf.mag_lag_drive ** 2
     if hs:
         for j in range(3):
-            qd[ih + j] = pf[F_HID] ** 2
-    if mis:
-        for i in range(6):
-            tau_inv[21 + i] = 0.0 if math.isinf(pf[F_TMG]) else 1.0 / pf[F_TMG]
-            qd[21 + i] = pf[F_MGD] ** 2
+            qd[ih + j] = cf.mag_hard_iron_drive ** 2
+    for i in range(6):
+        qd[21 + i] = cf.gyro_mis_drive ** 2
     for i in range(3):
-        tau_inv[9 + i] = 0.0 if math.isinf(pf[F_TBG]) else 1.0 / pf[F_TBG]
-        tau_inv[12 + i] = 0.0 if math.isinf(pf[F_TBA]) else 1.0 / pf[F_TBA]
-        tau_inv[15 + i] = 0.0 if math.isinf(pf[F_TSG]) else 1.0 / pf[F_TSG]
-        tau_inv[18 + i] = 0.0 if math.isinf(pf[F_TSA]) else 1.0 / pf[F_TSA]
-        qd[3 + i] = pf[F_AN] ** 2
-        qd[6 + i] = pf[F_GN] ** 2
-        qd[9 + i] = pf[F_BGD] ** 2
-        qd[12 + i] = pf[F_BAD] ** 2
-        qd[15 + i] = pf[F_SGD] ** 2
-        qd[18 + i] = pf[F_SAD] ** 2
+        qd[3 + i] = cf.accel_noise ** 2
+        qd[6 + i] = cf.gyro_noise ** 2
+        qd[9 + i] = cf.gyro_bias_drive ** 2
+        qd[12 + i] = cf.accel_bias_drive ** 2
+        qd[15 + i] = cf.gyro_scale_drive ** 2
+        qd[18 + i] = cf.accel_scale_drive ** 2
     T1 = np.zeros((ne, ne))  # propagation scratch (the error state; the extra rows are handled as a block)
     T2 = np.zeros((ne, ne))
     Tc = np.zeros((3, nea))  # clone scratch
@@ -1023,10 +932,9 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
     zr_n = 0
     pp_t = 0.0
     pp_anchor = np.zeros(3)
-    npp = pi[I_PPN]
+    npp = cf.pseudo_tune_periods
     pp_hist = np.zeros(npp)
     pp_len = 0
-    acc_t = -np.inf
     mag_t = -np.inf
     mag_pid = -1
     mag_ref = np.zeros(3)
@@ -1034,7 +942,6 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
     mag_n = 0
     mag_rej = 0
     clone = False
-    clone_t = -np.inf
     mag_last_t = -np.inf  # time of the last magnetometer sample inside a QSMF period
     join_pending = False  # a new period started close to the held clone's: compare its capture with the reference
     join_sc2 = 0.0  # running mean |ν|² of the accepted relative magnetometer updates (µT², forgetting JOIN_N)
@@ -1043,7 +950,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
     sp_t0 = 0.0  # time of the first sample (start-up correction of the EW variance)
     sp_mean = 0.0
     sp_var = 0.0
-    cap_var = (pf[F_MN] ** 2 + pf[F_MFL] ** 2) / pi[I_MCAP]
+    cap_var = (cf.mag_noise_uT ** 2 + cf.mag_sigma_floor_uT ** 2) / cf.mag_capture_samples
     Mx = np.zeros((3, 3))
     L = np.zeros((3, 3))
     csum = np.zeros((3, 3))  # Σ C̃ over the capture samples (hard-iron state)
@@ -1064,7 +971,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
     asus_last = False
     flags = 0
     next_out = np.nan
-    period = 1.0 / pf[F_OUT]
+    period = 1.0 / cf.output_hz
     n_out = 0
     for e in range(kind.shape[0]):
         k = kind[e]
@@ -1100,7 +1007,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                 t_s = t
                 for j in range(3):
                     gprev[j] = gyro[i, j]
-                if t - init_t0 >= pf[F_INIT]:
+                if t - init_t0 >= INIT_S:
                     f0 = init_f / init_nf
                     m0 = init_m / init_nm if init_nm > 0 else np.zeros(3)
                     _triad(f0, m0, init_nm > 0, C0)
@@ -1115,55 +1022,45 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                     for j in range(ne):
                         P[j, j] = p0diag[j]
                     if lagst:
-                        P[il, il] = pf[F_LAG0] ** 2
+                        P[il, il] = cf.mag_lag_sigma0_s ** 2
                     if hs:
                         for j in range(3):
-                            P[ih + j, ih + j] = pf[F_HI0] ** 2
+                            P[ih + j, ih + j] = cf.mag_hard_iron_sigma0_uT ** 2
                     init = True
                     pp_t = t
                     pp_anchor[:] = x[0:3]
                 # init epochs fall through to the output check below
             else:
                 # mechanisation + accumulation of the transition blocks
-                if mis:
-                    # ω̂ = A⁻¹ (gyro − b̂), A = diag(1 + ŝ) + N̂
-                    for r in range(3):
-                        ug[r] = 0.5 * (gprev[r] + gyro[i, r]) - x[10 + r]
-                        for c in range(3):
-                            A[r, c] = 0.0
-                        A[r, r] = 1.0 + x[16 + r]
-                    for kk in range(6):
-                        A[mis_r[kk], mis_c[kk]] = x[22 + kk]
-                    _inv_small(A, 3, Ai)
-                    for j in range(3):
-                        w[j] = Ai[j, 0] * ug[0] + Ai[j, 1] * ug[1] + Ai[j, 2] * ug[2]
-                        f[j] = (alast[j] - x[13 + j]) / (1.0 + x[19 + j])
-                else:
-                    for j in range(3):
-                        w[j] = (0.5 * (gprev[j] + gyro[i, j]) - x[10 + j]) / (1.0 + x[16 + j])
-                        f[j] = (alast[j] - x[13 + j]) / (1.0 + x[19 + j])
+                # ω̂ = A⁻¹ (gyro − b̂), A = diag(1 + ŝ) + N̂
+                for r in range(3):
+                    ug[r] = 0.5 * (gprev[r] + gyro[i, r]) - x[10 + r]
+                    for c in range(3):
+                        A[r, c] = 0.0
+                    A[r, r] = 1.0 + x[16 + r]
+                for kk in range(6):
+                    A[mis_r[kk], mis_c[kk]] = x[22 + kk]
+                _inv_small(A, 3, Ai)
+                for j in range(3):
+                    w[j] = Ai[j, 0] * ug[0] + Ai[j, 1] * ug[1] + Ai[j, 2] * ug[2]
+                    f[j] = (alast[j] - x[13 + j]) / (1.0 + x[19 + j])
                 _quat2dcm(x[6:10], C0)
                 for j in range(3):
                     tmp3[j] = w[j] * (0.5 * dt)
                 _exp3(tmp3, E)
                 _mm3(C0, E, Cm)
                 _mm3(Cm, E, C1)  # C0 exp(w dt/2) exp(w dt/2) = C0 exp(w dt)
-                if mis:
-                    _mm3(Cm, Ai, Cg)
-                    for r in range(3):
-                        for kk in range(6):
-                            accm[r, kk] += Cg[r, mis_r[kk]] * w[mis_c[kk]] * dt
-                else:
-                    for r in range(3):
-                        for c in range(3):
-                            Cg[r, c] = Cm[r, c] / (1.0 + x[16 + c])
+                _mm3(Cm, Ai, Cg)
+                for r in range(3):
+                    for kk in range(6):
+                        accm[r, kk] += Cg[r, mis_r[kk]] * w[mis_c[kk]] * dt
                 acc[0, 0, 0] += dt
                 aw_t += dt
                 aw_w2 += (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]) * dt
                 if asat_last:
                     aw_bad = True
                 if asus_last:
-                    acc[0, 0, 2] += pf[F_SATV] ** 2 * dt  # sustained clipping: velocity variance
+                    acc[0, 0, 2] += cf.sat_vel_noise ** 2 * dt  # sustained clipping: velocity variance
                 for r in range(3):
                     fn = Cm[r, 0] * f[0] + Cm[r, 1] * f[1] + Cm[r, 2] * f[2]
                     fnv[r] = fn
@@ -1178,7 +1075,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                         cg = Cg[r, c]
                         acc[4, r, c] += cg * dt
                         acc[5, r, c] += (cg * w[c]) * dt
-                if pi[I_AWIN] != 0 and pi[I_AWDYN] != 0:
+                if True:  # the in-window attitude-error terms of the accelerometer window update
                     for c in range(3):
                         g0 = aw_g[0, c] + 0.5 * dt * Cg[0, c]
                         g1 = aw_g[1, c] + 0.5 * dt * Cg[1, c]
@@ -1196,7 +1093,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                             cg = Cg[r, c]
                             aw_g[r, c] += cg * dt
                             aw_gs[r, c] += cg * w[c] * dt
-                    if mis:
+                    if True:
                         for kk in range(6):
                             rr = mis_r[kk]
                             wc = w[mis_c[kk]]
@@ -1215,34 +1112,14 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                     x[3 + r] = v0 + an * dt
                     x[r] = x[r] + 0.5 * (v0 + x[3 + r]) * dt
                 _dcm2quat(C1, x[6:10])
-                if tau_inv[9] != 0.0:
-                    d = math.exp(-dt * tau_inv[9])
-                    for j in range(3):
-                        x[10 + j] *= d
-                if tau_inv[12] != 0.0:
-                    d = math.exp(-dt * tau_inv[12])
-                    for j in range(3):
-                        x[13 + j] *= d
-                if tau_inv[15] != 0.0:
-                    d = math.exp(-dt * tau_inv[15])
-                    for j in range(3):
-                        x[16 + j] *= d
-                if tau_inv[18] != 0.0:
-                    d = math.exp(-dt * tau_inv[18])
-                    for j in range(3):
-                        x[19 + j] *= d
-                if mis and tau_inv[21] != 0.0:
-                    d = math.exp(-dt * tau_inv[21])
-                    for j in range(6):
-                        x[22 + j] *= d
                 t_s = t
                 for j in range(3):
                     gprev[j] = gyro[i, j]
-                if n_acc >= pi[I_COV]:
+                if n_acc >= cf.cov_every:
                     _propagate(P, acc, accm, tau_inv, qd, T1, T2)
                     n_acc = 0
-                if pi[I_AWIN] != 0 and aw_t >= pf[F_AWIN]:
-                    if pi[I_ACC] != 0 and not aw_bad and aw_w2 <= pf[F_AMR] ** 2 * aw_t:
+                if aw_t >= cf.accel_window_s:
+                    if not aw_bad and aw_w2 <= cf.accel_max_rate ** 2 * aw_t:
                         if n_acc > 0:
                             _propagate(P, acc, accm, tau_inv, qd, T1, T2)
                             n_acc = 0
@@ -1263,8 +1140,8 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                             for c in range(3):
                                 H[r, 12 + c] = aw_ca[r, c] / aw_t
                                 H[r, 18 + c] = aw_caf[r, c] / aw_t
-                            R[r, r] = pf[F_AWS] ** 2
-                        if pi[I_AWDYN] != 0:
+                            R[r, r] = cf.accel_window_sigma ** 2
+                        if True:
                             # ψ(t) = ψ_end − (G(T) − G(t)) δb_g − (G_s(T) − G_s(t)) δs_g within the window
                             for r in range(3):
                                 for c in range(3):
@@ -1281,7 +1158,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                                         sks += fx * aw_gs[m, c]
                                     H[r, 9 + c] = (sk - aw_sg[r, c]) / aw_t
                                     H[r, 15 + c] = (sks - aw_sgs[r, c]) / aw_t
-                            if mis:
+                            if True:
                                 for kk in range(6):
                                     # ([F×] G_m(T))_r − ∫[f_n×]G_m dt, F = aw_fn
                                     a0, a1, a2 = aw_gm[0, kk], aw_gm[1, kk], aw_gm[2, kk]
@@ -1292,7 +1169,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                                     H[1, 21 + kk] = (cx1 - aw_sgm[1, kk]) / aw_t
                                     H[2, 21 + kk] = (cx2 - aw_sgm[2, kk]) / aw_t
                         rc, flags = _adaptive_update(
-                            x, P, nu, H, R, 3, math.inf, 0, ad, ad_n, ls, n_ad[0], pf, pi, counts, flags, 2, 2,
+                            x, P, nu, H, R, 3, math.inf, 0, ad, ad_n, ls, n_ad[0], cf, counts, flags, 2, 2,
                             nis_sum, st
                         )
                     aw_fn[:] = 0.0
@@ -1307,15 +1184,15 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                     aw_sgs[:] = 0.0
                     aw_gm[:] = 0.0
                     aw_sgm[:] = 0.0
-                if pi[I_ZR] != 0:
+                if True:  # zero rate in quasi-static periods
                     if qs[i]:
                         for j in range(3):
                             zr_sum[j] += gyro[i, j]
                         zr_n += 1
-                        if zr_n >= pi[I_ZRN]:
+                        if zr_n >= cf.zero_rate_samples:
                             for j in range(3):
                                 nu[j] = zr_sum[j] / zr_n - x[10 + j]
-                            var = pf[F_GN] ** 2 * pf[F_GRATE] / zr_n + pf[F_ZRF] ** 2
+                            var = cf.gyro_noise ** 2 * grate / zr_n + cf.zero_rate_floor ** 2
                             zr_sum[:] = 0.0
                             zr_n = 0
                             if n_acc > 0:
@@ -1326,25 +1203,25 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                             for j in range(3):
                                 H[j, 9 + j] = -1.0
                                 R[j, j] = var
-                            rc = _update(x, P, nu, H, R, 3, math.inf, pf[F_GBMAX], math.inf, st, pf[F_CONS])
+                            rc = _update(x, P, nu, H, R, 3, math.inf, cf.gate_bias_max, math.inf, st)
                             flags = _tally(rc, counts, flags, 4, 8, nis_sum, st)
                     else:
                         zr_sum[:] = 0.0
                         zr_n = 0
-                if pi[I_PP] != 0 and t - pp_t >= pf[F_PP]:
+                if t - pp_t >= cf.pseudo_period_s:
                     if n_acc > 0:
                         _propagate(P, acc, accm, tau_inv, qd, T1, T2)
                         n_acc = 0
                     dd = math.sqrt((x[0] - pp_anchor[0]) ** 2 + (x[1] - pp_anchor[1]) ** 2
                                    + (x[2] - pp_anchor[2]) ** 2)
                     if pp_len == 0:
-                        sig = pf[F_PPMAX]
+                        sig = cf.pseudo_sigma_max_m
                     else:
                         mx = pp_hist[0]
                         for j in range(1, pp_len):
                             mx = max(mx, pp_hist[j])
-                        sig = pf[F_PPF] * mx
-                    sig = min(max(sig, pf[F_PPMIN]), pf[F_PPMAX])
+                        sig = cf.pseudo_sigma_factor * mx
+                    sig = min(max(sig, cf.pseudo_sigma_min_m), cf.pseudo_sigma_max_m)
                     if pp_len < npp:
                         pp_hist[pp_len] = dd
                         pp_len += 1
@@ -1358,16 +1235,16 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                         nu[j] = pp_anchor[j] - x[j]
                         H[j, j] = -1.0
                         R[j, j] = sig * sig
-                    rc = _update(x, P, nu, H, R, 3, math.inf, pf[F_GBMAX], pf[F_GSTEP], st, pf[F_CONS])
+                    rc = _update(x, P, nu, H, R, 3, math.inf, cf.gate_bias_max, cf.gate_step_sigma, st)
                     flags = _tally(rc, counts, flags, 0, 1, nis_sum, st)
-                    if pf[F_PV] > 0:
+                    if cf.pseudo_vel_sigma_m_s > 0:
                         H[:] = 0.0
                         R[:] = 0.0
                         for j in range(3):
                             nu[j] = -x[3 + j]
                             H[j, 3 + j] = -1.0
-                            R[j, j] = pf[F_PV] ** 2
-                        rc = _update(x, P, nu, H, R, 3, math.inf, pf[F_GBMAX], pf[F_GSTEP], st, pf[F_CONS])
+                            R[j, j] = cf.pseudo_vel_sigma_m_s ** 2
+                        rc = _update(x, P, nu, H, R, 3, math.inf, cf.gate_bias_max, cf.gate_step_sigma, st)
                         flags = _tally(rc, counts, flags, 1, 1, nis_sum, st)
                     pp_t = t_s
                     pp_anchor[:] = x[0:3]
@@ -1400,45 +1277,6 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                         init_f[r] += init_R[r, 0] * alast[0] + init_R[r, 1] * alast[1] + init_R[r, 2] * alast[2]
                     init_nf += 1
                 continue
-            lev = level[i]
-            if pi[I_AWIN] != 0 or pi[I_ACC] == 0 or lev >= 2 or asat[i] or t - acc_t < 1.0 / pf[F_AHZ]:
-                continue
-            if have_prev:
-                wr = math.sqrt((gprev[0] - x[10]) ** 2 + (gprev[1] - x[11]) ** 2 + (gprev[2] - x[12]) ** 2)
-                if wr > pf[F_AMR]:
-                    continue
-            acc_t = t
-            if n_acc > 0:
-                _propagate(P, acc, accm, tau_inv, qd, T1, T2)
-                n_acc = 0
-            _quat2dcm(x[6:10], C0)
-            H[:] = 0.0
-            R[:] = 0.0
-            for r in range(3):
-                f0r = C0[2, r] * g          # (C^T u)_r with u = [0, 0, g]
-                y = (1.0 + x[19 + r]) * f0r + x[13 + r]
-                nu[r] = alast[r] - y
-                # C^T [u x]: [u x] = [[0,-g,0],[g,0,0],[0,0,0]] -> row r of C^T [u x] = (C[1,r] g, -C[0,r] g, 0)
-                H[r, 6] = (1.0 + x[19 + r]) * (C0[1, r] * g)
-                H[r, 7] = (1.0 + x[19 + r]) * (-C0[0, r] * g)
-                H[r, 8] = 0.0
-                H[r, 12 + r] = -1.0
-                H[r, 18 + r] = -f0r
-            if lev == 0:
-                for r in range(3):
-                    R[r, r] = pf[F_AS0] ** 2
-            else:
-                for a in range(3):
-                    for b in range(3):
-                        s = 0.0
-                        for u in range(3):
-                            for v in range(3):
-                                s += H[a, 6 + u] * P[6 + u, 6 + v] * H[b, 6 + v]
-                        R[a, b] = pf[F_AK] * s
-                    R[a, a] += pf[F_ASL] ** 2
-            rc, flags = _adaptive_update(
-                x, P, nu, H, R, 3, math.inf, 0, ad, ad_n, ls, n_ad[0], pf, pi, counts, flags, 2, 2, nis_sum, st
-            )
         else:
             # ---------------------------------------------------------------- magnetometer
             t = t_mag[i]
@@ -1448,15 +1286,15 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                         init_m[r] += init_R[r, 0] * mag[i, 0] + init_R[r, 1] * mag[i, 1] + init_R[r, 2] * mag[i, 2]
                     init_nm += 1
                 continue
-            if pi[I_MAG] == 0:
+            if cf.use_mag == 0:
                 continue
-            if pi[I_MJOIN] != 0 and not math.isinf(pf[F_MJS]):
+            if True:  # the |m| spread that gates period joins
                 nm = math.sqrt(mag[i, 0] ** 2 + mag[i, 1] ** 2 + mag[i, 2] ** 2)
                 if math.isinf(sp_t):
                     sp_mean = nm
                     sp_t0 = t
                 else:
-                    al = 1.0 - math.exp(-(t - sp_t) / pf[F_MJST])
+                    al = 1.0 - math.exp(-(t - sp_t) / cf.mag_join_spread_tau_s)
                     dm = nm - sp_mean
                     sp_mean += al * dm
                     sp_var = (1.0 - al) * (sp_var + al * dm * dm)
@@ -1465,30 +1303,21 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
             if p_id < 0:
                 mag_pid = -1
                 av_n = 0
-                if clone and pi[I_MJOIN] == 0:
-                    clone = False
-                    _drop_clone(P, ne)
-                continue
+                continue  # the clone is held over the gap for a join
             if p_id != mag_pid:
                 mag_pid = p_id
                 mag_sum[:] = 0.0
                 mag_n = 0
                 join_pending = False
                 if clone:
-                    if (pi[I_MJOIN] != 0 and t - mag_last_t <= pf[F_MJG]
-                            and _spread_ok(sp_var, t - sp_t0, pf[F_MJST], pf[F_MJS])):
+                    if (t - mag_last_t <= cf.mag_join_gap_s
+                            and _spread_ok(sp_var, t - sp_t0, cf.mag_join_spread_tau_s, cf.mag_join_spread_max_uT)):
                         join_pending = True  # keep the clone until this period's capture is compared with it
                     else:
                         clone = False
                         _drop_clone(P, ne)
             mag_last_t = t
-            if rel and clone and t - clone_t >= pf[F_MCLI]:
-                clone = False
-                join_pending = False
-                _drop_clone(P, ne)
-                mag_n = 0
-                mag_sum[:] = 0.0
-            if mag_n < pi[I_MCAP]:
+            if mag_n < cf.mag_capture_samples:
                 av_n = 0
                 _quat2dcm(x[6:10], C0)
                 if hs:
@@ -1504,12 +1333,13 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                 for r in range(3):
                     mag_sum[r] += C0[r, 0] * tmp3[0] + C0[r, 1] * tmp3[1] + C0[r, 2] * tmp3[2]
                 mag_n += 1
-                if mag_n == pi[I_MCAP]:
+                if mag_n == cf.mag_capture_samples:
                     for r in range(3):
                         mag_ref[r] = mag_sum[r] / mag_n
                     if join_pending:
                         join_pending = False
-                        if _join_field(mag_ref, x[ne + 1:ne + 4], pf[F_MJT], pf[F_MJK], join_sc2, pf[F_MJX]):
+                        if _join_field(mag_ref, x[ne + 1:ne + 4], cf.mag_join_tol_uT, cf.mag_join_scatter_k, join_sc2,
+                                       cf.mag_join_tol_max_uT):
                             counts[8] += 1  # one field across the split: keep the held clone and its reference
                             continue
                         clone = False
@@ -1526,13 +1356,12 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                                     csum[r, c] /= mag_n
                         _clone_reference(P, ne, mag_ref, cap_var, Mx, ih if hs else -1, csum, Tc)
                         clone = True
-                        clone_t = t
                 continue
             if av_ww > 0.0:
                 av_n = _mag_accumulate(x, mag[i], w, ih if hs else -1, counts, av_z, av_w, av_n, av_c, C0)
                 if av_n == 1:
                     av_c = counts[0] + counts[1] + counts[2] + counts[4]
-            if t - mag_t < 1.0 / pf[F_MHZ]:
+            if t - mag_t < 1.0 / cf.mag_update_hz:
                 continue
             mag_t = t
             if n_acc > 0:
@@ -1542,7 +1371,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                 for r in range(3):
                     mag_ref[r] = x[ne + 1 + r]
             _quat2dcm(x[6:10], C0)
-            var = pf[F_MN] ** 2 + pf[F_MFL] ** 2
+            var = cf.mag_noise_uT ** 2 + cf.mag_sigma_floor_uT ** 2
             for r in range(3):
                 ym[r] = mag[i, r]
                 wm[r] = w[r]
@@ -1603,59 +1432,35 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                         H[r, ih + r] = -1.0
                 nu2 = nu[0] * nu[0] + nu[1] * nu[1] + nu[2] * nu[2]
                 m_dim = 3
-            elif pi[I_MHEAD] != 0:
-                dvec = np.zeros(3)
-                for r in range(3):
-                    dvec[r] = C0[0, r] * my_ + C0[1, r] * (-mx_)
-                nd = math.sqrt(dvec[0] ** 2 + dvec[1] ** 2 + dvec[2] ** 2)
-                if nd > 0:
-                    dvec = dvec / nd
-                yv = dvec[0] * tmp3[0] + dvec[1] * tmp3[1] + dvec[2] * tmp3[2]
-                nu[0] = dvec[0] * ym[0] + dvec[1] * ym[1] + dvec[2] * ym[2] - yv
-                h6 = dvec[0] * H[0, 6] + dvec[1] * H[1, 6] + dvec[2] * H[2, 6]
-                h7 = dvec[0] * H[0, 7] + dvec[1] * H[1, 7] + dvec[2] * H[2, 7]
-                h8 = dvec[0] * H[0, 8] + dvec[1] * H[1, 8] + dvec[2] * H[2, 8]
-                H[:] = 0.0
-                H[0, 6] = h6
-                H[0, 7] = h7
-                H[0, 8] = h8
-                R[0, 0] = var
-                m_dim = 1
-            else:
-                for r in range(3):
-                    nu[r] = ym[r] - tmp3[r]
-                    R[r, r] = var
-                m_dim = 3
             rc, flags = _adaptive_update(
-                x, P, nu, H, R, m_dim, pf[F_MRG] if rel else pf[F_MGATE], 1, ad, ad_n, ls, n_ad[1], pf, pi, counts,
-                flags, 3, 4, nis_sum, st
+                x, P, nu, H, R, m_dim, cf.mag_rel_gate_nis, 1, ad, ad_n, ls, n_ad[1], cf, counts, flags, 3, 4,
+                nis_sum, st
             )
-            if rc == 0 and (pf[F_BGDW] >= 0.0 or pf[F_MSYW] >= 0.0 or pf[F_MAVG] > 0.0) and pi[I_MSW] > 0:
-                # the gyro-bias drive (gyro_bias_drive_white) and the sync σ_t (mag_sync_sigma_white_s) by the
-                # whiteness of the long window
-                ww = _white_weight(ad_n, ls, pi[I_MSW], pi[I_MSWN], pi[I_NCB], pf[F_MSWC])
+            if rc == 0:
+                # the gyro-bias drive, the sync σ_t and the sample averaging by the whiteness of the long window
+                ww = _white_weight(ad_n, ls, cf.mag_shrink_window, cf.mag_shrink_min_fill, cf.nis_corr_block,
+                                   cf.mag_shrink_white_max)
                 if ww >= 0.0:
                     drive_out[1] = ww
-                    if pf[F_MAVG] > 0.0 and ad_n[2] >= pi[I_MSW]:
-                        av_ww = ww  # the averaging waits for the full window (mag_shrink_min_fill or not)
-                    if pf[F_BGDW] >= 0.0:
-                        dq = _white_drive(pf[F_BGD], pf[F_BGDW], ww)
-                        drive_out[0] = dq
-                        for j in range(3):
-                            qd[9 + j] = dq * dq
-                    if pf[F_MSYW] >= 0.0:
-                        msync = _white_drive(pf[F_MSYNC], pf[F_MSYW], ww)
-            if rc == 0 and pi[I_SCB] > 0:
-                sfac = _sigma_push(ad, ad_n, ls, ls2, pi[I_MSW], pi[I_MSWN], pi[I_SCB], pi[I_NCB], pf[F_MSWC], m_dim)
+                    if ad_n[2] >= cf.mag_shrink_window:
+                        av_ww = ww  # the averaging waits for the full window
+                    dq = _white_drive(cf.gyro_bias_drive, cf.gyro_bias_drive_white, ww)
+                    drive_out[0] = dq
+                    for j in range(3):
+                        qd[9 + j] = dq * dq
+                    msync = _white_drive(cf.mag_sync_sigma_s, cf.mag_sync_sigma_white_s, ww)
+            if rc == 0 and cf.sigma_corr_block > 0:
+                sfac = _sigma_push(ad, ad_n, ls, ls2, cf.mag_shrink_window, cf.mag_shrink_min_fill,
+                                   cf.sigma_corr_block, cf.nis_corr_block, cf.mag_shrink_white_max, m_dim)
                 drive_out[2] = sfac
-            if rel and rc == 0:
+            if rc == 0:
                 join_n += 1
                 join_sc2 += (nu2 - join_sc2) / min(join_n, JOIN_N)
             if rc != 1:
                 mag_rej = 0
             else:
                 mag_rej += 1
-                if mag_rej >= pi[I_MREC]:
+                if mag_rej >= cf.mag_recapture_after:
                     mag_rej = 0
                     mag_n = 0
                     mag_sum[:] = 0.0
@@ -1671,11 +1476,13 @@ COUNT_NAMES = ("pos", "vel", "accel", "mag", "zero_rate", "gate_rejected", "nis_
                "mag_joins")
 
 
-def run_numba(inp: FilterInputs, params: FilterParams) -> KernelOutput:
-    """The fast path over prepared inputs (same outputs as :func:`filter.run.run_python`)."""
-    pf, pi, p0 = pack(params, inp.gravity, inp.gyro_rate_hz)
+def run_numba(inp: FilterInputs, params: FilterParams, coeffs: Coefficients | None = None) -> KernelOutput:
+    """The fast path over prepared inputs (same outputs as :func:`filter.run.run_python`; ``coeffs``: the record
+    of every number, default :func:`filter.coeffs.coefficients` of ``params``)."""
+    cf = check(coefficients(params) if coeffs is None else coeffs)
+    p0 = np.diag(initial_covariance(cf)).copy()
     duration = float(inp.t_gyro[-1] - inp.t_gyro[0]) if len(inp.t_gyro) else 0.0
-    n_max = int(duration * params.output_hz) + 16
+    n_max = int(duration * cf.output_hz) + 16
     ne = len(p0)
     out_t = np.zeros(n_max, np.int64)
     out_x = np.zeros((n_max, ne + 1))
@@ -1683,12 +1490,11 @@ def run_numba(inp: FilterInputs, params: FilterParams) -> KernelOutput:
     out_flags = np.zeros(n_max, np.int64)
     counts = np.zeros(len(COUNT_NAMES), np.int64)
     nis_sum = np.zeros(5)
-    drive_out = np.array([params.gyro_bias_drive, math.nan, 1.0])
-    asus = sustained_clipping(inp.t_accel_ns, inp.accel_saturated, params.accel_sat_window_s,
-                              params.accel_sat_min_fraction)
+    drive_out = np.array([cf.gyro_bias_drive, math.nan, 1.0])
+    asus = sustained_clipping(inp.t_accel_ns, inp.accel_saturated, cf.accel_sat_window_s, cf.accel_sat_min_fraction)
     n = _kernel(inp.kind, inp.index, inp.t_gyro, inp.t_gyro_ns, inp.gyro, inp.quasi_static, inp.t_accel,
-                inp.accel, inp.accel_saturated, asus, inp.accel_level.astype(np.int64), inp.t_mag, inp.mag,
-                inp.qsmf_id, pf, pi, p0, out_t, out_x, out_sig, out_flags, counts, nis_sum, drive_out)
+                inp.accel, inp.accel_saturated, asus, inp.t_mag, inp.mag, inp.qsmf_id, cf, float(inp.gravity),
+                float(inp.gyro_rate_hz), p0, out_t, out_x, out_sig, out_flags, counts, nis_sum, drive_out)
     if n < 0:
         raise FilterError("gyro timestamps are not strictly increasing; read the log with repair=True")
     return KernelOutput(out_t[:n].copy(), out_x[:n].copy(), out_sig[:n].copy(), out_flags[:n].copy(),

@@ -21,7 +21,7 @@ import math
 import numpy as np
 
 from filter import state as st
-from filter.params import FilterParams
+from filter.coeffs import Coefficients
 from filter.so3 import dcm2quat as dcm_to_quat
 from filter.so3 import exp3 as exp_so3
 from filter.so3 import quat2dcm as quat_to_dcm
@@ -73,16 +73,12 @@ def corrected_force(x: np.ndarray, accel: np.ndarray) -> np.ndarray:
     return (accel - x[BA]) / (1.0 + x[SA])
 
 
-def _decay(dt: float, tau: float) -> float:
-    return 1.0 if math.isinf(tau) else math.exp(-dt / tau)
-
-
 def mechanise(x: np.ndarray, gyro_prev: np.ndarray, gyro: np.ndarray, accel: np.ndarray, dt: float,
-              g: float, params: FilterParams) -> np.ndarray:
-    """One INS step over ``dt`` seconds: a new nominal state (22,).
+              g: float) -> np.ndarray:
+    """One INS step over ``dt`` seconds: a new nominal state (22,) / (28,).
 
     Attitude ``C ← C exp(ω̂ dt)``; velocity with the specific force rotated by the mid-interval attitude;
-    trapezoidal position. Biases and scale factors follow their Gauss–Markov mean (decay ``exp(-dt/τ)``).
+    trapezoidal position. Biases, scale factors and misalignment are random walks (their mean is constant).
     """
     w = corrected_rate(x, gyro_prev, gyro)
     f = corrected_force(x, accel)
@@ -94,26 +90,16 @@ def mechanise(x: np.ndarray, gyro_prev: np.ndarray, gyro: np.ndarray, accel: np.
     out[V] = x[V] + a_n * dt
     out[P] = x[P] + 0.5 * (x[V] + out[V]) * dt
     out[Q] = dcm_to_quat(C1)
-    out[BG] = x[BG] * _decay(dt, params.gyro_bias_tau_s)
-    out[BA] = x[BA] * _decay(dt, params.accel_bias_tau_s)
-    out[SG] = x[SG] * _decay(dt, params.gyro_scale_tau_s)
-    out[SA] = x[SA] * _decay(dt, params.accel_scale_tau_s)
-    if x.shape[0] != st.NX:
-        out[st.MG] = x[st.MG] * _decay(dt, params.gyro_mis_tau_s)
     return out
 
 
-def _inv_tau(tau: float) -> float:
-    return 0.0 if math.isinf(tau) else 1.0 / tau
-
-
-def error_dynamics(x: np.ndarray, gyro_prev: np.ndarray, gyro: np.ndarray, accel: np.ndarray, dt: float,
-                   params: FilterParams) -> np.ndarray:
+def error_dynamics(x: np.ndarray, gyro_prev: np.ndarray, gyro: np.ndarray, accel: np.ndarray, dt: float
+                   ) -> np.ndarray:
     """Continuous-time error dynamics F (21, 21) over one mechanisation step (METHOD.md eq. 4, ENU, no Earth rate).
 
     Evaluated at the mid-interval attitude ``C_m`` the mechanisation uses:
     ``δṙ = δv``; ``δv̇ = [f_n×] ψ − C_m D_a⁻¹ (δb_a + diag(f̂) δs_a)``; ``ψ̇ = C_m D_g⁻¹ (δb_g + diag(ω̂) δs_g)``;
-    ``δḃ = −δb / τ`` for each Gauss–Markov state. ``D = diag(1 + ŝ)``. With the misalignment states (27, 27):
+    ``δḃ = 0`` for each sensor-error state (random walks). ``D = diag(1 + ŝ)``. With the misalignment states (27, 27):
     ``ψ̇ = C_g (δb_g + diag(ω̂) δs_g + W(ω̂) δn_g)``, ``C_g = C_m Â⁻¹`` (:func:`mis_rate_matrix`).
     """
     w = corrected_rate(x, gyro_prev, gyro)
@@ -129,19 +115,16 @@ def error_dynamics(x: np.ndarray, gyro_prev: np.ndarray, gyro: np.ndarray, accel
     F[DV, DSA] = -Ca * f[None, :]
     F[PSI, DBG] = Cg
     F[PSI, DSG] = Cg * w[None, :]
-    F[DBG, DBG] = -_inv_tau(params.gyro_bias_tau_s) * np.eye(3)
-    F[DBA, DBA] = -_inv_tau(params.accel_bias_tau_s) * np.eye(3)
-    F[DSG, DSG] = -_inv_tau(params.gyro_scale_tau_s) * np.eye(3)
-    F[DSA, DSA] = -_inv_tau(params.accel_scale_tau_s) * np.eye(3)
     if ne == st.NE_MIS:
         F[PSI, st.DMG] = Cg @ mis_rate_matrix(w)
-        F[st.DMG, st.DMG] = -_inv_tau(params.gyro_mis_tau_s) * np.eye(6)
     return F
 
 
-def process_noise(dt: float, params: FilterParams, ne: int = NE, bias_drive: float | None = None) -> np.ndarray:
+def process_noise(dt: float, params: Coefficients, ne: int = st.NE_MIS, bias_drive: float | None = None
+                  ) -> np.ndarray:
     """Discrete process noise Qd (ne, ne) for a propagation interval of ``dt`` seconds (diagonal);
-    ``bias_drive`` (rad/s/√s) replaces ``params.gyro_bias_drive`` when given (``gyro_bias_drive_white``)."""
+    ``bias_drive`` (rad/s/√s) replaces ``params.gyro_bias_drive`` when given (the drive adapted to the
+    innovations' whiteness, :func:`white_drive`)."""
     q = np.zeros(ne)
     if ne == st.NE_MIS:
         q[st.DMG] = params.gyro_mis_drive**2
@@ -154,7 +137,7 @@ def process_noise(dt: float, params: FilterParams, ne: int = NE, bias_drive: flo
     return np.diag(q * dt)
 
 
-def propagate_covariance(Pm: np.ndarray, F_dt: np.ndarray, dt: float, params: FilterParams,
+def propagate_covariance(Pm: np.ndarray, F_dt: np.ndarray, dt: float, params: Coefficients,
                          bias_drive: float | None = None) -> np.ndarray:
     """P ← Φ P Φᵀ + Qd with Φ = I + Σ F_k dt_k (``F_dt``, accumulated over the decimated steps); new (ne, ne).
     ``bias_drive``: the gyro-bias drive in force (:func:`process_noise`)."""
@@ -165,22 +148,20 @@ def propagate_covariance(Pm: np.ndarray, F_dt: np.ndarray, dt: float, params: Fi
 
 
 def predict(x: np.ndarray, Pm: np.ndarray, gyro_prev: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
-            dt: float, g: float, params: FilterParams) -> tuple[np.ndarray, np.ndarray]:
-    """One prediction step (mechanisation + covariance over ``dt``): new ``(x (22,), P (21, 21))``.
+            dt: float, g: float, params: Coefficients) -> tuple[np.ndarray, np.ndarray]:
+    """One prediction step (mechanisation + covariance over ``dt``): new ``(x, P)``.
 
     The filter itself propagates P every ``params.cov_every`` steps with the accumulated Σ F dt; this is the
     single-step form (``cov_every=1``).
     """
-    F = error_dynamics(x, gyro_prev, gyro, accel, dt, params)
-    return mechanise(x, gyro_prev, gyro, accel, dt, g, params), propagate_covariance(Pm, F * dt, dt, params)
+    F = error_dynamics(x, gyro_prev, gyro, accel, dt)
+    return mechanise(x, gyro_prev, gyro, accel, dt, g), propagate_covariance(Pm, F * dt, dt, params)
 
 
-def initial_covariance(params: FilterParams) -> np.ndarray:
-    """P0 (21, 21) — (27, 27) with ``use_gyro_misalignment`` — diagonal from the parameters' initial sigmas
-    (heading: ``heading_sigma0_rad`` on ψ_z)."""
-    s = np.zeros(st.NE_MIS if params.use_gyro_misalignment else NE)
-    if params.use_gyro_misalignment:
-        s[st.DMG] = params.gyro_mis_sigma0
+def initial_covariance(params: Coefficients) -> np.ndarray:
+    """P0 (27, 27), diagonal from the initial sigmas (heading: ``heading_sigma0_rad`` on ψ_z)."""
+    s = np.zeros(st.NE_MIS)
+    s[st.DMG] = params.gyro_mis_sigma0
     s[DR] = params.pos_sigma0_m
     s[DV] = params.vel_sigma0_m_s
     s[PSI] = params.att_sigma0_rad
@@ -207,21 +188,6 @@ def h_velocity(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     H[:, DV] = -np.eye(3)
     return x[V].copy(), H
 
-
-def h_accel(x: np.ndarray, g: float) -> tuple[np.ndarray, np.ndarray]:
-    """Accelerometer, tightly coupled (eqs. 6–7): y = raw specific force (m/s², b) when unaccelerated.
-
-    ``y = (1 + s_a) ⊙ C_nbᵀ (−g_n) + b_a``; H on ψ: ``D_a C̃ᵀ [(−g_n)×]``, on δb_a: −I, on δs_a: −diag(C̃ᵀ(−g_n)).
-    """
-    C = quat_to_dcm(x[Q])
-    u = -gravity_n(g)
-    f0 = C.T @ u
-    y = (1.0 + x[SA]) * f0 + x[BA]
-    H = np.zeros((3, st.n_err(x)))
-    H[:, PSI] = (1.0 + x[SA])[:, None] * (C.T @ skew(u))
-    H[:, DBA] = -np.eye(3)
-    H[:, DSA] = -np.diag(f0)
-    return y, H
 
 
 def accel_window_terms(x: np.ndarray, gyro_prev: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
@@ -390,23 +356,6 @@ def spread_ok(var_uT2: float, age_s: float, tau_s: float, sd_max_uT: float) -> b
     return math.sqrt(var_uT2 / c) < sd_max_uT
 
 
-def mag_heading_direction(x: np.ndarray, m_ref_n: np.ndarray) -> np.ndarray:
-    """Unit direction D (3,) in b along which a heading error moves the field: ``C̃ᵀ (m_ref_n × e_up)``."""
-    C = quat_to_dcm(x[Q])
-    d = C.T @ np.array([m_ref_n[1], -m_ref_n[0], 0.0])
-    n = float(np.sqrt(d @ d))
-    return d / n if n > 0 else d
-
-
-def h_mag_heading(x: np.ndarray, m_ref_n: np.ndarray, D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Heading-only magnetometer model: the scalar ``y = Dᵀ m_b`` (µT) for a fixed unit direction ``D``
-    (:func:`mag_heading_direction` at the estimate), ``h = Dᵀ C_nbᵀ m_ref_n``; H on ψ: ``Dᵀ C̃ᵀ [m_ref_n×]``.
-
-    Only rotation about the vertical moves it to first order in ψ_z, so a tilt error in the captured reference
-    (or the current tilt) does not fight the accelerometer update.
-    """
-    y, H = h_mag(x, m_ref_n)
-    return np.array([D @ y]), (D @ H)[None, :]
 
 
 def h_zero_rate(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

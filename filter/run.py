@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from filter.coeffs import ACCEL_SAT_MIN_FRACTION, ACCEL_SAT_WINDOW_S, Coefficients
 from filter.ekf import FLAG_GATE, GyroCalibrationEKF
 from filter.errors import FilterError
 from filter.params import DEFAULT_PARAMS, FilterParams
@@ -28,11 +29,10 @@ HARD_IRON_KEYS = ("hard_iron_uT", "mag_hard_iron_uT")
 
 @dataclass(frozen=True, eq=False)
 class Detections:
-    """Causal detector outputs the filter consumes: ``quasi_static`` (N_gyro,) bool, ``accel_level``
-    (N_accel,) int8 (:class:`imu.detect.AccelLevel`), ``qsmf_id`` (N_mag,) int64 (−1 outside a period)."""
+    """Causal detector outputs the filter consumes: ``quasi_static`` (N_gyro,) bool, ``qsmf_id`` (N_mag,) int64
+    (−1 outside a period)."""
 
     quasi_static: np.ndarray
-    accel_level: np.ndarray
     qsmf_id: np.ndarray
 
 
@@ -42,7 +42,7 @@ class FilterInputs:
 
     ``kind``/``index`` (E,): the merged event sequence (0 gyro, 1 accel, 2 mag; ties gyro first) and the sample
     index within its stream. Streams: ``gyro`` (N, 3) rad/s, ``accel`` (M, 3) m/s², ``mag`` (K, 3) µT with the
-    hard iron removed; their times ``t_*`` (s) and int ns ``t_gyro_ns``; flags as in :class:`Detections`.
+    hard iron removed; their times ``t_*`` (s) and int ns ``t_*_ns``; flags as in :class:`Detections`.
     """
 
     t0_ns: int
@@ -56,7 +56,6 @@ class FilterInputs:
     t_accel_ns: np.ndarray
     accel: np.ndarray
     accel_saturated: np.ndarray
-    accel_level: np.ndarray
     t_mag: np.ndarray
     t_mag_ns: np.ndarray
     mag: np.ndarray
@@ -75,7 +74,7 @@ def hard_iron(rec: Recording) -> np.ndarray | None:
                 h = np.median(h, axis=0)
             if h.shape != (3,) or not np.all(np.isfinite(h)):
                 raise FilterError(f"{rec.meta.source}: meta.extra['{key}'] = {h!r} is not a 3-vector in µT; "
-                                  "set FilterParams(mag_hard_iron='none') to ignore it")
+                                  "fix the reader or remove the key to have the hard iron fitted")
             return h
     return None
 
@@ -107,29 +106,27 @@ def _fit_hard_iron(fit: FieldFit | None) -> np.ndarray | None:
     return h if h.shape == (3,) and np.all(np.isfinite(h)) else None
 
 
-def detect_all(rec: Recording, params: FilterParams, gravity: float,
-               hard_iron_uT: np.ndarray | None = None) -> Detections:
+def detect_all(rec: Recording, hard_iron_uT: np.ndarray | None = None) -> Detections:
     """The causal detectors of :mod:`imu.detect` over the whole log (default detector settings)."""
     from imu import detect
 
     qs = np.asarray(detect.quasi_static_causal(rec, detect.QuasiStaticParams()), bool)
-    lp = detect.AccelLevelParams(t1_m_s2=params.accel_t1, t2_m_s2=params.accel_t2, gravity_m_s2=gravity)
-    lev = np.asarray(detect.accel_level(rec.accel.values, lp, rec.accel.rate_hz, rec.accel.saturated), np.int8)
     if rec.mag is not None:
         _, pid = detect.qsmf_causal(rec, detect.QsmfParams(), hard_iron_uT)
         pid = np.asarray(pid, np.int64)
     else:
         pid = np.zeros(0, np.int64)
-    return Detections(qs, lev, pid)
+    return Detections(qs, pid)
 
 
 def prepare(rec: Recording, params: FilterParams = DEFAULT_PARAMS, detections: Detections | None = None
             ) -> FilterInputs:
     """Flat, time-ordered kernel inputs from a Recording (see :class:`FilterInputs`).
 
-    Magnetometer (``params.mag_hard_iron='auto'``): the hard iron from ``meta.extra`` is subtracted, else the one
-    fitted by :func:`imu.detect.fit_field_model`. With ``params.time_offsets='estimate'`` the magnetometer
-    latency is estimated (:func:`imu.detect.estimate_time_offsets`) and removed first. ``detections`` None → the
+    Magnetometer: the hard iron from ``meta.extra`` is subtracted, else the one fitted by
+    :func:`imu.detect.fit_field_model` (a calibration step, as a phone does: a constant offset does not rotate
+    with the device and would read as attitude). The magnetometer latency vs the gyro is estimated
+    (:func:`imu.detect.estimate_time_offsets`; REAL-DATA-NOTES pitfall 1) and removed first. ``detections`` None → the
     causal detectors of :mod:`imu.detect` (:func:`detect_all`); given detections are used as they are (no time
     offsets applied, so they stay aligned with the samples).
     """
@@ -137,7 +134,7 @@ def prepare(rec: Recording, params: FilterParams = DEFAULT_PARAMS, detections: D
     g = 9.80665 if math.isnan(params.gravity) else params.gravity
     h = None
     fit0 = None  # the offset-0 field fit, made once: the hard iron and the time-offset search's start
-    if rec.mag is not None and params.use_mag and params.mag_hard_iron == "auto":
+    if rec.mag is not None and params.use_mag:
         h = hard_iron(rec)
         if h is not None:
             notes.append(f"magnetometer hard iron {np.round(h, 2).tolist()} uT removed (from meta.extra)")
@@ -147,7 +144,7 @@ def prepare(rec: Recording, params: FilterParams = DEFAULT_PARAMS, detections: D
             if h is not None:
                 notes.append(f"magnetometer hard iron {np.round(h, 2).tolist()} uT removed (fitted: "
                              "imu.detect.fit_field_model)")
-    if params.time_offsets == "estimate" and rec.mag is not None and params.use_mag and detections is None:
+    if rec.mag is not None and params.use_mag and detections is None:
         from imu import detect
 
         off = detect.estimate_time_offsets(rec, fit=fit0)
@@ -156,7 +153,7 @@ def prepare(rec: Recording, params: FilterParams = DEFAULT_PARAMS, detections: D
             notes.append(f"time offsets applied: mag {off.mag_ns * 1e-6:+.1f} ms, accel {off.accel_ns * 1e-6:+.1f} ms "
                          "(imu.detect.estimate_time_offsets)")
     if detections is None:
-        detections = detect_all(rec, params, g, h)
+        detections = detect_all(rec, h)
     t0 = rec.t0_ns
     mag = np.zeros((0, 3))
     t_mag_ns = np.zeros(0, np.int64)
@@ -168,12 +165,10 @@ def prepare(rec: Recording, params: FilterParams = DEFAULT_PARAMS, detections: D
     elif rec.mag is None:
         notes.append("no magnetometer: heading and the vertical bias rely on the other updates")
     qs = np.asarray(detections.quasi_static, bool)
-    lev = np.asarray(detections.accel_level, np.int8)
     pid = np.asarray(detections.qsmf_id, np.int64)
     if not params.use_mag or rec.mag is None:
         pid = np.zeros(0, np.int64)
-    for name, arr, n in (("quasi_static", qs, len(rec.gyro)), ("accel_level", lev, len(rec.accel)),
-                         ("qsmf_id", pid, len(mag))):
+    for name, arr, n in (("quasi_static", qs, len(rec.gyro)), ("qsmf_id", pid, len(mag))):
         if arr.shape != (n,):
             raise FilterError(f"Detections.{name} has shape {arr.shape}, expected ({n},) for {rec.meta.source}")
     t_ns = np.concatenate([rec.gyro.t_ns, rec.accel.t_ns, t_mag_ns])
@@ -188,7 +183,7 @@ def prepare(rec: Recording, params: FilterParams = DEFAULT_PARAMS, detections: D
         quasi_static=qs,
         t_accel=(rec.accel.t_ns - t0) * 1e-9, t_accel_ns=rec.accel.t_ns, accel=np.ascontiguousarray(rec.accel.values),
         accel_saturated=np.zeros(len(rec.accel), bool) if sat is None else np.asarray(sat, bool),
-        accel_level=lev, t_mag=(t_mag_ns - t0) * 1e-9, t_mag_ns=t_mag_ns, mag=np.ascontiguousarray(mag), qsmf_id=pid,
+        t_mag=(t_mag_ns - t0) * 1e-9, t_mag_ns=t_mag_ns, mag=np.ascontiguousarray(mag), qsmf_id=pid,
         gravity=g, gyro_rate_hz=float(rec.gyro.rate_hz), notes=tuple(notes),
     )
 
@@ -197,10 +192,10 @@ def prepare(rec: Recording, params: FilterParams = DEFAULT_PARAMS, detections: D
 class KernelOutput:
     """Output epochs of a kernel: ``t_ns`` (K,), ``x`` (K, 22), ``sig`` (K, 21) ((K, 28) / (K, 27) with the
     misalignment states), ``flags`` (K,), update ``counts`` by kind, ``nis_sum``: Σ NIS of the accepted updates
-    by kind; ``bias_drive``: the gyro-bias drive in force at the end (rad/s/√s; ``FilterParams.gyro_bias_drive_white``)
-    and ``whiteness``: the long magnetometer window's last whiteness weight (0..1; nan: the window never filled);
-    ``sigma_factor``: the factor on the reported gyro-bias σ at the end (``FilterParams.sigma_corr_block``; already
-    applied to the gyro-bias columns of ``sig``)."""
+    by kind; ``bias_drive``: the gyro-bias drive in force at the end (rad/s/√s; adapted to the magnetometer
+    innovations' whiteness) and ``whiteness``: the long magnetometer window's last whiteness weight (0..1; nan: the
+    window never filled); ``sigma_factor``: the factor on the reported gyro-bias σ at the end
+    (:data:`filter.coeffs.SIGMA_CORR_BLOCK`; already applied to the gyro-bias columns of ``sig``)."""
 
     t_ns: np.ndarray
     x: np.ndarray
@@ -213,10 +208,11 @@ class KernelOutput:
     sigma_factor: float = 1.0
 
 
-def run_python(inp: FilterInputs, params: FilterParams) -> KernelOutput:
-    """The readable reference path: the streaming :class:`GyroCalibrationEKF` fed every event."""
-    ekf = GyroCalibrationEKF(params, inp.t0_ns, gravity=inp.gravity, gyro_rate_hz=inp.gyro_rate_hz)
-    period = 1.0 / params.output_hz
+def run_python(inp: FilterInputs, params: FilterParams, coeffs: Coefficients | None = None) -> KernelOutput:
+    """The readable reference path: the streaming :class:`GyroCalibrationEKF` fed every event (``coeffs``: the
+    record of every number, default :func:`filter.coeffs.coefficients` of ``params``)."""
+    ekf = GyroCalibrationEKF(params, inp.t0_ns, gravity=inp.gravity, gyro_rate_hz=inp.gyro_rate_hz, coeffs=coeffs)
+    period = 1.0 / ekf.c.output_hz
     next_out = math.nan
     ts, xs, ss, fs = [], [], [], []
     for k, i in zip(inp.kind.tolist(), inp.index.tolist()):
@@ -231,14 +227,13 @@ def run_python(inp: FilterInputs, params: FilterParams) -> KernelOutput:
                     ts.append(int(inp.t_gyro_ns[i]))
                     xs.append(snap.x)
                     sig = np.sqrt(np.diag(snap.P))
-                    sig[DBG] *= snap.sigma_factor  # the reported gyro-bias σ (FilterParams.sigma_corr_block)
+                    sig[DBG] *= snap.sigma_factor  # the reported gyro-bias σ (correlated innovations)
                     ss.append(sig)
                     fs.append(snap.flags)
                     while next_out <= t:
                         next_out += period
         elif k == KIND_ACCEL:
-            ekf.step_accel(int(inp.t_accel_ns[i]), inp.accel[i], int(inp.accel_level[i]),
-                           bool(inp.accel_saturated[i]))
+            ekf.step_accel(int(inp.t_accel_ns[i]), inp.accel[i], bool(inp.accel_saturated[i]))
         else:
             ekf.step_mag(int(inp.t_mag_ns[i]), inp.mag[i], int(inp.qsmf_id[i]))
     if not ts:
@@ -249,10 +244,13 @@ def run_python(inp: FilterInputs, params: FilterParams) -> KernelOutput:
                         dict(ekf.counts), dict(ekf.nis_sum), ekf.bias_drive, ekf.whiteness, ekf.sigma_factor)
 
 
-def run(rec: Recording, params: FilterParams = DEFAULT_PARAMS, detections: Detections | None = None) -> Track:
+def run(rec: Recording, params: FilterParams = DEFAULT_PARAMS, detections: Detections | None = None, *,
+        coeffs: Coefficients | None = None) -> Track:
     """The EKF over a whole log (``params.kernel``: 'numba' fast path or 'python' reference) -> :class:`Track`.
 
-    Causal throughout: every estimate depends only on samples up to its time (the detectors too).
+    Causal throughout: every estimate depends only on samples up to its time (the detectors too). ``coeffs``:
+    the record of every number the filter uses (default :func:`filter.coeffs.coefficients` of ``params``; for
+    tests and studies of the tuning constants, not a setting).
     """
     t_start = time.perf_counter()
     inp = prepare(rec, params, detections)
@@ -260,28 +258,22 @@ def run(rec: Recording, params: FilterParams = DEFAULT_PARAMS, detections: Detec
     if params.kernel == "numba":
         from filter.kernel import run_numba
 
-        out = run_numba(inp, params)
+        out = run_numba(inp, params, coeffs)
     else:
-        out = run_python(inp, params)
+        out = run_python(inp, params, coeffs)
     elapsed = time.perf_counter() - t_start
     table = table_from_arrays(out.t_ns, out.x, out.sig, out.flags)
     n_samples = len(inp.kind)
     notes = list(inp.notes)
     from filter.model import sustained_clipping
 
-    sus = sustained_clipping(inp.t_accel_ns, inp.accel_saturated, params.accel_sat_window_s,
-                             params.accel_sat_min_fraction)
+    sus = sustained_clipping(inp.t_accel_ns, inp.accel_saturated, ACCEL_SAT_WINDOW_S, ACCEL_SAT_MIN_FRACTION)
     sus_frac = float(sus.mean()) if len(sus) else 0.0
-    if sus_frac > 0 and params.sat_vel_noise > 0:
+    if sus_frac > 0:
         notes.append(f"sustained accelerometer clipping on {100 * sus_frac:.1f} % of the accelerometer samples "
-                     f"(>= {100 * params.accel_sat_min_fraction:g} % clipped within {params.accel_sat_window_s:g} s): "
-                     "the velocity is decoupled there (FilterParams.accel_sat_vel_noise); the bias relies on the "
+                     f"(>= {100 * ACCEL_SAT_MIN_FRACTION:g} % clipped within {ACCEL_SAT_WINDOW_S:g} s): "
+                     "the velocity is decoupled there (filter.coeffs.ACCEL_SAT_VEL_NOISE); the bias relies on the "
                      "magnetometer and is less certain (larger sigma)")
-    elif sus_frac > 0:
-        notes.append(f"sustained accelerometer clipping on {100 * sus_frac:.1f} % of the accelerometer samples and "
-                     f"no velocity noise there (FilterParams.accel_sat_vel_noise resolves to 0 with mag_mode="
-                     f"{params.mag_mode!r}): the clipped force tilts the attitude and the bias may be "
-                     "off by ~1 deg/s")
     diag = {
         "updates": {k: v for k, v in out.counts.items()
                     if k not in ("gate_rejected", "nis_rejected", "mag_recaptures", "mag_joins")},

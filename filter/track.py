@@ -55,11 +55,10 @@ class Track:
 
     ``table`` columns (:data:`COLUMNS`): ``t_ns`` int64; ``bias_x/y/z`` gyro bias (rad/s, b) and ``sigma_x/y/z``
     its reported 1-sigma (rad/s: √P times the factor for correlated magnetometer innovations,
-    ``FilterParams.sigma_corr_block``; ``diagnostics['sigma_correlation_factor']`` gives it at the end);
+    ``filter.coeffs.SIGMA_CORR_BLOCK``; ``diagnostics['sigma_correlation_factor']`` gives it at the end);
     ``accel_bias_*`` (m/s²) and ``accel_sigma_*``; ``gyro_scale_*``, ``accel_scale_*``
     (dimensionless); ``q_w..q_z`` attitude q_nb; ``p_*`` (m, n), ``v_*`` (m/s, n); ``gyro_mis_*`` the gyro
-    misalignment terms N[r, c] (dimensionless, :data:`GYRO_MIS`; nan unless
-    ``FilterParams.use_gyro_misalignment``); flags (bool, OR-ed over the
+    misalignment terms N[r, c] (dimensionless, :data:`GYRO_MIS`); flags (bool, OR-ed over the
     output interval): ``upd_pos`` (pseudo-position/velocity), ``upd_accel``, ``upd_mag``, ``upd_zero_rate``,
     ``gate_rejected`` (the sanity gate refused a bias update). ``status``: 'ok' or 'no_output' (the log ended
     before start-up); ``message`` says why; ``diagnostics``: updates per kind, rejections, timing, settings.

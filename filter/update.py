@@ -34,13 +34,8 @@ class UpdateResult:
 
 
 def kalman_update(x: np.ndarray, Pm: np.ndarray, innovation: np.ndarray, H: np.ndarray, R: np.ndarray,
-                  nis_max: float = np.inf, bias_max: float = np.inf, step_sigma: float = np.inf,
-                  consider: slice | None = None, consider_gain: float = 0.0) -> UpdateResult:
+                  nis_max: float = np.inf, bias_max: float = np.inf, step_sigma: float = np.inf) -> UpdateResult:
     """Error-state Kalman update ``P ← P − K H P`` (symmetrised) with feedback ``x ← retract(x, K ν)``.
-
-    ``consider`` (a slice of the error state, e.g. ``filter.state.DSG``): their gain rows are multiplied by
-    ``consider_gain`` (0 = Schmidt consider states, never corrected; in (0, 1) a partial update) and P is
-    updated in the Joseph form ``P − K H P − (K H P)ᵀ + K S Kᵀ``, which holds for that suboptimal gain.
 
     Gates (rejections leave ``x`` and ``P`` unchanged): the innovation's NIS above ``nis_max``; the sanity
     gate on the gyro bias evaluated before feedback — any axis of the new bias beyond ``bias_max`` (rad/s) or a
@@ -55,8 +50,6 @@ def kalman_update(x: np.ndarray, Pm: np.ndarray, innovation: np.ndarray, H: np.n
     if not nis <= nis_max:
         return UpdateResult(x, Pm, zero, innovation, std, nis, False, REJECT_NIS)
     K = Pm @ H.T @ Sinv
-    if consider is not None:
-        K[consider] *= consider_gain
     dx = K @ innovation
     new_bias = x[BG] - dx[DBG]
     if np.any(np.abs(new_bias) > bias_max):
@@ -64,10 +57,6 @@ def kalman_update(x: np.ndarray, Pm: np.ndarray, innovation: np.ndarray, H: np.n
     prior_sigma = np.sqrt(np.diag(Pm)[DBG])
     if np.any(np.abs(dx[DBG]) > step_sigma * prior_sigma):
         return UpdateResult(x, Pm, zero, innovation, std, nis, False, REJECT_BIAS_STEP)
-    if consider is None:
-        Pn = Pm - K @ (H @ Pm)
-    else:
-        KHP = K @ (H @ Pm)
-        Pn = Pm - KHP - KHP.T + K @ S @ K.T
+    Pn = Pm - K @ (H @ Pm)
     Pn = 0.5 * (Pn + Pn.T)
     return UpdateResult(retract(x, dx), Pn, dx, innovation, std, nis, True, "")

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from filter import FilterParams, GyroCalibrationEKF, Sample, model
+from filter.coeffs import ATT_SIGMA0_RAD, Coefficients, coefficients
 from filter.ekf import INIT_S
 from filter.kernel import run_numba
 from filter.run import Detections, prepare, run_python
@@ -17,68 +18,53 @@ from filter.update import kalman_update
 
 
 def synthetic_detections(rec) -> Detections:
-    """Flags that exercise every branch: a fake quasi-static stretch (gate rejections on a rotating device),
-    all three acceleration levels, a QSMF gap and a second period."""
+    """Flags that exercise every branch: a fake quasi-static stretch (gate rejections on a rotating device), a
+    QSMF gap and a second period."""
     qs = np.zeros(len(rec.gyro), bool)
     qs[1000:1600] = True
-    lev = np.zeros(len(rec.accel), np.int8)
-    lev[::7] = 1
-    lev[::13] = 2
     pid = np.zeros(len(rec.mag), np.int64)
     pid[200:260] = -1
     pid[260:] = 1
-    return Detections(qs, lev, pid)
+    return Detections(qs, pid)
+
+
+def cf(**overrides) -> Coefficients:
+    """The default coefficient record with some values replaced (windows short enough for a 20-s log)."""
+    return coefficients(FilterParams())._replace(**overrides)
+
+
+INF = float("inf")
 
 
 @pytest.mark.parametrize("overrides", [
     {},
-    {"mag_mode": "full", "mag_gate_nis": 16.27, "gyro_bias_tau_s": 100.0, "accel_scale_tau_s": 50.0,
-     "cov_every": 1, "accel_update_hz": 10.0, "accel_mode": "sample", "use_pseudo_position": True,
-     "use_gyro_misalignment": False, "mag_nis_window": 0},
-    {"use_pseudo_position": True, "accel_window_s": 0.45, "accel_bias_tau_s": 80.0, "cov_every": 3,
-     "use_gyro_misalignment": False},
-    {"use_gyro_misalignment": True, "gyro_mis_tau_s": 100.0, "cov_every": 3, "accel_window_s": 0.45},
-    {"use_gyro_misalignment": True, "accel_mode": "sample", "mag_mode": "full", "mag_gate_nis": 16.27,
-     "mag_nis_window": 10, "accel_nis_window": 3},
-    {"mag_nis_window": 10, "accel_nis_window": 3, "nis_adapt_max": 5.0, "nis_adapt_min": 0.2,
-     "use_gyro_misalignment": False},
-    {"gyro_scale_gain": 0.0},
-    {"gyro_scale_gain": 1.0, "cov_every": 3},
-    {"gyro_scale_gain": 0.5, "use_gyro_misalignment": False, "accel_mode": "sample", "cov_every": 3},
-    {"mag_mode": "relative", "mag_clone_interval_s": 1.5},
-    {"mag_mode": "relative", "mag_clone_interval_s": 0.7, "use_gyro_misalignment": False, "cov_every": 3,
-     "mag_nis_window": 10, "mag_capture_samples": 2, "gyro_scale_gain": 0.5, "mag_hard_iron_state": False},
-    {"mag_mode": "relative", "mag_clone_interval_s": float("inf"), "accel_mode": "sample", "mag_rel_gate_nis": 6.0,
-     "mag_lag_state": False},
-    {"mag_mode": "relative", "mag_nis_window": 12, "nis_corr_block": 4, "nis_adapt_min": 0.1, "accel_nis_window": 4},
-    {"mag_mode": "heading", "mag_nis_window": 8, "nis_corr_block": 3, "nis_adapt_min": 0.05, "cov_every": 3},
-    {"mag_mode": "relative", "mag_nis_window": 8, "mag_shrink_window": 30, "mag_shrink_min": 0.05,
+    {"cov_every": 1},
+    {"cov_every": 3, "accel_window_s": 0.45},
+    {"mag_nis_window": 10, "accel_nis_window": 3, "nis_adapt_max": 5.0},
+    {"mag_capture_samples": 2, "mag_nis_window": 10, "cov_every": 3},
+    {"mag_rel_gate_nis": 6.0},
+    {"mag_nis_window": 12, "nis_corr_block": 4, "accel_nis_window": 4},
+    {"mag_nis_window": 8, "mag_shrink_window": 30, "mag_shrink_min_fill": 30, "mag_shrink_min": 0.05,
      "mag_shrink_white_max": 3.0, "nis_corr_block": 4},
-    {"mag_mode": "relative", "mag_nis_window": 8, "mag_shrink_window": 25, "mag_shrink_white_max": float("inf"),
-     "nis_corr_block": 0, "cov_every": 3},
-    {"mag_mode": "relative", "mag_nis_window": 8, "mag_shrink_window": 30, "mag_shrink_white_max": 3.0,
+    {"mag_nis_window": 8, "mag_shrink_window": 25, "mag_shrink_min_fill": 25, "mag_shrink_white_max": INF,
+     "sigma_corr_block": 5, "cov_every": 3},
+    {"mag_nis_window": 8, "mag_shrink_window": 30, "mag_shrink_min_fill": 30, "mag_shrink_white_max": 3.0,
      "gyro_bias_drive_white": 2e-5, "gyro_bias_drive": 3e-4, "nis_corr_block": 4},
-    {"mag_mode": "heading", "mag_nis_window": 6, "mag_shrink_window": 20, "mag_shrink_white_max": float("inf"),
-     "gyro_bias_drive_white": 0.0, "nis_corr_block": 3, "cov_every": 3},
-    {"mag_shrink_window": 30, "gyro_bias_drive_white": None},
-    {"mag_nis_window": 8, "mag_shrink_window": 30, "mag_shrink_white_max": float("inf"), "gyro_bias_drive_white": 2e-5},
-    {"mag_nis_window": 8, "mag_shrink_window": 30, "mag_shrink_white_max": float("inf"), "gyro_bias_drive_white": None,
-     "mag_sync_sigma_white_s": 0.0, "mag_sync_sigma_s": 0.1},
-    {"mag_shrink_window": 30, "mag_sync_sigma_white_s": None, "mag_sync_sigma_s": 0.1},
-    {"mag_shrink_window": 30, "mag_average_white": True, "mag_shrink_min_fill": 12,
-     "mag_shrink_white_max": float("inf")},
-    {"mag_mode": "full", "mag_gate_nis": 16.27, "mag_nis_window": 8, "mag_shrink_window": 20,
-     "mag_shrink_white_max": float("inf"), "mag_average_white": True, "mag_update_hz": 4.0, "cov_every": 3},
+    {"mag_nis_window": 8, "mag_shrink_window": 30, "mag_shrink_min_fill": 30, "mag_shrink_white_max": INF,
+     "gyro_bias_drive_white": 2e-5, "mag_sync_sigma_white_s": 0.0, "mag_sync_sigma_s": 0.1},
+    {"mag_shrink_window": 30, "mag_shrink_min_fill": 12, "mag_shrink_white_max": INF},
+    {"mag_nis_window": 8, "mag_shrink_window": 20, "mag_shrink_min_fill": 20, "sigma_corr_block": 4,
+     "mag_shrink_white_max": INF, "mag_update_hz": 4.0, "cov_every": 3},
 ])
 def test_numba_matches_reference_synthetic(overrides: dict) -> None:
     rec = rotating_log(20.0, seed=1)
-    params = FilterParams(**overrides)
+    params = FilterParams()
+    c = cf(**overrides)
     inp = prepare(rec, params, synthetic_detections(rec))
-    fast = run_numba(inp, params)
-    ref = run_python(inp, params)
+    fast = run_numba(inp, params, c)
+    ref = run_python(inp, params, c)
     assert fast.counts == ref.counts
-    assert ref.counts["accel"] > 0 and ref.counts["mag"] > 0
-    assert (ref.counts["pos"] > 0) == params.use_pseudo_position
+    assert ref.counts["accel"] > 0 and ref.counts["mag"] > 0 and ref.counts["pos"] > 0
     np.testing.assert_array_equal(fast.t_ns, ref.t_ns)
     np.testing.assert_array_equal(fast.flags, ref.flags)
     np.testing.assert_allclose(fast.x, ref.x, rtol=0, atol=1e-9)
@@ -90,14 +76,12 @@ def test_numba_matches_reference_synthetic(overrides: dict) -> None:
     assert np.isnan(fast.whiteness) == np.isnan(ref.whiteness)
     if not np.isnan(ref.whiteness):
         assert fast.whiteness == pytest.approx(ref.whiteness, rel=1e-9, abs=1e-12)
-    if params.gyro_bias_drive_white is not None and ref.whiteness > 0:
-        assert ref.bias_drive != params.gyro_bias_drive  # the drive moved with the whiteness
-    if params.gyro_bias_drive_white is not None and params.mag_shrink_white_max == float("inf"):
-        assert ref.bias_drive == pytest.approx(params.gyro_bias_drive_white)  # no gate: w = 1 → drive_white
-    ne = 27 if params.use_gyro_misalignment else 21
-    assert fast.x.shape[1] == ne + 1 and fast.sig.shape[1] == ne
-    if params.use_gyro_misalignment:
-        assert np.abs(fast.x[-1, 22:28]).max() > 0  # the misalignment states were updated
+    if ref.whiteness > 0:
+        assert ref.bias_drive != c.gyro_bias_drive  # the drive moved with the whiteness
+    if c.mag_shrink_white_max == INF and c.mag_shrink_min_fill < 100:
+        assert ref.bias_drive == pytest.approx(c.gyro_bias_drive_white)  # no gate: w = 1 → drive_white
+    assert fast.x.shape[1] == 28 and fast.sig.shape[1] == 27
+    assert np.abs(fast.x[-1, 22:28]).max() > 0  # the misalignment states were updated
 
 
 @pytest.mark.parametrize("min_fraction", [0.05, 0.0])
@@ -106,34 +90,35 @@ def test_numba_matches_reference_with_clipped_accelerometer(min_fraction: float)
     block and sporadic clipped samples (1 in 40 = 2.5 % < 5 %). Both paths add the same velocity variance (to
     1e-9), and it is really added in the sustained block (velocity σ larger than without the noise)."""
     rec = rotating_log(20.0, seed=2)
-    params = FilterParams(accel_sat_vel_noise=5.0, accel_sat_min_fraction=min_fraction)
+    params = FilterParams()
+    c = cf(sat_vel_noise=5.0, accel_sat_min_fraction=min_fraction)
     inp = prepare(rec, params, synthetic_detections(rec))
     sat = np.zeros(len(inp.accel_saturated), bool)
     sat[500:800] = True
     sat[1500:2600:40] = True
     inp = dataclasses.replace(inp, accel_saturated=sat)
-    fast = run_numba(inp, params)
-    ref = run_python(inp, params)
+    fast = run_numba(inp, params, c)
+    ref = run_python(inp, params, c)
     assert fast.counts == ref.counts
     np.testing.assert_allclose(fast.x, ref.x, rtol=0, atol=1e-9)
     np.testing.assert_allclose(fast.sig, ref.sig, rtol=0, atol=1e-9)
-    off = run_numba(inp, dataclasses.replace(params, accel_sat_vel_noise=0.0))
+    off = run_numba(inp, params, c._replace(sat_vel_noise=0.0))
     k = np.searchsorted(fast.t_ns, inp.t_accel_ns[790])
     assert fast.sig[k, 3:6].min() > 1.5 * off.sig[k, 3:6].max(), (fast.sig[k, 3:6], off.sig[k, 3:6])
 
 
 def test_sporadic_clipping_adds_no_velocity_noise() -> None:
-    """Sporadic clipped samples (2.5 % of every 2 s, below accel_sat_min_fraction 0.05) leave the filter exactly
-    as without the noise; with accel_sat_min_fraction 0 (every clipped sample) they change it."""
+    """Sporadic clipped samples (2.5 % of every 2 s, below ACCEL_SAT_MIN_FRACTION 0.05) leave the filter exactly
+    as without the noise; with a minimum fraction 0 (every clipped sample) they change it."""
     rec = rotating_log(20.0, seed=2)
-    params = FilterParams(accel_sat_vel_noise=20.0)
+    params = FilterParams()
     inp = prepare(rec, params, synthetic_detections(rec))
     sat = np.zeros(len(inp.accel_saturated), bool)
     sat[300:3000:40] = True
     inp = dataclasses.replace(inp, accel_saturated=sat)
     on = run_numba(inp, params)
-    off = run_numba(inp, dataclasses.replace(params, accel_sat_vel_noise=0.0))
-    every = run_numba(inp, dataclasses.replace(params, accel_sat_min_fraction=0.0))
+    off = run_numba(inp, params, cf(sat_vel_noise=0.0))
+    every = run_numba(inp, params, cf(accel_sat_min_fraction=0.0))
     np.testing.assert_array_equal(on.sig, off.sig)
     np.testing.assert_array_equal(on.x, off.x)
     assert np.abs(every.sig[:, 3:6] - off.sig[:, 3:6]).max() > 0.1
@@ -150,18 +135,19 @@ def test_sustained_clipping_rule_against_brute_force() -> None:
                      >= 0.05 * ((t > t[k] - 500_000_000) & (t <= t[k])).sum() for k in range(len(t))])
     np.testing.assert_array_equal(got, want)
     assert 0 < got.sum() < sat.sum()  # both kinds present
-    ekf = GyroCalibrationEKF(FilterParams(accel_sat_min_fraction=0.05, accel_sat_window_s=0.5), int(t[0]))
+    ekf = GyroCalibrationEKF(FilterParams(), int(t[0]),
+                             coeffs=cf(accel_sat_min_fraction=0.05, accel_sat_window_s=0.5))
     stream = np.array([ekf._sustained_clipping(int(tk), bool(sk)) for tk, sk in zip(t, sat)])
     np.testing.assert_array_equal(stream, want)
     assert not model.sustained_clipping(t, sat, 0.5, 1.0)[~sat].any()
 
 
-@pytest.mark.parametrize(("mis", "mag_mode"), [(False, "heading"), (True, "heading"), (True, "relative")])
-def test_numba_matches_reference_on_simulated_walk(mis: bool, mag_mode: str) -> None:
-    sim = pytest.importorskip("imu.sim")
+def test_numba_matches_reference_on_simulated_walk() -> None:
+    from imu import sim
+
     rec = sim.simulate_scenario("pocket-indoor", seed=2)
-    rec = rec.slice(rec.t0_ns, rec.t0_ns + (25_000_000_000 if not mis else 15_000_000_000))
-    params = FilterParams(use_gyro_misalignment=mis, mag_mode=mag_mode)  # type: ignore[arg-type]
+    rec = rec.slice(rec.t0_ns, rec.t0_ns + 15_000_000_000)
+    params = FilterParams()
     inp = prepare(rec, params)  # the real causal detectors, fitted hard iron, time offsets
     fast = run_numba(inp, params)
     ref = run_python(inp, params)
@@ -187,48 +173,43 @@ def _feed_until_initialised(ekf: GyroCalibrationEKF, rec) -> tuple[int, int]:
     return i, j
 
 def test_streaming_class_matches_pure_functions() -> None:
-    """Replay the class's first steps after start-up with model.mechanise / kalman_update by hand."""
+    """Replay the class's first steps after start-up with model.predict by hand (covariance every step; no
+    update falls in these 0.2 s: the first accelerometer window and pseudo period end 1 s after start-up)."""
     rec = rotating_log(3.0, seed=4)
-    params = FilterParams(cov_every=1, use_pseudo_position=False, use_mag=False, use_zero_rate=False,
-                          accel_update_hz=1000.0, accel_mode="sample")
-    ekf = GyroCalibrationEKF(params, rec.t0_ns)
+    params = FilterParams(use_mag=False)
+    c = cf(cov_every=1)
+    ekf = GyroCalibrationEKF(params, rec.t0_ns, coeffs=c)
     tg, g = rec.gyro.t_ns, rec.gyro.values
     ta, a = rec.accel.t_ns, rec.accel.values
     i, j = _feed_until_initialised(ekf, rec)
     assert (tg[i - 1] - rec.t0_ns) * 1e-9 >= INIT_S
     x, P = ekf.x.copy(), ekf.P.copy()
     last_accel = a[j - 1]
-    for _ in range(40):
+    for _ in range(80):
         if ta[j] < tg[i]:
-            ekf.step_accel(int(ta[j]), a[j], level=0)
-            y, H = model.h_accel(x, ekf.g)
-            res = kalman_update(x, P, a[j] - y, H, np.eye(3) * params.accel_sigma_static**2,
-                                bias_max=params.gate_bias_max, step_sigma=params.gate_step_sigma)
-            assert res.accepted
-            x, P = res.x, res.P
+            ekf.step_accel(int(ta[j]), a[j])
             last_accel = a[j]
             j += 1
         else:
             dt = (tg[i] - tg[i - 1]) * 1e-9
-            x, P = model.predict(x, P, g[i - 1], g[i], last_accel, dt, ekf.g, params)
+            x, P = model.predict(x, P, g[i - 1], g[i], last_accel, dt, ekf.g, c)
             ekf.step_gyro(int(tg[i]), g[i], quasi_static=False)
             i += 1
         np.testing.assert_allclose(ekf.x, x, rtol=0, atol=1e-12)
         np.testing.assert_allclose(ekf.P, P, rtol=0, atol=1e-12)
     snap = ekf.snapshot()
     np.testing.assert_allclose(snap.bias_g, x[10:13])
-    assert snap.flags & 2  # accelerometer updates were applied since start-up
+    assert snap.flags == 0 and not np.array_equal(P, model.initial_covariance(c))  # propagated, no update
 
 
-@pytest.mark.parametrize("mis", [False, True])
-def test_streaming_class_window_update_matches_pure_functions(mis: bool) -> None:
+def test_streaming_class_window_update_matches_pure_functions() -> None:
     """The window accelerometer update replayed by hand: model.predict per gyro sample, the window sums from
-    model.accel_window_terms (and accel_window_mis_terms with the misalignment states), then
-    model.h_accel_window + kalman_update when the window is full."""
+    model.accel_window_terms and accel_window_mis_terms, then model.h_accel_window + kalman_update when the
+    window is full."""
     rec = rotating_log(3.0, seed=4)
-    params = FilterParams(cov_every=1, use_mag=False, use_zero_rate=False, accel_window_s=0.0975,
-                          use_gyro_misalignment=mis)
-    ekf = GyroCalibrationEKF(params, rec.t0_ns)
+    params = FilterParams(use_mag=False)
+    c = cf(cov_every=1, accel_window_s=0.0975)
+    ekf = GyroCalibrationEKF(params, rec.t0_ns, coeffs=c)
     tg, g = rec.gyro.t_ns, rec.gyro.values
     ta, a = rec.accel.t_ns, rec.accel.values
     i, j = _feed_until_initialised(ekf, rec)
@@ -237,12 +218,12 @@ def test_streaming_class_window_update_matches_pure_functions(mis: bool) -> None
     s_fn, s_ca, s_caf, s_t = np.zeros(3), np.zeros((3, 3)), np.zeros((3, 3)), 0.0
     s_gy = [np.zeros((3, 3)) for _ in range(4)]  # G, G_s, ∫[f×]G dt, ∫[f×]G_s dt
     s_gm = [np.zeros((3, 6)), np.zeros((3, 6))]  # G_m, ∫[f×]G_m dt
-    ne = 27 if mis else 21
+    ne = 27
     assert x.shape == (ne + 1,) and P.shape == (ne, ne)
     n_upd = 0
     for it in range(150):
         if ta[j] < tg[i]:
-            ekf.step_accel(int(ta[j]), a[j], level=0)
+            ekf.step_accel(int(ta[j]), a[j])
             last_accel = a[j]
             j += 1
         else:
@@ -251,18 +232,17 @@ def test_streaming_class_window_update_matches_pure_functions(mis: bool) -> None
             s_fn, s_ca, s_caf, s_t = s_fn + fn, s_ca + ca, s_caf + caf, s_t + dt
             d_gy = model.accel_window_gyro_terms(x, g[i - 1], g[i], last_accel, dt, s_gy[0], s_gy[1])
             s_gy = [u + v for u, v in zip(s_gy, d_gy, strict=True)]
-            if mis:
-                d_gm = model.accel_window_mis_terms(x, g[i - 1], g[i], last_accel, dt, s_gm[0])
-                s_gm = [u + v for u, v in zip(s_gm, d_gm, strict=True)]
-            x, P = model.predict(x, P, g[i - 1], g[i], last_accel, dt, ekf.g, params)
-            if s_t >= params.accel_window_s:
+            d_gm = model.accel_window_mis_terms(x, g[i - 1], g[i], last_accel, dt, s_gm[0])
+            s_gm = [u + v for u, v in zip(s_gm, d_gm, strict=True)]
+            x, P = model.predict(x, P, g[i - 1], g[i], last_accel, dt, ekf.g, c)
+            if s_t >= c.accel_window_s:
                 y, H = model.h_accel_window(s_fn, s_ca, s_caf, s_t, (s_gy[0], s_gy[1], s_gy[2], s_gy[3]),
-                                            (s_gm[0], s_gm[1]) if mis else None, ne=ne)
+                                            (s_gm[0], s_gm[1]), ne=ne)
                 assert np.abs(H[:, 9:12]).max() > 0.0  # the in-window bias columns are present
-                assert (np.abs(H[:, 21:27]).max() > 0.0) if mis else H.shape == (3, 21)
+                assert np.abs(H[:, 21:27]).max() > 0.0
                 res = kalman_update(x, P, np.array([0.0, 0.0, ekf.g]) - y, H,
-                                    np.eye(3) * params.accel_window_sigma**2, bias_max=params.gate_bias_max,
-                                    step_sigma=params.gate_step_sigma)
+                                    np.eye(3) * c.accel_window_sigma**2, bias_max=c.gate_bias_max,
+                                    step_sigma=c.gate_step_sigma)
                 assert res.accepted
                 x, P = res.x, res.P
                 s_fn, s_ca, s_caf, s_t = np.zeros(3), np.zeros((3, 3)), np.zeros((3, 3)), 0.0
@@ -277,7 +257,6 @@ def test_streaming_class_window_update_matches_pure_functions(mis: bool) -> None
 
 
 def test_streaming_class_with_its_own_detectors_runs() -> None:
-    pytest.importorskip("imu.detect")
     rec = rotating_log(6.0, seed=5)
     ekf = GyroCalibrationEKF(FilterParams(), rec.t0_ns)
     assert rec.mag is not None
@@ -316,7 +295,7 @@ def test_initial_attitude_is_level_from_gravity(bias: float) -> None:
     # the start-up window integrates the gyro with its bias unknown: about bias * INIT_S / 2 of tilt, plus the
     # accelerometer bias (0.06 m/s^2 here, ~0.35 deg); P0 must cover it
     assert tilt < np.hypot(bias, 0.05) * INIT_S / 2 * 1.5 + np.radians(0.4)
-    assert tilt < 3 * params.att_sigma0_rad
+    assert tilt < 3 * ATT_SIGMA0_RAD
     assert make_state(q)[6] > 0
 
 
@@ -326,11 +305,11 @@ def split_detections(rec, period_s: float = 3.0, gap_s: float = 0.3) -> Detectio
     t = (rec.mag.t_ns - rec.mag.t_ns[0]) * 1e-9
     k = np.floor(t / period_s).astype(np.int64)
     pid = np.where(t - k * period_s < period_s - gap_s, k, -1)
-    return Detections(np.zeros(len(rec.gyro), bool), np.zeros(len(rec.accel), np.int8), pid)
+    return Detections(np.zeros(len(rec.gyro), bool), pid)
 
 
 def test_join_of_falsely_split_periods_keeps_one_clone() -> None:
-    """FilterParams.mag_join_periods on a 60 s walk in one uniform field split every 3 s: every split after the
+    """The period join on a 60 s walk in one uniform field split every 3 s: every split after the
     first capture is joined (one clone for the whole walk), the bias information grows with the longer relative
     span (σ_z −25 % or more) and the bias error over three seeds drops; a real change of the field (the reading
     ×1.4 from 30 s on: ~19 µT in magnitude) is not joined; numba and numpy agree to 1e-9 with joins."""
@@ -341,9 +320,10 @@ def test_join_of_falsely_split_periods_keeps_one_clone() -> None:
         det = split_detections(rec)
         n_splits = len(np.unique(det.qsmf_id[det.qsmf_id >= 0])) - 1
         out = {}
+        p = FilterParams()
         for join in (False, True):
-            p = FilterParams(mag_join_periods=join)
-            out[join] = run_numba(prepare(rec, p, det), p)
+            # no join: a gap that is never short enough
+            out[join] = run_numba(prepare(rec, p, det), p, cf() if join else cf(mag_join_gap_s=-1.0))
             err[join].append(np.abs(out[join].x[-1, 10:13] - truth))
         assert out[False].counts["mag_joins"] == 0
         assert out[True].counts["mag_joins"] == n_splits
@@ -356,45 +336,53 @@ def test_join_of_falsely_split_periods_keeps_one_clone() -> None:
     mag = rec.mag.values.copy()
     mag[t >= 29.9] *= 1.4
     rec2 = dataclasses.replace(rec, mag=dataclasses.replace(rec.mag, values=mag))
-    # the vector/magnitude rule alone: the |m| spread gate (mag_join_spread_max_uT) would also hold off the joins for
-    # a few time constants after the step (tested below)
-    p = FilterParams(mag_join_periods=True, mag_hard_iron="none", mag_join_spread_max_uT=float("inf"))
+    # the vector/magnitude rule alone: the |m| spread gate (MAG_JOIN_SPREAD_MAX_UT) would also hold off the joins
+    # for a few time constants after the step (tested below); no hard iron removed
+    rec2 = no_hard_iron(rec2)
+    c = cf(mag_join_spread_max_uT=INF)
     det = split_detections(rec2)
     n_splits = len(np.unique(det.qsmf_id[det.qsmf_id >= 0])) - 1
-    assert run_numba(prepare(rec2, p, det), p).counts["mag_joins"] == n_splits - 1
+    assert run_numba(prepare(rec2, p, det), p, c).counts["mag_joins"] == n_splits - 1
     short = rotating_log(16.0, seed=1, bias_g=tuple(truth))
     inp = prepare(short, p, split_detections(short))
-    fast, ref = run_numba(inp, p), run_python(inp, p)
+    fast, ref = run_numba(inp, p, c), run_python(inp, p, c)
     assert fast.counts == ref.counts and ref.counts["mag_joins"] >= 3
     np.testing.assert_allclose(fast.x, ref.x, rtol=0, atol=1e-9)
     np.testing.assert_allclose(fast.sig, ref.sig, rtol=0, atol=1e-9)
 
 
 def test_join_spread_gate_blocks_joins_in_a_disturbed_field() -> None:
-    """FilterParams.mag_join_spread_max_uT: the 60 s split walk of the join test, with 0.2-s bursts of +40 µT
+    """The |m| spread gate of the period join (MAG_JOIN_SPREAD_MAX_UT): the 60 s split walk of the join test, with
+    0.2-s bursts of +40 µT
     along the field inside every gap (a magnetically disturbed place; outside the periods, so no capture or update
     sees them). Without the gate every split is joined; with it (the default 6 µT / 5 s) none after the first burst
     is; on the clean walk the gate changes nothing (bit-identical); numba and numpy agree to 1e-9 with the gate."""
-    rec = rotating_log(60.0, seed=0, bias_g=(0.01, -0.01, 0.01))
+    rec = no_hard_iron(rotating_log(60.0, seed=0, bias_g=(0.01, -0.01, 0.01)))
     det = split_detections(rec)
     n_splits = len(np.unique(det.qsmf_id[det.qsmf_id >= 0])) - 1
     dist = with_gap_bursts(rec, det)
-    gate = FilterParams(mag_hard_iron="none", time_offsets="none")
-    off = dataclasses.replace(gate, mag_join_spread_max_uT=float("inf"))
+    p = FilterParams()
+    gate, off = cf(), cf(mag_join_spread_max_uT=INF)
     assert gate.mag_join_spread_max_uT == 6.0 and gate.mag_join_spread_tau_s == 5.0
-    assert run_numba(prepare(dist, off, det), off).counts["mag_joins"] == n_splits
-    assert run_numba(prepare(dist, gate, det), gate).counts["mag_joins"] <= 1
-    a, b = run_numba(prepare(rec, gate, det), gate), run_numba(prepare(rec, off, det), off)
+    assert run_numba(prepare(dist, p, det), p, off).counts["mag_joins"] == n_splits
+    assert run_numba(prepare(dist, p, det), p, gate).counts["mag_joins"] <= 1
+    a, b = run_numba(prepare(rec, p, det), p, gate), run_numba(prepare(rec, p, det), p, off)
     assert a.counts["mag_joins"] == n_splits
     np.testing.assert_array_equal(a.x, b.x)
-    short = rotating_log(16.0, seed=1, bias_g=(0.01, -0.01, 0.01))
+    short = no_hard_iron(rotating_log(16.0, seed=1, bias_g=(0.01, -0.01, 0.01)))
     sdet = split_detections(short)
-    inp = prepare(with_gap_bursts(short, sdet, every=2), gate, sdet)
-    fast, ref = run_numba(inp, gate), run_python(inp, gate)
+    inp = prepare(with_gap_bursts(short, sdet, every=2), p, sdet)
+    fast, ref = run_numba(inp, p, gate), run_python(inp, p, gate)
     assert fast.counts == ref.counts
     assert 1 <= ref.counts["mag_joins"] < len(np.unique(sdet.qsmf_id[sdet.qsmf_id >= 0])) - 1  # the gate acts
     np.testing.assert_allclose(fast.x, ref.x, rtol=0, atol=1e-9)
     np.testing.assert_allclose(fast.sig, ref.sig, rtol=0, atol=1e-9)
+
+
+def no_hard_iron(rec):
+    """``rec`` with a zero device hard-iron estimate in its metadata: the filter removes none."""
+    return dataclasses.replace(rec, meta=dataclasses.replace(rec.meta, extra={**rec.meta.extra,
+                                                                             "hard_iron_uT": [0.0, 0.0, 0.0]}))
 
 
 def with_gap_bursts(rec, det: Detections, every: int = 1):

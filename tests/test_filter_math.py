@@ -8,8 +8,7 @@ import numpy as np
 import pytest
 
 from filter import model
-from filter.params import FilterParams
-from filter.state import DSG, NE, NE_MIS, local, make_state, n_err, retract
+from filter.state import NE, NE_MIS, local, make_state, n_err, retract
 from filter.update import REJECT_BIAS_MAX, REJECT_NIS, kalman_update
 from imu.rotations import dcm_to_quat, exp_so3
 
@@ -51,8 +50,6 @@ def test_transition_matches_numerical_derivative(seed: int, mis: bool) -> None:
     """Φ = I + F dt against central differences of one mechanisation step (with ``mis``: the 27-state model,
     whose misalignment columns ψ̇ = C_g W(ω̂) δn are checked along with the rest)."""
     rng = np.random.default_rng(seed)
-    params = FilterParams(gyro_bias_tau_s=50.0, accel_bias_tau_s=80.0, gyro_scale_tau_s=200.0,
-                          accel_scale_tau_s=300.0, gyro_mis_tau_s=400.0, use_gyro_misalignment=mis)
     x = random_state(rng, mis)
     g0, g1 = rng.normal(0, 2.0, 3), rng.normal(0, 2.0, 3)
     acc = rng.normal(0, 5.0, 3) + np.array([0, 0, G])
@@ -60,11 +57,11 @@ def test_transition_matches_numerical_derivative(seed: int, mis: bool) -> None:
 
     def step_err(x_true: np.ndarray) -> np.ndarray:
         # error after one step: estimate and truth integrate the same raw samples
-        return local(model.mechanise(x, g0, g1, acc, dt, G, params),
-                     model.mechanise(x_true, g0, g1, acc, dt, G, params))
+        return local(model.mechanise(x, g0, g1, acc, dt, G),
+                     model.mechanise(x_true, g0, g1, acc, dt, G))
 
     Phi_num = num_jacobian(step_err, x)
-    F = model.error_dynamics(x, g0, g1, acc, dt, params)
+    F = model.error_dynamics(x, g0, g1, acc, dt)
     Fdt = F * dt
     ne = n_err(x)
     assert F.shape == (ne, ne)
@@ -78,12 +75,13 @@ def test_transition_matches_numerical_derivative(seed: int, mis: bool) -> None:
     assert np.abs(first - Phi_num).max() < 0.5 * np.abs(Fdt @ Fdt).max() + 1e-6
 
 
-def test_transition_gauss_markov_random_walk_limit() -> None:
+def test_transition_sensor_errors_are_random_walks() -> None:
+    """The sensor-error states (biases, scale factors, misalignment) are random walks: their rows of F are 0."""
     rng = np.random.default_rng(3)
-    params = FilterParams(gyro_bias_tau_s=float("inf"))
-    x = random_state(rng)
-    F = model.error_dynamics(x, np.zeros(3), np.zeros(3), np.array([0, 0, G]), 0.005, params)
-    assert np.all(F[9:12, 9:12] == 0)
+    x = random_state(rng, mis=True)
+    F = model.error_dynamics(x, rng.normal(size=3), rng.normal(size=3), np.array([0, 0, G]), 0.005)
+    assert np.all(F[9:27, :] == 0)
+    assert np.abs(F[6:9, 9:27]).max() > 0.1  # while they drive the attitude error
 
 
 @pytest.mark.parametrize(("seed", "mis"), [(0, False), (1, False), (2, False), (3, False), (0, True)])
@@ -91,33 +89,22 @@ def test_measurement_jacobians(seed: int, mis: bool) -> None:
     rng = np.random.default_rng(seed)
     x = random_state(rng, mis)
     m_ref = rng.normal(0, 30, 3)
-    D = model.mag_heading_direction(x, m_ref)
     cases = {
         "position": lambda xt: model.h_position(xt)[0],
         "velocity": lambda xt: model.h_velocity(xt)[0],
-        "accel": lambda xt: model.h_accel(xt, G)[0],
         "mag": lambda xt: model.h_mag(xt, m_ref)[0],
         "zero_rate": lambda xt: model.h_zero_rate(xt)[0],
-        "mag_heading": lambda xt: model.h_mag_heading(xt, m_ref, D)[0],
     }
     analytic = {
         "position": model.h_position(x)[1],
         "velocity": model.h_velocity(x)[1],
-        "accel": model.h_accel(x, G)[1],
         "mag": model.h_mag(x, m_ref)[1],
         "zero_rate": model.h_zero_rate(x)[1],
-        "mag_heading": model.h_mag_heading(x, m_ref, D)[1],
     }
     for name, fun in cases.items():
         H_num = num_jacobian(fun, x)
         scale = max(1.0, np.abs(analytic[name]).max())
         np.testing.assert_allclose(analytic[name], H_num, atol=1e-6 * scale, err_msg=name)
-
-
-def test_accel_model_reads_plus_g_up_at_rest() -> None:
-    x = make_state(np.array([1.0, 0, 0, 0]))
-    y, _ = model.h_accel(x, G)
-    np.testing.assert_allclose(y, [0, 0, G])
 
 
 def test_kalman_update_information_form() -> None:
@@ -141,41 +128,6 @@ def test_kalman_update_information_form() -> None:
     assert not rej.accepted and rej.reason == REJECT_NIS and rej.x is x and rej.P is Pm
 
 
-def test_kalman_update_schmidt_consider_states() -> None:
-    """With the gyro scales as consider states: no correction of them, their P block unchanged, and P equal to
-    the Joseph form (I − KH) P (I − KH)ᵀ + K R Kᵀ of the gain with those rows zeroed (not the optimal P)."""
-    rng = np.random.default_rng(7)
-    x = random_state(rng, mis=True)
-    A = rng.normal(size=(NE_MIS, NE_MIS))
-    Pm = A @ A.T / NE_MIS + 0.1 * np.eye(NE_MIS)
-    _, H = model.h_accel(x, G)
-    H[:, DSG] = rng.normal(size=(3, 3))  # make the scale columns observed, so the consider gain matters
-    R = np.diag([0.3, 0.4, 0.5])
-    nu = rng.normal(size=3)
-    full = kalman_update(x, Pm, nu, H, R)
-    res = kalman_update(x, Pm, nu, H, R, consider=DSG)
-    assert res.accepted
-    np.testing.assert_array_equal(res.dx[DSG], 0.0)
-    np.testing.assert_allclose(res.x[16:19], x[16:19], rtol=0, atol=0)
-    np.testing.assert_allclose(res.P[DSG, DSG], Pm[DSG, DSG], rtol=1e-12, atol=1e-12)
-    K = Pm @ H.T @ np.linalg.inv(H @ Pm @ H.T + R)
-    K[DSG] = 0.0
-    IKH = np.eye(NE_MIS) - K @ H
-    np.testing.assert_allclose(res.P, IKH @ Pm @ IKH.T + K @ R @ K.T, rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(res.dx, K @ nu, rtol=1e-9, atol=1e-12)
-    # the consider filter is less certain than the optimal one (it does not use what it learns on s_g)
-    assert np.all(np.diag(res.P) >= np.diag(full.P) - 1e-12)
-    assert np.trace(res.P) > np.trace(full.P) + 1e-6
-    # a partial update (gain factor 0.4 on the scale rows): the same Joseph form, between the two
-    part = kalman_update(x, Pm, nu, H, R, consider=DSG, consider_gain=0.4)
-    K = Pm @ H.T @ np.linalg.inv(H @ Pm @ H.T + R)
-    K[DSG] *= 0.4
-    IKH = np.eye(NE_MIS) - K @ H
-    np.testing.assert_allclose(part.P, IKH @ Pm @ IKH.T + K @ R @ K.T, rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(part.dx, K @ nu, rtol=1e-9, atol=1e-12)
-    assert np.trace(full.P) < np.trace(part.P) < np.trace(res.P)
-
-
 def test_sanity_gate_rejects_implausible_bias() -> None:
     x = make_state(np.array([1.0, 0, 0, 0]))
     Pm = np.eye(NE) * 0.01
@@ -184,18 +136,6 @@ def test_sanity_gate_rejects_implausible_bias() -> None:
     assert not res.accepted and res.reason == REJECT_BIAS_MAX
     ok = kalman_update(x, Pm, np.array([0.05, 0, 0]), H, np.eye(3) * 1e-4, bias_max=0.2)
     assert ok.accepted and ok.x[10] == pytest.approx(0.05, rel=0.02)
-
-
-def test_heading_mag_model_ignores_tilt_and_sees_heading() -> None:
-    rng = np.random.default_rng(5)
-    x = random_state(rng)
-    m_ref = np.array([0.0, 22.0, -42.0])
-    D = model.mag_heading_direction(x, m_ref)
-    _, H = model.h_mag_heading(x, m_ref, D)
-    # psi enters through H[:, 6:9]; a rotation about the vertical is seen at full strength |m_h|, tilt about
-    # the horizontal axis perpendicular to the field (east here) is not seen at all
-    assert abs(H[0, 8]) == pytest.approx(np.hypot(m_ref[0], m_ref[1]), rel=1e-9)
-    assert abs(H[0, 6]) < 1e-9
 
 
 @pytest.mark.parametrize("seed", [0, 1])
@@ -389,7 +329,6 @@ def test_relative_mag_clone_through_propagation(seed: int, mis: bool) -> None:
     H Φ + Hm [m_ref×] E_ψ — the measurement model composed with the transition (the clone's cross-covariance
     Φ P[:, ψ] [m×]ᵀ) and the clone's own sensitivity to ψ(t0) (:func:`filter.model.clone_reference`)."""
     rng = np.random.default_rng(seed)
-    params = FilterParams(use_gyro_misalignment=mis)
     x0 = random_state(rng, mis)
     ne = n_err(x0)
     m_b0 = rng.normal(0, 30, 3)
@@ -399,7 +338,7 @@ def test_relative_mag_clone_through_propagation(seed: int, mis: bool) -> None:
 
     def run_to_end(x: np.ndarray) -> np.ndarray:
         for k in range(n):
-            x = model.mechanise(x, gyro[k], gyro[k + 1], acc, dt, G, params)
+            x = model.mechanise(x, gyro[k], gyro[k + 1], acc, dt, G)
         return x
 
     m_ref = model.st.dcm(x0) @ m_b0  # captured at t0 with the estimate
@@ -407,8 +346,8 @@ def test_relative_mag_clone_through_propagation(seed: int, mis: bool) -> None:
     Phi = np.eye(ne)
     xk = x0
     for k in range(n):
-        Phi = (np.eye(ne) + model.error_dynamics(xk, gyro[k], gyro[k + 1], acc, dt, params) * dt) @ Phi
-        xk = model.mechanise(xk, gyro[k], gyro[k + 1], acc, dt, G, params)
+        Phi = (np.eye(ne) + model.error_dynamics(xk, gyro[k], gyro[k + 1], acc, dt) * dt) @ Phi
+        xk = model.mechanise(xk, gyro[k], gyro[k + 1], acc, dt, G)
 
     def predicted(dx0: np.ndarray) -> np.ndarray:
         # the true field: the true attitude at t0 times the (noise-free) captured sample

@@ -12,17 +12,19 @@ import pandas as pd
 import pytest
 
 from filter import Detections, FilterError, FilterParams, Track, run
+from filter.coeffs import Coefficients, coefficients
 from filter.synthetic import rotating_log
 from filter.track import COLUMNS, FLAGS
 from imu.columns import BIAS, SIGMA, T_NS
 
-#: the magnetometer as before session 7 (one sample per update, whiteness from the full window): for tests of
-#: the older whiteness rules in isolation
-SINGLE: dict[str, Any] = dict(mag_average_white=False, mag_shrink_min_fill=None)
 
 def no_detections(rec) -> Detections:
-    return Detections(np.zeros(len(rec.gyro), bool), np.zeros(len(rec.accel), np.int8),
-                      np.zeros(len(rec.mag), np.int64))
+    return Detections(np.zeros(len(rec.gyro), bool), np.zeros(len(rec.mag), np.int64))
+
+
+def cf(**overrides: Any) -> Coefficients:
+    """The default coefficient record with some values replaced."""
+    return coefficients(FilterParams())._replace(**overrides)
 
 
 def test_track_contract_on_synthetic_log(tmp_path) -> None:
@@ -64,12 +66,11 @@ def test_inputs_are_not_mutated_and_run_is_deterministic() -> None:
     pd.testing.assert_frame_equal(a.table, b.table)
 
 
-def test_switches_turn_updates_off() -> None:
+def test_use_mag_false_turns_the_magnetometer_off() -> None:
     rec = rotating_log(10.0, seed=2)
-    p = FilterParams(use_mag=False, use_pseudo_position=False)
-    tr = run(rec, p, no_detections(rec))
-    assert tr.diagnostics["updates"]["mag"] == 0 and tr.diagnostics["updates"]["pos"] == 0
-    assert not tr.table["upd_mag"].any() and not tr.table["upd_pos"].any()
+    tr = run(rec, FilterParams(use_mag=False), no_detections(rec))
+    assert tr.diagnostics["updates"]["mag"] == 0 and not tr.table["upd_mag"].any()
+    assert tr.diagnostics["updates"]["pos"] > 0 and tr.diagnostics["updates"]["accel"] > 0
 
 
 def test_too_short_log_gives_no_output_status() -> None:
@@ -87,24 +88,16 @@ def test_bad_detections_and_params_raise_filter_error() -> None:
     bad = dataclasses.replace(no_detections(rec), quasi_static=np.zeros(5, bool))
     with pytest.raises(FilterError, match="quasi_static"):
         run(rec, FilterParams(), bad)
-    with pytest.raises(FilterError, match="accel_t2"):
-        FilterParams(accel_t1=2.0, accel_t2=1.0)
     with pytest.raises(FilterError, match="kernel"):
         FilterParams(kernel="fortran")  # type: ignore[arg-type]
     with pytest.raises(FilterError, match="gyro_noise"):
         FilterParams(gyro_noise=-1.0)
-    with pytest.raises(FilterError, match="accel_sat_vel_noise"):
-        FilterParams(accel_sat_vel_noise=-1.0)
-
-
-def test_clipping_velocity_noise_resolves_by_magnetometer_mode() -> None:
-    """``accel_sat_vel_noise=None`` (default): 20 m/s/√s with the relative magnetometer update, 0 with the
-    heading / full updates (there it made the running walks 3.8–4.0 deg/s worse); a number is taken as given."""
-    assert FilterParams().mag_mode == "relative" and FilterParams().sat_vel_noise == 20.0
-    assert FilterParams(mag_mode="heading").sat_vel_noise == 0.0
-    assert FilterParams(mag_mode="full").sat_vel_noise == 0.0
-    assert FilterParams(mag_mode="heading", accel_sat_vel_noise=5.0).sat_vel_noise == 5.0
-    assert FilterParams(accel_sat_vel_noise=0.0).sat_vel_noise == 0.0
+    with pytest.raises(FilterError, match="output_hz"):
+        FilterParams(output_hz=0.0)
+    with pytest.raises(FilterError, match="gravity"):
+        FilterParams(gravity=5.0)
+    with pytest.raises(FilterError, match="cov_every"):
+        run(rec, FilterParams(), no_detections(rec), coeffs=cf(cov_every=0))
 
 
 def test_bad_hard_iron_in_metadata_is_named() -> None:
@@ -156,7 +149,7 @@ def _score(rec, tr) -> tuple[float, np.ndarray, np.ndarray]:
 ])
 def test_accuracy_on_simulated_walks(name: str, seed: int, conv_max: float, rms_max: float,
                                      honesty_lo: float) -> None:
-    sim = pytest.importorskip("imu.sim")
+    from imu import sim
     rec = sim.simulate_scenario(name, seed=seed)
     tr = run(rec)
     conv, rms, honesty = _score(rec, tr)
@@ -192,7 +185,7 @@ def test_accuracy_on_simulated_walks(name: str, seed: int, conv_max: float, rms_
     ("Thibaud_Nexus5_NoDist_RunningPocket", 0.6),
 ])
 def test_final_bias_on_real_nexus5_walks(tyrex_dir, seq: str, tol_deg_s: float) -> None:
-    io = pytest.importorskip("imu.io")
+    from imu import io
     from imu.io.tyrex import mocap_bias
 
     path = tyrex_dir / "android" / seq
@@ -216,51 +209,46 @@ def test_run_python_kernel_equals_numba_kernel() -> None:
 
 
 def test_track_misalignment_columns() -> None:
-    """The gyro_mis_* columns: nan with the paper's 21 states, the estimated terms with the 27-state model."""
+    """The gyro_mis_* columns are the filter's misalignment states N[r, c] (nominal x[22:28]) at every epoch."""
+    from filter.run import prepare, run_python
     from filter.track import GYRO_MIS
 
-    rec = rotating_log(6.0, seed=1)
-    off = run(rec, FilterParams(use_gyro_misalignment=False), no_detections(rec))
-    on = run(rec, FilterParams(use_gyro_misalignment=True), no_detections(rec))
-    assert list(on.table.columns) == list(off.table.columns) == list(COLUMNS)
-    assert off.table[list(GYRO_MIS)].isna().all().all()
-    m = on.table[list(GYRO_MIS)].to_numpy()
-    assert np.all(np.isfinite(m)) and np.abs(m[-1]).max() > 0
+    rec = rotating_log(6.0, seed=1, mis_g=(0.008, -0.006, 0.01, 0.004, -0.007, 0.009))
+    p = FilterParams(kernel="python")
+    tr = run(rec, p, no_detections(rec))
+    out = run_python(prepare(rec, p, no_detections(rec)), p)
+    assert list(tr.table.columns) == list(COLUMNS)
+    np.testing.assert_array_equal(tr.table[list(GYRO_MIS)].to_numpy(), out.x[:, 22:28])
+    assert np.abs(out.x[-1, 22:28]).max() > 1e-5  # they moved from their prior 0 (measured 5.8e-5 after 5 s)
 
 
 def test_misalignment_states_recover_a_misaligned_gyro() -> None:
-    """A synthetic device whose gyro has ~1 % cross-axis terms (turned by hand, 0.2–0.3 rad/s rms): the 27-state
-    filter estimates the terms (same signs, strongly correlated with the truth) and its final bias is within
-    0.05 deg/s per axis and at most half the 21-state filter's worst-axis error."""
+    """A synthetic device whose gyro has ~1 % cross-axis terms (turned by hand, 0.2–0.3 rad/s rms): the filter
+    estimates the terms (same signs, strongly correlated with the truth) and its final bias is within 0.05 deg/s
+    per axis."""
     mis = (0.008, -0.006, 0.01, 0.004, -0.007, 0.009)
     rec = rotating_log(60.0, seed=2, mis_g=mis)
     truth = np.array([0.05, -0.05, 0.05])
-    e21 = np.degrees(run(rec, FilterParams(use_gyro_misalignment=False), no_detections(rec)).final_bias - truth)
-    tr = run(rec, FilterParams(use_gyro_misalignment=True), no_detections(rec))
+    tr = run(rec, FilterParams(), no_detections(rec))
     e27 = np.degrees(tr.final_bias - truth)
     assert np.all(np.abs(e27) < 0.05), e27
-    assert np.abs(e27).max() < 0.5 * np.abs(e21).max(), (e27, e21)
     est = tr.table[[c for c in tr.table.columns if c.startswith("gyro_mis_")]].to_numpy()[-1]
     assert np.all(np.sign(est) == np.sign(mis)), est
     assert np.corrcoef(est, mis)[0, 1] > 0.9, est
 
 
 def test_nis_adaptive_mag_r() -> None:
-    """Magnetometer noise 4 µT against the filter's assumed ~1.1 µT: without adaptation the mag innovations are
-    3× too large on average (and most are NIS-rejected), the heading bias (z) goes wrong and σ is overconfident;
-    with ``mag_nis_window`` the covariance-matched R brings the mean NIS to ~1, fewer rejections, and a smaller
-    worst error / σ ratio."""
+    """Magnetometer noise 4 µT against the filter's assumed ~1.1 µT: without adaptation (the factor clipped to 1)
+    the mag innovations are too large on average and σ is overconfident; with the covariance-matched R
+    (NIS_WINDOW) the mean NIS comes down toward its dimension 3 and the worst error / σ ratio shrinks."""
     rec = rotating_log(30.0, seed=3, mag_noise_uT=4.0)
     truth = np.array([0.05, -0.05, 0.05])
-    # the R adaptation isolated on the paper's 21-state model with the 1-D heading update
-    runs = {w: run(rec, FilterParams(mag_nis_window=w, use_gyro_misalignment=False, mag_mode="heading"),
-                   no_detections(rec))
-            for w in (0, 20)}
+    runs = {w: run(rec, FilterParams(), no_detections(rec), coeffs=c)
+            for w, c in ((False, cf(nis_adapt_max=1.0, mag_shrink_min=1.0)), (True, cf()))}
     nis = {w: tr.diagnostics["nis_mean"]["mag"] for w, tr in runs.items()}
     ratio = {w: np.abs((tr.final_bias - truth) / tr.final_sigma).max() for w, tr in runs.items()}
-    assert nis[0] > 2.0 and 0.5 < nis[20] < 2.0, nis
-    assert runs[20].diagnostics["nis_rejected"] < 0.5 * runs[0].diagnostics["nis_rejected"]
-    assert ratio[20] < 0.5 * ratio[0], ratio
+    assert nis[False] > 6.0 and 1.5 < nis[True] < 6.0, nis
+    assert ratio[True] < 0.7 * ratio[False], ratio
 
 
 def with_correlated_mag_error(rec):
@@ -276,176 +264,136 @@ def with_correlated_mag_error(rec):
 
 
 def test_white_gated_shrink_of_the_mag_r() -> None:
-    """``mag_shrink_window`` (100 here; 0 = off): on a clean log (white 0.3 µT magnetometer noise against the
-    filter's R of ≥ 1.1 µT) the long-window floor lets R shrink: mean 3-D NIS 0.19 → ≥ 1 (measured 1.36), every
-    final bias σ at least 10 % smaller (measured 15–23 %), the error still within 3σ. With a time-correlated
-    field error that is small (AR(1), 0.5 µT, τ 2 s: mean NIS 0.5, so covariance matching alone would shrink R),
-    the correlation factor (measured > 2) closes the gate: the run equals the one without the option exactly;
-    with the gate removed (``mag_shrink_white_max`` inf) it shrinks (mean NIS 0.51 → 0.93)."""
+    """The long-window floor of the magnetometer's R (window 100 here; ``mag_shrink_min`` 1 = no shrink): on a
+    clean log (white 0.3 µT magnetometer noise against the filter's R of ≥ 1.1 µT) R shrinks: mean 3-D NIS < 0.3
+    → > 1, every final bias σ at least 10 % smaller, the error still within 3σ. With a time-correlated field
+    error that is small (AR(1), 0.5 µT, τ 2 s: mean NIS < 0.7, so covariance matching alone would shrink R), the
+    correlation factor closes the gate: the run equals the one without the shrink exactly (σ factor off, so that
+    the R alone is compared); with the gate removed (``mag_shrink_white_max`` inf) it shrinks."""
     rec = rotating_log(60.0, seed=0)
     assert rec.mag is not None
     truth = np.array([0.05, -0.05, 0.05])
     det = no_detections(rec)
-    base = run(rec, FilterParams(mag_shrink_window=0, **SINGLE), det)
-    shr = run(rec, FilterParams(mag_shrink_window=100, **SINGLE), det)
+    c = cf(mag_shrink_window=100, mag_shrink_min_fill=100)
+    base = run(rec, FilterParams(), det, coeffs=c._replace(mag_shrink_min=1.0))
+    shr = run(rec, FilterParams(), det, coeffs=c)
     assert base.diagnostics["nis_mean"]["mag"] < 0.3 and shr.diagnostics["nis_mean"]["mag"] > 1.0
     assert np.all(shr.final_sigma < 0.9 * base.final_sigma), (shr.final_sigma, base.final_sigma)
     assert np.all(np.abs(shr.final_bias - truth) < 3 * shr.final_sigma)
     rc = with_correlated_mag_error(rec)
     det = no_detections(rc)
-    base = run(rc, FilterParams(mag_shrink_window=0, **SINGLE), det)
-    gated = run(rc, FilterParams(mag_shrink_window=100, sigma_corr_block=0, **SINGLE), det)  # the R, not the σ factor
-    open_ = run(rc, FilterParams(mag_shrink_window=100, mag_shrink_white_max=math.inf, **SINGLE), det)
+    c = c._replace(sigma_corr_block=0)
+    base = run(rc, FilterParams(), det, coeffs=c._replace(mag_shrink_min=1.0))
+    gated = run(rc, FilterParams(), det, coeffs=c)
+    open_ = run(rc, FilterParams(), det, coeffs=c._replace(mag_shrink_white_max=math.inf))
     assert base.diagnostics["nis_mean"]["mag"] < 0.7
     pd.testing.assert_frame_equal(gated.table, base.table)
     assert open_.diagnostics["nis_mean"]["mag"] > 1.3 * base.diagnostics["nis_mean"]["mag"]
 
 
 def test_white_drive_of_the_gyro_bias() -> None:
-    """``gyro_bias_drive_white`` (default 5e-5; None = off) with the long window of 100 updates: on the clean log
-    (white magnetometer noise, correlation factor ≈ 1) the bias drive falls toward 5e-5 once the window is full
-    (diagnostics: whiteness weight 0.86, drive 5.5e-5 at the end),
-    so every final bias σ is at least 20 % smaller than with the option off (measured 30–40 %), the error still
-    within 3σ; 2e-5 gives a smaller σ still. With the time-correlated field error (AR(1), 0.5 µT, τ 2 s;
-    correlation factor > 2) the drive stays 1e-4: the run equals the one without the option exactly; with the
-    whiteness gate removed (``mag_shrink_white_max`` inf) it acts there too. (``mag_sync_sigma_white_s`` off
-    throughout: the drive alone.)"""
-    drv: dict[str, Any] = dict(mag_shrink_window=100, mag_sync_sigma_white_s=None, **SINGLE)
+    """``gyro_bias_drive_white`` (default 5e-5; equal to ``gyro_bias_drive`` = no adaptation) with the long
+    window of 100 updates: on the clean log (white magnetometer noise, correlation factor ≈ 1) the bias drive
+    falls toward 5e-5 once the window is full (whiteness weight > 0.7, drive < 6e-5 at the end), so every final
+    bias σ is at least 20 % smaller than without the adaptation, the error still within 3σ; 2e-5 gives a smaller
+    σ still. With the time-correlated field error (AR(1), 0.5 µT, τ 2 s; correlation factor > 2) the drive stays
+    1e-4: the run equals the one without the adaptation exactly. (The sync σ is not adapted here: the drive
+    alone.)"""
+    c = cf(mag_shrink_window=100, mag_shrink_min_fill=100, mag_sync_sigma_white_s=0.03)
     rec = rotating_log(60.0, seed=0)
     assert rec.mag is not None
     truth = np.array([0.05, -0.05, 0.05])
     det = no_detections(rec)
-    off = run(rec, FilterParams(**drv, gyro_bias_drive_white=None), det)
-    on = run(rec, FilterParams(**drv), det)
-    low = run(rec, FilterParams(**drv, gyro_bias_drive_white=2e-5), det)
+    off = run(rec, FilterParams(), det, coeffs=c._replace(gyro_bias_drive_white=1e-4))
+    on = run(rec, FilterParams(), det, coeffs=c)
+    low = run(rec, FilterParams(), det, coeffs=c._replace(gyro_bias_drive_white=2e-5))
     assert np.all(on.final_sigma < 0.8 * off.final_sigma), (on.final_sigma, off.final_sigma)
     assert np.all(low.final_sigma < 0.8 * on.final_sigma), (low.final_sigma, on.final_sigma)
     assert np.all(np.abs(on.final_bias - truth) < 3 * on.final_sigma)
-    assert on.diagnostics["mag_whiteness"] > 0.7 and on.diagnostics["gyro_bias_drive"] < 6e-5  # 0.86, 5.5e-5
-    assert off.diagnostics["gyro_bias_drive"] == 1e-4 and math.isnan(off.diagnostics["mag_whiteness"])
+    assert on.diagnostics["mag_whiteness"] > 0.7 and on.diagnostics["gyro_bias_drive"] < 6e-5
+    assert off.diagnostics["gyro_bias_drive"] == 1e-4
     rc = with_correlated_mag_error(rec)
     det = no_detections(rc)
-    off = run(rc, FilterParams(**drv, gyro_bias_drive_white=None), det)
-    on = run(rc, FilterParams(**drv), det)
+    off = run(rc, FilterParams(), det, coeffs=c._replace(gyro_bias_drive_white=1e-4))
+    on = run(rc, FilterParams(), det, coeffs=c)
     pd.testing.assert_frame_equal(on.table, off.table)
     assert on.diagnostics["mag_whiteness"] == 0.0 and on.diagnostics["gyro_bias_drive"] == 1e-4
-    open_off = run(rc, FilterParams(**drv, mag_shrink_white_max=math.inf,
-                                    gyro_bias_drive_white=None), det)
-    open_on = run(rc, FilterParams(**drv,
-                                   mag_shrink_white_max=math.inf), det)
-    assert np.all(open_on.final_sigma < 0.9 * open_off.final_sigma), (open_on.final_sigma, open_off.final_sigma)
 
 
 def test_white_sync_sigma_of_the_magnetometer() -> None:
-    """``mag_sync_sigma_white_s`` (default 0.0075 s; None = off) on a fast-rotating log (1–2 rad/s, where the
-    0.03-s sync term |ω̂ × m̂| σ_t is 1–3 µT of R against 0.3 µT noise): with white magnetometer noise the
-    whiteness weight is 1 and the sync σ_t falls to 0.0075 s: R is no longer inflated (mean magnetometer NIS
-    0.55 → 1.30, asserted ≥ 2×), every final bias σ is smaller than with the option off (measured 2–10 %), the
-    error within 3σ. With the time-correlated field error (AR(1), correlation factor > 2) w = 0 and the run
-    equals the one without the option exactly."""
+    """``mag_sync_sigma_white_s`` (default 0.0075 s; equal to ``mag_sync_sigma_s`` = no adaptation) on a
+    fast-rotating log (1–2 rad/s, where the 0.03-s sync term |ω̂ × m̂| σ_t is 1–3 µT of R against 0.3 µT noise):
+    with white magnetometer noise the whiteness weight is > 0.5 and the sync σ_t falls toward 0.0075 s: R is no
+    longer inflated (mean magnetometer NIS ≥ 2× the run without), every final bias σ is smaller, the error within
+    3σ. With the time-correlated field error (AR(1), correlation factor > 2) w = 0 and the run equals the one
+    without the adaptation exactly."""
     rec = rotating_log(40.0, seed=2, amp_rad=(0.6, 0.5, 0.4), freq_hz=(0.45, 0.35, 0.5))
     assert rec.mag is not None
     truth = np.array([0.05, -0.05, 0.05])
     det = no_detections(rec)
-    base = dict(mag_shrink_window=100, gyro_bias_drive_white=None)
-    off = run(rec, FilterParams(**base, mag_sync_sigma_white_s=None), det)  # type: ignore[arg-type]
-    on = run(rec, FilterParams(**base), det)  # type: ignore[arg-type]
+    c = cf(mag_shrink_window=100, mag_shrink_min_fill=100, gyro_bias_drive_white=1e-4)
+    off = run(rec, FilterParams(), det, coeffs=c._replace(mag_sync_sigma_white_s=0.03))
+    on = run(rec, FilterParams(), det, coeffs=c)
     assert on.diagnostics["mag_whiteness"] > 0.5, on.diagnostics["mag_whiteness"]
     assert on.diagnostics["nis_mean"]["mag"] > 2 * off.diagnostics["nis_mean"]["mag"]
     assert np.all(on.final_sigma < off.final_sigma), (on.final_sigma, off.final_sigma)
     assert np.all(np.abs(on.final_bias - truth) < 3 * on.final_sigma), (on.final_bias - truth, on.final_sigma)
     rc = with_correlated_mag_error(rec)
     det = no_detections(rc)
-    off = run(rc, FilterParams(**base, mag_sync_sigma_white_s=None), det)  # type: ignore[arg-type]
-    on = run(rc, FilterParams(**base), det)  # type: ignore[arg-type]
-    assert on.diagnostics["mag_whiteness"] == 0.0
-    pd.testing.assert_frame_equal(on.table, off.table)
-
-
-def test_white_average_of_the_magnetometer_samples() -> None:
-    """``mag_average_white`` (on by default; here with the full window, ``mag_shrink_min_fill`` None): on the
-    clean 50-Hz log (white 0.3 µT noise) the four samples the 10-Hz update skips enter it, rotated into the
-    update epoch's body frame, with the white R / n^w once the long window (100 updates here) says w > 0
-    (measured 0.86): the same number of updates, every final bias σ smaller (measured 0.80 / 0.91 / 0.88 of the
-    single-sample run), the error within 3σ (measured ≤ 0.2σ). With the time-correlated field error (AR(1);
-    w = 0) the run equals the single-sample one exactly."""
-    rec = rotating_log(40.0, seed=0)
-    assert rec.mag is not None
-    truth = np.array([0.05, -0.05, 0.05])
-    det = no_detections(rec)
-    off = run(rec, FilterParams(mag_shrink_window=100, **SINGLE), det)
-    on = run(rec, FilterParams(mag_shrink_window=100, mag_average_white=True, mag_shrink_min_fill=None), det)
-    assert on.diagnostics["mag_whiteness"] > 0.7, on.diagnostics["mag_whiteness"]
-    assert on.diagnostics["updates"]["mag"] == off.diagnostics["updates"]["mag"]
-    assert np.all(on.final_sigma < 0.95 * off.final_sigma), (on.final_sigma, off.final_sigma)
-    assert np.all(np.abs(on.final_bias - truth) < 3 * on.final_sigma), (on.final_bias - truth, on.final_sigma)
-    rc = with_correlated_mag_error(rec)
-    det = no_detections(rc)
-    off = run(rc, FilterParams(mag_shrink_window=100, **SINGLE), det)
-    on = run(rc, FilterParams(mag_shrink_window=100, mag_average_white=True, mag_shrink_min_fill=None), det)
+    off = run(rc, FilterParams(), det, coeffs=c._replace(mag_sync_sigma_white_s=0.03))
+    on = run(rc, FilterParams(), det, coeffs=c)
     assert on.diagnostics["mag_whiteness"] == 0.0
     pd.testing.assert_frame_equal(on.table, off.table)
 
 
 def test_shrink_min_fill_starts_the_whiteness_rules_early() -> None:
-    """``mag_shrink_min_fill`` (default 60; None = the whole ``mag_shrink_window``): a 15-s log has 123
-    magnetometer updates, fewer than the default window of 300, so with None the whiteness is never known (nan,
-    drive 1e-4). With 40
-    the window so far decides from the 40th update on: w 1, the white drive 5e-5, every final σ ≥ 5 % smaller
-    (measured 22 / 10 / 24 %). A fill equal to the window is None exactly; 0 or a fraction is refused."""
+    """``MAG_SHRINK_MIN_FILL`` (60): a 15-s log has ~120 magnetometer updates, fewer than the window of 300, so
+    with the fill equal to the window the whiteness is never known (nan, drive 1e-4). With 40 the window so far
+    decides from the 40th update on: w > 0.7, the drive < 6e-5, every final σ ≥ 5 % smaller. A fill of 0 or
+    beyond the window is refused."""
+    from filter.coeffs import check
+
     rec = rotating_log(15.0, seed=0)
     det = no_detections(rec)
-    base = run(rec, FilterParams(**SINGLE), det)
-    early = run(rec, FilterParams(mag_shrink_min_fill=40, mag_average_white=False), det)
-    full = run(rec, FilterParams(mag_shrink_min_fill=300, mag_average_white=False), det)
+    base = run(rec, FilterParams(), det, coeffs=cf(mag_shrink_min_fill=300))
+    early = run(rec, FilterParams(), det, coeffs=cf(mag_shrink_min_fill=40))
     assert base.diagnostics["updates"]["mag"] < 300
     assert math.isnan(base.diagnostics["mag_whiteness"]) and base.diagnostics["gyro_bias_drive"] == 1e-4
     assert early.diagnostics["mag_whiteness"] > 0.7 and early.diagnostics["gyro_bias_drive"] < 6e-5
     assert np.all(early.final_sigma < 0.95 * base.final_sigma), (early.final_sigma, base.final_sigma)
-    pd.testing.assert_frame_equal(full.table, base.table)
-    for bad in (0, 2.5, True):
-        with pytest.raises(FilterError, match="mag_shrink_min_fill"):
-            FilterParams(mag_shrink_min_fill=bad)  # type: ignore[arg-type]
+    for bad in (0, 301):
+        with pytest.raises(FilterError, match="fill"):
+            check(cf(mag_shrink_min_fill=bad))
 
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_relative_mag_update_estimates_a_residual_hard_iron(seed: int) -> None:
-    """A constant 3–4 µT field offset in b the hard-iron removal left behind (none removed here): it does not
-    rotate with the device, so the relative magnetometer update without the residual hard-iron state reads it as
-    attitude and the bias goes 0.1–0.3 deg/s wrong (measured 0.29 deg/s on x, σ 0.04, |err|/σ 7.6, with the
-    innovation-correlation factor off); with the state (default) the bias is recovered as on the clean log
-    (measured ≤ 0.013 deg/s). The unmodelled offset makes the innovations time-correlated, so the default
-    correlation factor (``nis_corr_block``) inflates R and halves the damage without the state (measured
-    0.12 deg/s, |err|/σ 3.7)."""
+    """A constant 3–4 µT field offset in b the hard-iron removal left behind (none removed here: the device's
+    estimate in the metadata is 0): it does not rotate with the device, so the relative magnetometer update
+    without the residual hard-iron state (its prior σ 0 here) reads it as attitude and the bias goes wrong by
+    more than 0.06 deg/s; with the state (default) the bias is recovered to 0.03 deg/s, within 4σ."""
     rec = rotating_log(40.0, seed=seed)
     assert rec.mag is not None
-    rec = dataclasses.replace(rec, mag=dataclasses.replace(rec.mag, values=rec.mag.values + np.array([3.0, -2.0, 2.5])))
+    rec = dataclasses.replace(rec, mag=dataclasses.replace(rec.mag, values=rec.mag.values + np.array([3.0, -2.0, 2.5])),
+                              meta=dataclasses.replace(rec.meta, extra={"hard_iron_uT": [0.0, 0.0, 0.0]}))
     truth = np.array([0.05, -0.05, 0.05])
-    err, ratio = {}, {}
-    for hs, blk in ((True, 5), (False, 0), (False, 5)):
-        tr = run(rec, FilterParams(mag_hard_iron="none", mag_hard_iron_state=hs, nis_corr_block=blk, **SINGLE),
-                 no_detections(rec))
-        err[hs, blk] = np.degrees(tr.final_bias - truth)
-        ratio[hs, blk] = float(np.max(np.abs(tr.final_bias - truth) / tr.final_sigma))
-    assert np.all(ratio[True, 5] < 4), ratio
-    assert np.all(np.abs(err[True, 5]) < 0.03), err
-    assert np.abs(err[False, 0]).max() > 0.15, err
-    assert np.abs(err[False, 5]).max() < 0.7 * np.abs(err[False, 0]).max(), err
-    assert ratio[False, 5] < 0.7 * ratio[False, 0], ratio
-    tr = run(rec, FilterParams(mag_hard_iron="none"), no_detections(rec))  # every default (averaging, fill 60)
-    assert np.all(np.abs(tr.final_bias - truth) < np.radians(0.03)), np.degrees(tr.final_bias - truth)
-    assert np.all(np.abs(tr.final_bias - truth) < 4 * tr.final_sigma)
+    with_state = run(rec, FilterParams(), no_detections(rec))
+    without = run(rec, FilterParams(), no_detections(rec),
+                  coeffs=cf(mag_hard_iron_sigma0_uT=0.0, mag_hard_iron_drive=0.0))
+    err = np.degrees(with_state.final_bias - truth)
+    assert np.all(np.abs(err) < 0.03), err
+    assert np.all(np.abs(with_state.final_bias - truth) < 4 * with_state.final_sigma)
+    err0 = np.degrees(without.final_bias - truth)
+    assert np.abs(err0).max() > 0.06 and np.abs(err0).max() > 3 * np.abs(err).max(), (err0, err)
 
 
 @pytest.mark.slow
 def test_relative_mag_update_converges_a_pocket_walk_while_walking() -> None:
     """The relative magnetometer update (default) on pocket-indoor seed 0, against the simulated truth: converged
     (|error| < 0.1 deg/s from then on) within the indoor target of 100 s and RMS after it <= 0.15 deg/s
-    (measured 33 s, 0.04/0.05/0.02). With the heading-only update (the default before) it converged only in the
-    final still period (measured 141 s; x 0.28 deg/s RMS after 50 s)."""
-    sim = pytest.importorskip("imu.sim")
+    (measured 33 s, 0.04/0.05/0.02)."""
+    from imu import sim
+
     rec = sim.simulate_scenario("pocket-indoor", seed=0)
     conv, rms, _ = _score(rec, run(rec))
     assert conv <= 100.0 and np.all(rms <= 0.15), (conv, rms)
-    conv_h, _, _ = _score(rec, run(rec, FilterParams(mag_mode="heading")))
-    assert conv_h > 100.0, conv_h

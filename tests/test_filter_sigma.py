@@ -1,4 +1,4 @@
-"""The reported gyro-bias σ from the magnetometer innovations' block NIS (``FilterParams.sigma_corr_block``)."""
+"""The reported gyro-bias σ from the magnetometer innovations' block NIS (``filter.coeffs.SIGMA_CORR_BLOCK``)."""
 
 from __future__ import annotations
 
@@ -11,14 +11,18 @@ import pandas as pd
 import pytest
 
 from filter import Detections, FilterParams, run
+from filter.coeffs import coefficients
 from filter.model import block_nis, correlation_sigma_factor, innovation_correlation_factor
 from filter.synthetic import rotating_log
 
 
 def no_detections(rec) -> Detections:
-    return Detections(
-        np.zeros(len(rec.gyro), bool), np.zeros(len(rec.accel), np.int8), np.zeros(len(rec.mag), np.int64)
-    )
+    return Detections(np.zeros(len(rec.gyro), bool), np.zeros(len(rec.mag), np.int64))
+
+
+def cf(**overrides):
+    """The default coefficient record with some values replaced."""
+    return coefficients(FilterParams())._replace(**overrides)
 
 
 def ar1(n: int, rho: float, seed: int) -> np.ndarray:
@@ -70,21 +74,21 @@ def test_sigma_factor_on_correlated_and_white_field() -> None:
     base = rotating_log(60.0, seed=0)
     rc = with_correlated_mag_error(base)
     det = no_detections(rc)
-    p = FilterParams(mag_shrink_window=100, sigma_corr_block=20)
-    on = run(rc, p, det)
-    off = run(rc, dataclasses.replace(p, sigma_corr_block=0), det)
+    p, c = FilterParams(), cf(mag_shrink_window=100, sigma_corr_block=20)
+    on = run(rc, p, det, coeffs=c)
+    off = run(rc, p, det, coeffs=c._replace(sigma_corr_block=0))
     f = on.diagnostics["sigma_correlation_factor"]
     assert on.diagnostics["mag_whiteness"] < 0.5 and f > 1.2, (on.diagnostics["mag_whiteness"], f)
     assert off.diagnostics["sigma_correlation_factor"] == 1.0
     cols = [c for c in on.table.columns if not c.startswith("sigma_")]
     pd.testing.assert_frame_equal(on.table[cols], off.table[cols])  # the estimate is untouched
     np.testing.assert_allclose(on.final_sigma, f * off.final_sigma, rtol=1e-12)
-    clean = run(base, p, no_detections(base))
+    clean = run(base, p, no_detections(base), coeffs=c)
     assert 1.0 <= clean.diagnostics["sigma_correlation_factor"] < 1.05
     short = with_correlated_mag_error(rotating_log(20.0, seed=0))  # the numpy reference is slow: 20 s of it
     det = no_detections(short)
-    nb = run(short, p, det)
-    py = run(short, dataclasses.replace(p, kernel="python"), det)
+    nb = run(short, p, det, coeffs=c)
+    py = run(short, dataclasses.replace(p, kernel="python"), det, coeffs=c)
     assert nb.diagnostics["sigma_correlation_factor"] > 1.2  # measured 2.0
     pd.testing.assert_frame_equal(py.table, nb.table, check_exact=False, atol=1e-9, rtol=0)
     assert py.diagnostics["sigma_correlation_factor"] == pytest.approx(
@@ -97,7 +101,7 @@ def test_sigma_factor_covers_a_real_nexus5_walk(tyrex_dir) -> None:
     """tyrex NoDist_AR (innovations correlated over seconds, w = 0): with the default factor every axis of the final
     bias is within 2σ of the mocap-derived bias (measured x 1.4σ), without it x is not (2.7σ); the bias is the
     same either way."""
-    io = pytest.importorskip("imu.io")
+    from imu import io
     from imu.io.tyrex import mocap_bias
 
     path = tyrex_dir / "android" / "Thibaud_Nexus5_NoDist_AR"
@@ -106,7 +110,7 @@ def test_sigma_factor_covers_a_real_nexus5_walk(tyrex_dir) -> None:
         rec = io.read_tyrex(path)
     ref, _ = mocap_bias(path)
     on = run(rec)
-    off = run(rec, FilterParams(sigma_corr_block=0))
+    off = run(rec, coeffs=cf(sigma_corr_block=0))
     np.testing.assert_array_equal(on.final_bias, off.final_bias)
     assert on.diagnostics["mag_whiteness"] == 0.0 and on.diagnostics["sigma_correlation_factor"] > 1.5
     assert np.all(np.abs(on.final_bias - ref) < 2 * on.final_sigma), (on.final_bias - ref, on.final_sigma)
@@ -116,15 +120,15 @@ def test_sigma_factor_covers_a_real_nexus5_walk(tyrex_dir) -> None:
 def test_sigma_factor_from_the_partial_window() -> None:
     """With the default 300-update window, a 20-s log (~190 magnetometer updates) never fills it: the factor starts
     once ``mag_shrink_min_fill`` (60) updates are in, from the window so far (measured 2.0 at the end on the
-    correlated field error), as in the numpy reference (1e-9); with the fill off (None) it stays 1 there. On the
-    clean log it stays ≈ 1."""
+    correlated field error), as in the numpy reference (1e-9); with the fill equal to the window it stays 1 there.
+    On the clean log it stays ≈ 1."""
     short = with_correlated_mag_error(rotating_log(20.0, seed=0))
     det = no_detections(short)
     nb = run(short, FilterParams(), det)
     assert nb.diagnostics["updates"]["mag"] < 300
     f = nb.diagnostics["sigma_correlation_factor"]
     assert f > 1.2, f
-    full = run(short, FilterParams(mag_shrink_min_fill=None), det)
+    full = run(short, FilterParams(), det, coeffs=cf(mag_shrink_min_fill=300))
     assert full.diagnostics["sigma_correlation_factor"] == 1.0
     py = run(short, FilterParams(kernel="python"), det)
     pd.testing.assert_frame_equal(py.table, nb.table, check_exact=False, atol=1e-9, rtol=0)
