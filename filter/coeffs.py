@@ -119,7 +119,10 @@ COV_EVERY = 8
 
 
 class Coefficients(NamedTuple):
-    """Every number the EKF reads (units as in :class:`filter.FilterParams` and the constants above)."""
+    """Every number the EKF reads (units as in :class:`filter.FilterParams` and the constants above). The noise
+    terms are totals: ``gyro_noise`` (rad/s/√Hz), ``accel_noise`` (m/s²/√Hz), ``gyro_bias_drive`` (rad/s/√s,
+    correlated innovations) / ``gyro_bias_drive_white`` (white), ``accel_bias_drive`` (m/s²/√s), ``mag_noise_uT``
+    (the sensor's, µT)."""
 
     gyro_noise: float
     accel_noise: float
@@ -187,13 +190,17 @@ class Coefficients(NamedTuple):
 
 
 def coefficients(params: FilterParams) -> Coefficients:
-    """The record for ``params`` with the module's constants."""
+    """The record for ``params`` with the module's constants: the sensor's physics and the filter's own terms
+    combined in quadrature (``gyro_noise`` = √(sensor gyro noise² + ``gyro_motion_noise``²), etc.)."""
     p = params
+    s = p.sensor
     return Coefficients(
-        gyro_noise=p.gyro_noise, accel_noise=p.accel_noise, mag_noise_uT=p.mag_noise_uT,
-        gyro_bias_sigma0=p.gyro_bias_sigma0, gyro_bias_drive=p.gyro_bias_drive,
-        gyro_bias_drive_white=p.gyro_bias_drive_white, accel_bias_sigma0=ACCEL_BIAS_SIGMA0_M_S2,
-        accel_bias_drive=p.accel_bias_drive, gyro_scale_sigma0=GYRO_SCALE_SIGMA0, gyro_scale_drive=GYRO_SCALE_DRIVE,
+        gyro_noise=math.hypot(s.gyro_noise_density, p.gyro_motion_noise),
+        accel_noise=math.hypot(s.accel_noise_density, p.accel_motion_noise), mag_noise_uT=s.mag_noise_uT,
+        gyro_bias_sigma0=p.gyro_bias_sigma0, gyro_bias_drive=math.hypot(s.gyro_bias_rw, p.gyro_bias_motion_drive),
+        gyro_bias_drive_white=math.hypot(s.gyro_bias_rw, p.gyro_bias_motion_drive_white),
+        accel_bias_sigma0=ACCEL_BIAS_SIGMA0_M_S2, accel_bias_drive=s.accel_bias_rw, gyro_scale_sigma0=GYRO_SCALE_SIGMA0,
+        gyro_scale_drive=GYRO_SCALE_DRIVE,
         accel_scale_sigma0=ACCEL_SCALE_SIGMA0, accel_scale_drive=ACCEL_SCALE_DRIVE, gyro_mis_sigma0=GYRO_MIS_SIGMA0,
         gyro_mis_drive=GYRO_MIS_DRIVE, att_sigma0_rad=ATT_SIGMA0_RAD, heading_sigma0_rad=HEADING_SIGMA0_RAD,
         vel_sigma0_m_s=VEL_SIGMA0_M_S, pos_sigma0_m=POS_SIGMA0_M, pseudo_period_s=PSEUDO_PERIOD_S,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 import warnings
@@ -17,6 +18,7 @@ from filter.params import DEFAULT_PARAMS, FilterParams
 from filter.state import DBG
 from filter.track import STATUS_NO_OUTPUT, STATUS_OK, Track, table_from_arrays
 from imu.recording import Recording
+from imu.sensor import SensorModel
 
 if TYPE_CHECKING:
     from imu.detect.field import FieldFit
@@ -177,6 +179,10 @@ def prepare(rec: Recording, params: FilterParams = DEFAULT_PARAMS, detections: D
     index = np.concatenate([np.arange(len(rec.gyro)), np.arange(len(rec.accel)), np.arange(len(t_mag_ns))])
     order = np.argsort(t_ns, kind="stable")
     sat = rec.accel.saturated
+    rng = params.sensor.accel_range_m_s2
+    if sat is None and math.isfinite(rng):
+        # no flags from the reader: a reading at the sensor's full scale (within 0.1 %) is clipped
+        sat = np.any(np.abs(rec.accel.values) >= (1.0 - 1e-3) * rng, axis=1)
     return FilterInputs(
         t0_ns=t0, kind=kind[order], index=index[order].astype(np.int64),
         t_gyro=(rec.gyro.t_ns - t0) * 1e-9, t_gyro_ns=rec.gyro.t_ns, gyro=np.ascontiguousarray(rec.gyro.values),
@@ -245,13 +251,16 @@ def run_python(inp: FilterInputs, params: FilterParams, coeffs: Coefficients | N
 
 
 def run(rec: Recording, params: FilterParams = DEFAULT_PARAMS, detections: Detections | None = None, *,
-        coeffs: Coefficients | None = None) -> Track:
+        sensor: SensorModel | None = None, coeffs: Coefficients | None = None) -> Track:
     """The EKF over a whole log (``params.kernel``: 'numba' fast path or 'python' reference) -> :class:`Track`.
 
-    Causal throughout: every estimate depends only on samples up to its time (the detectors too). ``coeffs``:
+    Causal throughout: every estimate depends only on samples up to its time (the detectors too). ``sensor``:
+    the physical sensor (replaces ``params.sensor`` when given; :meth:`imu.sensor.SensorModel.load`). ``coeffs``:
     the record of every number the filter uses (default :func:`filter.coeffs.coefficients` of ``params``; for
     tests and studies of the tuning constants, not a setting).
     """
+    if sensor is not None:
+        params = dataclasses.replace(params, sensor=sensor)
     t_start = time.perf_counter()
     inp = prepare(rec, params, detections)
     t_prep = time.perf_counter() - t_start

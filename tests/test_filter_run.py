@@ -90,8 +90,8 @@ def test_bad_detections_and_params_raise_filter_error() -> None:
         run(rec, FilterParams(), bad)
     with pytest.raises(FilterError, match="kernel"):
         FilterParams(kernel="fortran")  # type: ignore[arg-type]
-    with pytest.raises(FilterError, match="gyro_noise"):
-        FilterParams(gyro_noise=-1.0)
+    with pytest.raises(FilterError, match="gyro_motion_noise"):
+        FilterParams(gyro_motion_noise=-1.0)
     with pytest.raises(FilterError, match="output_hz"):
         FilterParams(output_hz=0.0)
     with pytest.raises(FilterError, match="gravity"):
@@ -397,3 +397,49 @@ def test_relative_mag_update_converges_a_pocket_walk_while_walking() -> None:
     rec = sim.simulate_scenario("pocket-indoor", seed=0)
     conv, rms, _ = _score(rec, run(rec))
     assert conv <= 100.0 and np.all(rms <= 0.15), (conv, rms)
+
+
+# --- the physical sensor model (imu.sensor) and the filter's own terms --------------------------------------------
+
+def test_noise_is_the_sensor_plus_the_filter_terms_in_quadrature() -> None:
+    """With the default sensor the totals are the filter's former values (gyro 3e-4 rad/s/√Hz, accel 2e-3
+    m/s²/√Hz, bias drive 1e-4 / 5e-5 rad/s/√s, accel bias drive 1e-4 m/s²/√s, magnetometer 1.25 µT² with the
+    floor) to rounding; another sensor moves each total in quadrature while the filter's terms stay."""
+    from imu.sensor import DEFAULT_SENSOR
+
+    c = coefficients(FilterParams())
+    assert c.gyro_noise == pytest.approx(3e-4, rel=1e-12) and c.accel_noise == pytest.approx(2e-3, rel=1e-12)
+    assert c.gyro_bias_drive == pytest.approx(1e-4, rel=1e-12)
+    assert c.gyro_bias_drive_white == pytest.approx(5e-5, rel=1e-12)
+    assert c.accel_bias_drive == DEFAULT_SENSOR.accel_bias_rw == 1e-4
+    assert c.mag_noise_uT == DEFAULT_SENSOR.mag_noise_uT
+    assert c.mag_noise_uT**2 + c.mag_sigma_floor_uT**2 == pytest.approx(1.25, rel=1e-12)
+    noisy = dataclasses.replace(DEFAULT_SENSOR, gyro_noise_density=1e-3, gyro_bias_rw=1e-4, mag_noise_uT=2.0)
+    p = FilterParams(sensor=noisy)
+    c2 = coefficients(p)
+    assert c2.gyro_noise == pytest.approx(math.hypot(1e-3, p.gyro_motion_noise), rel=1e-15)
+    assert c2.gyro_bias_drive == pytest.approx(math.hypot(1e-4, p.gyro_bias_motion_drive), rel=1e-15)
+    assert c2.mag_noise_uT == 2.0 and c2.accel_noise == c.accel_noise
+    with pytest.raises(FilterError, match="sensor"):
+        FilterParams(sensor="phone")  # type: ignore[arg-type]
+
+
+def test_sensor_keyword_of_run_and_its_accelerometer_range() -> None:
+    """``run(..., sensor=)`` is ``FilterParams(sensor=)``; a noisier sensor gives a larger final σ; without
+    saturation flags from the reader, readings at the sensor's accelerometer full scale count as clipped."""
+    from filter.run import prepare
+    from imu.sensor import DEFAULT_SENSOR
+
+    rec = rotating_log(10.0, seed=2)
+    noisy = dataclasses.replace(DEFAULT_SENSOR, gyro_noise_density=2e-3)
+    a = run(rec, FilterParams(), no_detections(rec), sensor=noisy)
+    b = run(rec, FilterParams(sensor=noisy), no_detections(rec))
+    pd.testing.assert_frame_equal(a.table, b.table)
+    assert np.all(a.final_sigma > run(rec, FilterParams(), no_detections(rec)).final_sigma)
+    assert rec.accel.saturated is None
+    peak = float(np.abs(rec.accel.values).max())
+    low = dataclasses.replace(DEFAULT_SENSOR, accel_range_m_s2=0.9 * peak)
+    sat = prepare(rec, FilterParams(sensor=low), no_detections(rec)).accel_saturated
+    want = np.any(np.abs(rec.accel.values) >= 0.999 * 0.9 * peak, axis=1)
+    assert sat.any() and np.array_equal(sat, want)
+    assert not prepare(rec, FilterParams(), no_detections(rec)).accel_saturated.any()
