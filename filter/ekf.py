@@ -76,9 +76,9 @@ class Sample:
 @dataclass(frozen=True, eq=False)
 class Snapshot:
     """The filter at one instant: ``t_ns``, nominal ``x`` (22,), covariance ``P`` (21, 21) ((28,) / (27, 27)
-    with ``FilterParams.use_gyro_misalignment``), ``flags`` (bits
+    with the gyro misalignment states), ``flags`` (bits
     FLAG_* OR-ed since the previous snapshot), ``initialised``; ``sigma_factor``: the factor on the reported
-    gyro-bias σ (``FilterParams.sigma_corr_block``; ``P`` is the filter's own covariance without it)."""
+    gyro-bias σ (correlated magnetometer innovations; ``P`` is the filter's own covariance without it)."""
 
     t_ns: int
     x: np.ndarray
@@ -100,7 +100,7 @@ class Snapshot:
 
 class GyroCalibrationEKF:
     """Streaming 21-state error-state EKF (METHOD.md sections 1–4; 27 states with the optional gyro
-    misalignment, ``FilterParams.use_gyro_misalignment``); feed samples in time order.
+    misalignment terms); feed samples in time order.
 
     ``t0_ns``: time origin (float seconds inside are relative to it). ``gravity``: |g| m/s² (default from
     ``params.gravity``, nan → 9.80665). ``gyro_rate_hz``/``mag_rate_hz``: nominal rates for the streaming
@@ -165,8 +165,8 @@ class GyroCalibrationEKF:
         self._sat_hist: deque[tuple[int, bool]] = deque()  # (t_ns, clipped) over the last accel_sat_window_s
         self._sat_n = 0
         self._mag_t = -math.inf
-        # mag_average_white: Σ C̃ (m − ĥ) and Σ C̃ ω̂ (n) of the samples since the last update, their count, and the
-        # other updates' count at the first of them
+        # the sample averaging where the innovations are white: Σ C̃ (m − ĥ) and Σ C̃ ω̂ (n) of the samples since
+        # the last update, their count, and the other updates' count at the first of them
         self._av_z = np.zeros(3)
         self._av_w = np.zeros(3)
         self._av_n = 0
@@ -178,16 +178,15 @@ class GyroCalibrationEKF:
         self._mag_n = 0
         self._flags = 0
         self._mag_rej = 0
-        # relative magnetometer update (mag_mode='relative'): extra error states e = [δm (3, µT, n): the cloned
-        # reference field's error; δh (3, µT, b): the residual hard iron, with mag_hard_iron_state; dτ (s): the
-        # residual magnetometer lag, with mag_lag_state], held beside P as cov(dx, e) and cov(e); the δm rows are
-        # zero while no clone is held (they then take part in nothing)
+        # relative magnetometer update: extra error states e = [δm (3, µT, n): the cloned reference field's error;
+        # δh (3, µT, b): the residual hard iron; dτ (s): the residual magnetometer lag], held beside P as
+        # cov(dx, e) and cov(e); the δm rows are zero while no clone is held (they then take part in nothing)
         c = self.c
         self._k = 7 if c.use_mag else 0
         self._ih = 3  # index of δh within e
         self._il = 6  # index of dτ within e
         self._clone = False
-        # one field across falsely split QSMF periods (mag_join_periods): time of the last in-period magnetometer
+        # one field across falsely split QSMF periods: time of the last in-period magnetometer
         # sample, a pending comparison of the next capture with the held reference, the running mean |ν|² (µT²)
         self._mag_last_t = -math.inf
         self._join_pending = False
@@ -211,7 +210,7 @@ class GyroCalibrationEKF:
         self.nis_sum = dict.fromkeys(KINDS, 0.0)
         # innovation statistics for the NIS-adaptive R: per kind, rows (νᵀν, tr(H P Hᵀ), tr(R0), u (3,)) with u
         # the standardised innovation ν / √diag S (zero-padded to 3)
-        # ("mag_long": the same rows over FilterParams.mag_shrink_window updates)
+        # ("mag_long": the same rows over mag_shrink_window updates)
         self._adapt: dict[str, list[tuple[float, float, float, np.ndarray]]] = {"accel": [], "mag": [],
                                                                                  "mag_long": []}
         #: the gyro-bias drive in force (rad/s/√s): ``gyro_bias_drive``, or with ``gyro_bias_drive_white`` set by
@@ -223,7 +222,7 @@ class GyroCalibrationEKF:
         #: the magnetometer sync term's σ_t in force (s): ``mag_sync_sigma_s``, or with ``mag_sync_sigma_white_s``
         #: set by the long window's whiteness like the drive (:func:`filter.model.white_drive`)
         self.mag_sync = float(c.mag_sync_sigma_s)
-        #: the factor on the reported gyro-bias σ (``FilterParams.sigma_corr_block``,
+        #: the factor on the reported gyro-bias σ (blocks of ``sigma_corr_block``,
         #: :func:`filter.model.correlation_sigma_factor`; 1 until ``mag_shrink_min_fill`` updates are in)
         self.sigma_factor = 1.0
         self.last_update: UpdateResult | None = None
@@ -247,7 +246,7 @@ class GyroCalibrationEKF:
 
     @property
     def sigma_g(self) -> np.ndarray:
-        """Its reported 1-sigma (3,), rad/s: √diag P × :attr:`sigma_factor` (``FilterParams.sigma_corr_block``)."""
+        """Its reported 1-sigma (3,), rad/s: √diag P × :attr:`sigma_factor` (correlated magnetometer innovations)."""
         return np.sqrt(np.diag(self.P)[DBG]) * self.sigma_factor
 
     def snapshot(self, reset_flags: bool = True) -> Snapshot:
@@ -286,7 +285,7 @@ class GyroCalibrationEKF:
         self._dt_acc += dt
         self._n_acc += 1
         if self._accel_sat_sustained:
-            # clipped specific force: its unknown excess goes into the velocity, not the tilt (accel_sat_vel_noise)
+            # clipped specific force: its unknown excess goes into the velocity, not the tilt (ACCEL_SAT_VEL_NOISE)
             self._sat_q += p.sat_vel_noise**2 * dt
         fn, ca, caf, w2 = model.accel_window_terms(self.x, prev, w, self._accel, dt)
         self._aw_fn = self._aw_fn + fn
@@ -396,7 +395,7 @@ class GyroCalibrationEKF:
         C = quat_to_dcm(self.x[Q])
         w_hat = self._w_hat
         if self._av_n > 1:
-            # mag_average_white: the mean of the samples since the last update in this epoch's body frame (each
+            # the sample averaging: the mean of the samples since the last update in this epoch's body frame (each
             # rotated by the attitude increment), the white part of R / n^w
             m = C.T @ self._av_z / self._av_n + self._hard
             w_hat = C.T @ self._av_w / self._av_n
@@ -430,7 +429,7 @@ class GyroCalibrationEKF:
 
     def _mag_accumulate(self, m: np.ndarray) -> None:
         """Add a magnetometer sample (µT, b) and the rate ω̂ to the sums Σ C̃ (m − ĥ), Σ C̃ ω̂ (n) of
-        ``mag_average_white``; they restart when another update (pos, vel, accel, zero rate) moved the state since
+        the sample averaging; they restart when another update (pos, vel, accel, zero rate) moved the state since
         the first of them (so each sample is rotated by the gyro's attitude increment only)."""
         c = self.counts
         n_other = c["pos"] + c["vel"] + c["accel"] + c["zero_rate"]
@@ -458,7 +457,7 @@ class GyroCalibrationEKF:
         self._sp_t = t
 
     def _capture_clone(self) -> None:
-        """Stochastic clone of the just-captured reference field (``mag_mode='relative'``): its error
+        """Stochastic clone of the just-captured reference field: its error
         δm = m̂_ref − m_n = [m̂_ref×] ψ(t0) + mean capture noise (µT, n) joins the state with its covariance and
         cross-covariances (:func:`filter.model.clone_reference`; with the lag state, cov(δm, dτ) = [m×] cov(ψ, dτ))."""
         ne = self.ne
@@ -542,7 +541,7 @@ class GyroCalibrationEKF:
 
     def adapt_factor(self, kind: str) -> float:
         """The NIS-adaptive R factor α the next ``kind`` update ('accel' | 'mag') would use: covariance matching
-        over the last N accepted updates of the kind, times (``nis_corr_block`` > 1) their innovations'
+        over the last N accepted updates of the kind, times their innovations'
         correlation factor (:func:`filter.model.innovation_correlation_factor`), clipped to
         [:meth:`shrink_floor`, ``nis_adapt_max``]; 1 until N updates have been seen."""
         n = self._adapt_window(kind)

@@ -428,7 +428,7 @@ def test_join_field() -> None:
 def test_propagate_is_the_plain_two_pass_form_bit_for_bit(ne: int, ntot: int, decays: bool, clipped: bool) -> None:
     """kernel._propagate (rows 0..8 formed, the diagonal rows' block done in place, no full transpose) gives
     exactly the numbers of the plain Φ P Φᵀ form kernel._propagate_rows, over repeated steps."""
-    from filter.kernel import _propagate, _propagate_rows
+    from filter.kernel_linalg import _propagate, _propagate_rows
 
     rng = np.random.default_rng(ne * 100 + ntot + 7 * decays + clipped)
     L = rng.normal(size=(ntot, ntot))
@@ -454,7 +454,7 @@ def test_propagate_is_the_plain_two_pass_form_bit_for_bit(ne: int, ntot: int, de
 
 
 def test_nonzero_runs_cover_exactly_the_nonzero_columns() -> None:
-    from filter.kernel import _nonzero_runs
+    from filter.kernel_linalg import _nonzero_runs
 
     rng = np.random.default_rng(5)
     for ne in (21, 34):

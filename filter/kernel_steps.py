@@ -1,0 +1,366 @@
+"""The compiled EKF's steps: the mechanisation with the accumulation of the transition blocks and the accelerometer
+window sums, the start-up state, and the measurement rows of each update (numba; the event loop that calls them is
+:mod:`filter.kernel`; the readable numpy forms are :mod:`filter.model`).
+
+State layout (:mod:`filter.state`): nominal x = [p 0:3, v 3:6, q 6:10, b_g 10:13, b_a 13:16, s_g 16:19,
+s_a 19:22, n_g 22:28] and, with the magnetometer, the reference field, the residual hard iron and the lag after
+it; error state dx = [δr 0:3, δv 3:6, ψ 6:9, δb_g 9:12, δb_a 12:15, δs_g 15:18, δs_a 18:21, δn_g 21:27] and the
+same extra rows. The constants below name those offsets.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from filter.kernel_adapt import _triad
+from filter.kernel_linalg import _dcm2quat, _exp3, _inv_small, _mm3, _quat2dcm, _tally, _update
+
+# nominal-state offsets
+X_P, X_V, X_Q, X_BG, X_BA, X_SG, X_SA, X_MG = 0, 3, 6, 10, 13, 16, 19, 22
+# error-state offsets
+E_R, E_V, E_PSI, E_BG, E_BA, E_SG, E_SA, E_MG = 0, 3, 6, 9, 12, 15, 18, 21
+#: error-state size (with the six gyro misalignment states)
+NE = 27
+
+
+@numba.njit(cache=True, nogil=True)
+def _rate_force(x, g_prev, g_now, accel, mis_r, mis_c, A, Ai, ug, w, f):  # pragma: no cover - numba
+    """ω̂ = A⁻¹ (½(g_prev + g_now) − b̂_g), A = diag(1 + ŝ_g) + N̂ into ``w``; f̂ = (accel − b̂_a) / (1 + ŝ_a)
+    into ``f`` (:func:`filter.model.corrected_rate`, :func:`filter.model.corrected_force`); A⁻¹ stays in Ai."""
+    for r in range(3):
+        ug[r] = 0.5 * (g_prev[r] + g_now[r]) - x[X_BG + r]
+        for c in range(3):
+            A[r, c] = 0.0
+        A[r, r] = 1.0 + x[X_SG + r]
+    for kk in range(6):
+        A[mis_r[kk], mis_c[kk]] = x[X_MG + kk]
+    _inv_small(A, 3, Ai)
+    for j in range(3):
+        w[j] = Ai[j, 0] * ug[0] + Ai[j, 1] * ug[1] + Ai[j, 2] * ug[2]
+        f[j] = (accel[j] - x[X_BA + j]) / (1.0 + x[X_SA + j])
+
+
+@numba.njit(cache=True, nogil=True)
+def _attitude_step(x, w, dt, Ai, C0, E, Cm, C1, Cg, tmp3):  # pragma: no cover - numba
+    """C0 = C(q), the mid-interval attitude Cm = C0 exp(ω̂ dt/2), the end attitude C1 = Cm exp(ω̂ dt/2) and
+    C_g = Cm A⁻¹ (the map of a gyro-axis rate error to ψ̇)."""
+    _quat2dcm(x[X_Q:X_Q + 4], C0)
+    for j in range(3):
+        tmp3[j] = w[j] * (0.5 * dt)
+    _exp3(tmp3, E)
+    _mm3(C0, E, Cm)
+    _mm3(Cm, E, C1)  # C0 exp(w dt/2) exp(w dt/2) = C0 exp(w dt)
+    _mm3(Cm, Ai, Cg)
+
+
+@numba.njit(cache=True, nogil=True)
+def _accumulate_transition(x, w, f, dt, Cm, Cg, mis_r, mis_c, acc, accm, fnv):  # pragma: no cover - numba
+    """Add one step's F dt blocks (METHOD.md eq. 4; :func:`filter.model.error_dynamics`): acc[0, 0, 0] Σ dt,
+    acc[1, 0] Σ f_n dt, acc[2] Σ C_a dt, acc[3] Σ C_a diag(f̂) dt, acc[4] Σ C_g dt, acc[5] Σ C_g diag(ω̂) dt,
+    accm Σ C_g W(ω̂) dt; ``fnv`` receives f_n = Cm f̂."""
+    for r in range(3):
+        for kk in range(6):
+            accm[r, kk] += Cg[r, mis_r[kk]] * w[mis_c[kk]] * dt
+    acc[0, 0, 0] += dt
+    for r in range(3):
+        fn = Cm[r, 0] * f[0] + Cm[r, 1] * f[1] + Cm[r, 2] * f[2]
+        fnv[r] = fn
+        acc[1, 0, r] += fn * dt
+        for c in range(3):
+            ca = Cm[r, c] / (1.0 + x[X_SA + c])
+            acc[2, r, c] += ca * dt
+            acc[3, r, c] += (ca * f[c]) * dt
+            cg = Cg[r, c]
+            acc[4, r, c] += cg * dt
+            acc[5, r, c] += (cg * w[c]) * dt
+
+
+@numba.njit(cache=True, nogil=True)
+def _accumulate_window(x, w, f, dt, Cm, Cg, fnv, mis_r, mis_c, aw_fn, aw_ca, aw_caf, aw_g, aw_gs, aw_sg, aw_sgs,
+                       aw_gm, aw_sgm):  # pragma: no cover - numba
+    """Add one step's share of the accelerometer window sums (:func:`filter.model.accel_window_terms`,
+    :func:`filter.model.accel_window_gyro_terms`, :func:`filter.model.accel_window_mis_terms`): Σ f_n dt, Σ C_a dt,
+    Σ C_a diag(f̂) dt, the in-window attitude-error integrals G, G_s, G_m and their [f_n×] integrals."""
+    for r in range(3):
+        aw_fn[r] += fnv[r] * dt
+        for c in range(3):
+            ca = Cm[r, c] / (1.0 + x[X_SA + c])
+            aw_ca[r, c] += ca * dt
+            aw_caf[r, c] += (ca * f[c]) * dt
+    for c in range(3):
+        g0 = aw_g[0, c] + 0.5 * dt * Cg[0, c]
+        g1 = aw_g[1, c] + 0.5 * dt * Cg[1, c]
+        g2 = aw_g[2, c] + 0.5 * dt * Cg[2, c]
+        aw_sg[0, c] += (fnv[1] * g2 - fnv[2] * g1) * dt
+        aw_sg[1, c] += (fnv[2] * g0 - fnv[0] * g2) * dt
+        aw_sg[2, c] += (fnv[0] * g1 - fnv[1] * g0) * dt
+        g0 = aw_gs[0, c] + 0.5 * dt * Cg[0, c] * w[c]
+        g1 = aw_gs[1, c] + 0.5 * dt * Cg[1, c] * w[c]
+        g2 = aw_gs[2, c] + 0.5 * dt * Cg[2, c] * w[c]
+        aw_sgs[0, c] += (fnv[1] * g2 - fnv[2] * g1) * dt
+        aw_sgs[1, c] += (fnv[2] * g0 - fnv[0] * g2) * dt
+        aw_sgs[2, c] += (fnv[0] * g1 - fnv[1] * g0) * dt
+        for r in range(3):
+            cg = Cg[r, c]
+            aw_g[r, c] += cg * dt
+            aw_gs[r, c] += cg * w[c] * dt
+    for kk in range(6):
+        rr = mis_r[kk]
+        wc = w[mis_c[kk]]
+        g0 = aw_gm[0, kk] + 0.5 * dt * Cg[0, rr] * wc
+        g1 = aw_gm[1, kk] + 0.5 * dt * Cg[1, rr] * wc
+        g2 = aw_gm[2, kk] + 0.5 * dt * Cg[2, rr] * wc
+        aw_sgm[0, kk] += (fnv[1] * g2 - fnv[2] * g1) * dt
+        aw_sgm[1, kk] += (fnv[2] * g0 - fnv[0] * g2) * dt
+        aw_sgm[2, kk] += (fnv[0] * g1 - fnv[1] * g0) * dt
+        for r in range(3):
+            aw_gm[r, kk] += Cg[r, rr] * wc * dt
+
+
+@numba.njit(cache=True, nogil=True)
+def _velocity_position(x, f, dt, g, Cm, C1):  # pragma: no cover - numba
+    """The INS step's nominal update (:func:`filter.model.mechanise`): v += (Cm f̂ + g_n) dt, trapezoidal
+    position, q ← C1."""
+    for r in range(3):
+        an = Cm[r, 0] * f[0] + Cm[r, 1] * f[1] + Cm[r, 2] * f[2] + (-g if r == 2 else 0.0)
+        v0 = x[X_V + r]
+        x[X_V + r] = v0 + an * dt
+        x[X_P + r] = x[X_P + r] + 0.5 * (v0 + x[X_V + r]) * dt
+    _dcm2quat(C1, x[X_Q:X_Q + 4])
+
+
+@numba.njit(cache=True, nogil=True)
+def _start_state(x, P, init_f, init_nf, init_m, init_nm, init_R, p0diag, rel, il, ih, lag_sigma0, hard_sigma0,
+                 C0, C1):  # pragma: no cover - numba
+    """The state at start-up (METHOD.md eq. 12): TRIAD of the start-up window's mean specific force and field in
+    the first body frame, rotated to the current sample by ``init_R``; P = P0 (and the extra states' priors)."""
+    f0 = init_f / init_nf
+    m0 = init_m / init_nm if init_nm > 0 else np.zeros(3)
+    _triad(f0, m0, init_nm > 0, C0)
+    _mm3(C0, init_R, C1)
+    q = np.zeros(4)
+    _dcm2quat(C1, q)
+    nq = math.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
+    x[:] = 0.0
+    for j in range(4):
+        x[X_Q + j] = q[j] / nq
+    P[:] = 0.0
+    for j in range(NE):
+        P[j, j] = p0diag[j]
+    if rel:
+        P[il, il] = lag_sigma0 ** 2
+        for j in range(3):
+            P[ih + j, ih + j] = hard_sigma0 ** 2
+
+
+@numba.njit(cache=True, nogil=True)
+def _accel_window_rows(aw_fn, aw_ca, aw_caf, aw_g, aw_gs, aw_sg, aw_sgs, aw_gm, aw_sgm, aw_t, g, sigma, nu, H,
+                       R):  # pragma: no cover - numba
+    """The window accelerometer update (:func:`filter.model.h_accel_window`): the mean specific force in n
+    observes −g_n; innovation ``nu``, H on ψ (−[f̄×]), δb_a, δs_a and the in-window columns on δb_g, δs_g, δn_g
+    (ψ(t) = ψ_end − (G(T) − G(t)) δb_g − …); R = ``sigma``² I."""
+    H[:] = 0.0
+    R[:] = 0.0
+    fbx, fby, fbz = aw_fn[0] / aw_t, aw_fn[1] / aw_t, aw_fn[2] / aw_t
+    nu[0] = -fbx
+    nu[1] = -fby
+    nu[2] = g - fbz
+    H[0, E_PSI + 1] = fbz
+    H[0, E_PSI + 2] = -fby
+    H[1, E_PSI] = -fbz
+    H[1, E_PSI + 2] = fbx
+    H[2, E_PSI] = fby
+    H[2, E_PSI + 1] = -fbx
+    for r in range(3):
+        for c in range(3):
+            H[r, E_BA + c] = aw_ca[r, c] / aw_t
+            H[r, E_SA + c] = aw_caf[r, c] / aw_t
+        R[r, r] = sigma ** 2
+    for r in range(3):
+        for c in range(3):
+            sk = 0.0
+            sks = 0.0
+            for m in range(3):
+                if r == 0:
+                    fx = 0.0 if m == 0 else (-aw_fn[2] if m == 1 else aw_fn[1])
+                elif r == 1:
+                    fx = aw_fn[2] if m == 0 else (0.0 if m == 1 else -aw_fn[0])
+                else:
+                    fx = -aw_fn[1] if m == 0 else (aw_fn[0] if m == 1 else 0.0)
+                sk += fx * aw_g[m, c]
+                sks += fx * aw_gs[m, c]
+            H[r, E_BG + c] = (sk - aw_sg[r, c]) / aw_t
+            H[r, E_SG + c] = (sks - aw_sgs[r, c]) / aw_t
+    for kk in range(6):
+        # ([F×] G_m(T))_r − ∫[f_n×]G_m dt, F = aw_fn
+        a0, a1, a2 = aw_gm[0, kk], aw_gm[1, kk], aw_gm[2, kk]
+        cx0 = aw_fn[1] * a2 - aw_fn[2] * a1
+        cx1 = aw_fn[2] * a0 - aw_fn[0] * a2
+        cx2 = aw_fn[0] * a1 - aw_fn[1] * a0
+        H[0, E_MG + kk] = (cx0 - aw_sgm[0, kk]) / aw_t
+        H[1, E_MG + kk] = (cx1 - aw_sgm[1, kk]) / aw_t
+        H[2, E_MG + kk] = (cx2 - aw_sgm[2, kk]) / aw_t
+
+
+@numba.njit(cache=True, nogil=True)
+def _pseudo_updates(x, P, pp_anchor, pp_hist, pp_len, cf, nu, H, R, st, counts, flags,
+                    nis_sum):  # pragma: no cover - numba
+    """Pseudo-position (METHOD.md eq. 5) and pseudo-velocity updates: the position change since the anchor
+    observed as zero with σ = PSEUDO_SIGMA_FACTOR × the largest of the last periods' changes (clipped), then
+    v_n = 0 with σ ``pseudo_vel_sigma_m_s``. Returns (the history's new length, flags)."""
+    npp = pp_hist.shape[0]
+    dd = math.sqrt((x[0] - pp_anchor[0]) ** 2 + (x[1] - pp_anchor[1]) ** 2 + (x[2] - pp_anchor[2]) ** 2)
+    if pp_len == 0:
+        sig = cf.pseudo_sigma_max_m
+    else:
+        mx = pp_hist[0]
+        for j in range(1, pp_len):
+            mx = max(mx, pp_hist[j])
+        sig = cf.pseudo_sigma_factor * mx
+    sig = min(max(sig, cf.pseudo_sigma_min_m), cf.pseudo_sigma_max_m)
+    if pp_len < npp:
+        pp_hist[pp_len] = dd
+        pp_len += 1
+    else:
+        for j in range(npp - 1):
+            pp_hist[j] = pp_hist[j + 1]
+        pp_hist[npp - 1] = dd
+    H[:] = 0.0
+    R[:] = 0.0
+    for j in range(3):
+        nu[j] = pp_anchor[j] - x[X_P + j]
+        H[j, E_R + j] = -1.0
+        R[j, j] = sig * sig
+    rc = _update(x, P, nu, H, R, 3, math.inf, cf.gate_bias_max, cf.gate_step_sigma, st)
+    flags = _tally(rc, counts, flags, 0, 1, nis_sum, st)
+    if cf.pseudo_vel_sigma_m_s > 0:
+        H[:] = 0.0
+        R[:] = 0.0
+        for j in range(3):
+            nu[j] = -x[X_V + j]
+            H[j, E_V + j] = -1.0
+            R[j, j] = cf.pseudo_vel_sigma_m_s ** 2
+        rc = _update(x, P, nu, H, R, 3, math.inf, cf.gate_bias_max, cf.gate_step_sigma, st)
+        flags = _tally(rc, counts, flags, 1, 1, nis_sum, st)
+    return pp_len, flags
+
+
+@numba.njit(cache=True, nogil=True)
+def _zero_rate_update(x, P, zr_sum, zr_n, var, bias_max, nu, H, R, st, counts, flags,
+                      nis_sum):  # pragma: no cover - numba
+    """Quasi-static zero rate (METHOD.md eq. 11): the mean gyro of ``zr_n`` samples observes b_g with R = ``var``
+    I; exempt from the step gate (it observes the bias itself). Returns flags."""
+    for j in range(3):
+        nu[j] = zr_sum[j] / zr_n - x[X_BG + j]
+    H[:] = 0.0
+    R[:] = 0.0
+    for j in range(3):
+        H[j, E_BG + j] = -1.0
+        R[j, j] = var
+    rc = _update(x, P, nu, H, R, 3, math.inf, bias_max, math.inf, st)
+    return _tally(rc, counts, flags, 4, 8, nis_sum, st)
+
+
+@numba.njit(cache=True, nogil=True)
+def _mag_relative_rows(x, C0, mag_ref, ym, wm, var, msync, il, ih, ne, nu, H, R, Mx, E, L, ug,
+                       tmp3):  # pragma: no cover - numba
+    """The relative-attitude magnetometer update (:func:`filter.model.h_mag_relative`): y = L C̃ᵀ (m_ref − δm) + h,
+    L = I + τ̂ [ω̂×]; H on ψ = L C̃ᵀ [m×], on δm = −L C̃ᵀ, on dτ = −(ω̂ × y_pred), on δh = −I; R = (``var`` +
+    |ω̂ × m̂_b|² σ_t²) I (the sync term). Returns |ν|²."""
+    mx_, my_, mz_ = mag_ref[0], mag_ref[1], mag_ref[2]
+    H[:] = 0.0
+    R[:] = 0.0
+    for r in range(3):
+        tmp3[r] = C0[0, r] * mx_ + C0[1, r] * my_ + C0[2, r] * mz_
+        # [m x] columns: col0 = (0, mz, -my), col1 = (-mz, 0, mx), col2 = (my, -mx, 0)
+        H[r, E_PSI] = C0[1, r] * mz_ - C0[2, r] * my_
+        H[r, E_PSI + 1] = -C0[0, r] * mz_ + C0[2, r] * mx_
+        H[r, E_PSI + 2] = C0[0, r] * my_ - C0[1, r] * mx_
+    # rotation × residual mag/gyro time-sync error: |ω̂ × m̂_b| σ_t per axis
+    cx = wm[1] * tmp3[2] - wm[2] * tmp3[1]
+    cy = wm[2] * tmp3[0] - wm[0] * tmp3[2]
+    cz = wm[0] * tmp3[1] - wm[1] * tmp3[0]
+    var += (cx * cx + cy * cy + cz * cz) * msync**2
+    lag = x[il + 1]
+    L[0, 0] = 1.0
+    L[0, 1] = -lag * wm[2]
+    L[0, 2] = lag * wm[1]
+    L[1, 0] = lag * wm[2]
+    L[1, 1] = 1.0
+    L[1, 2] = -lag * wm[0]
+    L[2, 0] = -lag * wm[1]
+    L[2, 1] = lag * wm[0]
+    L[2, 2] = 1.0
+    for r in range(3):
+        for c in range(3):
+            Mx[r, c] = L[r, 0] * H[0, E_PSI + c] + L[r, 1] * H[1, E_PSI + c] + L[r, 2] * H[2, E_PSI + c]
+            E[r, c] = -(L[r, 0] * C0[c, 0] + L[r, 1] * C0[c, 1] + L[r, 2] * C0[c, 2])
+    for r in range(3):
+        ug[r] = L[r, 0] * tmp3[0] + L[r, 1] * tmp3[1] + L[r, 2] * tmp3[2]  # y_pred
+        nu[r] = ym[r] - ug[r]
+        R[r, r] = var
+        for c in range(3):
+            H[r, E_PSI + c] = Mx[r, c]
+            H[r, ne + c] = E[r, c]
+    H[0, il] = -(wm[1] * ug[2] - wm[2] * ug[1])
+    H[1, il] = -(wm[2] * ug[0] - wm[0] * ug[2])
+    H[2, il] = -(wm[0] * ug[1] - wm[1] * ug[0])
+    # y = … + h (the residual hard iron does not rotate): y_pred + ĥ, H on δh = −I
+    for r in range(3):
+        nu[r] -= x[ih + 1 + r]
+        H[r, ih + r] = -1.0
+    return nu[0] * nu[0] + nu[1] * nu[1] + nu[2] * nu[2]
+
+
+@numba.njit(cache=True, nogil=True)
+def _spread_step(sp, nm, t, tau):  # pragma: no cover - numba
+    """Exponentially weighted mean and variance of |m| (``nm`` µT, time constant ``tau`` s) in
+    ``sp`` = [time of the last sample (−inf: none yet), time of the first, mean, variance]."""
+    if math.isinf(sp[0]):
+        sp[2] = nm
+        sp[1] = t
+    else:
+        al = 1.0 - math.exp(-(t - sp[0]) / tau)
+        dm = nm - sp[2]
+        sp[2] += al * dm
+        sp[3] = (1.0 - al) * (sp[3] + al * dm * dm)
+    sp[0] = t
+
+
+@numba.njit(cache=True, nogil=True)
+def _capture_sample(x, m, ih, first, C0, csum, mag_sum, tmp3):  # pragma: no cover - numba
+    """Add one magnetometer sample (µT, b) to the reference-field capture: Σ C̃ (m − ĥ) in ``mag_sum`` and Σ C̃ in
+    ``csum`` (restarted at the ``first`` sample)."""
+    _quat2dcm(x[X_Q:X_Q + 4], C0)
+    if first:
+        csum[:] = 0.0
+    for r in range(3):
+        tmp3[r] = m[r] - x[ih + 1 + r]
+        for c in range(3):
+            csum[r, c] += C0[r, c]
+    for r in range(3):
+        mag_sum[r] += C0[r, 0] * tmp3[0] + C0[r, 1] * tmp3[1] + C0[r, 2] * tmp3[2]
+
+
+@numba.njit(cache=True, nogil=True)
+def _process_noise_diag(cf, nea, il, ih, rel):  # pragma: no cover - numba
+    """The diagonal process-noise densities (per second) of the augmented state (:func:`filter.model.process_noise`;
+    the gyro-bias entries are replaced as the drive adapts)."""
+    qd = np.zeros(nea)
+    if rel:
+        qd[il] = cf.mag_lag_drive ** 2
+        for j in range(3):
+            qd[ih + j] = cf.mag_hard_iron_drive ** 2
+    for i in range(6):
+        qd[E_MG + i] = cf.gyro_mis_drive ** 2
+    for i in range(3):
+        qd[E_V + i] = cf.accel_noise ** 2
+        qd[E_PSI + i] = cf.gyro_noise ** 2
+        qd[E_BG + i] = cf.gyro_bias_drive ** 2
+        qd[E_BA + i] = cf.accel_bias_drive ** 2
+        qd[E_SG + i] = cf.gyro_scale_drive ** 2
+        qd[E_SA + i] = cf.accel_scale_drive ** 2
+    return qd
