@@ -1,7 +1,8 @@
-"""The fast path: the event loop of :mod:`filter.ekf` compiled with numba. The loop (:func:`_kernel`) dispatches
-each sample to the small compiled steps of :mod:`filter.kernel_steps` (mechanisation, accumulation of the
-transition and of the accelerometer window, the measurement rows of each update), :mod:`filter.kernel_linalg`
-(propagation, Kalman update) and :mod:`filter.kernel_adapt` (adaptive R, whiteness, clone, join).
+"""The fast path: the event loop of :mod:`filter.ekf` compiled with numba. The loop (:func:`_kernel`) runs the
+mechanisation and the accumulation of the transition and of the accelerometer window inline (every gyro sample)
+and calls the small compiled steps of :mod:`filter.kernel_steps` (start-up, the measurement rows of each update),
+:mod:`filter.kernel_linalg` (propagation, Kalman update) and :mod:`filter.kernel_adapt` (adaptive R, whiteness,
+clone, join).
 
 Same sequence of operations as :class:`filter.ekf.GyroCalibrationEKF` (the reference; a test runs both on the
 same log and requires agreement to 1e-9). What differs is how: the transition is hand-written sparse — the
@@ -37,20 +38,15 @@ from filter.kernel_adapt import (
     _white_drive,
     _white_weight,
 )
-from filter.kernel_linalg import _exp3, _mm3, _propagate, _quat2dcm
+from filter.kernel_linalg import _dcm2quat, _exp3, _inv_small, _mm3, _propagate, _quat2dcm
 from filter.kernel_steps import (
     _accel_window_rows,
-    _accumulate_transition,
-    _accumulate_window,
-    _attitude_step,
     _capture_sample,
     _mag_relative_rows,
     _process_noise_diag,
     _pseudo_updates,
-    _rate_force,
     _spread_step,
     _start_state,
-    _velocity_position,
     _zero_rate_update,
 )
 from filter.model import JOIN_N, initial_covariance, sustained_clipping
@@ -217,20 +213,87 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                     pp_anchor[:] = x[0:3]
                 # init epochs fall through to the output check below
             else:
-                # mechanisation + accumulation of the transition blocks and the accelerometer window sums
-                _rate_force(x, gprev, gyro[i], alast, mis_r, mis_c, A, Ai, ug, w, f)
-                _attitude_step(x, w, dt, Ai, C0, E, Cm, C1, Cg, tmp3)
-                _accumulate_transition(x, w, f, dt, Cm, Cg, mis_r, mis_c, acc, accm, fnv)
+                # mechanisation + accumulation of the transition blocks
+                # ω̂ = A⁻¹ (gyro − b̂), A = diag(1 + ŝ) + N̂
+                for r in range(3):
+                    ug[r] = 0.5 * (gprev[r] + gyro[i, r]) - x[10 + r]
+                    for c in range(3):
+                        A[r, c] = 0.0
+                    A[r, r] = 1.0 + x[16 + r]
+                for kk in range(6):
+                    A[mis_r[kk], mis_c[kk]] = x[22 + kk]
+                _inv_small(A, 3, Ai)
+                for j in range(3):
+                    w[j] = Ai[j, 0] * ug[0] + Ai[j, 1] * ug[1] + Ai[j, 2] * ug[2]
+                    f[j] = (alast[j] - x[13 + j]) / (1.0 + x[19 + j])
+                _quat2dcm(x[6:10], C0)
+                for j in range(3):
+                    tmp3[j] = w[j] * (0.5 * dt)
+                _exp3(tmp3, E)
+                _mm3(C0, E, Cm)
+                _mm3(Cm, E, C1)  # C0 exp(w dt/2) exp(w dt/2) = C0 exp(w dt)
+                _mm3(Cm, Ai, Cg)
+                for r in range(3):
+                    for kk in range(6):
+                        accm[r, kk] += Cg[r, mis_r[kk]] * w[mis_c[kk]] * dt
+                acc[0, 0, 0] += dt
                 aw_t += dt
                 aw_w2 += (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]) * dt
                 if asat_last:
                     aw_bad = True
                 if asus_last:
                     acc[0, 0, 2] += cf.sat_vel_noise ** 2 * dt  # sustained clipping: velocity variance
-                _accumulate_window(x, w, f, dt, Cm, Cg, fnv, mis_r, mis_c, aw_fn, aw_ca, aw_caf, aw_g, aw_gs, aw_sg,
-                                   aw_sgs, aw_gm, aw_sgm)
+                for r in range(3):
+                    fn = Cm[r, 0] * f[0] + Cm[r, 1] * f[1] + Cm[r, 2] * f[2]
+                    fnv[r] = fn
+                    acc[1, 0, r] += fn * dt
+                    aw_fn[r] += fn * dt
+                    for c in range(3):
+                        ca = Cm[r, c] / (1.0 + x[19 + c])
+                        acc[2, r, c] += ca * dt
+                        acc[3, r, c] += (ca * f[c]) * dt
+                        aw_ca[r, c] += ca * dt
+                        aw_caf[r, c] += (ca * f[c]) * dt
+                        cg = Cg[r, c]
+                        acc[4, r, c] += cg * dt
+                        acc[5, r, c] += (cg * w[c]) * dt
+                if True:  # the in-window attitude-error terms of the accelerometer window update
+                    for c in range(3):
+                        g0 = aw_g[0, c] + 0.5 * dt * Cg[0, c]
+                        g1 = aw_g[1, c] + 0.5 * dt * Cg[1, c]
+                        g2 = aw_g[2, c] + 0.5 * dt * Cg[2, c]
+                        aw_sg[0, c] += (fnv[1] * g2 - fnv[2] * g1) * dt
+                        aw_sg[1, c] += (fnv[2] * g0 - fnv[0] * g2) * dt
+                        aw_sg[2, c] += (fnv[0] * g1 - fnv[1] * g0) * dt
+                        g0 = aw_gs[0, c] + 0.5 * dt * Cg[0, c] * w[c]
+                        g1 = aw_gs[1, c] + 0.5 * dt * Cg[1, c] * w[c]
+                        g2 = aw_gs[2, c] + 0.5 * dt * Cg[2, c] * w[c]
+                        aw_sgs[0, c] += (fnv[1] * g2 - fnv[2] * g1) * dt
+                        aw_sgs[1, c] += (fnv[2] * g0 - fnv[0] * g2) * dt
+                        aw_sgs[2, c] += (fnv[0] * g1 - fnv[1] * g0) * dt
+                        for r in range(3):
+                            cg = Cg[r, c]
+                            aw_g[r, c] += cg * dt
+                            aw_gs[r, c] += cg * w[c] * dt
+                    if True:
+                        for kk in range(6):
+                            rr = mis_r[kk]
+                            wc = w[mis_c[kk]]
+                            g0 = aw_gm[0, kk] + 0.5 * dt * Cg[0, rr] * wc
+                            g1 = aw_gm[1, kk] + 0.5 * dt * Cg[1, rr] * wc
+                            g2 = aw_gm[2, kk] + 0.5 * dt * Cg[2, rr] * wc
+                            aw_sgm[0, kk] += (fnv[1] * g2 - fnv[2] * g1) * dt
+                            aw_sgm[1, kk] += (fnv[2] * g0 - fnv[0] * g2) * dt
+                            aw_sgm[2, kk] += (fnv[0] * g1 - fnv[1] * g0) * dt
+                            for r in range(3):
+                                aw_gm[r, kk] += Cg[r, rr] * wc * dt
                 n_acc += 1
-                _velocity_position(x, f, dt, g, Cm, C1)
+                for r in range(3):
+                    an = Cm[r, 0] * f[0] + Cm[r, 1] * f[1] + Cm[r, 2] * f[2] + (-g if r == 2 else 0.0)
+                    v0 = x[3 + r]
+                    x[3 + r] = v0 + an * dt
+                    x[r] = x[r] + 0.5 * (v0 + x[3 + r]) * dt
+                _dcm2quat(C1, x[6:10])
                 t_s = t
                 for j in range(3):
                     gprev[j] = gyro[i, j]

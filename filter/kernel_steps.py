@@ -1,6 +1,7 @@
-"""The compiled EKF's steps: the mechanisation with the accumulation of the transition blocks and the accelerometer
-window sums, the start-up state, and the measurement rows of each update (numba; the event loop that calls them is
-:mod:`filter.kernel`; the readable numpy forms are :mod:`filter.model`).
+"""The compiled EKF's steps: the start-up state, the process-noise diagonal and the measurement rows of each update
+(numba; the event loop that calls them is :mod:`filter.kernel`, which keeps the per-gyro-sample mechanisation
+inline: as separate functions, even inlined by numba, it measured 0.35 µs per gyro sample slower; the readable
+numpy forms are :mod:`filter.model`).
 
 State layout (:mod:`filter.state`): nominal x = [p 0:3, v 3:6, q 6:10, b_g 10:13, b_a 13:16, s_g 16:19,
 s_a 19:22, n_g 22:28] and, with the magnetometer, the reference field, the residual hard iron and the lag after
@@ -16,7 +17,7 @@ import numba
 import numpy as np
 
 from filter.kernel_adapt import _triad
-from filter.kernel_linalg import _dcm2quat, _exp3, _inv_small, _mm3, _quat2dcm, _tally, _update
+from filter.kernel_linalg import _dcm2quat, _mm3, _quat2dcm, _tally, _update
 
 # nominal-state offsets
 X_P, X_V, X_Q, X_BG, X_BA, X_SG, X_SA, X_MG = 0, 3, 6, 10, 13, 16, 19, 22
@@ -24,112 +25,6 @@ X_P, X_V, X_Q, X_BG, X_BA, X_SG, X_SA, X_MG = 0, 3, 6, 10, 13, 16, 19, 22
 E_R, E_V, E_PSI, E_BG, E_BA, E_SG, E_SA, E_MG = 0, 3, 6, 9, 12, 15, 18, 21
 #: error-state size (with the six gyro misalignment states)
 NE = 27
-
-
-@numba.njit(cache=True, nogil=True)
-def _rate_force(x, g_prev, g_now, accel, mis_r, mis_c, A, Ai, ug, w, f):  # pragma: no cover - numba
-    """ω̂ = A⁻¹ (½(g_prev + g_now) − b̂_g), A = diag(1 + ŝ_g) + N̂ into ``w``; f̂ = (accel − b̂_a) / (1 + ŝ_a)
-    into ``f`` (:func:`filter.model.corrected_rate`, :func:`filter.model.corrected_force`); A⁻¹ stays in Ai."""
-    for r in range(3):
-        ug[r] = 0.5 * (g_prev[r] + g_now[r]) - x[X_BG + r]
-        for c in range(3):
-            A[r, c] = 0.0
-        A[r, r] = 1.0 + x[X_SG + r]
-    for kk in range(6):
-        A[mis_r[kk], mis_c[kk]] = x[X_MG + kk]
-    _inv_small(A, 3, Ai)
-    for j in range(3):
-        w[j] = Ai[j, 0] * ug[0] + Ai[j, 1] * ug[1] + Ai[j, 2] * ug[2]
-        f[j] = (accel[j] - x[X_BA + j]) / (1.0 + x[X_SA + j])
-
-
-@numba.njit(cache=True, nogil=True)
-def _attitude_step(x, w, dt, Ai, C0, E, Cm, C1, Cg, tmp3):  # pragma: no cover - numba
-    """C0 = C(q), the mid-interval attitude Cm = C0 exp(ω̂ dt/2), the end attitude C1 = Cm exp(ω̂ dt/2) and
-    C_g = Cm A⁻¹ (the map of a gyro-axis rate error to ψ̇)."""
-    _quat2dcm(x[X_Q:X_Q + 4], C0)
-    for j in range(3):
-        tmp3[j] = w[j] * (0.5 * dt)
-    _exp3(tmp3, E)
-    _mm3(C0, E, Cm)
-    _mm3(Cm, E, C1)  # C0 exp(w dt/2) exp(w dt/2) = C0 exp(w dt)
-    _mm3(Cm, Ai, Cg)
-
-
-@numba.njit(cache=True, nogil=True)
-def _accumulate_transition(x, w, f, dt, Cm, Cg, mis_r, mis_c, acc, accm, fnv):  # pragma: no cover - numba
-    """Add one step's F dt blocks (METHOD.md eq. 4; :func:`filter.model.error_dynamics`): acc[0, 0, 0] Σ dt,
-    acc[1, 0] Σ f_n dt, acc[2] Σ C_a dt, acc[3] Σ C_a diag(f̂) dt, acc[4] Σ C_g dt, acc[5] Σ C_g diag(ω̂) dt,
-    accm Σ C_g W(ω̂) dt; ``fnv`` receives f_n = Cm f̂."""
-    for r in range(3):
-        for kk in range(6):
-            accm[r, kk] += Cg[r, mis_r[kk]] * w[mis_c[kk]] * dt
-    acc[0, 0, 0] += dt
-    for r in range(3):
-        fn = Cm[r, 0] * f[0] + Cm[r, 1] * f[1] + Cm[r, 2] * f[2]
-        fnv[r] = fn
-        acc[1, 0, r] += fn * dt
-        for c in range(3):
-            ca = Cm[r, c] / (1.0 + x[X_SA + c])
-            acc[2, r, c] += ca * dt
-            acc[3, r, c] += (ca * f[c]) * dt
-            cg = Cg[r, c]
-            acc[4, r, c] += cg * dt
-            acc[5, r, c] += (cg * w[c]) * dt
-
-
-@numba.njit(cache=True, nogil=True)
-def _accumulate_window(x, w, f, dt, Cm, Cg, fnv, mis_r, mis_c, aw_fn, aw_ca, aw_caf, aw_g, aw_gs, aw_sg, aw_sgs,
-                       aw_gm, aw_sgm):  # pragma: no cover - numba
-    """Add one step's share of the accelerometer window sums (:func:`filter.model.accel_window_terms`,
-    :func:`filter.model.accel_window_gyro_terms`, :func:`filter.model.accel_window_mis_terms`): Σ f_n dt, Σ C_a dt,
-    Σ C_a diag(f̂) dt, the in-window attitude-error integrals G, G_s, G_m and their [f_n×] integrals."""
-    for r in range(3):
-        aw_fn[r] += fnv[r] * dt
-        for c in range(3):
-            ca = Cm[r, c] / (1.0 + x[X_SA + c])
-            aw_ca[r, c] += ca * dt
-            aw_caf[r, c] += (ca * f[c]) * dt
-    for c in range(3):
-        g0 = aw_g[0, c] + 0.5 * dt * Cg[0, c]
-        g1 = aw_g[1, c] + 0.5 * dt * Cg[1, c]
-        g2 = aw_g[2, c] + 0.5 * dt * Cg[2, c]
-        aw_sg[0, c] += (fnv[1] * g2 - fnv[2] * g1) * dt
-        aw_sg[1, c] += (fnv[2] * g0 - fnv[0] * g2) * dt
-        aw_sg[2, c] += (fnv[0] * g1 - fnv[1] * g0) * dt
-        g0 = aw_gs[0, c] + 0.5 * dt * Cg[0, c] * w[c]
-        g1 = aw_gs[1, c] + 0.5 * dt * Cg[1, c] * w[c]
-        g2 = aw_gs[2, c] + 0.5 * dt * Cg[2, c] * w[c]
-        aw_sgs[0, c] += (fnv[1] * g2 - fnv[2] * g1) * dt
-        aw_sgs[1, c] += (fnv[2] * g0 - fnv[0] * g2) * dt
-        aw_sgs[2, c] += (fnv[0] * g1 - fnv[1] * g0) * dt
-        for r in range(3):
-            cg = Cg[r, c]
-            aw_g[r, c] += cg * dt
-            aw_gs[r, c] += cg * w[c] * dt
-    for kk in range(6):
-        rr = mis_r[kk]
-        wc = w[mis_c[kk]]
-        g0 = aw_gm[0, kk] + 0.5 * dt * Cg[0, rr] * wc
-        g1 = aw_gm[1, kk] + 0.5 * dt * Cg[1, rr] * wc
-        g2 = aw_gm[2, kk] + 0.5 * dt * Cg[2, rr] * wc
-        aw_sgm[0, kk] += (fnv[1] * g2 - fnv[2] * g1) * dt
-        aw_sgm[1, kk] += (fnv[2] * g0 - fnv[0] * g2) * dt
-        aw_sgm[2, kk] += (fnv[0] * g1 - fnv[1] * g0) * dt
-        for r in range(3):
-            aw_gm[r, kk] += Cg[r, rr] * wc * dt
-
-
-@numba.njit(cache=True, nogil=True)
-def _velocity_position(x, f, dt, g, Cm, C1):  # pragma: no cover - numba
-    """The INS step's nominal update (:func:`filter.model.mechanise`): v += (Cm f̂ + g_n) dt, trapezoidal
-    position, q ← C1."""
-    for r in range(3):
-        an = Cm[r, 0] * f[0] + Cm[r, 1] * f[1] + Cm[r, 2] * f[2] + (-g if r == 2 else 0.0)
-        v0 = x[X_V + r]
-        x[X_V + r] = v0 + an * dt
-        x[X_P + r] = x[X_P + r] + 0.5 * (v0 + x[X_V + r]) * dt
-    _dcm2quat(C1, x[X_Q:X_Q + 4])
 
 
 @numba.njit(cache=True, nogil=True)

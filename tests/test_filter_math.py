@@ -438,7 +438,7 @@ def test_innovation_correlation_factor() -> None:
 
 
 def test_white_drive() -> None:
-    """The gyro-bias drive by the long window's whiteness (``FilterParams.gyro_bias_drive_white``): the whiteness
+    """The gyro-bias drive by the long window's whiteness (``FilterParams.gyro_bias_motion_drive_white``): the whiteness
     weight is 1 for white innovations (c = 1), 0 at or above ``white_max``, linear between (inf → 1); the drive
     goes geometrically from ``drive`` (w = 0) to ``drive_white`` (w = 1), linearly when either is 0."""
     ww = model.whiteness_weight

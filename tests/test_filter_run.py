@@ -292,13 +292,13 @@ def test_white_gated_shrink_of_the_mag_r() -> None:
 
 
 def test_white_drive_of_the_gyro_bias() -> None:
-    """``gyro_bias_drive_white`` (default 5e-5; equal to ``gyro_bias_drive`` = no adaptation) with the long
-    window of 100 updates: on the clean log (white magnetometer noise, correlation factor ≈ 1) the bias drive
-    falls toward 5e-5 once the window is full (whiteness weight > 0.7, drive < 6e-5 at the end), so every final
-    bias σ is at least 20 % smaller than without the adaptation, the error still within 3σ; 2e-5 gives a smaller
-    σ still. With the time-correlated field error (AR(1), 0.5 µT, τ 2 s; correlation factor > 2) the drive stays
-    1e-4: the run equals the one without the adaptation exactly. (The sync σ is not adapted here: the drive
-    alone.)"""
+    """The white bias drive (coefficient ``gyro_bias_drive_white``, 5e-5; equal to ``gyro_bias_drive`` = no
+    adaptation) with the long window of 100 updates: on the clean log (white magnetometer noise, correlation
+    factor ≈ 1) the bias drive falls toward 5e-5 once the window is full (whiteness weight > 0.7, drive < 6e-5
+    at the end), so every final bias σ is at least 20 % smaller than without the adaptation, the error still
+    within 3σ; 2e-5 gives a smaller σ still. With the time-correlated field error (AR(1), 0.5 µT, τ 2 s;
+    correlation factor > 2) the drive stays 1e-4: the run equals the one without the adaptation exactly. (The
+    sync σ is not adapted here: the drive alone.)"""
     c = cf(mag_shrink_window=100, mag_shrink_min_fill=100, mag_sync_sigma_white_s=0.03)
     rec = rotating_log(60.0, seed=0)
     assert rec.mag is not None
