@@ -144,6 +144,7 @@ def run_walk(estimator: str, source: str, overrides: dict[str, object], ref_deg_
             res = smooth(rec, SmootherParams(**overrides))  # type: ignore[arg-type]
             est, sig = res.bias.mean(axis=0), res.sigma.mean(axis=0)
             status, conv = res.status, math.nan
+            extra = smoother_extra(res)
         else:
             from filter import FilterParams, run
             from imu.columns import BIAS, SIGMA, T_NS
@@ -158,10 +159,49 @@ def run_walk(estimator: str, source: str, overrides: dict[str, object], ref_deg_
             bad = np.flatnonzero(out)
             conv = 0.0 if bad.size == 0 else (math.inf if bad[-1] + 1 >= len(t) else float(t[bad[-1] + 1]))
             status = tr.status
+            extra = {}
         elapsed = time.perf_counter() - t0
+        extra["motion"] = motion_features(rec)
     return {"estimate_deg_s": np.degrees(est).tolist(), "sigma_deg_s": np.degrees(sig).tolist(), "status": status,
             "convergence_s": conv, "time_s": elapsed, "walker": str(rec.meta.extra.get("walker", "")),
-            "device": rec.meta.device, "carry_mode": rec.meta.carry_mode, "sequence": Path(source).name}
+            "device": rec.meta.device, "carry_mode": rec.meta.carry_mode, "sequence": Path(source).name,
+            "extra": extra}
+
+
+def motion_features(rec: Any) -> dict[str, Any]:
+    """What the walk's motion was (for the diagnosis of the errors, issue 16 item 3): per axis the mean and RMS
+    of the measured rate (deg/s), the mean specific-force direction (unit vector, body frame) and magnitude
+    (m/s²), and the fraction of clipped accelerometer / gyro samples."""
+    w = np.degrees(rec.gyro.values)
+    f = rec.accel.values
+    fm = f.mean(axis=0)
+
+    def clipped(s: Any) -> float:
+        return float(np.mean(s.saturated.any(axis=1) if s.saturated.ndim > 1 else s.saturated)) \
+            if s.saturated is not None else 0.0
+
+    return {"mean_rate_deg_s": w.mean(axis=0).tolist(), "rms_rate_deg_s": np.sqrt((w**2).mean(axis=0)).tolist(),
+            "mean_abs_rate_deg_s": np.abs(w).mean(axis=0).tolist(),
+            "mean_f_dir": (fm / np.linalg.norm(fm)).tolist(), "mean_f_m_s2": float(np.linalg.norm(fm)),
+            "accel_clipped": clipped(rec.accel), "gyro_clipped": clipped(rec.gyro)}
+
+
+def smoother_extra(res: Any) -> dict[str, Any]:
+    """The smoother's own model estimates of one walk: gyro scale / misalignment (and sigmas), the split-half
+    check, the bias over the first and second half of the track (deg/s), time offsets, sigma factors."""
+    d = res.diagnostics
+    b = np.degrees(res.bias)
+    k = len(b) // 2
+
+    def lst(x: Any) -> Any:
+        return None if x is None else np.asarray(x, dtype=float).tolist()
+
+    return {"gyro_scale": lst(res.gyro_scale), "gyro_misalignment": lst(res.gyro_misalignment),
+            "gyro_scale_sigma": lst(d.get("gyro_scale_sigma")), "gyro_matrix": lst(d.get("gyro_matrix")),
+            "sigma_split": d.get("sigma_split"), "time_offsets_ns": d.get("time_offsets_applied_ns"),
+            "track_half_deg_s": [b[:k].mean(axis=0).tolist(), b[k:].mean(axis=0).tolist()],
+            "sigma_unit_weight_factor": d.get("sigma_unit_weight_factor"),
+            "misalignment_test": d.get("gyro_misalignment_test"), "sigma_model_error": d.get("sigma_model_error")}
 
 
 def score_walk(r: dict[str, Any], ref: tuple[np.ndarray, float], tol: float) -> dict[str, Any]:
