@@ -3,9 +3,10 @@
 The QSMF detector (:func:`imu.detect.qsmf`) splits a period where the field's magnitude drifts from its running
 mean (``period_norm_tol_uT``) or a step appears. On a phone swung or carried in a pocket through a uniform field
 the reading's dynamic errors (timing, bandwidth, hard-iron residual under fast rotation) move the magnitude by a
-few µT, and the detector splits one field into many pieces: on the tyrex walks 15–35 periods in two minutes, most
-of them contiguous. Each piece then gets its own field variable, which only constrains the rotation *within* the
-piece; the heading across pieces is left to the gyro, and the gyro bias with it (BackPocket y −0.60 deg/s).
+few µT, and the detector splits one field into many pieces: on real phone walks 15–35 periods in two minutes,
+most of them contiguous. Each piece then gets its own field variable, which only constrains the rotation *within*
+the piece; the heading across pieces is left to the gyro, and the gyro bias with it (a pocket walk's horizontal
+axis off by ~0.6 deg/s).
 
 After stage 1 the smoother knows the attitude far better than the detector's gyro-only pseudo-navigation frame,
 so it can re-test the detector's own join criterion with it: two periods close in time (gap ≤
