@@ -143,7 +143,7 @@ class Comparison:
         def f3(v: list[float], fmt: str) -> str:
             return "/".join("-" if not math.isfinite(x) else format(x, fmt) for x in v)
 
-        reasons: list[str] = []
+        reasons: dict[str, str] = {}
         for r in self.summary_rows():
             conv = f3([r[f"conv_time_{a}_s"] for a in AXES], ".0f")
             rms = f3([r[f"rms_after_{a}_deg_s"] for a in AXES], ".3f")
@@ -159,13 +159,12 @@ class Comparison:
                 verdict = r["verdict"] + ("" if len(worst) == 3 else " " + ",".join(worst))
             lines.append(f"{r['estimator']:<12} {r['target']:<9} {conv:>15} {rms:>18} {rall:>18} {rlate:>18} "
                          f"{res:>18} {share:>6}  {verdict}")
-            why = f"vs {r['target']}: {r['message']}" if r["message"] else ""
-            if why and why not in reasons:
-                reasons.append(why)
+            if r["message"] and r["target"] not in reasons:  # one line per target (its σ, not the estimate's span)
+                reasons[r["target"]] = f"vs {r['target']}: {r['message']}"
         for e in self.estimates:
             if e.status != "ok":
                 lines.append(f"{e.name:<12} {'':<9} {e.status}: {e.message}")
-        lines += [f"judged coarser {w}" for w in reasons]
+        lines += [f"judged coarser {w}" for w in reasons.values()]
         lines += self.disagreements()
         for tg in self.targets:
             lines.append(f"target {tg.description}")
