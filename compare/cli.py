@@ -276,6 +276,9 @@ def compare_(
         "--estimator", help="Add a registered estimator by name (repeatable).")] = None,
     estimate: Annotated[list[Path] | None, typer.Option(
         "--estimate", help="Score a bias series from a file: .csv/.parquet/.mcap (repeatable).")] = None,
+    estimate_topic: Annotated[str, typer.Option(
+        "--estimate-topic", help="The Vector3Stamped bias topic of the --estimate .mcap files (sigma on "
+                                 "<topic>/sigma when present).")] = "/gyroref/bias",
     reference: Annotated[str, typer.Option(help="'smoother' or 'none' (score against truth only).")] = "smoother",
     threshold: Annotated[float, typer.Option(callback=_positive, help="Convergence threshold, deg/s.")] = 0.1,
     sensor: Annotated[Path | None, _SENSOR] = None,
@@ -287,10 +290,23 @@ def compare_(
 
     typer.echo(run_compare(log, out, peers=peers, estimators=estimator or [], files=estimate or [],
                            reference=reference, threshold_deg_s=threshold, force=force, sensor=_sensor(sensor),
-                           read_options=read_options or {}))
+                           read_options=read_options or {}, estimate_topic=estimate_topic))
 
 
-@app.command()
+_STUDY_HELP = "\n\n".join([
+    "Every log x every estimator on Dask into one tidy parquet table, aggregated tables, figures, HTML.",
+    "Resumable: rerun the same command after an interruption and finished logs are skipped.",
+    "The reader flags (--gyro-unit, --gyro-topic, --layout generic ...) apply to every log of the folder or "
+    "manifest. A manifest can give a log its own reader options in an 'options' entry, which win over the flags: "
+    "in a JSON manifest an object, e.g. {\"path\": \"a.csv\", \"options\": {\"layout\": \"generic\", "
+    "\"time_column\": \"t\", \"gyro_columns\": [\"gx\", \"gy\", \"gz\"], \"accel_columns\": [\"ax\", \"ay\", "
+    "\"az\"]}}; in a CSV manifest the same object as JSON text in an 'options' column. The names are the "
+    "flags' without '--', with '_' for '-' (gyro_unit, time_column).",
+])
+
+
+@app.command(help=_STUDY_HELP)
+@_reads_log
 def study(
     source: Annotated[Path | None, typer.Argument(help="A folder of logs or a manifest (.csv/.tsv/.json).")] = None,
     example: Annotated[str | None, typer.Option("--example", help="Built-in study: 'paper-sim' or 'real'.")] = None,
@@ -310,24 +326,25 @@ def study(
     retry_errors: Annotated[bool, typer.Option("--retry-errors", help="Rerun logs that failed before.")] = False,
     report: Annotated[bool, typer.Option("--report/--no-report", help="Write tables, figures, report.html.")] = True,
     sensor: Annotated[Path | None, _SENSOR] = None,
+    read_options: dict[str, Any] | None = None,
 ) -> None:
-    """Every log x every estimator on Dask into one tidy parquet table, aggregated tables, figures, HTML.
-
-    Resumable: rerun the same command after an interruption and finished logs are skipped.
-    """
+    """Every log x every estimator on Dask (the help text: :data:`_STUDY_HELP`)."""
     from compare.commands import run_study
 
     typer.echo(run_study(source, example=example, out=out, scheduler=scheduler, workers=workers,
                          estimators=estimator or [], reference=reference, real_dir=real_dir, duration_s=duration,
-                         retry_errors=retry_errors, report=report, sensor=_sensor(sensor)))
+                         retry_errors=retry_errors, report=report, sensor=_sensor(sensor),
+                         read_options=read_options or {}))
 
 
 # --- main: one line per problem ---------------------------------------------------------------------------
 
 try:  # typer >= 0.2x vendors click
     from typer._click.exceptions import ClickException, NoArgsIsHelpError, UsageError
+    from typer._click.utils import PacifyFlushWrapper
 except ImportError:  # pragma: no cover - older typer uses click itself
     from click.exceptions import ClickException, NoArgsIsHelpError, UsageError  # type: ignore[assignment]
+    from click.utils import PacifyFlushWrapper  # type: ignore[no-redef]
 
 
 def _known_errors() -> tuple[type[BaseException], ...]:
@@ -349,6 +366,8 @@ def cli_words(msg: str) -> str:
     msg = msg.replace("overwrite=True (CLI: --force)", "--force")
     msg = msg.replace("repair=True", "--repair").replace("repair=False", "--no-repair")
     msg = msg.replace("check_units=False", "--no-check-units")
+    # imu.io.sidecar's hint for a bias file's topic
+    msg = re.sub(r"\btopic=(\S*) \(CLI: (--estimate-topic)\)", lambda m: f"{m[2]} {m[1]}".rstrip(), msg)
 
     def flag(m: re.Match[str]) -> str:
         name, q1, q2, lst = m.groups()
@@ -386,11 +405,49 @@ def _usage(err: UsageError) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Console entry point: run the app; return its exit code (0 ok, 1 error, 2 usage, 130 interrupted).
+    """Console entry point: run the app; return its exit code (0 ok, 1 error, 2 usage, 130 interrupted, 141
+    stdout closed early, as by ``| head``: quietly).
 
     Known errors and usage mistakes become one line on stderr (plus a hint for usage), never a traceback.
     """
     args = sys.argv[1:] if argv is None else list(argv)
+    try:
+        return _main(args)
+    except BrokenPipeError:
+        return _closed_stdout()
+    except SystemExit:
+        if _stdout_gone():
+            return _closed_stdout()
+        raise
+
+
+def _stdout_gone() -> bool:
+    """Whether a ``SystemExit`` was click's or rich's answer to EPIPE (click wraps the streams in a
+    ``PacifyFlushWrapper``, rich points stdout at /dev/null; both then exit 1)."""
+    import os
+
+    if isinstance(sys.stdout, PacifyFlushWrapper):
+        return True
+    try:
+        return os.path.samestat(os.fstat(sys.stdout.fileno()), os.stat(os.devnull))
+    except (OSError, ValueError, AttributeError):  # a captured stdout has no descriptor
+        return False
+
+
+def _closed_stdout() -> int:
+    """``gyroref ... | head``: the reader went away. Exit quietly with 141 (128 + SIGPIPE, as a shell reports
+    a process killed by it), and point stdout at /dev/null so the interpreter's last flush cannot complain."""
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.__stdout__.fileno() if sys.__stdout__ is not None else 1)
+    except (OSError, ValueError):  # stdout without a file descriptor (captured in tests)
+        pass
+    return 141
+
+
+def _main(args: list[str]) -> int:
     code = 0
     with _manners():
         try:

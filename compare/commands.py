@@ -18,8 +18,11 @@ PEERS = ("vqf", "offline_vqf", "fusion")
 def run_compare(log: Path, out: Path | None = None, *, peers: bool = False, estimators: Sequence[str] = (),
                 files: Sequence[Path] = (), reference: str = "smoother", threshold_deg_s: float = 0.1,
                 force: bool = False, sensor: SensorModel | None = None,
-                read_options: Mapping[str, Any] | None = None) -> str:
+                read_options: Mapping[str, Any] | None = None, estimate_topic: str = "/gyroref/bias") -> str:
     """Smooth, filter (and peers) on ``log``, score, write outputs into ``out``; return the printed text.
+
+    ``files``: bias series to score (:class:`compare.estimators.FileEstimator`; ``estimate_topic`` is the
+    topic of the ``.mcap`` ones).
 
     Checked before any work: ``log`` and every ``files`` entry exist; the output folder is not the log nor
     inside it (a log folder is never written into), no output is an input (even with ``force``), and every
@@ -47,7 +50,7 @@ def run_compare(log: Path, out: Path | None = None, *, peers: bool = False, esti
     names = list(dict.fromkeys(names))
     ests = [get_estimator(n) for n in names]
     for f in files:
-        ests.append(FileEstimator(str(f), name=Path(f).stem))
+        ests.append(FileEstimator(str(f), topic=estimate_topic, name=Path(f).stem))
     params = CompareParams(metrics=MetricParams(threshold_rad_s=threshold_deg_s * DEG), reference=reference,
                            sensor=sensor)
     rec = imu.read(str(log), **dict(read_options or {}))
@@ -65,13 +68,17 @@ def run_compare(log: Path, out: Path | None = None, *, peers: bool = False, esti
 def run_study(source: Path | None, *, example: str | None = None, out: Path | None = None,
               scheduler: str | None = None, workers: int = 2, estimators: Sequence[str] = (),
               reference: str = "smoother", real_dir: Path | None = None, duration_s: float | None = None,
-              retry_errors: bool = False, report: bool = True, sensor: SensorModel | None = None) -> str:
-    """Build the log list (folder, manifest or built-in example), run the study, write the report."""
+              retry_errors: bool = False, report: bool = True, sensor: SensorModel | None = None,
+              read_options: Mapping[str, Any] | None = None) -> str:
+    """Build the log list (folder, manifest or built-in example), run the study, write the report.
+
+    ``read_options``: reader options for every file log (a manifest's per-log ``options`` win over them).
+    """
     from compare import examples
     from compare.comparison import CompareParams
     from compare.estimators import DEFAULT_ESTIMATORS
     from compare.report import verdict_summary, write_report
-    from compare.study import StudyParams, read_manifest, scan_folder
+    from compare.study import StudyParams, read_manifest, scan_folder, with_reader_options
     from compare.study import run_study as _run
 
     if (source is None) == (example is None):
@@ -88,6 +95,7 @@ def run_study(source: Path | None, *, example: str | None = None, out: Path | No
     elif source is not None:
         specs = scan_folder(source) if Path(source).is_dir() else read_manifest(source)
         name = Path(source).stem
+    specs = with_reader_options(specs, dict(read_options or {}))
     params = StudyParams(estimators=tuple(estimators) or DEFAULT_ESTIMATORS,
                          compare=CompareParams(reference=reference, sensor=sensor))
     outdir = out if out is not None else Path(f"study-{name}")

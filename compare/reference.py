@@ -143,6 +143,7 @@ def truth_target(rec: Recording, hz: float = 10.0) -> Target | None:
         return Target("truth", df, None, None, "truth: the log's recorded truth, taken as exact (the reader states no "
                                                   "uncertainty)")
     key = next(k for k in TRUTH_SIGMA_KEYS if rec.meta.vector(k) is not None)
+    shown = "/".join(f"{v:.2f}" if v >= 0.01 else f"{v:.1g}" for v in np.degrees(sig))  # 0.0006, not 0.00
     return Target("truth", df, sig, None,
-                  f"truth: measured, its 1-sigma {'/'.join(f'{v:.2f}' for v in np.degrees(sig))} deg/s from the "
+                  f"truth: measured, its 1-sigma {shown} deg/s from the "
                   f"reader ({key}{', largest axis' if key in SPREAD_KEYS else ''})")

@@ -25,6 +25,7 @@ import pandas as pd
 from compare.errors import CompareError
 from compare.reference import Target
 from imu.columns import BIAS, END_NS, SIGMA, START_NS, T_NS
+from imu.correlation import mean_sigma
 from imu.detect import QuasiStaticParams, quasi_static
 from imu.recording import Recording
 
@@ -45,20 +46,6 @@ class StaticParams:
         if not (math.isfinite(self.min_duration_s) and self.min_duration_s > 0):
             raise CompareError(f"StaticParams.min_duration_s must be a positive number of seconds, "
                                f"got {self.min_duration_s}")
-
-
-def mean_sigma(x: np.ndarray) -> float:
-    """1-sigma of the mean of the samples ``x`` (N,) with the AR(1) effective sample size (module docstring)."""
-    n = x.size
-    if n < 3:
-        return float("nan")
-    d = x - x.mean()
-    var = float(np.mean(d * d))
-    if var <= 0.0:
-        return 0.0
-    rho = float(np.clip(np.mean(d[1:] * d[:-1]) / var, 0.0, 0.99))
-    n_eff = n * (1.0 - rho) / (1.0 + rho)
-    return math.sqrt(var * n / (n - 1) / n_eff)
 
 
 def static_periods(rec: Recording, params: StaticParams = StaticParams()) -> pd.DataFrame:

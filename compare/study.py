@@ -17,6 +17,10 @@ the comparison table's columns (``estimator, target, status, message, axis``, me
 axis's ``resolution_rad_s``, ``judged_at_rad_s`` and ``verdict`` — '' on rows that are no score — and
 ``run_time_s``) + ``log_time_s`` (wall time of the whole log's task) + ``repairs`` (what the reader repaired
 in this log, ``"; "``-joined; empty for none).
+
+Reader options (:attr:`LogSpec.options`, e.g. ``gyro_unit``, ``gyro_topic``, the generic CSV layout) come per
+log from a manifest's ``options`` (:func:`read_manifest`) and for every file log of the study from
+:func:`with_reader_options` (the CLI's reader flags); a log's own win. They are part of its key.
 """
 
 from __future__ import annotations
@@ -59,7 +63,8 @@ class LogSpec:
     ``source``: a path (file or folder any reader of :func:`imu.read` knows) or a simulator spec
     ``sim:<scenario>:seed=<n>[:duration=<s>]``. ``name`` (default: derived from the source), ``device``,
     ``mode``, ``environment``: labels; empty ones are filled from the log's metadata. ``options``: keyword
-    options for the reader.
+    options for the reader (:func:`imu.read`, e.g. ``(("gyro_unit", "deg/s"),)``; list values as tuples),
+    sorted by name; not used by simulator specs.
     """
 
     source: str
@@ -105,7 +110,38 @@ def load_log(spec: LogSpec) -> Recording:
         return simulate_scenario(**spec.sim_args())
     import imu
 
-    return imu.read(spec.source, **dict(spec.options))
+    return imu.read(spec.source, **{k: list(v) if isinstance(v, tuple) else v for k, v in spec.options})
+
+
+def reader_options(options: Any, where: str) -> tuple[tuple[str, Any], ...]:
+    """``options`` (a mapping of reader option -> str, number, bool or list of str) as :attr:`LogSpec.options`;
+    :class:`CompareError` naming ``where`` for anything else."""
+    if not isinstance(options, dict) or not all(isinstance(k, str) and k for k in options):
+        raise CompareError(f"{where}: reader options must be an object of name: value, e.g. "
+                           f'{{"gyro_unit": "deg/s"}}; got {options!r}')
+    out = []
+    for k, v in sorted(options.items()):
+        if isinstance(v, list) and all(isinstance(x, str) for x in v):
+            v = tuple(v)
+        elif not isinstance(v, str | int | float | bool) and v is not None:
+            raise CompareError(f"{where}: reader option {k!r} must be a string, number, boolean or list of "
+                               f"strings; got {v!r}")
+        out.append((k, v))
+    return tuple(out)
+
+
+def with_reader_options(specs: Sequence[LogSpec], options: dict[str, Any]) -> list[LogSpec]:
+    """``specs`` with the reader ``options`` given for the whole study (the CLI's reader flags) added to every
+    file log; a log's own options (a manifest's ``options``) win over them. Simulator specs are left as they
+    are; :class:`CompareError` when options are given and no log is a file (they would be ignored)."""
+    if not options:
+        return list(specs)
+    if all(s.is_sim for s in specs):
+        raise CompareError(f"reader options ({', '.join(k + '=' for k in sorted(options))}) given, but every log "
+                           "of the study is simulated; they apply to files only")
+    common = dict(reader_options(options, "study reader options"))
+    return [s if s.is_sim else dataclasses.replace(s, options=tuple(sorted({**common, **dict(s.options)}.items())))
+            for s in specs]
 
 
 def _hash_path(h: Any, p: Path) -> None:
@@ -514,8 +550,10 @@ def scan_folder(folder: str | Path) -> list[LogSpec]:
 
 def read_manifest(path: str | Path) -> list[LogSpec]:
     """A manifest: CSV/TSV with a ``path`` (relative to the manifest's folder, or absolute) or ``source``
-    (e.g. a ``sim:`` spec) column and optional ``name, device, mode, environment``; or JSON: a list of
-    objects with the same keys."""
+    (e.g. a ``sim:`` spec) column and optional ``name, device, mode, environment, options``; or JSON: a list
+    of objects with the same keys. ``options``: the log's reader options (:attr:`LogSpec.options`), in JSON an
+    object (``"options": {"gyro_unit": "deg/s", "gyro_columns": ["gx", "gy", "gz"]}``), in a CSV cell the same
+    object as JSON text (empty: none)."""
     p = Path(path)
     if not p.exists():
         raise CompareError(f"manifest {p}: no such file")
@@ -548,5 +586,19 @@ def read_manifest(path: str | Path) -> list[LogSpec]:
                 raise CompareError(f"manifest {p}: row {i} has neither path nor source")
             src = str(q if q.is_absolute() else (p.parent / q))
         specs.append(LogSpec(src, name=str(r.get("name", "") or ""), device=str(r.get("device", "") or ""),
-                             mode=str(r.get("mode", "") or ""), environment=str(r.get("environment", "") or "")))
+                             mode=str(r.get("mode", "") or ""), environment=str(r.get("environment", "") or ""),
+                             options=_manifest_options(r.get("options", ""), f"manifest {p}: row {i}")))
     return specs
+
+
+def _manifest_options(cell: Any, where: str) -> tuple[tuple[str, Any], ...]:
+    """A manifest's ``options`` entry (JSON object, or its JSON text in a CSV cell) as :attr:`LogSpec.options`."""
+    if isinstance(cell, str):
+        if not cell.strip():
+            return ()
+        try:
+            cell = json.loads(cell)
+        except json.JSONDecodeError as err:
+            raise CompareError(f"{where}: 'options' is not a JSON object ({err.msg} at column {err.colno}): "
+                               f"{cell!r}; write e.g. {{\"gyro_unit\": \"deg/s\"}}") from None
+    return reader_options(cell, f"{where} 'options'")

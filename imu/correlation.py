@@ -9,13 +9,20 @@ is 1 for white errors and ≈ (1 + ρ)/(1 − ρ) for a long block of an AR(1) s
 B / c is the effective number of independent rows in a block. Shared by the smoother (its magnetometer and
 gravity residuals, ``smoother.residual_correlation``) and the filter (its innovations,
 ``filter.model.innovation_correlation_factor``).
+
+:func:`mean_sigma`: the 1-sigma of the mean of a still period's readings, ``s / sqrt(n_eff)`` with ``s`` the
+sample std and ``n_eff = n (1 - rho) / (1 + rho)`` the effective number of samples of an AR(1) sequence with the
+lag-1 autocorrelation ``rho`` (clipped to [0, 0.99]). Shared by the still-period truth
+(``compare.static``) and readers that record a rest-phase truth (``imu.io.broad``).
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-__all__ = ["batch_means_factor"]
+__all__ = ["batch_means_factor", "mean_sigma"]
 
 
 def batch_means_factor(e: np.ndarray, groups: np.ndarray | None, block: int) -> tuple[float, int]:
@@ -44,3 +51,18 @@ def batch_means_factor(e: np.ndarray, groups: np.ndarray | None, block: int) -> 
     if n_blocks == 0 or not den > 0:
         return 1.0, 0
     return max((num / n_blocks) / (block * den / n_used), 1.0), n_used
+
+
+def mean_sigma(x: np.ndarray) -> float:
+    """1-sigma of the mean of the samples ``x`` (N,) with the AR(1) effective sample size (module docstring);
+    nan for fewer than 3 samples."""
+    n = x.size
+    if n < 3:
+        return float("nan")
+    d = x - x.mean()
+    var = float(np.mean(d * d))
+    if var <= 0.0:
+        return 0.0
+    rho = float(np.clip(np.mean(d[1:] * d[:-1]) / var, 0.0, 0.99))
+    n_eff = n * (1.0 - rho) / (1.0 + rho)
+    return math.sqrt(var * n / (n - 1) / n_eff)

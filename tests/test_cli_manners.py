@@ -297,3 +297,120 @@ def test_study_keeps_identical_copies_carries_repairs_and_resumes_after_ctrl_c(s
     ekf_b = t[(t["log"] == "b.mcap") & (t["estimator"] == "ekf")].reset_index(drop=True)
     assert len(ekf_a) > 0
     np.testing.assert_allclose(ekf_a["rms_err_all_rad_s"], ekf_b["rms_err_all_rad_s"], rtol=0, atol=0)
+
+
+def _degs_log(path: Path, seed: int) -> Path:
+    """A simulated walk (its still period gives a 'static' target) as an MCAP whose gyro values are deg/s,
+    declared as nothing."""
+    rec = simulate_scenario("handheld-indoor", seed=seed, duration_s=20.0)
+    t = rec.gyro.t_ns
+    acc = np.column_stack([np.interp(t, rec.accel.t_ns, rec.accel.values[:, j]) for j in range(3)])
+    return raw_mcap(path, {"/imu": (r2.IMU, t, imu_floats(np.rad2deg(rec.gyro.values), acc))})
+
+
+def _study_args(source, out):
+    return ["study", source, "-o", out, "--estimator", "ekf", "--reference", "none", "--workers", "1", "--no-report"]
+
+
+def _statuses(out: Path) -> dict[str, str]:
+    t = pd.read_parquet(out / "results.parquet")
+    return {log: ",".join(sorted(set(g["status"]))) for log, g in t.groupby("log")}
+
+
+def test_study_reader_flags_apply_to_every_log_of_a_folder(tmp_path, capfd):
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    _degs_log(logs / "a.mcap", 0)
+    _degs_log(logs / "b.mcap", 1)
+    assert main([str(a) for a in _study_args(logs, tmp_path / "s1")]) == 0
+    text, _ = capfd.readouterr()
+    assert "2 logs (2 run, 0 already done, 2 failed)" in text
+    t = pd.read_parquet(tmp_path / "s1" / "results.parquet")
+    assert set(t["status"]) == {"error"} and t["message"].str.contains("gyro values look like deg/s").all()
+    assert main([str(a) for a in _study_args(logs, tmp_path / "s2")] + ["--gyro-unit", "deg/s"]) == 0
+    text, err = capfd.readouterr()
+    assert "2 logs (2 run, 0 already done, 0 failed)" in text and "Traceback" not in err
+    assert _statuses(tmp_path / "s2") == {"a.mcap": "ok", "b.mcap": "ok"}
+
+
+@pytest.mark.parametrize("kind", ["csv", "json"])
+def test_manifest_gives_per_log_reader_options_over_the_flags(tmp_path, capfd, kind):
+    _degs_log(tmp_path / "a.mcap", 0)
+    _degs_log(tmp_path / "b.mcap", 1)
+    m = tmp_path / f"logs.{kind}"
+    if kind == "csv":
+        m.write_text('path,name,options\na.mcap,a,"{""gyro_unit"": ""deg/s""}"\nb.mcap,b,\n')
+    else:
+        m.write_text(json.dumps([{"path": "a.mcap", "name": "a", "options": {"gyro_unit": "deg/s"}},
+                                 {"path": "b.mcap", "name": "b"}]))
+    # the flag says rad/s for every log; log a's own option says deg/s and wins
+    assert main([str(a) for a in _study_args(m, tmp_path / "s")] + ["--gyro-unit", "rad/s"]) == 0
+    text, _ = capfd.readouterr()
+    assert "2 logs (2 run, 0 already done, 1 failed)" in text
+    assert _statuses(tmp_path / "s") == {"a": "ok", "b": "error"}
+    marker = json.loads((tmp_path / "s" / "study.json").read_text())
+    assert [x["options"] for x in marker["logs"]] == [[["gyro_unit", "deg/s"]], [["gyro_unit", "rad/s"]]]
+
+
+@pytest.mark.parametrize(("name", "text", "message"), [
+    ("bad.csv", "path,options\na.mcap,{gyro_unit: deg/s}\n",
+     "row 0: 'options' is not a JSON object (Expecting property name enclosed in double quotes at column 2): "
+     "'{gyro_unit: deg/s}'; write e.g. {\"gyro_unit\": \"deg/s\"}"),
+    ("bad.json", '[{"path": "a.mcap", "options": ["deg/s"]}]',
+     "row 0 'options': reader options must be an object of name: value, e.g. {\"gyro_unit\": \"deg/s\"}; "
+     "got ['deg/s']"),
+    ("nested.json", '[{"path": "a.mcap", "options": {"gyro_unit": {"x": 1}}}]',
+     "row 0 'options': reader option 'gyro_unit' must be a string, number, boolean or list of strings; "
+     "got {'x': 1}"),
+])
+def test_bad_manifest_options_are_one_line(tmp_path, capsys, name, text, message):
+    m = tmp_path / name
+    m.write_text(text)
+    rc, out, err = _run(capsys, "study", m, "-o", tmp_path / "s")
+    assert rc == 1 and out == "" and err == f"gyroref: error: manifest {m}: {message}\n"
+    assert not (tmp_path / "s").exists()
+
+
+def test_reader_flags_on_a_simulated_study_are_refused(tmp_path, capsys):
+    rc, out, err = _run(capsys, "study", "--example", "paper-sim", "--gyro-unit", "deg/s", "-o", tmp_path / "s")
+    assert rc == 1 and out == ""
+    assert err == ("gyroref: error: reader options (--gyro-unit) given, but every log of the study is simulated; "
+                   "they apply to files only\n")
+
+
+# --- a closed stdout (gyroref ... | head) --------------------------------------------------------------------
+@pytest.mark.parametrize("args", [[], ["--help"], ["--version"], ["simulate", "--list"], ["study", "--help"],
+                                  ["info", "LOG"]])
+def test_closed_stdout_exits_quietly(sim_log, args):
+    """The reader of the pipe is gone before gyroref writes (its read end closed first): exit 141, nothing on
+    stderr (no traceback, no 'Exception ignored')."""
+    r, w = os.pipe()
+    os.close(r)
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    try:
+        p = subprocess.run([sys.executable, "-c", "import sys; from compare.cli import main; sys.exit(main())",
+                            *[str(sim_log) if a == "LOG" else a for a in args]],
+                           stdout=w, stderr=subprocess.PIPE, env=env, timeout=300)
+    finally:
+        os.close(w)
+    assert (p.returncode, p.stderr.decode()) == (141, "")
+
+
+# --- the bias file's topic -----------------------------------------------------------------------------------
+def test_estimate_topic_hint_names_the_flag_and_the_flag_works(sim_log, tmp_path, capsys):
+    from imu.io.sidecar import write_bias_mcap
+
+    t = np.arange(0, 30_000_000_000, 100_000_000, dtype=np.int64)
+    track = write_bias_mcap(pd.DataFrame({"t_ns": t, "bias_x": 0.01, "bias_y": 0.0, "bias_z": -0.01}),
+                            tmp_path / "track.mcap", topic="/my/bias")
+    base = ["compare", sim_log, "--reference", "none", "--estimate", track]
+    rc, out, err = _run(capsys, *base, "-o", tmp_path / "c1")
+    assert rc == 0, err
+    (row,) = [ln for ln in out.splitlines() if ln.startswith("track ")]
+    assert (f"failed: ImuError: {track}: no bias topic '/gyroref/bias'; topics: /my/bias; pass topic=/my/bias "
+            "(CLI: --estimate-topic)") in row
+    assert "; pass --estimate-topic /my/bias (at sidecar.py" in cli_words(row)
+    rc, out, err = _run(capsys, *base, "-o", tmp_path / "c2", "--estimate-topic", "/my/bias")
+    assert rc == 0, err
+    rows = [ln.split() for ln in out.splitlines() if ln.startswith("track ")]
+    assert [r[:2] for r in rows] == [["track", "truth"], ["track", "static"]]

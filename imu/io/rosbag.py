@@ -6,10 +6,15 @@ payloads are converted to CDR (``rosbags`` ``ros1_to_cdr``) and every topic is d
 numpy decoder as MCAP. Topic choice, units and repairs are those of :func:`imu.io.read_mcap` (see
 :mod:`imu.io._assemble`). A rosbag2 folder written from a gyroref MCAP is not lossless (no gyroref
 metadata record); use MCAP for that.
+
+ROS 1 chunks (bz2, lz4) are bounded like every decompression (:mod:`imu.io._limits`): the uncompressed sizes
+the chunk headers declare are summed against the file's budget before any chunk is decompressed, and each
+chunk is decompressed to at most its declared size (more is a corrupt chunk).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -18,7 +23,48 @@ import numpy as np
 from imu.errors import ImuError
 from imu.io import _ros2 as r2
 from imu.io._assemble import TopicData, assemble
+from imu.io._limits import Budget
 from imu.recording import Recording
+
+
+def _bounded_decompressor(where: str, pos: int, compression: str, declared: int) -> Callable[[bytes], bytes]:
+    """A chunk decompressor that never produces more than the ``declared`` bytes (+1 to tell)."""
+    import bz2
+
+    import lz4.frame
+
+    def run(data: bytes) -> bytes:
+        if compression == "none":
+            return data
+        d = bz2.BZ2Decompressor() if compression == "bz2" else lz4.frame.LZ4FrameDecompressor()
+        try:
+            out = d.decompress(data, max_length=declared + 1)
+        except (OSError, RuntimeError, ValueError) as err:  # bz2: OSError; lz4: RuntimeError
+            raise ImuError(f"{where}: corrupt {compression} chunk at byte {pos}: {err}") from None
+        if len(out) > declared:
+            raise ImuError(f"{where}: corrupt chunk at byte {pos}: {compression} data decompresses to more than the "
+                           f"chunk header's {declared} bytes")
+        return bytes(out)
+
+    return run
+
+
+def _bound_ros1_chunks(r1: Any, budget: Budget) -> None:
+    """Check the declared uncompressed sizes of every chunk of an open ``rosbags.rosbag1.Reader`` against
+    ``budget`` (no chunk is decompressed yet) and bound each chunk's decompressor to its declared size."""
+    from rosbags.rosbag1.reader import Chunk, Header, ReaderError, RecordType
+
+    for info in r1.chunk_infos:
+        r1.bio.seek(info.pos)
+        try:
+            header = Header.read(r1.bio, RecordType.CHUNK)
+            compression, declared = header.get_string("compression"), header.get_uint32("size")
+        except ReaderError as err:
+            raise ImuError(f"{budget.where}: corrupt chunk header at byte {info.pos}: {err}") from None
+        budget.take(declared, f"the {compression} chunk at byte {info.pos} declares")
+        ch = r1.chunks[info.pos]
+        r1.chunks[info.pos] = Chunk(ch.datasize, ch.datapos,
+                                    _bounded_decompressor(budget.where, info.pos, compression, declared))
 
 
 def read_rosbag(
@@ -49,6 +95,9 @@ def read_rosbag(
     try:
         with AnyReader([p], default_typestore=ts) as reader:
             is2 = reader.is2
+            if not is2:
+                for r1 in reader.readers:
+                    _bound_ros1_chunks(r1, Budget.for_file(p))
             wanted = []
             for c in reader.connections:
                 tname = r2.normalise_type_name(c.msgtype)

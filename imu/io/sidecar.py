@@ -80,7 +80,9 @@ def read_bias_mcap(path: str | Path, topic: str = "/gyroref/bias") -> pd.DataFra
     res = scan(p, col, lambda ch: ch.topic in names, repair=True)
     found = {c.topic for c in res.channels.values()}
     if topic not in found:
-        raise ImuError(f"{p}: no bias topic {topic!r}; topics: {', '.join(sorted(found)) or 'none'}; pass topic=")
+        bias_topics = sorted(t for t in found if not t.endswith(("/sigma", "/accel")))
+        raise ImuError(f"{p}: no bias topic {topic!r}; topics: {', '.join(sorted(found)) or 'none'}; "
+                       f"pass topic={bias_topics[0] if len(bias_topics) == 1 else ''} (CLI: --estimate-topic)")
     out: dict[str, np.ndarray] = {}
     t_ref: np.ndarray | None = None
     for tp, cols in _groups(topic):
