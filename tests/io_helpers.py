@@ -178,6 +178,41 @@ def write_rosbag2(walk, out):
     return out
 
 
+def write_ros1_bag(walk, p, n, compression: str = "none"):
+    """A ROS 1 bag of the first ``n`` gyro/accel samples of ``walk`` on /imu (sensor_msgs/Imu) and ``n // 4`` on
+    /mag, its chunks compressed with ``compression`` ('none', 'bz2' or 'lz4')."""
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    T = ts.types
+    Imu, Header, Time = T["sensor_msgs/msg/Imu"], T["std_msgs/msg/Header"], T["builtin_interfaces/msg/Time"]
+    Vec, Quat = T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Quaternion"]
+    Mag = T["sensor_msgs/msg/MagneticField"]
+
+    def hdr(i, t):
+        return Header(seq=i, stamp=Time(sec=int(t // 10**9), nanosec=int(t % 10**9)), frame_id="imu")
+
+    z, no = np.zeros(9), np.array([-1.0] + [0.0] * 8)
+    w = Writer(p)
+    if compression != "none":
+        w.set_compression(Writer.CompressionFormat[compression.upper()])
+    with w:
+        c = w.add_connection("/imu", Imu.__msgtype__, typestore=ts)
+        cm = w.add_connection("/mag", Mag.__msgtype__, typestore=ts)
+        for i in range(n):
+            t, g, a = int(walk.gyro.t_ns[i]), walk.gyro.values[i], walk.accel.values[i]
+            m = Imu(header=hdr(i, t), orientation=Quat(x=0.0, y=0.0, z=0.0, w=1.0), orientation_covariance=no,
+                    angular_velocity=Vec(x=g[0], y=g[1], z=g[2]), angular_velocity_covariance=z,
+                    linear_acceleration=Vec(x=a[0], y=a[1], z=a[2]), linear_acceleration_covariance=z)
+            w.write(c, t, ts.serialize_ros1(m, Imu.__msgtype__))
+        for i in range(n // 4):
+            t, v = int(walk.mag.t_ns[i]), walk.mag.values[i] * 1e-6
+            w.write(cm, t, ts.serialize_ros1(Mag(header=hdr(i, t), magnetic_field=Vec(x=v[0], y=v[1], z=v[2]),
+                                                 magnetic_field_covariance=z), Mag.__msgtype__))
+    return p
+
+
 def write_euroc(walk, root):
     imu0 = root / "mav0" / "imu0"
     imu0.mkdir(parents=True)

@@ -11,7 +11,7 @@ import zipfile
 import numpy as np
 import pandas as pd
 import pytest
-from io_helpers import imu_floats, raw_mcap, walk_arrays
+from io_helpers import imu_floats, raw_mcap, simulated_walk, walk_arrays, write_ros1_bag
 
 import imu
 from compare.cli import main
@@ -191,3 +191,59 @@ def test_text_in_an_xio_csv_cell(tmp_path):
     p.write_text(buf.getvalue())
     with pytest.raises(imu.ImuError, match=r"xio.csv: line 14, column 3 \('Gyroscope Y \(deg/s\)'\): 'oops' is not"):
         imu.read(p)
+
+
+# --- ROS 1 bag chunks, BROAD HDF5 datasets -------------------------------------------------------------------
+def _first_chunk_size_field(bag) -> tuple[int, int]:
+    """(byte of the first chunk record, byte of its header's declared uncompressed size)."""
+    from rosbags.rosbag1 import Reader
+
+    with Reader(bag) as r:
+        pos = r.chunk_infos[0].pos
+    data = bag.read_bytes()
+    (header_len,) = struct.unpack_from("<I", data, pos)
+    return pos, data.index(b"size=", pos, pos + 4 + header_len) + 5
+
+
+@pytest.mark.parametrize("compression", ["bz2", "lz4"])
+def test_ros1_bag_chunks_are_bounded_by_their_declared_size(tmp_path, capsys, monkeypatch, compression):
+    good = write_ros1_bag(simulated_walk(duration_s=12.0), tmp_path / "walk.bag", 2000, compression)
+    rc, out, err = _info(capsys, good)
+    assert rc == 0 and "[rosbag]" in out and err == ""
+    pos, at = _first_chunk_size_field(good)
+    data = good.read_bytes()
+    size = len(data)
+    declared = struct.unpack_from("<I", data, at)[0]
+    assert 400_000 < declared < 2_000_000  # 2000 Imu + 500 MagneticField messages
+    bomb, liar = tmp_path / "bomb.bag", tmp_path / "liar.bag"
+    bomb.write_bytes(data[:at] + struct.pack("<I", 4_000_000_000) + data[at + 4:])
+    liar.write_bytes(data[:at] + struct.pack("<I", 1000) + data[at + 4:])
+    rc, out, err = _info(capsys, bomb)  # refused before any chunk is decompressed
+    _one_line_error(rc, out, err, f"{bomb}: the {compression} chunk at byte {pos} declares 4000000000 bytes, beyond "
+                                  f"the decompression limit of {64 * size + (64 << 20)} bytes for this {size}-byte "
+                                  "file (0 already used)")
+    assert LIMIT_HINT in err
+    rc, out, err = _info(capsys, liar)  # the data expands beyond what the header declared
+    _one_line_error(rc, out, err, f"{liar}: corrupt chunk at byte {pos}: {compression} data decompresses to more "
+                                  "than the chunk header's 1000 bytes")
+    monkeypatch.setenv(MAX_MB_ENV, "0.25")  # the absolute maximum binds a genuine file too
+    rc, out, err = _info(capsys, good)
+    _one_line_error(rc, out, err, f"{good}: the {compression} chunk at byte {pos} declares {declared} bytes, beyond "
+                                  f"the decompression limit of {1 << 18} bytes")
+
+
+def test_hdf5_dataset_declaring_more_than_the_limit_is_refused_before_reading(tmp_path, capsys):
+    import h5py
+
+    p = tmp_path / "bomb.hdf5"
+    with h5py.File(p, "w") as h:  # a chunked gzip dataset never written: a few KB declaring 9.6 GB
+        h.attrs["sampling_rate"] = 100.0
+        h.create_dataset("imu_gyr", shape=(400_000_000, 3), dtype="f8", chunks=(100_000, 3), compression="gzip")
+        h.create_dataset("imu_acc", data=np.zeros((10, 3)))
+    size = p.stat().st_size
+    assert size < 10_000
+    rc, out, err = _info(capsys, p)
+    _one_line_error(rc, out, err, f"{p}: HDF5 dataset 'imu_gyr' (shape (400000000, 3) float64, gzip) declares "
+                                  f"9600000000 bytes, beyond the decompression limit of {64 * size + (64 << 20)} "
+                                  f"bytes for this {size}-byte file")
+    assert LIMIT_HINT in err

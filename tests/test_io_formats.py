@@ -9,7 +9,7 @@ import zipfile
 import numpy as np
 import pandas as pd
 import pytest
-from io_helpers import START_UNIX_NS, simulated_walk, write_euroc, write_rosbag2, write_sensor_logger
+from io_helpers import START_UNIX_NS, simulated_walk, write_euroc, write_ros1_bag, write_rosbag2, write_sensor_logger
 
 import imu
 from imu.io import detect_format
@@ -33,34 +33,8 @@ def test_rosbag2_folder(walk, tmp_path):
 
 
 def test_ros1_bag(walk, tmp_path):
-    from rosbags.rosbag1 import Writer
-    from rosbags.typesys import Stores, get_typestore
-
-    ts = get_typestore(Stores.ROS1_NOETIC)
-    T = ts.types
-    Imu, Header, Time = T["sensor_msgs/msg/Imu"], T["std_msgs/msg/Header"], T["builtin_interfaces/msg/Time"]
-    Vec, Quat = T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Quaternion"]
-    Mag = T["sensor_msgs/msg/MagneticField"]
-
-    def hdr(i, t):
-        return Header(seq=i, stamp=Time(sec=int(t // 10**9), nanosec=int(t % 10**9)), frame_id="imu")
-
-    z, no = np.zeros(9), np.array([-1.0] + [0.0] * 8)
     n = 600
-    p = tmp_path / "walk.bag"
-    with Writer(p) as w:
-        c = w.add_connection("/imu", Imu.__msgtype__, typestore=ts)
-        cm = w.add_connection("/mag", Mag.__msgtype__, typestore=ts)
-        for i in range(n):
-            t, g, a = int(walk.gyro.t_ns[i]), walk.gyro.values[i], walk.accel.values[i]
-            m = Imu(header=hdr(i, t), orientation=Quat(x=0.0, y=0.0, z=0.0, w=1.0), orientation_covariance=no,
-                    angular_velocity=Vec(x=g[0], y=g[1], z=g[2]), angular_velocity_covariance=z,
-                    linear_acceleration=Vec(x=a[0], y=a[1], z=a[2]), linear_acceleration_covariance=z)
-            w.write(c, t, ts.serialize_ros1(m, Imu.__msgtype__))
-        for i in range(n // 4):
-            t, v = int(walk.mag.t_ns[i]), walk.mag.values[i] * 1e-6
-            w.write(cm, t, ts.serialize_ros1(Mag(header=hdr(i, t), magnetic_field=Vec(x=v[0], y=v[1], z=v[2]),
-                                                 magnetic_field_covariance=z), Mag.__msgtype__))
+    p = write_ros1_bag(walk, tmp_path / "walk.bag", n)
     assert detect_format(p) == "rosbag"
     rec = imu.read(str(p))
     assert rec.meta.format == "rosbag1"
@@ -139,3 +113,38 @@ def test_broad(real_dir):
     # PROVENANCE: pooled rest-phase mean [0.197, 0.117, -0.226] deg/s
     np.testing.assert_allclose(np.rad2deg(rec.truth.gyro_bias.values[0]), [0.197, 0.117, -0.226], atol=0.002)
     assert len(rec.truth.intervals["quasi_static"]) == 5
+
+
+def test_broad_rest_phase_truth_has_its_sigma(tmp_path, capsys):
+    """A synthetic BROAD trial (100 Hz, 60 s, rest 0-20 s and 40-60 s, white gyro noise 0.01 rad/s on a
+    constant bias): the truth's 1-sigma is the noise over the trimmed rest length, 0.01 / sqrt(2 x 1900), and
+    compare scores against a measured truth instead of an exact one."""
+    import h5py
+
+    from compare.cli import main
+    from compare.reference import truth_target
+
+    rate, n, noise = 100.0, 6000, 0.01
+    rng = np.random.default_rng(18)
+    bias = np.array([0.004, -0.002, 0.003])
+    gyr = bias + noise * rng.standard_normal((n, 3))
+    acc = np.array([0.0, 0.0, 9.81]) + 0.02 * rng.standard_normal((n, 3))
+    move = np.zeros(n, bool)
+    move[2000:4000] = True
+    p = tmp_path / "trial.hdf5"
+    with h5py.File(p, "w") as h:
+        h.attrs["sampling_rate"] = rate
+        h.create_dataset("imu_gyr", data=gyr, compression="gzip")
+        h.create_dataset("imu_acc", data=acc, compression="gzip")
+        h.create_dataset("movement", data=move)
+    rec = imu.read(str(p))
+    sel = np.r_[50:1950, 4050:5950]
+    np.testing.assert_allclose(rec.truth.gyro_bias.values[0], gyr[sel].mean(axis=0), rtol=0, atol=1e-15)
+    sig = np.asarray(rec.meta.extra["truth_gyro_bias_sigma_rad_s"])
+    np.testing.assert_allclose(sig, noise / np.sqrt(3800), rtol=0.1)  # 1.62e-4 rad/s = 0.0093 deg/s
+    assert truth_target(rec).description == ("truth: measured, its 1-sigma "
+                                             f"{'/'.join(f'{v:.1g}' for v in np.degrees(sig))} deg/s from the reader "
+                                             "(truth_gyro_bias_sigma_rad_s)")
+    assert main(["compare", str(p), "--reference", "none", "-o", str(tmp_path / "c")]) == 0
+    out = capsys.readouterr().out
+    assert "target truth: measured, its 1-sigma 0.009/0.009/0.009 deg/s" in out and "taken as exact" not in out
