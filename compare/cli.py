@@ -5,7 +5,8 @@ Manners (:func:`main`): known errors (``ImuError``, ``SmootherError``, ``FilterE
 usage mistakes print as ``gyroref: error: ...`` (+ ``hint: ...``) on stderr — no traceback — and exit 1 (2 for
 usage); library option names in messages are shown as the CLI flags (``gyro_unit='deg/s'`` -> ``--gyro-unit
 deg/s``); warnings print as one ``gyroref: warning: ...`` line; Ctrl-C exits 130 with ``gyroref: interrupted``
-(outputs are written atomically, so nothing partial is left; a study resumes where it stopped).
+(outputs are written atomically, so nothing partial is left; a study resumes where it stopped); a stdout
+closed early (``gyroref ... | head``) exits 141 without a word.
 """
 
 from __future__ import annotations
