@@ -117,6 +117,19 @@ GATE_STEP_SIGMA = 6.0
 #: the covariance is propagated every this many gyro samples (and before every update)
 COV_EVERY = 8
 
+# --- health (filter.health: what the Track's health column says; the estimates do not read these) -------------
+#: time constant (s) of the exponential averages of the innovation statistics: a few strides, ~100 magnetometer
+#: updates (a χ²₃ mean over 100 updates scatters by ±0.1 per degree of freedom)
+HEALTH_TAU_S = 10.0
+#: mean NIS per degree of freedom above which the updates disagree with the filter's S ('inconsistent'): 3 is
+#: far outside the scatter of a consistent filter's χ² mean over HEALTH_TAU_S (±0.1 magnetometer, ±0.3 accel)
+HEALTH_NIS_MAX = 3.0
+#: mean adaptive R factor α above which the filter agrees with its updates only by inflating R ('inflated'):
+#: errors ~3x the modelled σ the noise model leaves out
+HEALTH_ALPHA_MAX = 10.0
+#: fraction of magnetometer updates refused by the NIS gate above which the field is not the reference's
+HEALTH_REJECT_MAX = 0.5
+
 
 class Coefficients(NamedTuple):
     """Every number the EKF reads (units as in :class:`filter.FilterParams` and the constants above). The noise

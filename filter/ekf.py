@@ -208,6 +208,8 @@ class GyroCalibrationEKF:
         self.counts = dict.fromkeys((*KINDS, "gate_rejected", "nis_rejected", "mag_recaptures", "mag_joins"), 0)
         #: Σ NIS of the accepted updates per kind (their mean is a consistency check: ≈ dimension when honest)
         self.nis_sum = dict.fromkeys(KINDS, 0.0)
+        #: Σ of the adaptive R factor α over the accepted updates of the adaptive kinds (mean α: :mod:`filter.health`)
+        self.alpha_sum = {"accel": 0.0, "mag": 0.0}
         # innovation statistics for the NIS-adaptive R: per kind, rows (νᵀν, tr(H P Hᵀ), tr(R0), u (3,)) with u
         # the standardised innovation ν / √diag S (zero-padded to 3)
         # ("mag_long": the same rows over mag_shrink_window updates)
@@ -630,6 +632,8 @@ class GyroCalibrationEKF:
                 self.P = res.P
             self.counts[kind] += 1
             self.nis_sum[kind] += res.nis
+            if kind in self.alpha_sum:
+                self.alpha_sum[kind] += alpha
             if n_adapt:
                 rows = self._adapt[kind]
                 u = np.zeros(3)

@@ -26,6 +26,7 @@ import numpy as np
 from filter.coeffs import Coefficients, check, coefficients
 from filter.ekf import INIT_S
 from filter.errors import FilterError
+from filter.health import COUNT_KEYS
 from filter.kernel_adapt import (
     _adaptive_update,
     _clone_reference,
@@ -56,11 +57,14 @@ from filter.run import FilterInputs, KernelOutput
 
 @numba.njit(cache=True, nogil=True)
 def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus, t_mag, mag, pid, cf, g,
-            grate, p0diag, out_t, out_x, out_sig, out_flags, counts, nis_sum, drive_out):  # pragma: no cover - numba
+            grate, p0diag, out_t, out_x, out_sig, out_flags, out_cum, counts, nis_sum,
+            drive_out):  # pragma: no cover - numba
     """The event loop; fills the out_* arrays and returns the number of output epochs (−1: time not increasing).
     ``cf``: the coefficient record (:class:`filter.coeffs.Coefficients`), ``g`` gravity (m/s²), ``grate`` the
     nominal gyro rate (Hz). ``drive_out`` (3,): the gyro-bias drive in force at the end, the last whiteness
-    weight (nan: none) and the factor on the reported gyro-bias σ."""
+    weight (nan: none) and the factor on the reported gyro-bias σ. ``out_cum`` (K, 16): at each output epoch the
+    running sums ``nis_sum`` (7: Σ NIS by kind, Σ α of the accelerometer and magnetometer updates) and ``counts``
+    (9) (:data:`filter.health.CUM_COLUMNS`)."""
     msync = cf.mag_sync_sigma_s  # the sync term's σ_t in force (mag_sync_sigma_white_s: set by the whiteness)
     # the sample averaging where the innovations are white: Σ C̃ (m − ĥ) and Σ C̃ ω̂ (n) of the samples since the
     # last update, their count, the whiteness in force (< 0: not known yet) and the other updates' count at the
@@ -359,6 +363,10 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                     for j in range(9, 12):
                         out_sig[n_out, j] *= sfac
                     out_flags[n_out] = flags
+                    for j in range(7):
+                        out_cum[n_out, j] = nis_sum[j]
+                    for j in range(9):
+                        out_cum[n_out, 7 + j] = counts[j]
                     flags = 0
                     n_out += 1
                     while next_out <= t:
@@ -499,8 +507,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
     return n_out
 
 
-COUNT_NAMES = ("pos", "vel", "accel", "mag", "zero_rate", "gate_rejected", "nis_rejected", "mag_recaptures",
-               "mag_joins")
+COUNT_NAMES = COUNT_KEYS
 
 
 def run_numba(inp: FilterInputs, params: FilterParams, coeffs: Coefficients | None = None) -> KernelOutput:
@@ -515,16 +522,17 @@ def run_numba(inp: FilterInputs, params: FilterParams, coeffs: Coefficients | No
     out_x = np.zeros((n_max, ne + 1))
     out_sig = np.zeros((n_max, ne))
     out_flags = np.zeros(n_max, np.int64)
+    out_cum = np.zeros((n_max, 7 + len(COUNT_NAMES)))
     counts = np.zeros(len(COUNT_NAMES), np.int64)
-    nis_sum = np.zeros(5)
+    nis_sum = np.zeros(7)
     drive_out = np.array([cf.gyro_bias_drive, math.nan, 1.0])
     asus = sustained_clipping(inp.t_accel_ns, inp.accel_saturated, cf.accel_sat_window_s, cf.accel_sat_min_fraction)
     n = _kernel(inp.kind, inp.index, inp.t_gyro, inp.t_gyro_ns, inp.gyro, inp.quasi_static, inp.t_accel,
                 inp.accel, inp.accel_saturated, asus, inp.t_mag, inp.mag, inp.qsmf_id, cf, float(inp.gravity),
-                float(inp.gyro_rate_hz), p0, out_t, out_x, out_sig, out_flags, counts, nis_sum, drive_out)
+                float(inp.gyro_rate_hz), p0, out_t, out_x, out_sig, out_flags, out_cum, counts, nis_sum, drive_out)
     if n < 0:
         raise FilterError("gyro timestamps are not strictly increasing; read the log with repair=True")
     return KernelOutput(out_t[:n].copy(), out_x[:n].copy(), out_sig[:n].copy(), out_flags[:n].copy(),
                         {name: int(c) for name, c in zip(COUNT_NAMES, counts)},
                         {name: float(v) for name, v in zip(COUNT_NAMES[:5], nis_sum)},
-                        float(drive_out[0]), float(drive_out[1]), float(drive_out[2]))
+                        float(drive_out[0]), float(drive_out[1]), float(drive_out[2]), out_cum[:n].copy())

@@ -82,7 +82,8 @@ def _adaptive_update(
     x, P, nu, H, R, m, nis_max, k, ad, ad_n, ls, n_k, cf, counts, flags, kind, flag, nis_sum, st
 ):  # pragma: no cover - numba
     """One update of kind k with its R (m, m) scaled in place by the NIS-adaptive factor (:func:`_alpha`), its
-    tally, and (when accepted) its row in the adaptation ring. Returns (update code, flags)."""
+    tally, and (when accepted) its row in the adaptation ring and α added to ``nis_sum[5 + k]``. Returns (update
+    code, flags)."""
     r0 = 0.0
     for a in range(m):
         r0 += R[a, a]
@@ -99,6 +100,7 @@ def _adaptive_update(
     rc = _update(x, P, nu, H, R, m, nis_max, cf.gate_bias_max, cf.gate_step_sigma, st)
     flags = _tally(rc, counts, flags, kind, flag, nis_sum, st)
     if rc == 0:
+        nis_sum[5 + k] += alpha  # Σ α of the accepted updates (filter.health: the innovations' consistency)
         _adapt_push(ad, ad_n, k, n_k, st, r0)
         if n_l > 0:
             _long_push(ad, ad_n, ls, n_l, cf.nis_corr_block, st, r0)

@@ -14,6 +14,7 @@ import numpy as np
 from filter.coeffs import ACCEL_SAT_MIN_FRACTION, ACCEL_SAT_WINDOW_S, Coefficients
 from filter.ekf import FLAG_GATE, GyroCalibrationEKF
 from filter.errors import FilterError
+from filter.health import CUM_COLUMNS, cum_row, health_summary, health_table, innovation_summary
 from filter.params import DEFAULT_PARAMS, FilterParams
 from filter.state import DBG
 from filter.track import STATUS_NO_OUTPUT, STATUS_OK, Track, table_from_arrays
@@ -212,6 +213,8 @@ class KernelOutput:
     bias_drive: float = math.nan
     whiteness: float = math.nan
     sigma_factor: float = 1.0
+    #: (K, 16) the running innovation sums at each output epoch (:data:`filter.health.CUM_COLUMNS`)
+    cum: np.ndarray | None = None
 
 
 def run_python(inp: FilterInputs, params: FilterParams, coeffs: Coefficients | None = None) -> KernelOutput:
@@ -220,7 +223,7 @@ def run_python(inp: FilterInputs, params: FilterParams, coeffs: Coefficients | N
     ekf = GyroCalibrationEKF(params, inp.t0_ns, gravity=inp.gravity, gyro_rate_hz=inp.gyro_rate_hz, coeffs=coeffs)
     period = 1.0 / ekf.c.output_hz
     next_out = math.nan
-    ts, xs, ss, fs = [], [], [], []
+    ts, xs, ss, fs, cs = [], [], [], [], []
     for k, i in zip(inp.kind.tolist(), inp.index.tolist()):
         if k == KIND_GYRO:
             ekf.step_gyro(int(inp.t_gyro_ns[i]), inp.gyro[i], bool(inp.quasi_static[i]))
@@ -236,6 +239,7 @@ def run_python(inp: FilterInputs, params: FilterParams, coeffs: Coefficients | N
                     sig[DBG] *= snap.sigma_factor  # the reported gyro-bias σ (correlated innovations)
                     ss.append(sig)
                     fs.append(snap.flags)
+                    cs.append(cum_row(ekf.nis_sum, ekf.alpha_sum, ekf.counts))
                     while next_out <= t:
                         next_out += period
         elif k == KIND_ACCEL:
@@ -245,9 +249,11 @@ def run_python(inp: FilterInputs, params: FilterParams, coeffs: Coefficients | N
     if not ts:
         return KernelOutput(np.zeros(0, np.int64), np.zeros((0, ekf.ne + 1)), np.zeros((0, ekf.ne)),
                             np.zeros(0, np.int64),
-                            dict(ekf.counts), dict(ekf.nis_sum), ekf.bias_drive, ekf.whiteness, ekf.sigma_factor)
+                            dict(ekf.counts), dict(ekf.nis_sum), ekf.bias_drive, ekf.whiteness, ekf.sigma_factor,
+                            np.zeros((0, len(CUM_COLUMNS))))
     return KernelOutput(np.array(ts, np.int64), np.array(xs), np.array(ss), np.array(fs, np.int64),
-                        dict(ekf.counts), dict(ekf.nis_sum), ekf.bias_drive, ekf.whiteness, ekf.sigma_factor)
+                        dict(ekf.counts), dict(ekf.nis_sum), ekf.bias_drive, ekf.whiteness, ekf.sigma_factor,
+                        np.array(cs))
 
 
 def run(rec: Recording, params: FilterParams = DEFAULT_PARAMS, detections: Detections | None = None, *,
@@ -271,7 +277,9 @@ def run(rec: Recording, params: FilterParams = DEFAULT_PARAMS, detections: Detec
     else:
         out = run_python(inp, params, coeffs)
     elapsed = time.perf_counter() - t_start
-    table = table_from_arrays(out.t_ns, out.x, out.sig, out.flags)
+    hcols = health_table(out.cum if out.cum is not None else np.zeros((0, len(CUM_COLUMNS))), params.output_hz)
+    table = table_from_arrays(out.t_ns, out.x, out.sig, out.flags, hcols)
+    t_out = (out.t_ns - rec.t0_ns) * 1e-9
     n_samples = len(inp.kind)
     notes = list(inp.notes)
     from filter.model import sustained_clipping
@@ -292,6 +300,8 @@ def run(rec: Recording, params: FilterParams = DEFAULT_PARAMS, detections: Detec
         "nis_rejected": out.counts.get("nis_rejected", 0),
         "gate_rejected_epochs": int(((out.flags & FLAG_GATE) != 0).sum()),
         "nis_mean": {k: out.nis_sum[k] / out.counts[k] for k in out.nis_sum if out.counts.get(k, 0) > 0},
+        "innovations": innovation_summary(out.cum) if out.cum is not None else {},
+        "health": health_summary(hcols["health"], t_out),
         "samples": n_samples,
         "kernel": params.kernel,
         "elapsed_s": elapsed,

@@ -22,18 +22,22 @@ VEL = ("v_x", "v_y", "v_z")
 #: the gyro misalignment terms N[r, c] (:data:`filter.state.MIS_PAIRS`); nan when not estimated
 GYRO_MIS = ("gyro_mis_xy", "gyro_mis_xz", "gyro_mis_yx", "gyro_mis_yz", "gyro_mis_zx", "gyro_mis_zy")
 FLAGS = ("upd_pos", "upd_accel", "upd_mag", "upd_zero_rate", "gate_rejected")
+#: the health columns (:mod:`filter.health`)
+HEALTH = ("health", "health_nis", "health_alpha", "health_reject")
 
 #: Every column of :attr:`Track.table`, in order.
 COLUMNS: tuple[str, ...] = (T_NS, *BIAS, *SIGMA, *ACCEL_BIAS, *ACCEL_SIGMA, *GYRO_SCALE, *ACCEL_SCALE, *QUAT,
-                            *POS, *VEL, *GYRO_MIS, *FLAGS)
+                            *POS, *VEL, *GYRO_MIS, *FLAGS, *HEALTH)
 
 STATUS_OK = "ok"
 STATUS_NO_OUTPUT = "no_output"
 
 
-def table_from_arrays(t_ns: np.ndarray, x: np.ndarray, sig: np.ndarray, flags: np.ndarray) -> pd.DataFrame:
+def table_from_arrays(t_ns: np.ndarray, x: np.ndarray, sig: np.ndarray, flags: np.ndarray,
+                      health: Mapping[str, np.ndarray] | None = None) -> pd.DataFrame:
     """The Track table from output epochs: ``t_ns`` (K,), nominal states ``x`` (K, 22) or (K, 28), error-state
-    sigmas ``sig`` (K, 21) or (K, 27), flag bits (K,) (see :mod:`filter.ekf`)."""
+    sigmas ``sig`` (K, 21) or (K, 27), flag bits (K,) (see :mod:`filter.ekf`), the :data:`HEALTH` columns
+    (:func:`filter.health.health_table`; 'ok' and nan when not given)."""
     cols: dict[str, Any] = {T_NS: np.asarray(t_ns, np.int64)}
     for names, arr in ((BIAS, x[:, 10:13]), (SIGMA, sig[:, 9:12]), (ACCEL_BIAS, x[:, 13:16]),
                        (ACCEL_SIGMA, sig[:, 12:15]), (GYRO_SCALE, x[:, 16:19]), (ACCEL_SCALE, x[:, 19:22]),
@@ -46,6 +50,11 @@ def table_from_arrays(t_ns: np.ndarray, x: np.ndarray, sig: np.ndarray, flags: n
     f = np.asarray(flags, np.int64)
     for bit, name in enumerate(FLAGS):
         cols[name] = (f & (1 << bit)) != 0
+    k = len(f)
+    h = dict(health) if health is not None else {}
+    cols["health"] = np.asarray(h.get("health", np.full(k, "ok", dtype=object)), dtype=object)
+    for name in HEALTH[1:]:
+        cols[name] = np.asarray(h.get(name, np.full(k, np.nan)), np.float64)
     return pd.DataFrame(cols, columns=list(COLUMNS))
 
 
@@ -60,7 +69,10 @@ class Track:
     (dimensionless); ``q_w..q_z`` attitude q_nb; ``p_*`` (m, n), ``v_*`` (m/s, n); ``gyro_mis_*`` the gyro
     misalignment terms N[r, c] (dimensionless, :data:`GYRO_MIS`); flags (bool, OR-ed over the
     output interval): ``upd_pos`` (pseudo-position/velocity), ``upd_accel``, ``upd_mag``, ``upd_zero_rate``,
-    ``gate_rejected`` (the sanity gate refused a bias update). ``status``: 'ok' or 'no_output' (the log ended
+    ``gate_rejected`` (the sanity gate refused a bias update); ``health`` ('ok' | 'inflated' | 'inconsistent')
+    with ``health_nis``, ``health_alpha``, ``health_reject``: whether the updates of the last ~10 s agree with
+    the noise model, computed causally from the innovations (meaning and thresholds: :mod:`filter.health`).
+    ``status``: 'ok' or 'no_output' (the log ended
     before start-up); ``message`` says why; ``diagnostics``: updates per kind, rejections, timing, settings.
     """
 
@@ -98,6 +110,15 @@ class Track:
             s = np.degrees(self.final_sigma)
             lines.append("final gyro bias (deg/s): " + ", ".join(
                 f"{ax} {bv:+.3f} ± {sv:.3f}" for ax, bv, sv in zip("xyz", b, s)))
+        h = d.get("health", {})
+        if h.get("fraction"):
+            fr = h["fraction"]
+            txt = f"health: {h['final']} at the end; ok {100 * fr.get('ok', 0):.0f} % of the time"
+            if fr.get("ok", 1.0) < 1.0:
+                txt += (f", inflated {100 * fr.get('inflated', 0):.0f} %, inconsistent "
+                        f"{100 * fr.get('inconsistent', 0):.0f} % (first at {h['first_not_ok_s']:.1f} s: the "
+                        "updates disagree with the noise model there; see the health column)")
+            lines.append(txt)
         upd = d.get("updates", {})
         if upd:
             lines.append("updates: " + ", ".join(f"{k} {v}" for k, v in upd.items()))

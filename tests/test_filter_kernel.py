@@ -10,6 +10,7 @@ import pytest
 from filter import FilterParams, GyroCalibrationEKF, Sample, model
 from filter.coeffs import ATT_SIGMA0_RAD, Coefficients, coefficients
 from filter.ekf import INIT_S
+from filter.health import CUM_COLUMNS
 from filter.kernel import run_numba
 from filter.run import Detections, prepare, run_python
 from filter.state import make_state
@@ -72,6 +73,10 @@ def test_numba_matches_reference_synthetic(overrides: dict) -> None:
     assert fast.nis_sum.keys() == ref.nis_sum.keys()
     for k, v in ref.nis_sum.items():
         assert fast.nis_sum[k] == pytest.approx(v, rel=1e-9, abs=1e-12), k
+    # the running innovation sums of every output epoch (the health column's input), including Σ α
+    assert fast.cum is not None and ref.cum is not None and fast.cum.shape == ref.cum.shape == (len(ref.t_ns), 16)
+    np.testing.assert_allclose(fast.cum, ref.cum, rtol=1e-9, atol=1e-9)
+    assert ref.cum[-1, CUM_COLUMNS.index("alpha_mag")] >= ref.counts["mag"] * 0.05  # α summed (>= its 0.1-ish floor)
     assert fast.bias_drive == pytest.approx(ref.bias_drive, rel=1e-9)
     assert np.isnan(fast.whiteness) == np.isnan(ref.whiteness)
     if not np.isnan(ref.whiteness):
