@@ -6,13 +6,17 @@ Runs ``gyroref compare data/sample-handheld-indoor.mcap -o <tmp> --force`` in th
 ``NUMBA_CACHE_DIR`` set to a fresh temporary folder (unless ``--cache DIR`` is given, e.g. to measure a warm
 second run), and records every numba compilation through numba's event API (``numba:compile``). Each
 compilation's time is exclusive of the kernels it compiled on the way (a jitted function calling another compiles
-the callee inside its own compilation); the table sums them per module.
+the callee inside its own compilation); the table sums them per module. On a cold cache the command compiles the
+EKF's kernels in a background process (:mod:`imu._warm`); its compilations are not seen here (the process is
+another one), but its CPU time is: the "CPU" line gives this process's and its children's user+system time, which
+on a loaded machine is the figure to compare (``GYROREF_NO_BACKGROUND_JIT=1`` measures the serial first run).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import resource
 import sys
 import tempfile
 import time
@@ -69,7 +73,10 @@ def main() -> None:
     wall = time.perf_counter() - t0
     compiled = sum(per_module.values())
     print(f"\nnumba cache {cache}")
+    own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
     print(f"wall {wall:.1f} s (imports {t_imported - t_import:.1f} s), numba compilation {compiled:.1f} s")
+    print(f"CPU (user+sys) {own.ru_utime + own.ru_stime:.1f} s in this process, "
+          f"{kids.ru_utime + kids.ru_stime:.1f} s in background processes")
     print("| module | compile s | specialisations |\n|---|---|---|")
     mods = sorted(per_module, key=lambda m: -per_module[m])
     for m in mods:

@@ -13,6 +13,8 @@ from imu.sensor import SensorModel
 
 COMPARE_OUTPUTS = ("metrics.json", "metrics.csv", "tracks.parquet", "bias.png")
 PEERS = ("vqf", "offline_vqf", "fusion")
+#: the EKF's warm-up (``module:function``) that :func:`run_compare` runs in a background process on a cold cache.
+EKF_WARMUP = "filter.warmup:warm"
 
 
 def run_compare(log: Path, out: Path | None = None, *, peers: bool = False, estimators: Sequence[str] = (),
@@ -28,6 +30,7 @@ def run_compare(log: Path, out: Path | None = None, *, peers: bool = False, esti
     import imu
     from compare.comparison import CompareParams, compare_log
     from compare.estimators import FileEstimator, get_estimator
+    from imu._warm import warm_in_background
     from imu.atomic import check_not_input, check_writable
 
     outdir = out if out is not None else Path(f"{Path(log).name}-compare")
@@ -50,8 +53,14 @@ def run_compare(log: Path, out: Path | None = None, *, peers: bool = False, esti
         ests.append(FileEstimator(str(f), name=Path(f).stem))
     params = CompareParams(metrics=MetricParams(threshold_rad_s=threshold_deg_s * DEG), reference=reference,
                            sensor=sensor)
-    rec = imu.read(str(log), **dict(read_options or {}))
-    cmp = compare_log(rec, ests, params, log=Path(log).name, progress=True)
+    # a cold kernel cache: compile the EKF in a second process while this one reads the log and runs the smoother
+    warm = warm_in_background({"filter": EKF_WARMUP}) if reference == "smoother" and "ekf" in names else None
+    try:
+        rec = imu.read(str(log), **dict(read_options or {}))
+        cmp = compare_log(rec, ests, params, log=Path(log).name, progress=True)
+    finally:
+        if warm is not None:
+            warm.stop()  # (finished normally: the EKF joined it already) an error or Ctrl-C: do not leave it running
     new = [outdir / n for n in COMPARE_OUTPUTS if not (outdir / n).exists()]
     try:
         paths = cmp.write(outdir, overwrite=force)

@@ -70,7 +70,9 @@ class EkfEstimator:
 
     def estimate(self, rec: Recording) -> pd.DataFrame:
         import filter as ekf
+        from imu._warm import wait_for
 
+        wait_for("filter")  # a background compilation of the EKF's kernels (cold cache, gyroref compare): join it
         params, extra = with_sensor(ekf.run, self.params if self.params is not None else ekf.FilterParams(),
                                     self.sensor)
         track = ekf.run(rec, params, **extra)

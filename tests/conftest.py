@@ -25,6 +25,9 @@ REQUIRE_ALL = os.environ.get("GYROREF_REQUIRE_ALL", "") not in ("", "0")
 # group on a cold cache (a fresh CI checkout): off, so that tests asserting a command's exact output do not depend
 # on the order the tests run in.
 os.environ.setdefault("GYROREF_QUIET_JIT", "1")
+# No background compilation of the EKF's kernels from `gyroref compare` tests (imu/_warm.py): on a cold cache every
+# xdist worker would start its own; tests/test_warm.py turns it on for its subprocess.
+os.environ.setdefault("GYROREF_NO_BACKGROUND_JIT", "1")
 
 
 def _no_skip(report: pytest.TestReport | pytest.CollectReport) -> None:

@@ -1,0 +1,103 @@
+"""Background compilation on a cold kernel cache (imu/_warm.py) and the EKF's warm-up (filter/warmup.py)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import filter as ekf
+from filter.warmup import warm, warmup_log
+from imu import _warm
+from imu.columns import BIAS
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_cold_means_no_index_file_in_the_groups_cache_folder(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    d = _warm.group_cache_dir("filter")
+    assert d is not None and d.parent == tmp_path
+    assert d.name.startswith("filter_") and len(d.name) == len("filter_") + 40  # folder name + sha1 (numba's layout)
+    assert _warm.is_cold("filter")
+    d.mkdir()
+    (d / "kernel._kernel-1.py311.nbc").write_bytes(b"")  # a data file without its index is still cold
+    assert _warm.is_cold("filter")
+    (d / "kernel._kernel-1.py311.nbi").write_bytes(b"")
+    assert not _warm.is_cold("filter")
+    assert _warm.is_cold("smoother")  # another package's folder
+    # warm cache: no process, nothing pending
+    h = _warm.warm_in_background({"filter": "filter.warmup:warm"}, quiet=True)
+    assert h.process is None and h.groups == () and h.join() is None
+    assert _warm.wait_for("filter") is None
+
+
+def test_off_switch_starts_no_process(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    monkeypatch.setenv(_warm.OFF_ENV, "1")
+    assert _warm.is_cold("filter")
+    h = _warm.warm_in_background({"filter": "filter.warmup:warm"}, quiet=True)
+    assert h.process is None and _warm.wait_for("filter") is None
+
+
+def test_background_notice_names_the_group_and_time() -> None:
+    assert _warm.background_notice("filter") == (
+        "gyroref: compiling the EKF's kernels in the background (first run only, ~100 s)...")
+
+
+_CHILD = """
+import json, sys
+import numba.core.event as ev
+from imu import _warm
+compiled = []
+class L(ev.Listener):
+    def on_start(self, e): pass
+    def on_end(self, e): compiled.append(e.data["dispatcher"].py_func.__module__)
+h = _warm.warm_in_background({"filter": "filter.warmup:warm"}, quiet=True)
+rc = _warm.wait_for("filter")
+ev.register("numba:compile", L())
+import filter as ekf
+from filter.warmup import warmup_log
+from imu.columns import BIAS
+tr = ekf.run(warmup_log(), ekf.FilterParams())
+print(json.dumps({"started": h.process is not None, "rc": rc, "compiled": sorted(set(compiled)),
+                  "bias": tr.table[list(BIAS)].to_numpy().tolist()}))
+"""
+
+
+@pytest.mark.slow
+def test_background_warmup_fills_the_cache_and_the_real_run_loads_it(tmp_path: Path) -> None:
+    """A fresh cache: the background process compiles the EKF (one cold compile, ~1 min CPU); the following run in
+    the main process compiles none of the filter's or the causal detectors' kernels and gives the same track as a
+    run in this (test) process, bit for bit (the same compiled code, loaded from the cache)."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path), PYTHONPATH=str(ROOT), GYROREF_QUIET_JIT="1")
+    env.pop(_warm.OFF_ENV, None)
+    out = subprocess.run([sys.executable, "-c", _CHILD], env=env, capture_output=True, text=True, cwd=tmp_path,
+                         timeout=1800)
+    assert out.returncode == 0, out.stderr[-2000:]
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    assert res["started"] and res["rc"] == 0
+    assert [m for m in res["compiled"] if m.startswith(("filter", "imu"))] == []
+    src = tmp_path / next(p.name for p in tmp_path.iterdir() if p.name.startswith("filter_"))
+    assert any(p.name.startswith("kernel.") for p in src.glob("*.nbi"))
+    tr = ekf.run(warmup_log(), ekf.FilterParams())
+    bias = tr.table[list(BIAS)].to_numpy()
+    assert bias.shape[1] == 3 and len(bias) > 10
+    np.testing.assert_array_equal(np.asarray(res["bias"]), bias)  # exact: identical code and inputs
+
+
+def test_warm_returns_an_ok_track_on_the_seeded_log() -> None:
+    tr = warm()
+    assert tr.status == "ok"
+    rec = warmup_log()
+    assert rec.accel.saturated is not None and not rec.accel.saturated.any()
+    assert not rec.accel.saturated.flags.writeable  # read-only like a reader's, so the same kernel specialisation
+    bias = tr.table[list(BIAS)].to_numpy()
+    # 4 s of a hand-turned log with true bias (0.05, -0.05, 0.05) rad/s: the estimate moves from 0 towards it
+    assert np.all(np.isfinite(bias))
+    assert float(np.abs(bias[-1] - np.array([0.05, -0.05, 0.05])).max()) < 0.05
