@@ -172,7 +172,9 @@ def _complementary(
             Rt = _triad(fa / na, ma / max(nma, 1), nma > 0)
             if nma == 0:
                 # tilt only: keep the current heading by building TRIAD with the current north axis
-                Rt = _triad(fa / na, R[1], True)
+                # (nma == 0 is True here; a runtime bool, not the literal True, which numba would compile as a
+                # second specialisation of _triad)
+                Rt = _triad(fa / na, R[1], nma == 0)
             E = Rt @ R.T  # rotation from current to target, in n
             phi = log_so3_1(E) * min(1.0, tacc / tau)
             dq = quat_exp1(phi)
