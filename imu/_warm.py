@@ -9,10 +9,10 @@ the first group; before it needs a group the caller joins it (:func:`wait_for`),
 kernels from the cache instead of compiling them.
 
 Only when the cache is cold for the group (no numba index file ``*.nbi`` for any module of the group's package in
-the cache folder, see :func:`is_cold`); never on a warm cache; ``GYROREF_NO_BACKGROUND_JIT=1`` turns it off. If
-the child fails or is killed nothing is lost: the main process compiles what it finds missing, as without it.
-Study workers never start one (only the ``compare`` command does). The one-line notice says it, e.g.
-``gyroref: compiling the EKF's kernels in the background (first run only, ~100 s)...``.
+the cache folder, see :func:`is_cold`) and the cache folder is writable; never on a warm cache;
+``GYROREF_NO_BACKGROUND_JIT=1`` turns it off. If the child fails or is killed nothing is lost: the main process
+compiles what it finds missing, as without it. Study workers never start one (only the ``compare`` command does).
+The notice says it: ``gyroref: compiling the EKF's kernels in the background (first run only, ~100 s)...``.
 """
 
 from __future__ import annotations
@@ -59,6 +59,15 @@ def is_cold(group: str) -> bool:
     yet). A cache made by another source version still counts as warm (numba recompiles what changed)."""
     d = group_cache_dir(group)
     return d is not None and not any(d.glob("*.nbi"))
+
+
+def _writable(path: Path) -> bool:
+    """The cache folder exists (or can be made) and can be written to."""
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return False
+    return os.access(path, os.W_OK)
 
 
 @dataclass
@@ -111,7 +120,7 @@ def warm_in_background(warmers: Mapping[str, str], *, quiet: bool | None = None)
     if os.environ.get(OFF_ENV, "") not in ("", "0"):
         return WarmHandle(())
     cold = {g: w for g, w in warmers.items() if g not in _pending and is_cold(g)}
-    if not cold:
+    if not cold or not _writable(_jit.cache_dir()):  # (numba cannot cache: every run would compile twice)
         return WarmHandle(())
     code = "import sys\nfrom imu._warm import run_warmer\nfor spec in sys.argv[1:]:\n    run_warmer(spec)\n"
     proc = subprocess.Popen([sys.executable, "-c", code, *cold.values()], env=_child_env(),

@@ -21,6 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def test_cold_means_no_index_file_in_the_groups_cache_folder(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    monkeypatch.delenv(_warm.OFF_ENV, raising=False)
     d = _warm.group_cache_dir("filter")
     assert d is not None and d.parent == tmp_path
     assert d.name.startswith("filter_") and len(d.name) == len("filter_") + 40  # folder name + sha1 (numba's layout)
@@ -40,6 +41,14 @@ def test_cold_means_no_index_file_in_the_groups_cache_folder(tmp_path: Path, mon
 def test_off_switch_starts_no_process(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
     monkeypatch.setenv(_warm.OFF_ENV, "1")
+    assert _warm.is_cold("filter")
+    h = _warm.warm_in_background({"filter": "filter.warmup:warm"}, quiet=True)
+    assert h.process is None and _warm.wait_for("filter") is None
+
+
+def test_unwritable_cache_starts_no_process(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("NUMBA_CACHE_DIR", "/proc/gyroref-numba")  # cannot be created, even by root
+    monkeypatch.delenv(_warm.OFF_ENV, raising=False)
     assert _warm.is_cold("filter")
     h = _warm.warm_in_background({"filter": "filter.warmup:warm"}, quiet=True)
     assert h.process is None and _warm.wait_for("filter") is None
