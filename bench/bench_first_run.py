@@ -9,7 +9,7 @@ compilation's time is exclusive of the kernels it compiled on the way (a jitted 
 the callee inside its own compilation); the table sums them per module. On a cold cache the command compiles the
 EKF's kernels in a background process (:mod:`imu._warm`); its compilations are not seen here (the process is
 another one), but its CPU time is: the "CPU" line gives this process's and its children's user+system time, which
-on a loaded machine is the figure to compare (``GYROREF_NO_BACKGROUND_JIT=1`` measures the serial first run).
+on a loaded machine is the figure to compare (``--serial`` measures the first run without the background process).
 """
 
 from __future__ import annotations
@@ -29,10 +29,13 @@ ROOT = Path(__file__).resolve().parents[1]
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--cache", type=Path, default=None, help="numba cache folder (default: a fresh temporary one)")
+    ap.add_argument("--serial", action="store_true", help="no background compilation (GYROREF_NO_BACKGROUND_JIT=1)")
     ap.add_argument("log", nargs="?", default=str(ROOT / "data" / "sample-handheld-indoor.mcap"))
     args = ap.parse_args()
     cache = args.cache if args.cache is not None else Path(tempfile.mkdtemp(prefix="gyroref-numba-"))
     os.environ["NUMBA_CACHE_DIR"] = str(cache)
+    if args.serial:
+        os.environ["GYROREF_NO_BACKGROUND_JIT"] = "1"
     out = Path(tempfile.mkdtemp(prefix="gyroref-first-run-"))
 
     t0 = time.perf_counter()
