@@ -89,10 +89,14 @@ class WarmHandle:
         return self.returncode
 
     def stop(self) -> None:
-        """Kill the process if it still runs (an interrupted command)."""
+        """Kill the process if it still runs (the command ended early: an error or Ctrl-C); nothing is pending
+        for its groups afterwards (a next command in this process checks the cache again)."""
         if self.process is not None and self.process.poll() is None:
             self.process.kill()
             self.process.wait()
+        for g in self.groups:
+            if _pending.get(g) is self:
+                del _pending[g]
 
 
 _pending: dict[str, WarmHandle] = {}
@@ -145,13 +149,6 @@ def wait_for(group: str) -> int | None:
     for g in handle.groups:
         _pending.pop(g, None)
     return handle.join()
-
-
-def stop_all() -> None:
-    """Kill every background warm-up still running (the command ends early: an error or Ctrl-C)."""
-    for handle in {id(h): h for h in _pending.values()}.values():
-        handle.stop()
-    _pending.clear()
 
 
 def run_warmer(spec: str) -> None:

@@ -54,6 +54,18 @@ def test_unwritable_cache_starts_no_process(monkeypatch: pytest.MonkeyPatch) -> 
     assert h.process is None and _warm.wait_for("filter") is None
 
 
+def test_a_stopped_warmup_leaves_nothing_pending(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """An error in the command: run_compare stops the process; a later command checks the cache afresh."""
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    monkeypatch.delenv(_warm.OFF_ENV, raising=False)
+    h = _warm.warm_in_background({"filter": "time:time"}, quiet=True)  # a cheap stand-in warm-up function
+    assert h.process is not None and h.groups == ("filter",)
+    h.stop()
+    assert h.process.poll() is not None and _warm.wait_for("filter") is None
+    h = _warm.warm_in_background({"filter": "time:time"}, quiet=True)  # started again, joined by wait_for
+    assert h.process is not None and _warm.wait_for("filter") == 0 and _warm.wait_for("filter") is None
+
+
 def test_background_notice_names_the_group_and_time() -> None:
     assert _warm.background_notice("filter") == (
         "gyroref: compiling the EKF's kernels in the background (first run only, ~100 s)...")
