@@ -13,8 +13,9 @@ from imu.sensor import SensorModel
 
 COMPARE_OUTPUTS = ("metrics.json", "metrics.csv", "tracks.parquet", "bias.png")
 PEERS = ("vqf", "offline_vqf", "fusion")
-#: the EKF's warm-up (``module:function``) that :func:`run_compare` runs in a background process on a cold cache.
-EKF_WARMUP = "filter.warmup:warm"
+#: the EKF's warm-ups (kernel group -> ``module:function``) that :func:`run_compare` runs in background processes on a
+#: cold cache: the causal detectors and the EKF kernel, in two processes (the kernel is the long one).
+EKF_WARMUPS = {"imu.detect": "filter.warmup:warm_detectors", "filter": "filter.warmup:warm_kernel"}
 
 
 def run_compare(log: Path, out: Path | None = None, *, peers: bool = False, estimators: Sequence[str] = (),
@@ -54,7 +55,7 @@ def run_compare(log: Path, out: Path | None = None, *, peers: bool = False, esti
     params = CompareParams(metrics=MetricParams(threshold_rad_s=threshold_deg_s * DEG), reference=reference,
                            sensor=sensor)
     # a cold kernel cache: compile the EKF in a second process while this one reads the log and runs the smoother
-    warm = warm_in_background({"filter": EKF_WARMUP}) if reference == "smoother" and "ekf" in names else None
+    warm = warm_in_background(EKF_WARMUPS) if reference == "smoother" and "ekf" in names else None
     try:
         rec = imu.read(str(log), **dict(read_options or {}))
         cmp = compare_log(rec, ests, params, log=Path(log).name, progress=True)

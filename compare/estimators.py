@@ -72,7 +72,8 @@ class EkfEstimator:
         import filter as ekf
         from imu._warm import wait_for
 
-        wait_for("filter")  # a background compilation of the EKF's kernels (cold cache, gyroref compare): join it
+        for group in ("imu.detect", "filter"):  # background compilations (cold cache, gyroref compare): join them
+            wait_for(group)
         params, extra = with_sensor(ekf.run, self.params if self.params is not None else ekf.FilterParams(),
                                     self.sensor)
         track = ekf.run(rec, params, **extra)

@@ -2,17 +2,17 @@
 
 A command that will run several kernel groups one after the other (``gyroref compare``: the smoother, then the EKF)
 calls :func:`warm_in_background` at its start with the groups it will need later and the warm-up function of each
-(``"module:function"``, e.g. ``"filter.warmup:warm"``, a function that calls the group's public entry point on a tiny
-synthetic input of exactly the real call's argument types). One child process (``python -c``, same interpreter,
-same ``NUMBA_CACHE_DIR``) runs them and fills numba's cache folder while this process reads the log and compiles
-the first group; before it needs a group the caller joins it (:func:`wait_for`), and numba then loads the group's
-kernels from the cache instead of compiling them.
+(``"module:function"``, e.g. ``"filter.warmup:warm_kernel"``, a function that calls the group's public entry point on
+a tiny synthetic input of exactly the real call's argument types). A child process per group (``python -c``, same
+interpreter, same ``NUMBA_CACHE_DIR``) runs it and fills numba's cache folder while this process reads the log and
+compiles the first group; before it needs a group the caller joins it (:func:`wait_for`), and numba then loads the
+group's kernels from the cache instead of compiling them.
 
 Only when the cache is cold for the group (no numba index file ``*.nbi`` for any module of the group's package in
 the cache folder, see :func:`is_cold`) and the cache folder is writable; never on a warm cache;
 ``GYROREF_NO_BACKGROUND_JIT=1`` turns it off. If the child fails or is killed nothing is lost: the main process
 compiles what it finds missing, as without it. Study workers never start one (only the ``compare`` command does).
-The notice says it: ``gyroref: compiling the EKF's kernels in the background (first run only, ~100 s)...``.
+One notice line says it: ``gyroref: compiling the detectors' kernels and the EKF's kernels in the background ...``.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ import importlib.util
 import os
 import subprocess
 import sys
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -72,29 +72,27 @@ def _writable(path: Path) -> bool:
 
 @dataclass
 class WarmHandle:
-    """A background warm-up process: ``groups`` it compiles; :meth:`join` waits for it (returns its exit code,
-    None when there is no process)."""
+    """Background warm-up processes, one per group (``processes``: group -> process); :meth:`join` waits for them
+    (returns the exit codes of those it waited for)."""
 
-    groups: tuple[str, ...]
-    process: subprocess.Popen[bytes] | None = None
-    returncode: int | None = field(default=None)
+    processes: dict[str, subprocess.Popen[bytes]] = field(default_factory=dict)
 
-    def join(self, timeout_s: float | None = None) -> int | None:
-        if self.process is None:
-            return None
-        try:
-            self.returncode = self.process.wait(timeout_s)
-        except subprocess.TimeoutExpired:
-            return None
-        return self.returncode
+    @property
+    def groups(self) -> tuple[str, ...]:
+        return tuple(self.processes)
+
+    def join(self, group: str | None = None) -> dict[str, int]:
+        """Wait for ``group``'s process (None: all of them); their exit codes."""
+        names = list(self.processes) if group is None else [group] if group in self.processes else []
+        return {g: self.processes[g].wait() for g in names}
 
     def stop(self) -> None:
-        """Kill the process if it still runs (the command ended early: an error or Ctrl-C); nothing is pending
-        for its groups afterwards (a next command in this process checks the cache again)."""
-        if self.process is not None and self.process.poll() is None:
-            self.process.kill()
-            self.process.wait()
-        for g in self.groups:
+        """Kill the processes still running (the command ended early: an error or Ctrl-C); nothing is pending
+        for their groups afterwards (a next command in this process checks the cache again)."""
+        for g, proc in self.processes.items():
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
             if _pending.get(g) is self:
                 del _pending[g]
 
@@ -102,8 +100,11 @@ class WarmHandle:
 _pending: dict[str, WarmHandle] = {}
 
 
-def background_notice(group: str) -> str:
-    what, seconds = _jit.GROUPS[group]
+def background_notice(groups: Sequence[str]) -> str:
+    """One line for the groups compiled in the background; the time is the longest one's (they run in parallel)."""
+    whats = [_jit.GROUPS[g][0] for g in groups]
+    what = whats[0] if len(whats) == 1 else ", ".join(whats[:-1]) + " and " + whats[-1]
+    seconds = max(_jit.GROUPS[g][1] for g in groups)
     return f"gyroref: compiling {what} in the background (first run only, ~{seconds:.0f} s)..."
 
 
@@ -118,25 +119,25 @@ def _child_env() -> dict[str, str]:
 
 
 def warm_in_background(warmers: Mapping[str, str], *, quiet: bool | None = None) -> WarmHandle:
-    """Start one process that runs the warm-up function of every cold group of ``warmers`` (group -> a key of
-    :data:`imu._jit.GROUPS`, value ``"module:function"``); returns its handle (with no process when every group is
-    warm or the feature is off). Prints one notice line per group unless ``GYROREF_QUIET_JIT`` is set."""
+    """Start one process per cold group of ``warmers`` (group -> a key of :data:`imu._jit.GROUPS`, value the group's
+    warm-up function ``"module:function"``); returns their handle (with no process when every group is warm or the
+    feature is off). Prints one notice line for the groups started unless ``GYROREF_QUIET_JIT`` is set."""
     if os.environ.get(OFF_ENV, "") not in ("", "0"):
-        return WarmHandle(())
+        return WarmHandle()
     cold = {g: w for g, w in warmers.items() if g not in _pending and is_cold(g)}
     if not cold or not _writable(_jit.cache_dir()):  # (numba cannot cache: every run would compile twice)
-        return WarmHandle(())
-    code = "import sys\nfrom imu._warm import run_warmer\nfor spec in sys.argv[1:]:\n    run_warmer(spec)\n"
-    proc = subprocess.Popen([sys.executable, "-c", code, *cold.values()], env=_child_env(),
-                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    handle = WarmHandle(tuple(cold), proc)
+        return WarmHandle()
+    code = "import sys\nfrom imu._warm import run_warmer\nrun_warmer(sys.argv[1])\n"
+    env = _child_env()
+    handle = WarmHandle({g: subprocess.Popen([sys.executable, "-c", code, spec], env=env, stdin=subprocess.DEVNULL,
+                                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                         for g, spec in cold.items()})
     for g in cold:
         _pending[g] = handle
     if quiet is None:
         quiet = os.environ.get("GYROREF_QUIET_JIT", "") not in ("", "0")
     if not quiet:
-        for g in cold:
-            print(background_notice(g), file=sys.stderr, flush=True)
+        print(background_notice(list(cold)), file=sys.stderr, flush=True)
     return handle
 
 
@@ -146,9 +147,7 @@ def wait_for(group: str) -> int | None:
     handle = _pending.pop(group, None)
     if handle is None:
         return None
-    for g in handle.groups:
-        _pending.pop(g, None)
-    return handle.join()
+    return handle.join(group).get(group)
 
 
 def run_warmer(spec: str) -> None:

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import filter as ekf
-from filter.warmup import warm, warmup_log
+from filter.warmup import warm, warm_detectors, warm_kernel, warmup_log
 from imu import _warm
 from imu.columns import BIAS
 
@@ -33,8 +33,8 @@ def test_cold_means_no_index_file_in_the_groups_cache_folder(tmp_path: Path, mon
     assert not _warm.is_cold("filter")
     assert _warm.is_cold("smoother")  # another package's folder
     # warm cache: no process, nothing pending
-    h = _warm.warm_in_background({"filter": "filter.warmup:warm"}, quiet=True)
-    assert h.process is None and h.groups == () and h.join() is None
+    h = _warm.warm_in_background({"filter": "filter.warmup:warm_kernel"}, quiet=True)
+    assert h.groups == () and h.join() == {}
     assert _warm.wait_for("filter") is None
 
 
@@ -42,33 +42,37 @@ def test_off_switch_starts_no_process(tmp_path: Path, monkeypatch: pytest.Monkey
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
     monkeypatch.setenv(_warm.OFF_ENV, "1")
     assert _warm.is_cold("filter")
-    h = _warm.warm_in_background({"filter": "filter.warmup:warm"}, quiet=True)
-    assert h.process is None and _warm.wait_for("filter") is None
+    h = _warm.warm_in_background({"filter": "filter.warmup:warm_kernel"}, quiet=True)
+    assert h.groups == () and _warm.wait_for("filter") is None
 
 
 def test_unwritable_cache_starts_no_process(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("NUMBA_CACHE_DIR", "/proc/gyroref-numba")  # cannot be created, even by root
     monkeypatch.delenv(_warm.OFF_ENV, raising=False)
     assert _warm.is_cold("filter")
-    h = _warm.warm_in_background({"filter": "filter.warmup:warm"}, quiet=True)
-    assert h.process is None and _warm.wait_for("filter") is None
+    h = _warm.warm_in_background({"filter": "filter.warmup:warm_kernel"}, quiet=True)
+    assert h.groups == () and _warm.wait_for("filter") is None
 
 
 def test_a_stopped_warmup_leaves_nothing_pending(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """An error in the command: run_compare stops the process; a later command checks the cache afresh."""
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
     monkeypatch.delenv(_warm.OFF_ENV, raising=False)
-    h = _warm.warm_in_background({"filter": "time:time"}, quiet=True)  # a cheap stand-in warm-up function
-    assert h.process is not None and h.groups == ("filter",)
+    h = _warm.warm_in_background({"filter": "time:sleep"}, quiet=True)  # a stand-in that fails (no argument)
+    assert h.groups == ("filter",)
     h.stop()
-    assert h.process.poll() is not None and _warm.wait_for("filter") is None
-    h = _warm.warm_in_background({"filter": "time:time"}, quiet=True)  # started again, joined by wait_for
-    assert h.process is not None and _warm.wait_for("filter") == 0 and _warm.wait_for("filter") is None
+    assert h.processes["filter"].poll() is not None and _warm.wait_for("filter") is None
+    h = _warm.warm_in_background({"filter": "time:time", "smoother": "time:sleep"}, quiet=True)  # started again
+    assert h.groups == ("filter", "smoother")
+    assert _warm.wait_for("filter") == 0 and _warm.wait_for("filter") is None  # joined once
+    assert _warm.wait_for("smoother") == 1  # a failed warm-up: its exit code (the main process compiles instead)
 
 
 def test_background_notice_names_the_group_and_time() -> None:
-    assert _warm.background_notice("filter") == (
+    assert _warm.background_notice(["filter"]) == (
         "gyroref: compiling the EKF's kernels in the background (first run only, ~100 s)...")
+    assert _warm.background_notice(["imu.detect", "filter"]) == (
+        "gyroref: compiling the detectors' kernels and the EKF's kernels in the background (first run only, ~100 s)...")
 
 
 _CHILD = """
@@ -79,30 +83,32 @@ compiled = []
 class L(ev.Listener):
     def on_start(self, e): pass
     def on_end(self, e): compiled.append(e.data["dispatcher"].py_func.__module__)
-h = _warm.warm_in_background({"filter": "filter.warmup:warm"}, quiet=True)
-rc = _warm.wait_for("filter")
+from compare.commands import EKF_WARMUPS
+h = _warm.warm_in_background(EKF_WARMUPS, quiet=True)
+rc = [_warm.wait_for(g) for g in EKF_WARMUPS]
 ev.register("numba:compile", L())
 import filter as ekf
 from filter.warmup import warmup_log
 from imu.columns import BIAS
 tr = ekf.run(warmup_log(), ekf.FilterParams())
-print(json.dumps({"started": h.process is not None, "rc": rc, "compiled": sorted(set(compiled)),
+print(json.dumps({"started": list(h.groups), "rc": rc, "compiled": sorted(set(compiled)),
                   "bias": tr.table[list(BIAS)].to_numpy().tolist()}))
 """
 
 
 @pytest.mark.slow
 def test_background_warmup_fills_the_cache_and_the_real_run_loads_it(tmp_path: Path) -> None:
-    """A fresh cache: the background process compiles the EKF (one cold compile, ~1 min CPU); the following run in
-    the main process compiles none of the filter's or the causal detectors' kernels and gives the same track as a
-    run in this (test) process, bit for bit (the same compiled code, loaded from the cache)."""
+    """A fresh cache: the two background processes of ``gyroref compare`` compile the causal detectors and the EKF
+    (one cold compile, ~1 min CPU); the following real run (detectors included) in the main process compiles none
+    of the filter's or the detectors' kernels and gives the same track as a run in this (test) process, bit for bit
+    (the same compiled code, loaded from the cache)."""
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path), PYTHONPATH=str(ROOT), GYROREF_QUIET_JIT="1")
     env.pop(_warm.OFF_ENV, None)
     out = subprocess.run([sys.executable, "-c", _CHILD], env=env, capture_output=True, text=True, cwd=tmp_path,
                          timeout=1800)
     assert out.returncode == 0, out.stderr[-2000:]
     res = json.loads(out.stdout.strip().splitlines()[-1])
-    assert res["started"] and res["rc"] == 0
+    assert res["started"] == ["imu.detect", "filter"] and res["rc"] == [0, 0]
     assert [m for m in res["compiled"] if m.startswith(("filter", "imu"))] == []
     src = tmp_path / next(p.name for p in tmp_path.iterdir() if p.name.startswith("filter_"))
     assert any(p.name.startswith("kernel.") for p in src.glob("*.nbi"))
@@ -115,6 +121,9 @@ def test_background_warmup_fills_the_cache_and_the_real_run_loads_it(tmp_path: P
 def test_warm_returns_an_ok_track_on_the_seeded_log() -> None:
     tr = warm()
     assert tr.status == "ok"
+    assert warm_kernel().status == "ok"
+    inp = warm_detectors()
+    assert inp.quasi_static.dtype == bool and inp.accel_level.dtype == np.int8 and inp.qsmf_id.dtype == np.int64
     rec = warmup_log()
     assert rec.accel.saturated is not None and not rec.accel.saturated.any()
     assert not rec.accel.saturated.flags.writeable  # read-only like a reader's, so the same kernel specialisation
