@@ -70,7 +70,10 @@ class EkfEstimator:
 
     def estimate(self, rec: Recording) -> pd.DataFrame:
         import filter as ekf
+        from imu._warm import wait_for
 
+        for group in ("imu.detect", "filter"):  # background compilations (cold cache, gyroref compare): join them
+            wait_for(group)
         params, extra = with_sensor(ekf.run, self.params if self.params is not None else ekf.FilterParams(),
                                     self.sensor)
         track = ekf.run(rec, params, **extra)
