@@ -2,10 +2,12 @@
 
 Every kernel module imports numba through this module (``from imu._jit import numba``). Importing it (``import imu``
 does) sets where numba caches compiled kernels, before numba is first imported: ``NUMBA_CACHE_DIR`` if the user
-set it, else ``$XDG_CACHE_HOME/gyroref/numba``, else ``~/.cache/gyroref/numba`` — a user folder, never inside the
-source tree or site-packages (which may be read-only, and which numba would otherwise fill with ``__pycache__``
-files). The variable is set in ``os.environ`` so that study workers (Dask processes) use the same folder; if numba
-was already imported without it, numba's config is set instead (caches are located when a kernel is decorated).
+set it, else ``$XDG_CACHE_HOME/gyroref/numba/<key>`` (``~/.cache`` without ``XDG_CACHE_HOME``; ``<key>`` a hash of
+the kernel packages' sources, :func:`source_key`, so that no stale compiled helper survives a change) — a user
+folder, never inside the source tree or site-packages (which may be read-only, and which numba would otherwise fill
+with ``__pycache__`` files). The variable is set in ``os.environ`` so that study workers (Dask processes) use the
+same folder; if numba was already imported without it, numba's config is set instead (caches are located when a
+kernel is decorated).
 
 The first time a process compiles a kernel group (the cache is cold or the source changed — numba compiles only
 then, so this costs nothing on a warm cache), one line goes to stderr with the expected time, e.g.
@@ -14,6 +16,7 @@ then, so this costs nothing on a warm cache), one line goes to stderr with the e
 
 from __future__ import annotations
 
+import hashlib
 import os
 import sys
 import threading
@@ -30,13 +33,33 @@ GROUPS: dict[str, tuple[str, float]] = {
 }
 
 
+#: the packages whose sources key the cache folder (every kernel module lives in one of them).
+KERNEL_PACKAGES = ("imu", "smoother", "filter")
+
+
+def source_key(root: Path | None = None) -> str:
+    """16 hex digits of a SHA-256 over every ``.py`` file of :data:`KERNEL_PACKAGES` (path and bytes) under ``root``
+    (default: the folder these packages are installed in).
+
+    numba's cache checks only the source file of the function it caches: a kernel that calls a compiled helper
+    from another module keeps running the old helper after that module changes. Keying the folder on all the
+    kernel packages' sources makes any change (an upgrade, an edit in a checkout) start from a cold cache."""
+    root = Path(__file__).resolve().parents[1] if root is None else root
+    h = hashlib.sha256()
+    for pkg in KERNEL_PACKAGES:
+        for f in sorted((root / pkg).rglob("*.py")):
+            h.update(str(f.relative_to(root)).encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
 def cache_dir() -> Path:
-    """Where compiled kernels are cached: ``NUMBA_CACHE_DIR``, else ``$XDG_CACHE_HOME/gyroref/numba``, else
-    ``~/.cache/gyroref/numba``."""
+    """Where compiled kernels are cached: ``NUMBA_CACHE_DIR`` if set, else
+    ``$XDG_CACHE_HOME/gyroref/numba/<source_key()>`` (``XDG_CACHE_HOME`` defaulting to ``~/.cache``)."""
     if os.environ.get("NUMBA_CACHE_DIR"):
         return Path(os.environ["NUMBA_CACHE_DIR"])
     base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "gyroref" / "numba"
+    return Path(base) / "gyroref" / "numba" / source_key()
 
 
 def configure_cache() -> Path:

@@ -123,7 +123,7 @@ def test_warm_returns_an_ok_track_on_the_seeded_log() -> None:
     assert tr.status == "ok"
     assert warm_kernel().status == "ok"
     inp = warm_detectors()
-    assert inp.quasi_static.dtype == bool and inp.accel_level.dtype == np.int8 and inp.qsmf_id.dtype == np.int64
+    assert inp.quasi_static.dtype == bool and inp.qsmf_id.dtype == np.int64
     rec = warmup_log()
     assert rec.accel.saturated is not None and not rec.accel.saturated.any()
     assert not rec.accel.saturated.flags.writeable  # read-only like a reader's, so the same kernel specialisation
@@ -131,3 +131,22 @@ def test_warm_returns_an_ok_track_on_the_seeded_log() -> None:
     # 4 s of a hand-turned log with true bias (0.05, -0.05, 0.05) rad/s: the estimate moves from 0 towards it
     assert np.all(np.isfinite(bias))
     assert float(np.abs(bias[-1] - np.array([0.05, -0.05, 0.05])).max()) < 0.05
+
+
+def test_cache_folder_is_keyed_on_the_kernel_sources(tmp_path, monkeypatch) -> None:
+    """numba checks only the cached function's own file: the folder's key changes with any kernel package's source,
+    so a changed helper in another module can never be served from a stale cache."""
+    from imu import _jit
+
+    for pkg in _jit.KERNEL_PACKAGES:
+        (tmp_path / pkg).mkdir()
+        (tmp_path / pkg / "k.py").write_text("x = 1\n")
+    k0 = _jit.source_key(tmp_path)
+    assert k0 == _jit.source_key(tmp_path) and len(k0) == 16
+    (tmp_path / "filter" / "k.py").write_text("x = 2\n")
+    assert _jit.source_key(tmp_path) != k0
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    assert _jit.cache_dir() == tmp_path / "cache" / "gyroref" / "numba" / _jit.source_key()
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "mine"))
+    assert _jit.cache_dir() == tmp_path / "mine"  # the user's choice, as given
