@@ -80,6 +80,15 @@ def group_of(module: str) -> str | None:
     return None
 
 
+def say(line: str) -> None:
+    """One line on stderr, above a running progress bar (tqdm's ``write``) when there is one."""
+    tq = sys.modules.get("tqdm")
+    if tq is not None and hasattr(tq, "tqdm"):
+        tq.tqdm.write(line, file=sys.stderr)
+    else:
+        print(line, file=sys.stderr, flush=True)
+
+
 def notice(group: str) -> str:
     what, seconds = GROUPS[group]
     return f"gyroref: compiling {what} (first run only, ~{seconds:.0f} s)..."
@@ -109,7 +118,7 @@ def _install_notice() -> None:
                 if group in _announced:
                     return
                 _announced.add(group)
-            print(notice(group), file=sys.stderr, flush=True)
+            say(notice(group))
 
         def on_end(self, event: ev.Event) -> None:
             _depth.n = getattr(_depth, "n", 1) - 1

@@ -137,7 +137,7 @@ def warm_in_background(warmers: Mapping[str, str], *, quiet: bool | None = None)
     if quiet is None:
         quiet = os.environ.get("GYROREF_QUIET_JIT", "") not in ("", "0")
     if not quiet:
-        print(background_notice(list(cold)), file=sys.stderr, flush=True)
+        _jit.say(background_notice(list(cold)))
     return handle
 
 
