@@ -448,16 +448,43 @@ def _closed_stdout() -> int:
     return 141
 
 
+@contextmanager
+def _sigint() -> Iterator[None]:
+    """Ctrl-C raises ``KeyboardInterrupt`` as usual and also sets :data:`imu.atomic.INTERRUPTED`, so that no output
+    is committed and the exit code is 130 even where a library swallowed the exception (main thread only)."""
+    import signal
+    import threading
+
+    from imu.atomic import INTERRUPTED
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: object) -> None:
+        INTERRUPTED.set()
+        raise KeyboardInterrupt
+
+    INTERRUPTED.clear()
+    old = signal.signal(signal.SIGINT, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
 def _main(args: list[str]) -> int:
+    from imu.atomic import INTERRUPTED
+
     code = 0
-    with _manners():
+    with _manners(), _sigint():
         try:
             if not args:
                 typer.echo(typer.main.get_command(app).get_help(typer.Context(typer.main.get_command(app),
                                                                               info_name="gyroref")))
                 return 0
             rv = app(args=args, standalone_mode=False, prog_name="gyroref")
-            code = rv if isinstance(rv, int) else 0
+            code = 130 if INTERRUPTED.is_set() else rv if isinstance(rv, int) else 0
         except KeyboardInterrupt:
             code = 130
         except NoArgsIsHelpError as err:
@@ -470,8 +497,10 @@ def _main(args: list[str]) -> int:
             print(f"gyroref: error: {cli_words(str(err))}", file=sys.stderr)
             return 1
         except typer.Abort:
-            print("gyroref: aborted", file=sys.stderr)
-            return 1
+            if not INTERRUPTED.is_set():
+                print("gyroref: aborted", file=sys.stderr)
+                return 1
+            code = 130
         except ClickException as err:
             print(f"gyroref: error: {cli_words(err.format_message())}", file=sys.stderr)
             return 1

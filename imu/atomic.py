@@ -1,14 +1,23 @@
-"""Atomic output files: write to a temporary sibling, then rename; never overwrite unless asked."""
+"""Atomic output files: write to a temporary sibling, then rename; never overwrite unless asked.
+
+:data:`INTERRUPTED` is set by the CLI's SIGINT handler: after a Ctrl-C no output is committed, even where the
+interrupted code swallowed the ``KeyboardInterrupt`` (a C++ library that calls back into Python can turn it into
+its own error and carry on).
+"""
 
 from __future__ import annotations
 
 import contextlib
 import os
 import tempfile
+import threading
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
 from imu.errors import ImuError
+
+#: Set once the user interrupted the run (Ctrl-C): :func:`atomic_path` then commits nothing.
+INTERRUPTED = threading.Event()
 
 
 def check_writable(path: str | Path, overwrite: bool = False) -> Path:
@@ -65,6 +74,8 @@ def atomic_path(path: str | Path, overwrite: bool = False) -> Iterator[Path]:
     os.chmod(tmp_path, 0o666 & ~umask)  # mkstemp makes 0600; outputs get the user's usual permissions
     try:
         yield tmp_path
+        if INTERRUPTED.is_set():
+            raise KeyboardInterrupt
         if not overwrite and p.exists():
             raise ImuError(f"{p}: output appeared while writing; pass overwrite=True (CLI: --force)")
         os.replace(tmp_path, p)

@@ -414,3 +414,19 @@ def test_estimate_topic_hint_names_the_flag_and_the_flag_works(sim_log, tmp_path
     assert rc == 0, err
     rows = [ln.split() for ln in out.splitlines() if ln.startswith("track ")]
     assert [r[:2] for r in rows] == [["track", "truth"], ["track", "static"]]
+
+
+def test_an_interrupt_a_library_swallowed_still_commits_no_output(tmp_path):
+    """After Ctrl-C (the CLI's handler sets imu.atomic.INTERRUPTED) no output is committed, even when the
+    interrupted code carried on as if nothing happened: the write raises KeyboardInterrupt and leaves no file."""
+    from imu.atomic import INTERRUPTED, atomic_write
+
+    INTERRUPTED.set()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            atomic_write(tmp_path / "ref.csv", lambda p: p.write_text("bias"))
+    finally:
+        INTERRUPTED.clear()
+    assert list(tmp_path.iterdir()) == []
+    atomic_write(tmp_path / "ref.csv", lambda p: p.write_text("bias"))  # and without the flag it writes
+    assert (tmp_path / "ref.csv").read_text() == "bias"
