@@ -65,15 +65,17 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
     weight (nan: none) and the factor on the reported gyro-bias σ. ``out_cum`` (K, 16): at each output epoch the
     running sums ``nis_sum`` (7: Σ NIS by kind, Σ α of the accelerometer and magnetometer updates) and ``counts``
     (9) (:data:`filter.health.CUM_COLUMNS`)."""
+    # integers passed to the compiled helpers are int64 values (np.int64(3), not 3): numba compiles a helper once
+    # per literal value it is called with, so literals would multiply the compile time, not the speed
     msync = cf.mag_sync_sigma_s  # the sync term's σ_t in force (mag_sync_sigma_white_s: set by the whiteness)
     # the sample averaging where the innovations are white: Σ C̃ (m − ĥ) and Σ C̃ ω̂ (n) of the samples since the
     # last update, their count, the whiteness in force (< 0: not known yet) and the other updates' count at the
     # first sample
     av_z = np.zeros(3)
     av_w = np.zeros(3)
-    av_n = 0
+    av_n = np.int64(0)
     av_ww = -1.0
-    av_c = 0
+    av_c = np.int64(0)
     ym = np.zeros(3)
     wm = np.zeros(3)
     ne = 27  # the error state with the gyro misalignment states
@@ -127,9 +129,9 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
     init_t0 = np.nan
     init_R = np.eye(3)
     init_f = np.zeros(3)
-    init_nf = 0
+    init_nf = np.int64(0)
     init_m = np.zeros(3)
-    init_nm = 0
+    init_nm = np.int64(0)
     n_acc = 0
     zr_sum = np.zeros(3)
     zr_n = 0
@@ -137,7 +139,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
     pp_anchor = np.zeros(3)
     npp = cf.pseudo_tune_periods
     pp_hist = np.zeros(npp)
-    pp_len = 0
+    pp_len = np.int64(0)
     mag_t = -np.inf
     mag_pid = -1
     mag_ref = np.zeros(3)
@@ -171,7 +173,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
     fnv = np.zeros(3)
     asat_last = False
     asus_last = False
-    flags = 0
+    flags = np.int64(0)
     next_out = np.nan
     period = 1.0 / cf.output_hz
     n_out = 0
@@ -198,14 +200,20 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                             gprev[j] = gyro[i, j]
                         continue
                     init_t0 = t_s
-                    init_R[:] = np.eye(3)
-                    init_f[:] = alast
-                    init_nf = 1
+                    # element loops, not array-to-array slice assignments (each of those compiles numba's
+                    # formatted shape-mismatch message, string code the kernel does not otherwise need)
+                    for r in range(3):
+                        init_f[r] = alast[r]
+                        for c in range(3):
+                            init_R[r, c] = 1.0 if r == c else 0.0
+                    init_nf = np.int64(1)
                 for j in range(3):
                     tmp3[j] = 0.5 * (gprev[j] + gyro[i, j]) * dt
                 _exp3(tmp3, E)
                 _mm3(init_R, E, C1)
-                init_R[:] = C1
+                for r in range(3):
+                    for c in range(3):
+                        init_R[r, c] = C1[r, c]
                 t_s = t
                 for j in range(3):
                     gprev[j] = gyro[i, j]
@@ -214,7 +222,8 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                                  cf.mag_lag_sigma0_s, cf.mag_hard_iron_sigma0_uT, C0, C1)
                     init = True
                     pp_t = t
-                    pp_anchor[:] = x[0:3]
+                    for j in range(3):
+                        pp_anchor[j] = x[j]
                 # init epochs fall through to the output check below
             else:
                 # mechanisation + accumulation of the transition blocks
@@ -226,7 +235,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                     A[r, r] = 1.0 + x[16 + r]
                 for kk in range(6):
                     A[mis_r[kk], mis_c[kk]] = x[22 + kk]
-                _inv_small(A, 3, Ai)
+                _inv_small(A, np.int64(3), Ai)
                 for j in range(3):
                     w[j] = Ai[j, 0] * ug[0] + Ai[j, 1] * ug[1] + Ai[j, 2] * ug[2]
                     f[j] = (alast[j] - x[13 + j]) / (1.0 + x[19 + j])
@@ -312,8 +321,8 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                         _accel_window_rows(aw_fn, aw_ca, aw_caf, aw_g, aw_gs, aw_sg, aw_sgs, aw_gm, aw_sgm, aw_t, g,
                                            cf.accel_window_sigma, nu, H, R)
                         rc, flags = _adaptive_update(
-                            x, P, nu, H, R, 3, math.inf, 0, ad, ad_n, ls, n_ad[0], cf, counts, flags, 2, 2,
-                            nis_sum, st
+                            x, P, nu, H, R, np.int64(3), math.inf, np.int64(0), ad, ad_n, ls, n_ad[0], cf, counts,
+                            flags, np.int64(2), np.int64(2), nis_sum, st
                         )
                     aw_fn[:] = 0.0
                     aw_w2 = 0.0
@@ -351,13 +360,15 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                     pp_len, flags = _pseudo_updates(x, P, pp_anchor, pp_hist, pp_len, cf, nu, H, R, st, counts, flags,
                                                     nis_sum)
                     pp_t = t_s
-                    pp_anchor[:] = x[0:3]
+                    for j in range(3):
+                        pp_anchor[j] = x[j]
             if init:
                 if math.isnan(next_out):
                     next_out = t
                 if t >= next_out:
                     out_t[n_out] = t_gyro_ns[i]
-                    out_x[n_out, :] = x[:ne + 1]
+                    for j in range(ne + 1):
+                        out_x[n_out, j] = x[j]
                     for j in range(ne):
                         out_sig[n_out, j] = math.sqrt(P[j, j])
                     for j in range(9, 12):
@@ -367,7 +378,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                         out_cum[n_out, j] = nis_sum[j]
                     for j in range(9):
                         out_cum[n_out, 7 + j] = counts[j]
-                    flags = 0
+                    flags = np.int64(0)
                     n_out += 1
                     while next_out <= t:
                         next_out += period
@@ -401,7 +412,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
             p_id = pid[i]
             if p_id < 0:
                 mag_pid = -1
-                av_n = 0
+                av_n = np.int64(0)
                 continue  # the clone is held over the gap for a join
             if p_id != mag_pid:
                 mag_pid = p_id
@@ -417,7 +428,7 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                         _drop_clone(P, ne)
             mag_last_t = t
             if mag_n < cf.mag_capture_samples:
-                av_n = 0
+                av_n = np.int64(0)
                 _capture_sample(x, mag[i], ih, mag_n == 0, C0, csum, mag_sum, tmp3)
                 mag_n += 1
                 if mag_n == cf.mag_capture_samples:
@@ -464,12 +475,12 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
                 # (rotated by the attitude increments), its white R part / n^w
                 _mag_mean(av_z, av_w, av_n, C0, x, ih, ym, wm)
                 var *= av_n ** (-av_ww)
-            av_n = 0
+            av_n = np.int64(0)
             nu2 = _mag_relative_rows(x, C0, mag_ref, ym, wm, var, msync, il, ih, ne, nu, H, R, Mx, E, L, ug, tmp3)
-            m_dim = 3
+            m_dim = np.int64(3)
             rc, flags = _adaptive_update(
-                x, P, nu, H, R, m_dim, cf.mag_rel_gate_nis, 1, ad, ad_n, ls, n_ad[1], cf, counts, flags, 3, 4,
-                nis_sum, st
+                x, P, nu, H, R, m_dim, cf.mag_rel_gate_nis, np.int64(1), ad, ad_n, ls, n_ad[1], cf, counts, flags,
+                np.int64(3), np.int64(4), nis_sum, st
             )
             if rc == 0:
                 # the gyro-bias drive, the sync σ_t and the sample averaging by the whiteness of the long window
@@ -510,6 +521,15 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
 COUNT_NAMES = COUNT_KEYS
 
 
+def _readonly(a: np.ndarray, dtype: type) -> np.ndarray:
+    """A read-only C-contiguous view of ``a`` as ``dtype`` (a copy only when the layout or type differs): numba
+    compiles :func:`_kernel` once per combination of argument types, writable or not included, so every input
+    reaches it as one type whatever the reader or the caller made."""
+    v: np.ndarray = np.ascontiguousarray(a, dtype).view()
+    v.flags.writeable = False
+    return v
+
+
 def run_numba(inp: FilterInputs, params: FilterParams, coeffs: Coefficients | None = None) -> KernelOutput:
     """The fast path over prepared inputs (same outputs as :func:`filter.run.run_python`; ``coeffs``: the record
     of every number, default :func:`filter.coeffs.coefficients` of ``params``)."""
@@ -527,8 +547,12 @@ def run_numba(inp: FilterInputs, params: FilterParams, coeffs: Coefficients | No
     nis_sum = np.zeros(7)
     drive_out = np.array([cf.gyro_bias_drive, math.nan, 1.0])
     asus = sustained_clipping(inp.t_accel_ns, inp.accel_saturated, cf.accel_sat_window_s, cf.accel_sat_min_fraction)
-    n = _kernel(inp.kind, inp.index, inp.t_gyro, inp.t_gyro_ns, inp.gyro, inp.quasi_static, inp.t_accel,
-                inp.accel, inp.accel_saturated, asus, inp.t_mag, inp.mag, inp.qsmf_id, cf, float(inp.gravity),
+    ro = _readonly
+    n = _kernel(ro(inp.kind, np.int64), ro(inp.index, np.int64), ro(inp.t_gyro, np.float64),
+                ro(inp.t_gyro_ns, np.int64), ro(inp.gyro, np.float64), ro(inp.quasi_static, np.bool_),
+                ro(inp.t_accel, np.float64), ro(inp.accel, np.float64), ro(inp.accel_saturated, np.bool_),
+                ro(asus, np.bool_), ro(inp.t_mag, np.float64), ro(inp.mag, np.float64), ro(inp.qsmf_id, np.int64),
+                cf, float(inp.gravity),
                 float(inp.gyro_rate_hz), p0, out_t, out_x, out_sig, out_flags, out_cum, counts, nis_sum, drive_out)
     if n < 0:
         raise FilterError("gyro timestamps are not strictly increasing; read the log with repair=True")

@@ -275,21 +275,24 @@ def _propagate(P, acc, accm, tau_inv, qd, T1, T2):  # pragma: no cover - numba
         if i >= 9 and d[i] != 1.0:
             unit = False
     # A = Φ P: its rows 0..8 into T1[0:9]; its rows i >= 9 are d_i P[i, :] (not formed)
-    _phi_top(P, 0, ne, T1, 0, 0, acc, accm)
+    # the row/column offsets as int64 variables, not literals: numba compiles a callee once per literal value
+    i0 = np.int64(0)
+    i9 = np.int64(9)
+    _phi_top(P, i0, ne, T1, i0, i0, acc, accm)
     # the columns of Aᵀ that Φ Aᵀ needs: A[j, :] for j < 9 (T1's rows transposed into T2[:, nb:ne]) and, for
     # j >= 9, d_j P[j, :] = P[:, j] d_j (P symmetric; the same product; = P[:, j] when d_j = 1)
     for k in range(ne):
         for j in range(9):
             T2[k, nb + j] = T1[j, k]
     # X = rows 0..8 of Φ Aᵀ into T1[9:18]: columns 0..8 from T2[:, nb:ne], columns 9.. from d_j P[:, j]
-    _phi_top(T2, nb, ne, T1, 9, 0, acc, accm)
+    _phi_top(T2, nb, ne, T1, i9, i0, acc, accm)
     if unit:
-        _phi_top(P, 9, ne, T1, 9, 9, acc, accm)
+        _phi_top(P, i9, ne, T1, i9, i9, acc, accm)
     else:
         for k in range(ne):
             for j in range(nb):
                 T2[k, j] = P[k, 9 + j] * d[9 + j]
-        _phi_top(T2, 0, nb, T1, 9, 9, acc, accm)
+        _phi_top(T2, i0, nb, T1, i9, i9, acc, accm)
     for i in range(9):
         T1[9 + i, i] += qd[i] * dts
     for i in range(3, 6):
@@ -315,7 +318,7 @@ def _propagate(P, acc, accm, tau_inv, qd, T1, T2):  # pragma: no cover - numba
         P[i, i] = pii + qd[i] * dts
     if ntot > ne:
         k = ntot - ne
-        _phi_top(P, ne, ntot, T2, 0, 0, acc, accm)  # (Φ P_xe) rows 0..8
+        _phi_top(P, ne, ntot, T2, i0, i0, acc, accm)  # (Φ P_xe) rows 0..8
         for i in range(9):
             for j in range(k):
                 v = T2[i, j]

@@ -129,8 +129,8 @@ def _pseudo_updates(x, P, pp_anchor, pp_hist, pp_len, cf, nu, H, R, st, counts, 
         nu[j] = pp_anchor[j] - x[X_P + j]
         H[j, E_R + j] = -1.0
         R[j, j] = sig * sig
-    rc = _update(x, P, nu, H, R, 3, math.inf, cf.gate_bias_max, cf.gate_step_sigma, st)
-    flags = _tally(rc, counts, flags, 0, 1, nis_sum, st)
+    rc = _update(x, P, nu, H, R, np.int64(3), math.inf, cf.gate_bias_max, cf.gate_step_sigma, st)
+    flags = _tally(rc, counts, flags, np.int64(0), np.int64(1), nis_sum, st)
     if cf.pseudo_vel_sigma_m_s > 0:
         H[:] = 0.0
         R[:] = 0.0
@@ -138,8 +138,8 @@ def _pseudo_updates(x, P, pp_anchor, pp_hist, pp_len, cf, nu, H, R, st, counts, 
             nu[j] = -x[X_V + j]
             H[j, E_V + j] = -1.0
             R[j, j] = cf.pseudo_vel_sigma_m_s ** 2
-        rc = _update(x, P, nu, H, R, 3, math.inf, cf.gate_bias_max, cf.gate_step_sigma, st)
-        flags = _tally(rc, counts, flags, 1, 1, nis_sum, st)
+        rc = _update(x, P, nu, H, R, np.int64(3), math.inf, cf.gate_bias_max, cf.gate_step_sigma, st)
+        flags = _tally(rc, counts, flags, np.int64(1), np.int64(1), nis_sum, st)
     return pp_len, flags
 
 
@@ -155,8 +155,8 @@ def _zero_rate_update(x, P, zr_sum, zr_n, var, bias_max, nu, H, R, st, counts, f
     for j in range(3):
         H[j, E_BG + j] = -1.0
         R[j, j] = var
-    rc = _update(x, P, nu, H, R, 3, math.inf, bias_max, math.inf, st)
-    return _tally(rc, counts, flags, 4, 8, nis_sum, st)
+    rc = _update(x, P, nu, H, R, np.int64(3), math.inf, bias_max, math.inf, st)
+    return _tally(rc, counts, flags, np.int64(4), np.int64(8), nis_sum, st)
 
 
 @numba.njit(cache=True, nogil=True)

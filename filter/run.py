@@ -184,12 +184,14 @@ def prepare(rec: Recording, params: FilterParams = DEFAULT_PARAMS, detections: D
     if sat is None and math.isfinite(rng):
         # no flags from the reader: a reading at the sensor's full scale (within 0.1 %) is clipped
         sat = np.any(np.abs(rec.accel.values) >= (1.0 - 1e-3) * rng, axis=1)
+    asat = np.asarray(np.zeros(len(rec.accel), bool) if sat is None else sat, bool).view()
+    asat.flags.writeable = False  # read-only like the readers' flags (and every other Stream array)
     return FilterInputs(
         t0_ns=t0, kind=kind[order], index=index[order].astype(np.int64),
         t_gyro=(rec.gyro.t_ns - t0) * 1e-9, t_gyro_ns=rec.gyro.t_ns, gyro=np.ascontiguousarray(rec.gyro.values),
         quasi_static=qs,
         t_accel=(rec.accel.t_ns - t0) * 1e-9, t_accel_ns=rec.accel.t_ns, accel=np.ascontiguousarray(rec.accel.values),
-        accel_saturated=np.zeros(len(rec.accel), bool) if sat is None else np.asarray(sat, bool),
+        accel_saturated=asat,
         t_mag=(t_mag_ns - t0) * 1e-9, t_mag_ns=t_mag_ns, mag=np.ascontiguousarray(mag), qsmf_id=pid,
         gravity=g, gyro_rate_hz=float(rec.gyro.rate_hz), notes=tuple(notes),
     )

@@ -49,9 +49,9 @@ def warm_detectors(params: FilterParams | None = None) -> FilterInputs:
 
 
 def warm_kernel(params: FilterParams | None = None) -> Track:
-    """The kernel half: the EKF on the warm-up log with given detections (nothing still, level accelerometer, no
-    field period), of the types :func:`filter.run.detect_all` returns — bool, int8, int64."""
+    """The kernel half: the EKF on the warm-up log with given detections (nothing still, no field period), of the
+    types :func:`filter.run.detect_all` returns — bool, int64."""
     rec = warmup_log()
     n_mag = 0 if rec.mag is None else len(rec.mag)
-    det = Detections(np.zeros(len(rec.gyro), bool), np.zeros(len(rec.accel), np.int8), np.full(n_mag, -1, np.int64))
+    det = Detections(np.zeros(len(rec.gyro), bool), np.full(n_mag, -1, np.int64))
     return run(rec, params if params is not None else FilterParams(), det)

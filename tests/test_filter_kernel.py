@@ -480,3 +480,18 @@ def test_nonzero_runs_cover_exactly_the_nonzero_columns() -> None:
                     assert nrun[k] % 2 == 0
                     cols = [j for r in range(0, nrun[k], 2) for j in range(run[k, r], run[k, r + 1])]
                     assert cols == np.flatnonzero(H[k]).tolist()
+
+
+def test_kernel_inputs_reach_numba_as_one_type_whatever_the_caller_made() -> None:
+    """:func:`filter.kernel._readonly`: a read-only C-contiguous view of the kernel's dtype, so writable, strided
+    or int32 inputs do not compile another specialisation; no copy when the array already is one."""
+    from filter.kernel import _readonly
+
+    a = np.arange(12, dtype=np.int32).reshape(4, 3)[:, :2]  # strided, int32, writable
+    v = _readonly(a, np.int64)
+    assert v.dtype == np.int64 and v.flags.c_contiguous and not v.flags.writeable
+    np.testing.assert_array_equal(v, a)
+    assert a.flags.writeable  # the caller's array is untouched
+    b = np.zeros((5, 3))
+    w = _readonly(b, np.float64)
+    assert np.shares_memory(w, b) and not w.flags.writeable and b.flags.writeable

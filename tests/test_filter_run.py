@@ -453,3 +453,6 @@ def test_sensor_keyword_of_run_and_its_accelerometer_range() -> None:
     want = np.any(np.abs(rec.accel.values) >= 0.999 * 0.9 * peak, axis=1)
     assert sat.any() and np.array_equal(sat, want)
     assert not prepare(rec, FilterParams(), no_detections(rec)).accel_saturated.any()
+    # computed or all-False flags are read-only like a reader's, so the kernel sees one argument type
+    assert not sat.flags.writeable
+    assert not prepare(rec, FilterParams(), no_detections(rec)).accel_saturated.flags.writeable

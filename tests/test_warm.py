@@ -123,7 +123,7 @@ def test_warm_returns_an_ok_track_on_the_seeded_log() -> None:
     assert tr.status == "ok"
     assert warm_kernel().status == "ok"
     inp = warm_detectors()
-    assert inp.quasi_static.dtype == bool and inp.accel_level.dtype == np.int8 and inp.qsmf_id.dtype == np.int64
+    assert inp.quasi_static.dtype == bool and inp.qsmf_id.dtype == np.int64
     rec = warmup_log()
     assert rec.accel.saturated is not None and not rec.accel.saturated.any()
     assert not rec.accel.saturated.flags.writeable  # read-only like a reader's, so the same kernel specialisation
