@@ -70,9 +70,9 @@ def test_a_stopped_warmup_leaves_nothing_pending(tmp_path: Path, monkeypatch: py
 
 def test_background_notice_names_the_group_and_time() -> None:
     assert _warm.background_notice(["filter"]) == (
-        "gyroref: compiling the EKF's kernels in the background (first run only, ~100 s)...")
+        "gyroref: compiling the EKF's kernels in the background (first run only, ~30 s)...")
     assert _warm.background_notice(["imu.detect", "filter"]) == (
-        "gyroref: compiling the detectors' kernels and the EKF's kernels in the background (first run only, ~100 s)...")
+        "gyroref: compiling the detectors' kernels and the EKF's kernels in the background (first run only, ~30 s)...")
 
 
 _CHILD = """
