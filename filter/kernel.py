@@ -99,8 +99,12 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
     ls = np.zeros(8 + max(1, cf.mag_shrink_window))  # the long ring's running sums (_long_push)
     ls2 = np.zeros(4 + max(1, cf.mag_shrink_window))  # its block sums over sigma_corr_block (_sigma_push)
     sfac = 1.0  # the factor on the reported gyro-bias σ (sigma_corr_block)
-    mis_r = np.array([0, 0, 1, 1, 2, 2])  # filter.state.MIS_PAIRS
-    mis_c = np.array([1, 2, 0, 2, 0, 1])
+    # small constant arrays filled element-wise (np.array of a list literal compiles numba's list code too)
+    mis_r = np.zeros(6, np.int64)  # filter.state.MIS_PAIRS: (0, 1), (0, 2), (1, 0), (1, 2), (2, 0), (2, 1)
+    mis_c = np.zeros(6, np.int64)
+    for kk in range(6):  # row r = kk // 2, column the other two axes in increasing order
+        mis_r[kk] = kk // 2
+        mis_c[kk] = kk % 2 + 1 if kk % 2 >= kk // 2 else kk % 2
     tau_inv = np.zeros(nea)  # random walks: no decay (the propagation keeps the general Gauss–Markov form)
     qd = _process_noise_diag(cf, nea, il, ih, rel)
     T1 = np.zeros((ne, ne))  # propagation scratch (the error state; the extra rows are handled as a block)
@@ -121,13 +125,16 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
     f = np.zeros(3)
     tmp3 = np.zeros(3)
     gprev = np.zeros(3)
-    alast = np.array([0.0, 0.0, g])
+    alast = np.zeros(3)
+    alast[2] = g
     have_prev = False
     have_accel = False
     init = False
     t_s = -np.inf
     init_t0 = np.nan
-    init_R = np.eye(3)
+    init_R = np.zeros((3, 3))
+    for j in range(3):
+        init_R[j, j] = 1.0
     init_f = np.zeros(3)
     init_nf = np.int64(0)
     init_m = np.zeros(3)
@@ -153,7 +160,8 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
     join_n = 0
     # |m| spread (MAG_JOIN_SPREAD_MAX_UT): time of the last sample, of the first (the start-up correction of the
     # EW variance), EW mean and variance (µT, µT²)
-    sp = np.array([-np.inf, 0.0, 0.0, 0.0])
+    sp = np.zeros(4)
+    sp[0] = -np.inf
     cap_var = (cf.mag_noise_uT ** 2 + cf.mag_sigma_floor_uT ** 2) / cf.mag_capture_samples
     Mx = np.zeros((3, 3))
     L = np.zeros((3, 3))

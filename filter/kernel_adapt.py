@@ -302,28 +302,38 @@ def _drop_clone(P, ne):  # pragma: no cover - numba
 
 @numba.njit(cache=True, nogil=True)
 def _triad(f, m, use_m, R_nb):  # pragma: no cover - numba
-    """imu.rotations.triad: R_nb from f_b (+ m_b when use_m)."""
+    """imu.rotations.triad: R_nb from f_b (+ m_b when use_m). Element-wise (the same operations as the array
+    expressions of imu.rotations.triad, without compiling numba's array-expression loops)."""
     nf = math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
-    up = f / nf
+    up = np.zeros(3)
     ref = np.zeros(3)
+    y = np.zeros(3)
+    for i in range(3):
+        up[i] = f[i] / nf
     have = False
     if use_m:
         d = m[0] * up[0] + m[1] * up[1] + m[2] * up[2]
-        mh = m - d * up
-        nmh = math.sqrt(mh[0] ** 2 + mh[1] ** 2 + mh[2] ** 2)
+        for i in range(3):
+            y[i] = m[i] - d * up[i]
+        nmh = math.sqrt(y[0] ** 2 + y[1] ** 2 + y[2] ** 2)
         nm = math.sqrt(m[0] ** 2 + m[1] ** 2 + m[2] ** 2)
         if nmh > 1e-6 * max(nm, 1e-12):
-            ref = mh / nmh
+            for i in range(3):
+                ref[i] = y[i] / nmh
             have = True
     if not have:
-        y = np.array([0.0, 1.0, 0.0]) - up[1] * up
+        for i in range(3):
+            y[i] = (1.0 if i == 1 else 0.0) - up[1] * up[i]
         if math.sqrt(y[0] ** 2 + y[1] ** 2 + y[2] ** 2) < 1e-6:
-            y = np.array([0.0, 0.0, 1.0]) - up[2] * up
-        ref = y / math.sqrt(y[0] ** 2 + y[1] ** 2 + y[2] ** 2)
-    east = np.array([ref[1] * up[2] - ref[2] * up[1], ref[2] * up[0] - ref[0] * up[2],
-                     ref[0] * up[1] - ref[1] * up[0]])
+            for i in range(3):
+                y[i] = (1.0 if i == 2 else 0.0) - up[2] * up[i]
+        ny = math.sqrt(y[0] ** 2 + y[1] ** 2 + y[2] ** 2)
+        for i in range(3):
+            ref[i] = y[i] / ny
     for i in range(3):
-        R_nb[0, i] = east[i]
+        i1 = (i + 1) % 3
+        i2 = (i + 2) % 3
+        R_nb[0, i] = ref[i1] * up[i2] - ref[i2] * up[i1]  # east = ref × up
         R_nb[1, i] = ref[i]
         R_nb[2, i] = up[i]
 
