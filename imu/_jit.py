@@ -30,7 +30,7 @@ from typing import Any
 GROUPS: dict[str, tuple[str, float]] = {
     "imu.io": ("the log reader's kernels", 3.0),
     "imu.detect": ("the detectors' kernels", 15.0),
-    "smoother": ("the smoother's kernels", 60.0),
+    "smoother": ("the smoother's kernels", 30.0),
     "filter": ("the EKF's kernels", 30.0),
 }
 
