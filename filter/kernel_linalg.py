@@ -10,19 +10,13 @@ import math
 import numba
 import numpy as np
 
+from imu.rotations import quat_dcm_into
+
 
 @numba.njit(cache=True, nogil=True)
 def _quat2dcm(q, R):  # pragma: no cover - numba
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    R[0, 0] = 1 - 2 * (y * y + z * z)
-    R[0, 1] = 2 * (x * y - w * z)
-    R[0, 2] = 2 * (x * z + w * y)
-    R[1, 0] = 2 * (x * y + w * z)
-    R[1, 1] = 1 - 2 * (x * x + z * z)
-    R[1, 2] = 2 * (y * z - w * x)
-    R[2, 0] = 2 * (x * z - w * y)
-    R[2, 1] = 2 * (y * z + w * x)
-    R[2, 2] = 1 - 2 * (x * x + y * y)
+    """R (3, 3) ← the DCM of the unit quaternion q (4,) = (w, x, y, z): :func:`imu.rotations.quat_dcm_into`."""
+    quat_dcm_into(R, q[0], q[1], q[2], q[3])
 
 
 @numba.njit(cache=True, nogil=True)
