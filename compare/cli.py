@@ -473,6 +473,16 @@ def _sigint() -> Iterator[None]:
         signal.signal(signal.SIGINT, old)
 
 
+def _close_bars() -> None:
+    """Close the progress bars an error or Ctrl-C left open, so that the message starts on its own line."""
+    tq = sys.modules.get("tqdm")
+    for bar in list(getattr(getattr(tq, "tqdm", None), "_instances", None) or []):
+        try:
+            bar.close()
+        except Exception:  # a bar that cannot redraw must not hide the message
+            pass
+
+
 def _main(args: list[str]) -> int:
     from imu.atomic import INTERRUPTED
 
@@ -486,6 +496,7 @@ def _main(args: list[str]) -> int:
             rv = app(args=args, standalone_mode=False, prog_name="gyroref")
             code = 130 if INTERRUPTED.is_set() else rv if isinstance(rv, int) else 0
         except KeyboardInterrupt:
+            _close_bars()
             code = 130
         except NoArgsIsHelpError as err:
             if err.ctx is not None:
@@ -494,9 +505,11 @@ def _main(args: list[str]) -> int:
         except UsageError as err:
             return _usage(err)
         except _known_errors() as err:
+            _close_bars()
             print(f"gyroref: error: {cli_words(str(err))}", file=sys.stderr)
             return 1
         except typer.Abort:
+            _close_bars()
             if not INTERRUPTED.is_set():
                 print("gyroref: aborted", file=sys.stderr)
                 return 1
@@ -511,6 +524,7 @@ def _main(args: list[str]) -> int:
             print(f"gyroref: error: {err.filename or err}: permission denied; choose another path", file=sys.stderr)
             return 1
     if code == 130:
+        _close_bars()
         resume = "; rerun the same command to resume (finished logs are kept)" if "study" in args else ""
         print(f"gyroref: interrupted{resume}", file=sys.stderr)
     return code
