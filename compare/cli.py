@@ -412,6 +412,7 @@ def main(argv: list[str] | None = None) -> int:
     Known errors and usage mistakes become one line on stderr (plus a hint for usage), never a traceback.
     """
     args = sys.argv[1:] if argv is None else list(argv)
+    _fixed_mmap_threshold()
     try:
         return _main(args)
     except BrokenPipeError:
@@ -420,6 +421,32 @@ def main(argv: list[str] | None = None) -> int:
         if _stdout_gone():
             return _closed_stdout()
         raise
+
+
+#: glibc's M_MMAP_THRESHOLD (malloc.h) and the value the CLI fixes it at: its default, 128 KiB.
+_M_MMAP_THRESHOLD, _MMAP_THRESHOLD_BYTES = -3, 128 * 1024
+
+
+def _fixed_mmap_threshold() -> None:
+    """On glibc, keep every allocation of 128 KiB or more in its own mapping, returned to the system when freed.
+
+    glibc's default threshold is dynamic: each freed mapping raises it to that block's size, so the next blocks
+    of the size come from the heap, whose freed holes the process keeps. Reading an hour's MCAP frees and
+    allocates hundreds of such blocks (per-chunk pieces, then the joined streams): ``gyroref smooth`` on an hour
+    of 200 Hz IMU peaked at 585 MB with the dynamic threshold, 515 MB with it fixed (the same output). A user's
+    own ``MALLOC_MMAP_THRESHOLD_`` wins; elsewhere than glibc nothing is done."""
+    import ctypes
+    import os
+
+    if not sys.platform.startswith("linux") or "MALLOC_MMAP_THRESHOLD_" in os.environ:
+        return
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):  # not glibc (musl has no mallopt)
+        return
+    mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
+    mallopt.restype = ctypes.c_int
+    mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD_BYTES)
 
 
 def _stdout_gone() -> bool:

@@ -22,15 +22,14 @@ key and the file. ``nan`` means unknown, ``inf`` (ranges only) means "never clip
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
 
 from imu.errors import ImuError
+from imu.settings import read_settings, write_settings
 
 DEG = math.pi / 180.0
 G0 = 9.80665  # standard gravity, m/s² (datasheets quote accelerometer figures in g)
@@ -164,44 +163,12 @@ class SensorModel:
     @classmethod
     def load(cls, path: str | Path) -> SensorModel:
         """Read a device file: ``.toml`` (flat table) or ``.json`` (one object); see the module docstring."""
-        path = Path(path)
-        suffix = path.suffix.lower()
-        if suffix not in (".toml", ".json"):
-            raise ImuError(f"sensor file {path}: unknown extension '{path.suffix}'; use .toml or .json")
-        try:
-            raw = path.read_bytes()
-        except OSError as exc:
-            raise ImuError(f"sensor file {path}: cannot read it ({exc.strerror})") from None
-        try:
-            values = tomllib.loads(raw.decode("utf-8")) if suffix == ".toml" else json.loads(raw)
-        except (UnicodeDecodeError, tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
-            raise ImuError(f"sensor file {path}: not valid {suffix[1:].upper()} ({exc})") from None
-        if not isinstance(values, dict):
-            raise ImuError(f"sensor file {path}: expected one table/object of field = value")
-        return cls.from_dict(values, source=f"sensor file {path}")
+        return cls.from_dict(read_settings(path, "sensor file"), source=f"sensor file {Path(path)}")
 
     def save(self, path: str | Path) -> Path:
-        """Write the model as ``.toml`` or ``.json`` (by the extension), SI keys; returns the path."""
-        path = Path(path)
-        suffix = path.suffix.lower()
-        if suffix == ".json":
-            text = json.dumps(self.to_dict(), indent=2) + "\n"
-        elif suffix == ".toml":
-            text = "".join(f"{key} = {_toml_value(value)}\n" for key, value in self.to_dict().items())
-        else:
-            raise ImuError(f"sensor file {path}: unknown extension '{path.suffix}'; use .toml or .json")
-        path.write_text(text, encoding="utf-8")
-        return path
-
-
-def _toml_value(value: str | float) -> str:
-    if isinstance(value, str):
-        return json.dumps(value)  # a JSON string is a valid TOML basic string
-    if math.isnan(value):
-        return "nan"
-    if math.isinf(value):
-        return "inf" if value > 0 else "-inf"
-    return repr(value)
+        """Write the model as ``.toml`` or ``.json`` (by the extension), SI keys, atomically (an existing file is
+        replaced); returns the path."""
+        return write_settings(path, self.to_dict(), "sensor file", overwrite=True)
 
 
 #: The default physical sensor (a current phone; equal to the simulator's default ``phone`` profile).

@@ -22,7 +22,7 @@ import struct
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol
+from typing import BinaryIO, Protocol
 
 import numpy as np
 
@@ -285,24 +285,32 @@ class _Scanner:
     def run(self, repair: bool) -> ScanResult:
         res = self.res
         try:
-            data = Path(self.path).read_bytes()
+            size = Path(self.path).stat().st_size
+            fh = open(self.path, "rb")  # closed below, after the scan
         except OSError as err:
             raise ImuError(f"{self.path}: cannot read: {err}") from err
-        size = len(data)
         self.budget = Budget.for_file(self.path)
         if size >= KERNEL_MIN_BYTES:
             self.in_place = getattr(self.sink, "on_records", None)
-        if size < len(MAGIC):
-            raise ImuError(f"{self.path}: not an MCAP file ({size} bytes, too short for the MCAP magic)")
-        self._run(memoryview(data), size, repair)
+        try:
+            if size < len(MAGIC):
+                raise ImuError(f"{self.path}: not an MCAP file ({size} bytes, too short for the MCAP magic)")
+            self._run(fh, size, repair)
+        except OSError as err:
+            raise ImuError(f"{self.path}: cannot read: {err}") from err
+        finally:
+            fh.close()
         return res
 
-    def _run(self, buf: memoryview, size: int, repair: bool) -> None:
+    def _run(self, fh: BinaryIO, size: int, repair: bool) -> None:
+        """Walk the top-level records of the open file ``fh`` (``size`` bytes) from the start, one record in
+        memory at a time (the whole file never is: an hour's MCAP is ~90 MB)."""
         res = self.res
-        if bytes(buf[:8]) != MAGIC:
-            raise ImuError(f"{self.path}: not an MCAP file (first bytes {bytes(buf[:8])!r}, expected the MCAP "
+        magic = fh.read(len(MAGIC))
+        if magic != MAGIC:
+            raise ImuError(f"{self.path}: not an MCAP file (first bytes {magic!r}, expected the MCAP "
                            "magic); see imu.io.read for the supported formats")
-        pos = 8
+        pos = len(MAGIC)
         pending: tuple[int, int, int, bytes | None, str] | None = None  # (pos, start, end, data, error)
         index: list[tuple[int, np.ndarray]] = []
         ended = False
@@ -311,13 +319,17 @@ class _Scanner:
                 if pos + 9 > size:
                     res.truncated = f"the file ends inside a record header at byte {pos} of {size}"
                     break
-                op = buf[pos]
-                (n,) = _U64.unpack_from(buf, pos + 1)
+                head = fh.read(9)
+                op = head[0]
+                (n,) = _U64.unpack_from(head, 1)
                 if pos + 9 + n > size:
                     res.truncated = (f"the record at byte {pos} (opcode 0x{op:02x}, declared length {n}) runs past "
                                      f"the end of the file ({size} bytes)")
                     break
-                body = buf[pos + 9 : pos + 9 + n]
+                body = memoryview(fh.read(n))
+                if len(body) != n:  # the file shrank while it was read
+                    res.truncated = f"the file ends inside the record at byte {pos} (read {len(body)} of {n} bytes)"
+                    break
                 if op == OP_MESSAGE_INDEX and pending is not None:
                     (cid,) = _U16.unpack_from(body, 0)
                     (nb,) = _U32.unpack_from(body, 2)
@@ -338,6 +350,7 @@ class _Scanner:
                         except (ValueError, struct.error, UnicodeDecodeError) as err:
                             raise ImuError(f"{self.path}: corrupt record at byte {pos} (opcode 0x{op:02x}): {err}"
                                            ) from err
+                del body
                 pos += 9 + n
             if pending is not None:
                 self._finish_chunk(pending, index, repair)

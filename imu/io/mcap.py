@@ -215,6 +215,25 @@ class _Sink:
         self.blobs[ch.id].append((log_time, data))
 
 
+def _join(parts: list[Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The per-chunk pieces (t (n,), floats (n, k), log time (n,)) of one channel joined into three arrays, each
+    piece released as soon as it is copied (``parts`` is emptied): the peak is the joined arrays plus one piece,
+    not twice the channel (an hour of 200 Hz IMU is ~115 MB of pieces)."""
+    n = sum(len(q[0]) for q in parts)
+    t = np.empty(n, np.int64)
+    f = np.empty((n, parts[0][1].shape[1]), np.float64)
+    lt = np.empty(n, np.int64)
+    o = 0
+    parts.reverse()  # pop from the end: each piece is dropped as soon as it is copied
+    while parts:
+        qt, qf, qlt = parts.pop()
+        m = len(qt)
+        t[o : o + m], f[o : o + m], lt[o : o + m] = qt, qf, qlt
+        o += m
+        del qt, qf, qlt
+    return t, f, lt
+
+
 def _ros1_decode(sink: _Sink, ch: ChannelRec, items: list[tuple[int, bytes]]) -> tuple[np.ndarray, ...]:
     """ROS 1 encoded channels (``ros1msg`` schema): rosbags types built from the schema text, per message."""
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
@@ -345,11 +364,8 @@ def read_mcap(
             topics[ch.topic] = TopicData(ch.topic, type_name, np.zeros(0, np.int64), np.zeros((0, k)),
                                          np.zeros(0, np.int64))
             continue
-        t = np.concatenate([q[0] for q in parts])
-        f = np.concatenate([q[1] for q in parts])
-        lt = np.concatenate([q[2] for q in parts])
         n_parts = len(parts)
-        del parts
+        t, f, lt = _join(parts)
         if n_parts > 1 and (np.diff(lt) < 0).any():  # restore file order (bulk and fallback parts interleave)
             o = np.argsort(lt, kind="stable")  # (already in order: the stable sort would change nothing)
             t, f, lt = t[o], f[o], lt[o]
