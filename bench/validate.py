@@ -2,6 +2,7 @@
 leave one group out.
 
     nice .venv/bin/python bench/validate.py smoother [--candidate NAME=field=value,field=value ...] [--json PATH]
+    nice .venv/bin/python bench/validate.py smoother --device-profile   # + each left-out group with a profile
     nice .venv/bin/python bench/validate.py filter   [--candidate ...] [--workers 2] [--cache DIR] [--tyrex DIR]
 
 **Walks and groups.** Every walk of ``tyrex-smartphone-attitude`` with Qualisys truth
@@ -26,6 +27,12 @@ in order: walks within goal (more is better), then 2σ coverage (higher), then a
 left-out group's figures for it are printed. Runs are cached per walk × candidate × code (a hash of the
 ``imu/``, ``smoother/`` or ``filter/`` sources and the settings) in ``--cache`` (default
 ``/tmp/gyroref-validate``), run in a process pool of ``--workers`` (2).
+
+**Device profile** (``--device-profile``, smoother): for each left-out group, a
+:class:`smoother.device.DeviceProfile` estimated (:func:`smoother.device.estimate_profile`) from the default runs
+of the *training* groups' walks of the same device, and the left-out group's walks smoothed with
+``SmootherParams(device=profile)``; printed before/after. A group whose device no other group has gets no profile
+(its row shows the defaults only).
 """
 
 from __future__ import annotations
@@ -201,7 +208,8 @@ def smoother_extra(res: Any) -> dict[str, Any]:
             "sigma_split": d.get("sigma_split"), "time_offsets_ns": d.get("time_offsets_applied_ns"),
             "track_half_deg_s": [b[:k].mean(axis=0).tolist(), b[k:].mean(axis=0).tolist()],
             "sigma_unit_weight_factor": d.get("sigma_unit_weight_factor"),
-            "misalignment_test": d.get("gyro_misalignment_test"), "sigma_model_error": d.get("sigma_model_error")}
+            "misalignment_test": d.get("gyro_misalignment_test"), "sigma_model_error": d.get("sigma_model_error"),
+            "gyro_matrix_prior": d.get("gyro_matrix_prior")}
 
 
 def score_walk(r: dict[str, Any], ref: tuple[np.ndarray, float], tol: float) -> dict[str, Any]:
@@ -282,6 +290,116 @@ def print_walks(estimator: str, name: str, walks: list[dict[str, Any]]) -> None:
               f"{max(w['z']):.1f} | {w['status']} | {cv}{w['time_s']:.1f} |")
 
 
+def run_jobs(est: str, todo: list[tuple[str, str, str, dict[str, object], Path]],
+             refs: dict[str, tuple[np.ndarray, float]], tol_of: dict[str, float], workers: int) -> None:
+    """Run the (candidate, walk, source, overrides, cache file) jobs in a process pool; each result is cached
+    in its file (a failing walk is reported and written as ``.error``)."""
+    if not todo:
+        return
+    with ProcessPoolExecutor(max_workers=workers, initializer=_init_worker) as pool:
+        futs = {pool.submit(run_walk, est, src, ov, refs[seq][0].tolist(), tol_of[seq]): (n, seq, f)
+                for n, seq, src, ov, f in todo}
+        for i, fut in enumerate(as_completed(futs), 1):
+            n, seq, f = futs[fut]
+            try:
+                r = fut.result()
+            except Exception as err:  # a walk that fails is reported, the others go on
+                r = {"estimate_deg_s": [math.nan] * 3, "sigma_deg_s": [math.nan] * 3, "status": "error",
+                     "message": f"{type(err).__name__}: {err}", "convergence_s": math.inf, "time_s": math.nan,
+                     "walker": "", "device": "", "carry_mode": "", "sequence": seq}
+                print(f"  {seq} [{n}] failed: {r['message']}", file=sys.stderr, flush=True)
+            else:
+                f.write_text(json.dumps(r))
+            print(f"  [{i}/{len(todo)}] {seq} [{n}] {r['time_s']:.1f} s", file=sys.stderr, flush=True)
+            if r["status"] == "error":
+                f.with_suffix(".error").write_text(r["message"])
+
+
+def walk_estimate(w: dict[str, Any]) -> Any:
+    """A cached smoother run's gyro-matrix estimate (:class:`smoother.device.GyroMatrixEstimate`), or None."""
+    from smoother.device import GyroMatrixEstimate
+    from smoother.errors import SmootherError
+
+    x = w.get("extra") or {}
+    if w.get("status") != "ok" or x.get("gyro_scale") is None:
+        return None
+    try:
+        return GyroMatrixEstimate.from_diagnostics(
+            x["gyro_scale"], {"gyro_scale_sigma": x.get("gyro_scale_sigma"),
+                              "gyro_misalignment_test": x.get("misalignment_test"),
+                              "gyro_matrix_prior": x.get("gyro_matrix_prior")}, w["sequence"])
+    except SmootherError:
+        return None
+
+
+def device_profile_rotations(defaults: list[dict[str, Any]], specs: list[Any], refs: dict[str, Any],
+                             tol_of: dict[str, float], cache: Path, chash: str, workers: int
+                             ) -> list[dict[str, Any]]:
+    """Issue 16 item 3: per left-out group, a device profile estimated from the training groups' walks of the
+    same device (their default runs), and the left-out group's walks smoothed with it. A group with no other
+    group of its device gets no profile (its figures are the defaults', and the row says so)."""
+    from smoother.device import estimate_profile
+
+    by_seq = {w["sequence"]: w for w in defaults}
+    groups = sorted({group_of(w) for w in defaults},
+                    key=lambda g: (GROUP_ORDER.index(g) if g in GROUP_ORDER else 9, g))
+    rows: list[dict[str, Any]] = []
+    jobs: list[tuple[str, str, str, dict[str, object], Path]] = []
+    for g in groups:
+        dev = next(w["device"] for w in defaults if group_of(w) == g)
+        train = [w for w in defaults if group_of(w) != g and w["device"] == dev]
+        ests = [e for e in (walk_estimate(w) for w in train) if e is not None]
+        row: dict[str, Any] = {"left_out": g, "device": dev, "train_groups": sorted({group_of(w) for w in train}),
+                               "n_train": len(ests), "profile": None, "sequences": []}
+        if len(ests) >= 2:
+            prof = estimate_profile(ests, name=f"{dev} from {', '.join(row['train_groups'])}")
+            row["profile"] = prof
+            key_ov = json.dumps({"device": prof.to_dict()}, sort_keys=True)
+            for sp in specs:
+                seq = Path(sp.source).name
+                if seq in by_seq and group_of(by_seq[seq]) == g:
+                    key = hashlib.sha256(f"smoother|{chash}|{key_ov}|{seq}".encode()).hexdigest()[:20]
+                    f = cache / f"{seq}-{key}.json"
+                    row["sequences"].append((seq, f))
+                    if not f.is_file():
+                        jobs.append((f"profile-{g}", seq, sp.source, {"device": prof}, f))
+        rows.append(row)
+    print(f"device profile: {len(jobs)} walks to run with their group's profile", file=sys.stderr, flush=True)
+    run_jobs("smoother", jobs, refs, tol_of, workers)
+    for row in rows:
+        row["walks"] = [score_walk(json.loads(f.read_text()), refs[seq], tol_of[seq])
+                        for seq, f in row.pop("sequences") if f.is_file()]
+    return rows
+
+
+def print_profile_rotations(rows: list[dict[str, Any]], defaults: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """The before/after table of :func:`device_profile_rotations`; returns its figures as plain data."""
+    print("\n### smoother: device profile from the training groups' walks of the same device (left out)\n")
+    print("| left-out group | profile (from; scale % x/y/z ± 1σ for a new log) | run | walks within goal | "
+          "RMS x/y/z (deg/s) | 2σ coverage | max abs(e)/σ_total | axes > 4σ |")
+    print("|---|---|---|---|---|---|---|---|")
+    out: dict[str, Any] = {}
+    for row in rows:
+        g = row["left_out"]
+        base = defaults[g]
+        prof = row["profile"]
+        if prof is None:
+            txt = f"none: no other group of {row['device']} ({row['n_train']} training walks of it)"
+        else:
+            sc = "/".join(f"{100 * v:+.1f}" for v in prof.gyro_scale)
+            sg = "/".join(f"{100 * v:.1f}" for v in prof.gyro_scale_sigma)
+            txt = f"{prof.n_logs} walks of {', '.join(row['train_groups'])}; {sc} ± {sg}"
+        figs = {"defaults": base}
+        if prof is not None:
+            figs["profile"] = summarize(row["walks"])
+        for run, f in figs.items():
+            print(f"| {g} | {txt} | {run} | {f['within_goal']} of {f['n']} | {_fmt3(f['rms_deg_s'])} | "
+                  f"{f['coverage_2sigma']:.2f} | {f['max_z']:.1f} | {f['axes_beyond_4sigma']} |")
+        out[g] = {"profile": None if prof is None else prof.to_dict(), "figures": figs,
+                  "walks": row.get("walks", [])}
+    return out
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("estimator", choices=["smoother", "filter"])
@@ -292,6 +410,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--walks", default="", help="only walks whose name contains this (a quick look; no LOGO)")
     ap.add_argument("--json", type=Path, default=None, help="also write every figure as JSON here")
     ap.add_argument("--quiet-walks", action="store_true", help="omit the per-walk tables")
+    ap.add_argument("--device-profile", action="store_true",
+                    help="smoother: also smooth each left-out group with a device profile estimated from the "
+                         "training groups' walks of the same device (issue 16 item 3)")
     a = ap.parse_args(argv)
 
     from compare.examples import tyrex_walks
@@ -326,24 +447,7 @@ def main(argv: list[str] | None = None) -> None:
     todo = [j for j in jobs if not j[4].is_file()]
     print(f"{est}: {len(specs)} walks x {len(cands)} candidates; {len(jobs) - len(todo)} cached in {cache}, "
           f"{len(todo)} to run (code {chash}, {a.workers} workers)", file=sys.stderr, flush=True)
-    if todo:
-        with ProcessPoolExecutor(max_workers=a.workers, initializer=_init_worker) as pool:
-            futs = {pool.submit(run_walk, est, src, ov, refs[seq][0].tolist(), tol_of[seq]): (n, seq, f)
-                    for n, seq, src, ov, f in todo}
-            for i, fut in enumerate(as_completed(futs), 1):
-                n, seq, f = futs[fut]
-                try:
-                    r = fut.result()
-                except Exception as err:  # a walk that fails is reported, the others go on
-                    r = {"estimate_deg_s": [math.nan] * 3, "sigma_deg_s": [math.nan] * 3, "status": "error",
-                         "message": f"{type(err).__name__}: {err}", "convergence_s": math.inf, "time_s": math.nan,
-                         "walker": "", "device": "", "carry_mode": "", "sequence": seq}
-                    print(f"  {seq} [{n}] failed: {r['message']}", file=sys.stderr, flush=True)
-                else:
-                    f.write_text(json.dumps(r))
-                print(f"  [{i}/{len(todo)}] {seq} [{n}] {r['time_s']:.1f} s", file=sys.stderr, flush=True)
-                if r["status"] == "error":
-                    f.with_suffix(".error").write_text(r["message"])
+    run_jobs(est, todo, refs, tol_of, a.workers)
     for n, seq, _, _, f in jobs:
         if f.is_file():
             results[n].append(score_walk(json.loads(f.read_text()), refs[seq], tol_of[seq]))
@@ -386,6 +490,9 @@ def main(argv: list[str] | None = None) -> None:
                   f"{_fmt3(w0['error_deg_s'], '+.2f')} |")
             out["rotations"].append({"left_out": g, "chosen": chosen,
                                      "training": {n: train[n] for n in cands}, "left_out_figures": fig})
+    if a.device_profile and est == "smoother" and not a.walks:
+        rows = device_profile_rotations(results["defaults"], specs, refs, tol_of, cache, chash, a.workers)
+        out["device_profile"] = print_profile_rotations(rows, per_group["defaults"])
     if a.json:
         a.json.write_text(json.dumps(out, indent=1, default=float))
 

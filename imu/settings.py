@@ -63,7 +63,11 @@ def write_settings(path: str | Path, values: Mapping[str, Any], what: str, overw
     existing file unless ``overwrite`` (:func:`imu.atomic.atomic_write`). Returns the path."""
     path = Path(path)
     text = settings_text(values, _suffix(path, what))
-    return atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"), overwrite=overwrite)
+
+    def write(tmp: Path) -> None:
+        tmp.write_text(text, encoding="utf-8")
+
+    return atomic_write(path, write, overwrite=overwrite)
 
 
 def toml_value(value: Any) -> str:

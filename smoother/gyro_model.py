@@ -4,7 +4,8 @@ An outer loop of stage-2 solves (:func:`gyro_matrix_loop`): the gyro corrected b
 (M0⁻¹ g), re-preintegrated; the correction S(0) = δ with I + E = M0 (I + D(δ)) linearised like the bias
 (:func:`smoother.kinematics.scale_to_bias`; B(i) is the effective bias b + A_i δ); δ absorbed into M after
 each solve, until it moves by less than :data:`SCALE_TOL` (at most :data:`SCALE_OUTER` solves). Weak priors:
-``SmootherParams.gyro_scale_prior`` / ``gyro_misalignment_prior``.
+``SmootherParams.gyro_scale_prior`` / ``gyro_misalignment_prior`` around 0, or a device profile's mean and 1σ
+(``SmootherParams.device``, :meth:`smoother.params.SmootherParams.gyro_matrix_prior`).
 
 Whether the symmetric misalignment is in the log is decided from the log (:func:`misalignment_test`): after the
 scale-only loop, a warm-started symmetric one; its Wald statistic W, deflated by the split halves'
@@ -93,7 +94,7 @@ def gyro_matrix_loop(
     steps: list[list[float]] = []
     infos: list[dict[str, Any]] = []
     iterations = 0
-    sig_s = np.r_[np.full(3, p.gyro_scale_prior), np.full(n_s - 3, p.gyro_misalignment_prior)]
+    sig_s = p.gyro_matrix_prior(n_s)[1]
     sol = built = scale_A = None
     for n_out in range(SCALE_OUTER):
         prep.gyro = corrected(raw, Mg)
@@ -134,6 +135,24 @@ def absorbed(res: Loop, K: int) -> tuple[gtsam.Values, np.ndarray, np.ndarray]:
     return with_bias(res.values, b), b, res.Mg @ (np.eye(3) + gyro_matrix(d))
 
 
+def prior_misalignment(p: SmootherParams) -> np.ndarray:
+    """The misalignment [xy, xz, yz] the test measures the log's against: the device profile's (0 without one)."""
+    return gyro_matrix_params(p.gyro_matrix_prior(3)[0], 6)[3:]
+
+
+def initial_gyro_matrix(p: SmootherParams, gyro_matrix0: np.ndarray | None, auto: bool) -> np.ndarray:
+    """Where the gyro-matrix loop starts: ``gyro_matrix0`` (3, 3) (the previous window's estimate) or the prior's
+    mean I + E0 (the identity without a device profile); with the misalignment model still to be decided
+    (``auto``) its off-diagonals are the prior's (the scale-only model keeps them fixed)."""
+    E0 = p.gyro_matrix_prior(3)[0]
+    Mg = np.eye(3) + E0 if gyro_matrix0 is None else np.array(gyro_matrix0, dtype=np.float64)
+    if auto:
+        Mg = np.diag(np.diag(Mg))
+        if p.device is not None:
+            Mg = Mg + (E0 - np.diag(np.diag(E0)))
+    return Mg
+
+
 def s_covariance(sol: Any) -> np.ndarray | None:
     """Cov(S(0)) (n_s, n_s) from the last elimination (S is eliminated last: its conditional is R S = d, so the
     marginal is (RᵀR)⁻¹), or None without one."""
@@ -163,7 +182,8 @@ def misalignment_test(
     solved alone with the symmetric model: f = max(1, rms of the halves' mean-bias difference in their sigmas),
     None when the halves cannot say) deflates W by f². The symmetric solution is kept when W / f² still exceeds
     the threshold, else the scale-only one; ``diagnostics['gyro_misalignment_test']`` has the numbers and the
-    unchosen model's keyframe biases."""
+    unchosen model's keyframe biases. With a device profile (``SmootherParams.device``) m̂ is measured against the
+    profile's misalignment (:func:`prior_misalignment`), the scale-only model's fixed off-diagonals."""
     ts = time.perf_counter()
     K = len(prep.kf)
     info: dict[str, Any] = {"threshold": WALD_THRESHOLD}
@@ -188,7 +208,8 @@ def misalignment_test(
     if cov is not None and np.isfinite(c_sym) and c_sym > 0:
         cm = cov[3:, 3:]
         sig_m = np.sqrt(np.diag(cm)).tolist()
-        wald = float(m @ np.linalg.solve(cm, m)) / c_sym
+        dm = m - prior_misalignment(p)
+        wald = float(dm @ np.linalg.solve(cm, dm)) / c_sym
     f = float("nan")
     reason = ""
     take = bool(res_sym.sol.converged and np.isfinite(wald) and wald > WALD_THRESHOLD)
@@ -248,7 +269,7 @@ def _screen(
     """One Gauss–Newton step of the symmetric model from the converged scale-only solution (``values``, ``bias``,
     ``Mg`` absorbed): m̂ and Cov(m̂) to first order (the step's elimination). Clearly below the threshold
     (:data:`WALD_SCREEN`): the scale-only loop with that step's record (``info`` filled), else None."""
-    sig6 = np.r_[np.full(3, p.gyro_scale_prior), np.full(3, p.gyro_misalignment_prior)]
+    sig6 = p.gyro_matrix_prior(6)[1]
     prep.gyro = corrected(prep.info["_gyro_raw"], Mg)
     prep.static_gyro = corrected(prep.info["_static_gyro_raw"], Mg)
     sol1, built1, _, _ = solve_stage(
@@ -257,10 +278,11 @@ def _screen(
     c1 = chi2_per_dof(built1, sol1.values, sol1.final_error, 6, with_h)
     M1 = Mg @ (np.eye(3) + gyro_matrix(sol1.values.atVector(S(0))))
     m1 = gyro_matrix_params(M1 - np.diag(np.diag(M1)), 6)[3:]
+    dm1 = m1 - prior_misalignment(p)
     cov1 = s_covariance(sol1)
     w1 = float("nan")
     if cov1 is not None and np.isfinite(c1) and c1 > 0:
-        w1 = float(m1 @ np.linalg.solve(cov1[3:, 3:], m1)) / c1
+        w1 = float(dm1 @ np.linalg.solve(cov1[3:, 3:], dm1)) / c1
     info["wald_one_step"] = w1
     full_step = bool(sol1.line_steps) and sol1.line_steps[-1] == 1.0
     if not (full_step and np.isfinite(w1) and w1 < WALD_SCREEN * WALD_THRESHOLD):

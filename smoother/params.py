@@ -14,7 +14,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
+import numpy as np
+
 from imu.sensor import DEFAULT_SENSOR, G0, SensorModel
+from smoother.device import DeviceProfile
 from smoother.errors import SmootherError
 
 #: The constraint families and estimated states of the model (:attr:`SmootherParams.model_parts`).
@@ -58,6 +61,12 @@ class SmootherParams:
             consumer MEMS gyro datasheets give a sensitivity tolerance of ±1–3 %).
         gyro_misalignment_prior: 1-sigma prior of each symmetric off-diagonal gyro-matrix term around 0
             (dimensionless; default 0.01: datasheet cross-axis sensitivity of consumer gyros, ±1 %).
+        device: the device's gyro matrix measured on several of its logs (:class:`smoother.device.DeviceProfile`,
+            from :func:`smoother.device.estimate_profile` or a file, ``DeviceProfile.load(path)``) or None
+            (default: no profile). With one, the gyro-matrix prior is centred on the profile's mean with its 1σ
+            for a new log of the device, in place of 0 ± ``gyro_scale_prior`` (and 0 ± ``gyro_misalignment_prior``
+            where the profile has the misalignment); the loop starts from that matrix, and the misalignment test
+            asks whether the log's misalignment differs from the profile's.
 
     Estimator terms (what the model does not describe, combined in quadrature with the sensor's values)
         motion_gyro_noise: white gyro-rate error of the IMU factors beyond the sensor's noise (rad/s/√Hz):
@@ -99,6 +108,7 @@ class SmootherParams:
     gravity_m_s2: float = G0
     gyro_scale_prior: float = 0.03
     gyro_misalignment_prior: float = 0.01
+    device: DeviceProfile | None = None
 
     motion_gyro_noise: float = _excess(_TOTAL_GYRO_NOISE, DEFAULT_SENSOR.gyro_noise_density)
     motion_accel_noise: float = _excess(_TOTAL_ACCEL_NOISE, DEFAULT_SENSOR.accel_noise_density)
@@ -113,6 +123,11 @@ class SmootherParams:
     bias_tol_rad_s: float = 1.0e-5
 
     def __post_init__(self) -> None:
+        if self.device is not None and not isinstance(self.device, DeviceProfile):
+            raise SmootherError(
+                "SmootherParams.device must be a smoother.device.DeviceProfile or None, got "
+                f"{type(self.device).__name__}"
+            )
         if not isinstance(self.sensor, SensorModel):
             raise SmootherError(
                 f"SmootherParams.sensor must be an imu.sensor.SensorModel, got {type(self.sensor).__name__}"
@@ -141,12 +156,30 @@ class SmootherParams:
             raise SmootherError(
                 f"SmootherParams.model_parts must be a frozenset of {sorted(MODEL_PARTS)}, got {parts!r}"
             )
+        if self.device is not None and "gyro_scale" not in parts:
+            raise SmootherError(
+                f"SmootherParams.device (profile '{self.device.name}') is the prior of the gyro matrix, but "
+                "'gyro_scale' is not in model_parts; add it or leave device=None"
+            )
         if isinstance(self.max_iterations, bool) or not isinstance(self.max_iterations, int) or self.max_iterations < 1:
             raise SmootherError(f"SmootherParams.max_iterations must be an integer >= 1, got {self.max_iterations!r}")
 
     def uses(self, part: str) -> bool:
         """Whether ``part`` (one of :data:`MODEL_PARTS`) is in the model."""
         return part in self.model_parts
+
+    def gyro_matrix_prior(self, n_params: int) -> tuple[np.ndarray, np.ndarray]:
+        """The prior of the gyro matrix I + E (measured = (I + E) ω + b): its mean E0 (3, 3) and the 1σ (n_params,)
+        of the n_params estimated terms (3: the scale; 6: + the symmetric misalignment [xy, xz, yz]). Without a
+        ``device`` profile E0 = 0 with ``gyro_scale_prior`` / ``gyro_misalignment_prior``; with one, the
+        profile's mean and 1σ (the misalignment's datasheet prior where the profile has none)."""
+        mis_sigma = np.full(3, self.gyro_misalignment_prior)
+        if self.device is None:
+            return np.zeros((3, 3)), np.r_[np.full(3, self.gyro_scale_prior), mis_sigma][:n_params]
+        d = self.device
+        if d.gyro_misalignment_sigma is not None:
+            mis_sigma = np.asarray(d.gyro_misalignment_sigma, dtype=np.float64)
+        return d.gyro_matrix_error(), np.r_[np.asarray(d.gyro_scale_sigma, dtype=np.float64), mis_sigma][:n_params]
 
     # the model's noise per quantity: sensor ⊕ estimator term
     @property
@@ -179,4 +212,5 @@ class SmootherParams:
         out: dict[str, object] = {f.name: getattr(self, f.name) for f in fields(self)}
         out["sensor"] = self.sensor.to_dict()
         out["model_parts"] = sorted(self.model_parts)
+        out["device"] = None if self.device is None else self.device.to_dict()
         return out

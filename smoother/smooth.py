@@ -45,6 +45,7 @@ from smoother.gyro_model import (
     SCALE_WARM_TOL,
     absorbed,
     gyro_matrix_loop,
+    initial_gyro_matrix,
     misalignment_test,
 )
 from smoother.inputs import Mode, Prepared
@@ -333,10 +334,15 @@ def _stage2_gyro_matrix(
     """Stage 2 with the gyro matrix (:mod:`smoother.gyro_model`): the outer loop (from ``gyro_matrix0``), the
     misalignment test where the model is not yet decided, the fields joined once more."""
     K = len(prep.kf)
-    # current gyro matrix I + E (measured = (I + E) ω + b)
-    Mg = np.eye(3) if gyro_matrix0 is None else np.array(gyro_matrix0, dtype=np.float64)
-    if mode.misalignment == "auto":
-        Mg = np.diag(np.diag(Mg))  # the test starts from the scale-only model: no fixed off-diagonals
+    # current gyro matrix I + E (measured = (I + E) ω + b); the test starts from the scale-only model
+    Mg = initial_gyro_matrix(p, gyro_matrix0, mode.misalignment == "auto")
+    E0, sig0 = p.gyro_matrix_prior(6)
+    diag["gyro_matrix_prior"] = {
+        "source": "SmootherParams: 0 ± gyro_scale_prior / gyro_misalignment_prior" if p.device is None
+        else f"device profile '{p.device.name}' ({p.device.n_logs} logs)",
+        "mean": E0.tolist(),
+        "sigma": sig0.tolist(),
+    }
     first = "off" if mode.misalignment == "auto" else mode.misalignment
     # a window that starts from the previous window's converged matrix may stop at the looser warm tolerance
     warm_tol = SCALE_WARM_TOL if gyro_matrix0 is not None else 0.0

@@ -85,8 +85,13 @@ def solve_stage(
             prep.gyro - bias[idx, 3:], prep.gyro, prep.dt_s, prep.kf, ok, n_params=n_s, q_nb=prep.info["_q_refresh"]
         )
         # prior E ~ N(0, sig) with I + E = M0 (I + D(δ)): the mean is the δ that brings E to 0, D = M0⁻¹ − I
-        # (for a diagonal M0 = 1 + s0 exactly −s0 / (1 + s0))
-        mean = gyro_matrix_params(np.linalg.inv(M0) - np.eye(3), n_s)
+        # (for a diagonal M0 = 1 + s0 exactly −s0 / (1 + s0)); with a device profile E ~ N(E0, sig):
+        # D = M0⁻¹ (I + E0) − I
+        if p.device is None:
+            mean = gyro_matrix_params(np.linalg.inv(M0) - np.eye(3), n_s)
+        else:
+            E0 = p.gyro_matrix_prior(n_s)[0]
+            mean = gyro_matrix_params(np.linalg.inv(M0) @ (np.eye(3) + E0) - np.eye(3), n_s)
         # the accelerometer share C of δ's effect on Δv (without it the linearised δ bends Δv like a constant
         # gyro bias, and the outer loop's fixed point is off on weakly excited axes)
         src, row, col = np.nonzero(rate_jacobian(np.eye(3), n_s))
