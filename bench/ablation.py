@@ -9,6 +9,7 @@ constraint kind removed) on simulated and real (tyrex Nexus 5) walks. Prints mar
     .venv/bin/python bench/ablation.py samples [--params JSON]              # the bundled data/*.mcap vs truth
     .venv/bin/python bench/ablation.py velstat [--seeds 0] [--tyrex DIR]    # travel-direction correlation vs truth
     .venv/bin/python bench/ablation.py mistest [--seeds 0] [--tyrex DIR] [--params JSON]  # misalignment test stats
+    .venv/bin/python bench/ablation.py profile [--seeds 0] [--train 1 2]     # 12 scenarios with a device profile
 
 ``--params`` is a JSON object of SmootherParams changes, e.g. '{"keyframe_hz": 2.0}'; the key "without" takes a
 list of model parts to leave out (``smoother.params.MODEL_PARTS``), e.g. '{"without": ["gyro_scale"]}'.
@@ -499,6 +500,53 @@ def ablation(tyrex: Path | None) -> None:
         )
 
 
+#: The simulated device of ``profile``: its gyro scale-factor error, the same on every log (dimensionless).
+PROFILE_SCALE = (0.02, -0.015, 0.01)
+
+
+def profile(seeds: list[int], train: list[int]) -> None:
+    """Device profiles on the 12 scenarios: every log recorded by one simulated device (gyro scale error
+    :data:`PROFILE_SCALE` on every seed, :func:`imu.sim.with_gyro_scale`); per scenario a profile estimated
+    (:func:`smoother.device.estimate_profile`) from the ``train`` seeds' default runs, and each of ``seeds``
+    smoothed with the defaults and with ``SmootherParams(device=profile)``: RMS bias error, 2σ coverage, the
+    log's scale error."""
+    from imu.sim import simulate_scenario, with_gyro_scale
+    from smoother import SmootherParams, smooth
+    from smoother.device import estimate_profile
+
+    s_dev = np.array(PROFILE_SCALE)
+    print("| scenario | seed | profile scale error (%) ± 1σ | run | RMS x/y/z (deg/s) | 2σ cover x/y/z | "
+          "log's scale error (%) | status |")
+    print("|---|---|---|---|---|---|---|---|")
+    worst: dict[str, list[float]] = {"defaults": [], "profile": []}
+    for env in ENVS:
+        for mode in MODES:
+            name = f"{mode}-{env}"
+            refs = [smooth(with_gyro_scale(simulate_scenario(name, seed=k), s_dev)) for k in train]
+            try:
+                prof = estimate_profile(refs, name=name)
+            except Exception as err:  # a scenario whose training logs do not inform every axis
+                print(f"| {name} | | no profile: {err} | | | | | |", flush=True)
+                continue
+            pe = ", ".join(f"{100 * (a - b):+.2f}" for a, b in zip(prof.gyro_scale, s_dev))
+            ps = ", ".join(f"{100 * v:.2f}" for v in prof.gyro_scale_sigma)
+            for seed in seeds:
+                rec = with_gyro_scale(simulate_scenario(name, seed=seed), s_dev)
+                for run, par in (("defaults", SmootherParams()), ("profile", SmootherParams(device=prof))):
+                    ref = smooth(rec, par)
+                    err = ref.bias - rec.truth.gyro_bias.interp(ref.t_ns)  # type: ignore[union-attr]
+                    rms = np.degrees(np.sqrt(np.mean(err**2, axis=0)))
+                    cov = np.mean(np.abs(err) <= 2 * ref.sigma, axis=0)
+                    se = "—" if ref.gyro_scale is None else ", ".join(f"{100 * v:+.2f}" for v in ref.gyro_scale - s_dev)
+                    worst[run].append(float(rms.max()))
+                    print(f"| {name} | {seed} | {pe} ± {ps} | {run} | {'/'.join(f'{v:.4f}' for v in rms)} | "
+                          f"{'/'.join(f'{v:.2f}' for v in cov)} | {se} | {ref.status} |", flush=True)
+    for run, w in worst.items():
+        a = np.array(w)
+        print(f"\n{run}: {int((a <= 0.02).sum())} of {len(a)} within 0.02 deg/s on every axis; "
+              f"mean of the worst axis {a.mean():.4f} deg/s")
+
+
 def main() -> None:
     warnings.simplefilter("ignore")
     ap = argparse.ArgumentParser(description=__doc__)
@@ -524,6 +572,9 @@ def main() -> None:
     mt.add_argument("--seeds", type=int, nargs="+", default=[0])
     mt.add_argument("--params", type=json.loads, default={})
     mt.add_argument("--threshold", type=float, default=None, help="Wald threshold (default: the smoother's)")
+    pr = sub.add_parser("profile")
+    pr.add_argument("--seeds", type=int, nargs="+", default=[0])
+    pr.add_argument("--train", type=int, nargs="+", default=[1, 2])
     vs = sub.add_parser("velstat")
     vs.add_argument("--tyrex", type=Path, default=DEFAULT_TYREX)
     vs.add_argument("--seeds", type=int, nargs="+", default=[0])
@@ -538,6 +589,8 @@ def main() -> None:
         samples(args.params)
     elif args.cmd == "mistest":
         mistest(args.tyrex, args.seeds, args.params, args.threshold)
+    elif args.cmd == "profile":
+        profile(args.seeds, args.train)
     elif args.cmd == "velstat":
         velstat(args.tyrex, args.seeds)
     elif args.cmd == "mocap":

@@ -25,6 +25,7 @@ import typer
 
 if TYPE_CHECKING:
     from imu.sensor import SensorModel
+    from smoother.device import DeviceProfile
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="gyroref: offline reference gyro biases, the real-time EKF, and scoring studies.",
@@ -34,6 +35,17 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_
 _FORCE = typer.Option("--force", help="Replace existing outputs (never an input).")
 _SENSOR = typer.Option("--sensor", help="Device file (.toml/.json) of the physical sensor: noise densities, bias "
                        "random walks, ranges (imu.sensor.SensorModel; see data/sensors/phone-default.toml).")
+
+
+_DEVICE_PROFILE = typer.Option("--device-profile", help="Device profile (.toml/.json) from `gyroref device-profile`: "
+                               "the smoother's gyro-matrix prior is centred on the device's measured scale "
+                               "(smoother.device.DeviceProfile).")
+
+
+def _device_profile(path: Path | None) -> DeviceProfile | None:
+    from smoother.device import DeviceProfile
+
+    return None if path is None else DeviceProfile.load(path)
 
 
 def _sensor(path: Path | None) -> SensorModel | None:
@@ -225,6 +237,7 @@ def smooth(
     keyframe_hz: Annotated[float | None, typer.Option(callback=_positive,
                                                       help="Keyframe rate (default: SmootherParams).")] = None,
     sensor: Annotated[Path | None, _SENSOR] = None,
+    device_profile: Annotated[Path | None, _DEVICE_PROFILE] = None,
     force: Annotated[bool, _FORCE] = False,
     read_options: dict[str, Any] | None = None,
 ) -> None:
@@ -236,7 +249,7 @@ def smooth(
     from smoother import smooth as run_smooth
 
     _check_out(out, force, (log,))
-    params = SmootherParams()
+    params = SmootherParams(device=_device_profile(device_profile))
     if keyframe_hz is not None:
         params = dataclasses.replace(params, keyframe_hz=keyframe_hz)
     params, extra = with_sensor(run_smooth, params, _sensor(sensor))
@@ -283,6 +296,7 @@ def compare_(
     reference: Annotated[str, typer.Option(help="'smoother' or 'none' (score against truth only).")] = "smoother",
     threshold: Annotated[float, typer.Option(callback=_positive, help="Convergence threshold, deg/s.")] = 0.1,
     sensor: Annotated[Path | None, _SENSOR] = None,
+    device_profile: Annotated[Path | None, _DEVICE_PROFILE] = None,
     force: Annotated[bool, _FORCE] = False,
     read_options: dict[str, Any] | None = None,
 ) -> None:
@@ -291,7 +305,8 @@ def compare_(
 
     typer.echo(run_compare(log, out, peers=peers, estimators=estimator or [], files=estimate or [],
                            reference=reference, threshold_deg_s=threshold, force=force, sensor=_sensor(sensor),
-                           read_options=read_options or {}, estimate_topic=estimate_topic))
+                           read_options=read_options or {}, estimate_topic=estimate_topic,
+                           device_profile=_device_profile(device_profile)))
 
 
 _STUDY_HELP = "\n\n".join([
@@ -303,6 +318,8 @@ _STUDY_HELP = "\n\n".join([
     "\"time_column\": \"t\", \"gyro_columns\": [\"gx\", \"gy\", \"gz\"], \"accel_columns\": [\"ax\", \"ay\", "
     "\"az\"]}}; in a CSV manifest the same object as JSON text in an 'options' column. The names are the "
     "flags' without '--', with '_' for '-' (gyro_unit, time_column).",
+    "--device-profile FILE gives every log the smoother's device profile; a manifest's 'device_profile' column "
+    "(a path, relative to the manifest) gives a log its own, which wins.",
 ])
 
 
@@ -327,6 +344,7 @@ def study(
     retry_errors: Annotated[bool, typer.Option("--retry-errors", help="Rerun logs that failed before.")] = False,
     report: Annotated[bool, typer.Option("--report/--no-report", help="Write tables, figures, report.html.")] = True,
     sensor: Annotated[Path | None, _SENSOR] = None,
+    device_profile: Annotated[Path | None, _DEVICE_PROFILE] = None,
     read_options: dict[str, Any] | None = None,
 ) -> None:
     """Every log x every estimator on Dask (the help text: :data:`_STUDY_HELP`)."""
@@ -335,7 +353,28 @@ def study(
     typer.echo(run_study(source, example=example, out=out, scheduler=scheduler, workers=workers,
                          estimators=estimator or [], reference=reference, real_dir=real_dir, duration_s=duration,
                          retry_errors=retry_errors, report=report, sensor=_sensor(sensor),
-                         read_options=read_options or {}))
+                         read_options=read_options or {}, device_profile=_device_profile(device_profile)))
+
+
+@app.command(name="device-profile")
+@_reads_log
+def device_profile_(
+    logs: Annotated[list[Path], typer.Argument(help="Two or more logs of one device (any format `gyroref info` "
+                                                    "reads).")],
+    out: Annotated[Path, typer.Option("-o", "--out", help="Output profile: .toml or .json.")],
+    name: Annotated[str, typer.Option("--name", help="The device's name in the profile (default: the first "
+                                                     "log's device label).")] = "",
+    sensor: Annotated[Path | None, _SENSOR] = None,
+    force: Annotated[bool, _FORCE] = False,
+    read_options: dict[str, Any] | None = None,
+) -> None:
+    """Estimate a device profile (gyro scale and misalignment, with 1σ) once from several logs of one device;
+    `smooth`, `compare` and `study` reuse it with --device-profile. A log that cannot be read or smoothed is
+    reported and skipped."""
+    from compare.commands import run_device_profile
+
+    typer.echo(run_device_profile(logs, out, name=name, force=force, sensor=_sensor(sensor),
+                                  read_options=read_options or {}))
 
 
 # --- main: one line per problem ---------------------------------------------------------------------------

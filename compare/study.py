@@ -64,7 +64,9 @@ class LogSpec:
     ``sim:<scenario>:seed=<n>[:duration=<s>]``. ``name`` (default: derived from the source), ``device``,
     ``mode``, ``environment``: labels; empty ones are filled from the log's metadata. ``options``: keyword
     options for the reader (:func:`imu.read`, e.g. ``(("gyro_unit", "deg/s"),)``; list values as tuples),
-    sorted by name; not used by simulator specs.
+    sorted by name; not used by simulator specs. ``device_profile``: a device profile file (``.toml``/``.json``,
+    :class:`smoother.device.DeviceProfile`) for this log's smoother, or '' (the study's); its content is part of
+    the log's key.
     """
 
     source: str
@@ -73,6 +75,7 @@ class LogSpec:
     mode: str = ""
     environment: str = ""
     options: tuple[tuple[str, Any], ...] = ()
+    device_profile: str = ""
 
     @property
     def label(self) -> str:
@@ -111,6 +114,18 @@ def load_log(spec: LogSpec) -> Recording:
     import imu
 
     return imu.read(spec.source, **{k: list(v) if isinstance(v, tuple) else v for k, v in spec.options})
+
+
+def with_device_profile(params: CompareParams, spec: LogSpec) -> CompareParams:
+    """``params`` with the smoother's device profile of ``spec`` (its ``device_profile`` file) when it has one."""
+    if not spec.device_profile:
+        return params
+    from smoother import SmootherParams
+    from smoother.device import DeviceProfile
+
+    base = params.smoother if params.smoother is not None else SmootherParams()
+    prof = DeviceProfile.load(spec.device_profile)
+    return dataclasses.replace(params, smoother=dataclasses.replace(base, device=prof))
 
 
 def reader_options(options: Any, where: str) -> tuple[tuple[str, Any], ...]:
@@ -202,6 +217,12 @@ def content_hash(spec: LogSpec) -> str:
             raise CompareError(f"study log {p}: no such file or folder")
         _hash_path(h, p)
     h.update(repr(spec.options).encode())
+    if spec.device_profile:
+        try:
+            h.update(Path(spec.device_profile).read_bytes())
+        except OSError as err:
+            raise CompareError(f"study log {spec.label}: device profile {spec.device_profile}: cannot read it "
+                               f"({err.strerror})") from None
     return h.hexdigest()
 
 
@@ -281,7 +302,7 @@ def run_job(spec: LogSpec, params: StudyParams, key: str) -> JobResult:
             warnings.simplefilter("ignore")
             rec = load_log(spec)
             ests = [get_estimator(n) for n in params.estimators]
-            cmp = compare_log(rec, ests, params.compare, log=spec.label)
+            cmp = compare_log(rec, ests, with_device_profile(params.compare, spec), log=spec.label)
     except Exception as err:  # a bad log must not stop the study
         msg = describe_error(err)
         return JobResult(key, "error", msg, error_rows(key, spec, msg, time.perf_counter() - t),
@@ -550,10 +571,11 @@ def scan_folder(folder: str | Path) -> list[LogSpec]:
 
 def read_manifest(path: str | Path) -> list[LogSpec]:
     """A manifest: CSV/TSV with a ``path`` (relative to the manifest's folder, or absolute) or ``source``
-    (e.g. a ``sim:`` spec) column and optional ``name, device, mode, environment, options``; or JSON: a list
-    of objects with the same keys. ``options``: the log's reader options (:attr:`LogSpec.options`), in JSON an
-    object (``"options": {"gyro_unit": "deg/s", "gyro_columns": ["gx", "gy", "gz"]}``), in a CSV cell the same
-    object as JSON text (empty: none)."""
+    (e.g. a ``sim:`` spec) column and optional ``name, device, mode, environment, options, device_profile``; or
+    JSON: a list of objects with the same keys. ``options``: the log's reader options (:attr:`LogSpec.options`),
+    in JSON an object (``"options": {"gyro_unit": "deg/s", "gyro_columns": ["gx", "gy", "gz"]}``), in a CSV cell
+    the same object as JSON text (empty: none). ``device_profile``: the log's device profile file
+    (:attr:`LogSpec.device_profile`; relative to the manifest's folder, or absolute)."""
     p = Path(path)
     if not p.exists():
         raise CompareError(f"manifest {p}: no such file")
@@ -587,8 +609,24 @@ def read_manifest(path: str | Path) -> list[LogSpec]:
             src = str(q if q.is_absolute() else (p.parent / q))
         specs.append(LogSpec(src, name=str(r.get("name", "") or ""), device=str(r.get("device", "") or ""),
                              mode=str(r.get("mode", "") or ""), environment=str(r.get("environment", "") or ""),
-                             options=_manifest_options(r.get("options", ""), f"manifest {p}: row {i}")))
+                             options=_manifest_options(r.get("options", ""), f"manifest {p}: row {i}"),
+                             device_profile=_manifest_profile(r.get("device_profile", ""), p)))
     return specs
+
+
+def _manifest_profile(cell: Any, manifest: Path) -> str:
+    """A manifest's ``device_profile`` entry (a path, relative to the manifest's folder or absolute; '' none),
+    checked now: a bad file stops the study before any work (:class:`smoother.errors.SmootherError` naming the
+    file and the key)."""
+    text = str(cell or "").strip()
+    if not text:
+        return ""
+    from smoother.device import DeviceProfile
+
+    q = Path(text)
+    path = q if q.is_absolute() else manifest.parent / q
+    DeviceProfile.load(path)
+    return str(path)
 
 
 def _manifest_options(cell: Any, where: str) -> tuple[tuple[str, Any], ...]:

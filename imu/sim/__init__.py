@@ -56,9 +56,10 @@ from imu.sim.carry import CARRY_MODES, MODES, CarryMode
 from imu.sim.catalogue import SCENARIOS, get_scenario, list_scenarios
 from imu.sim.profiles import PROFILES, DeviceProfile, get_profile, sensor_model
 from imu.sim.scenario import Scenario
-from imu.sim.simulate import T0_NS, simulate, simulate_scenario
+from imu.sim.simulate import T0_NS, simulate, simulate_scenario, with_gyro_scale
 
 __all__ = [
     "CARRY_MODES", "MODES", "PROFILES", "SCENARIOS", "T0_NS", "CarryMode", "DeviceProfile", "Scenario",
     "get_profile", "get_scenario", "list_scenarios", "sensor_model", "simulate", "simulate_scenario",
+    "with_gyro_scale",
 ]

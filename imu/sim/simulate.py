@@ -237,6 +237,26 @@ def _intervals(plan: Plan, scenario: Scenario, field: MagneticField, tg_ns: np.n
             "mode_transition": changes}
 
 
+def with_gyro_scale(rec: Recording, scale: np.ndarray) -> Recording:
+    """A simulated ``rec`` as a gyro whose scale-factor error is ``scale`` (3,) would have recorded it (the drawn
+    ``truth.gyro_scale`` replaced): the bias-free part of every gyro sample rescaled by (1 + s) / (1 + s_drawn),
+    quantisation and clipping left as drawn. Many logs of *one* simulated device (the same scale on every seed),
+    e.g. for device profiles (:mod:`smoother.device`). Needs the truth bias at every gyro sample (simulate without
+    ``truth_rate_hz``); :class:`ImuError` otherwise."""
+    tr = rec.truth
+    if tr is None or tr.gyro_bias is None or tr.gyro_scale is None or len(tr.gyro_bias) < len(rec.gyro):
+        raise ImuError(f"{rec.meta.source}: with_gyro_scale needs a simulated log with the truth bias at every gyro "
+                       "sample (simulate without truth_rate_hz)")
+    s = np.asarray(scale, dtype=np.float64)
+    if s.shape != (3,) or not np.all(np.isfinite(s)) or np.abs(s).max() >= 0.5:
+        raise ImuError(f"with_gyro_scale: scale={scale!r} must be 3 finite scale-factor errors (e.g. 0.01 = 1 %)")
+    g = rec.gyro
+    b = tr.gyro_bias.interp(g.t_ns)  # (the truth's own samples: every gyro stamp, also around a dropout)
+    vals = (g.values - b) * ((1.0 + s) / (1.0 + tr.gyro_scale)) + b
+    return rec.replace(gyro=Stream(g.name, g.t_ns, vals, g.source, g.saturated),
+                       truth=dataclasses.replace(tr, gyro_scale=s.copy()))
+
+
 def simulate_scenario(name: str, seed: int = 0, duration_s: float | None = None,
                       rate_hz: float | None = None, *, truth_rate_hz: float | None = None,
                       sensor: SensorModel | None = None) -> Recording:
