@@ -31,8 +31,8 @@ left-out group's figures for it are printed. Runs are cached per walk × candida
 **Device profile** (``--device-profile``, smoother): for each left-out group, a
 :class:`smoother.device.DeviceProfile` estimated (:func:`smoother.device.estimate_profile`) from the default runs
 of the *training* groups' walks of the same device, and the left-out group's walks smoothed with
-``SmootherParams(device=profile)``; printed before/after. A group whose device no other group has gets no profile
-(its row shows the defaults only).
+``SmootherParams(device=profile)``; printed before/after. A group whose device no other group has: leave one walk
+out within the group (each walk smoothed with the profile of the group's other walks; the row says so).
 """
 
 from __future__ import annotations
@@ -337,7 +337,8 @@ def device_profile_rotations(defaults: list[dict[str, Any]], specs: list[Any], r
                              ) -> list[dict[str, Any]]:
     """Issue 16 item 3: per left-out group, a device profile estimated from the training groups' walks of the
     same device (their default runs), and the left-out group's walks smoothed with it. A group with no other
-    group of its device gets no profile (its figures are the defaults', and the row says so)."""
+    group of its device: leave one walk out within the group (each walk's profile from the group's other walks;
+    the row says so)."""
     from smoother.device import estimate_profile
 
     by_seq = {w["sequence"]: w for w in defaults}
@@ -350,19 +351,32 @@ def device_profile_rotations(defaults: list[dict[str, Any]], specs: list[Any], r
         train = [w for w in defaults if group_of(w) != g and w["device"] == dev]
         ests = [e for e in (walk_estimate(w) for w in train) if e is not None]
         row: dict[str, Any] = {"left_out": g, "device": dev, "train_groups": sorted({group_of(w) for w in train}),
-                               "n_train": len(ests), "profile": None, "sequences": []}
+                               "n_train": len(ests), "profile": None, "lowo": False, "sequences": []}
         if len(ests) >= 2:
-            prof = estimate_profile(ests, name=f"{dev} from {', '.join(row['train_groups'])}")
-            row["profile"] = prof
+            row["profile"] = estimate_profile(ests, name=f"{dev} from {', '.join(row['train_groups'])}")
+        else:  # no other group of the device: each walk's profile from the group's other walks
+            row["lowo"] = True
+            row["train_groups"] = [g]
+        own = {w["sequence"]: walk_estimate(w) for w in defaults if group_of(w) == g}
+        profiles = []
+        for sp in specs:
+            seq = Path(sp.source).name
+            if seq not in by_seq or group_of(by_seq[seq]) != g:
+                continue
+            prof = row["profile"]
+            if row["lowo"]:
+                others = [e for q, e in own.items() if q != seq and e is not None]
+                if len(others) < 2:
+                    continue
+                prof = estimate_profile(others, name=f"{dev} from {g} without {seq}")
+            profiles.append(prof)
             key_ov = json.dumps({"device": prof.to_dict()}, sort_keys=True)
-            for sp in specs:
-                seq = Path(sp.source).name
-                if seq in by_seq and group_of(by_seq[seq]) == g:
-                    key = hashlib.sha256(f"smoother|{chash}|{key_ov}|{seq}".encode()).hexdigest()[:20]
-                    f = cache / f"{seq}-{key}.json"
-                    row["sequences"].append((seq, f))
-                    if not f.is_file():
-                        jobs.append((f"profile-{g}", seq, sp.source, {"device": prof}, f))
+            key = hashlib.sha256(f"smoother|{chash}|{key_ov}|{seq}".encode()).hexdigest()[:20]
+            f = cache / f"{seq}-{key}.json"
+            row["sequences"].append((seq, f))
+            if not f.is_file():
+                jobs.append((f"profile-{g}", seq, sp.source, {"device": prof}, f))
+        row["profiles"] = profiles
         rows.append(row)
     print(f"device profile: {len(jobs)} walks to run with their group's profile", file=sys.stderr, flush=True)
     run_jobs("smoother", jobs, refs, tol_of, workers)
@@ -383,20 +397,25 @@ def print_profile_rotations(rows: list[dict[str, Any]], defaults: dict[str, dict
         g = row["left_out"]
         base = defaults[g]
         prof = row["profile"]
-        if prof is None:
-            txt = f"none: no other group of {row['device']} ({row['n_train']} training walks of it)"
-        else:
-            sc = "/".join(f"{100 * v:+.1f}" for v in prof.gyro_scale)
-            sg = "/".join(f"{100 * v:.1f}" for v in prof.gyro_scale_sigma)
-            txt = f"{prof.n_logs} walks of {', '.join(row['train_groups'])}; {sc} ± {sg}"
-        figs = {"defaults": base}
+        profs = row["profiles"]
+        if profs:
+            sc = "/".join(f"{100 * v:+.1f}" for v in np.mean([q.gyro_scale for q in profs], axis=0))
+            sg = "/".join(f"{100 * v:.1f}" for v in np.mean([q.gyro_scale_sigma for q in profs], axis=0))
         if prof is not None:
+            txt = f"{prof.n_logs} walks of {', '.join(row['train_groups'])}; {sc} ± {sg}"
+        elif profs:
+            txt = (f"no other group of {row['device']}: leave one walk out within the group ({profs[0].n_logs} "
+                   f"walks each; mean of the {len(profs)} profiles {sc} ± {sg})")
+        else:
+            txt = f"none: no other group of {row['device']} and too few walks of it"
+        figs = {"defaults": base}
+        if profs:
             figs["profile"] = summarize(row["walks"])
         for run, f in figs.items():
             print(f"| {g} | {txt} | {run} | {f['within_goal']} of {f['n']} | {_fmt3(f['rms_deg_s'])} | "
                   f"{f['coverage_2sigma']:.2f} | {f['max_z']:.1f} | {f['axes_beyond_4sigma']} |")
-        out[g] = {"profile": None if prof is None else prof.to_dict(), "figures": figs,
-                  "walks": row.get("walks", [])}
+        out[g] = {"profile": None if prof is None else prof.to_dict(), "leave_one_walk_out": row["lowo"],
+                  "profiles": [q.to_dict() for q in profs], "figures": figs, "walks": row.get("walks", [])}
     return out
 
 

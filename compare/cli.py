@@ -257,6 +257,9 @@ def smooth(
     ref = run_smooth(rec, params, progress=True, **extra)
     ref.write(out, overwrite=force)
     typer.echo(ref.describe())
+    if params.device is not None:
+        typer.echo(f"  gyro-matrix prior: device profile '{params.device.name}' ({params.device.n_logs} logs, "
+                   f"{device_profile})")
 
 
 @app.command(name="filter")

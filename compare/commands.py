@@ -191,6 +191,6 @@ def run_device_profile(logs: Sequence[Path], out: Path, *, name: str = "", force
     prof.save(out, overwrite=force)
     lines = [prof.describe()]
     if skipped:
-        lines.append(f"skipped {len(skipped)} log(s): " + "; ".join(skipped))
+        lines.append(f"skipped {len(skipped)} of {len(logs)} logs (the warnings above say why)")
     lines.append(f"wrote {out}")
     return "\n".join(lines)
