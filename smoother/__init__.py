@@ -10,8 +10,10 @@ constraint kind: ``imu_factors`` (IMU and bias), ``pedestrian`` (velocity prior,
 solve: ``stages`` (one solve), ``gyro_model`` (the gyro-matrix loop, the misalignment test), ``solve``
 (Gauss–Newton) → ``sigma`` (marginals, unit weight, residual correlation, split halves; ``covariance``,
 ``unit_weight``, ``residual_correlation``) → ``reference`` (the result). ``smooth`` is the entry point (windows
-of long logs); ``params`` the settings. Kernels: ``factors`` (custom factors), ``batch`` (the same linearised in
-bulk), ``preintegrate``, ``kinematics``, ``velocity`` (travel-direction statistic).
+of long logs); ``params`` the settings; ``device`` a device profile (the gyro matrix estimated once from several
+logs of one device, reused as the prior: ``SmootherParams(device=...)``). Kernels: ``factors`` (custom
+factors), ``batch`` (the same linearised in bulk), ``preintegrate``, ``kinematics``, ``velocity``
+(travel-direction statistic).
 """
 
 from smoother.errors import SmootherError
