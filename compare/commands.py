@@ -142,7 +142,9 @@ def run_device_profile(logs: Sequence[Path], out: Path, *, name: str = "", force
 
     Checked before any work: ``out`` is a .toml/.json path, not one of the logs, new (or ``force``) and
     writable. A log that cannot be read or smoothed, or whose smoother result has no gyro-matrix estimate, is
-    reported (a warning) and skipped; :class:`CompareError` when fewer than two logs remain.
+    reported (a warning) and skipped; :class:`CompareError` when fewer than two logs remain. A log given twice
+    (the same file after resolving links) counts once; logs whose recordings name different devices
+    (``meta.device``) are combined with a warning: a profile is one device's.
     """
     import warnings
 
@@ -161,6 +163,13 @@ def run_device_profile(logs: Sequence[Path], out: Path, *, name: str = "", force
         raise CompareError(f"{out}: unknown output type '{out.suffix}'; a device profile is .toml or .json")
     check_not_input(out, logs)
     check_writable(out, force)
+    unique: dict[Path, Path] = {}
+    for log in logs:
+        if Path(log).resolve() in unique:
+            warnings.warn(f"{log}: given more than once; counted once", stacklevel=2)
+        unique.setdefault(Path(log).resolve(), Path(log))
+    logs = list(unique.values())
+    devices: dict[str, str] = {}
     params, extra = with_sensor(smooth, SmootherParams(), sensor)
     ests: list[GyroMatrixEstimate] = []
     skipped: list[str] = []
@@ -175,12 +184,17 @@ def run_device_profile(logs: Sequence[Path], out: Path, *, name: str = "", force
                 raise SmootherError(f"the smoother failed: {ref.message}")
             ests.append(GyroMatrixEstimate.from_reference(ref, str(log)))
             device = device or rec.meta.device
+            devices.setdefault(rec.meta.device or "unknown", str(log))
         except (ImuError, SmootherError) as err:
             msg = f"{log}: skipped ({' '.join(str(err).split())})"
             skipped.append(msg)
             bar.clear()
             warnings.warn(msg, stacklevel=2)
     bar.close()
+    if len(devices) > 1:
+        warnings.warn("device profile: the logs name different devices ("
+                      + ", ".join(f"'{d}' in {p}" for d, p in devices.items())
+                      + "); a profile is one device's: pass the logs of one device", stacklevel=2)
     if len(ests) < MIN_LOGS:
         raise CompareError(f"device profile: {len(ests)} of {len(logs)} logs gave a gyro-matrix estimate; "
                            f"need at least {MIN_LOGS} logs of the device")

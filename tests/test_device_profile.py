@@ -186,6 +186,11 @@ def test_cli_device_profile_skips_a_bad_log_and_refuses_to_overwrite(
     assert out.read_bytes() == before
     assert main(["device-profile", str(logs[0]), str(bad), "-o", str(tmp_path / "one.toml")]) == 1
     assert "need at least 2 logs" in capsys.readouterr().err and not (tmp_path / "one.toml").exists()
+    # the same file twice (here through a link) is one log, not two
+    (tmp_path / "again.mcap").symlink_to(logs[0])
+    assert main(["device-profile", str(logs[0]), str(tmp_path / "again.mcap"), "-o", str(tmp_path / "dup.toml")]) == 1
+    cap = capsys.readouterr()
+    assert "given more than once; counted once" in cap.err and "need at least 2 logs" in cap.err
 
 
 @pytest.mark.parametrize("command", ["smooth", "compare", "study"])
