@@ -16,7 +16,9 @@ mean of the smoothed σ over the walk; filter: the mean of the last 10 s of the 
 (``FILTER_TAIL_S``). Per walk: error e = estimate − reference per axis (deg/s); **within goal** when
 ``|e| <= tol + h`` on every axis, tol = 0.25 (smoother) / 0.3 (filter) for non-running walks, 0.6 for running
 (carry mode ``running-*``); **2σ coverage** = fraction of axes with ``|e| <= 2 σ_total``, ``σ_total =
-sqrt(σ_est² + h²)``; ``max |e|/σ_total``; the filter's **convergence time** = the first time from which the
+sqrt(σ_est² + h²)``; ``max |e|/σ_total`` and the axes beyond 4σ; and, so that an over-wide σ shows as well as
+an over-confident one, the median σ_est over the group's axes and the median and rms of ``|e|/σ_total`` (a σ
+that fits its errors has rms ≈ 1; a σ several times the error, median ≪ 0.5); the filter's **convergence time** = the first time from which the
 estimate stays within the walk's goal on every axis to the end (inf: never).
 
 **Leave one group out.** Candidates = the defaults plus every ``--candidate NAME=field=value,...`` (fields of
@@ -228,6 +230,8 @@ def summarize(walks: list[dict[str, Any]]) -> dict[str, Any]:
         "n": len(walks), "within_goal": int(sum(w["within_goal"] for w in walks)),
         "rms_deg_s": np.sqrt((e**2).mean(axis=0)).tolist(), "rms_all_deg_s": float(np.sqrt((e**2).mean())),
         "coverage_2sigma": float((z <= 2.0).mean()), "max_z": float(z.max()),
+        "median_sigma_deg_s": float(np.median([w["sigma_deg_s"] for w in walks])),
+        "median_z": float(np.median(z)), "rms_z": float(np.sqrt((z**2).mean())),
         "axes_beyond_4sigma": int((z > 4.0).sum()),
         "convergence_median_s": None if np.isnan(conv).all() else float(np.median(conv)),
         "never_converged": int(np.isinf(conv).sum()),
@@ -260,14 +264,16 @@ def _short(seq: str) -> str:
 def print_groups(estimator: str, name: str, groups: dict[str, dict[str, Any]]) -> None:
     conv = estimator == "filter"
     print(f"\n### {estimator}: candidate `{name}`, per group\n")
-    print("| group | walks within goal | RMS x/y/z (deg/s) | 2σ coverage (axes) | max abs(e)/σ_total | axes > 4σ |"
+    print("| group | walks within goal | RMS x/y/z (deg/s) | 2σ coverage (axes) | max abs(e)/σ_total | axes > 4σ | "
+          "median σ_est (deg/s) | median, rms abs(e)/σ_total |"
           + (" convergence median (s), never |" if conv else "") + " worst walks (error x/y/z deg/s) |")
-    print("|---|---|---|---|---|---|" + ("---|" if conv else "") + "---|")
+    print("|---|---|---|---|---|---|---|---|" + ("---|" if conv else "") + "---|")
     for g, s in groups.items():
         worst = "; ".join(f"{_short(w['sequence'])} {_fmt3(w['error_deg_s'], '+.2f')}" for w in s["worst"])
         cv = f" {_conv_txt(s['convergence_median_s'])}, {s['never_converged']} |" if conv else ""
         print(f"| {g} | {s['within_goal']} of {s['n']} | {_fmt3(s['rms_deg_s'])} | {s['coverage_2sigma']:.2f} | "
-              f"{s['max_z']:.1f} | {s['axes_beyond_4sigma']} |{cv} {worst} |")
+              f"{s['max_z']:.1f} | {s['axes_beyond_4sigma']} | {s['median_sigma_deg_s']:.3f} | "
+              f"{s['median_z']:.2f}, {s['rms_z']:.2f} |{cv} {worst} |")
 
 
 def print_walks(estimator: str, name: str, walks: list[dict[str, Any]]) -> None:
@@ -370,9 +376,10 @@ def main(argv: list[str] | None = None) -> None:
         print(f"\n### {est}: leave one group out (training score: walks within goal, then 2σ coverage, "
               "then all-axis RMS)\n")
         print("| left-out group | chosen candidate (training: within goal, coverage, RMS) | walks within goal | "
-              "RMS x/y/z (deg/s) | 2σ coverage | max abs(e)/σ_total |"
-              + (" convergence median (s) |" if est == "filter" else "") + " worst walk |")
-        print("|---|---|---|---|---|---|" + ("---|" if est == "filter" else "") + "---|")
+              "RMS x/y/z (deg/s) | 2σ coverage | max abs(e)/σ_total | axes > 4σ | median σ_est (deg/s) | "
+              "median, rms abs(e)/σ_total |" + (" convergence median (s) |" if est == "filter" else "")
+              + " worst walk |")
+        print("|---|---|---|---|---|---|---|---|---|" + ("---|" if est == "filter" else "") + "---|")
         for g in groups:
             train = {n: summarize([w for w in results[n] if group_of(w) != g]) for n in cands}
             chosen = max(cands, key=lambda n: training_score(train[n]))
@@ -382,8 +389,9 @@ def main(argv: list[str] | None = None) -> None:
             tr = train[chosen]
             tr_txt = f"{tr['within_goal']} of {tr['n']}, {tr['coverage_2sigma']:.2f}, {tr['rms_all_deg_s']:.2f}"
             print(f"| {g} | {chosen} ({tr_txt}) | {fig['within_goal']} of {fig['n']} | {_fmt3(fig['rms_deg_s'])} | "
-                  f"{fig['coverage_2sigma']:.2f} | {fig['max_z']:.1f} |{cv} {_short(w0['sequence'])} "
-                  f"{_fmt3(w0['error_deg_s'], '+.2f')} |")
+                  f"{fig['coverage_2sigma']:.2f} | {fig['max_z']:.1f} | {fig['axes_beyond_4sigma']} | "
+                  f"{fig['median_sigma_deg_s']:.3f} | {fig['median_z']:.2f}, {fig['rms_z']:.2f} |{cv} "
+                  f"{_short(w0['sequence'])} {_fmt3(w0['error_deg_s'], '+.2f')} |")
             out["rotations"].append({"left_out": g, "chosen": chosen,
                                      "training": {n: train[n] for n in cands}, "left_out_figures": fig})
     if a.json:
