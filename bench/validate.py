@@ -18,8 +18,9 @@ mean of the smoothed σ over the walk; filter: the mean of the last 10 s of the 
 (carry mode ``running-*``); **2σ coverage** = fraction of axes with ``|e| <= 2 σ_total``, ``σ_total =
 sqrt(σ_est² + h²)``; ``max |e|/σ_total`` and the axes beyond 4σ; and, so that an over-wide σ shows as well as
 an over-confident one, the median σ_est over the group's axes and the median and rms of ``|e|/σ_total`` (a σ
-that fits its errors has rms ≈ 1; a σ several times the error, median ≪ 0.5); the filter's **convergence time** = the first time from which the
-estimate stays within the walk's goal on every axis to the end (inf: never).
+that fits its errors has rms ≈ 1; a σ several times the error, median ≪ 0.5); the filter's **convergence
+time** = the first time from which the estimate stays within the walk's goal on every axis to the end (inf:
+never).
 
 **Leave one group out.** Candidates = the defaults plus every ``--candidate NAME=field=value,...`` (fields of
 SmootherParams / FilterParams; a value is parsed by the default's type, ``none`` for None). For each of the
