@@ -12,6 +12,9 @@
 4. Split halves (:func:`split_halves`, applied by :func:`smoother.smooth`): each half of the log solved alone;
    the bias sigma × f = max(1, rms over axes of the halves' mean-bias difference in their own sigmas) — a model
    error the residuals do not show makes the halves disagree.
+5. Model error (:mod:`smoother.model_error`, applied by :func:`smoother.smooth` last): in quadrature, the
+   shift of the bias when the magnetometer or the velocity prior is left out, beyond twice that solution's own
+   sigma — a wrong constraint that the residuals and the halves do not show still makes the families disagree.
 """
 
 from __future__ import annotations

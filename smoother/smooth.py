@@ -14,7 +14,8 @@ Pipeline of one window (:func:`_smooth_window`)
    loop and the misalignment model decided from the log (:mod:`smoother.gyro_model`); the fields joined once
    more with stage 2's attitude (and stage 2 solved again when the grouping changes).
 4. Sigma (:mod:`smoother.sigma`): marginals, unit weight, residual correlation; for the whole log (not
-   windowed) the split-half check.
+   windowed) the split-half check and the model-error term of the constraint families' agreement
+   (:mod:`smoother.model_error`).
 
 Where the time goes and why it is laid out so (``bench/RESULTS.md``): the custom factors are linearised in
 bulk (:mod:`smoother.batch`), the samples reach gtsam's preintegration in exact blocks
@@ -50,6 +51,7 @@ from smoother.gyro_model import (
 from smoother.inputs import Mode, Prepared
 from smoother.kinematics import gyro_matrix
 from smoother.magnetometer import join_fields, readings_per_keyframe, rejoin
+from smoother.model_error import FAMILIES, with_family_sensitivity
 from smoother.params import SmootherParams
 from smoother.pedestrian import PedestrianTuning, stage2_tuning
 from smoother.prepare import biases, initial_values, prepare, travel_direction
@@ -105,9 +107,11 @@ def smooth(rec: Recording, params: SmootherParams = DEFAULT_PARAMS, progress: bo
     if not windowed:
         ref = _smooth_window(rec, params, mode, progress, diag)
         ref = _split_check(rec, params, mode, ref)
+        ref = _family_check(rec, params, mode, ref)
     else:
         ref = _smooth_windows(rec, params, mode, progress, diag)
         ref.diagnostics["sigma_split"] = {"applied": False, "reason": "windowed log (longer than window_s)"}
+        ref.diagnostics["sigma_model_error"] = {"applied": False, "reason": "windowed log (longer than window_s)"}
     ref.diagnostics.setdefault("timings_s", {})["total"] = time.perf_counter() - t_all
     return ref
 
@@ -157,6 +161,27 @@ def _split_check(rec: Recording, p: SmootherParams, mode: Mode, ref: Reference) 
     diag = {**ref.diagnostics, "sigma_split": info}
     diag["timings_s"] = {**diag.get("timings_s", {}), "sigma_split": time.perf_counter() - ts}
     return dataclasses.replace(ref, table=table, diagnostics=diag)
+
+
+def _family_check(rec: Recording, p: SmootherParams, mode: Mode, ref: Reference) -> Reference:
+    """The model-error term of the sigma (:mod:`smoother.model_error`): ``rec`` solved once more without each
+    constraint family of :data:`smoother.model_error.FAMILIES` that the model has (the magnetometer only where
+    the full solve had magnetometer factors), with the misalignment model chosen on the whole log. Returns a new
+    Reference (``diagnostics['sigma_model_error']``)."""
+    ts = time.perf_counter()
+    chosen = ref.diagnostics.get("gyro_misalignment_test", {}).get("chosen")
+    if mode.misalignment == "auto" and chosen in N_PARAMS:
+        mode = dataclasses.replace(mode, misalignment=chosen)
+    has = {"mag": ref.diagnostics.get("factor_counts", {}).get("mag", 0) > 0, "velocity": True}
+    fams = tuple(f for f in FAMILIES if p.uses(f) and has.get(f, True))
+
+    def without(f: str) -> Reference:
+        return _smooth_window(rec, dataclasses.replace(p, model_parts=p.model_parts - {f}), mode, False, {})
+
+    out = with_family_sensitivity(ref, fams, without)
+    out.diagnostics["timings_s"] = {**out.diagnostics.get("timings_s", {}),
+                                    "sigma_model_error": time.perf_counter() - ts}  # fmt: skip
+    return out
 
 
 def _misalignment_split_factor(rec: Recording, p: SmootherParams, mode: Mode) -> float | None:

@@ -1,0 +1,97 @@
+"""Step 5 of the sigma (:mod:`smoother.sigma`), the model-error term: how far the bias moves when one constraint
+family is left out, beyond what that solution's own sigma allows.
+
+The marginals, the unit weight, the residual correlation and the split halves all measure the model against
+itself: a constraint that is wrong in the same way over the whole log (a pocket's or a swinging arm's
+accelerations the pedestrian velocity prior takes for tilt; a field the magnetometer periods take as constant)
+pulls the bias without raising the residuals much and without making the halves disagree. The log can still
+say whether its constraint families agree: solve it once more without family f (:data:`FAMILIES`), with the
+misalignment model chosen on the whole log. With Δ_f the shift of the log's mean bias and σ_f that solution's
+mean sigma (per axis), the term is
+
+    σ_m = max over f of max(0, |Δ_f| − K σ_f),   K = :data:`EXCESS_SIGMAS`,
+
+added in quadrature to every gyro-bias sigma. Where the families agree, each reduced solution lies within its
+own sigma of the full one and σ_m = 0; where they disagree by more, the bias is not determined to better than
+the disagreement. It is a bound on what the log cannot separate, not an error propagation.
+
+Measured (issue 16, ``bench/diagnose_sigma.py``, ``bench/validate.py smoother``; commit messages carry the
+figures): on the 42 tyrex walks leaving out the gravity factors or the pseudo-position bounds moves the mean
+bias by < 0.5 σ on every axis (they are not in :data:`FAMILIES`: their solve would cost without informing);
+leaving out the magnetometer or the velocity prior moves it by up to several σ on the walks the sigma
+missed (a swinging walk: 1.25 deg/s without the magnetometer, its error 0.29 with σ 0.05). On the 12
+simulated paper-protocol walks, where every constraint holds, the term is 0 on every axis and walk at K = 2
+(and at K = 1).
+
+The full log only: a log longer than ``window_s`` (solved in windows) gets no term (its cost, two more solves
+of every window, is beyond the smoother's hour budget), nor does a failed solve; ``diagnostics
+['sigma_model_error']`` says which, and gives Δ_f, σ_f and σ_m.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from imu.columns import SIGMA
+from smoother.errors import SmootherError
+from smoother.reference import Reference
+
+__all__ = ["EXCESS_SIGMAS", "FAMILIES", "family_excess", "with_family_sensitivity"]
+
+#: The constraint families left out in turn (:data:`smoother.params.MODEL_PARTS` names): the two whose absence
+#: moves the bias on real walks (module docstring).
+FAMILIES: tuple[str, ...] = ("mag", "velocity")
+#: A shift counts beyond this many of the reduced solution's own sigma (2: its 95 % interval; chosen by the
+#: leave-one-group-out protocol on the tyrex walks among 0, 1, 2 as the tightest sigma with 2σ coverage
+#: ≥ 0.95 and no axis beyond 4σ on the two training groups, the same in all three rotations).
+EXCESS_SIGMAS = 2.0
+
+
+def family_excess(shift: np.ndarray, sigma_reduced: np.ndarray, k: float = EXCESS_SIGMAS) -> np.ndarray:
+    """max(0, |shift| − k σ) per axis: the part of a reduced solution's shift (3,) its own sigma (3,) does not
+    explain (same units as the inputs)."""
+    return np.maximum(0.0, np.abs(np.asarray(shift, dtype=float)) - k * np.asarray(sigma_reduced, dtype=float))
+
+
+def with_family_sensitivity(
+    ref: Reference, families: tuple[str, ...], solve_without: Callable[[str], Reference]
+) -> Reference:
+    """``ref`` with the model-error term (module docstring) in quadrature on every gyro-bias sigma.
+
+    ``families``: the families of :data:`FAMILIES` that are in ``ref``'s model; ``solve_without(f)``: the log
+    solved without family f. A reduced solve that fails or raises is skipped (its family gives no term; the
+    diagnostics say why). Returns a new Reference; ``diagnostics['sigma_model_error']`` has per family the
+    shift Δ_f and σ_f (rad/s, (3,) each), the term σ_m (rad/s (3,)) and the mean gyro sigma before it."""
+    d = ref.diagnostics
+    if ref.status == "failed":
+        info: dict[str, Any] = {"applied": False, "reason": "failed solve"}
+        return dataclasses.replace(ref, diagnostics={**d, "sigma_model_error": info})
+    b = ref.bias.mean(axis=0)
+    per: dict[str, Any] = {}
+    terms = [np.zeros(3)]
+    for f in families:
+        try:
+            r = solve_without(f)
+        except SmootherError as e:
+            per[f] = {"used": False, "reason": str(e)}
+            continue
+        if r.status == "failed":
+            per[f] = {"used": False, "reason": f"the solve without '{f}' failed: {r.message}"}
+            continue
+        shift = r.bias.mean(axis=0) - b
+        s_f = np.nanmean(r.sigma, axis=0)
+        ex = family_excess(shift, s_f)
+        terms.append(ex)
+        per[f] = {"used": True, "shift_rad_s": shift.tolist(), "sigma_rad_s": s_f.tolist(),
+                  "excess_rad_s": ex.tolist(), "status": r.status}  # fmt: skip
+    s_m = np.max(terms, axis=0)
+    table = ref.table.copy()
+    for j, c in enumerate(SIGMA):
+        table[c] = np.hypot(table[c].to_numpy(), s_m[j])
+    info = {"applied": True, "k_sigmas": EXCESS_SIGMAS, "sigma_rad_s": s_m.tolist(),
+            "sigma_before_rad_s": np.nanmean(ref.sigma, axis=0).tolist(), "families": per}  # fmt: skip
+    return dataclasses.replace(ref, table=table, diagnostics={**d, "sigma_model_error": info})
