@@ -58,12 +58,14 @@ def family_excess(shift: np.ndarray, sigma_reduced: np.ndarray, k: float = EXCES
 
 
 def with_family_sensitivity(
-    ref: Reference, families: tuple[str, ...], solve_without: Callable[[str], Reference]
+    ref: Reference, families: tuple[str, ...], solve_without: Callable[[str], Reference], sigma_scale: float = 1.0
 ) -> Reference:
     """``ref`` with the model-error term (module docstring) in quadrature on every gyro-bias sigma.
 
     ``families``: the families of :data:`FAMILIES` that are in ``ref``'s model; ``solve_without(f)``: the log
-    solved without family f. A reduced solve that fails or raises is skipped (its family gives no term; the
+    solved without family f; ``sigma_scale``: the factor on the reduced solutions' sigma (the full log's
+    split-half factor, :func:`smoother.sigma.split_halves`: their sigma as over-confident as the full one's, 1
+    where the log was not split). A reduced solve that fails or raises is skipped (its family gives no term; the
     diagnostics say why). Returns a new Reference; ``diagnostics['sigma_model_error']`` has per family the
     shift Δ_f and σ_f (rad/s, (3,) each), the term σ_m (rad/s (3,)) and the mean gyro sigma before it."""
     d = ref.diagnostics
@@ -83,7 +85,7 @@ def with_family_sensitivity(
             per[f] = {"used": False, "reason": f"the solve without '{f}' failed: {r.message}"}
             continue
         shift = r.bias.mean(axis=0) - b
-        s_f = np.nanmean(r.sigma, axis=0)
+        s_f = np.nanmean(r.sigma, axis=0) * sigma_scale
         ex = family_excess(shift, s_f)
         terms.append(ex)
         per[f] = {"used": True, "shift_rad_s": shift.tolist(), "sigma_rad_s": s_f.tolist(),
@@ -92,6 +94,6 @@ def with_family_sensitivity(
     table = ref.table.copy()
     for j, c in enumerate(SIGMA):
         table[c] = np.hypot(table[c].to_numpy(), s_m[j])
-    info = {"applied": True, "k_sigmas": EXCESS_SIGMAS, "sigma_rad_s": s_m.tolist(),
+    info = {"applied": True, "k_sigmas": EXCESS_SIGMAS, "sigma_scale": sigma_scale, "sigma_rad_s": s_m.tolist(),
             "sigma_before_rad_s": np.nanmean(ref.sigma, axis=0).tolist(), "families": per}  # fmt: skip
     return dataclasses.replace(ref, table=table, diagnostics={**d, "sigma_model_error": info})

@@ -178,7 +178,8 @@ def _family_check(rec: Recording, p: SmootherParams, mode: Mode, ref: Reference)
     def without(f: str) -> Reference:
         return _smooth_window(rec, dataclasses.replace(p, model_parts=p.model_parts - {f}), mode, False, {})
 
-    out = with_family_sensitivity(ref, fams, without)
+    split = ref.diagnostics.get("sigma_split", {})
+    out = with_family_sensitivity(ref, fams, without, float(split["factor"]) if split.get("applied") else 1.0)
     out.diagnostics["timings_s"] = {**out.diagnostics.get("timings_s", {}),
                                     "sigma_model_error": time.perf_counter() - ts}  # fmt: skip
     return out
