@@ -7,25 +7,31 @@ accelerations the pedestrian velocity prior takes for tilt; a field the magnetom
 pulls the bias without raising the residuals much and without making the halves disagree. The log can still
 say whether its constraint families agree: solve it once more without family f (:data:`FAMILIES`), with the
 misalignment model chosen on the whole log. With Δ_f the shift of the log's mean bias and σ_f that solution's
-mean sigma (per axis), the term is
+mean sigma × the log's split-half factor (per axis; the reduced solution's sigma on the same footing as the
+full one's), the term is
 
     σ_m = max over f of max(0, |Δ_f| − K σ_f),   K = :data:`EXCESS_SIGMAS`,
 
 added in quadrature to every gyro-bias sigma. Where the families agree, each reduced solution lies within its
-own sigma of the full one and σ_m = 0; where they disagree by more, the bias is not determined to better than
+own 2σ of the full one and σ_m = 0; where they disagree by more, the bias is not determined to better than
 the disagreement. It is a bound on what the log cannot separate, not an error propagation.
 
-Measured (issue 16, ``bench/diagnose_sigma.py``, ``bench/validate.py smoother``; commit messages carry the
-figures): on the 42 tyrex walks leaving out the gravity factors or the pseudo-position bounds moves the mean
-bias by < 0.5 σ on every axis (they are not in :data:`FAMILIES`: their solve would cost without informing);
-leaving out the magnetometer or the velocity prior moves it by up to several σ on the walks the sigma
-missed (a swinging walk: 1.25 deg/s without the magnetometer, its error 0.29 with σ 0.05). On the 12
-simulated paper-protocol walks, where every constraint holds, the term is 0 on every axis and walk at K = 2
-(and at K = 1).
+Measured (issue 16; ``bench/diagnose_sigma.py``, ``bench/validate.py smoother``, ``bench/ablation.py sweep``):
+on the 42 tyrex walks leaving out the gravity factors moves the mean bias by at most 1.2 of its sigma, the
+pseudo-position bounds by at most 0.16 (they are not in :data:`FAMILIES`: below K, their solves would cost
+without adding to the term); leaving out the magnetometer or the velocity prior moves it by several sigma on
+the walks the sigma missed (Guillaume Dist Swinging, error x −0.29 deg/s with σ 0.05: 1.25 deg/s without the
+magnetometer).
+With the term, 2σ coverage per group (σ ⊕ the mocap half-spread) 1.00 / 0.88 / 0.93 -> 1.00 / 0.98 / 0.98,
+max |e|/σ 1.4 / 5.8 / 2.4 -> 1.2 / 2.1 / 2.4, no axis beyond 4σ (2 before), median σ 0.17 / 0.15 / 0.17 ->
+0.23 / 0.26 / 0.27 deg/s (Nexus 5 / Guillaume / Jakob; estimates bit-identical). On the 12 simulated
+paper-protocol walks, where every constraint holds, the term is 0 on every walk and axis (the largest shift
+1.5 σ_f; median rms(error/σ) 0.49 / 0.78 / 0.74 and 2σ coverage 0.979 unchanged).
 
-The full log only: a log longer than ``window_s`` (solved in windows) gets no term (its cost, two more solves
-of every window, is beyond the smoother's hour budget), nor does a failed solve; ``diagnostics
-['sigma_model_error']`` says which, and gives Δ_f, σ_f and σ_m.
+The full log only: a log longer than ``window_s`` (solved in windows) gets no term (two more solves of every
+window would be beyond the smoother's hour budget), nor does a failed solve; ``diagnostics
+['sigma_model_error']`` says which, and gives Δ_f, σ_f and σ_m. Cost: two more solves of the log, without
+the misalignment test or split halves (the 12 simulated 150-s walks: 0.9–1.4 s of 2.2–5.2 s).
 """
 
 from __future__ import annotations
@@ -45,9 +51,10 @@ __all__ = ["EXCESS_SIGMAS", "FAMILIES", "family_excess", "with_family_sensitivit
 #: The constraint families left out in turn (:data:`smoother.params.MODEL_PARTS` names): the two whose absence
 #: moves the bias on real walks (module docstring).
 FAMILIES: tuple[str, ...] = ("mag", "velocity")
-#: A shift counts beyond this many of the reduced solution's own sigma (2: its 95 % interval; chosen by the
-#: leave-one-group-out protocol on the tyrex walks among 0, 1, 2 as the tightest sigma with 2σ coverage
-#: ≥ 0.95 and no axis beyond 4σ on the two training groups, the same in all three rotations).
+#: A shift counts beyond this many of the reduced solution's own sigma: its 95 % interval, fixed before the
+#: figures, not tuned. On the tyrex walks 1.5–3 give the same coverage (0.95–1.00 per group, max |e|/σ ≤ 2.7);
+#: tuned per leave-one-group-out rotation to the tightest sigma that keeps the two training groups at ≥ 0.95
+#: coverage it comes out 3 / 6 / 4 and the left-out Guillaume group falls to 0.88 with two axes beyond 4σ at 6.
 EXCESS_SIGMAS = 2.0
 
 

@@ -54,6 +54,9 @@ def test_the_term_is_the_largest_excess_in_quadrature_and_a_failed_family_is_ski
     np.testing.assert_allclose(out.sigma, np.broadcast_to(np.hypot(s, [0.003, 0.002, 0.002]), (4, 3)), rtol=1e-12)
     np.testing.assert_allclose(info["sigma_before_rad_s"], s, rtol=1e-12)
     np.testing.assert_array_equal(ref.sigma, np.broadcast_to(s, (4, 3)))  # the input is not changed
+    # the reduced sigmas × 2 (a split-half factor of 2): the mag excess 0.001/0/0, the velocity one 0
+    scaled = with_family_sensitivity(ref, ("mag", "velocity"), reduced.__getitem__, sigma_scale=2.0)
+    np.testing.assert_allclose(scaled.diagnostics["sigma_model_error"]["sigma_rad_s"], [0.001, 0.0, 0.0], atol=1e-15)
 
 
 def test_families_that_agree_leave_the_sigma_alone_and_a_raising_solve_is_reported() -> None:
