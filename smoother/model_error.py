@@ -72,9 +72,10 @@ def with_family_sensitivity(
     ``families``: the families of :data:`FAMILIES` that are in ``ref``'s model; ``solve_without(f)``: the log
     solved without family f; ``sigma_scale``: the factor on the reduced solutions' sigma (the full log's
     split-half factor, :func:`smoother.sigma.split_halves`: their sigma as over-confident as the full one's, 1
-    where the log was not split). A reduced solve that fails or raises is skipped (its family gives no term; the
-    diagnostics say why). Returns a new Reference; ``diagnostics['sigma_model_error']`` has per family the
-    shift Δ_f and σ_f (rad/s, (3,) each), the term σ_m (rad/s (3,)) and the mean gyro sigma before it."""
+    where the log was not split). A reduced solve that raises, fails or does not converge (no solution of the
+    reduced model: a drifting estimate) is skipped, its family gives no term. Returns a new Reference;
+    ``diagnostics['sigma_model_error']`` has per family the shift Δ_f and σ_f (rad/s, (3,) each) or why it was
+    skipped, the term σ_m (rad/s (3,)) and the mean gyro sigma before it."""
     d = ref.diagnostics
     if ref.status == "failed":
         info: dict[str, Any] = {"applied": False, "reason": "failed solve"}
@@ -88,15 +89,15 @@ def with_family_sensitivity(
         except SmootherError as e:
             per[f] = {"used": False, "reason": str(e)}
             continue
-        if r.status == "failed":
-            per[f] = {"used": False, "reason": f"the solve without '{f}' failed: {r.message}"}
+        if r.status != "ok":  # a solve that did not converge is no solution of the reduced model
+            per[f] = {"used": False, "reason": f"the solve without '{f}' is {r.status}: {r.message}"}
             continue
         shift = r.bias.mean(axis=0) - b
         s_f = np.nanmean(r.sigma, axis=0) * sigma_scale
         ex = family_excess(shift, s_f)
         terms.append(ex)
         per[f] = {"used": True, "shift_rad_s": shift.tolist(), "sigma_rad_s": s_f.tolist(),
-                  "excess_rad_s": ex.tolist(), "status": r.status}  # fmt: skip
+                  "excess_rad_s": ex.tolist()}  # fmt: skip
     s_m = np.max(terms, axis=0)
     table = ref.table.copy()
     for j, c in enumerate(SIGMA):

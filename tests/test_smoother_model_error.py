@@ -36,20 +36,21 @@ def test_family_excess_is_the_shift_beyond_k_sigmas() -> None:
 def test_the_term_is_the_largest_excess_in_quadrature_and_a_failed_family_is_skipped() -> None:
     """Full solution b = 0.01/0.02/0.03, σ = 0.001 on every axis; without 'mag' the bias moves by 0.005/0/−0.004
     with σ 0.001 (excess 0.003/0/0.002), without 'velocity' by 0.001/0.006/0 with σ 0.002 (excess 0/0.002/0),
-    and a third family's solve fails: the term is the per-axis maximum 0.003/0.002/0.002, the estimate is
-    unchanged, every sigma is √(0.001² + term²)."""
+    and the solves without two more families fail or do not converge (skipped): the term is the per-axis
+    maximum 0.003/0.002/0.002, the estimate is unchanged, every sigma is √(0.001² + term²)."""
     b, s = np.array([0.01, 0.02, 0.03]), np.full(3, 0.001)
     ref = _ref(b, s)
     reduced = {
         "mag": _ref(b + np.array([0.005, 0.0, -0.004]), np.full(3, 0.001)),
         "velocity": _ref(b + np.array([0.001, 0.006, 0.0]), np.full(3, 0.002)),
         "gravity": _ref(b + 1.0, np.full(3, 1e-6), status="failed"),
+        "pseudo_position": _ref(b + 1.0, np.full(3, 1e-6), status="not_converged"),
     }
-    out = with_family_sensitivity(ref, ("mag", "velocity", "gravity"), reduced.__getitem__)
+    out = with_family_sensitivity(ref, ("mag", "velocity", "gravity", "pseudo_position"), reduced.__getitem__)
     info = out.diagnostics["sigma_model_error"]
     assert info["applied"]
     np.testing.assert_allclose(info["sigma_rad_s"], [0.003, 0.002, 0.002], atol=1e-15)
-    assert not info["families"]["gravity"]["used"]
+    assert not info["families"]["gravity"]["used"] and not info["families"]["pseudo_position"]["used"]
     np.testing.assert_array_equal(out.bias, ref.bias)
     np.testing.assert_allclose(out.sigma, np.broadcast_to(np.hypot(s, [0.003, 0.002, 0.002]), (4, 3)), rtol=1e-12)
     np.testing.assert_allclose(info["sigma_before_rad_s"], s, rtol=1e-12)
