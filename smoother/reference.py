@@ -134,6 +134,17 @@ class Reference:
                 + (f"; {mt['reason']}" if mt.get("reason") else "")
                 + ")"
             )
+        me = d.get("sigma_model_error") or {}
+        if me.get("applied") and max(me["sigma_rad_s"]) > 0:
+            term = "/".join(f"{v:.3f}" for v in np.degrees(me["sigma_rad_s"]))
+            fams = ", ".join(
+                f"without {f} {'/'.join(f'{v:+.2f}' for v in np.degrees(x['shift_rad_s']))}"
+                for f, x in me["families"].items() if x.get("used")
+            )  # fmt: skip
+            lines.append(
+                f"  model error: the constraint families disagree (bias shift {fams} deg/s); sigma includes "
+                f"{term} deg/s x/y/z for it"
+            )
         mj = d.get("mag_period_join")
         if mj and mj.get("n_before", 0) > 1:
             lines.append(

@@ -121,9 +121,11 @@ def test_the_term_covers_a_turning_field_and_is_zero_on_the_clean_log() -> None:
         term = np.degrees(info["sigma_rad_s"])
         if not turning:
             np.testing.assert_array_equal(term, 0.0)
+            assert "model error" not in ref.describe()
             np.testing.assert_allclose(sig, before, rtol=1e-12)
             assert np.all(np.abs(err) <= 2 * sig), (err, sig)
             continue
         assert abs(err[0]) > 2 * before[0], (err, before)  # the sigma without the term misses it
         assert 0.05 <= term[0] <= 0.2, term
+        assert "model error: the constraint families disagree" in ref.describe()
         assert np.all(np.abs(err) <= 2 * sig), (err, sig)
