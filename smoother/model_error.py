@@ -24,7 +24,7 @@ the walks the sigma missed (Guillaume Dist Swinging, error x −0.29 deg/s with 
 magnetometer).
 With the term, 2σ coverage per group (σ ⊕ the mocap half-spread) 1.00 / 0.88 / 0.93 -> 1.00 / 0.98 / 0.98,
 max |e|/σ 1.4 / 5.8 / 2.4 -> 1.2 / 2.1 / 2.4, no axis beyond 4σ (2 before), median σ 0.17 / 0.15 / 0.17 ->
-0.23 / 0.26 / 0.27 deg/s (Nexus 5 / Guillaume / Jakob; estimates bit-identical). On the 12 simulated
+0.23 / 0.26 / 0.25 deg/s (Nexus 5 / Guillaume / Jakob; estimates bit-identical). On the 12 simulated
 paper-protocol walks, where every constraint holds, the term is 0 on every walk and axis (the largest shift
 1.5 σ_f; median rms(error/σ) 0.49 / 0.78 / 0.74 and 2σ coverage 0.979 unchanged).
 
