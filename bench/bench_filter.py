@@ -24,7 +24,8 @@ import numpy as np
 
 from filter import FilterParams, run
 from filter.coeffs import Coefficients, coefficients
-from filter.run import prepare, run_python
+from filter.kernel import run_python
+from filter.run import prepare
 from imu.columns import BIAS, SIGMA, T_NS
 
 #: FilterParams overrides from ``--set`` (the bench's settings for every run)

@@ -15,6 +15,10 @@ from typing import NamedTuple
 
 from filter.params import DEG, FilterParams
 
+#: start-up window (s): gyro, accelerometer and magnetometer data averaged in the first body frame for the initial
+#: attitude (METHOD.md eq. 12): long enough to average a stride's accelerations down, short for a quick start
+INIT_S = 1.0
+
 # --- initial uncertainty (1σ of P0) and the drives of the other sensor-error states ---------------------------
 #: accelerometer bias 1σ (m/s²): 60 mg, the zero-g offset class of consumer MEMS accelerometers (±40–80 mg)
 ACCEL_BIAS_SIGMA0_M_S2 = 0.06 * 9.80665
@@ -83,6 +87,8 @@ MAG_JOIN_GAP_S = 2.5
 MAG_JOIN_TOL_UT = 3.0
 MAG_JOIN_SCATTER_K = 3.0
 MAG_JOIN_TOL_MAX_UT = 8.0
+#: forgetting length (accepted updates) of the running mean |ν|² that scales the period-join tolerance
+JOIN_N = 100
 #: no join while the exponentially weighted SD of |m| (time constant MAG_JOIN_SPREAD_TAU_S s) is at or above
 #: MAG_JOIN_SPREAD_MAX_UT µT: a field whose magnitude moves by that much is no uniform field
 MAG_JOIN_SPREAD_MAX_UT = 6.0

@@ -12,11 +12,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from filter.coeffs import ACCEL_SAT_MIN_FRACTION, ACCEL_SAT_WINDOW_S, Coefficients
-from filter.ekf import FLAG_GATE, GyroCalibrationEKF
+from filter.ekf import FLAG_GATE
 from filter.errors import FilterError
-from filter.health import CUM_COLUMNS, cum_row, health_summary, health_table, innovation_summary
+from filter.health import CUM_COLUMNS, health_summary, health_table, innovation_summary
 from filter.params import DEFAULT_PARAMS, FilterParams
-from filter.state import DBG
 from filter.track import STATUS_NO_OUTPUT, STATUS_OK, Track, table_from_arrays
 from imu.recording import Recording
 from imu.sensor import SensorModel
@@ -219,48 +218,10 @@ class KernelOutput:
     cum: np.ndarray | None = None
 
 
-def run_python(inp: FilterInputs, params: FilterParams, coeffs: Coefficients | None = None) -> KernelOutput:
-    """The readable reference path: the streaming :class:`GyroCalibrationEKF` fed every event (``coeffs``: the
-    record of every number, default :func:`filter.coeffs.coefficients` of ``params``)."""
-    ekf = GyroCalibrationEKF(params, inp.t0_ns, gravity=inp.gravity, gyro_rate_hz=inp.gyro_rate_hz, coeffs=coeffs)
-    period = 1.0 / ekf.c.output_hz
-    next_out = math.nan
-    ts, xs, ss, fs, cs = [], [], [], [], []
-    for k, i in zip(inp.kind.tolist(), inp.index.tolist()):
-        if k == KIND_GYRO:
-            ekf.step_gyro(int(inp.t_gyro_ns[i]), inp.gyro[i], bool(inp.quasi_static[i]))
-            if ekf.initialised:
-                t = inp.t_gyro[i]
-                if math.isnan(next_out):
-                    next_out = t
-                if t >= next_out:
-                    snap = ekf.snapshot()
-                    ts.append(int(inp.t_gyro_ns[i]))
-                    xs.append(snap.x)
-                    sig = np.sqrt(np.diag(snap.P))
-                    sig[DBG] *= snap.sigma_factor  # the reported gyro-bias σ (correlated innovations)
-                    ss.append(sig)
-                    fs.append(snap.flags)
-                    cs.append(cum_row(ekf.nis_sum, ekf.alpha_sum, ekf.counts))
-                    while next_out <= t:
-                        next_out += period
-        elif k == KIND_ACCEL:
-            ekf.step_accel(int(inp.t_accel_ns[i]), inp.accel[i], bool(inp.accel_saturated[i]))
-        else:
-            ekf.step_mag(int(inp.t_mag_ns[i]), inp.mag[i], int(inp.qsmf_id[i]))
-    if not ts:
-        return KernelOutput(np.zeros(0, np.int64), np.zeros((0, ekf.ne + 1)), np.zeros((0, ekf.ne)),
-                            np.zeros(0, np.int64),
-                            dict(ekf.counts), dict(ekf.nis_sum), ekf.bias_drive, ekf.whiteness, ekf.sigma_factor,
-                            np.zeros((0, len(CUM_COLUMNS))))
-    return KernelOutput(np.array(ts, np.int64), np.array(xs), np.array(ss), np.array(fs, np.int64),
-                        dict(ekf.counts), dict(ekf.nis_sum), ekf.bias_drive, ekf.whiteness, ekf.sigma_factor,
-                        np.array(cs))
-
-
 def run(rec: Recording, params: FilterParams = DEFAULT_PARAMS, detections: Detections | None = None, *,
         sensor: SensorModel | None = None, coeffs: Coefficients | None = None) -> Track:
-    """The EKF over a whole log (``params.kernel``: 'numba' fast path or 'python' reference) -> :class:`Track`.
+    """The EKF over a whole log (``params.kernel``: 'numba' the compiled event loop, 'python' the same source
+    uncompiled) -> :class:`Track`.
 
     Causal throughout: every estimate depends only on samples up to its time (the detectors too). ``sensor``:
     the physical sensor (replaces ``params.sensor`` when given; :meth:`imu.sensor.SensorModel.load`). ``coeffs``:
@@ -272,12 +233,9 @@ def run(rec: Recording, params: FilterParams = DEFAULT_PARAMS, detections: Detec
     t_start = time.perf_counter()
     inp = prepare(rec, params, detections)
     t_prep = time.perf_counter() - t_start
-    if params.kernel == "numba":
-        from filter.kernel import run_numba
+    from filter.kernel import run_numba, run_python
 
-        out = run_numba(inp, params, coeffs)
-    else:
-        out = run_python(inp, params, coeffs)
+    out = (run_numba if params.kernel == "numba" else run_python)(inp, params, coeffs)
     elapsed = time.perf_counter() - t_start
     hcols = health_table(out.cum if out.cum is not None else np.zeros((0, len(CUM_COLUMNS))), params.output_hz)
     table = table_from_arrays(out.t_ns, out.x, out.sig, out.flags, hcols)

@@ -1,4 +1,5 @@
-"""The numba fast path against the readable reference path, and the streaming class against the functions."""
+"""The compiled event loop against the same source run uncompiled (filter.plain), and the streaming class against
+the batch loop."""
 
 from __future__ import annotations
 
@@ -7,15 +8,15 @@ import dataclasses
 import numpy as np
 import pytest
 
-from filter import FilterParams, GyroCalibrationEKF, Sample, model
-from filter.coeffs import ATT_SIGMA0_RAD, Coefficients, coefficients
-from filter.ekf import INIT_S
+from filter import FilterError, FilterParams, GyroCalibrationEKF, Sample
+from filter.coeffs import ATT_SIGMA0_RAD, INIT_S, Coefficients, coefficients
 from filter.health import CUM_COLUMNS
-from filter.kernel import run_numba
-from filter.run import Detections, prepare, run_python
-from filter.state import make_state
+from filter.kernel import run_numba, run_python
+from filter.kernel_adapt import _join_field, _spread_ok
+from filter.model import sustained_clipping
+from filter.run import Detections, FilterInputs, KernelOutput, prepare
 from filter.synthetic import rotating_log
-from filter.update import kalman_update
+from imu.rotations import quat_to_dcm
 
 
 def synthetic_detections(rec) -> Detections:
@@ -135,7 +136,7 @@ def test_sustained_clipping_rule_against_brute_force() -> None:
     rng = np.random.default_rng(5)
     t = np.cumsum(rng.integers(3_000_000, 7_000_000, 3000)).astype(np.int64)
     sat = rng.random(3000) < np.where(np.arange(3000) % 1000 < 400, 0.2, 0.01)
-    got = model.sustained_clipping(t, sat, 0.5, 0.05)
+    got = sustained_clipping(t, sat, 0.5, 0.05)
     want = np.array([sat[k] and sat[(t > t[k] - 500_000_000) & (t <= t[k])].sum()
                      >= 0.05 * ((t > t[k] - 500_000_000) & (t <= t[k])).sum() for k in range(len(t))])
     np.testing.assert_array_equal(got, want)
@@ -144,7 +145,7 @@ def test_sustained_clipping_rule_against_brute_force() -> None:
                              coeffs=cf(accel_sat_min_fraction=0.05, accel_sat_window_s=0.5))
     stream = np.array([ekf._sustained_clipping(int(tk), bool(sk)) for tk, sk in zip(t, sat)])
     np.testing.assert_array_equal(stream, want)
-    assert not model.sustained_clipping(t, sat, 0.5, 1.0)[~sat].any()
+    assert not sustained_clipping(t, sat, 0.5, 1.0)[~sat].any()
 
 
 def test_numba_matches_reference_on_simulated_walk() -> None:
@@ -163,102 +164,90 @@ def test_numba_matches_reference_on_simulated_walk() -> None:
 
 
 
-def _feed_until_initialised(ekf: GyroCalibrationEKF, rec) -> tuple[int, int]:
-    """Feed gyro and accel samples in time order until the filter has started; returns the next indices."""
-    tg, g = rec.gyro.t_ns, rec.gyro.values
-    ta, a = rec.accel.t_ns, rec.accel.values
-    i = j = 0
-    while not ekf.initialised:
-        if j < len(ta) and ta[j] < tg[i]:
-            ekf.step(Sample("accel", int(ta[j]), a[j], flag=0))
-            j += 1
+def stream(ekf: GyroCalibrationEKF, inp: FilterInputs) -> KernelOutput:
+    """Feed the prepared events to the streaming class one sample at a time (flags given) and take its snapshots
+    at the batch loop's output epochs (every 1/output_hz s from the first sample after start-up)."""
+    period = 1.0 / ekf.c.output_hz
+    next_out = float("nan")
+    ts, xs, ss, fs = [], [], [], []
+    for k, i in zip(inp.kind.tolist(), inp.index.tolist()):
+        if k == 0:
+            ekf.step(Sample("gyro", int(inp.t_gyro_ns[i]), inp.gyro[i], flag=int(inp.quasi_static[i])))
+            t = inp.t_gyro[i]
+            if ekf.initialised:
+                next_out = t if np.isnan(next_out) else next_out
+                if t >= next_out:
+                    snap = ekf.snapshot()
+                    assert snap.t_ns == inp.t_gyro_ns[i]
+                    sig = np.sqrt(np.diag(snap.P))
+                    sig[9:12] = snap.sigma_g
+                    ts.append(snap.t_ns)
+                    xs.append(snap.x)
+                    ss.append(sig)
+                    fs.append(snap.flags)
+                    while next_out <= t:
+                        next_out += period
+        elif k == 1:
+            ekf.step(Sample("accel", int(inp.t_accel_ns[i]), inp.accel[i], saturated=bool(inp.accel_saturated[i])))
         else:
-            ekf.step(Sample("gyro", int(tg[i]), g[i], flag=0))
-            i += 1
-    return i, j
-
-def test_streaming_class_matches_pure_functions() -> None:
-    """Replay the class's first steps after start-up with model.predict by hand (covariance every step; no
-    update falls in these 0.2 s: the first accelerometer window and pseudo period end 1 s after start-up)."""
-    rec = rotating_log(3.0, seed=4)
-    params = FilterParams(use_mag=False)
-    c = cf(cov_every=1)
-    ekf = GyroCalibrationEKF(params, rec.t0_ns, coeffs=c)
-    tg, g = rec.gyro.t_ns, rec.gyro.values
-    ta, a = rec.accel.t_ns, rec.accel.values
-    i, j = _feed_until_initialised(ekf, rec)
-    assert (tg[i - 1] - rec.t0_ns) * 1e-9 >= INIT_S
-    x, P = ekf.x.copy(), ekf.P.copy()
-    last_accel = a[j - 1]
-    for _ in range(80):
-        if ta[j] < tg[i]:
-            ekf.step_accel(int(ta[j]), a[j])
-            last_accel = a[j]
-            j += 1
-        else:
-            dt = (tg[i] - tg[i - 1]) * 1e-9
-            x, P = model.predict(x, P, g[i - 1], g[i], last_accel, dt, ekf.g, c)
-            ekf.step_gyro(int(tg[i]), g[i], quasi_static=False)
-            i += 1
-        np.testing.assert_allclose(ekf.x, x, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(ekf.P, P, rtol=0, atol=1e-12)
-    snap = ekf.snapshot()
-    np.testing.assert_allclose(snap.bias_g, x[10:13])
-    assert snap.flags == 0 and not np.array_equal(P, model.initial_covariance(c))  # propagated, no update
+            ekf.step(Sample("mag", int(inp.t_mag_ns[i]), inp.mag[i], flag=int(inp.qsmf_id[i])))
+    return KernelOutput(np.array(ts), np.array(xs), np.array(ss), np.array(fs), ekf.counts, ekf.nis_sum,
+                        ekf.bias_drive, ekf.whiteness, ekf.sigma_factor)
 
 
-def test_streaming_class_window_update_matches_pure_functions() -> None:
-    """The window accelerometer update replayed by hand: model.predict per gyro sample, the window sums from
-    model.accel_window_terms and accel_window_mis_terms, then model.h_accel_window + kalman_update when the
-    window is full."""
-    rec = rotating_log(3.0, seed=4)
-    params = FilterParams(use_mag=False)
-    c = cf(cov_every=1, accel_window_s=0.0975)
-    ekf = GyroCalibrationEKF(params, rec.t0_ns, coeffs=c)
-    tg, g = rec.gyro.t_ns, rec.gyro.values
-    ta, a = rec.accel.t_ns, rec.accel.values
-    i, j = _feed_until_initialised(ekf, rec)
-    x, P = ekf.x.copy(), ekf.P.copy()
-    last_accel = a[j - 1]
-    s_fn, s_ca, s_caf, s_t = np.zeros(3), np.zeros((3, 3)), np.zeros((3, 3)), 0.0
-    s_gy = [np.zeros((3, 3)) for _ in range(4)]  # G, G_s, ∫[f×]G dt, ∫[f×]G_s dt
-    s_gm = [np.zeros((3, 6)), np.zeros((3, 6))]  # G_m, ∫[f×]G_m dt
-    ne = 27
-    assert x.shape == (ne + 1,) and P.shape == (ne, ne)
-    n_upd = 0
-    for it in range(150):
-        if ta[j] < tg[i]:
-            ekf.step_accel(int(ta[j]), a[j])
-            last_accel = a[j]
-            j += 1
-        else:
-            dt = (tg[i] - tg[i - 1]) * 1e-9
-            fn, ca, caf, _ = model.accel_window_terms(x, g[i - 1], g[i], last_accel, dt)
-            s_fn, s_ca, s_caf, s_t = s_fn + fn, s_ca + ca, s_caf + caf, s_t + dt
-            d_gy = model.accel_window_gyro_terms(x, g[i - 1], g[i], last_accel, dt, s_gy[0], s_gy[1])
-            s_gy = [u + v for u, v in zip(s_gy, d_gy, strict=True)]
-            d_gm = model.accel_window_mis_terms(x, g[i - 1], g[i], last_accel, dt, s_gm[0])
-            s_gm = [u + v for u, v in zip(s_gm, d_gm, strict=True)]
-            x, P = model.predict(x, P, g[i - 1], g[i], last_accel, dt, ekf.g, c)
-            if s_t >= c.accel_window_s:
-                y, H = model.h_accel_window(s_fn, s_ca, s_caf, s_t, (s_gy[0], s_gy[1], s_gy[2], s_gy[3]),
-                                            (s_gm[0], s_gm[1]), ne=ne)
-                assert np.abs(H[:, 9:12]).max() > 0.0  # the in-window bias columns are present
-                assert np.abs(H[:, 21:27]).max() > 0.0
-                res = kalman_update(x, P, np.array([0.0, 0.0, ekf.g]) - y, H,
-                                    np.eye(3) * c.accel_window_sigma**2, bias_max=c.gate_bias_max,
-                                    step_sigma=c.gate_step_sigma)
-                assert res.accepted
-                x, P = res.x, res.P
-                s_fn, s_ca, s_caf, s_t = np.zeros(3), np.zeros((3, 3)), np.zeros((3, 3)), 0.0
-                s_gy = [np.zeros((3, 3)) for _ in range(4)]
-                s_gm = [np.zeros((3, 6)), np.zeros((3, 6))]
-                n_upd += 1
-            ekf.step_gyro(int(tg[i]), g[i], quasi_static=False)
-            i += 1
-        np.testing.assert_allclose(ekf.x, x, rtol=0, atol=1e-12, err_msg=f"step {it}, {n_upd} updates")
-        np.testing.assert_allclose(ekf.P, P, rtol=0, atol=1e-12, err_msg=f"step {it}, {n_upd} updates")
-    assert n_upd >= 2 and ekf.counts["accel"] == n_upd
+@pytest.mark.parametrize("overrides", [
+    {},
+    {"cov_every": 3, "accel_window_s": 0.45, "mag_capture_samples": 2, "sat_vel_noise": 5.0},
+    {"mag_nis_window": 8, "mag_shrink_window": 20, "mag_shrink_min_fill": 20, "sigma_corr_block": 4,
+     "mag_shrink_white_max": INF, "mag_update_hz": 4.0, "cov_every": 3},
+])
+def test_streaming_class_is_the_batch_loop(overrides: dict) -> None:
+    """The streaming class fed the prepared samples one by one (with the detectors' flags, clipped accelerometer
+    samples) calls the batch loop's compiled event functions: the same epochs, states, sigmas, flags, counts and
+    NIS sums, bit for bit; its rates and gravity as given."""
+    rec = rotating_log(20.0, seed=1)
+    params = FilterParams()
+    c = cf(**overrides)
+    inp = prepare(rec, params, synthetic_detections(rec))
+    sat = np.zeros(len(inp.accel_saturated), bool)
+    sat[500:800] = True
+    sat[1500:2600:40] = True
+    inp = dataclasses.replace(inp, accel_saturated=sat)
+    batch = run_numba(inp, params, c)
+    ekf = GyroCalibrationEKF(params, inp.t0_ns, gravity=inp.gravity, gyro_rate_hz=inp.gyro_rate_hz, coeffs=c)
+    s = stream(ekf, inp)
+    assert s.counts == batch.counts and batch.counts["accel"] > 0 and batch.counts["mag"] > 0
+    assert batch.counts["zero_rate"] + batch.counts["gate_rejected"] > 0  # the quasi-static stretch acted
+    np.testing.assert_array_equal(s.t_ns, batch.t_ns)
+    np.testing.assert_array_equal(s.flags, batch.flags)
+    np.testing.assert_array_equal(s.x, batch.x)
+    np.testing.assert_array_equal(s.sig, batch.sig)
+    assert s.nis_sum == batch.nis_sum
+    assert (s.bias_drive, s.sigma_factor) == (batch.bias_drive, batch.sigma_factor)
+    assert np.isnan(s.whiteness) == np.isnan(batch.whiteness)
+    assert ekf.alpha_sum["mag"] == pytest.approx(batch.cum[-1, CUM_COLUMNS.index("alpha_mag")], rel=0, abs=0)
+    assert ekf.x.shape == (28,) and ekf.P.shape == (27, 27) and ekf.ne == 27
+
+
+def test_streaming_class_measures_its_rates() -> None:
+    """Without given rates the streaming class measures them from the samples: its zero-rate noise uses the gyro
+    rate over the start-up window, so on a log at 107.5 Hz it equals a run given that rate (and differs from
+    one given 200 Hz), and its own detectors start at the second sample."""
+    rec = rotating_log(8.0, rate_hz=107.5, seed=3, amp_rad=(0.0, 0.0, 0.0))  # still: the zero-rate updates pass
+    params = FilterParams()
+    qs = np.zeros(len(rec.gyro), bool)
+    qs[200:700] = True
+    inp = prepare(rec, params, Detections(qs, np.zeros(len(rec.mag), np.int64)))
+    runs = {}
+    for rate in (None, 107.5, 200.0):
+        ekf = GyroCalibrationEKF(params, inp.t0_ns, gravity=inp.gravity, gyro_rate_hz=rate)
+        runs[rate] = stream(ekf, inp)
+        assert runs[rate].counts["zero_rate"] > 0
+    # the measured rate is the mean spacing of ns-rounded stamps: 107.5 Hz to ~1e-7
+    np.testing.assert_allclose(runs[None].sig, runs[107.5].sig, rtol=1e-6, atol=0)
+    assert np.abs(runs[200.0].sig[:, 9:12] - runs[107.5].sig[:, 9:12]).max() > 1e-6
+    with pytest.raises(FilterError, match="gyro_rate_hz|rate"):
+        GyroCalibrationEKF(params, 0, gyro_rate_hz=0.0)
 
 
 def test_streaming_class_with_its_own_detectors_runs() -> None:
@@ -287,8 +276,6 @@ def test_streaming_class_with_its_own_detectors_runs() -> None:
 
 
 def test_time_order_is_enforced() -> None:
-    from filter import FilterError
-
     ekf = GyroCalibrationEKF(FilterParams(), 0)
     ekf.step_gyro(10_000_000, np.zeros(3), False)
     with pytest.raises(FilterError, match="time order"):
@@ -302,13 +289,13 @@ def test_initial_attitude_is_level_from_gravity(bias: float) -> None:
     inp = prepare(rec, params, synthetic_detections(rec))
     out = run_python(inp, params)
     q = out.x[0, 6:10]
-    R = model.quat_to_dcm(q)
+    R = quat_to_dcm(q)
     tilt = np.arccos(np.clip(R[2, 2], -1, 1))  # angle between body z (lying flat) and up
     # the start-up window integrates the gyro with its bias unknown: about bias * INIT_S / 2 of tilt, plus the
     # accelerometer bias (0.06 m/s^2 here, ~0.35 deg); P0 must cover it
     assert tilt < np.hypot(bias, 0.05) * INIT_S / 2 * 1.5 + np.radians(0.4)
     assert tilt < 3 * ATT_SIGMA0_RAD
-    assert make_state(q)[6] > 0
+    assert q[0] > 0 and np.linalg.norm(q) == pytest.approx(1.0, abs=1e-12)
 
 
 def split_detections(rec, period_s: float = 3.0, gap_s: float = 0.3) -> Detections:
@@ -410,26 +397,27 @@ def with_gap_bursts(rec, det: Detections, every: int = 1):
 
 
 def test_spread_ok() -> None:
-    """The spread rule (filter.model.spread_ok): start-up-corrected EW SD of |m| below the limit; no join at age
-    0; inf = no test."""
-    assert model.spread_ok(1e6, 0.0, 5.0, float("inf"))
-    assert not model.spread_ok(0.0, 0.0, 5.0, 6.0)  # nothing measured yet
+    """The spread rule (filter.kernel_adapt._spread_ok): start-up-corrected EW SD of |m| below the limit; no join
+    at age 0; inf = no test."""
+    assert _spread_ok(1e6, 0.0, 5.0, INF)
+    assert not _spread_ok(0.0, 0.0, 5.0, 6.0)  # nothing measured yet
     c = 1.0 - np.exp(-1.0)
-    assert model.spread_ok(4.0, 5.0, 5.0, 2.01 / np.sqrt(c))  # SD 2 / √c after one time constant
-    assert not model.spread_ok(4.0, 5.0, 5.0, 1.99 / np.sqrt(c))
-    assert model.spread_ok(4.0, 1e3, 5.0, 2.01) and not model.spread_ok(4.0, 1e3, 5.0, 1.99)  # long: the EW SD
+    assert _spread_ok(4.0, 5.0, 5.0, 2.01 / np.sqrt(c))  # SD 2 / √c after one time constant
+    assert not _spread_ok(4.0, 5.0, 5.0, 1.99 / np.sqrt(c))
+    assert _spread_ok(4.0, 1e3, 5.0, 2.01) and not _spread_ok(4.0, 1e3, 5.0, 1.99)  # long: the EW SD
 
 
 def test_join_field() -> None:
-    """The join test (filter.model.join_field): vector and magnitude within max(tol, k √mean ν²)."""
+    """The join test (filter.kernel_adapt._join_field): vector and magnitude within max(tol, k √mean ν²), capped
+    at tol_max (never below tol)."""
     m = np.array([0.0, 22.0, -42.0])
     dx = np.array([1.0, 0.0, 0.0])
-    assert model.join_field(m + 2 * dx, m, 3.0, 2.0, 0.0)
-    assert not model.join_field(m + 4 * dx, m, 3.0, 2.0, 0.0)
-    assert model.join_field(m + 4 * dx, m, 3.0, 2.0, 2.5**2)  # tolerance 5 µT from the scatter
-    assert not model.join_field(m + 4 * dx, m, 3.0, 2.0, 2.5**2, tol_max_uT=3.5)  # capped
-    assert model.join_field(m + 2 * dx, m, 3.0, 2.0, 0.0, tol_max_uT=1.0)  # the cap never goes below tol_uT
-    assert not model.join_field(m * 1.2, m, 3.0, 2.0, 2.5**2)  # magnitude 9.5 µT apart
+    assert _join_field(m + 2 * dx, m, 3.0, 2.0, 0.0, INF)
+    assert not _join_field(m + 4 * dx, m, 3.0, 2.0, 0.0, INF)
+    assert _join_field(m + 4 * dx, m, 3.0, 2.0, 2.5**2, INF)  # tolerance 5 µT from the scatter
+    assert not _join_field(m + 4 * dx, m, 3.0, 2.0, 2.5**2, 3.5)  # capped
+    assert _join_field(m + 2 * dx, m, 3.0, 2.0, 0.0, 1.0)  # the cap never goes below tol_uT
+    assert not _join_field(m * 1.2, m, 3.0, 2.0, 2.5**2, INF)  # magnitude 9.5 µT apart
 
 
 # --- the structured propagation and the sparse update sums (F14: bit-identical speed-ups) -------------------

@@ -215,7 +215,8 @@ def test_track_misalignment_columns() -> None:
     after the state's (row, column) pairs. On 6 s of a misaligned log they start at the prior (0) and every term
     moves, but stays inside the prior: |N_rc| < 3 * GYRO_MIS_SIGMA0 = 1.5 % (measured at most 5.8e-5)."""
     from filter.coeffs import GYRO_MIS_SIGMA0
-    from filter.run import prepare, run_python
+    from filter.kernel import run_python
+    from filter.run import prepare
     from filter.state import MIS_PAIRS
     from filter.track import GYRO_MIS
 
