@@ -123,24 +123,37 @@ def _pseudo_updates(x, P, pp_anchor, pp_hist, pp_len, cf, nu, H, R, st, counts, 
         for j in range(npp - 1):
             pp_hist[j] = pp_hist[j + 1]
         pp_hist[npp - 1] = dd
-    H[:] = 0.0
-    R[:] = 0.0
-    for j in range(3):
-        nu[j] = pp_anchor[j] - x[X_P + j]
-        H[j, E_R + j] = -1.0
-        R[j, j] = sig * sig
+    _position_rows(x, pp_anchor, sig, nu, H, R)
     rc = _update(x, P, nu, H, R, np.int64(3), math.inf, cf.gate_bias_max, cf.gate_step_sigma, st)
     flags = _tally(rc, counts, flags, np.int64(0), np.int64(1), nis_sum, st)
     if cf.pseudo_vel_sigma_m_s > 0:
-        H[:] = 0.0
-        R[:] = 0.0
-        for j in range(3):
-            nu[j] = -x[X_V + j]
-            H[j, E_V + j] = -1.0
-            R[j, j] = cf.pseudo_vel_sigma_m_s ** 2
+        _velocity_rows(x, cf.pseudo_vel_sigma_m_s, nu, H, R)
         rc = _update(x, P, nu, H, R, np.int64(3), math.inf, cf.gate_bias_max, cf.gate_step_sigma, st)
         flags = _tally(rc, counts, flags, np.int64(1), np.int64(1), nis_sum, st)
     return pp_len, flags
+
+
+@numba.njit(cache=True, nogil=True)
+def _position_rows(x, anchor, sig, nu, H, R):  # pragma: no cover - numba
+    """Pseudo-position (METHOD.md eq. 5): y = p_n (m) observed as ``anchor``; ν = anchor − p̂, H = −I on δr,
+    R = ``sig``² I."""
+    H[:] = 0.0
+    R[:] = 0.0
+    for j in range(3):
+        nu[j] = anchor[j] - x[X_P + j]
+        H[j, E_R + j] = -1.0
+        R[j, j] = sig * sig
+
+
+@numba.njit(cache=True, nogil=True)
+def _velocity_rows(x, sig, nu, H, R):  # pragma: no cover - numba
+    """Pseudo-velocity: y = v_n (m/s) observed as 0; ν = −v̂, H = −I on δv, R = ``sig``² I."""
+    H[:] = 0.0
+    R[:] = 0.0
+    for j in range(3):
+        nu[j] = -x[X_V + j]
+        H[j, E_V + j] = -1.0
+        R[j, j] = sig ** 2
 
 
 @numba.njit(cache=True, nogil=True)
@@ -148,6 +161,15 @@ def _zero_rate_update(x, P, zr_sum, zr_n, var, bias_max, nu, H, R, st, counts, f
                       nis_sum):  # pragma: no cover - numba
     """Quasi-static zero rate (METHOD.md eq. 11): the mean gyro of ``zr_n`` samples observes b_g with R = ``var``
     I; exempt from the step gate (it observes the bias itself). Returns flags."""
+    _zero_rate_rows(x, zr_sum, zr_n, var, nu, H, R)
+    rc = _update(x, P, nu, H, R, np.int64(3), math.inf, bias_max, math.inf, st)
+    return _tally(rc, counts, flags, np.int64(4), np.int64(8), nis_sum, st)
+
+
+@numba.njit(cache=True, nogil=True)
+def _zero_rate_rows(x, zr_sum, zr_n, var, nu, H, R):  # pragma: no cover - numba
+    """Zero rate: y = the raw gyro = b_g (rad/s, b) while ω = 0, observed as the mean ``zr_sum`` / ``zr_n``;
+    ν = mean − b̂_g, H = −I on δb_g, R = ``var`` I."""
     for j in range(3):
         nu[j] = zr_sum[j] / zr_n - x[X_BG + j]
     H[:] = 0.0
@@ -155,8 +177,6 @@ def _zero_rate_update(x, P, zr_sum, zr_n, var, bias_max, nu, H, R, st, counts, f
     for j in range(3):
         H[j, E_BG + j] = -1.0
         R[j, j] = var
-    rc = _update(x, P, nu, H, R, np.int64(3), math.inf, bias_max, math.inf, st)
-    return _tally(rc, counts, flags, np.int64(4), np.int64(8), nis_sum, st)
 
 
 @numba.njit(cache=True, nogil=True)
