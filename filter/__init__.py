@@ -5,7 +5,8 @@ updates and a relative-attitude magnetometer update (stochastic cloning).
 Public API: :class:`FilterParams`, :class:`GyroCalibrationEKF` (streaming, with :class:`Sample` and
 :class:`Snapshot`), :func:`run` (a whole Recording -> :class:`Track`), :class:`Detections` (optional precomputed
 causal detector outputs), :class:`FilterError`. Conventions (frames ENU/b, units) are those of :mod:`imu`; the
-state layout is in :mod:`filter.state`, the math in :mod:`filter.model`, every number in :mod:`filter.coeffs`.
+state layout is in :mod:`filter.state` and :mod:`filter.kstate`, the math (written once, compiled) in
+:mod:`filter.events` and its helpers, every number in :mod:`filter.coeffs`.
 """
 
 from filter.ekf import GyroCalibrationEKF, Sample, Snapshot

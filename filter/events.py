@@ -18,6 +18,12 @@ both call them, one per sample; :mod:`filter.plain` runs the same source uncompi
   n and clone its error into the state (:func:`_capture`); later ones update at most every 1/``mag_update_hz`` s
   (NIS-gated, relative-attitude model, :func:`_mag_update`).
 
+Compiled, the event functions are inlined into the batch loop (``inline='always'``: one compiled loop over the
+helpers of :mod:`filter.kernel_steps`, :mod:`filter.kernel_linalg` and :mod:`filter.kernel_adapt`, as before
+the split; a call per sample copies the state struct, and every separately compiled layer re-optimises its
+callees' code), except the rare ones — start-up, the accelerometer window update and the magnetometer sample,
+which stay calls to keep the loop's compile time down. The streaming class calls the same functions one by one.
+
 Integers passed to the compiled helpers are int64 values (np.int64(3), not 3): numba compiles a helper once per
 literal value it is called with, so literals would multiply the compile time, not the speed.
 """
@@ -59,6 +65,14 @@ from filter.kstate import (
     A_GS,
     A_SG,
     A_SGS,
+    B_ACC,
+    B_ACCM,
+    B_AW,
+    B_CSUM,
+    B_GM,
+    B_INIT_R,
+    B_R,
+    B_SGM,
     F_AV_WW,
     F_AW_T,
     F_AW_W2,
@@ -106,33 +120,60 @@ from filter.kstate import (
     M_E,
     M_L,
     M_MX,
+    N_H,
+    N_QD,
+    N_TAU,
+    N_TC,
     NE,
+    O_ADN,
+    O_COUNTS,
+    O_DRIVE,
+    O_MISC,
+    O_MISR,
+    O_NIS,
+    O_P0,
+    O_SP,
+    O_ST,
+    V_ALAST,
+    V_ANCHOR,
+    V_AVW,
+    V_AVZ,
+    V_AWFN,
+    V_F,
     V_FNV,
+    V_GPREV,
+    V_INITF,
+    V_INITM,
+    V_MREF,
+    V_MSUM,
     V_NU,
     V_TMP,
     V_UG,
+    V_W,
     V_WM,
     V_YM,
+    V_ZR,
 )
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline='always')
 def _flush(S):  # pragma: no cover - numba
     """Propagate the covariance over the gyro steps accumulated since the last propagation (if any)."""
-    if S.iv[I_N_ACC] > 0:
-        _propagate(S.P, S.acc, S.accm, S.tau_inv, S.qd, S.T1, S.T2)
-        S.iv[I_N_ACC] = 0
+    if S.i[I_N_ACC] > 0:
+        _propagate(S.P, S.b33[B_ACC:B_ACC + 6], S.b36[B_ACCM], S.bn[N_TAU], S.bn[N_QD], S.T[0], S.T[1])
+        S.i[I_N_ACC] = 0
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline='always')
 def on_gyro(S, cf, t, g, qs):  # pragma: no cover - numba
     """A gyro sample ``g`` (3,) rad/s, b, at ``t`` s; ``qs``: the quasi-static flag. Returns −1 when ``t`` is not
     after the previous sample (nothing changed), else 0."""
-    iv = S.iv
-    fs = S.fs
+    iv = S.i
+    fs = S.f
+    gprev = S.v[V_GPREV]
     if iv[I_HAVE_PREV] == 0:
         for j in range(3):
-            S.gprev[j] = g[j]
+            gprev[j] = g[j]
         iv[I_HAVE_PREV] = 1
         fs[F_T] = t
         return 0
@@ -145,7 +186,7 @@ def on_gyro(S, cf, t, g, qs):  # pragma: no cover - numba
     _gyro_step(S, cf, g, dt)
     fs[F_T] = t
     for j in range(3):
-        S.gprev[j] = g[j]
+        gprev[j] = g[j]
     if iv[I_N_ACC] >= cf.cov_every:
         _flush(S)
     if fs[F_AW_T] >= cf.accel_window_s:
@@ -153,13 +194,16 @@ def on_gyro(S, cf, t, g, qs):  # pragma: no cover - numba
     _zero_rate(S, cf, g, qs)
     if t - fs[F_PP_T] >= cf.pseudo_period_s:
         _flush(S)
-        pp_len, flags = _pseudo_updates(S.x, S.P, S.pp_anchor, S.pp_hist, iv[I_PP_LEN], cf, S.v3[V_NU], S.H, S.R,
-                                        S.st, S.counts, iv[I_FLAGS], S.nis_sum)
+        pp_len, flags = _pseudo_updates(S.x, S.P, S.v[V_ANCHOR], S.pp_hist, iv[I_PP_LEN], cf, S.v[V_NU],
+                                        S.bn[N_H:N_H + 3], S.b33[B_R], S.f[O_ST:O_ST + 6], S.i[O_COUNTS:O_COUNTS + 9],
+                                        iv[I_FLAGS], S.f[O_NIS:O_NIS + 7])
         iv[I_PP_LEN] = pp_len
         iv[I_FLAGS] = flags
         fs[F_PP_T] = fs[F_T]
+        x = S.x
+        anchor = S.v[V_ANCHOR]
         for j in range(3):
-            S.pp_anchor[j] = S.x[j]
+            anchor[j] = x[j]
     return 0
 
 
@@ -167,28 +211,28 @@ def on_gyro(S, cf, t, g, qs):  # pragma: no cover - numba
 def _startup_gyro(S, cf, t, g, dt):  # pragma: no cover - numba
     """Start-up: integrate the raw gyro into the first body frame (from the first accelerometer sample on) until
     INIT_S have passed, then the initial state (:func:`filter.kernel_steps._start_state`)."""
-    iv = S.iv
-    fs = S.fs
-    init_R = S.init_R
-    E = S.m33[M_E]
-    C1 = S.m33[M_C1]
-    tmp3 = S.v3[V_TMP]
+    iv = S.i
+    fs = S.f
+    init_R = S.b33[B_INIT_R]
+    E = S.b33[M_E]
+    C1 = S.b33[M_C1]
+    tmp3 = S.v[V_TMP]
     if math.isnan(fs[F_INIT_T0]):
         if iv[I_HAVE_ACCEL] == 0:
             fs[F_T] = t
             for j in range(3):
-                S.gprev[j] = g[j]
+                S.v[V_GPREV][j] = g[j]
             return
         fs[F_INIT_T0] = fs[F_T]
         # element loops, not array-to-array slice assignments (each of those compiles numba's formatted
         # shape-mismatch message, string code the kernel does not otherwise need)
         for r in range(3):
-            S.init_f[r] = S.alast[r]
+            S.v[V_INITF][r] = S.v[V_ALAST][r]
             for c in range(3):
                 init_R[r, c] = 1.0 if r == c else 0.0
         iv[I_INIT_NF] = 1
     for j in range(3):
-        tmp3[j] = 0.5 * (S.gprev[j] + g[j]) * dt
+        tmp3[j] = 0.5 * (S.v[V_GPREV][j] + g[j]) * dt
     _exp3(tmp3, E)
     _mm3(init_R, E, C1)
     for r in range(3):
@@ -196,24 +240,25 @@ def _startup_gyro(S, cf, t, g, dt):  # pragma: no cover - numba
             init_R[r, c] = C1[r, c]
     fs[F_T] = t
     for j in range(3):
-        S.gprev[j] = g[j]
+        S.v[V_GPREV][j] = g[j]
     if t - fs[F_INIT_T0] >= INIT_S:
-        _start_state(S.x, S.P, S.init_f, iv[I_INIT_NF], S.init_m, iv[I_INIT_NM], init_R, S.p0, cf.use_mag,
-                     np.int64(IL), np.int64(IH), cf.mag_lag_sigma0_s, cf.mag_hard_iron_sigma0_uT, S.m33[M_C0], C1)
+        _start_state(S.x, S.P, S.v[V_INITF], iv[I_INIT_NF], S.v[V_INITM], iv[I_INIT_NM], init_R, S.f[O_P0:O_P0 + NE],
+                     cf.use_mag,
+                     np.int64(IL), np.int64(IH), cf.mag_lag_sigma0_s, cf.mag_hard_iron_sigma0_uT, S.b33[M_C0], C1)
         iv[I_INIT] = 1
         fs[F_PP_T] = t
         for j in range(3):
-            S.pp_anchor[j] = S.x[j]
+            S.v[V_ANCHOR][j] = S.x[j]
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline='always')
 def _gyro_step(S, cf, g, dt):  # pragma: no cover - numba
     """Mechanisation over ``dt`` s with the previous and this gyro sample ``g`` and the held accelerometer sample,
     and the step's share of the transition blocks and the accelerometer window sums (METHOD.md eq. 4).
     ω̂ = A⁻¹ (gyro − b̂), A = diag(1 + ŝ) + N̂; f̂ = (accel − b̂_a) / (1 + ŝ_a); C_m the mid-step attitude,
     C_g = C_m A⁻¹, C_a = C_m D_a⁻¹. Leaves the state's time and ``gprev`` to the caller."""
     x = S.x
-    m = S.m33
+    m = S.b33
     A = m[M_A]
     Ai = m[M_AI]
     Cg = m[M_CG]
@@ -221,17 +266,22 @@ def _gyro_step(S, cf, g, dt):  # pragma: no cover - numba
     E = m[M_E]
     Cm = m[M_CM]
     C1 = m[M_C1]
-    ug = S.v3[V_UG]
-    tmp3 = S.v3[V_TMP]
-    fnv = S.v3[V_FNV]
-    w = S.w
-    f = S.f
-    acc = S.acc
-    mis_r = S.mis_r
-    mis_c = S.mis_c
-    _corrected_rate(x, S.gprev, g, mis_r, mis_c, A, Ai, ug, w)
+    ug = S.v[V_UG]
+    tmp3 = S.v[V_TMP]
+    fnv = S.v[V_FNV]
+    w = S.v[V_W]
+    f = S.v[V_F]
+    acc = S.b33[B_ACC:B_ACC + 6]
+    accm = S.b36[B_ACCM]
+    aw_fn = S.v[V_AWFN]
+    alast = S.v[V_ALAST]
+    fs = S.f
+    iv = S.i
+    mis_r = S.i[O_MISR:O_MISR + 6]
+    mis_c = S.i[O_MISC:O_MISC + 6]
+    _corrected_rate(x, S.v[V_GPREV], g, mis_r, mis_c, A, Ai, ug, w)
     for j in range(3):
-        f[j] = (S.alast[j] - x[13 + j]) / (1.0 + x[19 + j])
+        f[j] = (alast[j] - x[13 + j]) / (1.0 + x[19 + j])
     _quat2dcm(x[6:10], C0)
     for j in range(3):
         tmp3[j] = w[j] * (0.5 * dt)
@@ -241,20 +291,20 @@ def _gyro_step(S, cf, g, dt):  # pragma: no cover - numba
     _mm3(Cm, Ai, Cg)
     for r in range(3):
         for kk in range(6):
-            S.accm[r, kk] += Cg[r, mis_r[kk]] * w[mis_c[kk]] * dt
+            accm[r, kk] += Cg[r, mis_r[kk]] * w[mis_c[kk]] * dt
     acc[0, 0, 0] += dt
-    S.fs[F_AW_T] += dt
-    S.fs[F_AW_W2] += (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]) * dt
-    if S.iv[I_ASAT]:
-        S.iv[I_AW_BAD] = 1
-    if S.iv[I_ASUS]:
+    fs[F_AW_T] += dt
+    fs[F_AW_W2] += (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]) * dt
+    if iv[I_ASAT]:
+        iv[I_AW_BAD] = 1
+    if iv[I_ASUS]:
         acc[0, 0, 2] += cf.sat_vel_noise ** 2 * dt  # sustained clipping: velocity variance
-    aw3 = S.aw3
+    aw3 = S.b33[B_AW:B_AW + 6]
     for r in range(3):
         fn = Cm[r, 0] * f[0] + Cm[r, 1] * f[1] + Cm[r, 2] * f[2]
         fnv[r] = fn
         acc[1, 0, r] += fn * dt
-        S.aw_fn[r] += fn * dt
+        aw_fn[r] += fn * dt
         for c in range(3):
             ca = Cm[r, c] / (1.0 + x[19 + c])
             acc[2, r, c] += ca * dt
@@ -265,8 +315,8 @@ def _gyro_step(S, cf, g, dt):  # pragma: no cover - numba
             acc[4, r, c] += cg * dt
             acc[5, r, c] += (cg * w[c]) * dt
     _window_gyro_terms(S, Cg, w, fnv, dt)
-    S.iv[I_N_ACC] += 1
-    gz = S.fs[F_G]
+    iv[I_N_ACC] += 1
+    gz = fs[F_G]
     for r in range(3):
         an = Cm[r, 0] * f[0] + Cm[r, 1] * f[1] + Cm[r, 2] * f[2] + (-gz if r == 2 else 0.0)
         v0 = x[3 + r]
@@ -275,7 +325,7 @@ def _gyro_step(S, cf, g, dt):  # pragma: no cover - numba
     _dcm2quat(C1, x[6:10])
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline='always')
 def _corrected_rate(x, g0, g1, mis_r, mis_c, A, Ai, ug, w):  # pragma: no cover - numba
     """ω̂ (3,) rad/s, b, into ``w`` over a gyro interval: the trapezoid of the raw samples ``g0``, ``g1`` with the
     bias removed, times A⁻¹ (``Ai``), A = diag(1 + ŝ_g) + N̂ (``A``; ``ug`` scratch)."""
@@ -291,17 +341,19 @@ def _corrected_rate(x, g0, g1, mis_r, mis_c, A, Ai, ug, w):  # pragma: no cover 
         w[j] = Ai[j, 0] * ug[0] + Ai[j, 1] * ug[1] + Ai[j, 2] * ug[2]
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline='always')
 def _window_gyro_terms(S, Cg, w, fnv, dt):  # pragma: no cover - numba
     """The step's share of the accelerometer window's in-window attitude-error terms: G = ∫ C_g dt,
     G_s = ∫ C_g diag(ω̂) dt, G_m = ∫ C_g W(ω̂) dt and ∫ [f_n×] G dt, ∫ [f_n×] G_s dt, ∫ [f_n×] G_m dt (mid-step G;
     ``fnv`` the step's f_n)."""
-    aw_g = S.aw3[A_G]
-    aw_gs = S.aw3[A_GS]
-    aw_sg = S.aw3[A_SG]
-    aw_sgs = S.aw3[A_SGS]
-    aw_gm = S.awm[0]
-    aw_sgm = S.awm[1]
+    aw_g = S.b33[B_AW:B_AW + 6][A_G]
+    aw_gs = S.b33[B_AW:B_AW + 6][A_GS]
+    aw_sg = S.b33[B_AW:B_AW + 6][A_SG]
+    aw_sgs = S.b33[B_AW:B_AW + 6][A_SGS]
+    aw_gm = S.b36[B_GM]
+    aw_sgm = S.b36[B_SGM]
+    mis_r = S.i[O_MISR:O_MISR + 6]
+    mis_c = S.i[O_MISC:O_MISC + 6]
     for c in range(3):
         g0 = aw_g[0, c] + 0.5 * dt * Cg[0, c]
         g1 = aw_g[1, c] + 0.5 * dt * Cg[1, c]
@@ -320,8 +372,8 @@ def _window_gyro_terms(S, Cg, w, fnv, dt):  # pragma: no cover - numba
             aw_g[r, c] += cg * dt
             aw_gs[r, c] += cg * w[c] * dt
     for kk in range(6):
-        rr = S.mis_r[kk]
-        wc = w[S.mis_c[kk]]
+        rr = mis_r[kk]
+        wc = w[mis_c[kk]]
         g0 = aw_gm[0, kk] + 0.5 * dt * Cg[0, rr] * wc
         g1 = aw_gm[1, kk] + 0.5 * dt * Cg[1, rr] * wc
         g2 = aw_gm[2, kk] + 0.5 * dt * Cg[2, rr] * wc
@@ -337,83 +389,87 @@ def _accel_window(S, cf):  # pragma: no cover - numba
     """The window accelerometer update (:func:`filter.kernel_steps._accel_window_rows`) when the window is full;
     windows holding a clipped sample, or whose rms corrected rate exceeds ``accel_max_rate``, are skipped. The
     window's sums restart."""
-    fs = S.fs
+    fs = S.f
     aw_t = fs[F_AW_T]
-    if not S.iv[I_AW_BAD] and fs[F_AW_W2] <= cf.accel_max_rate ** 2 * aw_t:
+    if not S.i[I_AW_BAD] and fs[F_AW_W2] <= cf.accel_max_rate ** 2 * aw_t:
         _flush(S)
-        aw3 = S.aw3
-        nu = S.v3[V_NU]
-        _accel_window_rows(S.aw_fn, aw3[A_CA], aw3[A_CAF], aw3[A_G], aw3[A_GS], aw3[A_SG], aw3[A_SGS], S.awm[0],
-                           S.awm[1], aw_t, fs[F_G], cf.accel_window_sigma, nu, S.H, S.R)
-        rc, flags = _adaptive_update(
-            S.x, S.P, nu, S.H, S.R, np.int64(3), math.inf, np.int64(0), S.ad, S.ad_n, S.ls, cf.accel_nis_window, cf,
-            S.counts, S.iv[I_FLAGS], np.int64(2), np.int64(2), S.nis_sum, S.st
+        aw3 = S.b33[B_AW:B_AW + 6]
+        nu = S.v[V_NU]
+        _accel_window_rows(S.v[V_AWFN], aw3[A_CA], aw3[A_CAF], aw3[A_G], aw3[A_GS], aw3[A_SG], aw3[A_SGS], S.b36[B_GM],
+                           S.b36[B_SGM], aw_t, fs[F_G], cf.accel_window_sigma, nu, S.bn[N_H:N_H + 3], S.b33[B_R])
+        _, flags = _adaptive_update(
+            S.x, S.P, nu, S.bn[N_H:N_H + 3], S.b33[B_R], np.int64(3), math.inf, np.int64(0), S.ad,
+            S.i[O_ADN:O_ADN + 3], S.ls, cf.accel_nis_window, cf,
+            S.i[O_COUNTS:O_COUNTS + 9], S.i[I_FLAGS], np.int64(2), np.int64(2), S.f[O_NIS:O_NIS + 7], S.f[O_ST:O_ST + 6]
         )
-        S.iv[I_FLAGS] = flags
-    S.aw_fn[:] = 0.0
+        S.i[I_FLAGS] = flags
+    S.v[V_AWFN][:] = 0.0
     fs[F_AW_W2] = 0.0
     fs[F_AW_T] = 0.0
-    S.iv[I_AW_BAD] = 0
-    S.aw3[:] = 0.0
-    S.awm[:] = 0.0
+    S.i[I_AW_BAD] = 0
+    S.b33[B_AW:B_AW + 6][:] = 0.0
+    S.b36[B_GM:B_SGM + 1] = 0.0
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline='always')
 def _zero_rate(S, cf, g, qs):  # pragma: no cover - numba
     """Quasi-static zero rate (METHOD.md eq. 11): ``zero_rate_samples`` consecutive quasi-static gyro samples
     ``g`` averaged, R = gyro noise² × rate / n + ``zero_rate_floor``²."""
-    iv = S.iv
+    iv = S.i
+    zr_sum = S.v[V_ZR]
     if qs:
         for j in range(3):
-            S.zr_sum[j] += g[j]
+            zr_sum[j] += g[j]
         iv[I_ZR_N] += 1
         zr_n = iv[I_ZR_N]
         if zr_n >= cf.zero_rate_samples:
-            var = cf.gyro_noise ** 2 * S.fs[F_GRATE] / zr_n + cf.zero_rate_floor ** 2
+            var = cf.gyro_noise ** 2 * S.f[F_GRATE] / zr_n + cf.zero_rate_floor ** 2
             _flush(S)
-            iv[I_FLAGS] = _zero_rate_update(S.x, S.P, S.zr_sum, zr_n, var, cf.gate_bias_max, S.v3[V_NU], S.H, S.R,
-                                            S.st, S.counts, iv[I_FLAGS], S.nis_sum)
-            S.zr_sum[:] = 0.0
+            iv[I_FLAGS] = _zero_rate_update(S.x, S.P, S.v[V_ZR], zr_n, var, cf.gate_bias_max, S.v[V_NU],
+                                            S.bn[N_H:N_H + 3], S.b33[B_R], S.f[O_ST:O_ST + 6],
+                                            S.i[O_COUNTS:O_COUNTS + 9], iv[I_FLAGS], S.f[O_NIS:O_NIS + 7])
+            S.v[V_ZR][:] = 0.0
             iv[I_ZR_N] = 0
     else:
-        S.zr_sum[:] = 0.0
+        S.v[V_ZR][:] = 0.0
         iv[I_ZR_N] = 0
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline='always')
 def on_accel(S, cf, a, sat, sustained):  # pragma: no cover - numba
     """An accelerometer sample ``a`` (3,) m/s², b (``sat``: clipped; ``sustained``: within sustained clipping):
     held for the mechanisation and the window; summed into the start-up window."""
-    iv = S.iv
+    iv = S.i
+    al = S.v[V_ALAST]
     for j in range(3):
-        S.alast[j] = a[j]
+        al[j] = a[j]
     iv[I_HAVE_ACCEL] = 1
     iv[I_ASAT] = 1 if sat else 0
     iv[I_ASUS] = 1 if sustained else 0
-    if iv[I_INIT] == 0 and not math.isnan(S.fs[F_INIT_T0]):
-        R = S.init_R
-        al = S.alast
+    if iv[I_INIT] == 0 and not math.isnan(S.f[F_INIT_T0]):
+        R = S.b33[B_INIT_R]
+        init_f = S.v[V_INITF]
         for r in range(3):
-            S.init_f[r] += R[r, 0] * al[0] + R[r, 1] * al[1] + R[r, 2] * al[2]
+            init_f[r] += R[r, 0] * al[0] + R[r, 1] * al[1] + R[r, 2] * al[2]
         iv[I_INIT_NF] += 1
 
 
 @numba.njit(cache=True, nogil=True)
 def on_mag(S, cf, t, m, pid):  # pragma: no cover - numba
     """A magnetometer sample ``m`` (3,) µT, b, hard iron removed, at ``t`` s; ``pid``: its QSMF period (−1 outside)."""
-    iv = S.iv
-    fs = S.fs
+    iv = S.i
+    fs = S.f
     if iv[I_INIT] == 0:
         if not math.isnan(fs[F_INIT_T0]):
-            R = S.init_R
+            R = S.b33[B_INIT_R]
             for r in range(3):
-                S.init_m[r] += R[r, 0] * m[0] + R[r, 1] * m[1] + R[r, 2] * m[2]
+                S.v[V_INITM][r] += R[r, 0] * m[0] + R[r, 1] * m[1] + R[r, 2] * m[2]
             iv[I_INIT_NM] += 1
         return
     if cf.use_mag == 0:
         return
     # the |m| spread that gates period joins
-    _spread_step(S.sp, math.sqrt(m[0] ** 2 + m[1] ** 2 + m[2] ** 2), t, cf.mag_join_spread_tau_s)
+    _spread_step(S.f[O_SP:O_SP + 4], math.sqrt(m[0] ** 2 + m[1] ** 2 + m[2] ** 2), t, cf.mag_join_spread_tau_s)
     if pid < 0:
         iv[I_MAG_PID] = -1
         iv[I_AV_N] = 0
@@ -425,11 +481,12 @@ def on_mag(S, cf, t, m, pid):  # pragma: no cover - numba
         _capture(S, cf, m)
         return
     if fs[F_AV_WW] > 0.0:
-        av_n = _mag_accumulate(S.x, m, S.w, np.int64(IH), S.counts, S.av_z, S.av_w, iv[I_AV_N], iv[I_AV_C],
-                               S.m33[M_C0])
+        av_n = _mag_accumulate(S.x, m, S.v[V_W], np.int64(IH), S.i[O_COUNTS:O_COUNTS + 9], S.v[V_AVZ], S.v[V_AVW],
+                               iv[I_AV_N], iv[I_AV_C],
+                               S.b33[M_C0])
         iv[I_AV_N] = av_n
         if av_n == 1:
-            c = S.counts
+            c = S.i[O_COUNTS:O_COUNTS + 9]
             iv[I_AV_C] = c[0] + c[1] + c[2] + c[4]
     if t - fs[F_MAG_T] < 1.0 / cf.mag_update_hz:
         return
@@ -437,44 +494,44 @@ def on_mag(S, cf, t, m, pid):  # pragma: no cover - numba
     _mag_update(S, cf, m)
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline='always')
 def _new_period(S, cf, t, pid):  # pragma: no cover - numba
     """A new QSMF period: the capture restarts; a held clone is kept for a join when the period starts within
     ``mag_join_gap_s`` of the last in-period sample and the |m| spread allows it, else dropped."""
-    iv = S.iv
+    iv = S.i
     iv[I_MAG_PID] = pid
-    S.mag_sum[:] = 0.0
+    S.v[V_MSUM][:] = 0.0
     iv[I_MAG_N] = 0
     iv[I_JOIN_PENDING] = 0
     if iv[I_CLONE]:
-        if (t - S.fs[F_MAG_LAST_T] <= cf.mag_join_gap_s
-                and _spread_ok(S.sp[3], t - S.sp[1], cf.mag_join_spread_tau_s, cf.mag_join_spread_max_uT)):
+        if (t - S.f[F_MAG_LAST_T] <= cf.mag_join_gap_s
+                and _spread_ok(S.f[O_SP + 3], t - S.f[O_SP + 1], cf.mag_join_spread_tau_s, cf.mag_join_spread_max_uT)):
             iv[I_JOIN_PENDING] = 1  # keep the clone until this period's capture is compared with it
         else:
             iv[I_CLONE] = 0
             _drop_clone(S.P, np.int64(NE))
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline='always')
 def _capture(S, cf, m):  # pragma: no cover - numba
     """One sample of the reference-field capture; the last one sets the reference (or joins the held one) and
     clones its error into the state (:func:`filter.kernel_adapt._clone_reference`)."""
-    iv = S.iv
+    iv = S.i
     x = S.x
     iv[I_AV_N] = 0
-    _capture_sample(x, m, np.int64(IH), iv[I_MAG_N] == 0, S.m33[M_C0], S.csum, S.mag_sum, S.v3[V_TMP])
+    _capture_sample(x, m, np.int64(IH), iv[I_MAG_N] == 0, S.b33[M_C0], S.b33[B_CSUM], S.v[V_MSUM], S.v[V_TMP])
     iv[I_MAG_N] += 1
     mag_n = iv[I_MAG_N]
     if mag_n != cf.mag_capture_samples:
         return
-    mag_ref = S.mag_ref
+    mag_ref = S.v[V_MREF]
     for r in range(3):
-        mag_ref[r] = S.mag_sum[r] / mag_n
+        mag_ref[r] = S.v[V_MSUM][r] / mag_n
     if iv[I_JOIN_PENDING]:
         iv[I_JOIN_PENDING] = 0
-        if _join_field(mag_ref, x[NE + 1:NE + 4], cf.mag_join_tol_uT, cf.mag_join_scatter_k, S.fs[F_JOIN_SC2],
+        if _join_field(mag_ref, x[NE + 1:NE + 4], cf.mag_join_tol_uT, cf.mag_join_scatter_k, S.f[F_JOIN_SC2],
                        cf.mag_join_tol_max_uT):
-            S.counts[8] += 1  # one field across the split: keep the held clone and its reference
+            S.i[O_COUNTS + 8] += 1  # one field across the split: keep the held clone and its reference
             return
         iv[I_CLONE] = 0
         _drop_clone(S.P, np.int64(NE))
@@ -483,72 +540,75 @@ def _capture(S, cf, m):  # pragma: no cover - numba
         x[NE + 1 + r] = mag_ref[r]
     for r in range(3):
         for c in range(3):
-            S.csum[r, c] /= mag_n
-    _clone_reference(S.P, np.int64(NE), mag_ref, S.fs[F_CAP_VAR], S.m33[M_MX], np.int64(IH), S.csum, S.Tc)
+            S.b33[B_CSUM][r, c] /= mag_n
+    _clone_reference(S.P, np.int64(NE), mag_ref, S.f[F_CAP_VAR], S.b33[M_MX], np.int64(IH), S.b33[B_CSUM],
+                     S.bn[N_TC:N_TC + 3])
     iv[I_CLONE] = 1
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline='always')
 def _mag_update(S, cf, m):  # pragma: no cover - numba
     """The relative-attitude magnetometer update (:func:`filter.kernel_steps._mag_relative_rows`) with the sample
     ``m`` or, where the innovations are white, the mean of the samples since the last update (its white R part
     / n^w), R scaled by the NIS-adaptive factor; then :func:`_mag_adapt`."""
-    iv = S.iv
+    iv = S.i
     x = S.x
     _flush(S)
-    mag_ref = S.mag_ref
+    mag_ref = S.v[V_MREF]
     for r in range(3):
         mag_ref[r] = x[NE + 1 + r]
-    C0 = S.m33[M_C0]
+    C0 = S.b33[M_C0]
     _quat2dcm(x[6:10], C0)
     var = cf.mag_noise_uT ** 2 + cf.mag_sigma_floor_uT ** 2
-    ym = S.v3[V_YM]
-    wm = S.v3[V_WM]
+    ym = S.v[V_YM]
+    wm = S.v[V_WM]
     for r in range(3):
         ym[r] = m[r]
-        wm[r] = S.w[r]
+        wm[r] = S.v[V_W][r]
     av_n = iv[I_AV_N]
     if av_n > 1:
         # the sample averaging: the mean of the samples since the last update in this epoch's body frame
         # (rotated by the attitude increments), its white R part / n^w
-        _mag_mean(S.av_z, S.av_w, av_n, C0, x, np.int64(IH), ym, wm)
-        var *= av_n ** (-S.fs[F_AV_WW])
+        _mag_mean(S.v[V_AVZ], S.v[V_AVW], av_n, C0, x, np.int64(IH), ym, wm)
+        var *= av_n ** (-S.f[F_AV_WW])
     iv[I_AV_N] = 0
-    nu = S.v3[V_NU]
-    nu2 = _mag_relative_rows(x, C0, mag_ref, ym, wm, var, S.fs[F_MSYNC], np.int64(IL), np.int64(IH), np.int64(NE),
-                             nu, S.H, S.R, S.m33[M_MX], S.m33[M_E], S.m33[M_L], S.v3[V_UG], S.v3[V_TMP])
+    nu = S.v[V_NU]
+    nu2 = _mag_relative_rows(x, C0, mag_ref, ym, wm, var, S.f[F_MSYNC], np.int64(IL), np.int64(IH), np.int64(NE),
+                             nu, S.bn[N_H:N_H + 3], S.b33[B_R], S.b33[M_MX], S.b33[M_E], S.b33[M_L], S.v[V_UG],
+                             S.v[V_TMP])
     rc, flags = _adaptive_update(
-        x, S.P, nu, S.H, S.R, np.int64(3), cf.mag_rel_gate_nis, np.int64(1), S.ad, S.ad_n, S.ls, cf.mag_nis_window,
-        cf, S.counts, iv[I_FLAGS], np.int64(3), np.int64(4), S.nis_sum, S.st
+        x, S.P, nu, S.bn[N_H:N_H + 3], S.b33[B_R], np.int64(3), cf.mag_rel_gate_nis, np.int64(1), S.ad,
+        S.i[O_ADN:O_ADN + 3], S.ls, cf.mag_nis_window,
+        cf, S.i[O_COUNTS:O_COUNTS + 9], iv[I_FLAGS], np.int64(3), np.int64(4), S.f[O_NIS:O_NIS + 7], S.f[O_ST:O_ST + 6]
     )
     iv[I_FLAGS] = flags
     _mag_adapt(S, cf, rc, nu2)
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline='always')
 def _mag_adapt(S, cf, rc, nu2):  # pragma: no cover - numba
     """After a magnetometer update (``rc`` of :func:`filter.kernel_linalg._update`, ``nu2`` = |ν|²): the gyro-bias
     drive, the sync σ_t and the sample averaging by the long window's whiteness, the reported-σ factor, the join
     scatter; ``mag_recapture_after`` consecutive NIS rejections drop the reference for a new capture."""
-    iv = S.iv
-    fs = S.fs
+    iv = S.i
+    fs = S.f
     if rc == 0:
-        ww = _white_weight(S.ad_n, S.ls, cf.mag_shrink_window, cf.mag_shrink_min_fill, cf.nis_corr_block,
+        ww = _white_weight(S.i[O_ADN:O_ADN + 3], S.ls, cf.mag_shrink_window, cf.mag_shrink_min_fill, cf.nis_corr_block,
                            cf.mag_shrink_white_max)
         if ww >= 0.0:
-            S.drive_out[1] = ww
-            if S.ad_n[2] >= cf.mag_shrink_window:
+            S.f[O_DRIVE + 1] = ww
+            if S.i[O_ADN + 2] >= cf.mag_shrink_window:
                 fs[F_AV_WW] = ww  # the averaging waits for the full window
             dq = _white_drive(cf.gyro_bias_drive, cf.gyro_bias_drive_white, ww)
-            S.drive_out[0] = dq
+            S.f[O_DRIVE + 0] = dq
             for j in range(3):
-                S.qd[9 + j] = dq * dq
+                S.bn[N_QD][9 + j] = dq * dq
             fs[F_MSYNC] = _white_drive(cf.mag_sync_sigma_s, cf.mag_sync_sigma_white_s, ww)
     if rc == 0 and cf.sigma_corr_block > 0:
-        sfac = _sigma_push(S.ad, S.ad_n, S.ls, S.ls2, cf.mag_shrink_window, cf.mag_shrink_min_fill,
+        sfac = _sigma_push(S.ad, S.i[O_ADN:O_ADN + 3], S.ls, S.ls2, cf.mag_shrink_window, cf.mag_shrink_min_fill,
                            cf.sigma_corr_block, cf.nis_corr_block, cf.mag_shrink_white_max, np.int64(3))
         fs[F_SFAC] = sfac
-        S.drive_out[2] = sfac
+        S.f[O_DRIVE + 2] = sfac
     if rc == 0:
         iv[I_JOIN_N] += 1
         fs[F_JOIN_SC2] += (nu2 - fs[F_JOIN_SC2]) / min(iv[I_JOIN_N], JOIN_N)
@@ -560,39 +620,43 @@ def _mag_adapt(S, cf, rc, nu2):  # pragma: no cover - numba
         # the field or the heading moved away from the reference: capture a new one in this period
         iv[I_MAG_REJ] = 0
         iv[I_MAG_N] = 0
-        S.mag_sum[:] = 0.0
+        S.v[V_MSUM][:] = 0.0
         iv[I_JOIN_PENDING] = 0
         if iv[I_CLONE]:
             iv[I_CLONE] = 0
             _drop_clone(S.P, np.int64(NE))
-        S.counts[7] += 1
+        S.i[O_COUNTS + 7] += 1
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline='always')
 def write_epoch(S, cf, t, t_ns, out_t, out_x, out_sig, out_flags, out_cum):  # pragma: no cover - numba
     """After a gyro sample at ``t`` s (``t_ns``) of a started filter: an output epoch every 1/``output_hz`` s
     (the first at the first sample): the nominal state (leading 28), the 1σ of the error state (leading 27; the
     gyro-bias σ times the reported-σ factor), the update flags OR-ed since the last epoch and the running sums
     (:data:`filter.health.CUM_COLUMNS`), into row ``iv[I_N_OUT]`` of the out_* arrays."""
-    fs = S.fs
-    iv = S.iv
+    fs = S.f
+    iv = S.i
     if math.isnan(fs[F_NEXT_OUT]):
         fs[F_NEXT_OUT] = t
     if not t >= fs[F_NEXT_OUT]:
         return
     n = iv[I_N_OUT]
     out_t[n] = t_ns
+    x = S.x
+    P = S.P
     for j in range(NE + 1):
-        out_x[n, j] = S.x[j]
+        out_x[n, j] = x[j]
     for j in range(NE):
-        out_sig[n, j] = math.sqrt(S.P[j, j])
+        out_sig[n, j] = math.sqrt(P[j, j])
     for j in range(9, 12):
         out_sig[n, j] *= fs[F_SFAC]
     out_flags[n] = iv[I_FLAGS]
+    nis_sum = S.f[O_NIS:O_NIS + 7]
+    counts = S.i[O_COUNTS:O_COUNTS + 9]
     for j in range(7):
-        out_cum[n, j] = S.nis_sum[j]
+        out_cum[n, j] = nis_sum[j]
     for j in range(9):
-        out_cum[n, 7 + j] = S.counts[j]
+        out_cum[n, 7 + j] = counts[j]
     iv[I_FLAGS] = 0
     iv[I_N_OUT] = n + 1
     period = 1.0 / cf.output_hz

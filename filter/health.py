@@ -1,7 +1,7 @@
 """The filter's health: whether its updates still agree with its noise model, per output epoch, from the
 innovations alone (causal: a device running the filter can compute it as it goes).
 
-Both paths (:func:`filter.kernel.run_numba`, :func:`filter.run.run_python`) record at every output epoch the
+The event loop (:func:`filter.kernel.run_numba`, compiled or uncompiled) records at every output epoch the
 running sums of :data:`CUM_COLUMNS`: Σ NIS of the accepted updates per kind (every update is 3-D), Σ of the
 NIS-adaptive R factor α of the accelerometer and magnetometer updates, and the update counts
 (:data:`filter.kernel.COUNT_NAMES`). Their increments over each output interval are averaged exponentially with

@@ -13,7 +13,7 @@ the leading 27 states. All numbers come in one typed record (:class:`filter.coef
 
 from __future__ import annotations
 
-import math
+from typing import Any
 
 import numba
 import numpy as np
@@ -22,7 +22,7 @@ from filter.coeffs import Coefficients, check, coefficients
 from filter.errors import FilterError
 from filter.events import on_accel, on_gyro, on_mag, write_epoch
 from filter.health import COUNT_KEYS
-from filter.kstate import I_INIT, I_N_OUT, NE, KState, initial_variances, new_state
+from filter.kstate import I_INIT, I_N_OUT, NE, KState, borrowed, initial_variances, new_state
 from filter.model import sustained_clipping
 from filter.params import FilterParams
 from filter.run import FilterInputs, KernelOutput
@@ -37,19 +37,20 @@ def _kernel(kind, index, t_gyro, t_gyro_ns, gyro, qs, t_accel, accel, asat, asus
     sample within its stream); fills the out_* arrays (``out_cum`` (K, 16): :data:`filter.health.CUM_COLUMNS`)
     and returns the number of output epochs (−1: gyro time not increasing). ``cf``: the coefficient record,
     ``S``: the state (:func:`filter.kstate.new_state`), updated in place."""
+    S = borrowed(S)  # unmanaged views: no reference counting per call (the caller holds S)
     for e in range(kind.shape[0]):
         k = kind[e]
         i = index[e]
         if k == 0:
             if on_gyro(S, cf, t_gyro[i], gyro[i], qs[i]) < 0:
                 return -1
-            if S.iv[I_INIT]:
+            if S.i[I_INIT]:
                 write_epoch(S, cf, t_gyro[i], t_gyro_ns[i], out_t, out_x, out_sig, out_flags, out_cum)
         elif k == 1:
             on_accel(S, cf, accel[i], asat[i], asus[i])
         else:
             on_mag(S, cf, t_mag[i], mag[i], pid[i])
-    return S.iv[I_N_OUT]
+    return S.i[I_N_OUT]
 
 
 def _readonly(a: np.ndarray, dtype: type) -> np.ndarray:
@@ -75,7 +76,7 @@ def run_python(inp: FilterInputs, params: FilterParams, coeffs: Coefficients | N
     return _run(uncompiled(_kernel), inp, params, coeffs)
 
 
-def _run(kernel, inp: FilterInputs, params: FilterParams, coeffs: Coefficients | None) -> KernelOutput:  # type: ignore[no-untyped-def]
+def _run(kernel: Any, inp: FilterInputs, params: FilterParams, coeffs: Coefficients | None) -> KernelOutput:
     cf = check(coefficients(params) if coeffs is None else coeffs)
     S: KState = new_state(cf, float(inp.gravity), float(inp.gyro_rate_hz), initial_variances(cf))
     duration = float(inp.t_gyro[-1] - inp.t_gyro[0]) if len(inp.t_gyro) else 0.0

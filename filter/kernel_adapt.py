@@ -17,7 +17,7 @@ from filter.kernel_linalg import _quat2dcm, _tally, _update
 def _alpha(ad, ad_n, k, n, amin, amax, blk):  # pragma: no cover - numba
     """The NIS-adaptive R factor of kind k from its last n rows (νᵀν, tr(H P Hᵀ), tr(R0), u) in the ring ``ad``:
     covariance matching times, with ``blk`` > 1, the correlation factor of the standardised innovations u
-    (:func:`filter.model.innovation_correlation_factor`), clipped to [amin, amax]."""
+    (:func:`filter.model.innovation_correlation_factor` on the ring), clipped to [amin, amax]."""
     if n == 0 or ad_n[k] < n:
         return 1.0
     e = 0.0
@@ -157,7 +157,8 @@ def _long_corr(ls, n_l, blk):  # pragma: no cover - numba
 
 @numba.njit(cache=True, nogil=True)
 def _whiteness(c, cmax):  # pragma: no cover - numba
-    """:func:`filter.model.whiteness_weight`."""
+    """The whiteness weight w = clip((``cmax`` − c) / (``cmax`` − 1), 0, 1) of a correlation factor c ≥ 1: 1 for
+    white innovations, 0 at or above ``cmax``; ``cmax`` inf → 1."""
     if math.isinf(cmax):
         return 1.0
     return min(max((cmax - c) / (cmax - 1.0), 0.0), 1.0)
@@ -167,8 +168,8 @@ def _whiteness(c, cmax):  # pragma: no cover - numba
 def _shrink_floor(ad_n, ls, n_l, n_min, blk, smin, cmax):  # pragma: no cover - numba
     """The lower bound of the magnetometer's R factor from the long window (n_l updates; sums in ``ls``, see
     :func:`_long_push`): covariance matching times the correlation factor c, clipped to [smin, 1], raised to the
-    whiteness weight w(c) (:func:`filter.model.white_shrink_floor`); 1 until n_min (≤ n_l) updates have been seen
-    (``mag_shrink_min_fill``; the window so far until it is full)."""
+    whiteness weight w(c) (:func:`_whiteness`): white innovations earn the whole shrink, correlated ones none;
+    1 until n_min (≤ n_l) updates have been seen (``mag_shrink_min_fill``; the window so far until it is full)."""
     if ad_n[2] < n_min:
         return 1.0
     c = _long_corr(ls, min(ad_n[2], n_l), blk)
@@ -180,7 +181,7 @@ def _shrink_floor(ad_n, ls, n_l, n_min, blk, smin, cmax):  # pragma: no cover - 
 
 @numba.njit(cache=True, nogil=True)
 def _white_weight(ad_n, ls, n_l, n_min, blk, cmax):  # pragma: no cover - numba
-    """The whiteness weight w(c) of the long magnetometer window (:func:`filter.model.whiteness_weight`; sums in
+    """The whiteness weight w(c) of the long magnetometer window (:func:`_whiteness`; sums in
     ``ls``, see :func:`_long_push`); −1 until n_min (≤ n_l) updates have been seen (the window so far until full)."""
     if ad_n[2] < n_min:
         return -1.0
@@ -218,7 +219,9 @@ def _sigma_push(ad, ad_n, ls, ls2, n_l, n_min, blk2, blk, cmax, dim):  # pragma:
 
 @numba.njit(cache=True, nogil=True)
 def _white_drive(drive, drive_white, w):  # pragma: no cover - numba
-    """:func:`filter.model.white_drive`."""
+    """The gyro-bias drive (or the sync σ_t) at whiteness weight ``w`` (0..1): geometric between ``drive``
+    (w = 0, correlated innovations: motion errors the updates do not model) and ``drive_white`` (w = 1, white),
+    drive · (drive_white / drive)^w; linear when either is 0."""
     if drive <= 0.0 or drive_white <= 0.0:
         return drive if w <= 0.0 else (drive_white if w >= 1.0 else drive * (1.0 - w) + drive_white * w)
     return drive * (drive_white / drive) ** w
@@ -228,7 +231,8 @@ def _white_drive(drive, drive_white, w):  # pragma: no cover - numba
 def _clone_reference(P, ne, m, cap_var, Mx, ih, Cbar, T):  # pragma: no cover - numba
     """Fill the clone rows/columns ne..ne+2 of P (zero before) for a new reference field m (µT, n):
     δm = J dx + ε with J = [m×] on ψ and, with the hard-iron state at ih >= 0, −C̄ on δh (``Cbar``, the mean
-    capture attitude) (:func:`filter.model.clone_reference`). ``T`` scratch (>= 3 rows)."""
+    capture attitude); ε the capture mean's noise, variance ``cap_var`` (µT² per axis). The clone is static
+    afterwards (Φ = I on it), so its cross-covariance follows the state's transition. ``T`` scratch (>= 3 rows)."""
     Mx[0, 0] = 0.0
     Mx[0, 1] = -m[2]
     Mx[0, 2] = m[1]
@@ -271,7 +275,8 @@ def _clone_reference(P, ne, m, cap_var, Mx, ih, Cbar, T):  # pragma: no cover - 
 @numba.njit(cache=True, nogil=True)
 def _join_field(m_new, m_ref, tol_uT, k, sc2, tol_max):  # pragma: no cover - numba
     """Whether a new period's captured field ``m_new`` (µT, n) is the held reference ``m_ref``'s field
-    (:func:`filter.model.join_field`)."""
+    — a false split of one uniform field: vector and magnitude agree within max(``tol_uT``, ``k`` √``sc2``) (``sc2``
+    the running mean |ν|² of the accepted relative updates, µT²), capped at ``tol_max`` (never below ``tol_uT``)."""
     tol = min(max(tol_uT, k * math.sqrt(sc2)), max(tol_max, tol_uT))
     d = math.sqrt((m_new[0] - m_ref[0]) ** 2 + (m_new[1] - m_ref[1]) ** 2 + (m_new[2] - m_ref[2]) ** 2)
     na = math.sqrt(m_new[0] ** 2 + m_new[1] ** 2 + m_new[2] ** 2)
@@ -282,7 +287,8 @@ def _join_field(m_new, m_ref, tol_uT, k, sc2, tol_max):  # pragma: no cover - nu
 @numba.njit(cache=True, nogil=True)
 def _spread_ok(var, age, tau, sd_max):  # pragma: no cover - numba
     """Whether the start-up-corrected EW standard deviation of |m| is below ``sd_max`` (µT;
-    :func:`filter.model.spread_ok`)."""
+    ``var`` the EW variance of |m| over every sample since the first, ``age`` s ago, time constant ``tau``; none at
+    age 0 → no join; ``sd_max`` inf = no test). A field whose magnitude moves by that much is no uniform field."""
     if math.isinf(sd_max):
         return True
     c = 1.0 - math.exp(-age / tau)

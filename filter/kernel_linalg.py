@@ -1,6 +1,6 @@
 """The compiled EKF's linear algebra: 3-vector / 3×3 helpers, the sparse covariance propagation Φ P Φᵀ + Qd over
-the accumulated transition blocks, and the Kalman update with the sanity gate (numba; the event loop is
-:mod:`filter.kernel`, the readable numpy forms are :mod:`filter.model` and :mod:`filter.update`).
+the accumulated transition blocks, and the Kalman update with the sanity gate (numba; the event functions are
+:mod:`filter.events`).
 """
 
 from __future__ import annotations
@@ -370,7 +370,10 @@ def _nonzero_runs(H, m, ne, run):  # pragma: no cover - numba
 @numba.njit(cache=True, nogil=True)
 def _update(x, P, nu, H, R, m, nis_max, bias_max, step_sigma, st):  # pragma: no cover - numba
     """Update with the leading m rows of H; returns 0 accepted, 1 NIS rejected, 2 bias gate rejected.
-    ``st`` (3,) receives the NIS, νᵀν and tr(H P Hᵀ) (:func:`filter.update.kalman_update`)."""
+    ``st`` (6,) receives the NIS, νᵀν, tr(H P Hᵀ) and the standardised innovation ν / √diag S. Error-state update
+    P ← P − K H P (symmetrised), feedback x ← retract(x, K ν) (:func:`_retract`); gates (rejections leave x and P
+    unchanged): NIS above ``nis_max``; any axis of the new gyro bias beyond ``bias_max`` (rad/s) or a bias step
+    beyond ``step_sigma`` × its prior σ."""
     ne = P.shape[0]
     PHt = np.empty((ne, 3))
     S = np.zeros((3, 3))

@@ -1,7 +1,6 @@
 """The compiled EKF's steps: the start-up state, the process-noise diagonal and the measurement rows of each update
-(numba; the event loop that calls them is :mod:`filter.kernel`, which keeps the per-gyro-sample mechanisation
-inline: as separate functions, even inlined by numba, it measured 0.35 µs per gyro sample slower; the readable
-numpy forms are :mod:`filter.model`).
+(numba; the event functions that call them are :mod:`filter.events`; their Jacobians are checked by central
+differences in ``tests/test_filter_math.py``).
 
 State layout (:mod:`filter.state`): nominal x = [p 0:3, v 3:6, q 6:10, b_g 10:13, b_a 13:16, s_g 16:19,
 s_a 19:22, n_g 22:28] and, with the magnetometer, the reference field, the residual hard iron and the lag after
@@ -54,9 +53,10 @@ def _start_state(x, P, init_f, init_nf, init_m, init_nm, init_R, p0diag, rel, il
 @numba.njit(cache=True, nogil=True)
 def _accel_window_rows(aw_fn, aw_ca, aw_caf, aw_g, aw_gs, aw_sg, aw_sgs, aw_gm, aw_sgm, aw_t, g, sigma, nu, H,
                        R):  # pragma: no cover - numba
-    """The window accelerometer update (:func:`filter.model.h_accel_window`): the mean specific force in n
-    observes −g_n; innovation ``nu``, H on ψ (−[f̄×]), δb_a, δs_a and the in-window columns on δb_g, δs_g, δn_g
-    (ψ(t) = ψ_end − (G(T) − G(t)) δb_g − …); R = ``sigma``² I."""
+    """The window accelerometer update (METHOD.md eqs. 6–8, the window form): the mean specific force in n
+    observes −g_n (the walker's mean acceleration over about a stride is small); innovation ``nu``, H on ψ
+    (−[f̄×]), δb_a, δs_a and the in-window columns on δb_g, δs_g, δn_g (ψ(t) = ψ_end − (G(T) − G(t)) δb_g − …);
+    R = ``sigma``² I."""
     H[:] = 0.0
     R[:] = 0.0
     fbx, fby, fbz = aw_fn[0] / aw_t, aw_fn[1] / aw_t, aw_fn[2] / aw_t
@@ -182,7 +182,7 @@ def _zero_rate_rows(x, zr_sum, zr_n, var, nu, H, R):  # pragma: no cover - numba
 @numba.njit(cache=True, nogil=True)
 def _mag_relative_rows(x, C0, mag_ref, ym, wm, var, msync, il, ih, ne, nu, H, R, Mx, E, L, ug,
                        tmp3):  # pragma: no cover - numba
-    """The relative-attitude magnetometer update (:func:`filter.model.h_mag_relative`): y = L C̃ᵀ (m_ref − δm) + h,
+    """The relative-attitude magnetometer update (METHOD.md eqs. 9–10, stochastic cloning): y = L C̃ᵀ (m_ref − δm) + h,
     L = I + τ̂ [ω̂×]; H on ψ = L C̃ᵀ [m×], on δm = −L C̃ᵀ, on dτ = −(ω̂ × y_pred), on δh = −I; R = (``var`` +
     |ω̂ × m̂_b|² σ_t²) I (the sync term). Returns |ν|²."""
     mx_, my_, mz_ = mag_ref[0], mag_ref[1], mag_ref[2]
@@ -262,7 +262,7 @@ def _capture_sample(x, m, ih, first, C0, csum, mag_sum, tmp3):  # pragma: no cov
 
 @numba.njit(cache=True, nogil=True)
 def _process_noise_diag(cf, nea, il, ih, rel):  # pragma: no cover - numba
-    """The diagonal process-noise densities (per second) of the augmented state (:func:`filter.model.process_noise`;
+    """The diagonal process-noise densities (per second) of the augmented state (random walks;
     the gyro-bias entries are replaced as the drive adapts)."""
     qd = np.zeros(nea)
     if rel:

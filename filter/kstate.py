@@ -2,8 +2,8 @@
 
 The compiled event functions (:mod:`filter.events`) take it as one argument; the batch event loop
 (:mod:`filter.kernel`) and the streaming class (:class:`filter.GyroCalibrationEKF`) each hold one. A NamedTuple
-of arrays (numba passes it as one struct, no jitclass): the arrays are mutated in place, the scalars live in two
-arrays, ``fs`` (float64) and ``iv`` (int64), at the named indices below.
+of a few arrays (numba passes it as one struct, no jitclass): the arrays are mutated in place; the scalars and the
+small parts live in them at the named indices below (views: ``S.b33[B_ACC:B_ACC + 6]``, ``S.f[F_T]``, …).
 
 Layout of the nominal state ``x`` and the error state (rows/columns of ``P``): :mod:`filter.state`. With the
 magnetometer both are augmented after the 27 error states by the relative magnetometer update's static states:
@@ -18,6 +18,9 @@ import math
 from typing import NamedTuple
 
 import numpy as np
+from numba.core import cgutils, types
+from numba.core.typing import signature
+from numba.extending import intrinsic, overload
 
 from filter.coeffs import Coefficients
 from filter.state import NE_MIS
@@ -85,64 +88,123 @@ I_N_OUT = 20  # output epochs written
 I_REL = 21  # the relative magnetometer update's extra states are in use
 N_IV = 22
 
-# --- scratch (KState.m33 (N_M33, 3, 3), KState.v3 (N_V3, 3)) ---------------------------------------------------
-M_A, M_AI, M_CG, M_C0, M_E, M_CM, M_C1, M_MX, M_L = range(9)
-N_M33 = 9
-V_UG, V_TMP, V_FNV, V_YM, V_WM, V_NU = range(6)
-N_V3 = 6
-#: the accelerometer window's (3, 3) sums (KState.aw3): Σ Ca dt, Σ Caf dt, G, G_s, ∫[f_n×]G dt, ∫[f_n×]G_s dt
+# --- the (3, 3) blocks (KState.b33, rows) -----------------------------------------------------------------------
+#: the transition blocks (6 rows): 0 Σ dt (and [0, 0, 2] the clipped velocity variance), 1 Σ f_n dt (row 0),
+#: 2 Σ Ca dt, 3 Σ Caf dt, 4 Σ Cg dt, 5 Σ Cgw dt
+B_ACC = 0
+#: the accelerometer window's (3, 3) sums (6 rows, A_* within): Σ Ca dt, Σ Caf dt, G, G_s, ∫[f_n×]G dt,
+#: ∫[f_n×]G_s dt
+B_AW = 6
 A_CA, A_CAF, A_G, A_GS, A_SG, A_SGS = range(6)
+#: the start-up window's gyro attitude (first body frame), Σ C̃ of the capture samples, the measurement noise R
+B_INIT_R = 12
+B_CSUM = 13
+B_R = 14
+#: scratch matrices (M_* rows from B_M)
+B_M = 15
+M_A, M_AI, M_CG, M_C0, M_E, M_CM, M_C1, M_MX, M_L = range(B_M, B_M + 9)
+N_B33 = B_M + 9
+# --- the (3, 6) blocks (KState.b36): Σ C_g W(ω̂) dt (the misalignment columns of ψ̇), the window's G_m and
+# ∫[f_n×]G_m dt
+B_ACCM, B_GM, B_SGM = 0, 1, 2
+N_B36 = 3
+# --- rows of the state's length (KState.bn): inverse time constants (0: random walks), process-noise densities
+# (the gyro-bias entries follow the adapted drive), the measurement rows H (3), the clone scratch (3)
+N_TAU, N_QD, N_H, N_TC = 0, 1, 2, 5
+N_BN = 8
+# --- 3-vectors (KState.v, rows) ---------------------------------------------------------------------------------
+V_GPREV = 0  # the previous raw gyro sample (rad/s)
+V_ALAST = 1  # the last accelerometer sample (m/s²)
+V_W = 2  # the last corrected rate ω̂ (rad/s, b)
+V_F = 3  # the last corrected specific force
+V_ZR = 4  # Σ gyro of the quasi-static samples
+V_ANCHOR = 5  # the position at the last pseudo-position update
+V_MREF = 6  # the reference field (µT, n)
+V_MSUM = 7  # Σ C̃ (m − ĥ) of the capture samples
+V_AVZ = 8  # the sample averaging's Σ C̃ (m − ĥ) and Σ C̃ ω̂
+V_AVW = 9
+V_INITF = 10  # Σ of the start-up window's specific force and field in the first body frame
+V_INITM = 11
+V_AWFN = 12  # the accelerometer window's Σ f_n dt
+V_UG, V_TMP, V_FNV, V_YM, V_WM, V_NU = range(13, 19)  # scratch
+N_V = 19
+# --- float arrays after the scalars (KState.f) -------------------------------------------------------------------
+O_P0 = N_FS  # diag P0 (NE)
+O_SP = O_P0 + NE  # the |m| spread (4): last time, first time, EW mean, EW variance
+O_ST = O_SP + 4  # the last update's NIS, νᵀν, tr(H P Hᵀ), standardised innovation (6)
+O_DRIVE = O_ST + 6  # the gyro-bias drive in force, the last whiteness weight, the σ factor (3)
+O_NIS = O_DRIVE + 3  # Σ NIS by kind, Σ α of the accelerometer and magnetometer updates (7)
+N_F = O_NIS + 7
+# --- int arrays after the scalars (KState.i) ---------------------------------------------------------------------
+O_ADN = N_IV  # rows pushed into each adaptation ring (3)
+O_COUNTS = O_ADN + 3  # update counts (9, filter.health.COUNT_KEYS)
+O_MISR = O_COUNTS + 9  # row and column of each misalignment term (6 each, filter.state.MIS_PAIRS)
+O_MISC = O_MISR + 6
+N_I = O_MISC + 6
 
 
 class KState(NamedTuple):
-    """Every array the EKF's event functions read and write (sizes: ``nea`` the error state, 27 or 34)."""
+    """Every array the EKF's event functions read and write, in few arrays (numba copies and reference-counts
+    each array of a tuple at every call: few arrays keep the calls and their compile cheap); the named parts are
+    views at the indices above (``nea``: the error state's size, 27 or 34). The properties name them for Python."""
 
     x: np.ndarray  # (nea + 1,) nominal state
     P: np.ndarray  # (nea, nea) error covariance
-    p0: np.ndarray  # (NE,) diag P0 (the variances at start-up)
-    acc: np.ndarray  # (6, 3, 3) transition blocks: 0 Σ dt (and [0, 0, 2] the clipped velocity variance),
-    # 1 Σ f_n dt (row 0), 2 Σ Ca dt, 3 Σ Caf dt, 4 Σ Cg dt, 5 Σ Cgw dt
-    accm: np.ndarray  # (3, 6) Σ C_g W(ω̂) dt (the misalignment columns of ψ̇)
-    tau_inv: np.ndarray  # (nea,) inverse time constants (0: random walks)
-    qd: np.ndarray  # (nea,) process-noise densities (the gyro-bias entries follow the adapted drive)
-    aw_fn: np.ndarray  # (3,) the accelerometer window's Σ f_n dt
-    aw3: np.ndarray  # (6, 3, 3) its (3, 3) sums (A_* indices)
-    awm: np.ndarray  # (2, 3, 6) G_m and ∫[f_n×]G_m dt (misalignment states)
-    init_R: np.ndarray  # (3, 3) the start-up window's gyro attitude (first body frame)
-    init_f: np.ndarray  # (3,) Σ of its specific force in the first body frame
-    init_m: np.ndarray  # (3,) Σ of its field
-    gprev: np.ndarray  # (3,) the previous raw gyro sample (rad/s)
-    alast: np.ndarray  # (3,) the last accelerometer sample (m/s²)
-    w: np.ndarray  # (3,) the last corrected rate ω̂ (rad/s, b)
-    f: np.ndarray  # (3,) the last corrected specific force (scratch)
-    zr_sum: np.ndarray  # (3,) Σ gyro of the quasi-static samples
-    pp_anchor: np.ndarray  # (3,) the position at the last pseudo-position update
-    pp_hist: np.ndarray  # (pseudo_tune_periods,) the last periods' position changes
-    mag_ref: np.ndarray  # (3,) the captured reference field (µT, n)
-    mag_sum: np.ndarray  # (3,) Σ C̃ (m − ĥ) of the capture samples
-    csum: np.ndarray  # (3, 3) Σ C̃ of the capture samples
-    sp: np.ndarray  # (4,) the |m| spread: last time, first time, EW mean, EW variance
-    av_z: np.ndarray  # (3,) the sample averaging's Σ C̃ (m − ĥ)
-    av_w: np.ndarray  # (3,) and Σ C̃ ω̂
+    T: np.ndarray  # (2, NE, NE) propagation scratch
+    b33: np.ndarray  # (N_B33, 3, 3) the (3, 3) blocks (B_*)
+    b36: np.ndarray  # (N_B36, 3, 6) the (3, 6) blocks
+    bn: np.ndarray  # (N_BN, nea) rows of the state's length
+    v: np.ndarray  # (N_V, 3) 3-vectors (V_*)
+    f: np.ndarray  # (N_F,) float scalars (F_*) and small float arrays (O_*)
+    i: np.ndarray  # (N_I,) int64 scalars (I_*) and small int arrays (O_*)
     ad: np.ndarray  # (3, n, 6) the adaptation rings (accelerometer, magnetometer, long magnetometer)
-    ad_n: np.ndarray  # (3,) int64 rows pushed into each ring
     ls: np.ndarray  # the long ring's running sums
     ls2: np.ndarray  # its block sums over sigma_corr_block
-    mis_r: np.ndarray  # (6,) int64 row of each misalignment term (filter.state.MIS_PAIRS)
-    mis_c: np.ndarray  # (6,) int64 its column
-    counts: np.ndarray  # (9,) int64 update counts (filter.health.COUNT_KEYS)
-    nis_sum: np.ndarray  # (7,) Σ NIS by kind, Σ α of the accelerometer and magnetometer updates
-    drive_out: np.ndarray  # (3,) the gyro-bias drive in force, the last whiteness weight, the σ factor
-    st: np.ndarray  # (6,) the last update's NIS, νᵀν, tr(H P Hᵀ), standardised innovation
-    T1: np.ndarray  # (ne, ne) propagation scratch
-    T2: np.ndarray  # (ne, ne)
-    Tc: np.ndarray  # (3, nea) clone scratch
-    H: np.ndarray  # (3, nea) measurement rows
-    R: np.ndarray  # (3, 3) measurement noise
-    m33: np.ndarray  # (N_M33, 3, 3) scratch matrices (M_* indices)
-    v3: np.ndarray  # (N_V3, 3) scratch vectors (V_* indices)
-    fs: np.ndarray  # (N_FS,) float scalars (F_* indices)
-    iv: np.ndarray  # (N_IV,) int64 scalars (I_* indices)
+    pp_hist: np.ndarray  # (pseudo_tune_periods,) the last pseudo periods' position changes
+
+    @property
+    def fs(self) -> np.ndarray:
+        return self.f[:N_FS]
+
+    @property
+    def iv(self) -> np.ndarray:
+        return self.i[:N_IV]
+
+    @property
+    def acc(self) -> np.ndarray:
+        return self.b33[B_ACC:B_ACC + 6]
+
+    @property
+    def aw3(self) -> np.ndarray:
+        return self.b33[B_AW:B_AW + 6]
+
+    @property
+    def accm(self) -> np.ndarray:
+        return self.b36[B_ACCM]
+
+    @property
+    def awm(self) -> np.ndarray:
+        return self.b36[B_GM:B_SGM + 1]
+
+    @property
+    def counts(self) -> np.ndarray:
+        return self.i[O_COUNTS:O_COUNTS + 9]
+
+    @property
+    def nis_sum(self) -> np.ndarray:
+        return self.f[O_NIS:O_NIS + 7]
+
+    @property
+    def drive_out(self) -> np.ndarray:
+        return self.f[O_DRIVE:O_DRIVE + 3]
+
+    @property
+    def mis_r(self) -> np.ndarray:
+        return self.i[O_MISR:O_MISR + 6]
+
+    @property
+    def mis_c(self) -> np.ndarray:
+        return self.i[O_MISC:O_MISC + 6]
 
 
 def new_state(cf: Coefficients, gravity_m_s2: float, gyro_rate_hz: float, p0diag: np.ndarray) -> KState:
@@ -155,43 +217,37 @@ def new_state(cf: Coefficients, gravity_m_s2: float, gyro_rate_hz: float, p0diag
     x = np.zeros(nea + 1)
     x[6] = 1.0
     nr = max(1, max(cf.accel_nis_window, cf.mag_nis_window, cf.mag_shrink_window))
-    mis_r = np.array([0, 0, 1, 1, 2, 2], np.int64)
-    mis_c = np.array([1, 2, 0, 2, 0, 1], np.int64)
-    init_R = np.eye(3)
-    alast = np.zeros(3)
-    alast[2] = gravity_m_s2
-    sp = np.zeros(4)
-    sp[0] = -math.inf
-    fs = np.zeros(N_FS)
-    fs[F_T] = -math.inf
-    fs[F_INIT_T0] = math.nan
-    fs[F_MAG_T] = -math.inf
-    fs[F_MAG_LAST_T] = -math.inf
-    fs[F_AV_WW] = -1.0
-    fs[F_MSYNC] = cf.mag_sync_sigma_s
-    fs[F_SFAC] = 1.0
-    fs[F_NEXT_OUT] = math.nan
-    fs[F_G] = gravity_m_s2
-    fs[F_GRATE] = gyro_rate_hz
-    fs[F_CAP_VAR] = (cf.mag_noise_uT ** 2 + cf.mag_sigma_floor_uT ** 2) / cf.mag_capture_samples
-    iv = np.zeros(N_IV, np.int64)
-    iv[I_MAG_PID] = -1
-    iv[I_REL] = int(rel)
+    b33 = np.zeros((N_B33, 3, 3))
+    b33[B_INIT_R] = np.eye(3)
+    bn = np.zeros((N_BN, nea))
+    bn[N_QD] = _process_noise_diag(cf, np.int64(nea), np.int64(IL), np.int64(IH), rel)
+    v = np.zeros((N_V, 3))
+    v[V_ALAST, 2] = gravity_m_s2
+    f = np.zeros(N_F)
+    f[F_T] = -math.inf
+    f[F_INIT_T0] = math.nan
+    f[F_MAG_T] = -math.inf
+    f[F_MAG_LAST_T] = -math.inf
+    f[F_AV_WW] = -1.0
+    f[F_MSYNC] = cf.mag_sync_sigma_s
+    f[F_SFAC] = 1.0
+    f[F_NEXT_OUT] = math.nan
+    f[F_G] = gravity_m_s2
+    f[F_GRATE] = gyro_rate_hz
+    f[F_CAP_VAR] = (cf.mag_noise_uT ** 2 + cf.mag_sigma_floor_uT ** 2) / cf.mag_capture_samples
+    f[O_P0:O_P0 + NE] = p0diag
+    f[O_SP] = -math.inf
+    f[O_DRIVE:O_DRIVE + 3] = (cf.gyro_bias_drive, math.nan, 1.0)
+    i = np.zeros(N_I, np.int64)
+    i[I_MAG_PID] = -1
+    i[I_REL] = int(rel)
+    i[O_MISR:O_MISR + 6] = (0, 0, 1, 1, 2, 2)
+    i[O_MISC:O_MISC + 6] = (1, 2, 0, 2, 0, 1)
     P = np.zeros((nea, nea))
     P[np.arange(NE), np.arange(NE)] = p0diag
-    return KState(
-        x=x, P=P, p0=np.asarray(p0diag, np.float64).copy(), acc=np.zeros((6, 3, 3)), accm=np.zeros((3, 6)), tau_inv=np.zeros(nea),
-        qd=_process_noise_diag(cf, np.int64(nea), np.int64(IL), np.int64(IH), rel),
-        aw_fn=np.zeros(3), aw3=np.zeros((6, 3, 3)), awm=np.zeros((2, 3, 6)), init_R=init_R, init_f=np.zeros(3),
-        init_m=np.zeros(3), gprev=np.zeros(3), alast=alast, w=np.zeros(3), f=np.zeros(3), zr_sum=np.zeros(3),
-        pp_anchor=np.zeros(3), pp_hist=np.zeros(cf.pseudo_tune_periods), mag_ref=np.zeros(3), mag_sum=np.zeros(3),
-        csum=np.zeros((3, 3)), sp=sp, av_z=np.zeros(3), av_w=np.zeros(3), ad=np.zeros((3, nr, 6)),
-        ad_n=np.zeros(3, np.int64), ls=np.zeros(8 + max(1, cf.mag_shrink_window)),
-        ls2=np.zeros(4 + max(1, cf.mag_shrink_window)), mis_r=mis_r, mis_c=mis_c,
-        counts=np.zeros(9, np.int64), nis_sum=np.zeros(7), drive_out=np.array([cf.gyro_bias_drive, math.nan, 1.0]),
-        st=np.zeros(6), T1=np.zeros((NE, NE)), T2=np.zeros((NE, NE)), Tc=np.zeros((3, nea)), H=np.zeros((3, nea)),
-        R=np.zeros((3, 3)), m33=np.zeros((N_M33, 3, 3)), v3=np.zeros((N_V3, 3)), fs=fs, iv=iv,
-    )
+    return KState(x=x, P=P, T=np.zeros((2, NE, NE)), b33=b33, b36=np.zeros((N_B36, 3, 6)), bn=bn, v=v, f=f, i=i,
+                  ad=np.zeros((3, nr, 6)), ls=np.zeros(8 + max(1, cf.mag_shrink_window)),
+                  ls2=np.zeros(4 + max(1, cf.mag_shrink_window)), pp_hist=np.zeros(cf.pseudo_tune_periods))
 
 
 def initial_variances(cf: Coefficients) -> np.ndarray:
@@ -207,3 +263,37 @@ def initial_variances(cf: Coefficients) -> np.ndarray:
     s[15:18] = cf.gyro_scale_sigma0
     s[18:21] = cf.accel_scale_sigma0
     return s**2
+
+
+def borrowed(S: KState) -> KState:
+    """``S`` with its arrays as unmanaged views (no reference counting) for the batch loop; in plain Python (the
+    uncompiled path) ``S`` itself. Compiled (:func:`_ol_borrowed`), every array of the copy keeps the data pointer,
+    shape and strides but has no NRT meminfo: numba increfs and decrefs each array of a tuple argument at every
+    call and assignment, and every view taken of them (atomic operations: on a first 46-array layout of the state
+    the loop measured 4.1 µs per gyro sample managed, 1.9 borrowed); unmanaged views need none. Valid while ``S`` is alive: the loop that borrows holds ``S`` for its whole run."""
+    return S
+
+
+@intrinsic
+def _unmanaged(typingctx, S):  # pragma: no cover - numba
+    """The tuple ``S`` with every array's meminfo and parent set to NULL (see :func:`borrowed`)."""
+
+    def codegen(context, builder, sig, args):
+        tup = args[0]
+        for i, ty in enumerate(sig.args[0].types):
+            if isinstance(ty, types.Array):
+                ary = context.make_array(ty)(context, builder, value=builder.extract_value(tup, i))
+                ary.meminfo = cgutils.get_null_value(ary.meminfo.type)
+                ary.parent = cgutils.get_null_value(ary.parent.type)
+                tup = builder.insert_value(tup, ary._getvalue(), i)
+        return tup
+
+    return signature(S, S), codegen
+
+
+@overload(borrowed)
+def _ol_borrowed(S):  # pragma: no cover - numba
+    def impl(S):
+        return _unmanaged(S)  # type: ignore[call-arg]
+
+    return impl

@@ -46,7 +46,7 @@ class FilterParams:
     9.8e-5, 1e-4 in total with the default sensor's 2e-5) while they are time-correlated (the fingerprint of
     walking-motion errors the updates do not model), toward ``gyro_bias_motion_drive_white`` (default 4.6e-5,
     5e-5 in total: a datasheet-class thermal drift, 0.02 deg/s/°C × 1–2 °C over a two-minute walk) where they are
-    white, geometrically in the long window's whiteness weight (:func:`filter.model.white_drive`). The
+    white, geometrically in the long window's whiteness weight (:func:`filter.kernel_adapt._white_drive`). The
     accelerometer bias drive is the sensor's random walk.
 
     Updates (the paper's structure: pseudo-position, accelerometer, QSMF magnetometer, quasi-static zero rate):

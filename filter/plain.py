@@ -20,7 +20,7 @@ _TWINS: dict[int, Callable[..., Any]] = {}
 def uncompiled(fn: Any) -> Callable[..., Any]:
     """The uncompiled twin of the numba dispatcher ``fn`` (a plain function is returned as it is)."""
     if not isinstance(fn, Dispatcher):
-        return fn  # type: ignore[no-any-return]
+        return fn
     key = id(fn)
     if key in _TWINS:
         return _TWINS[key]

@@ -246,7 +246,7 @@ def test_streaming_class_measures_its_rates() -> None:
     # the measured rate is the mean spacing of ns-rounded stamps: 107.5 Hz to ~1e-7
     np.testing.assert_allclose(runs[None].sig, runs[107.5].sig, rtol=1e-6, atol=0)
     assert np.abs(runs[200.0].sig[:, 9:12] - runs[107.5].sig[:, 9:12]).max() > 1e-6
-    with pytest.raises(FilterError, match="gyro_rate_hz|rate"):
+    with pytest.raises(FilterError, match=r"sample rate 0\.0 Hz"):
         GyroCalibrationEKF(params, 0, gyro_rate_hz=0.0)
 
 

@@ -22,7 +22,24 @@ from filter.kernel_steps import (
     _velocity_rows,
     _zero_rate_rows,
 )
-from filter.kstate import A_CA, A_CAF, A_G, A_GS, A_SG, A_SGS, F_AW_T, IH, IL, M_CG, KState, initial_variances, new_state
+from filter.kstate import (
+    A_CA,
+    A_CAF,
+    A_G,
+    A_GS,
+    A_SG,
+    A_SGS,
+    F_AW_T,
+    IH,
+    IL,
+    M_CG,
+    V_ALAST,
+    V_AWFN,
+    V_GPREV,
+    KState,
+    initial_variances,
+    new_state,
+)
 from imu.rotations import dcm_to_quat, exp_so3, log_so3, quat_to_dcm, skew
 
 G = 9.80665
@@ -87,8 +104,8 @@ def container(x: np.ndarray) -> KState:
 
 def step(S: KState, g0: np.ndarray, g1: np.ndarray, accel: np.ndarray, dt: float) -> None:
     """One compiled mechanisation step (filter.events._gyro_step) of ``S`` from raw gyro g0 to g1 with ``accel``."""
-    S.gprev[:] = g0
-    S.alast[:] = accel
+    S.v[V_GPREV] = g0
+    S.v[V_ALAST] = accel
     _gyro_step(S, CF, ro(g1), dt)
 
 
@@ -241,7 +258,7 @@ def window_rows(S: KState) -> tuple[np.ndarray, np.ndarray]:
     accumulated in ``S``."""
     nu, H, R = np.zeros(3), np.zeros((3, NE)), np.zeros((3, 3))
     a = S.aw3
-    _accel_window_rows(S.aw_fn, a[A_CA], a[A_CAF], a[A_G], a[A_GS], a[A_SG], a[A_SGS], S.awm[0], S.awm[1],
+    _accel_window_rows(S.v[V_AWFN], a[A_CA], a[A_CAF], a[A_G], a[A_GS], a[A_SG], a[A_SGS], S.awm[0], S.awm[1],
                        S.fs[F_AW_T], G, 0.5, nu, H, R)
     return np.array([0.0, 0.0, G]) - nu, H
 
@@ -337,7 +354,7 @@ def test_misaligned_rate_is_removed() -> None:
     dN[[0, 0, 1, 1, 2, 2], [1, 2, 0, 2, 0, 1]] = dn
     dt = 0.005
     step(S, raw, raw, np.array([0.0, 0.0, G]), dt)
-    np.testing.assert_allclose(S.accm @ dn, S.m33[M_CG] @ dN @ w * dt, atol=1e-15)
+    np.testing.assert_allclose(S.accm @ dn, S.b33[M_CG] @ dN @ w * dt, atol=1e-15)
 
 
 def rotate(x: np.ndarray, gyro: np.ndarray, acc: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
