@@ -1,5 +1,6 @@
-"""Filter bench: speed of the numba kernel vs the numpy reference, accuracy on simulated walks and real Nexus 5
-walks. Prints markdown tables (recorded in bench/RESULTS.md, section "Filter (filter/)").
+"""Filter bench: speed of the compiled event loop, of the same loop uncompiled and of the streaming class; accuracy
+on simulated walks and real Nexus 5 walks. Prints markdown tables (recorded in bench/RESULTS.md, section
+"Filter (filter/)").
 
     .venv/bin/python bench/bench_filter.py [speed|sim|tyrex|all] [--seeds 0,1] [--set name=value ...]
     .venv/bin/python bench/bench_filter.py windows [--walk Dist_Swinging] [--windows 0.9,1,1.1,1.2,1.3]
@@ -22,10 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
-from filter import FilterParams, run
+from filter import FilterParams, GyroCalibrationEKF, run
 from filter.coeffs import Coefficients, coefficients
 from filter.kernel import run_python
-from filter.run import prepare
+from filter.run import FilterInputs, prepare
 from imu.columns import BIAS, SIGMA, T_NS
 
 #: FilterParams overrides from ``--set`` (the bench's settings for every run)
@@ -76,8 +77,28 @@ def speed() -> None:
     t0, c0 = time.perf_counter(), time.process_time()
     run_python(inp, FilterParams(**{**PARAMS, "kernel": "python"}), coeffs())  # type: ignore[arg-type]
     t_py, c_py = time.perf_counter() - t0, time.process_time() - c0
-    print(f"| numpy reference, 20 s | {len(rec.gyro)} | {len(inp.kind)} | – | {t_py:.2f} | {c_py:.2f} | "
-          f"{1e6 * c_py / len(rec.gyro):.0f} | {1e6 * c_py / len(inp.kind):.0f} | – |")
+    print(f"| uncompiled event loop (kernel='python'), 20 s | {len(rec.gyro)} | {len(inp.kind)} | – | {t_py:.2f} | "
+          f"{c_py:.2f} | {1e6 * c_py / len(rec.gyro):.0f} | {1e6 * c_py / len(inp.kind):.0f} | – |")
+    for _ in range(2):  # the first pass compiles (or loads) the event functions' Python entry points
+        t0, c0 = time.perf_counter(), time.process_time()
+        streaming(inp)
+        t_s, c_s = time.perf_counter() - t0, time.process_time() - c0
+    print(f"| streaming class, one call per sample, 20 s | {len(rec.gyro)} | {len(inp.kind)} | – | {t_s:.2f} | "
+          f"{c_s:.2f} | {1e6 * c_s / len(rec.gyro):.1f} | {1e6 * c_s / len(inp.kind):.1f} | – |")
+
+
+def streaming(inp: FilterInputs) -> GyroCalibrationEKF:
+    """Feed the prepared samples to the streaming class one by one (the detectors' flags given)."""
+    ekf = GyroCalibrationEKF(params(), inp.t0_ns, gravity=inp.gravity, gyro_rate_hz=inp.gyro_rate_hz,
+                             coeffs=coeffs())
+    for k, i in zip(inp.kind.tolist(), inp.index.tolist()):
+        if k == 0:
+            ekf.step_gyro(int(inp.t_gyro_ns[i]), inp.gyro[i], bool(inp.quasi_static[i]))
+        elif k == 1:
+            ekf.step_accel(int(inp.t_accel_ns[i]), inp.accel[i], bool(inp.accel_saturated[i]))
+        else:
+            ekf.step_mag(int(inp.t_mag_ns[i]), inp.mag[i], int(inp.qsmf_id[i]))
+    return ekf
 
 
 def score(rec, tr) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:

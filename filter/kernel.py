@@ -70,7 +70,7 @@ def run_numba(inp: FilterInputs, params: FilterParams, coeffs: Coefficients | No
 
 def run_python(inp: FilterInputs, params: FilterParams, coeffs: Coefficients | None = None) -> KernelOutput:
     """The same event loop uncompiled (:func:`filter.plain.uncompiled`: every event function's Python source, the
-    helpers it calls too): the plain-Python path for tests, ~1000× slower than :func:`run_numba`."""
+    helpers it calls too): the plain-Python path for tests, a few hundred times slower than :func:`run_numba`."""
     from filter.plain import uncompiled
 
     return _run(uncompiled(_kernel), inp, params, coeffs)

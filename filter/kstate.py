@@ -270,7 +270,8 @@ def borrowed(S: KState) -> KState:
     uncompiled path) ``S`` itself. Compiled (:func:`_ol_borrowed`), every array of the copy keeps the data pointer,
     shape and strides but has no NRT meminfo: numba increfs and decrefs each array of a tuple argument at every
     call and assignment, and every view taken of them (atomic operations: on a first 46-array layout of the state
-    the loop measured 4.1 µs per gyro sample managed, 1.9 borrowed); unmanaged views need none. Valid while ``S`` is alive: the loop that borrows holds ``S`` for its whole run."""
+    the loop measured 4.1 µs per gyro sample managed, 1.9 borrowed); unmanaged views need none. Valid while ``S``
+    is alive: the loop that borrows holds ``S`` for its whole run."""
     return S
 
 

@@ -69,7 +69,8 @@ class FilterParams:
 
     ``gravity``: |g| in m/s² (``nan`` = 9.80665, standard gravity; local g is within ±0.03 of it).
     ``output_hz``: rate of the output Track (flags OR-ed over each output interval). ``kernel``: ``'numba'``
-    (the compiled event loop) or ``'python'`` (the streaming class, the same math uncompiled).
+    (the compiled event loop) or ``'python'`` (the same event loop and functions run uncompiled, :mod:`filter.plain`;
+    for tests: a few hundred times slower).
     """
 
     sensor: SensorModel = DEFAULT_SENSOR

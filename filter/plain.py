@@ -3,7 +3,7 @@
 :func:`uncompiled` returns the Python function behind a numba dispatcher (its ``py_func``) rebound so that every
 dispatcher it calls — the event functions, the helpers they call, down to :func:`imu.rotations.quat_dcm_into` —
 is itself the uncompiled twin: the same source, run by the interpreter on numpy arrays. Tests compare it with the
-compiled run (``FilterParams.kernel = 'python'``); it is about a thousand times slower.
+compiled run (``FilterParams.kernel = 'python'``); it is a few hundred times slower (~0.3 ms per gyro sample).
 """
 
 from __future__ import annotations

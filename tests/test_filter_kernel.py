@@ -90,19 +90,25 @@ def test_numba_matches_reference_synthetic(overrides: dict) -> None:
     assert np.abs(fast.x[-1, 22:28]).max() > 0  # the misalignment states were updated
 
 
+def clipped_inputs(seed: int, params: FilterParams) -> FilterInputs:
+    """The prepared 20-s rotating log (``seed``) with the synthetic detections and clipped accelerometer samples:
+    a sustained block (samples 500–800) and sporadic ones (1 in 40 over 1500–2600: 2.5 % < 5 %)."""
+    rec = rotating_log(20.0, seed=seed)
+    inp = prepare(rec, params, synthetic_detections(rec))
+    sat = np.zeros(len(inp.accel_saturated), bool)
+    sat[500:800] = True
+    sat[1500:2600:40] = True
+    return dataclasses.replace(inp, accel_saturated=sat)
+
+
 @pytest.mark.parametrize("min_fraction", [0.05, 0.0])
 def test_numba_matches_reference_with_clipped_accelerometer(min_fraction: float) -> None:
     """Clipped accelerometer stretches (FilterParams.accel_sat_vel_noise / accel_sat_min_fraction): a sustained
     block and sporadic clipped samples (1 in 40 = 2.5 % < 5 %). Both paths add the same velocity variance (to
     1e-9), and it is really added in the sustained block (velocity σ larger than without the noise)."""
-    rec = rotating_log(20.0, seed=2)
     params = FilterParams()
     c = cf(sat_vel_noise=5.0, accel_sat_min_fraction=min_fraction)
-    inp = prepare(rec, params, synthetic_detections(rec))
-    sat = np.zeros(len(inp.accel_saturated), bool)
-    sat[500:800] = True
-    sat[1500:2600:40] = True
-    inp = dataclasses.replace(inp, accel_saturated=sat)
+    inp = clipped_inputs(2, params)
     fast = run_numba(inp, params, c)
     ref = run_python(inp, params, c)
     assert fast.counts == ref.counts
@@ -205,14 +211,9 @@ def test_streaming_class_is_the_batch_loop(overrides: dict) -> None:
     """The streaming class fed the prepared samples one by one (with the detectors' flags, clipped accelerometer
     samples) calls the batch loop's compiled event functions: the same epochs, states, sigmas, flags, counts and
     NIS sums, bit for bit; its rates and gravity as given."""
-    rec = rotating_log(20.0, seed=1)
     params = FilterParams()
     c = cf(**overrides)
-    inp = prepare(rec, params, synthetic_detections(rec))
-    sat = np.zeros(len(inp.accel_saturated), bool)
-    sat[500:800] = True
-    sat[1500:2600:40] = True
-    inp = dataclasses.replace(inp, accel_saturated=sat)
+    inp = clipped_inputs(1, params)
     batch = run_numba(inp, params, c)
     ekf = GyroCalibrationEKF(params, inp.t0_ns, gravity=inp.gravity, gyro_rate_hz=inp.gyro_rate_hz, coeffs=c)
     s = stream(ekf, inp)
