@@ -7,8 +7,9 @@ Per walk (defaults; the filter's diagnostics, :mod:`filter.health`): the mean NI
 accepted updates of each kind over the walk after the first 20 s (pseudo-position, pseudo-velocity, accelerometer
 window, magnetometer QSMF, zero rate; ≈ 1 when the innovations are what the filter's S says), the mean adaptive R
 factor α of the accelerometer and magnetometer updates (how far the nominal noise model had to be inflated), the
-magnetometer updates refused by the NIS gate and the reference recaptures, the fraction of output epochs whose
-health is not 'ok', and the final error (mean of the last 10 s − mocap reference, deg/s) with its |e|/σ_total.
+magnetometer updates refused by the NIS gate, the reference recaptures and the drift guard's actions
+(:data:`filter.coeffs.GUARD_NIS`), the fraction of output epochs whose health is not 'ok', and the final error
+(mean of the last 10 s − mocap reference, deg/s) with its |e|/σ_total.
 Then the same per group (Thibaud / Nexus 5, Guillaume / iPhone 4S, Jakob / iPhone 4S) split into the magnetically
 disturbed walks ("Dist" in the sequence name: the benchmark's protocol, not a library setting) and the others.
 """
@@ -77,14 +78,15 @@ def _f(v: float, f: str = ".2f") -> str:
 
 
 def print_walks(rows: list[dict[str, Any]]) -> None:
-    print("| walk | NIS/dof pos/vel/accel/mag/zr | α accel/mag | mag rej / recapt | not ok % (incons.) | final "
-          "| err x/y/z deg/s | max z |")
+    print("| walk | NIS/dof pos/vel/accel/mag/zr | α accel/mag | mag rej / recapt / guard | not ok % (incons.) | "
+          "final | err x/y/z deg/s | max z |")
     print("|---|---|---|---|---|---|---|---|")
     for r in rows:
         i = r["innovations"]
         nis = "/".join(_f(i[k]["nis_per_dof"]) for k in KINDS)
         al = "/".join(_f(i[k]["mean_alpha"], ".1f") for k in ("accel", "mag"))
-        print(f"| {_short(r['sequence'])} | {nis} | {al} | {i['mag_rejected']:.0f} / {i['mag_recaptures']:.0f} | "
+        print(f"| {_short(r['sequence'])} | {nis} | {al} | {i['mag_rejected']:.0f} / {i['mag_recaptures']:.0f} / "
+              f"{i['mag_guard']:.0f} | "
               f"{100 * r['not_ok']:.0f} ({100 * r['inconsistent']:.0f}) | {r['final_health']} | "
               + "/".join(f"{x:+.2f}" for x in r["error_deg_s"]) + f" | {max(r['z']):.1f} |")
 

@@ -113,6 +113,21 @@ WHITE_MAX_CORR = 2.0
 #: coefficient record: no factor, for studies)
 SIGMA_CORR_BLOCK = 20
 
+# --- the drift guard (the filter acts when its bias moves faster than its model allows) --------------------------
+#: χ²₃ quantile (99.9 %) of the bias-motion statistic, tested after every accepted magnetometer update: a
+#: consistent filter's estimate moves from an earlier anchor by Δb with covariance S = P_bb(anchor) + q² Δt −
+#: P_bb(now) (the information gained plus the bias drive q in force; filter.model.bias_motion_stat); Δbᵀ S⁻¹ Δb
+#: beyond this means the updates pulled the bias further than the model allows — a slowly rotating field the held
+#: reference absorbs into the bias, invisible to the innovations. The filter then acts
+#: (filter.model.guard_moments: b̂ −= Δb/2, P_bb += Δb Δbᵀ/4), holds the magnetometer updates for the rest of the
+#: QSMF period, flags the epoch (Track ``guard``) and counts it (health 'drifting').
+GUARD_NIS = 16.27
+#: the guard's anchors (b̂_g, P_bb, t) are taken this many seconds apart and it tests against the older one: a
+#: baseline of GUARD_WINDOW_S to twice that (the QSMF detector's two-anchor drift test), long against the
+#: stride-scale scatter of the estimate and short against a two-minute walk. Over 20 s the default drive lets
+#: the bias move by 1e-4 × √20 rad/s = 0.026 deg/s (1σ).
+GUARD_WINDOW_S = 20.0
+
 # --- zero rate, sanity gate, numerics ---------------------------------------------------------------------------
 #: gyro samples averaged per zero-rate update
 ZERO_RATE_SAMPLES = 20
@@ -135,6 +150,9 @@ HEALTH_NIS_MAX = 3.0
 HEALTH_ALPHA_MAX = 10.0
 #: fraction of magnetometer updates refused by the NIS gate above which the field is not the reference's
 HEALTH_REJECT_MAX = 0.5
+#: the exponentially averaged count of drift-guard actions (GUARD_NIS) at and above which the health is
+#: 'drifting': e⁻¹, one action within the last HEALTH_TAU_S
+HEALTH_GUARD_MIN = math.exp(-1.0)
 
 
 class Coefficients(NamedTuple):
@@ -181,6 +199,8 @@ class Coefficients(NamedTuple):
     mag_sync_sigma_white_s: float
     mag_rel_gate_nis: float
     mag_recapture_after: int
+    guard_nis: float
+    guard_window_s: float
     mag_hard_iron_sigma0_uT: float
     mag_hard_iron_drive: float
     mag_lag_sigma0_s: float
@@ -232,6 +252,7 @@ def coefficients(params: FilterParams) -> Coefficients:
         mag_capture_samples=MAG_CAPTURE_SAMPLES, mag_sigma_floor_uT=p.mag_sigma_floor_uT,
         mag_sync_sigma_s=p.mag_sync_sigma_s, mag_sync_sigma_white_s=p.mag_sync_sigma_white_s,
         mag_rel_gate_nis=MAG_GATE_NIS, mag_recapture_after=MAG_RECAPTURE_AFTER,
+        guard_nis=GUARD_NIS, guard_window_s=GUARD_WINDOW_S,
         mag_hard_iron_sigma0_uT=MAG_HARD_IRON_SIGMA0_UT, mag_hard_iron_drive=MAG_HARD_IRON_DRIVE,
         mag_lag_sigma0_s=MAG_LAG_SIGMA0_S, mag_lag_drive=MAG_LAG_DRIVE, mag_join_gap_s=MAG_JOIN_GAP_S,
         mag_join_tol_uT=MAG_JOIN_TOL_UT, mag_join_scatter_k=MAG_JOIN_SCATTER_K,

@@ -24,7 +24,7 @@ from filter.kstate import F_GRATE, F_MSYNC, F_SFAC, F_T, I_FLAGS, I_INIT, NE, in
 from filter.params import DEFAULT_PARAMS, FilterParams
 from filter.state import BG, DBG, MG, P, Q, V
 
-__all__ = ["FLAG_ACCEL", "FLAG_GATE", "FLAG_MAG", "FLAG_POS", "FLAG_ZERO_RATE", "INIT_S", "KINDS",
+__all__ = ["FLAG_ACCEL", "FLAG_GATE", "FLAG_GUARD", "FLAG_MAG", "FLAG_POS", "FLAG_ZERO_RATE", "INIT_S", "KINDS",
            "GyroCalibrationEKF", "Sample", "Snapshot", "state_parts"]
 
 # update-flag bits (the Track's upd_* columns)
@@ -33,6 +33,7 @@ FLAG_ACCEL = 2
 FLAG_MAG = 4
 FLAG_ZERO_RATE = 8
 FLAG_GATE = 16
+FLAG_GUARD = 32
 
 KINDS = UPDATE_KINDS
 

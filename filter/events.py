@@ -40,6 +40,9 @@ from filter.kernel_adapt import (
     _adaptive_update,
     _clone_reference,
     _drop_clone,
+    _guard_anchor,
+    _guard_inflate,
+    _guard_stat,
     _join_field,
     _mag_accumulate,
     _mag_mean,
@@ -102,6 +105,7 @@ from filter.kstate import (
     I_INIT_NM,
     I_JOIN_N,
     I_JOIN_PENDING,
+    I_MAG_HOLD,
     I_MAG_N,
     I_MAG_PID,
     I_MAG_REJ,
@@ -120,6 +124,9 @@ from filter.kstate import (
     M_E,
     M_L,
     M_MX,
+    M_SG,
+    M_SGI,
+    N_COUNTS,
     N_H,
     N_QD,
     N_TAU,
@@ -128,6 +135,7 @@ from filter.kstate import (
     O_ADN,
     O_COUNTS,
     O_DRIVE,
+    O_GD,
     O_MISC,
     O_MISR,
     O_NIS,
@@ -195,8 +203,8 @@ def on_gyro(S, cf, t, g, qs):  # pragma: no cover - numba
     if t - fs[F_PP_T] >= cf.pseudo_period_s:
         _flush(S)
         pp_len, flags = _pseudo_updates(S.x, S.P, S.v[V_ANCHOR], S.pp_hist, iv[I_PP_LEN], cf, S.v[V_NU],
-                                        S.bn[N_H:N_H + 3], S.b33[B_R], S.f[O_ST:O_ST + 6], S.i[O_COUNTS:O_COUNTS + 9],
-                                        iv[I_FLAGS], S.f[O_NIS:O_NIS + 7])
+                                        S.bn[N_H:N_H + 3], S.b33[B_R], S.f[O_ST:O_ST + 6],
+                                        S.i[O_COUNTS:O_COUNTS + N_COUNTS], iv[I_FLAGS], S.f[O_NIS:O_NIS + 7])
         iv[I_PP_LEN] = pp_len
         iv[I_FLAGS] = flags
         fs[F_PP_T] = fs[F_T]
@@ -400,7 +408,8 @@ def _accel_window(S, cf):  # pragma: no cover - numba
         _, flags = _adaptive_update(
             S.x, S.P, nu, S.bn[N_H:N_H + 3], S.b33[B_R], np.int64(3), math.inf, np.int64(0), S.ad,
             S.i[O_ADN:O_ADN + 3], S.ls, cf.accel_nis_window, cf,
-            S.i[O_COUNTS:O_COUNTS + 9], S.i[I_FLAGS], np.int64(2), np.int64(2), S.f[O_NIS:O_NIS + 7], S.f[O_ST:O_ST + 6]
+            S.i[O_COUNTS:O_COUNTS + N_COUNTS], S.i[I_FLAGS], np.int64(2), np.int64(2), S.f[O_NIS:O_NIS + 7],
+            S.f[O_ST:O_ST + 6]
         )
         S.i[I_FLAGS] = flags
     S.v[V_AWFN][:] = 0.0
@@ -427,7 +436,7 @@ def _zero_rate(S, cf, g, qs):  # pragma: no cover - numba
             _flush(S)
             iv[I_FLAGS] = _zero_rate_update(S.x, S.P, S.v[V_ZR], zr_n, var, cf.gate_bias_max, S.v[V_NU],
                                             S.bn[N_H:N_H + 3], S.b33[B_R], S.f[O_ST:O_ST + 6],
-                                            S.i[O_COUNTS:O_COUNTS + 9], iv[I_FLAGS], S.f[O_NIS:O_NIS + 7])
+                                            S.i[O_COUNTS:O_COUNTS + N_COUNTS], iv[I_FLAGS], S.f[O_NIS:O_NIS + 7])
             S.v[V_ZR][:] = 0.0
             iv[I_ZR_N] = 0
     else:
@@ -481,17 +490,17 @@ def on_mag(S, cf, t, m, pid):  # pragma: no cover - numba
         _capture(S, cf, m)
         return
     if fs[F_AV_WW] > 0.0:
-        av_n = _mag_accumulate(S.x, m, S.v[V_W], np.int64(IH), S.i[O_COUNTS:O_COUNTS + 9], S.v[V_AVZ], S.v[V_AVW],
-                               iv[I_AV_N], iv[I_AV_C],
+        av_n = _mag_accumulate(S.x, m, S.v[V_W], np.int64(IH), S.i[O_COUNTS:O_COUNTS + N_COUNTS], S.v[V_AVZ],
+                               S.v[V_AVW], iv[I_AV_N], iv[I_AV_C],
                                S.b33[M_C0])
         iv[I_AV_N] = av_n
         if av_n == 1:
-            c = S.i[O_COUNTS:O_COUNTS + 9]
+            c = S.i[O_COUNTS:O_COUNTS + N_COUNTS]
             iv[I_AV_C] = c[0] + c[1] + c[2] + c[4]
-    if t - fs[F_MAG_T] < 1.0 / cf.mag_update_hz:
+    if iv[I_MAG_HOLD] or t - fs[F_MAG_T] < 1.0 / cf.mag_update_hz:
         return
     fs[F_MAG_T] = t
-    _mag_update(S, cf, m)
+    _mag_update(S, cf, t, m)
 
 
 @numba.njit(cache=True, nogil=True, inline='always')
@@ -500,6 +509,7 @@ def _new_period(S, cf, t, pid):  # pragma: no cover - numba
     ``mag_join_gap_s`` of the last in-period sample and the |m| spread allows it, else dropped."""
     iv = S.i
     iv[I_MAG_PID] = pid
+    iv[I_MAG_HOLD] = 0
     S.v[V_MSUM][:] = 0.0
     iv[I_MAG_N] = 0
     iv[I_JOIN_PENDING] = 0
@@ -547,7 +557,7 @@ def _capture(S, cf, m):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True, nogil=True, inline='always')
-def _mag_update(S, cf, m):  # pragma: no cover - numba
+def _mag_update(S, cf, t, m):  # pragma: no cover - numba
     """The relative-attitude magnetometer update (:func:`filter.kernel_steps._mag_relative_rows`) with the sample
     ``m`` or, where the innovations are white, the mean of the samples since the last update (its white R part
     / n^w), R scaled by the NIS-adaptive factor; then :func:`_mag_adapt`."""
@@ -579,17 +589,19 @@ def _mag_update(S, cf, m):  # pragma: no cover - numba
     rc, flags = _adaptive_update(
         x, S.P, nu, S.bn[N_H:N_H + 3], S.b33[B_R], np.int64(3), cf.mag_rel_gate_nis, np.int64(1), S.ad,
         S.i[O_ADN:O_ADN + 3], S.ls, cf.mag_nis_window,
-        cf, S.i[O_COUNTS:O_COUNTS + 9], iv[I_FLAGS], np.int64(3), np.int64(4), S.f[O_NIS:O_NIS + 7], S.f[O_ST:O_ST + 6]
+        cf, S.i[O_COUNTS:O_COUNTS + N_COUNTS], iv[I_FLAGS], np.int64(3), np.int64(4), S.f[O_NIS:O_NIS + 7],
+        S.f[O_ST:O_ST + 6]
     )
     iv[I_FLAGS] = flags
-    _mag_adapt(S, cf, rc, nu2)
+    _mag_adapt(S, cf, t, rc, nu2)
 
 
 @numba.njit(cache=True, nogil=True, inline='always')
-def _mag_adapt(S, cf, rc, nu2):  # pragma: no cover - numba
-    """After a magnetometer update (``rc`` of :func:`filter.kernel_linalg._update`, ``nu2`` = |ν|²): the gyro-bias
-    drive, the sync σ_t and the sample averaging by the long window's whiteness, the reported-σ factor, the join
-    scatter; ``mag_recapture_after`` consecutive NIS rejections drop the reference for a new capture."""
+def _mag_adapt(S, cf, t, rc, nu2):  # pragma: no cover - numba
+    """After a magnetometer update at ``t`` s (``rc`` of :func:`filter.kernel_linalg._update`, ``nu2`` = |ν|²): the
+    gyro-bias drive, the sync σ_t and the sample averaging by the long window's whiteness, the reported-σ factor,
+    the drift guard (:func:`_guard`), the join scatter; ``mag_recapture_after`` consecutive NIS rejections drop the
+    reference for a new capture."""
     iv = S.i
     fs = S.f
     if rc == 0:
@@ -610,6 +622,8 @@ def _mag_adapt(S, cf, rc, nu2):  # pragma: no cover - numba
         fs[F_SFAC] = sfac
         S.f[O_DRIVE + 2] = sfac
     if rc == 0:
+        _guard(S, cf, t)
+    if rc == 0:
         iv[I_JOIN_N] += 1
         fs[F_JOIN_SC2] += (nu2 - fs[F_JOIN_SC2]) / min(iv[I_JOIN_N], JOIN_N)
     if rc != 1:
@@ -626,6 +640,24 @@ def _mag_adapt(S, cf, rc, nu2):  # pragma: no cover - numba
             iv[I_CLONE] = 0
             _drop_clone(S.P, np.int64(NE))
         S.i[O_COUNTS + 7] += 1
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _guard(S, cf, t):  # pragma: no cover - numba
+    """The drift guard after an accepted magnetometer update at ``t`` s (:data:`filter.coeffs.GUARD_NIS`): when the
+    bias moved further than its model allows since the guard's baseline anchor, say so (count, flag 32), take the
+    two hypotheses' moments (:func:`filter.kernel_adapt._guard_inflate`) and hold the magnetometer for the rest
+    of the QSMF period."""
+    x = S.x
+    P = S.P
+    gd = S.f[O_GD:O_GD + 28]
+    _guard_anchor(x, P, gd, t, cf.guard_window_s)
+    if _guard_stat(x, P, gd, t, S.bn[N_QD, 9], S.b33[M_SG], S.b33[M_SGI]) > cf.guard_nis:
+        S.i[O_COUNTS + 9] += 1
+        S.i[I_FLAGS] |= np.int64(32)
+        _guard_inflate(x, P, gd, S.v[V_TMP])
+        _guard_anchor(x, P, gd, t, -1.0)
+        S.i[I_MAG_HOLD] = 1
 
 
 @numba.njit(cache=True, nogil=True, inline='always')
@@ -652,10 +684,10 @@ def write_epoch(S, cf, t, t_ns, out_t, out_x, out_sig, out_flags, out_cum):  # p
         out_sig[n, j] *= fs[F_SFAC]
     out_flags[n] = iv[I_FLAGS]
     nis_sum = S.f[O_NIS:O_NIS + 7]
-    counts = S.i[O_COUNTS:O_COUNTS + 9]
+    counts = S.i[O_COUNTS:O_COUNTS + N_COUNTS]
     for j in range(7):
         out_cum[n, j] = nis_sum[j]
-    for j in range(9):
+    for j in range(N_COUNTS):
         out_cum[n, 7 + j] = counts[j]
     iv[I_FLAGS] = 0
     iv[I_N_OUT] = n + 1

@@ -11,14 +11,19 @@ the time constant :data:`filter.coeffs.HEALTH_TAU_S`; from those averages:
   filter's S says; a χ²₃ mean over the ~100 magnetometer updates of 10 s scatters by ±0.1);
 - ``health_alpha`` = the largest mean α (how many times the nominal R the filter had to take to agree with its
   innovations; 1: the noise model as configured);
-- ``health_reject`` = the fraction of magnetometer updates refused by the NIS gate.
+- ``health_reject`` = the fraction of magnetometer updates refused by the NIS gate;
+- ``health_guard`` = the exponentially averaged count of the drift guard's actions (:data:`filter.coeffs.GUARD_NIS`:
+  the bias moved further than its model allows — the divergence the innovations do not see; the filter then
+  took the two hypotheses' moments and held the magnetometer for the rest of the QSMF period).
 
 ``health`` (str) is then ``'inconsistent'`` when ``health_nis`` > :data:`filter.coeffs.HEALTH_NIS_MAX` or
 ``health_reject`` > :data:`filter.coeffs.HEALTH_REJECT_MAX` (the updates disagree with the model even after its
-adaptation: the reported σ is not to be trusted), else ``'inflated'`` when ``health_alpha`` >
-:data:`filter.coeffs.HEALTH_ALPHA_MAX` (the filter agrees with its updates only with R inflated that much: the
-device's motion or field carries errors the model leaves out; estimate and σ are the adapted ones), else
-``'ok'``. Epochs before any update has been averaged are ``'ok'`` with nan figures.
+adaptation: the reported σ is not to be trusted), else ``'drifting'`` when ``health_guard`` >=
+:data:`filter.coeffs.HEALTH_GUARD_MIN` (the guard acted within about the last HEALTH_TAU_S: the bias was being
+pulled away; the estimate is held and its σ widened — do not take it as calibrated yet), else ``'inflated'``
+when ``health_alpha`` > :data:`filter.coeffs.HEALTH_ALPHA_MAX` (the filter agrees with its updates only with R
+inflated that much: the device's motion or field carries errors the model leaves out; estimate and σ are the
+adapted ones), else ``'ok'``. Epochs before any update has been averaged are ``'ok'`` with nan figures.
 """
 
 from __future__ import annotations
@@ -29,12 +34,12 @@ from typing import Any
 import numpy as np
 from scipy.signal import lfilter
 
-from filter.coeffs import HEALTH_ALPHA_MAX, HEALTH_NIS_MAX, HEALTH_REJECT_MAX, HEALTH_TAU_S
+from filter.coeffs import HEALTH_ALPHA_MAX, HEALTH_GUARD_MIN, HEALTH_NIS_MAX, HEALTH_REJECT_MAX, HEALTH_TAU_S
 
 UPDATE_KINDS = ("pos", "vel", "accel", "mag", "zero_rate")
 ADAPTIVE_KINDS = ("accel", "mag")
 COUNT_KEYS = ("pos", "vel", "accel", "mag", "zero_rate", "gate_rejected", "nis_rejected", "mag_recaptures",
-              "mag_joins")
+              "mag_joins", "mag_guard")
 #: the running sums recorded at each output epoch (``KernelOutput.cum`` columns)
 CUM_COLUMNS: tuple[str, ...] = (*(f"nis_{k}" for k in UPDATE_KINDS), *(f"alpha_{k}" for k in ADAPTIVE_KINDS),
                                 *(f"n_{k}" for k in COUNT_KEYS))
@@ -43,8 +48,10 @@ DOF = 3
 HEALTH_OK = "ok"
 HEALTH_INFLATED = "inflated"
 HEALTH_INCONSISTENT = "inconsistent"
+HEALTH_DRIFTING = "drifting"
+HEALTH_LABELS = (HEALTH_OK, HEALTH_INFLATED, HEALTH_DRIFTING, HEALTH_INCONSISTENT)
 #: the Track columns this module adds
-HEALTH_COLUMNS = ("health", "health_nis", "health_alpha", "health_reject")
+HEALTH_COLUMNS = ("health", "health_nis", "health_alpha", "health_reject", "health_guard")
 
 
 def cum_row(nis_sum: Mapping[str, float], alpha_sum: Mapping[str, float], counts: Mapping[str, int]) -> np.ndarray:
@@ -67,7 +74,7 @@ def _ew(x: np.ndarray, a: float) -> np.ndarray:
 
 
 def health_table(cum: np.ndarray, output_hz: float) -> dict[str, np.ndarray]:
-    """The :data:`HEALTH_COLUMNS` for output epochs with running sums ``cum`` (K, 16) at ``output_hz`` (Hz)."""
+    """The :data:`HEALTH_COLUMNS` for output epochs with running sums ``cum`` (K, 17) at ``output_hz`` (Hz)."""
     k = len(cum)
     if k == 0:
         return {"health": np.zeros(0, object), **{c: np.zeros(0) for c in HEALTH_COLUMNS[1:]}}
@@ -83,14 +90,16 @@ def health_table(cum: np.ndarray, output_hz: float) -> dict[str, np.ndarray]:
             if kind in ADAPTIVE_KINDS:
                 ra = np.where(n > 0, _ew(d[:, CUM_COLUMNS.index(f"alpha_{kind}")], a) / n, np.nan)
                 alpha = np.fmax(alpha, ra)
+        guard = _ew(d[:, CUM_COLUMNS.index("n_mag_guard")], a)
         n_mag = _ew(d[:, CUM_COLUMNS.index("n_mag")], a)
         n_rej = _ew(d[:, CUM_COLUMNS.index("n_nis_rejected")], a)
         tot = n_mag + n_rej
         rej = np.where(tot > 0, n_rej / tot, np.nan)
     label = np.full(k, HEALTH_OK, dtype=object)
     label[alpha > HEALTH_ALPHA_MAX] = HEALTH_INFLATED
+    label[guard >= HEALTH_GUARD_MIN] = HEALTH_DRIFTING
     label[(nis > HEALTH_NIS_MAX) | (rej > HEALTH_REJECT_MAX)] = HEALTH_INCONSISTENT
-    return {"health": label, "health_nis": nis, "health_alpha": alpha, "health_reject": rej}
+    return {"health": label, "health_nis": nis, "health_alpha": alpha, "health_reject": rej, "health_guard": guard}
 
 
 def innovation_summary(cum: np.ndarray, t_s: np.ndarray | None = None, after_s: float = 0.0) -> dict[str, Any]:
@@ -113,6 +122,7 @@ def innovation_summary(cum: np.ndarray, t_s: np.ndarray | None = None, after_s: 
         out[kind] = row
     out["mag_rejected"] = float(s[CUM_COLUMNS.index("n_nis_rejected")])
     out["mag_recaptures"] = float(s[CUM_COLUMNS.index("n_mag_recaptures")])
+    out["mag_guard"] = float(s[CUM_COLUMNS.index("n_mag_guard")])
     return out
 
 
@@ -121,7 +131,7 @@ def health_summary(labels: np.ndarray, t_s: np.ndarray) -> dict[str, Any]:
     label."""
     if len(labels) == 0:
         return {"fraction": {}, "first_not_ok_s": float("nan"), "final": HEALTH_OK}
-    frac = {h: float(np.mean(labels == h)) for h in (HEALTH_OK, HEALTH_INFLATED, HEALTH_INCONSISTENT)}
+    frac = {h: float(np.mean(labels == h)) for h in HEALTH_LABELS}
     bad = np.flatnonzero(labels != HEALTH_OK)
     return {"fraction": frac, "first_not_ok_s": float(t_s[bad[0]]) if bad.size else float("nan"),
             "final": str(labels[-1])}

@@ -10,7 +10,7 @@ import math
 import numba
 import numpy as np
 
-from filter.kernel_linalg import _quat2dcm, _tally, _update
+from filter.kernel_linalg import _inv_small, _quat2dcm, _tally, _update
 
 
 @numba.njit(cache=True, nogil=True)
@@ -375,3 +375,58 @@ def _mag_mean(av_z, av_w, av_n, C, x, ih, ym, wm):  # pragma: no cover - numba
         wm[r] = (C[0, r] * av_w[0] + C[1, r] * av_w[1] + C[2, r] * av_w[2]) / av_n
         if ih >= 0:
             ym[r] += x[ih + 1 + r]
+
+
+@numba.njit(cache=True, nogil=True)
+def _guard_anchor(x, P, gd, t, w):  # pragma: no cover - numba
+    """Roll the drift guard's anchors at time ``t`` (s): ``gd`` = two anchors [b̂_g (3), P_bb (9, row-major), t,
+    valid] (the older at 0..13, the newer at 14..27); the newer is taken at the first call and moves to the older
+    every ``w`` s (``w`` < 0: restart, the newer one now and no older), so the guard's baseline is w..2w long."""
+    if w >= 0.0 and gd[27] != 0.0 and t - gd[26] < w:
+        return
+    if w >= 0.0 and gd[27] != 0.0:
+        for j in range(14):
+            gd[j] = gd[14 + j]
+    else:
+        gd[13] = 0.0
+    for r in range(3):
+        gd[14 + r] = x[10 + r]
+        for c in range(3):
+            gd[17 + 3 * r + c] = P[9 + r, 9 + c]
+    gd[26] = t
+    gd[27] = 1.0
+
+
+@numba.njit(cache=True, nogil=True)
+def _guard_stat(x, P, gd, t, q2, S, Si):  # pragma: no cover - numba
+    """The bias-motion statistic Δbᵀ S⁻¹ Δb since the guard's baseline anchor (the older of ``gd``'s two when
+    valid, else the newer; :func:`_guard_anchor`), Δb = b̂_g − b̂_0, S = P_bb(anchor) + q2 Δt I − P_bb(now)
+    (``q2``: the bias drive², (rad/s)²/s): what a consistent filter's estimate can move by
+    (:func:`filter.model.bias_motion_stat`); 0 without an anchor. ``S``, ``Si`` (3, 3) scratch."""
+    o = 0 if gd[13] != 0.0 else 14
+    if gd[o + 13] == 0.0:
+        return 0.0
+    dtq = q2 * (t - gd[o + 12])
+    for r in range(3):
+        for c in range(3):
+            S[r, c] = gd[o + 3 + 3 * r + c] - P[9 + r, 9 + c] + (dtq if r == c else 0.0)
+    if not _inv_small(S, np.int64(3), Si):
+        return 0.0
+    d = 0.0
+    for r in range(3):
+        for c in range(3):
+            d += (x[10 + r] - gd[o + r]) * Si[r, c] * (x[10 + c] - gd[o + c])
+    return d
+
+
+@numba.njit(cache=True, nogil=True)
+def _guard_inflate(x, P, gd, db):  # pragma: no cover - numba
+    """The guard's action on the bias (:func:`filter.model.guard_moments`): with Δb its motion since the baseline
+    anchor, b̂_g −= Δb / 2 and P_bb += Δb Δbᵀ / 4 (``db`` (3,) scratch)."""
+    o = 0 if gd[13] != 0.0 else 14
+    for r in range(3):
+        db[r] = x[10 + r] - gd[o + r]
+    for r in range(3):
+        x[10 + r] -= 0.5 * db[r]
+        for c in range(3):
+            P[9 + r, 9 + c] += 0.25 * db[r] * db[c]

@@ -23,6 +23,7 @@ from numba.core.typing import signature
 from numba.extending import intrinsic, overload
 
 from filter.coeffs import Coefficients
+from filter.health import COUNT_KEYS
 from filter.state import NE_MIS
 
 #: error-state size (with the six gyro misalignment states); the extra magnetometer states follow it
@@ -86,7 +87,8 @@ I_ASUS = 18
 I_FLAGS = 19  # update flags since the last output epoch
 I_N_OUT = 20  # output epochs written
 I_REL = 21  # the relative magnetometer update's extra states are in use
-N_IV = 22
+I_MAG_HOLD = 22  # the drift guard holds the magnetometer updates for the rest of the QSMF period
+N_IV = 23
 
 # --- the (3, 3) blocks (KState.b33, rows) -----------------------------------------------------------------------
 #: the transition blocks (6 rows): 0 Σ dt (and [0, 0, 2] the clipped velocity variance), 1 Σ f_n dt (row 0),
@@ -102,8 +104,8 @@ B_CSUM = 13
 B_R = 14
 #: scratch matrices (M_* rows from B_M)
 B_M = 15
-M_A, M_AI, M_CG, M_C0, M_E, M_CM, M_C1, M_MX, M_L = range(B_M, B_M + 9)
-N_B33 = B_M + 9
+M_A, M_AI, M_CG, M_C0, M_E, M_CM, M_C1, M_MX, M_L, M_SG, M_SGI = range(B_M, B_M + 11)
+N_B33 = B_M + 11
 # --- the (3, 6) blocks (KState.b36): Σ C_g W(ω̂) dt (the misalignment columns of ψ̇), the window's G_m and
 # ∫[f_n×]G_m dt
 B_ACCM, B_GM, B_SGM = 0, 1, 2
@@ -134,11 +136,13 @@ O_SP = O_P0 + NE  # the |m| spread (4): last time, first time, EW mean, EW varia
 O_ST = O_SP + 4  # the last update's NIS, νᵀν, tr(H P Hᵀ), standardised innovation (6)
 O_DRIVE = O_ST + 6  # the gyro-bias drive in force, the last whiteness weight, the σ factor (3)
 O_NIS = O_DRIVE + 3  # Σ NIS by kind, Σ α of the accelerometer and magnetometer updates (7)
-N_F = O_NIS + 7
+O_GD = O_NIS + 7  # the drift guard's two anchors (28, filter.kernel_adapt._guard_anchor)
+N_F = O_GD + 28
 # --- int arrays after the scalars (KState.i) ---------------------------------------------------------------------
 O_ADN = N_IV  # rows pushed into each adaptation ring (3)
-O_COUNTS = O_ADN + 3  # update counts (9, filter.health.COUNT_KEYS)
-O_MISR = O_COUNTS + 9  # row and column of each misalignment term (6 each, filter.state.MIS_PAIRS)
+O_COUNTS = O_ADN + 3  # update counts (N_COUNTS, filter.health.COUNT_KEYS)
+N_COUNTS = len(COUNT_KEYS)
+O_MISR = O_COUNTS + N_COUNTS  # row and column of each misalignment term (6 each, filter.state.MIS_PAIRS)
 O_MISC = O_MISR + 6
 N_I = O_MISC + 6
 
@@ -188,7 +192,7 @@ class KState(NamedTuple):
 
     @property
     def counts(self) -> np.ndarray:
-        return self.i[O_COUNTS:O_COUNTS + 9]
+        return self.i[O_COUNTS:O_COUNTS + N_COUNTS]
 
     @property
     def nis_sum(self) -> np.ndarray:

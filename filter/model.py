@@ -67,3 +67,25 @@ def correlation_sigma_factor(k_block: float, w: float) -> float:
     and ``w`` (0..1) its whiteness weight (:func:`whiteness_weight`): 1 for white innovations (w = 1), √k_B for
     correlated ones (w = 0)."""
     return float(math.sqrt(max(k_block, 1.0) ** (1.0 - min(max(w, 0.0), 1.0))))
+
+
+def bias_motion_stat(db: np.ndarray, P0_bb: np.ndarray, P_bb: np.ndarray, q2_dt: float) -> float:
+    """The drift guard's statistic (:data:`filter.coeffs.GUARD_NIS`): Δbᵀ S⁻¹ Δb for the gyro-bias estimate's
+    motion Δb (3,) since an anchor where its covariance was ``P0_bb`` (3, 3), now ``P_bb``, with the bias drive's
+    variance ``q2_dt`` (q² Δt, (rad/s)²) in between. For a consistent filter b̂_t − b̂_0 = E[b_t | y_≤t] −
+    E[b_t | y_≤0] has covariance S = P0_bb + q² Δt I − P_bb (the information gained plus the drive), so the
+    statistic is χ²₃; 0 when S is singular."""
+    S = P0_bb + q2_dt * np.eye(3) - P_bb
+    try:
+        return float(db @ np.linalg.solve(S, db))
+    except np.linalg.LinAlgError:
+        return 0.0
+
+
+def guard_moments(b: np.ndarray, P_bb: np.ndarray, db: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The drift guard's action: the gyro-bias estimate ``b`` (3,) and its covariance ``P_bb`` (3, 3) after a
+    motion ``db`` (3,) the model does not allow (:func:`bias_motion_stat`). Either the motion is right (the filter
+    was over-confident before) or the updates that made it are wrong (a field the held reference does not
+    describe); with both hypotheses equally likely, the moments of the mixture of N(b, P) and N(b − Δb, P):
+    mean b − Δb / 2, covariance P + Δb Δbᵀ / 4."""
+    return b - 0.5 * db, P_bb + 0.25 * np.outer(db, db)

@@ -214,7 +214,7 @@ class KernelOutput:
     bias_drive: float = math.nan
     whiteness: float = math.nan
     sigma_factor: float = 1.0
-    #: (K, 16) the running innovation sums at each output epoch (:data:`filter.health.CUM_COLUMNS`)
+    #: (K, 17) the running innovation sums at each output epoch (:data:`filter.health.CUM_COLUMNS`)
     cum: np.ndarray | None = None
 
 

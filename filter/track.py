@@ -21,9 +21,9 @@ POS = ("p_x", "p_y", "p_z")
 VEL = ("v_x", "v_y", "v_z")
 #: the gyro misalignment terms N[r, c] (:data:`filter.state.MIS_PAIRS`); nan when not estimated
 GYRO_MIS = ("gyro_mis_xy", "gyro_mis_xz", "gyro_mis_yx", "gyro_mis_yz", "gyro_mis_zx", "gyro_mis_zy")
-FLAGS = ("upd_pos", "upd_accel", "upd_mag", "upd_zero_rate", "gate_rejected")
+FLAGS = ("upd_pos", "upd_accel", "upd_mag", "upd_zero_rate", "gate_rejected", "guard")
 #: the health columns (:mod:`filter.health`)
-HEALTH = ("health", "health_nis", "health_alpha", "health_reject")
+HEALTH = ("health", "health_nis", "health_alpha", "health_reject", "health_guard")
 
 #: Every column of :attr:`Track.table`, in order.
 COLUMNS: tuple[str, ...] = (T_NS, *BIAS, *SIGMA, *ACCEL_BIAS, *ACCEL_SIGMA, *GYRO_SCALE, *ACCEL_SCALE, *QUAT,
@@ -69,9 +69,12 @@ class Track:
     (dimensionless); ``q_w..q_z`` attitude q_nb; ``p_*`` (m, n), ``v_*`` (m/s, n); ``gyro_mis_*`` the gyro
     misalignment terms N[r, c] (dimensionless, :data:`GYRO_MIS`); flags (bool, OR-ed over the
     output interval): ``upd_pos`` (pseudo-position/velocity), ``upd_accel``, ``upd_mag``, ``upd_zero_rate``,
-    ``gate_rejected`` (the sanity gate refused a bias update); ``health`` ('ok' | 'inflated' | 'inconsistent')
-    with ``health_nis``, ``health_alpha``, ``health_reject``: whether the updates of the last ~10 s agree with
-    the noise model, computed causally from the innovations (meaning and thresholds: :mod:`filter.health`).
+    ``gate_rejected`` (the sanity gate refused a bias update), ``guard`` (the drift guard acted: the bias moved
+    further than its model allows, ``filter.coeffs.GUARD_NIS``; its estimate and σ were widened to both
+    hypotheses and the magnetometer held for the rest of the field period); ``health`` ('ok' | 'inflated' |
+    'drifting' | 'inconsistent') with ``health_nis``, ``health_alpha``, ``health_reject``, ``health_guard``:
+    whether the updates of the last ~10 s agree with the noise model and whether the guard acted, computed
+    causally (meaning and thresholds: :mod:`filter.health`).
     ``status``: 'ok' or 'no_output' (the log ended
     before start-up); ``message`` says why; ``diagnostics``: updates per kind, rejections, timing, settings.
     """
@@ -115,9 +118,10 @@ class Track:
             fr = h["fraction"]
             txt = f"health: {h['final']} at the end; ok {100 * fr.get('ok', 0):.0f} % of the time"
             if fr.get("ok", 1.0) < 1.0:
-                txt += (f", inflated {100 * fr.get('inflated', 0):.0f} %, inconsistent "
-                        f"{100 * fr.get('inconsistent', 0):.0f} % (first at {h['first_not_ok_s']:.1f} s: the "
-                        "updates disagree with the noise model there; see the health column)")
+                txt += (f", inflated {100 * fr.get('inflated', 0):.0f} %, drifting {100 * fr.get('drifting', 0):.0f} "
+                        f"%, inconsistent {100 * fr.get('inconsistent', 0):.0f} % (first at "
+                        f"{h['first_not_ok_s']:.1f} s: the updates disagree with the noise model there; see the "
+                        "health column)")
             lines.append(txt)
         upd = d.get("updates", {})
         if upd:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 
@@ -58,3 +60,16 @@ def allan_deviation(x: np.ndarray, rate_hz: float, tau_s: float) -> np.ndarray:
     d = c[2 * m:] - 2 * c[m:-m] + c[:-2 * m]
     return np.sqrt(np.mean(d**2, axis=0) / (2 * tau_s**2))
 
+
+
+def bias_errors(rec: Any, tr: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per output epoch of a filter Track ``tr`` on the simulated ``rec``: time (s), gyro-bias error against the
+    simulated truth and the reported σ (deg/s)."""
+    from imu.columns import BIAS, SIGMA, T_NS
+
+    tb = tr.table
+    t = (tb[T_NS].to_numpy() - rec.t0_ns) * 1e-9
+    gb = rec.truth.gyro_bias
+    tt = (gb.t_ns - rec.t0_ns) * 1e-9
+    truth = np.column_stack([np.interp(t, tt, gb.values[:, j]) for j in range(3)])
+    return t, np.degrees(tb[list(BIAS)].to_numpy() - truth), np.degrees(tb[list(SIGMA)].to_numpy())

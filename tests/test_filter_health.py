@@ -8,11 +8,12 @@ import warnings
 
 import numpy as np
 import pytest
+from sim_helpers import bias_errors
 
 from filter import FilterParams, run
 from filter.coeffs import HEALTH_ALPHA_MAX, HEALTH_NIS_MAX, HEALTH_TAU_S
 from filter.health import CUM_COLUMNS, DOF, health_table, innovation_summary
-from imu.columns import BIAS, SIGMA, T_NS
+from imu.columns import T_NS
 from imu.rotations import quat_to_dcm
 from imu.sim import simulate_scenario
 
@@ -20,7 +21,7 @@ HZ = 10.0
 
 
 def sums(n: int, per_epoch: dict[str, float]) -> np.ndarray:
-    """Running sums (n, 16) whose increments per output epoch are ``per_epoch`` (column name -> value)."""
+    """Running sums (n, 17) whose increments per output epoch are ``per_epoch`` (column name -> value)."""
     d = np.zeros((n, len(CUM_COLUMNS)))
     for name, v in per_epoch.items():
         d[:, CUM_COLUMNS.index(name)] = v
@@ -55,16 +56,6 @@ def test_health_rules_on_constructed_sums() -> None:
     assert (first - 1000) / HZ == pytest.approx(HEALTH_TAU_S * np.log(2.0), abs=0.15)
     s = innovation_summary(np.cumsum(d, axis=0))
     assert s["mag"]["updates"] == 1200 and s["mag"]["nis_per_dof"] == pytest.approx((1000 + 5 * 200) / 1200, rel=1e-12)
-
-
-def _errors(rec, tr):
-    """Per output epoch: time (s), bias error and reported σ (deg/s) against the simulated truth."""
-    tb = tr.table
-    t = (tb[T_NS].to_numpy() - rec.t0_ns) * 1e-9
-    gb = rec.truth.gyro_bias
-    tt = (gb.t_ns - rec.t0_ns) * 1e-9
-    truth = np.column_stack([np.interp(t, tt, gb.values[:, j]) for j in range(3)])
-    return t, np.degrees(tb[list(BIAS)].to_numpy() - truth), np.degrees(tb[list(SIGMA)].to_numpy())
 
 
 @pytest.fixture(scope="module")
@@ -116,7 +107,7 @@ def test_health_leaves_ok_and_bias_stays_within_2sigma_in_a_disturbed_field(clea
     """
     tr = run(with_field_ramp(clean), FilterParams())
     h = tr.table["health"].to_numpy()
-    t, e, s = _errors(clean, tr)
+    t, e, s = bias_errors(clean, tr)
     bad = np.flatnonzero(h != "ok")
     assert bad.size and 60.0 <= t[bad[0]] <= 70.0, t[bad[0]] if bad.size else None
     z = np.abs(e) / s

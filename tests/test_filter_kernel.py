@@ -75,7 +75,8 @@ def test_numba_matches_reference_synthetic(overrides: dict) -> None:
     for k, v in ref.nis_sum.items():
         assert fast.nis_sum[k] == pytest.approx(v, rel=1e-9, abs=1e-12), k
     # the running innovation sums of every output epoch (the health column's input), including Σ α
-    assert fast.cum is not None and ref.cum is not None and fast.cum.shape == ref.cum.shape == (len(ref.t_ns), 16)
+    assert fast.cum is not None and ref.cum is not None
+    assert fast.cum.shape == ref.cum.shape == (len(ref.t_ns), len(CUM_COLUMNS))
     np.testing.assert_allclose(fast.cum, ref.cum, rtol=1e-9, atol=1e-9)
     assert ref.cum[-1, CUM_COLUMNS.index("alpha_mag")] >= ref.counts["mag"] * 0.05  # α summed (>= its 0.1-ish floor)
     assert fast.bias_drive == pytest.approx(ref.bias_drive, rel=1e-9)

@@ -251,11 +251,14 @@ def test_misalignment_states_recover_a_misaligned_gyro() -> None:
 def test_nis_adaptive_mag_r() -> None:
     """Magnetometer noise 4 µT against the filter's assumed ~1.1 µT: without adaptation (the factor clipped to 1)
     the mag innovations are too large on average and σ is overconfident; with the covariance-matched R
-    (NIS_WINDOW) the mean NIS comes down toward its dimension 3 and the worst error / σ ratio shrinks."""
+    (NIS_WINDOW) the mean NIS comes down toward its dimension 3 and the worst error / σ ratio shrinks. The drift
+    guard is off in both (guard_nis inf): the unadapted filter's bias moves beyond its model and the guard would
+    hold its magnetometer, which is not what this compares."""
     rec = rotating_log(30.0, seed=3, mag_noise_uT=4.0)
     truth = np.array([0.05, -0.05, 0.05])
     runs = {w: run(rec, FilterParams(), no_detections(rec), coeffs=c)
-            for w, c in ((False, cf(nis_adapt_max=1.0, mag_shrink_min=1.0)), (True, cf()))}
+            for w, c in ((False, cf(nis_adapt_max=1.0, mag_shrink_min=1.0, guard_nis=math.inf)),
+                         (True, cf(guard_nis=math.inf)))}
     nis = {w: tr.diagnostics["nis_mean"]["mag"] for w, tr in runs.items()}
     ratio = {w: np.abs((tr.final_bias - truth) / tr.final_sigma).max() for w, tr in runs.items()}
     assert nis[False] > 6.0 and 1.5 < nis[True] < 6.0, nis
