@@ -21,8 +21,8 @@ both call them, one per sample; :mod:`filter.plain` runs the same source uncompi
 Compiled, the event functions are inlined into the batch loop (``inline='always'``: one compiled loop over the
 helpers of :mod:`filter.kernel_steps`, :mod:`filter.kernel_linalg` and :mod:`filter.kernel_adapt`, as before
 the split; a call per sample copies the state struct, and every separately compiled layer re-optimises its
-callees' code), except the rare ones — start-up, the accelerometer window update and the magnetometer sample,
-which stay calls to keep the loop's compile time down. The streaming class calls the same functions one by one.
+callees' code), except the rare ones — start-up and the magnetometer sample — which stay calls to keep the
+loop's compile time down. The streaming class calls the same functions one by one.
 
 Integers passed to the compiled helpers are int64 values (np.int64(3), not 3): numba compiles a helper once per
 literal value it is called with, so literals would multiply the compile time, not the speed.
@@ -392,7 +392,7 @@ def _window_gyro_terms(S, Cg, w, fnv, dt):  # pragma: no cover - numba
             aw_gm[r, kk] += Cg[r, rr] * wc * dt
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline='always')
 def _accel_window(S, cf):  # pragma: no cover - numba
     """The window accelerometer update (:func:`filter.kernel_steps._accel_window_rows`) when the window is full;
     windows holding a clipped sample, or whose rms corrected rate exceeds ``accel_max_rate``, are skipped. The
