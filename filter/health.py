@@ -28,7 +28,6 @@ adapted ones), else ``'ok'``. Epochs before any update has been averaged are ``'
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -52,12 +51,6 @@ HEALTH_DRIFTING = "drifting"
 HEALTH_LABELS = (HEALTH_OK, HEALTH_INFLATED, HEALTH_DRIFTING, HEALTH_INCONSISTENT)
 #: the Track columns this module adds
 HEALTH_COLUMNS = ("health", "health_nis", "health_alpha", "health_reject", "health_guard")
-
-
-def cum_row(nis_sum: Mapping[str, float], alpha_sum: Mapping[str, float], counts: Mapping[str, int]) -> np.ndarray:
-    """One row of :data:`CUM_COLUMNS` from the streaming class's running sums."""
-    return np.array([*(nis_sum[k] for k in UPDATE_KINDS), *(alpha_sum[k] for k in ADAPTIVE_KINDS),
-                     *(float(counts[k]) for k in COUNT_KEYS)], np.float64)
 
 
 def _col(cum: np.ndarray, name: str) -> np.ndarray:

@@ -139,3 +139,29 @@ def test_health_is_drifting_for_one_time_constant_after_an_action() -> None:
     assert drifting.size == drifting[-1] - drifting[0] + 1
     assert set(h["health"][:100]) == {"ok"} and set(h["health"][drifting[-1] + 1:]) == {"ok"}
     assert h["health_guard"][100] == pytest.approx(1.0, abs=1e-12)
+
+
+def test_compiled_guard_is_the_batch_definition() -> None:
+    """The compiled guard (filter.kernel_adapt._guard_anchor/_guard_stat/_guard_inflate, what the event functions
+    run) against the batch definitions: the statistic of the motion since the baseline anchor is
+    model.bias_motion_stat's and the action model.guard_moments' (to 1e-12 relative)."""
+    from filter.kernel_adapt import _guard_anchor, _guard_inflate, _guard_stat
+
+    rng = np.random.default_rng(3)
+    x = np.zeros(35)
+    x[10:13] = rng.normal(0, 0.01, 3)
+    A = rng.normal(size=(34, 34))
+    P = A @ A.T * 1e-6 + np.eye(34) * 1e-4
+    gd = np.zeros(28)
+    _guard_anchor(x, P, gd, 1.0, 20.0)
+    b0, P0 = x[10:13].copy(), P[9:12, 9:12].copy()
+    x[10:13] += rng.normal(0, 0.02, 3)
+    P[9:12, 9:12] *= 0.5
+    q2 = 1e-8
+    d = _guard_stat(x, P, gd, 15.0, q2, np.zeros((3, 3)), np.zeros((3, 3)))
+    want = bias_motion_stat(x[10:13] - b0, P0, P[9:12, 9:12], q2 * 14.0)
+    assert d == pytest.approx(want, rel=1e-12) and d > 1.0
+    bb, pp = guard_moments(x[10:13], P[9:12, 9:12], x[10:13] - b0)
+    _guard_inflate(x, P, gd, np.zeros(3))
+    np.testing.assert_allclose(x[10:13], bb, rtol=1e-12)
+    np.testing.assert_allclose(P[9:12, 9:12], pp, rtol=1e-12)
