@@ -24,11 +24,13 @@ time** = the first time from which the estimate stays within the walk's goal on 
 never).
 
 **Leave one group out.** Candidates = the defaults plus every ``--candidate NAME=field=value,...`` (fields of
-SmootherParams / FilterParams; a value is parsed by the default's type, ``none`` for None). For each of the
-three rotations the candidate with the best *training score* on the other two groups is chosen — the score is,
-in order: walks within goal (more is better), then 2σ coverage (higher), then all-axis RMS (lower) — and the
-left-out group's figures for it are printed. Runs are cached per walk × candidate × code (a hash of the
-``imu/``, ``smoother/`` or ``filter/`` sources and the settings) in ``--cache`` (default
+SmootherParams / FilterParams; a value is parsed by the default's type, ``none`` for None; for the filter also
+``coeff.FIELD=value``, a field of :class:`filter.coeffs.Coefficients` replaced in the record built from the
+candidate's FilterParams, e.g. ``--candidate magx2=coeff.mag_noise_uT=0.8,mag_sigma_floor_uT=2.08``).
+For each of the three rotations the candidate with the best *training score* on the other two groups is
+chosen — the score is, in order: walks within goal (more is better), then 2σ coverage (higher), then all-axis
+RMS (lower) — and the left-out group's figures for it are printed. Runs are cached per walk × candidate ×
+code (a hash of the ``imu/``, ``smoother/`` or ``filter/`` sources and the settings) in ``--cache`` (default
 ``/tmp/gyroref-validate``), run in a process pool of ``--workers`` (2).
 
 **Device profile** (``--device-profile``, smoother): for each left-out group, a
@@ -66,6 +68,8 @@ TOL_RUNNING_DEG_S = 0.6
 #: the filter's final bias: the mean of its last FILTER_TAIL_S seconds (bench/bench_filter.py's convention)
 FILTER_TAIL_S = 10.0
 GROUP_ORDER = ("Thibaud / LGE Nexus 5", "Guillaume / Apple iPhone 4S", "Jakob / Apple iPhone 4S")
+#: a candidate's override of a :class:`filter.coeffs.Coefficients` field: ``coeff.FIELD=value``
+COEFF_PREFIX = "coeff."
 
 
 def params_class(estimator: str) -> type:
@@ -105,13 +109,37 @@ def parse_candidate(estimator: str, spec: str) -> tuple[str, dict[str, object]]:
     defaults = cls()
     fields = {f.name for f in dataclasses.fields(cls)}
     out: dict[str, object] = {}
+    coeff: dict[str, object] = {}
     for item in rest.split(","):
         field, sep, val = item.partition("=")
+        if sep and field.startswith(COEFF_PREFIX) and estimator == "filter":
+            from filter.coeffs import Coefficients
+
+            cname = field[len(COEFF_PREFIX):]
+            if cname not in Coefficients._fields:
+                raise SystemExit(f"--candidate {spec!r}: {cname!r} is not a filter.coeffs.Coefficients field")
+            coeff[cname] = val
+            continue
         if not sep or field not in fields:
-            raise SystemExit(f"--candidate {spec!r}: {field!r} is not a {cls.__name__} field (field=value)")
+            raise SystemExit(f"--candidate {spec!r}: {field!r} is not a {cls.__name__} field (field=value"
+                             + (", or coeff.FIELD=value)" if estimator == "filter" else ")"))
         out[field] = parse_value(getattr(defaults, field), val)
-    cls(**out)  # validates the values now, not in a worker
+    params = cls(**out)  # validates the values now, not in a worker
+    if coeff:
+        from filter.coeffs import check, coefficients
+
+        base = coefficients(params)
+        typed = {k: parse_value(getattr(base, k), v) for k, v in coeff.items()}
+        check(base._replace(**typed))
+        out.update({COEFF_PREFIX + k: v for k, v in typed.items()})
     return name, out
+
+
+def split_overrides(overrides: dict[str, object]) -> tuple[dict[str, object], dict[str, object]]:
+    """(FilterParams / SmootherParams fields, Coefficients fields without the ``coeff.`` prefix)."""
+    params = {k: v for k, v in overrides.items() if not k.startswith(COEFF_PREFIX)}
+    coeff = {k[len(COEFF_PREFIX):]: v for k, v in overrides.items() if k.startswith(COEFF_PREFIX)}
+    return params, coeff
 
 
 def code_hash(estimator: str) -> str:
@@ -157,9 +185,12 @@ def run_walk(estimator: str, source: str, overrides: dict[str, object], ref_deg_
             extra = smoother_extra(res)
         else:
             from filter import FilterParams, run
+            from filter.coeffs import coefficients
             from imu.columns import BIAS, SIGMA, T_NS
 
-            tr = run(rec, FilterParams(**overrides))  # type: ignore[arg-type]
+            pov, cov = split_overrides(overrides)
+            fp = FilterParams(**pov)  # type: ignore[arg-type]
+            tr = run(rec, fp, coeffs=coefficients(fp)._replace(**cov) if cov else None)
             tb = tr.table
             t = (tb[T_NS].to_numpy() - rec.t0_ns) * 1e-9
             b, s = tb[list(BIAS)].to_numpy(), tb[list(SIGMA)].to_numpy()
