@@ -8,7 +8,9 @@ Per walk the streaming class (:class:`filter.GyroCalibrationEKF`, the plain-Pyth
 is fed every event with its ``_apply`` wrapped, so that every accepted update records, by kind (pos, vel, accel,
 mag, zero_rate): the time, the shrink of the gyro-bias covariance ``tr P_bb(before) − tr P_bb(after)``
 ((deg/s)²), its information ``log det P_bb(before) − log det P_bb(after)`` (nats; scale-free, so the start-up
-updates do not swamp the later ones) and the standardised innovation ``ν / √diag S``.
+updates do not swamp the later ones), the information it adds on the bias along the body's up direction
+(the heading-rate axis: ``uᵀ P_bb⁻¹ u`` after − before, (deg/s)⁻²; only the magnetometer observes it directly)
+and the standardised innovation ``ν / √diag S``.
 
 Printed per group (pooled over its walks), for the updates after ``--skip`` s (the start-up transient is then
 left out) and for all of them: the share of each kind in the information and in the trace shrink, the NIS per
@@ -52,7 +54,8 @@ def run_one(source: str, overrides: dict[str, object]) -> dict[str, Any]:
     from filter.coeffs import coefficients
     from filter.ekf import GyroCalibrationEKF
     from filter.run import prepare, run_python
-    from filter.state import BG, DBG
+    from filter.state import BG, DBG, Q
+    from imu.rotations import quat_to_dcm
 
     pov, cov = split_overrides(overrides)
     params = FilterParams(kernel="python", **pov)  # type: ignore[arg-type]
@@ -69,8 +72,10 @@ def run_one(source: str, overrides: dict[str, object]) -> dict[str, Any]:
             u = np.zeros(3)
             s = self.last_update.standardised
             u[:len(s)] = s
+            up = quat_to_dcm(self.x[Q]).T[:, 2]  # the body frame's up direction (the heading-rate axis)
+            iv = float(up @ np.linalg.solve(after, up) - up @ np.linalg.solve(before, up)) * DEG**2
             rec[kind].append((self.t_s, float(np.trace(before) - np.trace(after)) / DEG**2,
-                              _logdet(before) - _logdet(after), u.tolist()))
+                              _logdet(before) - _logdet(after), u.tolist(), iv))
         return ok
 
     with warnings.catch_warnings():
@@ -119,16 +124,20 @@ def group_figures(walks: list[dict[str, Any]], skip_s: float) -> dict[str, Any]:
         trace = dict.fromkeys(KINDS, 0.0)
         n = dict.fromkeys(KINDS, 0)
         nis = dict.fromkeys(KINDS, 0.0)
+        vert = dict.fromkeys(KINDS, 0.0)
         for w in walks:
             for k in KINDS:
                 rows = [r for r in w["records"][k] if r[0] >= t_min]
                 n[k] += len(rows)
                 info[k] += sum(r[2] for r in rows if math.isfinite(r[2]))
+                vert[k] += sum(r[4] for r in rows)
                 trace[k] += sum(r[1] for r in rows)
                 nis[k] += sum(float(np.dot(r[3], r[3])) for r in rows)
-        ti, tt = sum(info.values()), sum(trace.values())
+        ti, tt, tv = sum(info.values()), sum(trace.values()), sum(vert.values())
         out[label] = {k: {"n": n[k], "info_share": info[k] / ti if ti else math.nan,
                           "info_nats": info[k], "trace_share": trace[k] / tt if tt else math.nan,
+                          "vert_share": vert[k] / tv if tv else math.nan,
+                          "vert_info_per_walk": vert[k] / len(walks),
                           "nis_per_dof": nis[k] / (3 * n[k]) if n[k] else math.nan} for k in KINDS}
     # correlation factors over the late updates, averaged over walks weighted by their update count
     for k in KINDS:
@@ -152,9 +161,9 @@ def _f(v: float, f: str = ".2f") -> str:
 
 def print_table(groups: dict[str, dict[str, Any]], skip_s: float) -> None:
     print(f"\n### Gyro-bias information by update kind (after {skip_s:g} s; in brackets: over the whole walk)\n")
-    print("| group | kind | updates | info share (all) | trace-shrink share (all) | NIS/dof | corr. factor k(1 s)/"
-          "k(5 s)/k(20 s) |")
-    print("|---|---|---|---|---|---|---|")
+    print("| group | kind | updates | info share (all) | trace-shrink share (all) | vertical-axis info share (all) | "
+          "vertical info per walk (deg/s)⁻² | NIS/dof | corr. factor k(1 s)/k(5 s)/k(20 s) |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for g, s in groups.items():
         for k in KINDS:
             late, al = s["late"][k], s["all"][k]
@@ -163,6 +172,8 @@ def print_table(groups: dict[str, dict[str, Any]], skip_s: float) -> None:
             kk = "/".join(_f(late[f"corr_{b:g}s"], ".1f") for b in BLOCKS_S)
             print(f"| {g} | {k} | {late['n']} | {100 * late['info_share']:.0f} % ({100 * al['info_share']:.0f} %) | "
                   f"{100 * late['trace_share']:.0f} % ({100 * al['trace_share']:.0f} %) | "
+                  f"{100 * late['vert_share']:.0f} % ({100 * al['vert_share']:.0f} %) | "
+                  f"{late['vert_info_per_walk']:.0f} | "
                   f"{_f(late['nis_per_dof'])} | {kk} |")
 
 
@@ -181,7 +192,10 @@ def main(argv: list[str] | None = None) -> None:
     refs = read_reference(a.tyrex)
     specs = [s for s in tyrex_walks(a.tyrex) if a.walks in Path(s.source).name and Path(s.source).name in refs]
     with ProcessPoolExecutor(max_workers=a.workers, initializer=_init_worker) as pool:
-        rows = list(pool.map(run_one, [s.source for s in specs], [overrides] * len(specs)))
+        rows = []
+        for r in pool.map(run_one, [s.source for s in specs], [overrides] * len(specs)):
+            rows.append(r)
+            print(f"  [{len(rows)}/{len(specs)}] {r['sequence']}", file=sys.stderr, flush=True)
     groups: dict[str, dict[str, Any]] = {}
     for g in (*GROUP_ORDER, "all"):
         gr = [r for r in rows if g == "all" or f"{r['walker']} / {r['device']}" == g]
