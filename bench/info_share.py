@@ -34,7 +34,8 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from validate import DEFAULT_TYREX, GROUP_ORDER, _init_worker, parse_candidate, read_reference, split_overrides
+from nis_walks import _f
+from validate import GROUP_ORDER, _init_worker, parse_candidate, read_reference, split_overrides, walk_args
 
 KINDS = ("pos", "vel", "accel", "mag", "zero_rate")
 #: the batch-means block lengths (s) of the correlation factor
@@ -155,10 +156,6 @@ def group_figures(walks: list[dict[str, Any]], skip_s: float) -> dict[str, Any]:
     return out
 
 
-def _f(v: float, f: str = ".2f") -> str:
-    return "–" if v is None or not math.isfinite(v) else format(v, f)
-
-
 def print_table(groups: dict[str, dict[str, Any]], skip_s: float) -> None:
     print(f"\n### Gyro-bias information by update kind (after {skip_s:g} s; in brackets: over the whole walk)\n")
     print("| group | kind | updates | info share (all) | trace-shrink share (all) | vertical-axis info share (all) | "
@@ -179,12 +176,9 @@ def print_table(groups: dict[str, dict[str, Any]], skip_s: float) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--tyrex", type=Path, default=DEFAULT_TYREX)
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--walks", default="")
+    walk_args(ap)
     ap.add_argument("--skip", type=float, default=20.0, help="start-up seconds left out of the 'late' figures")
     ap.add_argument("--candidate", default="", help="field=value,coeff.FIELD=value (as bench/validate.py)")
-    ap.add_argument("--json", type=Path, default=None)
     a = ap.parse_args(argv)
     from compare.examples import tyrex_walks
 

@@ -29,12 +29,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from validate import (
-    DEFAULT_TYREX,
     FILTER_TAIL_S,
     GROUP_ORDER,
     _init_worker,
     _short,
     read_reference,
+    walk_args,
 )
 
 KINDS = ("pos", "vel", "accel", "mag", "zero_rate")
@@ -124,10 +124,7 @@ def print_pooled(groups: dict[str, dict[str, Any]]) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--tyrex", type=Path, default=DEFAULT_TYREX)
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--walks", default="")
-    ap.add_argument("--json", type=Path, default=None)
+    walk_args(ap)
     a = ap.parse_args(argv)
     from compare.examples import tyrex_walks
 
