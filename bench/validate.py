@@ -26,8 +26,7 @@ never).
 **Leave one group out.** Candidates = the defaults plus every ``--candidate NAME=field=value,...`` (fields of
 SmootherParams / FilterParams; a value is parsed by the default's type, ``none`` for None; for the filter also
 ``coeff.FIELD=value``, a field of :class:`filter.coeffs.Coefficients` replaced in the record built from the
-candidate's FilterParams, e.g. ``--candidate magx2=coeff.mag_noise_uT=0.8,mag_sigma_floor_uT=2.08``;
-``proto.mag_ref_drive=Q`` runs the prototype of bench/proto_refdrive.py, the plain-Python path).
+candidate's FilterParams, e.g. ``--candidate magx2=coeff.mag_noise_uT=0.8,mag_sigma_floor_uT=2.08``).
 For each of the three rotations the candidate with the best *training score* on the other two groups is
 chosen — the score is, in order: walks within goal (more is better), then 2σ coverage (higher), then all-axis
 RMS (lower) — and the left-out group's figures for it are printed. Runs are cached per walk × candidate ×
@@ -71,9 +70,6 @@ FILTER_TAIL_S = 10.0
 GROUP_ORDER = ("Thibaud / LGE Nexus 5", "Guillaume / Apple iPhone 4S", "Jakob / Apple iPhone 4S")
 #: a candidate's override of a :class:`filter.coeffs.Coefficients` field: ``coeff.FIELD=value``
 COEFF_PREFIX = "coeff."
-#: a candidate running the bench prototype of the reference-field drive (µT/√s, bench/proto_refdrive.py; the
-#: plain-Python path, slow): ``proto.mag_ref_drive=1.0``
-PROTO_REFDRIVE = "proto.mag_ref_drive"
 
 
 def params_class(estimator: str) -> type:
@@ -113,12 +109,9 @@ def parse_candidate(estimator: str, spec: str) -> tuple[str, dict[str, object]]:
     defaults = cls()
     fields = {f.name for f in dataclasses.fields(cls)}
     out: dict[str, object] = {}
-    coeff: dict[str, object] = {}
+    coeff: dict[str, str] = {}
     for item in rest.split(","):
         field, sep, val = item.partition("=")
-        if sep and field == PROTO_REFDRIVE and estimator == "filter":
-            out[field] = float(val)
-            continue
         if sep and field.startswith(COEFF_PREFIX) and estimator == "filter":
             from filter.coeffs import Coefficients
 
@@ -131,20 +124,20 @@ def parse_candidate(estimator: str, spec: str) -> tuple[str, dict[str, object]]:
             raise SystemExit(f"--candidate {spec!r}: {field!r} is not a {cls.__name__} field (field=value"
                              + (", or coeff.FIELD=value)" if estimator == "filter" else ")"))
         out[field] = parse_value(getattr(defaults, field), val)
-    params = cls(**{k: v for k, v in out.items() if k != PROTO_REFDRIVE})  # validates now, not in a worker
+    params = cls(**out)  # validates now, not in a worker
     if coeff:
         from filter.coeffs import check, coefficients
 
         base = coefficients(params)
         typed = {k: parse_value(getattr(base, k), v) for k, v in coeff.items()}
-        check(base._replace(**typed))
+        check(base._replace(**typed))  # type: ignore[arg-type]
         out.update({COEFF_PREFIX + k: v for k, v in typed.items()})
     return name, out
 
 
 def split_overrides(overrides: dict[str, object]) -> tuple[dict[str, object], dict[str, object]]:
     """(FilterParams / SmootherParams fields, Coefficients fields without the ``coeff.`` prefix)."""
-    params = {k: v for k, v in overrides.items() if not k.startswith(COEFF_PREFIX) and k != PROTO_REFDRIVE}
+    params = {k: v for k, v in overrides.items() if not k.startswith(COEFF_PREFIX)}
     coeff = {k[len(COEFF_PREFIX):]: v for k, v in overrides.items() if k.startswith(COEFF_PREFIX)}
     return params, coeff
 
@@ -205,13 +198,8 @@ def run_walk(estimator: str, source: str, overrides: dict[str, object], ref_deg_
 
             pov, cov = split_overrides(overrides)
             fp = FilterParams(**pov)  # type: ignore[arg-type]
-            cf = coefficients(fp)._replace(**cov) if cov else None
-            if PROTO_REFDRIVE in overrides:
-                from proto_refdrive import run_refdrive
-
-                tr = run_refdrive(rec, fp, float(overrides[PROTO_REFDRIVE]), cf)  # type: ignore[arg-type]
-            else:
-                tr = run(rec, fp, coeffs=cf)
+            cf = coefficients(fp)._replace(**cov) if cov else None  # type: ignore[arg-type]
+            tr = run(rec, fp, coeffs=cf)
             tb = tr.table
             t = (tb[T_NS].to_numpy() - rec.t0_ns) * 1e-9
             b, s = tb[list(BIAS)].to_numpy(), tb[list(SIGMA)].to_numpy()
