@@ -1,7 +1,7 @@
 """Check that a filter change keeps the estimates: the bias track and its reported sigma on a fixed set of logs,
 compared against a baseline saved from an earlier commit (issue 17 items 4-5: refactors must not move them).
 
-    PYTHONPATH=$PWD .venv/bin/python bench/check_filter_identical.py --save bench/baselines/filter_657a22f.npz
+    PYTHONPATH=$PWD .venv/bin/python bench/check_filter_identical.py --save bench/baselines/filter_46324b0.npz
     PYTHONPATH=$PWD .venv/bin/python bench/check_filter_identical.py [--baseline FILE] [--python]
 
 Logs: data/sample-*.mcap, two simulated scenarios (fixed seeds, 120 s) and three Android tyrex walks. For each it
@@ -28,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 TYREX = ROOT.parent / "shared" / "data" / "real" / "tyrex-smartphone-attitude" / "android"
 WALKS = ("Thibaud_Nexus5_NoDist_Texting", "Thibaud_Nexus5_NoDist_FrontPocket", "Thibaud_Nexus5_NoDist_RunningPocket")
 SIMS = (("handheld-outdoor", 0), ("pocket-indoor", 1))
-DEFAULT_BASELINE = ROOT / "bench" / "baselines" / "filter_657a22f.npz"
+DEFAULT_BASELINE = ROOT / "bench" / "baselines" / "filter_46324b0.npz"
 
 
 def logs() -> list[tuple[str, Callable[[], Recording]]]:
