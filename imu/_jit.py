@@ -26,12 +26,12 @@ from typing import Any
 #: the kernel groups that announce their compilation: module prefix -> (what, expected seconds on a cold cache on
 #: 2 free cores, numba 0.68; issue 15 and ``bench/bench_first_run.py``, which gives 1.5–3× these on a loaded machine).
 #: The EKF's figure is the CPU time of ``filter.warmup.warm_kernel`` on a fresh cache measured on a loaded machine
-#: (30 s user+sys, 2026-12-25), which overstates the time on free cores.
+#: (39 s user+sys for the one-EKF kernel, 2026-12-25), which overstates the time on free cores.
 GROUPS: dict[str, tuple[str, float]] = {
     "imu.io": ("the log reader's kernels", 3.0),
     "imu.detect": ("the detectors' kernels", 15.0),
     "smoother": ("the smoother's kernels", 30.0),
-    "filter": ("the EKF's kernels", 30.0),
+    "filter": ("the EKF's kernels", 40.0),
 }
 
 

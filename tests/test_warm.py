@@ -69,10 +69,15 @@ def test_a_stopped_warmup_leaves_nothing_pending(tmp_path: Path, monkeypatch: py
 
 
 def test_background_notice_names_the_group_and_time() -> None:
+    from imu._jit import GROUPS
+
+    ekf_s = GROUPS["filter"][1]
+    assert GROUPS["imu.detect"][1] < ekf_s  # the notice gives the slowest group's time
     assert _warm.background_notice(["filter"]) == (
-        "gyroref: compiling the EKF's kernels in the background (first run only, ~30 s)...")
+        f"gyroref: compiling the EKF's kernels in the background (first run only, ~{ekf_s:.0f} s)...")
     assert _warm.background_notice(["imu.detect", "filter"]) == (
-        "gyroref: compiling the detectors' kernels and the EKF's kernels in the background (first run only, ~30 s)...")
+        "gyroref: compiling the detectors' kernels and the EKF's kernels in the background "
+        f"(first run only, ~{ekf_s:.0f} s)...")
 
 
 _CHILD = """
