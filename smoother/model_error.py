@@ -16,17 +16,11 @@ added in quadrature to every gyro-bias sigma. Where the families agree, each red
 own 2σ of the full one and σ_m = 0; where they disagree by more, the bias is not determined to better than
 the disagreement. It is a bound on what the log cannot separate, not an error propagation.
 
-Measured (issue 16; ``bench/diagnose_sigma.py``, ``bench/validate.py smoother``, ``bench/ablation.py sweep``):
-on the 42 tyrex walks leaving out the gravity factors moves the mean bias by at most 1.2 of its sigma, the
-pseudo-position bounds by at most 0.16 (they are not in :data:`FAMILIES`: below K, their solves would cost
-without adding to the term); leaving out the magnetometer or the velocity prior moves it by several sigma on
-the walks the sigma missed (Guillaume Dist Swinging, error x −0.29 deg/s with σ 0.05: 1.25 deg/s without the
-magnetometer).
-With the term, 2σ coverage per group (σ ⊕ the mocap half-spread) 1.00 / 0.88 / 0.93 -> 1.00 / 0.98 / 0.98,
-max |e|/σ 1.4 / 5.8 / 2.4 -> 1.2 / 2.1 / 2.4, no axis beyond 4σ (2 before), median σ 0.17 / 0.15 / 0.17 ->
-0.23 / 0.26 / 0.25 deg/s (Nexus 5 / Guillaume / Jakob; estimates bit-identical). On the 12 simulated
-paper-protocol walks, where every constraint holds, the term is 0 on every walk and axis (the largest shift
-1.5 σ_f; median rms(error/σ) 0.49 / 0.78 / 0.74 and 2σ coverage 0.979 unchanged).
+Why these families (:data:`FAMILIES`): leaving out the gravity factors or the pseudo-position bounds moves the
+bias by less than K of its sigma on real walks, so their solves would cost without adding to the term; leaving
+out the magnetometer or the velocity prior is what moves it where the sigma had missed. The measured effect
+(coverage, the sigma's width on real and simulated walks) is in ``bench/RESULTS.md`` (``bench/validate.py
+smoother``, ``bench/diagnose_sigma.py``, ``bench/ablation.py sweep``).
 
 The full log only: a log longer than ``window_s`` (solved in windows) gets no term (two more solves of every
 window would be beyond the smoother's hour budget), nor does a failed solve; ``diagnostics
@@ -51,10 +45,8 @@ __all__ = ["EXCESS_SIGMAS", "FAMILIES", "family_excess", "with_family_sensitivit
 #: The constraint families left out in turn (:data:`smoother.params.MODEL_PARTS` names): the two whose absence
 #: moves the bias on real walks (module docstring).
 FAMILIES: tuple[str, ...] = ("mag", "velocity")
-#: A shift counts beyond this many of the reduced solution's own sigma: its 95 % interval, fixed before the
-#: figures, not tuned. On the tyrex walks 1.5–3 give the same coverage (0.95–1.00 per group, max |e|/σ ≤ 2.7);
-#: tuned per leave-one-group-out rotation to the tightest sigma that keeps the two training groups at ≥ 0.95
-#: coverage it comes out 3 / 6 / 4 and the left-out Guillaume group falls to 0.88 with two axes beyond 4σ at 6.
+#: A shift counts beyond this many of the reduced solution's own sigma: its 95 % interval, fixed before any
+#: figure, not tuned (bench/RESULTS.md gives what other values do).
 EXCESS_SIGMAS = 2.0
 
 
