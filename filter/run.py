@@ -25,6 +25,11 @@ if TYPE_CHECKING:
 
 KIND_GYRO, KIND_ACCEL, KIND_MAG = 0, 1, 2
 
+#: The Track's note on a log filtered without a magnetometer (a known limit, README "How good it is").
+NO_MAG_NOTE = ("no magnetometer: heading and the vertical bias rely on the other updates, and the gyro-bias sigma "
+               "is then over-confident on walking logs (on a simulated handheld walk the vertical axis ends 5.8 "
+               "deg/s off at sigma 0.17 deg/s): treat it as a lower bound")
+
 #: ``meta.extra`` key a reader uses for the device's own magnetometer hard-iron estimate (µT, b, (3,)).
 HARD_IRON_KEYS = ("hard_iron_uT", "mag_hard_iron_uT")
 
@@ -165,7 +170,9 @@ def prepare(rec: Recording, params: FilterParams = DEFAULT_PARAMS, detections: D
         if h is not None:
             mag = mag - h
     elif rec.mag is None:
-        notes.append("no magnetometer: heading and the vertical bias rely on the other updates")
+        notes.append(NO_MAG_NOTE)
+    else:
+        notes.append("magnetometer not used (FilterParams.use_mag = False): " + NO_MAG_NOTE)
     qs = np.asarray(detections.quasi_static, bool)
     pid = np.asarray(detections.qsmf_id, np.int64)
     if not params.use_mag or rec.mag is None:

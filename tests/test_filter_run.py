@@ -460,3 +460,25 @@ def test_sensor_keyword_of_run_and_its_accelerometer_range() -> None:
     # computed or all-False flags are read-only like a reader's, so the kernel sees one argument type
     assert not sat.flags.writeable
     assert not prepare(rec, FilterParams(), no_detections(rec)).accel_saturated.flags.writeable
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="known defect (issue 17 note): without the magnetometer the EKF's gyro-bias "
+                   "sigma is over-confident on a simulated handheld walk, measured rms(error/sigma) over the walk "
+                   "after 30 s 0.95 / 20.7 / 24.0 (x / y / z); z 5.8 deg/s off at sigma 0.17 when the still period "
+                   "begins; most of the false information comes from the pseudo-velocity and -position updates")
+def test_sigma_without_magnetometer_covers_its_error() -> None:
+    """An IMU-only log (``use_mag=False``, or no magnetometer): heading, and with it the bias about the vertical,
+    is unobservable while walking, so the sigma must stay as wide as the error (rms(error/sigma) ≤ 1.5 per axis
+    over the walk after its first 30 s, before the closing still period)."""
+    from imu import sim
+    rec = sim.simulate_scenario("handheld-indoor", seed=0)
+    tr = run(rec, FilterParams(use_mag=False))
+    tb = tr.table
+    t = (tb[T_NS].to_numpy() - rec.t0_ns) * 1e-9
+    still = rec.truth.intervals["quasi_static"]
+    t_still = (int(still["start_ns"].min()) - rec.t0_ns) * 1e-9
+    k = (t > 30.0) & (t < t_still)
+    err = tb[list(BIAS)].to_numpy()[k] - rec.truth.gyro_bias.interp(tb[T_NS].to_numpy()[k])
+    z = np.sqrt(((err / tb[list(SIGMA)].to_numpy()[k]) ** 2).mean(0))
+    assert np.all(z <= 1.5), z
