@@ -27,8 +27,8 @@ KIND_GYRO, KIND_ACCEL, KIND_MAG = 0, 1, 2
 
 #: The Track's note on a log filtered without a magnetometer (a known limit, README "How good it is").
 NO_MAG_NOTE = ("no magnetometer: heading and the vertical bias rely on the other updates, and the gyro-bias sigma "
-               "is then over-confident on walking logs (on a simulated handheld walk the vertical axis ends 5.8 "
-               "deg/s off at sigma 0.17 deg/s): treat it as a lower bound")
+               "is then over-confident on walking logs (a known limit, several times the error on simulated walks; "
+               "README): treat it as a lower bound")
 
 #: ``meta.extra`` key a reader uses for the device's own magnetometer hard-iron estimate (µT, b, (3,)).
 HARD_IRON_KEYS = ("hard_iron_uT", "mag_hard_iron_uT")
